@@ -1,0 +1,362 @@
+"""Scenario files: one task for the stack (lab, obstacles, start, goal, operator, planner).
+
+A scenario is a TOML file (see ``deploy/scenarios/``). Every key but ``world.obstacles``,
+``robot.start`` and ``goal.pose`` is optional; defaults are the paper's values (Sec. V-A of
+Sambhus et al.). Unknown keys and impossible values raise :class:`ScenarioError` whose
+message names the offending key.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any, Literal
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover
+    import tomli as tomllib  # type: ignore[no-redef]
+
+__all__ = [
+    "Obstacle",
+    "WorldCfg",
+    "RobotCfg",
+    "GoalCfg",
+    "OperatorCfg",
+    "PlannerScenarioCfg",
+    "RunCfg",
+    "Scenario",
+    "ScenarioError",
+    "load_scenario",
+    "parse_scenario",
+    "scenario_to_toml",
+    "random_lab",
+    "SCENARIO_DIR",
+    "OPERATOR_MODELS",
+    "PLANNER_MODES",
+]
+
+SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
+OPERATOR_MODELS = ("boltzmann", "straight", "car_like", "adversarial", "none")
+PLANNER_MODES = ("shared", "baseline", "autonomy")
+
+
+class ScenarioError(ValueError):
+    """A scenario file is malformed; the message names the key."""
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A vertical cylinder on the floor."""
+
+    x: float  # centre [m]
+    y: float  # centre [m]
+    r: float  # radius [m]
+
+
+@dataclass(frozen=True)
+class WorldCfg:
+    size: tuple[float, float] = (8.1, 5.4)  # lab floor [m], origin at a corner
+    walls: bool = True  # the room's walls (sim, LiDAR); not planner obstacles
+    obstacles: tuple[Obstacle, ...] = ()
+    obstacle_height: float = 1.0  # [m]
+    wall_height: float = 2.0  # [m]
+
+
+@dataclass(frozen=True)
+class RobotCfg:
+    start: tuple[float, float, float] = (0.0, 0.0, 0.0)  # x [m], y [m], yaw [rad]
+
+
+@dataclass(frozen=True)
+class GoalCfg:
+    pose: tuple[float, float, float] = (0.0, 0.0, 0.0)  # x [m], y [m], yaw [rad]
+    tolerance: float = 0.25  # reached when within this distance [m]
+
+
+@dataclass(frozen=True)
+class OperatorCfg:
+    model: Literal["boltzmann", "straight", "car_like", "adversarial", "none"] = "boltzmann"
+    # The operator's true value-function parameters (theta1_xy, theta1_yaw, theta2, theta3)
+    # of eq. (5). Goal-directed defaults: see docs/planner.md.
+    theta: tuple[float, float, float, float] = (4.0, 1.0, 0.5, 0.05)
+    beta: float = 100.0  # rationality coefficient of eq. (4)
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class PlannerScenarioCfg:
+    mode: Literal["shared", "baseline", "autonomy"] = "shared"
+    lambda_: float = 0.35  # blend weight of eq. (2); TOML key "lambda"
+    theta0: tuple[float, float, float, float] = (0.4, 5.0, 2.0, 2.0)
+    w: float = 1.0e3  # slack weight of (13)
+    d_th: float = 0.5  # CBF keep-out distance [m], eq. (7)
+    gamma: float = 0.1  # discrete-time CBF gain, eq. (10)
+    horizon: int = 100  # N
+
+
+@dataclass(frozen=True)
+class RunCfg:
+    time_limit: float = 60.0  # [s] of stack time
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    world: WorldCfg
+    robot: RobotCfg
+    goal: GoalCfg
+    operator: OperatorCfg = field(default_factory=OperatorCfg)
+    planner: PlannerScenarioCfg = field(default_factory=PlannerScenarioCfg)
+    run: RunCfg = field(default_factory=RunCfg)
+    source: str = ""  # path it was read from, if any
+
+    def obstacles_array(self):
+        """Obstacles as an (n, 3) float array of (x, y, r)."""
+        import numpy as np
+
+        return np.array([[o.x, o.y, o.r] for o in self.world.obstacles], dtype=float).reshape(-1, 3)
+
+
+# ---------------------------------------------------------------------------------------
+# parsing
+
+
+def _num(value: Any, key: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ScenarioError(f"{key}: expected a number, got {value!r}")
+    f = float(value)
+    if not math.isfinite(f):
+        raise ScenarioError(f"{key}: must be finite, got {value!r}")
+    return f
+
+
+def _vec(value: Any, key: str, n: int) -> tuple[float, ...]:
+    if not isinstance(value, (list, tuple)) or len(value) != n:
+        raise ScenarioError(f"{key}: expected a list of {n} numbers, got {value!r}")
+    return tuple(_num(v, f"{key}[{i}]") for i, v in enumerate(value))
+
+
+def _table(raw: dict, key: str, allowed: set[str], required: set[str] = frozenset()) -> dict:
+    sub = raw.get(key, {})
+    if not isinstance(sub, dict):
+        raise ScenarioError(f"{key}: expected a table, got {sub!r}")
+    unknown = set(sub) - allowed
+    if unknown:
+        raise ScenarioError(
+            f"{key}.{sorted(unknown)[0]}: unknown key (valid keys: {', '.join(sorted(allowed))})"
+        )
+    for r in sorted(required):
+        if r not in sub:
+            raise ScenarioError(f"{key}.{r}: required key is missing")
+    return sub
+
+
+def parse_scenario(raw: dict, source: str = "") -> Scenario:
+    """Build a validated :class:`Scenario` from a parsed TOML mapping."""
+    top = {"name", "world", "robot", "goal", "operator", "planner", "run"}
+    unknown = set(raw) - top
+    if unknown:
+        raise ScenarioError(f"{sorted(unknown)[0]}: unknown key (valid keys: {', '.join(sorted(top))})")
+    for k in ("world", "robot", "goal"):
+        if k not in raw:
+            raise ScenarioError(f"{k}: required table is missing")
+    name = raw.get("name", Path(source).stem if source else "scenario")
+    if not isinstance(name, str) or not name:
+        raise ScenarioError(f"name: expected a non-empty string, got {name!r}")
+
+    w = _table(raw, "world", {"size", "walls", "obstacles", "obstacle_height", "wall_height"}, {"obstacles"})
+    size = _vec(w.get("size", list(WorldCfg.size)), "world.size", 2)
+    if min(size) <= 0:
+        raise ScenarioError(f"world.size: both sides must be positive, got {list(size)}")
+    walls = w.get("walls", True)
+    if not isinstance(walls, bool):
+        raise ScenarioError(f"world.walls: expected true or false, got {walls!r}")
+    obs_raw = w["obstacles"]
+    if not isinstance(obs_raw, list):
+        raise ScenarioError(f"world.obstacles: expected a list of [x, y, r], got {obs_raw!r}")
+    obstacles = []
+    for i, o in enumerate(obs_raw):
+        x, y, r = _vec(o, f"world.obstacles[{i}]", 3)
+        if r <= 0:
+            raise ScenarioError(f"world.obstacles[{i}]: radius must be positive, got {r}")
+        if not (0.0 <= x <= size[0] and 0.0 <= y <= size[1]):
+            raise ScenarioError(f"world.obstacles[{i}]: centre ({x}, {y}) lies outside world.size {list(size)}")
+        obstacles.append(Obstacle(x, y, r))
+    oh = _num(w.get("obstacle_height", 1.0), "world.obstacle_height")
+    wh = _num(w.get("wall_height", 2.0), "world.wall_height")
+    if oh <= 0 or wh <= 0:
+        raise ScenarioError("world.obstacle_height / world.wall_height: must be positive")
+    world = WorldCfg(size=size, walls=walls, obstacles=tuple(obstacles), obstacle_height=oh, wall_height=wh)
+
+    rb = _table(raw, "robot", {"start"}, {"start"})
+    start = _vec(rb["start"], "robot.start", 3)
+    _check_free(start, world, "robot.start")
+
+    gl = _table(raw, "goal", {"pose", "tolerance"}, {"pose"})
+    pose = _vec(gl["pose"], "goal.pose", 3)
+    _check_free(pose, world, "goal.pose")
+    tol = _num(gl.get("tolerance", 0.25), "goal.tolerance")
+    if tol <= 0:
+        raise ScenarioError(f"goal.tolerance: must be positive, got {tol}")
+
+    op = _table(raw, "operator", {"model", "theta", "beta", "seed"})
+    model = op.get("model", "boltzmann")
+    if model not in OPERATOR_MODELS:
+        raise ScenarioError(f"operator.model: {model!r} is not one of {', '.join(OPERATOR_MODELS)}")
+    theta = _vec(op.get("theta", list(OperatorCfg.theta)), "operator.theta", 4)
+    _check_theta(theta, "operator.theta")
+    beta = _num(op.get("beta", 100.0), "operator.beta")
+    if beta <= 0:
+        raise ScenarioError(f"operator.beta: must be positive, got {beta}")
+    seed = op.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ScenarioError(f"operator.seed: expected a non-negative integer, got {seed!r}")
+    operator = OperatorCfg(model=model, theta=theta, beta=beta, seed=seed)
+
+    pl = _table(raw, "planner", {"mode", "lambda", "theta0", "w", "d_th", "gamma", "horizon"})
+    mode = pl.get("mode", "shared")
+    if mode not in PLANNER_MODES:
+        raise ScenarioError(f"planner.mode: {mode!r} is not one of {', '.join(PLANNER_MODES)}")
+    lam = _num(pl.get("lambda", 0.35), "planner.lambda")
+    if not 0.0 <= lam <= 1.0:
+        raise ScenarioError(f"planner.lambda: must lie in [0, 1], got {lam}")
+    theta0 = _vec(pl.get("theta0", list(PlannerScenarioCfg.theta0)), "planner.theta0", 4)
+    _check_theta(theta0, "planner.theta0")
+    wgt = _num(pl.get("w", 1e3), "planner.w")
+    d_th = _num(pl.get("d_th", 0.5), "planner.d_th")
+    gamma = _num(pl.get("gamma", 0.1), "planner.gamma")
+    horizon = pl.get("horizon", 100)
+    if wgt <= 0:
+        raise ScenarioError(f"planner.w: must be positive, got {wgt}")
+    if d_th <= 0:
+        raise ScenarioError(f"planner.d_th: must be positive, got {d_th}")
+    if not 0.0 < gamma <= 1.0:
+        raise ScenarioError(f"planner.gamma: must lie in (0, 1], got {gamma}")
+    if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
+        raise ScenarioError(f"planner.horizon: expected a positive integer, got {horizon!r}")
+    planner = PlannerScenarioCfg(mode=mode, lambda_=lam, theta0=theta0, w=wgt, d_th=d_th, gamma=gamma, horizon=horizon)
+
+    rn = _table(raw, "run", {"time_limit"})
+    tl = _num(rn.get("time_limit", 60.0), "run.time_limit")
+    if tl <= 0:
+        raise ScenarioError(f"run.time_limit: must be positive, got {tl}")
+
+    return Scenario(
+        name=name,
+        world=world,
+        robot=RobotCfg(start=start),
+        goal=GoalCfg(pose=pose, tolerance=tol),
+        operator=operator,
+        planner=planner,
+        run=RunCfg(time_limit=tl),
+        source=source,
+    )
+
+
+def _check_theta(theta: tuple[float, ...], key: str) -> None:
+    for i, t in enumerate(theta):
+        if t <= 0:
+            raise ScenarioError(f"{key}[{i}]: value-function parameters must be positive, got {t}")
+
+
+def _check_free(pose: tuple[float, ...], world: WorldCfg, key: str) -> None:
+    x, y = pose[0], pose[1]
+    if not (0.0 < x < world.size[0] and 0.0 < y < world.size[1]):
+        raise ScenarioError(f"{key}: ({x}, {y}) lies outside the lab floor {list(world.size)}")
+    for i, o in enumerate(world.obstacles):
+        if math.hypot(x - o.x, y - o.y) <= o.r:
+            raise ScenarioError(f"{key}: ({x}, {y}) lies inside world.obstacles[{i}]")
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario TOML file. A bare name is looked up in deploy/scenarios."""
+    p = Path(path)
+    if not p.exists() and not p.suffix:
+        p = SCENARIO_DIR / f"{p.name}.toml"
+    if not p.exists():
+        shipped = ", ".join(sorted(q.stem for q in SCENARIO_DIR.glob("*.toml")))
+        raise ScenarioError(f"scenario file {str(path)!r} not found (shipped scenarios: {shipped})")
+    try:
+        raw = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{p}: not valid TOML: {exc}") from exc
+    return parse_scenario(raw, source=str(p))
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_fmt(x) for x in v) + "]"
+    return repr(v)
+
+
+def scenario_to_toml(s: Scenario) -> str:
+    """Serialise a scenario back to the TOML format :func:`load_scenario` reads."""
+    lines = [f"name = {_fmt(s.name)}", "", "[world]"]
+    lines.append(f"size = {_fmt(list(s.world.size))}")
+    lines.append(f"walls = {_fmt(s.world.walls)}")
+    lines.append("obstacles = [")
+    for o in s.world.obstacles:
+        lines.append(f"  [{o.x!r}, {o.y!r}, {o.r!r}],")
+    lines.append("]")
+    lines += ["", "[robot]", f"start = {_fmt(list(s.robot.start))}"]
+    lines += ["", "[goal]", f"pose = {_fmt(list(s.goal.pose))}", f"tolerance = {s.goal.tolerance!r}"]
+    op = s.operator
+    lines += ["", "[operator]", f"model = {_fmt(op.model)}", f"theta = {_fmt(list(op.theta))}",
+              f"beta = {op.beta!r}", f"seed = {op.seed}"]
+    pl = s.planner
+    lines += ["", "[planner]", f"mode = {_fmt(pl.mode)}", f"lambda = {pl.lambda_!r}",
+              f"theta0 = {_fmt(list(pl.theta0))}", f"w = {pl.w!r}", f"d_th = {pl.d_th!r}",
+              f"gamma = {pl.gamma!r}", f"horizon = {pl.horizon}"]
+    lines += ["", "[run]", f"time_limit = {s.run.time_limit!r}", ""]
+    return "\n".join(lines)
+
+
+def random_lab(
+    seed: int,
+    n_obstacles: int = 10,
+    size: tuple[float, float] = (8.1, 5.4),
+    radius: float = 0.125,
+    min_gap: float = 1.2,
+    clear_radius: float = 0.9,
+    operator: OperatorCfg | None = None,
+    planner: PlannerScenarioCfg | None = None,
+    time_limit: float = 60.0,
+) -> Scenario:
+    """A random cluttered lab like the paper's: start at the near end, goal at the far end.
+
+    Obstacle centres keep ``min_gap`` [m] between each other (so a passage is always wider
+    than 2 d_th minus the radii) and ``clear_radius`` [m] from start and goal.
+    """
+    rng = random.Random(seed)
+    sx, sy = size
+    start = (0.6, rng.uniform(1.0, sy - 1.0), 0.0)
+    goal = (sx - 0.6, rng.uniform(1.0, sy - 1.0), rng.choice([0.0, math.pi / 2, -math.pi / 2]))
+    obs: list[Obstacle] = []
+    tries = 0
+    while len(obs) < n_obstacles and tries < 20000:
+        tries += 1
+        x = rng.uniform(1.6, sx - 1.6)
+        y = rng.uniform(0.5, sy - 0.5)
+        if math.hypot(x - start[0], y - start[1]) < clear_radius or math.hypot(x - goal[0], y - goal[1]) < clear_radius:
+            continue
+        if any(math.hypot(x - o.x, y - o.y) < min_gap for o in obs):
+            continue
+        obs.append(Obstacle(round(x, 3), round(y, 3), radius))
+    if len(obs) < n_obstacles:
+        raise ScenarioError(f"random_lab: could not place {n_obstacles} obstacles with min_gap {min_gap}")
+    return Scenario(
+        name=f"random-lab-{seed}",
+        world=WorldCfg(size=size, walls=True, obstacles=tuple(obs)),
+        robot=RobotCfg(start=(round(start[0], 3), round(start[1], 3), start[2])),
+        goal=GoalCfg(pose=(round(goal[0], 3), round(goal[1], 3), goal[2])),
+        operator=operator or OperatorCfg(seed=seed),
+        planner=planner or PlannerScenarioCfg(),
+        run=RunCfg(time_limit=time_limit),
+    )

@@ -1,0 +1,303 @@
+"""Wire format of every Tandem message: msgpack, with numpy arrays as (dtype, shape, bytes).
+
+A message is a dataclass registered with :func:`message`. Each field is declared with one
+of the field helpers below (:func:`f64`, :func:`i64`, :func:`flag`, :func:`text`,
+:func:`texts`, :func:`array`), which record its kind, unit and, for arrays, dtype and shape.
+
+On the wire a message is one msgpack array::
+
+    [type_name, schema_version, stamp_ns, seq, source, field_1, ..., field_n]
+
+Decoding validates everything (type name, schema version, field count, kinds, dtypes,
+shapes, finiteness) and raises :class:`DecodeError` for anything wrong; encoding validates
+the same way and raises :class:`EncodeError`, so no service can publish NaN or a wrong
+shape. Nothing is silently fixed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable, TypeVar
+
+import msgpack
+import numpy as np
+
+__all__ = [
+    "SCHEMA_VERSION",
+    "Header",
+    "DecodeError",
+    "EncodeError",
+    "message",
+    "f64",
+    "i64",
+    "flag",
+    "text",
+    "texts",
+    "array",
+    "encode",
+    "decode",
+    "decode_any",
+    "registry",
+]
+
+SCHEMA_VERSION = 1
+
+T = TypeVar("T")
+
+
+class DecodeError(ValueError):
+    """Bytes that are not a valid message of the expected type."""
+
+
+class EncodeError(ValueError):
+    """A message object that may not be put on the wire (NaN, wrong shape, wrong type)."""
+
+
+@dataclass
+class Header:
+    """Carried by every message."""
+
+    schema: int = SCHEMA_VERSION  # wire schema version
+    stamp_ns: int = 0  # stack time at which the content is valid / visible [ns]
+    seq: int = 0  # per-publisher sequence number
+    source: str = ""  # publishing service
+
+
+# --- field kinds ---------------------------------------------------------------------------
+
+_FLOAT, _INT, _BOOL, _STR, _STRS, _ARRAY = range(6)
+
+
+def _meta(kind: int, unit: str, doc: str, **extra: Any) -> dict:
+    return {"kind": kind, "unit": unit, "doc": doc, **extra}
+
+
+def f64(default: float = 0.0, unit: str = "", doc: str = "") -> Any:
+    """A finite float field."""
+    return field(default=default, metadata=_meta(_FLOAT, unit, doc))
+
+
+def i64(default: int = 0, unit: str = "", doc: str = "") -> Any:
+    """A signed 64-bit integer field."""
+    return field(default=default, metadata=_meta(_INT, unit, doc))
+
+
+def flag(default: bool = False, doc: str = "") -> Any:
+    """A boolean field."""
+    return field(default=default, metadata=_meta(_BOOL, "", doc))
+
+
+def text(default: str = "", doc: str = "") -> Any:
+    """A UTF-8 string field."""
+    return field(default=default, metadata=_meta(_STR, "", doc))
+
+
+def texts(doc: str = "") -> Any:
+    """A list-of-strings field."""
+    return field(default_factory=list, metadata=_meta(_STRS, "", doc))
+
+
+def array(dtype: str, shape: tuple[int, ...], unit: str = "", doc: str = "", finite: bool = True) -> Any:
+    """A numpy array field; ``-1`` in ``shape`` is a free dimension. Default: zeros (free dims 0)."""
+    dt = np.dtype(dtype)
+    zero_shape = tuple(0 if s < 0 else s for s in shape)
+    return field(
+        default_factory=lambda: np.zeros(zero_shape, dtype=dt),
+        metadata=_meta(_ARRAY, unit, doc, dtype=dt, shape=tuple(shape), finite=finite),
+    )
+
+
+# --- registry --------------------------------------------------------------------------------
+
+_REGISTRY: dict[str, type] = {}
+
+
+@dataclass(frozen=True)
+class _Spec:
+    name: str
+    kind: int
+    dtype: np.dtype | None
+    shape: tuple[int, ...] | None
+    finite: bool
+
+
+def message(name: str) -> Callable[[type[T]], type[T]]:
+    """Class decorator: make a dataclass a wire message called ``name``."""
+
+    def wrap(cls: type[T]) -> type[T]:
+        if name in _REGISTRY:
+            raise TypeError(f"message name {name!r} registered twice")
+        cls = dataclass(cls)
+        specs = []
+        for f in dataclasses.fields(cls):
+            if f.name == "header":
+                continue
+            md = f.metadata
+            if "kind" not in md:
+                raise TypeError(f"{cls.__name__}.{f.name}: declare it with f64/i64/flag/text/texts/array")
+            specs.append(_Spec(f.name, md["kind"], md.get("dtype"), md.get("shape"), md.get("finite", True)))
+        names = [f.name for f in dataclasses.fields(cls)]
+        if names[0] != "header":
+            raise TypeError(f"{cls.__name__}: the first field must be `header: Header`")
+        cls._wire_name = name  # type: ignore[attr-defined]
+        cls._wire_specs = tuple(specs)  # type: ignore[attr-defined]
+        _REGISTRY[name] = cls
+        return cls
+
+    return wrap
+
+
+def registry() -> dict[str, type]:
+    """All registered message types by wire name."""
+    return dict(_REGISTRY)
+
+
+# --- encode ----------------------------------------------------------------------------------
+
+
+def _check_array(spec: _Spec, a: Any, err: type[ValueError], where: str) -> np.ndarray:
+    if not isinstance(a, np.ndarray):
+        raise err(f"{where}.{spec.name}: expected numpy array, got {type(a).__name__}")
+    if a.dtype != spec.dtype:
+        raise err(f"{where}.{spec.name}: expected dtype {spec.dtype}, got {a.dtype}")
+    if a.ndim != len(spec.shape) or any(s >= 0 and s != d for s, d in zip(spec.shape, a.shape)):
+        raise err(f"{where}.{spec.name}: expected shape {spec.shape}, got {a.shape}")
+    if spec.finite and a.dtype.kind == "f" and a.size and not np.isfinite(a).all():
+        raise err(f"{where}.{spec.name}: contains NaN or inf")
+    return a
+
+
+def encode(msg: Any) -> bytes:
+    """Message object -> bytes. Raises :class:`EncodeError` on anything invalid."""
+    cls = type(msg)
+    specs = getattr(cls, "_wire_specs", None)
+    if specs is None:
+        raise EncodeError(f"{cls.__name__} is not a registered message")
+    h = msg.header
+    out: list[Any] = [cls._wire_name, SCHEMA_VERSION, int(h.stamp_ns), int(h.seq), str(h.source)]
+    where = cls.__name__
+    for s in specs:
+        v = getattr(msg, s.name)
+        k = s.kind
+        if k == _FLOAT:
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
+                raise EncodeError(f"{where}.{s.name}: expected a number, got {v!r}")
+            v = float(v)
+            if not math.isfinite(v):
+                raise EncodeError(f"{where}.{s.name}: is not finite ({v})")
+            out.append(v)
+        elif k == _ARRAY:
+            a = _check_array(s, v, EncodeError, where)
+            out.append([s.dtype.str, list(a.shape), np.ascontiguousarray(a).tobytes()])
+        elif k == _INT:
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+                raise EncodeError(f"{where}.{s.name}: expected an integer, got {v!r}")
+            out.append(int(v))
+        elif k == _BOOL:
+            if not isinstance(v, (bool, np.bool_)):
+                raise EncodeError(f"{where}.{s.name}: expected a bool, got {v!r}")
+            out.append(bool(v))
+        elif k == _STR:
+            if not isinstance(v, str):
+                raise EncodeError(f"{where}.{s.name}: expected a string, got {v!r}")
+            out.append(v)
+        else:  # _STRS
+            if not isinstance(v, (list, tuple)) or not all(isinstance(x, str) for x in v):
+                raise EncodeError(f"{where}.{s.name}: expected a list of strings, got {v!r}")
+            out.append(list(v))
+    return msgpack.packb(out, use_bin_type=True)
+
+
+# --- decode ----------------------------------------------------------------------------------
+
+_I64_MIN, _I64_MAX = -(2**63), 2**63 - 1
+
+
+def _decode_fields(cls: type, items: list, where: str) -> Any:
+    specs = cls._wire_specs
+    if len(items) != 5 + len(specs):
+        raise DecodeError(f"{where}: expected {5 + len(specs)} items, got {len(items)}")
+    schema, stamp, seq, source = items[1], items[2], items[3], items[4]
+    if schema != SCHEMA_VERSION or isinstance(schema, bool):
+        raise DecodeError(f"{where}: schema version {schema!r}, this build speaks {SCHEMA_VERSION}")
+    for nm, v in (("stamp_ns", stamp), ("seq", seq)):
+        if isinstance(v, bool) or not isinstance(v, int) or not _I64_MIN <= v <= _I64_MAX:
+            raise DecodeError(f"{where}.header.{nm}: expected a 64-bit integer, got {v!r}")
+    if not isinstance(source, str):
+        raise DecodeError(f"{where}.header.source: expected a string, got {source!r}")
+    kwargs: dict[str, Any] = {"header": Header(SCHEMA_VERSION, stamp, seq, source)}
+    for s, v in zip(specs, items[5:]):
+        k = s.kind
+        if k == _FLOAT:
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise DecodeError(f"{where}.{s.name}: expected a number, got {type(v).__name__}")
+            v = float(v)
+            if not math.isfinite(v):
+                raise DecodeError(f"{where}.{s.name}: is not finite ({v})")
+        elif k == _ARRAY:
+            if not isinstance(v, list) or len(v) != 3:
+                raise DecodeError(f"{where}.{s.name}: expected [dtype, shape, bytes]")
+            dts, shape, raw = v
+            if dts != s.dtype.str:
+                raise DecodeError(f"{where}.{s.name}: expected dtype {s.dtype.str}, got {dts!r}")
+            if (
+                not isinstance(shape, list)
+                or len(shape) != len(s.shape)
+                or not all(isinstance(d, int) and not isinstance(d, bool) and d >= 0 for d in shape)
+                or any(e >= 0 and e != d for e, d in zip(s.shape, shape))
+            ):
+                raise DecodeError(f"{where}.{s.name}: expected shape {s.shape}, got {shape!r}")
+            if not isinstance(raw, bytes):
+                raise DecodeError(f"{where}.{s.name}: array payload is not bytes")
+            n = 1
+            for d in shape:
+                n *= d
+            if len(raw) != n * s.dtype.itemsize:
+                raise DecodeError(f"{where}.{s.name}: {len(raw)} bytes for shape {shape} of {s.dtype}")
+            a = np.frombuffer(raw, dtype=s.dtype).reshape(shape)
+            if s.finite and s.dtype.kind == "f" and n and not np.isfinite(a).all():
+                raise DecodeError(f"{where}.{s.name}: contains NaN or inf")
+            v = a
+        elif k == _INT:
+            if isinstance(v, bool) or not isinstance(v, int) or not _I64_MIN <= v <= _I64_MAX:
+                raise DecodeError(f"{where}.{s.name}: expected a 64-bit integer, got {v!r}")
+        elif k == _BOOL:
+            if not isinstance(v, bool):
+                raise DecodeError(f"{where}.{s.name}: expected a bool, got {v!r}")
+        elif k == _STR:
+            if not isinstance(v, str):
+                raise DecodeError(f"{where}.{s.name}: expected a string, got {type(v).__name__}")
+        else:
+            if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+                raise DecodeError(f"{where}.{s.name}: expected a list of strings")
+        kwargs[s.name] = v
+    return cls(**kwargs)
+
+
+def _unpack(data: bytes | bytearray | memoryview) -> list:
+    try:
+        items = msgpack.unpackb(bytes(data), raw=False, use_list=True, strict_map_key=True)
+    except Exception as exc:  # msgpack raises a zoo of types; all mean "not our bytes"
+        raise DecodeError(f"not a msgpack message: {type(exc).__name__}: {exc}") from None
+    if not isinstance(items, list) or not items or not isinstance(items[0], str):
+        raise DecodeError("not a Tandem message: expected [type_name, ...]")
+    return items
+
+
+def decode(data: bytes | bytearray | memoryview, cls: type[T]) -> T:
+    """Bytes -> message of type ``cls``. Raises :class:`DecodeError` for anything wrong."""
+    items = _unpack(data)
+    if items[0] != cls._wire_name:  # type: ignore[attr-defined]
+        raise DecodeError(f"expected message {cls._wire_name!r}, got {items[0]!r}")  # type: ignore[attr-defined]
+    return _decode_fields(cls, items, cls.__name__)
+
+
+def decode_any(data: bytes | bytearray | memoryview) -> Any:
+    """Bytes -> message of whatever registered type the bytes name."""
+    items = _unpack(data)
+    cls = _REGISTRY.get(items[0])
+    if cls is None:
+        raise DecodeError(f"unknown message type {items[0]!r}")
+    return _decode_fields(cls, items, cls.__name__)

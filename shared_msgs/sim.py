@@ -1,0 +1,24 @@
+"""Simulation ground truth (evaluation only)."""
+
+from __future__ import annotations
+
+from .codec import Header, array, f64, flag, i64, message
+
+__all__ = ["SimTruth"]
+
+
+@message("SimTruth")
+class SimTruth:
+    """Ground truth from MuJoCo (sim bridge -> recorder, tests), 500 Hz."""
+
+    header: Header
+    position: object = array("<f8", (3,), "m")
+    quat: object = array("<f8", (4,), "", "(w, x, y, z)")
+    lin_vel: object = array("<f8", (3,), "m/s", "world frame")
+    ang_vel: object = array("<f8", (3,), "rad/s", "base frame")
+    yaw: float = f64(0.0, "rad")
+    min_obstacle_distance: float = f64(0.0, "m", "centre of base to nearest obstacle centre, planar")
+    obstacle_contacts: int = i64(0, "", "MuJoCo contacts between robot and obstacles this tick")
+    obstacle_contacts_total: int = i64(0, "", "cumulative ticks with an obstacle contact")
+    fell: bool = flag(False, "base height < 0.15 m or |roll| or |pitch| > 1 rad")
+    tick: int = i64(0)

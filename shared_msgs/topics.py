@@ -1,0 +1,57 @@
+"""Topic names and Zenoh key expressions: ``tandem/<robot>/<topic>``.
+
+Several robots and stacks share a LAN without crossing wires by choosing another
+``robot`` name (the runtime's ``--robot`` flag, default ``go2``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from . import go2, loco, perception, planner, sim, system, teleop
+
+__all__ = ["Topic", "ALL", "key", "health_key", "liveliness_key", "PREFIX"]
+
+PREFIX = "tandem"
+
+
+@dataclass(frozen=True)
+class Topic:
+    name: str  # relative key, e.g. "go2/low_state"
+    type: type  # message dataclass
+    rate_hz: float  # nominal rate (0 = on change)
+
+
+CLOCK = Topic("clock", system.Clock, 500)
+LOCKSTEP_JOIN = Topic("lockstep/join", system.LockstepJoin, 0)
+LOCKSTEP_DONE = Topic("lockstep/done", system.LockstepDone, 0)
+LOW_STATE = Topic("go2/low_state", go2.LowState, 500)
+BASE_STATE = Topic("go2/base_state", go2.BaseState, 500)
+LOW_CMD = Topic("go2/low_cmd", go2.LowCmd, 500)
+LIDAR = Topic("go2/lidar", go2.LidarScan, 10)
+ODOMETRY = Topic("perception/odometry", perception.Odometry, 10)
+OBSTACLES = Topic("perception/obstacles", perception.Obstacles, 10)
+TELEOP_COMMAND = Topic("teleop/command", teleop.TeleopCommand, 50)
+CMD_VEL = Topic("planner/cmd_vel", planner.CmdVel, 10)
+PLANNER_STATUS = Topic("planner/status", planner.PlannerStatus, 10)
+LOCO_PLAN = Topic("loco/plan", loco.LocoPlan, 60)
+MISSION_GOAL = Topic("mission/goal", system.MissionGoal, 0)
+SIM_TRUTH = Topic("sim/truth", sim.SimTruth, 500)
+HEALTH = Topic("health", system.Health, 1)  # per service: health/<service>
+
+ALL = (CLOCK, LOCKSTEP_JOIN, LOCKSTEP_DONE, LOW_STATE, BASE_STATE, LOW_CMD, LIDAR, ODOMETRY,
+       OBSTACLES, TELEOP_COMMAND, CMD_VEL, PLANNER_STATUS, LOCO_PLAN, MISSION_GOAL, SIM_TRUTH, HEALTH)
+
+
+def key(robot: str, topic: Topic | str) -> str:
+    """Zenoh key expression of a topic for one robot."""
+    name = topic.name if isinstance(topic, Topic) else topic
+    return f"{PREFIX}/{robot}/{name}"
+
+
+def health_key(robot: str, service: str) -> str:
+    return f"{PREFIX}/{robot}/health/{service}"
+
+
+def liveliness_key(robot: str, service: str) -> str:
+    return f"{PREFIX}/{robot}/alive/{service}"
