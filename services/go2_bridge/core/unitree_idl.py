@@ -1,0 +1,146 @@
+"""The Go2's DDS types ``unitree_go::msg::dds_::*``, written from their published field layout.
+
+These are the types of the robot's ``rt/lowcmd`` (LowCmd_) and ``rt/lowstate`` (LowState_)
+topics. Type names, member names, member order and member types follow the layout Unitree
+publishes for the Go2 (unitree_go ``LowCmd_`` / ``LowState_`` / ``MotorCmd_`` / ``MotorState_`` /
+``IMUState_`` / ``BmsCmd_`` / ``BmsState_``); all are *final* structs with sequential member ids,
+so the XCDR1 little-endian body of a sample is byte-for-byte the C struct with natural
+alignment (no 8-byte members), which is what the robot's CRC covers (see :mod:`.crc`).
+
+``octet`` members are declared ``types.uint8`` like Unitree's own Python SDK does; arrays of
+``uint8`` travel as ``bytes`` in Python.
+"""
+
+
+from dataclasses import dataclass, field
+
+import cyclonedds.idl.types as t
+from cyclonedds.idl import IdlStruct
+from cyclonedds.idl.annotations import autoid, final
+
+__all__ = [
+    "MotorCmd_", "MotorState_", "IMUState_", "BmsCmd_", "BmsState_", "LowCmd_", "LowState_",
+    "NUM_MOTORS", "LOWCMD_SIZE", "LOWSTATE_SIZE", "TYPE_NAMES",
+]
+
+NUM_MOTORS = 20  # motor slots in the message; the Go2 uses the first 12
+LOWCMD_SIZE = 812  # bytes of the packed struct (= XCDR1 body), crc word included
+LOWSTATE_SIZE = 1180
+
+
+@dataclass
+@final
+@autoid("sequential")
+class MotorCmd_(IdlStruct, typename="unitree_go.msg.dds_.MotorCmd_"):
+    mode: t.uint8 = 0  # 0x01 = servo (FOC) mode, 0x00 = off
+    q: t.float32 = 0.0  # position target [rad]
+    dq: t.float32 = 0.0  # velocity target [rad/s]
+    tau: t.float32 = 0.0  # feed-forward torque [N*m]
+    kp: t.float32 = 0.0  # [N*m/rad]
+    kd: t.float32 = 0.0  # [N*m*s/rad]
+    reserve: t.array[t.uint32, 3] = field(default_factory=lambda: [0, 0, 0])
+
+
+@dataclass
+@final
+@autoid("sequential")
+class MotorState_(IdlStruct, typename="unitree_go.msg.dds_.MotorState_"):
+    mode: t.uint8 = 0
+    q: t.float32 = 0.0  # [rad]
+    dq: t.float32 = 0.0  # [rad/s]
+    ddq: t.float32 = 0.0  # [rad/s^2]
+    tau_est: t.float32 = 0.0  # [N*m]
+    q_raw: t.float32 = 0.0
+    dq_raw: t.float32 = 0.0
+    ddq_raw: t.float32 = 0.0
+    temperature: t.uint8 = 0  # [degC]
+    lost: t.uint32 = 0
+    reserve: t.array[t.uint32, 2] = field(default_factory=lambda: [0, 0])
+
+
+@dataclass
+@final
+@autoid("sequential")
+class IMUState_(IdlStruct, typename="unitree_go.msg.dds_.IMUState_"):
+    quaternion: t.array[t.float32, 4] = field(default_factory=lambda: [1.0, 0.0, 0.0, 0.0])  # (w, x, y, z)
+    gyroscope: t.array[t.float32, 3] = field(default_factory=lambda: [0.0] * 3)  # [rad/s], body
+    accelerometer: t.array[t.float32, 3] = field(default_factory=lambda: [0.0] * 3)  # [m/s^2], body
+    rpy: t.array[t.float32, 3] = field(default_factory=lambda: [0.0] * 3)  # [rad]
+    temperature: t.uint8 = 0
+
+
+@dataclass
+@final
+@autoid("sequential")
+class BmsCmd_(IdlStruct, typename="unitree_go.msg.dds_.BmsCmd_"):
+    off: t.uint8 = 0
+    reserve: t.array[t.uint8, 3] = b"\x00\x00\x00"
+
+
+@dataclass
+@final
+@autoid("sequential")
+class BmsState_(IdlStruct, typename="unitree_go.msg.dds_.BmsState_"):
+    version_high: t.uint8 = 0
+    version_low: t.uint8 = 0
+    status: t.uint8 = 0
+    soc: t.uint8 = 0  # [%]
+    current: t.int32 = 0  # [mA]
+    cycle: t.uint16 = 0
+    bq_ntc: t.array[t.uint8, 2] = b"\x00\x00"
+    mcu_ntc: t.array[t.uint8, 2] = b"\x00\x00"
+    cell_vol: t.array[t.uint16, 15] = field(default_factory=lambda: [0] * 15)  # [mV]
+
+
+@dataclass
+@final
+@autoid("sequential")
+class LowCmd_(IdlStruct, typename="unitree_go.msg.dds_.LowCmd_"):
+    head: t.array[t.uint8, 2] = b"\xfe\xef"
+    level_flag: t.uint8 = 0xFF  # 0xFF = low level
+    frame_reserve: t.uint8 = 0
+    sn: t.array[t.uint32, 2] = field(default_factory=lambda: [0, 0])
+    version: t.array[t.uint32, 2] = field(default_factory=lambda: [0, 0])
+    bandwidth: t.uint16 = 0
+    motor_cmd: t.array[MotorCmd_, 20] = field(default_factory=lambda: [MotorCmd_() for _ in range(20)])
+    bms_cmd: BmsCmd_ = field(default_factory=BmsCmd_)
+    wireless_remote: t.array[t.uint8, 40] = bytes(40)
+    led: t.array[t.uint8, 12] = bytes(12)
+    fan: t.array[t.uint8, 2] = bytes(2)
+    gpio: t.uint8 = 0
+    reserve: t.uint32 = 0
+    crc: t.uint32 = 0
+
+
+@dataclass
+@final
+@autoid("sequential")
+class LowState_(IdlStruct, typename="unitree_go.msg.dds_.LowState_"):
+    head: t.array[t.uint8, 2] = b"\xfe\xef"
+    level_flag: t.uint8 = 0
+    frame_reserve: t.uint8 = 0
+    sn: t.array[t.uint32, 2] = field(default_factory=lambda: [0, 0])
+    version: t.array[t.uint32, 2] = field(default_factory=lambda: [0, 0])
+    bandwidth: t.uint16 = 0
+    imu_state: IMUState_ = field(default_factory=IMUState_)
+    motor_state: t.array[MotorState_, 20] = field(default_factory=lambda: [MotorState_() for _ in range(20)])
+    bms_state: BmsState_ = field(default_factory=BmsState_)
+    foot_force: t.array[t.int16, 4] = field(default_factory=lambda: [0] * 4)  # raw sensor units
+    foot_force_est: t.array[t.int16, 4] = field(default_factory=lambda: [0] * 4)
+    tick: t.uint32 = 0  # [ms]
+    wireless_remote: t.array[t.uint8, 40] = bytes(40)
+    bit_flag: t.uint8 = 0
+    adc_reel: t.float32 = 0.0
+    temperature_ntc1: t.uint8 = 0
+    temperature_ntc2: t.uint8 = 0
+    power_v: t.float32 = 0.0  # [V]
+    power_a: t.float32 = 0.0  # [A]
+    fan_frequency: t.array[t.uint16, 4] = field(default_factory=lambda: [0] * 4)
+    reserve: t.uint32 = 0
+    crc: t.uint32 = 0
+
+
+TYPE_NAMES = {
+    cls.__name__: "unitree_go::msg::dds_::" + cls.__name__
+    for cls in (MotorCmd_, MotorState_, IMUState_, BmsCmd_, BmsState_, LowCmd_, LowState_)
+}
