@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .codec import Header, array, f64, i64, message
+from .codec import Header, array, f64, flag, i64, message, text
 
 __all__ = ["LocoPlan"]
 
@@ -28,3 +28,13 @@ class LocoPlan:
     gait_period: float = f64(0.4, "s")
     cmd_v: float = f64(0.0, "m/s", "velocity command being tracked")
     cmd_omega: float = f64(0.0, "rad/s")
+    # gait state at t0 (added by srb_mpc, issue 5): the WBC evaluates the same schedule from it
+    gait_mode: str = text("stand", "walk | stopping | stand")
+    gait_duty: float = f64(0.5, "", "stance fraction of the cycle")
+    gait_offsets: object = array("<f8", (4,), "", "per-leg phase offsets FR FL RR RL")
+    gait_locked: object = array("|u1", (4,), "", "1 = leg held in stance while coming to a stand")
+    swing_height: float = f64(0.08, "m", "swing apex clearance")
+    height_ref: float = f64(0.28, "m", "base height reference")
+    solve_ms: float = f64(0.0, "ms", "SRB NMPC compute time of this plan")
+    found: bool = flag(True, "False: the solve failed and this plan is the fallback stand")
+    failures: int = i64(0, "", "failed SRB solves so far")

@@ -1,0 +1,333 @@
+"""SRB nonlinear MPC (paper Sec. IV, ref. [14]): real-time-iteration SQP on the RK2-discretised SRB dynamics.
+
+NLP over the horizon k = 0..N-1 (knot spacing dt):
+
+    min_U  sum_{k=1..N} |x_k - xref_k|^2_Q + sum_{k=0..N-1} |u_k - uref_k|^2_R
+    s.t.   x_{k+1} = F(x_k, u_k, r_k),  x_0 = measured state           (SRB dynamics, srb_model)
+           |f_x|, |f_y| <= mu f_z,  c_ik f_min <= f_z <= c_ik f_max       (friction pyramid, force bounds)
+           f_ik = 0 if leg i is in swing at knot k                        (contact schedule)
+
+Solver route (fast): sequential quadratic programming in the real-time-iteration form.
+Each SQP iteration rolls the warm-start forces out through the nonlinear dynamics, takes the
+exact Jacobians A_k, B_k along that rollout (CasADi), condenses the states away
+(X = Xbar + G (U - Ubar)) and solves the dense QP in the forces with proxsuite, warm-started
+from the previous solution. Baseline route: the same NLP (multiple shooting) through IPOPT.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+import proxsuite
+
+from .srb_model import NU, NX, SRBParams, srb_step_function
+
+__all__ = ["SRBMPCConfig", "SRBSolution", "CondensedQP", "SRBNMPC", "IpoptSRB", "SRBMPCError"]
+
+
+class SRBMPCError(ValueError):
+    """Invalid SRB MPC configuration or input."""
+
+
+@dataclass(frozen=True)
+class SRBMPCConfig:
+    """SRB NMPC settings; defaults track a 0.4 s trot with a 0.4 s horizon."""
+
+    horizon: int = 16  # knots N
+    dt: float = 0.025  # knot spacing [s]  (horizon N*dt = 0.4 s >= 0.3 s)
+    mu: float = 0.6  # friction coefficient of the pyramid
+    f_min: float = 2.0  # min normal force of a stance foot [N]
+    f_max: float = 200.0  # max normal force of a stance foot [N]
+    # state weights Q: p(3), rpy(3), v(3), w(3)
+    q_weights: tuple[float, ...] = (5.0, 5.0, 300.0, 200.0, 200.0, 50.0, 20.0, 20.0, 10.0, 2.0, 2.0, 10.0)
+    r_weight: float = 1e-4  # force weight R [1/N^2]
+    sqp_iters: int = 1  # SQP iterations per call (1 = real-time iteration)
+    qp_eps: float = 1e-5  # proxsuite absolute tolerance
+
+    def __post_init__(self) -> None:
+        if self.horizon < 2:
+            raise SRBMPCError(f"horizon={self.horizon} must be >= 2")
+        if self.horizon * self.dt < 0.3 - 1e-9:
+            raise SRBMPCError(f"horizon*dt={self.horizon * self.dt:.3f} s must be >= 0.3 s")
+        if not 0.0 < self.mu <= 2.0:
+            raise SRBMPCError(f"mu={self.mu} must be in (0, 2]")
+        if not 0.0 <= self.f_min < self.f_max:
+            raise SRBMPCError(f"need 0 <= f_min ({self.f_min}) < f_max ({self.f_max})")
+        if len(self.q_weights) != NX:
+            raise SRBMPCError(f"q_weights needs {NX} values, got {len(self.q_weights)}")
+        if self.sqp_iters < 1:
+            raise SRBMPCError(f"sqp_iters={self.sqp_iters} must be >= 1")
+
+
+@dataclass
+class SRBSolution:
+    """One solve: state trajectory (N+1, 12), forces (N, 12), status and timings."""
+
+    x: np.ndarray
+    u: np.ndarray
+    found: bool
+    status: str
+    iterations: int
+    solve_ms: float
+    cost: float = float("nan")
+
+
+@dataclass
+class CondensedQP:
+    """min 0.5 U'HU + g'U  s.t.  l <= C U <= u,  lb <= U <= ub over the stance forces U (condensed SQP subproblem)."""
+
+    H: np.ndarray
+    g: np.ndarray
+    C: np.ndarray
+    l: np.ndarray
+    u: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
+    x_bar: np.ndarray  # rollout the QP is linearised about (N+1, 12)
+    u_bar: np.ndarray  # forces of that rollout (N, 12)
+    G: np.ndarray  # d(x_1..x_N)/dU_active
+    active: np.ndarray  # indices of the QP variables in the flat (N*12,) force vector
+
+
+def friction_rows(n_knots: int, mu: float) -> np.ndarray:
+    """Pyramid rows (4 per foot per knot): +-f_x - mu f_z <= 0, +-f_y - mu f_z <= 0."""
+    blk = np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu], [0.0, -1.0, -mu]])
+    nf = 4 * n_knots
+    C = np.zeros((4 * nf, 3 * nf))
+    for j in range(nf):
+        C[4 * j : 4 * j + 4, 3 * j : 3 * j + 3] = blk
+    return C
+
+
+def force_bounds(cfg: SRBMPCConfig, contact: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Box bounds (N*12,) for the forces from the contact schedule (N, 4)."""
+    c = np.repeat(np.asarray(contact, dtype=float), 3, axis=1).reshape(-1, 4, 3)
+    lo = np.zeros_like(c)
+    hi = np.zeros_like(c)
+    lo[..., 0] = lo[..., 1] = -cfg.mu * cfg.f_max
+    hi[..., 0] = hi[..., 1] = cfg.mu * cfg.f_max
+    lo[..., 2] = cfg.f_min
+    hi[..., 2] = cfg.f_max
+    return (lo * c).reshape(-1), (hi * c).reshape(-1)
+
+
+def gravity_share(params: SRBParams, contact: np.ndarray) -> np.ndarray:
+    """Reference forces (N, 12): m g split evenly over the stance feet of each knot."""
+    contact = np.asarray(contact, dtype=float)
+    n = np.maximum(contact.sum(axis=1, keepdims=True), 1.0)
+    u = np.zeros((contact.shape[0], 4, 3))
+    u[..., 2] = params.mass * params.gravity * contact / n
+    return u.reshape(contact.shape[0], 12)
+
+
+def _check_inputs(cfg: SRBMPCConfig, x0, x_ref, contact, feet) -> tuple[np.ndarray, ...]:
+    n = cfg.horizon
+    x0 = np.asarray(x0, dtype=float).reshape(-1)
+    x_ref = np.asarray(x_ref, dtype=float)
+    contact = np.asarray(contact)
+    feet = np.asarray(feet, dtype=float)
+    for name, a, shape in (("x0", x0, (NX,)), ("x_ref", x_ref, (n, NX)), ("contact", contact, (n, 4)), ("feet", feet, (n, 12))):
+        if a.shape != shape:
+            raise SRBMPCError(f"{name} has shape {a.shape}, expected {shape}")
+        if not np.all(np.isfinite(a)):
+            raise SRBMPCError(f"{name} is not finite")
+    return x0, x_ref, contact, feet
+
+
+class SRBNMPC:
+    """The SRB NMPC: build (``build_qp``) then solve (``solve``), warm-started across calls."""
+
+    def __init__(self, cfg: SRBMPCConfig | None = None, params: SRBParams | None = None):
+        self.cfg = cfg or SRBMPCConfig()
+        self.params = params or SRBParams()
+        n = self.cfg.horizon
+        step = srb_step_function(self.params, self.cfg.dt)
+        x = ca.SX.sym("x", NX)
+        u = ca.SX.sym("u", NU)
+        r = ca.SX.sym("r", 12)
+        xn = step(x, u, r)
+        lin = ca.Function("lin", [x, u, r], [xn, ca.jacobian(xn, x), ca.jacobian(xn, u)])
+        # rollout of U from x0 (mapaccum), then Jacobians along it (map): one CasADi call
+        roll = step.mapaccum("roll", n)
+        x0s = ca.MX.sym("x0", NX)
+        us = ca.MX.sym("U", NU, n)
+        rs = ca.MX.sym("R", 12, n)
+        xs = roll(x0s, us, rs)
+        xprev = ca.horzcat(x0s, xs[:, : n - 1])
+        _, a_all, b_all = lin.map(n)(xprev, us, rs)
+        self._roll_lin = ca.Function("roll_lin", [x0s, us, rs], [xs, a_all, b_all]).expand()
+        self._roll = ca.Function("roll", [x0s, us, rs], [xs]).expand()
+        self.step_fn = step
+        self._q = np.tile(np.asarray(self.cfg.q_weights, dtype=float), n)
+        self._C = friction_rows(n, self.cfg.mu)
+        self._u_warm: np.ndarray | None = None
+        self._warm_contact: np.ndarray | None = None
+
+    def reset(self) -> None:
+        self._u_warm = None
+
+    def _warm_forces(self, contact: np.ndarray) -> np.ndarray:
+        ref = gravity_share(self.params, contact)
+        if self._u_warm is None:
+            return ref
+        u = np.vstack([self._u_warm[1:], self._u_warm[-1:]])
+        # legs whose contact flag differs from the warm start's get the gravity share
+        c = np.asarray(contact, dtype=bool)
+        prev = np.vstack([self._warm_contact[1:], self._warm_contact[-1:]]).astype(bool)
+        mask = np.repeat(c != prev, 3, axis=1)
+        u[mask] = ref[mask]
+        return u
+
+    def build_qp(self, x0, x_ref, contact, feet, u_bar: np.ndarray | None = None) -> CondensedQP:
+        """Linearise the NLP along the rollout of u_bar (default: shifted warm start) and condense.
+
+        Swing-foot forces are fixed at zero by eliminating them: the QP variables are the
+        stance forces only (``CondensedQP.active`` indexes them in the flat (N*12,) force vector).
+        """
+        x0, x_ref, contact, feet = _check_inputs(self.cfg, x0, x_ref, contact, feet)
+        n = self.cfg.horizon
+        if u_bar is None:
+            u_bar = self._warm_forces(contact)
+        u_bar = np.array(u_bar, dtype=float)
+        cmask = np.repeat(np.asarray(contact, dtype=bool), 3, axis=1)
+        u_bar[~cmask] = 0.0
+        xs, a_all, b_all = self._roll_lin(x0, u_bar.T, feet.T)
+        xs = np.asarray(xs).T  # (N, 12): x_1..x_N
+        a_all = np.asarray(a_all)
+        b_all = np.asarray(b_all)
+        active = np.flatnonzero(cmask.reshape(-1))
+        G = np.zeros((NX * n, NU * n))
+        G[0:NX, 0:NU] = b_all[:, 0:NU]
+        for k in range(1, n):
+            G[k * NX : (k + 1) * NX, : k * NU] = a_all[:, k * NX : (k + 1) * NX] @ G[(k - 1) * NX : k * NX, : k * NU]
+            G[k * NX : (k + 1) * NX, k * NU : (k + 1) * NU] = b_all[:, k * NU : (k + 1) * NU]
+        Ga = G[:, active]
+        q = self._q
+        rw = self.cfg.r_weight
+        u_ref = gravity_share(self.params, contact).reshape(-1)[active]
+        e = (xs - x_ref).reshape(-1) - Ga @ u_bar.reshape(-1)[active]  # X - Xref = Ga Ua + e
+        GtQ = Ga.T * q
+        H = 2.0 * (GtQ @ Ga) + 2.0 * rw * np.eye(active.size)
+        g = 2.0 * (GtQ @ e) - 2.0 * rw * u_ref
+        lb, ub = force_bounds(self.cfg, contact)
+        feet_active = active[2::3] // 3  # one pyramid per active foot-knot
+        C = self._C[(4 * feet_active[:, None] + np.arange(4)).reshape(-1)][:, active]
+        x_bar = np.vstack([x0[None, :], xs])
+        return CondensedQP(H=H, g=g, C=C, l=np.full(C.shape[0], -1e20), u=np.zeros(C.shape[0]),
+                           lb=lb[active], ub=ub[active], x_bar=x_bar, u_bar=u_bar, G=Ga, active=active)
+
+    def _solve_qp(self, qp: CondensedQP) -> tuple[np.ndarray, bool, int]:
+        nv = qp.H.shape[0]
+        solver = proxsuite.proxqp.dense.QP(nv, 0, qp.C.shape[0], True)
+        solver.settings.eps_abs = self.cfg.qp_eps
+        solver.settings.eps_rel = 0.0
+        solver.settings.max_iter = 200
+        solver.settings.verbose = False
+        solver.init(qp.H, qp.g, None, None, qp.C, qp.l, qp.u, qp.lb, qp.ub)
+        solver.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START
+        solver.solve(np.clip(qp.u_bar.reshape(-1)[qp.active], qp.lb, qp.ub), None, None)
+        res = solver.results
+        ok = res.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+        u = np.zeros(qp.u_bar.size)
+        u[qp.active] = np.array(res.x)
+        return u, bool(ok), int(res.info.iter)
+
+    def solve(self, x0, x_ref, contact, feet) -> SRBSolution:
+        """Run ``sqp_iters`` SQP iterations from the warm start; returns the rolled-out plan."""
+        t0 = time.perf_counter()
+        n = self.cfg.horizon
+        contact = np.asarray(contact)
+        u_bar = None
+        ok = True
+        iters = 0
+        for _ in range(self.cfg.sqp_iters):
+            qp = self.build_qp(x0, x_ref, contact, feet, u_bar)
+            u, ok_i, it = self._solve_qp(qp)
+            iters += it
+            ok = ok and ok_i and bool(np.all(np.isfinite(u)))
+            if not ok:
+                break
+            u_bar = u.reshape(n, NU)
+        if not ok:
+            self._u_warm = None
+            return SRBSolution(x=qp.x_bar, u=qp.u_bar, found=False, status="qp_failed", iterations=iters,
+                               solve_ms=1e3 * (time.perf_counter() - t0))
+        xs = np.asarray(self._roll(np.asarray(x0, dtype=float), u_bar.T, np.asarray(feet, dtype=float).T)).T
+        x_traj = np.vstack([np.asarray(x0, dtype=float)[None, :], xs])
+        self._u_warm = u_bar.copy()
+        self._warm_contact = np.asarray(contact).copy()
+        cost = self.cost(x_traj, u_bar, x_ref, contact)
+        return SRBSolution(x=x_traj, u=u_bar, found=True, status="solved", iterations=iters,
+                           solve_ms=1e3 * (time.perf_counter() - t0), cost=cost)
+
+    def cost(self, x_traj, u, x_ref, contact) -> float:
+        """NLP objective of a trajectory (for comparing solvers)."""
+        e = (np.asarray(x_traj)[1:] - x_ref).reshape(-1)
+        du = (np.asarray(u) - gravity_share(self.params, contact)).reshape(-1)
+        return float(e @ (self._q * e) + self.cfg.r_weight * du @ du)
+
+
+class IpoptSRB:
+    """Baseline: the same NLP (multiple shooting, same dynamics, cost, constraints) through IPOPT."""
+
+    def __init__(self, cfg: SRBMPCConfig | None = None, params: SRBParams | None = None, max_iter: int = 100):
+        self.cfg = cfg or SRBMPCConfig()
+        self.params = params or SRBParams()
+        n = self.cfg.horizon
+        step = srb_step_function(self.params, self.cfg.dt)
+        X = ca.MX.sym("X", NX, n)
+        U = ca.MX.sym("U", NU, n)
+        P = ca.MX.sym("P", NX + NX * n + 12 * n + NU * n)  # x0, xref, feet, uref
+        x0 = P[:NX]
+        xr = ca.reshape(P[NX : NX + NX * n], NX, n)
+        rr = ca.reshape(P[NX + NX * n : NX + NX * n + 12 * n], 12, n)
+        ur = ca.reshape(P[NX + NX * n + 12 * n :], NU, n)
+        xprev = ca.horzcat(x0, X[:, : n - 1])
+        xnext = step.map(n)(xprev, U, rr)
+        q = ca.DM(np.asarray(self.cfg.q_weights))
+        e = X - xr
+        du = U - ur
+        J = ca.sum2(ca.sum1((q @ ca.DM.ones(1, n)) * e * e)) + self.cfg.r_weight * ca.sumsqr(du)
+        mu = self.cfg.mu
+        fr = []
+        for i in range(4):
+            fx, fy, fz = U[3 * i, :], U[3 * i + 1, :], U[3 * i + 2, :]
+            fr += [fx - mu * fz, -fx - mu * fz, fy - mu * fz, -fy - mu * fz]
+        g = ca.vertcat(ca.vec(xnext - X), ca.vec(ca.vertcat(*fr)))
+        self._n_dyn = NX * n
+        self._n_fr = 16 * n
+        w = ca.vertcat(ca.vec(X), ca.vec(U))
+        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.max_iter": max_iter, "ipopt.tol": 1e-6,
+                "ipopt.sb": "yes", "ipopt.warm_start_init_point": "yes"}
+        self._solver = ca.nlpsol("srb_ipopt", "ipopt", {"x": w, "p": P, "f": J, "g": g}, opts)
+        self._w_warm: np.ndarray | None = None
+
+    def solve(self, x0, x_ref, contact, feet) -> SRBSolution:
+        x0, x_ref, contact, feet = _check_inputs(self.cfg, x0, x_ref, contact, feet)
+        n = self.cfg.horizon
+        t0 = time.perf_counter()
+        u_ref = gravity_share(self.params, contact)
+        p = np.concatenate([x0, x_ref.reshape(-1), feet.reshape(-1), u_ref.reshape(-1)])
+        lb_u, ub_u = force_bounds(self.cfg, contact)
+        lbw = np.concatenate([np.full(NX * n, -np.inf), lb_u.reshape(n, NU).reshape(-1)])
+        ubw = np.concatenate([np.full(NX * n, np.inf), ub_u.reshape(n, NU).reshape(-1)])
+        # X, U are stored column-major (NX x n): vec(X) stacks knots, same as reshape(-1) of (n, NX)
+        if self._w_warm is None:
+            w0 = np.concatenate([np.tile(x0, n), u_ref.reshape(-1)])
+        else:
+            w0 = self._w_warm
+        w0 = np.clip(w0, lbw, ubw)
+        lbg = np.concatenate([np.zeros(self._n_dyn), np.full(self._n_fr, -np.inf)])
+        ubg = np.zeros(self._n_dyn + self._n_fr)
+        sol = self._solver(x0=w0, p=p, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
+        stats = self._solver.stats()
+        w = np.asarray(sol["x"]).reshape(-1)
+        self._w_warm = w
+        X = w[: NX * n].reshape(n, NX)
+        U = w[NX * n :].reshape(n, NU)
+        return SRBSolution(x=np.vstack([x0[None, :], X]), u=U, found=bool(stats["success"]),
+                           status=str(stats["return_status"]), iterations=int(stats["iter_count"]),
+                           solve_ms=1e3 * (time.perf_counter() - t0), cost=float(sol["f"]))

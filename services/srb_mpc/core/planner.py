@@ -1,0 +1,170 @@
+"""The SRB planner: gait scheduler + base reference + SRB NMPC -> one locomotion plan (LocoPlan content).
+
+Pure: ``SRBPlanner.step(t, state, feet, cmd, dt)`` is called at 60 Hz by the node (or an
+in-process loop) and returns a :class:`PlanData`; no clocks, no I/O.
+
+The SRB point is the whole-body CoM, taken as the base origin plus a constant body-frame
+offset ``com_offset`` (the CoM at the home pose); the plan's ``base_pos`` is the base origin.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import gait as G
+from .mpc import SRBMPCConfig, SRBNMPC, SRBSolution
+from .reference import base_reference
+from .srb_model import SRBParams, quat_to_rpy, rpy_to_matrix
+
+__all__ = ["PlannerConfig", "BaseEstimate", "PlanData", "SRBPlanner", "quat_to_matrix"]
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Mid-level settings: nominal height, stand-up ramp, and the parts' configs."""
+
+    height: float = 0.28  # base height reference [m] (paper: 0.28 m standing height)
+    stand_up_rate: float = 0.1  # base-height reference ramp from the crouch [m/s]
+    hip_offsets: tuple[tuple[float, float], ...] = ((0.1934, -0.142), (0.1934, 0.142), (-0.1934, -0.142), (-0.1934, 0.142))
+    com_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)  # whole-body CoM in the base frame [m]
+    v_max: float = 0.6  # |v| accepted [m/s]
+    omega_max: float = 1.2  # |omega| accepted [rad/s]
+    mpc: SRBMPCConfig = field(default_factory=SRBMPCConfig)
+    gait: G.GaitConfig = field(default_factory=G.GaitConfig)
+
+
+@dataclass
+class BaseEstimate:
+    """Floating-base state as the bridge publishes it (BaseState)."""
+
+    position: np.ndarray  # base origin in world [m]
+    quat: np.ndarray  # (w, x, y, z) world <- base
+    lin_vel: np.ndarray  # world [m/s]
+    ang_vel: np.ndarray  # base frame [rad/s]
+
+
+@dataclass
+class PlanData:
+    """Content of one LocoPlan (see shared_msgs.loco)."""
+
+    t0: float  # [s]
+    dt: float
+    base_pos: np.ndarray  # (N+1, 3)
+    base_rpy: np.ndarray
+    base_vel: np.ndarray
+    base_omega: np.ndarray
+    grf: np.ndarray  # (N, 12)
+    contact: np.ndarray  # (N, 4) uint8
+    footholds: np.ndarray  # (4, 3)
+    gait: G.GaitState
+    gait_cfg: G.GaitConfig
+    cmd_v: float
+    cmd_omega: float
+    height_ref: float
+    solution: SRBSolution
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+class SRBPlanner:
+    """Gait + reference + NMPC, with a height ramp for standing up and a stand fallback."""
+
+    def __init__(self, cfg: PlannerConfig | None = None, params: SRBParams | None = None):
+        self.cfg = cfg or PlannerConfig()
+        self.params = params or SRBParams()
+        self.mpc = SRBNMPC(self.cfg.mpc, self.params)
+        self.gait = G.initial_gait_state(False)
+        self.height_ref: float | None = None
+        self.failures = 0
+        self._hips = np.array([[hx, hy, 0.0] for hx, hy in self.cfg.hip_offsets])
+        self._c = np.asarray(self.cfg.com_offset, dtype=float)
+
+    def srb_state(self, est: BaseEstimate) -> np.ndarray:
+        """SRB state (12,) [p_com, rpy, v_com, w_world] from the base estimate."""
+        R = quat_to_matrix(est.quat)
+        w = R @ np.asarray(est.ang_vel, dtype=float)
+        p = np.asarray(est.position, dtype=float) + R @ self._c
+        v = np.asarray(est.lin_vel, dtype=float) + np.cross(w, R @ self._c)
+        return np.concatenate([p, quat_to_rpy(np.asarray(est.quat, dtype=float)), v, w])
+
+    def _feet_over_horizon(self, x0, ref, contact, feet_now) -> tuple[np.ndarray, np.ndarray]:
+        """Lever-arm feet (N, 12): current stance feet, predicted Raibert footholds after touchdowns."""
+        n, dt = self.cfg.mpc.horizon, self.cfg.mpc.dt
+        gc = self.cfg.gait
+        feet = np.tile(np.asarray(feet_now, dtype=float).reshape(4, 3), (n, 1, 1))
+        feet[..., 2] = np.minimum(feet[..., 2], gc.ground_z)
+        footholds = feet[0].copy()
+        refs = np.vstack([x0[None, :], ref])
+        c_now = G.contact_at(gc, self.gait, 0.0)
+        for i in range(4):
+            prev = bool(c_now[i])
+            cur = feet[0, i].copy()
+            first = True
+            for k in range(n):
+                c = bool(contact[k, i])
+                if c and not prev:  # touchdown between knot k-1 and k: foothold from the reference there
+                    xr = refs[k]
+                    R = rpy_to_matrix(np.array([0.0, 0.0, xr[5]]))
+                    hip = xr[0:3] - R @ self._c + R @ self._hips[i]
+                    vxy = xr[6:8]
+                    cur = G.raibert_foothold(gc, hip[:2], vxy, vxy, xr[11], self.cfg.height)
+                    if first:
+                        footholds[i] = cur
+                        first = False
+                feet[k, i] = cur
+                prev = c
+            if first and not c_now[i]:
+                footholds[i] = cur
+        return feet.reshape(n, 12), footholds
+
+    def step(self, t: float, est: BaseEstimate, feet_now: np.ndarray, v: float, omega: float,
+             dt: float) -> PlanData:
+        """One 60 Hz release: advance the gait by dt [s], solve the NMPC at the measured state."""
+        cfg = self.cfg
+        if not (np.isfinite(v) and np.isfinite(omega)):
+            raise ValueError(f"command (v={v}, omega={omega}) is not finite")
+        v = float(np.clip(v, -cfg.v_max, cfg.v_max))
+        omega = float(np.clip(omega, -cfg.omega_max, cfg.omega_max))
+        x0 = self.srb_state(est)
+        base_z = float(est.position[2])
+        if self.height_ref is None:
+            self.height_ref = base_z
+        self.height_ref = float(min(cfg.height, self.height_ref + cfg.stand_up_rate * dt)) if self.height_ref < cfg.height \
+            else float(max(cfg.height, self.height_ref - cfg.stand_up_rate * dt))
+        # hold off the trot until stood up
+        standing_up = abs(self.height_ref - cfg.height) > 1e-6
+        self.gait = G.advance_gait(cfg.gait, self.gait, dt, 0.0 if standing_up else v, 0.0 if standing_up else omega)
+        if self.gait.mode == "stand":
+            v_ref, w_ref = 0.0, 0.0
+        else:
+            v_ref, w_ref = v, omega
+        n, kdt = cfg.mpc.horizon, cfg.mpc.dt
+        z_com = self.height_ref + float((quat_to_matrix(est.quat) @ self._c)[2])
+        ref = base_reference(x0, v_ref, w_ref, n, kdt, z_com)
+        contact = G.contact_schedule(cfg.gait, self.gait, n, kdt)
+        feet, footholds = self._feet_over_horizon(x0, ref, contact, feet_now)
+        sol = self.mpc.solve(x0, ref, contact, feet)
+        if not sol.found:
+            self.failures += 1
+            # fallback: the reference itself with gravity-sharing forces
+            from .mpc import gravity_share
+
+            sol = SRBSolution(x=np.vstack([x0[None, :], ref]), u=gravity_share(self.params, contact),
+                              found=False, status=sol.status, iterations=sol.iterations, solve_ms=sol.solve_ms)
+        xs = sol.x
+        base_pos = np.empty((n + 1, 3))
+        for k in range(n + 1):
+            base_pos[k] = xs[k, 0:3] - rpy_to_matrix(xs[k, 3:6]) @ self._c
+        return PlanData(t0=t, dt=kdt, base_pos=base_pos, base_rpy=xs[:, 3:6].copy(), base_vel=xs[:, 6:9].copy(),
+                        base_omega=xs[:, 9:12].copy(), grf=sol.u.copy(), contact=contact, footholds=footholds,
+                        gait=self.gait, gait_cfg=cfg.gait, cmd_v=v_ref, cmd_omega=w_ref,
+                        height_ref=self.height_ref, solution=sol)

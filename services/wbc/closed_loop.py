@@ -1,0 +1,236 @@
+"""In-process closed loop: MuJoCo Go2 + SRB NMPC (60 Hz) + WBC (500 Hz) on the stack's 2 ms tick schedule.
+
+Same timing as the lockstep runtime (logical execution time): the SRB planner released at tick
+k reads the state of tick k and its plan becomes visible at its next release; the WBC released
+at tick k reads the state of tick k and its command is applied from tick k+1 (one-tick
+deadline). Between ticks the Go2 joint law tau = kp (q_des - q) + kd (dq_des - dq) + tau_ff is
+evaluated at every physics step (1 ms), as on the robot, and clipped to the torque limits.
+
+Used by tests/wbc, bench/eval_loco.py (``--inprocess``) and bench/wbc.py / bench/srb.py
+(to record realistic problem instances).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from services.go2_model import (FOOT_FRAMES, home_q_pin, home_qpos, load_mujoco_model, load_pinocchio_model,
+                                load_params, mj_to_pin_q, mj_to_pin_v)
+from services.srb_mpc.core.planner import BaseEstimate, PlannerConfig, SRBPlanner
+from services.srb_mpc.core.srb_model import quat_to_rpy, srb_params_from_pinocchio
+
+from .core.controller import JointCommand, WBCConfig, WholeBodyController
+
+__all__ = ["LoopConfig", "LoopResult", "ClosedLoop", "hip_offsets_from_params", "make_planner", "make_wbc"]
+
+TICK = 0.002
+
+
+def hip_offsets_from_params() -> tuple[tuple[float, float], ...]:
+    """Hip (x, y) in the base frame incl. the thigh's lateral offset, FR FL RR RL, from go2_model."""
+    p = load_params()
+    out = []
+    for leg in p.legs:
+        out.append((leg.hip.pos[0], leg.hip.pos[1] + leg.thigh.pos[1]))
+    return tuple(out)
+
+
+def make_planner(cfg: PlannerConfig | None = None) -> SRBPlanner:
+    """SRB planner with mass, composite inertia and CoM offset of the go2_model at its stand."""
+    from dataclasses import replace
+
+    model, _ = load_pinocchio_model()
+    cfg = cfg or PlannerConfig()
+    params, c_b = srb_params_from_pinocchio(model, home_q_pin(cfg.height))
+    cfg = replace(cfg, hip_offsets=hip_offsets_from_params(), com_offset=tuple(float(x) for x in c_b))
+    return SRBPlanner(cfg, params)
+
+
+def make_wbc(cfg: WBCConfig | None = None) -> WholeBodyController:
+    model, feet = load_pinocchio_model()
+    return WholeBodyController(model, feet, cfg, hip_offsets=hip_offsets_from_params())
+
+
+@dataclass
+class LoopConfig:
+    """One in-process run."""
+
+    duration: float = 10.0  # [s] stack time
+    v: float = 0.0  # commanded forward speed [m/s] (after ``cmd_start``)
+    omega: float = 0.0  # commanded yaw rate [rad/s]
+    cmd_start: float = 1.5  # command applied from this time on [s] (stand-up before)
+    schedule: list[tuple[float, float, float]] = field(default_factory=list)  # (t, v, omega) step changes
+    push_force: float = 0.0  # lateral push on the base [N] (+y of the base)
+    push_time: float = 5.0  # [s]
+    push_duration: float = 0.1  # [s]
+    settle: float = 2.0  # velocity errors are measured from this long after each command change [s]
+    fall_height: float = 0.15  # base below this = fell [m]
+    fall_tilt: float = 1.0  # |roll| or |pitch| above this = fell [rad]
+
+
+@dataclass
+class LoopResult:
+    fell: bool
+    fall_time: float | None
+    t: np.ndarray
+    v_body: np.ndarray  # forward speed in the heading frame
+    omega: np.ndarray  # yaw rate (world z)
+    cmd_v: np.ndarray
+    cmd_omega: np.ndarray
+    height: np.ndarray
+    steady: np.ndarray  # bool mask: samples in steady state
+    wbc_failures: int
+    srb_failures: int
+    wbc_ms: list[float]
+    srb_ms: list[float]
+    min_swing_clearance: float = float("nan")
+
+    def metrics(self) -> dict:
+        m = self.steady
+        if not np.any(m):
+            m = np.ones_like(self.t, dtype=bool)
+        ev = self.v_body[m] - self.cmd_v[m]
+        ew = self.omega[m] - self.cmd_omega[m]
+        return {
+            "fell": bool(self.fell),
+            "fall_time": self.fall_time,
+            "mean_v": float(np.mean(self.v_body[m])),
+            "mean_omega": float(np.mean(self.omega[m])),
+            "v_rms_error": float(np.sqrt(np.mean(ev**2))),
+            "omega_rms_error": float(np.sqrt(np.mean(ew**2))),
+            "mean_height": float(np.mean(self.height[m])),
+            "wbc_failures": int(self.wbc_failures),
+            "srb_failures": int(self.srb_failures),
+            "wbc_median_ms": float(np.median(self.wbc_ms)) if self.wbc_ms else 0.0,
+            "srb_median_ms": float(np.median(self.srb_ms)) if self.srb_ms else 0.0,
+            "duration": float(self.t[-1]) if self.t.size else 0.0,
+        }
+
+
+class ClosedLoop:
+    """MuJoCo + planner + WBC stepped tick by tick (see module docstring)."""
+
+    def __init__(self, planner_cfg: PlannerConfig | None = None, wbc_cfg: WBCConfig | None = None,
+                 record_problems: bool = False):
+        self.m = load_mujoco_model()
+        self.d = mujoco.MjData(self.m)
+        self.d.qpos[:] = home_qpos()
+        self.d.qvel[:] = 0.0
+        mujoco.mj_forward(self.m, self.d)
+        self.substeps = max(1, int(round(TICK / self.m.opt.timestep)))
+        self.planner = make_planner(planner_cfg)
+        self.wbc = make_wbc(wbc_cfg)
+        self.tau_limit = np.asarray(load_params().torque_limits, dtype=float)
+        self.base_id = mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_BODY, "base")
+        self.plan_active = None
+        self.plan_pending = None
+        self.cmd: JointCommand | None = None
+        self.tick = 0
+        self.record_problems = record_problems
+        self.srb_inputs: list[tuple] = []
+        self.wbc_problems: list = []
+        self._next_srb = 0
+        self._last_srb_t = 0.0
+
+    def base_estimate(self) -> BaseEstimate:
+        d = self.d
+        return BaseEstimate(position=d.qpos[0:3].copy(), quat=d.qpos[3:7].copy(), lin_vel=d.qvel[0:3].copy(),
+                            ang_vel=d.qvel[3:6].copy())
+
+    def _apply(self, cmd: JointCommand | None, t: float, push: np.ndarray) -> None:
+        d = self.d
+        for _ in range(self.substeps):
+            if cmd is None:
+                tau = 40.0 * (home_qpos()[7:] - d.qpos[7:]) - 2.0 * d.qvel[6:]
+            else:
+                tau = cmd.kp * (cmd.q - d.qpos[7:]) + cmd.kd * (cmd.dq - d.qvel[6:]) + cmd.tau
+            d.ctrl[:] = np.clip(tau, -self.tau_limit, self.tau_limit)
+            d.xfrc_applied[self.base_id, 0:3] = push
+            mujoco.mj_step(self.m, d)
+
+    def step(self, v: float, omega: float, push: np.ndarray | None = None) -> None:
+        """One 2 ms tick: releases due at this tick compute from this tick's state; then physics."""
+        t = self.tick * TICK
+        d = self.d
+        q = mj_to_pin_q(d.qpos)
+        vv = mj_to_pin_v(d.qpos, d.qvel)
+        # SRB release (60 Hz): the plan of the previous release becomes visible now
+        if self.tick * TICK >= self._next_srb * (1.0 / 60.0) - 1e-9:
+            if self.plan_pending is not None:
+                self.plan_active = self.plan_pending
+            feet = self.wbc.dyn.terms(q, vv).foot_pos if self.wbc.last_terms is None else self.wbc.last_terms.foot_pos
+            est = self.base_estimate()
+            dt = t - self._last_srb_t if self._next_srb > 0 else 0.0
+            if self.record_problems:
+                self.srb_inputs.append((t, est, feet.copy(), v, omega, dt))
+            self.plan_pending = self.planner.step(t, est, feet, v, omega, dt)
+            if self.plan_active is None:
+                self.plan_active = self.plan_pending
+            self._last_srb_t = t
+            self._next_srb += 1
+        new_cmd = self.wbc.compute(t, q, vv, self.plan_active)
+        if self.record_problems and self.wbc.last_problem is not None:
+            self.wbc_problems.append(self.wbc.last_problem)
+        self._apply(self.cmd, t, np.zeros(3) if push is None else push)
+        self.cmd = new_cmd
+        self.tick += 1
+
+    def run(self, cfg: LoopConfig, progress=None) -> LoopResult:
+        n = int(round(cfg.duration / TICK))
+        sched = sorted([(cfg.cmd_start, cfg.v, cfg.omega)] + list(cfg.schedule))
+        ts, vb, om, cv, co, hh, st = [], [], [], [], [], [], []
+        wbc_ms, srb_ms = [], []
+        fell, fall_t = False, None
+        srb_count = 0
+        for k in range(n):
+            t = k * TICK
+            last_change, cur = 0.0, (0.0, 0.0)
+            for (ti, vi, wi) in sched:
+                if t >= ti - 1e-9:
+                    last_change, cur = ti, (vi, wi)
+            push = None
+            if cfg.push_force and cfg.push_time <= t < cfg.push_time + cfg.push_duration:
+                R = _quat_rot(self.d.qpos[3:7])
+                push = R @ np.array([0.0, cfg.push_force, 0.0])
+                push[2] = 0.0
+            self.step(cur[0], cur[1], push)
+            if self.cmd is not None and self.cmd.found:
+                wbc_ms.append(self.cmd.solve_ms)
+            if self.plan_pending is not None and self._next_srb != srb_count:
+                srb_count = self._next_srb
+                srb_ms.append(self.plan_pending.solution.solve_ms)
+            d = self.d
+            rpy = quat_to_rpy(d.qpos[3:7])
+            yaw = rpy[2]
+            v_fwd = math.cos(yaw) * d.qvel[0] + math.sin(yaw) * d.qvel[1]
+            w_z = (_quat_rot(d.qpos[3:7]) @ d.qvel[3:6])[2]
+            ts.append(t + TICK)
+            vb.append(v_fwd)
+            om.append(w_z)
+            cv.append(cur[0] if t >= cfg.cmd_start else 0.0)
+            co.append(cur[1] if t >= cfg.cmd_start else 0.0)
+            hh.append(d.qpos[2])
+            in_push = cfg.push_force and cfg.push_time <= t < cfg.push_time + cfg.push_duration + cfg.settle
+            st.append(t >= max(cfg.cmd_start, last_change) + cfg.settle and not in_push)
+            if d.qpos[2] < cfg.fall_height or abs(rpy[0]) > cfg.fall_tilt or abs(rpy[1]) > cfg.fall_tilt:
+                fell, fall_t = True, t
+                break
+            if progress is not None and k % 2500 == 0:
+                progress(t, d.qpos[2], v_fwd, w_z)
+        return LoopResult(fell=fell, fall_time=fall_t, t=np.array(ts), v_body=np.array(vb), omega=np.array(om),
+                          cmd_v=np.array(cv), cmd_omega=np.array(co), height=np.array(hh), steady=np.array(st),
+                          wbc_failures=self.wbc.failures, srb_failures=self.planner.failures,
+                          wbc_ms=wbc_ms, srb_ms=srb_ms)
+
+
+def _quat_rot(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])

@@ -1,0 +1,202 @@
+"""The whole-body QP (paper Sec. IV, refs. [11], [36]): one problem per 500 Hz tick.
+
+Variables x = (qdd [18], f [3 n_c] stance-foot forces in world, tau [12]).
+
+    min  sum_tasks w_t |A_t qdd - b_t|^2 + w_f |f - f_srb|^2 + w_qdd |qdd|^2 + w_tau |tau|^2
+    s.t. M qdd + h = S^T tau + J_c^T f          floating-base dynamics (18 rows)
+         J_c qdd + Jdot_c v = -k_slip v_c        stance feet do not slip
+         |f_x|, |f_y| <= mu f_z                 friction pyramid
+         f_min <= f_z <= f_max,  |tau| <= tau_max
+
+Built by :func:`build_wbc_qp` into a :class:`WBCProblem` (inspectable), solved by
+:class:`ProxsuiteWBCSolver` (ours, warm-started per contact pattern) or
+:class:`OsqpWBCSolver` (the baseline, same problem).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import proxsuite
+import scipy.sparse as sp
+
+__all__ = ["Task", "WBCProblem", "WBCResult", "build_wbc_qp", "ProxsuiteWBCSolver", "OsqpWBCSolver", "NQ_DDOT", "NTAU"]
+
+NQ_DDOT = 18
+NTAU = 12
+_BIG = 1e6
+
+
+@dataclass
+class Task:
+    """Weighted least-squares task w |A qdd - b|^2 on the accelerations."""
+
+    A: np.ndarray  # (k, 18)
+    b: np.ndarray  # (k,)
+    weight: float
+
+
+@dataclass
+class WBCProblem:
+    """min 0.5 x'Hx + g'x  s.t.  A x = b,  l <= C x <= u,  lb <= x <= ub."""
+
+    H: np.ndarray
+    g: np.ndarray
+    A: np.ndarray
+    b: np.ndarray
+    C: np.ndarray
+    l: np.ndarray
+    u: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
+    contact: tuple[bool, bool, bool, bool]
+    n_contacts: int
+
+    @property
+    def n(self) -> int:
+        return self.H.shape[0]
+
+    def split(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """x -> (qdd (18,), f (4, 3) with zeros for swing feet, tau (12,))."""
+        qdd = x[:NQ_DDOT]
+        fc = x[NQ_DDOT : NQ_DDOT + 3 * self.n_contacts].reshape(-1, 3)
+        tau = x[NQ_DDOT + 3 * self.n_contacts :]
+        f = np.zeros((4, 3))
+        f[np.asarray(self.contact, dtype=bool)] = fc
+        return qdd, f, tau
+
+
+@dataclass
+class WBCResult:
+    x: np.ndarray
+    found: bool
+    status: str
+    iterations: int
+    solve_ms: float
+
+
+def build_wbc_qp(
+    M: np.ndarray,
+    h: np.ndarray,
+    J_feet: np.ndarray,
+    drift_feet: np.ndarray,
+    foot_vel: np.ndarray,
+    contact,
+    tasks: list[Task],
+    f_ref: np.ndarray,
+    tau_max: np.ndarray,
+    mu: float = 0.6,
+    f_min: float = 1.0,
+    f_max: float = 250.0,
+    w_force: float = 1e-3,
+    w_qdd: float = 1e-4,
+    w_tau: float = 1e-5,
+    k_slip: float = 10.0,
+) -> WBCProblem:
+    """Assemble the whole-body QP of the module docstring; ``f_ref`` (4, 3) are the SRB forces."""
+    contact = tuple(bool(c) for c in contact)
+    idx = [i for i in range(4) if contact[i]]
+    nc = len(idx)
+    nf = 3 * nc
+    n = NQ_DDOT + nf + NTAU
+    Jc = np.vstack([J_feet[3 * i : 3 * i + 3] for i in idx]) if nc else np.zeros((0, NQ_DDOT))
+    # equality: dynamics and no-slip
+    A = np.zeros((NQ_DDOT + nf, n))
+    b = np.zeros(NQ_DDOT + nf)
+    A[:NQ_DDOT, :NQ_DDOT] = M
+    A[:NQ_DDOT, NQ_DDOT : NQ_DDOT + nf] = -Jc.T
+    A[6:NQ_DDOT, NQ_DDOT + nf :] = -np.eye(NTAU)
+    b[:NQ_DDOT] = -h
+    if nc:
+        A[NQ_DDOT:, :NQ_DDOT] = Jc
+        dc = np.concatenate([drift_feet[3 * i : 3 * i + 3] for i in idx])
+        vc = np.concatenate([foot_vel[i] for i in idx])
+        b[NQ_DDOT:] = -dc - k_slip * vc
+    # cost
+    H = np.zeros((n, n))
+    g = np.zeros(n)
+    for t in tasks:
+        WA = t.weight * t.A
+        H[:NQ_DDOT, :NQ_DDOT] += 2.0 * (WA.T @ t.A)
+        g[:NQ_DDOT] -= 2.0 * (WA.T @ t.b)
+    H[:NQ_DDOT, :NQ_DDOT] += 2.0 * w_qdd * np.eye(NQ_DDOT)
+    if nc:
+        fr = np.concatenate([np.asarray(f_ref, dtype=float)[i] for i in idx])
+        H[NQ_DDOT : NQ_DDOT + nf, NQ_DDOT : NQ_DDOT + nf] += 2.0 * w_force * np.eye(nf)
+        g[NQ_DDOT : NQ_DDOT + nf] -= 2.0 * w_force * fr
+    H[NQ_DDOT + nf :, NQ_DDOT + nf :] += 2.0 * w_tau * np.eye(NTAU)
+    # inequalities: friction pyramid
+    C = np.zeros((4 * nc, n))
+    blk = np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu], [0.0, -1.0, -mu]])
+    for j in range(nc):
+        C[4 * j : 4 * j + 4, NQ_DDOT + 3 * j : NQ_DDOT + 3 * j + 3] = blk
+    l = np.full(4 * nc, -_BIG)
+    u = np.zeros(4 * nc)
+    lb = np.full(n, -_BIG)
+    ub = np.full(n, _BIG)
+    for j in range(nc):
+        lb[NQ_DDOT + 3 * j + 2] = f_min
+        ub[NQ_DDOT + 3 * j + 2] = f_max
+    lb[NQ_DDOT + nf :] = -tau_max
+    ub[NQ_DDOT + nf :] = tau_max
+    return WBCProblem(H=H, g=g, A=A, b=b, C=C, l=l, u=u, lb=lb, ub=ub, contact=contact, n_contacts=nc)
+
+
+class ProxsuiteWBCSolver:
+    """proxsuite dense QP, one solver object per contact pattern, warm-started from its last result."""
+
+    def __init__(self, eps_abs: float = 1e-6, max_iter: int = 200):
+        self.eps_abs = eps_abs
+        self.max_iter = max_iter
+        self._solvers: dict[tuple[bool, ...], object] = {}
+
+    def solve(self, p: WBCProblem) -> WBCResult:
+        t0 = time.perf_counter()
+        qp = self._solvers.get(p.contact)
+        if qp is None:
+            qp = proxsuite.proxqp.dense.QP(p.n, p.A.shape[0], p.C.shape[0], True)
+            qp.settings.eps_abs = self.eps_abs
+            qp.settings.eps_rel = 0.0
+            qp.settings.max_iter = self.max_iter
+            qp.settings.verbose = False
+            qp.init(p.H, p.g, p.A, p.b, p.C, p.l, p.u, p.lb, p.ub)
+            self._solvers[p.contact] = qp
+        else:
+            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            qp.update(p.H, p.g, p.A, p.b, p.C, p.l, p.u, p.lb, p.ub)
+        qp.solve()
+        r = qp.results
+        ok = r.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+        x = np.array(r.x)
+        ok = bool(ok and np.all(np.isfinite(x)))
+        if not ok:
+            self._solvers.pop(p.contact, None)
+        return WBCResult(x=x, found=ok, status=str(r.info.status).split(".")[-1], iterations=int(r.info.iter),
+                         solve_ms=1e3 * (time.perf_counter() - t0))
+
+
+class OsqpWBCSolver:
+    """Baseline: the same QP through OSQP (sparse ADMM), warm-started, at matching accuracy."""
+
+    def __init__(self, eps_abs: float = 1e-6, max_iter: int = 20000):
+        import osqp
+
+        self._osqp = osqp
+        self.eps_abs = eps_abs
+        self.max_iter = max_iter
+
+    def solve(self, p: WBCProblem) -> WBCResult:
+        t0 = time.perf_counter()
+        n = p.n
+        Aall = sp.csc_matrix(np.vstack([p.A, p.C, np.eye(n)]))
+        lo = np.concatenate([p.b, p.l, p.lb])
+        hi = np.concatenate([p.b, p.u, p.ub])
+        s = self._osqp.OSQP()
+        s.setup(sp.csc_matrix(np.triu(p.H)), p.g, Aall, lo, hi, eps_abs=self.eps_abs, eps_rel=0.0,
+                max_iter=self.max_iter, verbose=False, polishing=True)
+        r = s.solve()
+        ok = str(r.info.status).lower().startswith("solved") and r.x is not None and np.all(np.isfinite(r.x))
+        return WBCResult(x=np.asarray(r.x), found=bool(ok), status=str(r.info.status), iterations=int(r.info.iter),
+                         solve_ms=1e3 * (time.perf_counter() - t0))
