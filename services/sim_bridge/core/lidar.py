@@ -1,0 +1,189 @@
+"""Simulated Unitree L1 LiDAR (issue 4, item 5).
+
+Scan pattern: the azimuth turns at ``horizontal_hz`` while the elevation sweeps the dome
+(a triangle wave between ``elevation_min_deg`` and ``elevation_max_deg``) at
+``vertical_hz``; the two rates have an irrational ratio, so the pattern never repeats and
+successive frames fill the 360 x 90 deg field of view. Point n (a global index that runs
+on across frames) is measured at ``n / points_per_second``.
+
+Motion distortion is real: every ray leaves the sensor pose at its own time (interpolated
+in a :class:`PoseTrack`), and its point is reported in the sensor frame at that time, as a
+spinning LiDAR reports it. Rays are cast with ``mujoco.mj_multiRay`` in bins of
+``ray_bin_s``; rays of one bin share the origin at the bin's middle (an origin error of at
+most speed x ray_bin_s / 2, 0.4 mm at 0.4 m/s), while directions and the reported point use
+each ray's own pose. Only the lab's geoms (group 0) are hit: the robot never sees itself.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from services.go2_model import GEOM_GROUP_LAB, OBSTACLE_PREFIX, WALL_PREFIX
+
+from .config import LidarCfg
+
+__all__ = ["PoseTrack", "LidarFrame", "L1Lidar", "quat_to_mat", "mats_from_quats"]
+
+
+def quat_to_mat(q: np.ndarray) -> np.ndarray:
+    """(w, x, y, z) -> 3x3 rotation matrix."""
+    return mats_from_quats(np.asarray(q, dtype=float)[None])[0]
+
+
+def mats_from_quats(q: np.ndarray) -> np.ndarray:
+    """(n, 4) unit quaternions (w, x, y, z) -> (n, 3, 3) rotation matrices."""
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    w, x, y, z = q.T
+    r = np.empty((q.shape[0], 3, 3))
+    r[:, 0, 0] = 1 - 2 * (y * y + z * z)
+    r[:, 0, 1] = 2 * (x * y - w * z)
+    r[:, 0, 2] = 2 * (x * z + w * y)
+    r[:, 1, 0] = 2 * (x * y + w * z)
+    r[:, 1, 1] = 1 - 2 * (x * x + z * z)
+    r[:, 1, 2] = 2 * (y * z - w * x)
+    r[:, 2, 0] = 2 * (x * z - w * y)
+    r[:, 2, 1] = 2 * (y * z + w * x)
+    r[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    return r
+
+
+@dataclass
+class PoseTrack:
+    """Sensor poses in the world over time: ``times`` (m,) [s], ``pos`` (m, 3) [m], ``quat`` (m, 4) (w, x, y, z)."""
+
+    times: np.ndarray
+    pos: np.ndarray
+    quat: np.ndarray
+
+    @staticmethod
+    def static(pos, quat, t0: float = 0.0, t1: float = 1e9) -> "PoseTrack":
+        """A sensor that does not move."""
+        p = np.asarray(pos, dtype=float)
+        q = np.asarray(quat, dtype=float)
+        return PoseTrack(np.array([t0, t1]), np.stack([p, p]), np.stack([q, q]))
+
+    def positions_at(self, t: np.ndarray) -> np.ndarray:
+        """Interpolated positions (n, 3) at times ``t`` (n,) [s]."""
+        t = np.asarray(t, dtype=float)
+        return np.stack([np.interp(t, self.times, self.pos[:, k]) for k in range(3)], axis=1)
+
+    def at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Interpolated positions (n, 3) and rotation matrices (n, 3, 3) at times ``t`` (n,) [s].
+
+        Linear in position, normalised-linear (nlerp) in the quaternion; clamped at the ends.
+        """
+        t = np.asarray(t, dtype=float)
+        ts = self.times
+        i = np.clip(np.searchsorted(ts, t, side="right") - 1, 0, len(ts) - 2)
+        span = ts[i + 1] - ts[i]
+        a = np.clip(np.where(span > 0, (t - ts[i]) / np.where(span > 0, span, 1.0), 0.0), 0.0, 1.0)[:, None]
+        p = self.pos[i] * (1 - a) + self.pos[i + 1] * a
+        q0 = self.quat[i]
+        q1 = self.quat[i + 1]
+        q1 = np.where((np.sum(q0 * q1, axis=1) < 0)[:, None], -q1, q1)
+        q = q0 * (1 - a) + q1 * a
+        return p, mats_from_quats(q)
+
+
+@dataclass
+class LidarFrame:
+    """One frame: points in the sensor frame at each point's time, offsets from ``t0``."""
+
+    t0: float  # frame start [s of stack time]
+    period: float  # [s]
+    points: np.ndarray  # (n, 3) float32 [m], sensor frame
+    time_offsets: np.ndarray  # (n,) float32 [s], non-decreasing, in [0, period)
+    intensity: np.ndarray  # (n,) float32 in [0, 1]
+    geom_ids: np.ndarray  # (n,) int32: the geom each point lies on (evaluation only)
+    points_world: np.ndarray  # (n, 3) float64 [m]: the true hit points without noise (evaluation only)
+    rays_cast: int  # rays in the frame, including misses and out-of-range returns
+
+
+class L1Lidar:
+    """Casts L1 frames against a MuJoCo scene; deterministic given ``seed``."""
+
+    def __init__(self, model: mujoco.MjModel, cfg: LidarCfg = LidarCfg(), seed: int = 0):
+        self.m = model
+        self.cfg = cfg
+        self.rng = np.random.default_rng(np.random.SeedSequence([seed, 0x11DA7]))
+        self.next_index = 0
+        self.geomgroup = np.zeros(6, dtype=np.uint8)
+        self.geomgroup[GEOM_GROUP_LAB] = 1
+        refl = np.full(model.ngeom, 0.3)  # floor and anything else
+        for g in range(model.ngeom):
+            name = model.geom(g).name
+            if name.startswith(OBSTACLE_PREFIX):
+                refl[g] = 0.8
+            elif name.startswith(WALL_PREFIX):
+                refl[g] = 0.6
+        self.reflectivity = refl
+
+    def pattern(self, n0: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Times since point 0 (n,) [s] and unit directions (n, 3) in the sensor frame of points n0..n0+n-1."""
+        c = self.cfg
+        k = np.arange(n0, n0 + n, dtype=np.float64)
+        t = k / c.points_per_second
+        az = 2 * np.pi * np.mod(c.horizontal_hz * t, 1.0)
+        tri = 1.0 - np.abs(2.0 * np.mod(c.vertical_hz * t, 1.0) - 1.0)
+        el = np.deg2rad(c.elevation_min_deg + (c.elevation_max_deg - c.elevation_min_deg) * tri)
+        ce = np.cos(el)
+        return t, np.stack([ce * np.cos(az), ce * np.sin(az), np.sin(el)], axis=1)
+
+    def scan(self, data: mujoco.MjData, track: PoseTrack, t0: float) -> LidarFrame:
+        """Cast the next frame, starting at stack time ``t0`` [s], with the sensor moving along ``track``.
+
+        ``data`` must hold the lab's geom poses (any ``mj_forward``/``mj_kinematics`` does;
+        the lab is static, so casting after the frame is the same as casting during it).
+        """
+        c = self.cfg
+        n = c.points_per_frame
+        period = c.frame_period
+        _, dirs = self.pattern(self.next_index, n)
+        self.next_index += n
+        off = np.arange(n) / c.points_per_second  # point i at t0 + i / pps
+        t_abs = t0 + off
+        p_s, r_s = track.at(t_abs)
+        dw = np.einsum("nij,nj->ni", r_s, dirs)
+        nb = max(1, int(round(period / c.ray_bin_s)))
+        edges = np.searchsorted(off, np.arange(nb + 1) * c.ray_bin_s - 1e-12)
+        edges[-1] = n
+        dist = np.empty(n)
+        gid = np.empty(n, dtype=np.int32)
+        normal = np.empty((n, 3))
+        origin = np.empty((n, 3))
+        origins = track.positions_at(t0 + (np.arange(nb) + 0.5) * c.ray_bin_s)
+        for b in range(nb):
+            lo, hi = edges[b], edges[b + 1]
+            if hi <= lo:
+                continue
+            o = origins[b]
+            origin[lo:hi] = o
+            vec = np.ascontiguousarray(dw[lo:hi]).reshape(-1)
+            gseg = gid[lo:hi]
+            dseg = dist[lo:hi]
+            nseg = np.empty((hi - lo) * 3)
+            mujoco.mj_multiRay(self.m, data, o, vec, self.geomgroup, 1, -1, gseg, dseg, nseg, hi - lo, c.range_max + 1.0)
+            gid[lo:hi] = gseg
+            dist[lo:hi] = dseg
+            normal[lo:hi] = nseg.reshape(-1, 3)
+        hit_w = origin + dw * dist[:, None]
+        # distance from each ray's own sensor position (the origin shift is within a bin)
+        true_r = np.einsum("ni,ni->n", hit_w - p_s, dw)
+        noisy = true_r + (self.rng.normal(0.0, c.range_noise_std, n) if c.range_noise_std > 0 else 0.0)
+        ok = (gid >= 0) & (dist >= 0) & (noisy >= c.range_min) & (noisy <= c.range_max)
+        pts = dirs[ok] * noisy[ok, None]
+        cosi = np.abs(np.einsum("ni,ni->n", normal[ok], dw[ok]))
+        inten = np.clip(self.reflectivity[gid[ok]] * cosi, 0.0, 1.0)
+        return LidarFrame(
+            t0=t0,
+            period=period,
+            points=pts.astype(np.float32),
+            time_offsets=off[ok].astype(np.float32),
+            intensity=inten.astype(np.float32),
+            geom_ids=gid[ok].copy(),
+            points_world=hit_w[ok],
+            rays_cast=n,
+        )

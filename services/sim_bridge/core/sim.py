@@ -1,0 +1,344 @@
+"""SimCore: the Go2 in the lab, one 2 ms tick at a time (pure: no Zenoh, no clocks, no sleeping).
+
+``SimCore(scenario, cfg).step(low_cmd=None, cmd_vel=None) -> TickOutputs`` advances the
+stack clock by one tick (``cfg.substeps`` physics steps, the Go2 law applied at each) and
+returns the messages the bridge publishes at the new time: ``go2/low_state``,
+``go2/base_state``, ``sim/truth`` and, at each frame boundary, ``go2/lidar``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from services.go2_model import (
+    HOME_JOINT_ANGLES,
+    LIDAR_SITE,
+    OBSTACLE_PREFIX,
+    WALL_PREFIX,
+    PhysicsOptions,
+    home_contact_height,
+    lab_mjcf,
+    load_params,
+    robot_mjcf,
+)
+from shared_msgs.codec import Header
+from shared_msgs.go2 import BaseState, LidarScan, LowState
+from shared_msgs.sim import SimTruth
+
+from .config import SimBridgeError, SimCfg
+from .estimator import EstimatorNoise
+from .kinematic import Unicycle
+from .lidar import L1Lidar, LidarFrame, PoseTrack, mats_from_quats
+from .lowlevel import LowLevelController
+
+__all__ = ["SimCore", "TickOutputs", "SOURCE"]
+
+SOURCE = "sim_bridge"
+_G = 9.81
+
+
+@dataclass
+class TickOutputs:
+    """What the bridge publishes after one tick, all stamped ``t_ns``."""
+
+    tick: int  # tick index k after the step; stack time = k * tick_ns
+    t_ns: int  # [ns]
+    low_state: LowState
+    base_state: BaseState
+    truth: SimTruth
+    lidar: LidarScan | None = None  # at frame boundaries (header.stamp_ns = frame start)
+    lidar_frame: LidarFrame | None = None  # the same frame with evaluation extras
+    lidar_ms: float = 0.0  # compute time of the frame [ms] (bench bookkeeping; not part of the state)
+
+
+def _mat2quat(r: np.ndarray) -> np.ndarray:
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(r).reshape(-1))
+    return q
+
+
+def _yaw_of(q: np.ndarray) -> float:
+    w, x, y, z = q
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def _roll_pitch(q: np.ndarray) -> tuple[float, float]:
+    w, x, y, z = q
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    return roll, pitch
+
+
+class SimCore:
+    """The robot as the stack sees it, as a pure stepping object.
+
+    ``scenario``: a ``deploy.scenario.Scenario``, a path or name for ``load_scenario``, or
+    None (the robot alone on a floor at the origin). Dynamic mode by default;
+    ``cfg.kinematic.enabled`` makes the base the unicycle of eq. (3) driven by ``cmd_vel``.
+    """
+
+    def __init__(self, scenario=None, cfg: SimCfg = SimCfg()):
+        if isinstance(scenario, (str, os.PathLike)):
+            from deploy.scenario import load_scenario
+
+            scenario = load_scenario(scenario)
+        self.scenario = scenario
+        self.cfg = cfg
+        p = load_params()
+        self.params = p
+        self.kinematic = cfg.kinematic.enabled
+        h_contact = home_contact_height()
+        if self.kinematic:
+            h0 = cfg.kinematic.base_height if cfg.kinematic.base_height is not None else h_contact
+        else:
+            h0 = cfg.init_base_height if cfg.init_base_height is not None else h_contact
+        phys = PhysicsOptions(timestep=cfg.physics_dt)
+        if scenario is None:
+            xml = robot_mjcf(floor=True, base_height=h0, lidar=cfg.lidar_mount, physics=phys)
+        else:
+            xml = lab_mjcf(scenario, base_height=h0, lidar=cfg.lidar_mount, physics=phys)
+        self.xml = xml
+        self.m = mujoco.MjModel.from_xml_string(xml)
+        self.d = mujoco.MjData(self.m)
+        mujoco.mj_resetDataKeyframe(self.m, self.d, 0)
+        mujoco.mj_forward(self.m, self.d)
+        self.base_z0 = h0
+        m = self.m
+        self.tick = 0
+        self.tick_ns = cfg.tick_ns
+        self.substeps = cfg.substeps
+        self._sens = {n: (m.sensor(n).adr[0], m.sensor(n).dim[0]) for n in ("imu_acc",)}
+        self._touch_adr = np.array([m.sensor(f"{leg}_foot_touch").adr[0] for leg in ("FR", "FL", "RR", "RL")])
+        names = [m.geom(i).name for i in range(m.ngeom)]
+        robot = m.geom_bodyid > 0
+        self._obst_geom = np.array([n.startswith(OBSTACLE_PREFIX) for n in names])
+        self._wall_geom = np.array([n.startswith(WALL_PREFIX) for n in names])
+        self._robot_geom = robot
+        self.obstacles = scenario.obstacles_array() if scenario is not None else np.zeros((0, 3))
+        self.ll = LowLevelController(cfg.lowlevel, p.torque_limits, HOME_JOINT_ANGLES)
+        self.noise = EstimatorNoise(cfg.estimator, cfg.tick_s, cfg.seed)
+        self.lidar = L1Lidar(m, cfg.lidar, cfg.seed)
+        sid = m.site(LIDAR_SITE).id
+        self._mount_pos = m.site_pos[sid].copy()
+        self._mount_quat = m.site_quat[sid].copy()
+        self._mount_R = mats_from_quats(self._mount_quat[None])[0]
+        self.sensor_in_base = np.concatenate([self._mount_pos, self._mount_quat])
+        self.frame_ticks = int(round(cfg.lidar.frame_period / cfg.tick_s))
+        n = self.frame_ticks + 1
+        self._tr_t = np.zeros(n)
+        self._tr_p = np.zeros((n, 3))
+        self._tr_q = np.zeros((n, 4))
+        self._record_pose(0)
+        self.lidar_frames = 0
+        self.obstacle_contact_ticks = 0
+        self.fell_latched = False
+        self._digest = hashlib.sha256()
+        self.uni = None
+        if self.kinematic:
+            x, y, yaw = (scenario.robot.start if scenario is not None else (0.0, 0.0, 0.0))
+            self.uni = Unicycle(x, y, yaw, cfg.kinematic.v_max, cfg.kinematic.omega_max)
+        self._cmd_vel = (0.0, 0.0, False)
+        self._cmd_vel_t = -np.inf
+        self._cmd_vel_key = None
+        self._tau = np.zeros(12)
+
+    # -- bookkeeping -------------------------------------------------------------------
+    def _base_R(self) -> np.ndarray:
+        return mats_from_quats(self.d.qpos[3:7][None])[0]
+
+    def sensor_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """LiDAR position (3,) and quaternion (4,) in the world from the current qpos."""
+        rb = self._base_R()
+        return self.d.qpos[0:3] + rb @ self._mount_pos, _mat2quat(rb @ self._mount_R)
+
+    def _record_pose(self, tick: int) -> None:
+        i = tick % self.frame_ticks if tick > 0 else 0
+        if tick > 0 and i == 0:
+            i = self.frame_ticks
+        p, q = self.sensor_pose()
+        self._tr_t[i] = tick * self.cfg.tick_s
+        self._tr_p[i] = p
+        self._tr_q[i] = q
+
+    @property
+    def t(self) -> float:
+        """Current stack time [s]."""
+        return self.tick * self.cfg.tick_s
+
+    @property
+    def t_ns(self) -> int:
+        return self.tick * self.tick_ns
+
+    # -- stepping ----------------------------------------------------------------------
+    def step(self, low_cmd=None, cmd_vel=None) -> TickOutputs:
+        """Advance one tick. ``low_cmd``: the latest ``LowCmd`` (or None: none new);
+        ``cmd_vel``: the latest ``CmdVel`` or a (v, omega) pair (kinematic mode only)."""
+        t = self.t
+        if low_cmd is not None:
+            self.ll.offer(low_cmd, t)
+        if self.kinematic:
+            self._step_kinematic(cmd_vel, t)
+        else:
+            tg = self.ll.active(t)
+            d, m = self.d, self.m
+            for _ in range(self.substeps):
+                tau = self.ll.torque(tg, d.qpos[7:], d.qvel[6:])
+                d.ctrl[:] = tau
+                mujoco.mj_step(m, d)
+            self._tau = tau
+        self.tick += 1
+        self._record_pose(self.tick)
+        out = self._outputs()
+        if self.cfg.lidar.enabled and self.tick % self.frame_ticks == 0:
+            import time
+
+            t0 = time.perf_counter()
+            fr = self.lidar.scan(self.d, PoseTrack(self._tr_t.copy(), self._tr_p.copy(), self._tr_q.copy()),
+                                 self.t - self.cfg.lidar.frame_period)
+            out.lidar_frame = fr
+            out.lidar = LidarScan(
+                header=Header(stamp_ns=self.t_ns - self.frame_ticks * self.tick_ns, source=SOURCE),
+                points=fr.points, time_offsets=fr.time_offsets, intensity=fr.intensity,
+                frame_period=fr.period, sensor_in_base=self.sensor_in_base.copy(),
+            )
+            self._digest.update(fr.points.tobytes())
+            self.lidar_frames += 1
+            self._tr_t[0], self._tr_p[0], self._tr_q[0] = self._tr_t[-1], self._tr_p[-1], self._tr_q[-1]
+            out.lidar_ms = (time.perf_counter() - t0) * 1e3
+        return out
+
+    def _step_kinematic(self, cmd_vel, t: float) -> None:
+        if cmd_vel is not None:
+            if isinstance(cmd_vel, (tuple, list)):
+                self._cmd_vel = (float(cmd_vel[0]), float(cmd_vel[1]), False)
+                self._cmd_vel_t = t
+            else:
+                h = cmd_vel.header
+                key = (h.stamp_ns, h.seq, h.source)
+                if key != self._cmd_vel_key:
+                    self._cmd_vel_key = key
+                    if math.isfinite(cmd_vel.v) and math.isfinite(cmd_vel.omega):
+                        self._cmd_vel = (cmd_vel.v, cmd_vel.omega, bool(cmd_vel.stop))
+                        self._cmd_vel_t = t
+                    else:
+                        self.ll.rejected += 1
+                        self.ll.last_reject_reason = "cmd_vel: not finite"
+        v, w, stop = self._cmd_vel
+        if stop or t - self._cmd_vel_t > self.cfg.kinematic.cmd_timeout_s:
+            v, w = 0.0, 0.0
+        u = self.uni
+        u.step(v, w, self.cfg.tick_s)
+        self.set_base_pose(u.x, u.y, u.yaw, v=u.v, omega=u.omega)
+        self.ll.mode = "kinematic"
+
+    def set_base_pose(self, x: float, y: float, yaw: float, v: float = 0.0, omega: float = 0.0) -> None:
+        """Kinematic mode: put the base at (x, y, yaw) (a scripted path), legs in the home pose."""
+        if not self.kinematic:
+            raise SimBridgeError("set_base_pose: only in kinematic mode (cfg.kinematic.enabled)")
+        if self.uni is not None:
+            self.uni.x, self.uni.y, self.uni.yaw, self.uni.v, self.uni.omega = x, y, yaw, v, omega
+        d = self.d
+        d.qpos[0:3] = (x, y, self.base_z0)
+        d.qpos[3:7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+        d.qpos[7:] = HOME_JOINT_ANGLES
+        d.qvel[:] = 0.0
+        d.qvel[0:2] = (v * math.cos(yaw), v * math.sin(yaw))
+        d.qvel[5] = omega
+        mujoco.mj_kinematics(self.m, d)
+        mujoco.mj_collision(self.m, d)
+
+    # -- outputs -----------------------------------------------------------------------
+    def _contacts(self) -> tuple[int, int]:
+        n = self.d.ncon
+        if n == 0:
+            return 0, 0
+        g = self.d.contact.geom[:n]
+        rob = self._robot_geom[g[:, 0]] | self._robot_geom[g[:, 1]]
+        obs = self._obst_geom[g[:, 0]] | self._obst_geom[g[:, 1]]
+        wal = self._wall_geom[g[:, 0]] | self._wall_geom[g[:, 1]]
+        return int(np.count_nonzero(rob & obs)), int(np.count_nonzero(rob & wal))
+
+    def _outputs(self) -> TickOutputs:
+        d = self.d
+        t_ns = self.t_ns
+        pos = d.qpos[0:3].copy()
+        quat = d.qpos[3:7].copy()
+        lin_vel = d.qvel[0:3].copy()
+        ang_vel = d.qvel[3:6].copy()
+        if self.kinematic:
+            yaw = self.uni.yaw
+            v, w = self.uni.v, self.uni.omega
+            a_world = np.array([-v * w * math.sin(yaw), v * w * math.cos(yaw), _G])
+            rb = self._base_R()
+            acc = rb.T @ a_world
+            foot = np.full(4, self.params.total_mass * _G / 4)
+            tau = np.zeros(12)
+        else:
+            a, n = self._sens["imu_acc"]
+            acc = d.sensordata[a:a + n].copy()
+            foot = d.sensordata[self._touch_adr].copy()
+            tau = self._tau.copy()
+        gyro, acc = self.noise.imu(ang_vel, acc)
+        hdr = Header(stamp_ns=t_ns, source=SOURCE)
+        low = LowState(header=hdr, q=d.qpos[7:].copy(), dq=d.qvel[6:].copy(), tau_est=tau, imu_quat=quat.copy(),
+                       gyro=gyro, accel=acc, foot_force=foot, tick=self.tick)
+        bp, bq, bv, bw = self.noise.base(pos, quat, lin_vel, ang_vel)
+        base = BaseState(header=Header(stamp_ns=t_ns, source=SOURCE), position=bp, quat=bq, lin_vel=bv, ang_vel=bw, source="sim")
+        n_obs, n_wall = self._contacts()
+        if n_obs:
+            self.obstacle_contact_ticks += 1
+        roll, pitch = _roll_pitch(quat)
+        fell = bool(pos[2] < self.cfg.fall_height or abs(roll) > self.cfg.fall_angle or abs(pitch) > self.cfg.fall_angle)
+        self.fell_latched |= fell
+        if len(self.obstacles):
+            dc = np.hypot(self.obstacles[:, 0] - pos[0], self.obstacles[:, 1] - pos[1])
+            dmin = float(dc.min())
+            clr = float((dc - self.obstacles[:, 2]).min())
+        else:
+            dmin = clr = 1e6
+        truth = SimTruth(
+            header=Header(stamp_ns=t_ns, source=SOURCE), position=pos, quat=quat, lin_vel=lin_vel, ang_vel=ang_vel,
+            yaw=_yaw_of(quat), min_obstacle_distance=dmin, obstacle_contacts=n_obs,
+            obstacle_contacts_total=self.obstacle_contact_ticks, fell=fell, tick=self.tick,
+            min_obstacle_clearance=clr, wall_contacts=n_wall, fell_latched=self.fell_latched, kinematic=self.kinematic,
+        )
+        dg = self._digest
+        dg.update(self.tick.to_bytes(8, "little"))
+        dg.update(d.qpos.tobytes())
+        dg.update(d.qvel.tobytes())
+        dg.update(bp.tobytes())
+        return TickOutputs(self.tick, t_ns, low, base, truth)
+
+    # -- conveniences ------------------------------------------------------------------
+    def truth_digest(self) -> str:
+        """sha256 over every tick's qpos, qvel, base-state estimate and LiDAR points so far."""
+        return self._digest.hexdigest()
+
+    def lidar_frame_at(self, x: float, y: float, yaw: float, z: float | None = None) -> LidarFrame:
+        """One frame from a base held still at (x, y, z, yaw) in the home pose (perception tests).
+
+        Uses the next points of the non-repetitive pattern; does not change the simulation.
+        """
+        rz = np.array([[math.cos(yaw), -math.sin(yaw), 0.0], [math.sin(yaw), math.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
+        zb = self.base_z0 if z is None else z
+        p = np.array([x, y, zb]) + rz @ self._mount_pos
+        q = _mat2quat(rz @ self._mount_R)
+        return self.lidar.scan(self.d, PoseTrack.static(p, q), self.t)
+
+    def counters(self) -> dict:
+        """Health detail: low-level mode and counters, LiDAR frames, contacts, falls."""
+        c = self.ll.counters()
+        c.update({
+            "tick": self.tick,
+            "lidar_frames": self.lidar_frames,
+            "obstacle_contact_ticks": self.obstacle_contact_ticks,
+            "fell": self.fell_latched,
+            "kinematic": self.kinematic,
+        })
+        return c
