@@ -89,12 +89,23 @@ class LoopResult:
     srb_ms: list[float]
     min_swing_clearance: float = float("nan")
 
-    def metrics(self) -> dict:
-        m = self.steady
+    def metrics(self, window: float = 0.4) -> dict:
+        """Steady-state figures. ``v_rms_error`` / ``omega_rms_error`` use the velocities averaged over
+        one gait cycle (``window`` [s], a centred moving average) so the in-cycle trot oscillation
+        is not counted as tracking error; the ``*_raw`` keys use the instantaneous velocities."""
+        k = max(1, int(round(window / TICK)))
+        m = self.steady.copy()
+        m[: k // 2] = False
+        m[-(k // 2) :] = False  # the centred average is cut at the ends
         if not np.any(m):
             m = np.ones_like(self.t, dtype=bool)
-        ev = self.v_body[m] - self.cmd_v[m]
-        ew = self.omega[m] - self.cmd_omega[m]
+        ker = np.ones(k) / k
+        v_avg = np.convolve(self.v_body, ker, mode="same")
+        w_avg = np.convolve(self.omega, ker, mode="same")
+        ev = v_avg[m] - self.cmd_v[m]
+        ew = w_avg[m] - self.cmd_omega[m]
+        ev_raw = self.v_body[m] - self.cmd_v[m]
+        ew_raw = self.omega[m] - self.cmd_omega[m]
         return {
             "fell": bool(self.fell),
             "fall_time": self.fall_time,
@@ -102,6 +113,9 @@ class LoopResult:
             "mean_omega": float(np.mean(self.omega[m])),
             "v_rms_error": float(np.sqrt(np.mean(ev**2))),
             "omega_rms_error": float(np.sqrt(np.mean(ew**2))),
+            "v_rms_error_raw": float(np.sqrt(np.mean(ev_raw**2))),
+            "omega_rms_error_raw": float(np.sqrt(np.mean(ew_raw**2))),
+            "steady_samples": int(np.sum(m)),
             "mean_height": float(np.mean(self.height[m])),
             "wbc_failures": int(self.wbc_failures),
             "srb_failures": int(self.srb_failures),

@@ -29,6 +29,10 @@ class PlannerConfig:
     stand_up_rate: float = 0.1  # base-height reference ramp from the crouch [m/s]
     hip_offsets: tuple[tuple[float, float], ...] = ((0.1934, -0.142), (0.1934, 0.142), (-0.1934, -0.142), (-0.1934, 0.142))
     com_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)  # whole-body CoM in the base frame [m]
+    ki_v: float = 1.5  # integral gain on the cycle-averaged forward-speed error [1/s]
+    ki_omega: float = 1.5  # integral gain on the cycle-averaged yaw-rate error [1/s]
+    bias_limit_v: float = 0.2  # |integral correction| of v [m/s]
+    bias_limit_omega: float = 0.4  # |integral correction| of omega [rad/s]
     v_max: float = 0.6  # |v| accepted [m/s]
     omega_max: float = 1.2  # |omega| accepted [rad/s]
     mpc: SRBMPCConfig = field(default_factory=SRBMPCConfig)
@@ -85,6 +89,8 @@ class SRBPlanner:
         self.gait = G.initial_gait_state(False)
         self.height_ref: float | None = None
         self.failures = 0
+        self._v_filt = np.zeros(2)  # cycle-averaged (forward speed, yaw rate)
+        self._bias = np.zeros(2)  # integral correction of (v, omega)
         self._hips = np.array([[hx, hy, 0.0] for hx, hy in self.cfg.hip_offsets])
         self._c = np.asarray(self.cfg.com_offset, dtype=float)
 
@@ -143,10 +149,20 @@ class SRBPlanner:
         # hold off the trot until stood up
         standing_up = abs(self.height_ref - cfg.height) > 1e-6
         self.gait = G.advance_gait(cfg.gait, self.gait, dt, 0.0 if standing_up else v, 0.0 if standing_up else omega)
+        # velocity feedback: integral action on the gait-cycle-averaged (v, omega) error
+        yaw = x0[5]
+        meas = np.array([np.cos(yaw) * x0[6] + np.sin(yaw) * x0[7], x0[11]])
+        a = min(1.0, dt / cfg.gait.period)
+        self._v_filt += a * (meas - self._v_filt)
         if self.gait.mode == "stand":
             v_ref, w_ref = 0.0, 0.0
+            self._bias[:] = 0.0
         else:
-            v_ref, w_ref = v, omega
+            err = np.array([v, omega]) - self._v_filt
+            self._bias += dt * np.array([cfg.ki_v, cfg.ki_omega]) * err
+            self._bias = np.clip(self._bias, [-cfg.bias_limit_v, -cfg.bias_limit_omega],
+                                 [cfg.bias_limit_v, cfg.bias_limit_omega])
+            v_ref, w_ref = v + self._bias[0], omega + self._bias[1]
         n, kdt = cfg.mpc.horizon, cfg.mpc.dt
         z_com = self.height_ref + float((quat_to_matrix(est.quat) @ self._c)[2])
         ref = base_reference(x0, v_ref, w_ref, n, kdt, z_com)
