@@ -1,0 +1,204 @@
+"""`tandem eval planner --scenario FILE [--json] [--plot DIR]`: the kinematic closed loop.
+
+The Euler unicycle (3) driven by the blended command (20) of the planner, with the
+scenario's simulated Boltzmann operator (4) commanding at 10 Hz and PGD (19) adapting
+theta-hat. Prints a table (or one JSON object with --json); --plot writes PNGs in the
+manner of Figs. 3-5 (it also runs the baseline for Fig. 4).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from deploy.scenario import Scenario, load_scenario
+from services.planner.core.config import PlannerConfig
+from services.planner.core.models import BoltzmannOperator, unicycle_step
+from services.planner.core.planner import SharedAutonomyPlanner
+
+__all__ = ["main", "run_closed_loop", "config_from_scenario"]
+
+
+def config_from_scenario(sc: Scenario, **overrides) -> PlannerConfig:
+    """PlannerConfig with the scenario's [planner] values (and explicit overrides)."""
+    pl = sc.planner
+    kw = dict(mode=pl.mode, lambda_=pl.lambda_, theta0=tuple(pl.theta0), w=pl.w, d_th=pl.d_th,
+              gamma=pl.gamma, horizon=pl.horizon)
+    kw.update({k: v for k, v in overrides.items() if v is not None})
+    return PlannerConfig(**kw)
+
+
+def _operator(sc: Scenario, cfg: PlannerConfig):
+    op = sc.operator
+    if op.model == "boltzmann":
+        return BoltzmannOperator(theta=tuple(op.theta), beta=op.beta, seed=op.seed, ts=cfg.ts, d_th=cfg.d_th,
+                                 v_max=cfg.v_max, omega_max=cfg.omega_max)
+    if op.model == "none":
+        return None
+    raise SystemExit(f"operator.model {op.model!r}: the kinematic eval runs 'boltzmann' or 'none' operators")
+
+
+def run_closed_loop(sc: Scenario, cfg: PlannerConfig, planner: SharedAutonomyPlanner | None = None,
+                    record: bool = False) -> dict:
+    """Run one scenario to the goal or the time limit; returns the metrics (and traces)."""
+    planner = planner or SharedAutonomyPlanner(cfg)
+    if planner.cfg != cfg:
+        raise ValueError("planner was built for another config")
+    planner.reset()
+    op = _operator(sc, cfg)
+    obs = sc.obstacles_array()
+    goal = np.array(sc.goal.pose, float)
+    x = np.array(sc.robot.start, float)
+    n_steps = int(round(sc.run.time_limit / cfg.ts))
+    rin = obs[:, 2] + 0.2  # item 7's collision measure: closer than r + 0.2 m
+    tr = {k: [] for k in ("t", "x", "u", "u_r", "u_h_meas", "u_h_pred", "theta", "dmin", "solve_ms",
+                          "adapting", "max_slack", "guarded")}
+    min_d, collisions, reached, t_goal, guarded = np.inf, 0, False, None, 0
+    max_viol, max_slack = 0.0, 0.0
+    for i in range(n_steps + 1):
+        d = np.hypot(x[0] - obs[:, 0], x[1] - obs[:, 1]) if len(obs) else np.array([np.inf])
+        min_d = min(min_d, float(np.min(d)))
+        collisions += int(np.any(d < rin))
+        if np.hypot(*(x[:2] - goal[:2])) <= sc.goal.tolerance:
+            reached, t_goal = True, i * cfg.ts
+            break
+        if i == n_steps:
+            break
+        if op is None:
+            u_h, deadman = np.zeros(2), False
+        else:
+            u_h, deadman = np.array(op.act(x, goal, obs)), True
+        st = planner.step(x, goal, obs, u_h, deadman=deadman)
+        guarded += int(st.guarded)
+        max_viol = max(max_viol, st.violation)
+        max_slack = max(max_slack, st.max_slack)
+        if record:
+            for k, v in (("t", i * cfg.ts), ("x", x.copy()), ("u", st.u), ("u_r", st.u_r), ("u_h_meas", u_h),
+                         ("u_h_pred", st.u_h_pred), ("theta", st.theta_hat), ("dmin", float(np.min(d))),
+                         ("adapting", st.adapting), ("max_slack", st.max_slack), ("guarded", st.guarded)):
+                tr[k].append(v)
+        tr["solve_ms"].append(st.solve_ms)
+        x = unicycle_step(x, st.u, cfg.ts)
+    sm = np.array(tr["solve_ms"]) if tr["solve_ms"] else np.zeros(1)
+    out = {
+        "scenario": sc.name,
+        "mode": cfg.mode,
+        "lambda": cfg.blend,
+        "reached": reached,
+        "time_to_goal_s": t_goal,
+        "final_goal_distance_m": float(np.hypot(*(x[:2] - goal[:2]))),
+        "min_obstacle_distance_m": min_d,
+        "collisions": collisions,
+        "solve_ms": {"median": float(np.median(sm)), "p95": float(np.percentile(sm, 95)),
+                     "p99": float(np.percentile(sm, 99)), "max": float(np.max(sm))},
+        "failed_solves": planner.failed_solves,
+        "theta_hat_final": [float(v) for v in planner.theta],
+        "n_decision_variables": planner.n_decision_variables,
+        "guarded_steps": guarded,
+        "max_constraint_violation": max_viol,
+        "max_slack": max_slack,
+        "solver": cfg.solver,
+    }
+    if record:
+        out["trace"] = tr
+    return out
+
+
+def _plot(shared: dict, baseline: dict, out_dir: Path, name: str) -> list[str]:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    files = []
+    tr = shared["trace"]
+    t = np.array(tr["t"])
+    um, up = np.array(tr["u_h_meas"]), np.array(tr["u_h_pred"])
+    bt = baseline["trace"]
+    fig, ax = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    for j, lab in enumerate(("v^H [m/s]", "omega^H [rad/s]")):
+        ax[j].plot(t, um[:, j], label="measured (shared)")
+        ax[j].plot(t, up[:, j], "--", label="predicted (Boltzmann, shared)")
+        ax[j].plot(bt["t"], np.array(bt["u_h_meas"])[:, j], alpha=0.6, label="measured (baseline)")
+        ax[j].set_ylabel(lab)
+    ax[0].legend(fontsize=7)
+    ax[1].set_xlabel("t [s]")
+    fig.suptitle(f"Fig. 3 style: human velocities, {name}")
+    files.append(str(out_dir / f"{name}_fig3_human_velocities.png"))
+    fig.savefig(files[-1], dpi=110)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    ax.plot(t, tr["dmin"], label="shared autonomy")
+    ax.plot(bt["t"], bt["dmin"], label="baseline (human alone)")
+    ax.axhline(0.5, ls=":", c="k", label="d_th")
+    ax.axhline(0.325, ls="--", c="r", label="collision (r + 0.2)")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("min distance [m]")
+    ax.legend(fontsize=7)
+    fig.suptitle(f"Fig. 4 style: minimum obstacle distance, {name}")
+    files.append(str(out_dir / f"{name}_fig4_min_distance.png"))
+    fig.savefig(files[-1], dpi=110)
+    plt.close(fig)
+    th = np.array(tr["theta"])
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    for j, lab in enumerate(("theta1_xy", "theta1_yaw", "theta2", "theta3")):
+        ax.plot(t, th[:, j], label=lab)
+    ax.set_xlabel("t [s]")
+    ax.legend(fontsize=7)
+    fig.suptitle(f"Fig. 5 style: theta-hat, {name}")
+    files.append(str(out_dir / f"{name}_fig5_theta_hat.png"))
+    fig.savefig(files[-1], dpi=110)
+    plt.close(fig)
+    xs, xb = np.array(tr["x"]), np.array(bt["x"])
+    fig, ax = plt.subplots(figsize=(8, 5.5))
+    ax.plot(xs[:, 0], xs[:, 1], label="shared")
+    ax.plot(xb[:, 0], xb[:, 1], label="baseline")
+    for o in shared["obstacles"]:
+        ax.add_patch(plt.Circle(o[:2], o[2], color="k"))
+        ax.add_patch(plt.Circle(o[:2], 0.5, fill=False, ls=":", color="gray"))
+    ax.plot(*shared["goal"][:2], "r*", ms=12)
+    ax.set_aspect("equal")
+    ax.legend(fontsize=7)
+    files.append(str(out_dir / f"{name}_paths.png"))
+    fig.savefig(files[-1], dpi=110)
+    plt.close(fig)
+    return files
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="tandem eval planner", description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", required=True, help="scenario TOML file or shipped name (lab_gA, ...)")
+    ap.add_argument("--mode", choices=("shared", "baseline", "autonomy"), help="override planner.mode")
+    ap.add_argument("--solver", choices=("rti", "ipopt"), default="rti")
+    ap.add_argument("--sqp-iters", type=int, default=None)
+    ap.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    ap.add_argument("--plot", type=Path, help="write Fig. 3-5 style PNGs into this directory")
+    a = ap.parse_args(argv)
+    sc = load_scenario(a.scenario)
+    cfg = config_from_scenario(sc, mode=a.mode, solver=a.solver, sqp_iters=a.sqp_iters)
+    planner = SharedAutonomyPlanner(cfg)
+    res = run_closed_loop(sc, cfg, planner, record=a.plot is not None)
+    if a.plot is not None:
+        bcfg = replace(cfg, mode="baseline")
+        base = run_closed_loop(sc, bcfg, SharedAutonomyPlanner(bcfg), record=True)
+        res["obstacles"], res["goal"] = sc.obstacles_array().tolist(), list(sc.goal.pose)
+        res["plots"] = _plot(res, base, a.plot, sc.name)
+        res["baseline_min_obstacle_distance_m"] = base["min_obstacle_distance_m"]
+        res.pop("trace")
+        res.pop("obstacles")
+        res.pop("goal")
+    if a.json:
+        print(json.dumps(res))
+    else:
+        for k, v in res.items():
+            print(f"{k:28s} {v}")
+    return 0 if res["reached"] and res["collisions"] == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,240 @@
+"""The human-aware CBF-based NMPC (13) as an inspectable NLP (build), plus its reference x_ref.
+
+Decision variables, stage-wise ``w = [x_0, u_0, x_1, u_1, ..., x_N]`` with
+``u_k = (u^R_k (2), u^H_k (2), delta_k (1))``: 3 (N+1) + 5 N = 803 for N = 100, the paper's
+count; x_0 is a variable fixed to the measured state x(t) by its bounds.
+
+Constraints, stage-wise ``[gap_0, lincon_0, gap_1, lincon_1, ...]`` (the order HPIPM wants):
+  gap_k      f(x_k, lambda u^R_k + (1 - lambda) u^H_k) - x_{k+1} = 0           (1), (2)
+  lincon_k   phi(x_k, u^H_k, theta-hat) = 0                                     (6) Human Action
+             psi_l = h_l(f(x_k, u_k)) - (1 - gamma) h_l(x_k) - delta_k >= 0     (10), (11) CBF
+             [hard]  h^in_l(f(x_k, u_k)) - (1 - gamma_in) h^in_l(x_k) >= 0      inner barrier
+with h_l(x) = ||C_xy x - o_l|| - d_th (9), h^in_l(x) = ||C_xy x - o_l|| - (r_l + r_robot + margin).
+u^R_k in U^R is a variable bound. psi is written with f(x_k, u_k) rather than the variable
+x_{k+1}: it is (11) literally, equal to h(x_{k+1}) at every dynamically consistent point,
+and keeps every constraint stage-local (C_k x_k + D_k u_k), which the structured QP needs.
+
+Cost (13): sum_k ||x_k - x^ref_k||^2_{Q^R} + ||u^R_k||^2_{R^R} + ||u^H_k||^2_{R^H} + w delta_k^2
++ ||x_N - x^ref_N||^2_{P^R}; yaw errors wrapped (atan2(sin e, cos e)).
+
+Parameters p = [x(t) (3), theta-hat (4), g (3), lambda (1), obstacles (n_max x (x, y, r)),
+active (n_max), x_ref (3 (N+1))]. Unused obstacle slots have active = 0: their terms drop out
+of phi and their CBF rows get a lower bound of -inf.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .config import PlannerConfig
+from .models import wrap_angle
+
+__all__ = ["NX", "NU", "NlpLayout", "NmpcProblem", "build_nmpc", "reference_trajectory", "pack_obstacles"]
+
+NX = 3
+NU = 5  # u^R (2), u^H (2), delta (1)
+
+
+@dataclass(frozen=True)
+class NlpLayout:
+    """Index bookkeeping of w, g and p for horizon N and n_max obstacle slots."""
+
+    N: int
+    n_obs: int
+    hard: bool
+
+    @property
+    def n_w(self) -> int:
+        return NX * (self.N + 1) + NU * self.N
+
+    @property
+    def n_lincon(self) -> int:
+        return 2 + self.n_obs * (2 if self.hard else 1)
+
+    @property
+    def n_g(self) -> int:
+        return self.N * (NX + self.n_lincon)
+
+    @property
+    def n_p(self) -> int:
+        return 3 + 4 + 3 + 1 + 4 * self.n_obs + NX * (self.N + 1)
+
+    def x_index(self, k: int) -> slice:
+        s = k * (NX + NU)
+        return slice(s, s + NX)
+
+    def u_index(self, k: int) -> slice:
+        s = k * (NX + NU) + NX
+        return slice(s, s + NU)
+
+    def states(self, w: np.ndarray) -> np.ndarray:
+        """(N+1, 3) predicted states from w."""
+        x = np.empty((self.N + 1, NX))
+        for k in range(self.N + 1):
+            x[k] = w[self.x_index(k)]
+        return x
+
+    def inputs(self, w: np.ndarray) -> np.ndarray:
+        """(N, 5) stage inputs (u^R, u^H, delta) from w."""
+        return np.stack([w[self.u_index(k)] for k in range(self.N)])
+
+    def stack(self, xs: np.ndarray, us: np.ndarray) -> np.ndarray:
+        w = np.empty(self.n_w)
+        for k in range(self.N):
+            w[self.x_index(k)] = xs[k]
+            w[self.u_index(k)] = us[k]
+        w[self.x_index(self.N)] = xs[self.N]
+        return w
+
+    def g_rows(self, k: int) -> dict[str, slice]:
+        """Rows of stage k in g: gap, phi, cbf, hard."""
+        s = k * (NX + self.n_lincon)
+        rows = {"gap": slice(s, s + NX), "phi": slice(s + NX, s + NX + 2),
+                "cbf": slice(s + NX + 2, s + NX + 2 + self.n_obs)}
+        if self.hard:
+            rows["hard"] = slice(s + NX + 2 + self.n_obs, s + NX + 2 + 2 * self.n_obs)
+        return rows
+
+
+@dataclass
+class NmpcProblem:
+    """The NLP (13) as CasADi SX expressions, with its layout and bound builders."""
+
+    cfg: PlannerConfig
+    layout: NlpLayout
+    w: ca.SX
+    p: ca.SX
+    f: ca.SX  # cost
+    g: ca.SX  # constraints
+    residual: ca.SX  # least-squares residual r(w): f = ||r||^2 (weights folded in)
+
+    def pack_params(self, x0, theta, goal, lam: float, obstacles, xref) -> np.ndarray:
+        obs, active = pack_obstacles(obstacles, self.layout.n_obs)
+        return np.concatenate([np.asarray(x0, float), np.asarray(theta, float), np.asarray(goal, float),
+                               [float(lam)], obs.ravel(), active, np.asarray(xref, float).ravel()])
+
+    def bounds(self, x0, active: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(lbw, ubw, lbg, ubg): x_0 = x(t), u^R in U^R, equalities, CBF rows of live obstacles."""
+        L, cfg = self.layout, self.cfg
+        lbw = np.full(L.n_w, -np.inf)
+        ubw = np.full(L.n_w, np.inf)
+        lbw[L.x_index(0)] = x0
+        ubw[L.x_index(0)] = x0
+        lo = np.array([-cfg.v_max, -cfg.omega_max])
+        for k in range(L.N):
+            s = L.u_index(k).start
+            lbw[s:s + 2] = lo
+            ubw[s:s + 2] = -lo
+        lbg = np.zeros(L.n_g)
+        ubg = np.zeros(L.n_g)
+        ineq_lb = np.where(np.asarray(active) > 0.5, 0.0, -np.inf)
+        for k in range(L.N):
+            r = L.g_rows(k)
+            lbg[r["cbf"]] = ineq_lb
+            ubg[r["cbf"]] = np.inf
+            if L.hard:
+                lbg[r["hard"]] = ineq_lb
+                ubg[r["hard"]] = np.inf
+        return lbw, ubw, lbg, ubg
+
+
+def pack_obstacles(obstacles, n_max: int) -> tuple[np.ndarray, np.ndarray]:
+    """(n_max, 3) obstacle slots (x, y, r) and the active mask; raises if too many."""
+    o = np.asarray(obstacles, dtype=float).reshape(-1, 3) if np.size(obstacles) else np.zeros((0, 3))
+    if len(o) > n_max:
+        raise ValueError(f"obstacles: {len(o)} given but the NLP has max_obstacles = {n_max} slots")
+    if not np.all(np.isfinite(o)) or np.any(o[:, 2] < 0):
+        raise ValueError("obstacles: centres must be finite and radii non-negative")
+    slots = np.zeros((n_max, 3))
+    slots[:, :2] = 1.0e3 + 10.0 * np.arange(n_max)[:, None]  # far away (and masked off)
+    slots[: len(o)] = o
+    active = np.zeros(n_max)
+    active[: len(o)] = 1.0
+    return slots, active
+
+
+def _wrap_sx(e):
+    return ca.atan2(ca.sin(e), ca.cos(e))
+
+
+def build_nmpc(cfg: PlannerConfig) -> NmpcProblem:
+    """Build the NLP (13) for ``cfg`` (horizon, weights, gamma, d_th, obstacle slots)."""
+    N, n_obs = cfg.horizon, cfg.max_obstacles
+    L = NlpLayout(N, n_obs, cfg.hard_barrier)
+    w = ca.SX.sym("w", L.n_w)
+    p = ca.SX.sym("p", L.n_p)
+    x0, theta, goal, lam = p[0:3], p[3:7], p[7:10], p[10]
+    o = ca.reshape(p[11:11 + 3 * n_obs], 3, n_obs).T  # (n_obs, 3) rows (x, y, r)
+    active = p[11 + 3 * n_obs:11 + 4 * n_obs]
+    xref = ca.reshape(p[11 + 4 * n_obs:], NX, N + 1)
+    t1xy, t1a, t2, t3 = theta[0], theta[1], theta[2], theta[3]
+    ts = cfg.ts
+    r_in = o[:, 2] + cfg.robot_radius + cfg.hard_margin
+
+    sq = lambda v: [math.sqrt(q) for q in v]  # noqa: E731
+    sq_q, sq_p, sq_r, sq_h = sq(cfg.q_r), sq(cfg.p_r), sq(cfg.r_r), sq(cfg.r_h)
+    res, g = [], []
+    for k in range(N):
+        xk, uk = w[L.x_index(k)], w[L.u_index(k)]
+        xk1 = w[L.x_index(k + 1)]
+        ur, uh, dk = uk[0:2], uk[2:4], uk[4]
+        u = lam * ur + (1 - lam) * uh
+        c, s = ca.cos(xk[2]), ca.sin(xk[2])
+        fx = ca.vertcat(xk[0] + ts * c * u[0], xk[1] + ts * s * u[0], xk[2] + ts * u[1])  # (3)
+        g.append(fx - xk1)
+        # (6) at (x_k, u^H_k): B^T C^T M(theta1)(C(a + B u^H) - g) + M(theta2) u^H - theta3 sum ...
+        xh = ca.vertcat(xk[0] + ts * c * uh[0], xk[1] + ts * s * uh[0], xk[2] + ts * uh[1])
+        dxh = xh[0] - o[:, 0]
+        dyh = xh[1] - o[:, 1]
+        bar = ca.sum1(active * ts * (c * dxh + s * dyh) / (dxh**2 + dyh**2))
+        phi_v = t1xy * ts * (c * (xh[0] - goal[0]) + s * (xh[1] - goal[1])) + t2 * uh[0] - t3 * bar
+        phi_w = t1a * ts * _wrap_sx(xh[2] - goal[2]) + t2 * uh[1]
+        g.append(ca.vertcat(phi_v, phi_w))
+        # (10)/(11): h(f(x_k, u_k)) - (1 - gamma) h(x_k) >= delta_k, every obstacle
+        dist_now = ca.sqrt((xk[0] - o[:, 0]) ** 2 + (xk[1] - o[:, 1]) ** 2)
+        dist_next = ca.sqrt((fx[0] - o[:, 0]) ** 2 + (fx[1] - o[:, 1]) ** 2)
+        g.append((dist_next - cfg.d_th) - (1 - cfg.gamma) * (dist_now - cfg.d_th) - dk)
+        if L.hard:
+            g.append((dist_next - r_in) - (1 - cfg.gamma_hard) * (dist_now - r_in))
+        e = ca.vertcat(xk[0] - xref[0, k], xk[1] - xref[1, k], _wrap_sx(xk[2] - xref[2, k]))
+        res += [sq_q[i] * e[i] for i in range(3)]
+        res += [sq_r[i] * ur[i] for i in range(2)] + [sq_h[i] * uh[i] for i in range(2)]
+        res.append(math.sqrt(cfg.w) * dk)
+    xN = w[L.x_index(N)]
+    eN = ca.vertcat(xN[0] - xref[0, N], xN[1] - xref[1, N], _wrap_sx(xN[2] - xref[2, N]))
+    res += [sq_p[i] * eN[i] for i in range(3)]
+    residual = ca.vertcat(*res)
+    return NmpcProblem(cfg, L, w, p, ca.sumsqr(residual), ca.vertcat(*g), residual)
+
+
+def reference_trajectory(x0, goal, cfg: PlannerConfig, obstacles=None) -> np.ndarray:
+    """x_ref over the horizon, (N+1, 3): the straight segment from p(t) to the goal walked
+    at the nominal speed ``cfg.v_ref`` (reaching it and staying there), heading along the
+    segment while travelling and the goal yaw once at the goal (or within 0.3 m of it).
+
+    The paper leaves x_ref open; a constant goal reference makes the tracking cost
+    (sum ||x_k - g||^2_{Q^R}, thousands) dwarf the slack cost w delta^2 and drags the robot
+    through the d_th barrier. A reference that advances at v_ref keeps the tracking error
+    of a feasible detour small, so the slack stays near zero (docs/planner.md).
+    """
+    x0 = np.asarray(x0, float)
+    goal = np.asarray(goal, float)
+    N = cfg.horizon
+    d = goal[:2] - x0[:2]
+    dist = float(np.hypot(*d))
+    s = np.minimum(np.arange(N + 1) * cfg.ts * cfg.v_ref, dist)
+    ref = np.empty((N + 1, 3))
+    if dist > 1e-9:
+        ref[:, :2] = x0[:2] + s[:, None] * (d / dist)
+    else:
+        ref[:, :2] = goal[:2]
+    bearing = math.atan2(d[1], d[0]) if dist > 1e-9 else goal[2]
+    at_goal = (dist - s) < 0.3
+    ref[:, 2] = np.where(at_goal | (dist < 0.3), goal[2], bearing)
+    # unwrap the reference yaw next to the current yaw so the stored numbers stay continuous
+    ref[:, 2] = x0[2] + wrap_angle(ref[:, 2] - x0[2])
+    return ref

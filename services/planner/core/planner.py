@@ -1,0 +1,178 @@
+"""The teleoperator-aware ANMPC (Sec. III): inner NMPC (13), outer PGD (19), blend (20).
+
+``SharedAutonomyPlanner.step`` is passive: state in, command out (no clocks, no I/O).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .adaptation import is_commanding, pgd_update
+from .blending import blend, guard_command
+from .config import PlannerConfig, blend_weight
+from .models import predicted_human_action, unicycle_step, wrap_angle
+from .nmpc import NX, build_nmpc, pack_obstacles, reference_trajectory
+from .solvers import IpoptSolver, RtiSolver, SolveResult
+
+__all__ = ["PlanStep", "SharedAutonomyPlanner", "initial_guess", "shift_solution"]
+
+
+@dataclass
+class PlanStep:
+    """What the planner decided at one tick."""
+
+    u: np.ndarray  # blended, saturated (and guarded) command (20) [m/s, rad/s]
+    u_r: np.ndarray  # robot action pi^R = u^R_{t|t}
+    u_h_pred: np.ndarray  # predicted human action u^H_{t|t}
+    u_h_meas: np.ndarray  # measured human action u^H(t)
+    theta_hat: np.ndarray  # theta-hat(t+1) after the PGD step
+    lam: float
+    mode: str
+    ok: bool  # this tick's solve succeeded
+    stop: bool  # no usable plan: command is a stop
+    status: str
+    iterations: int
+    solve_ms: float
+    violation: float
+    max_slack: float
+    min_barrier: float  # min_l h_l(x(t)) [m] (distance minus d_th)
+    predicted_path: np.ndarray  # (N+1, 3)
+    adapting: bool
+    guarded: bool  # the command guard changed v
+    failed_solves: int
+    pgd_cost: float = float("nan")
+
+
+def shift_solution(layout, w: np.ndarray) -> np.ndarray:
+    """Shift a stage-wise solution one stage ahead, repeating the last stage (warm start)."""
+    xs, us = layout.states(w), layout.inputs(w)
+    xs = np.vstack([xs[1:], xs[-1:]])
+    us = np.vstack([us[1:], us[-1:]])
+    return layout.stack(xs, us)
+
+
+def initial_guess(cfg: PlannerConfig, layout, x0, theta, goal, obstacles, lam: float) -> np.ndarray:
+    """Roll out the predicted human (phi = 0 by Newton) with u^R = 0 and delta = 0."""
+    o = np.asarray(obstacles, float).reshape(-1, 3)
+    xs, us = [np.asarray(x0, float)], []
+    uh = np.zeros(2)
+    for _ in range(layout.N):
+        uh = predicted_human_action(xs[-1], theta, goal, o[:, :2], cfg.ts, u0=uh)
+        if not np.all(np.isfinite(uh)):
+            uh = np.zeros(2)
+        us.append(np.r_[0.0, 0.0, uh, 0.0])
+        xs.append(unicycle_step(xs[-1], (1.0 - lam) * uh, cfg.ts))
+    return layout.stack(np.array(xs), np.array(us))
+
+
+class SharedAutonomyPlanner:
+    """Inner loop (13) + outer loop (19) + blend (20), one call per 10 Hz tick."""
+
+    def __init__(self, cfg: PlannerConfig | None = None, solver=None):
+        self.cfg = cfg or PlannerConfig()
+        self.prob = build_nmpc(self.cfg)
+        self.L = self.prob.layout
+        if solver is not None:
+            self.solver = solver
+        elif self.cfg.solver == "rti":
+            self.solver = RtiSolver(self.prob, codegen=self.cfg.codegen)
+        else:
+            self.solver = IpoptSolver(self.prob, max_iter=self.cfg.ipopt_max_iter)
+        self.reset()
+
+    def reset(self, theta0=None) -> None:
+        self.theta = np.array(theta0 if theta0 is not None else self.cfg.theta0, float)
+        self.w_prev: np.ndarray | None = None  # last good solution
+        self.lam_prev: np.ndarray | None = None
+        self.fails_in_row = 0
+        self.failed_solves = 0
+
+    @property
+    def n_decision_variables(self) -> int:
+        return self.L.n_w
+
+    def _warm_start(self, x0, goal, obstacles, lam) -> tuple[np.ndarray, int]:
+        if self.w_prev is None:
+            return initial_guess(self.cfg, self.L, x0, self.theta, goal, obstacles, lam), 30
+        w = shift_solution(self.L, self.w_prev)
+        # keep the predicted yaw on the branch of the measured yaw (odometry wraps at +-pi)
+        yaw_shift = x0[2] - self.L.states(w)[0, 2]
+        turns = np.round(yaw_shift / (2 * np.pi)) * 2 * np.pi
+        if turns != 0.0:
+            for k in range(self.L.N + 1):
+                w[self.L.x_index(k).start + 2] += turns
+        return w, self.cfg.sqp_iters
+
+    def solve(self, x0, goal, obstacles, lam: float, w0=None, iters=None) -> tuple[SolveResult, np.ndarray, tuple]:
+        """One solve of (13) at x(t) with the current theta-hat; returns (result, p, bounds)."""
+        x0 = np.asarray(x0, float)
+        obs = np.asarray(obstacles, float).reshape(-1, 3) if np.size(obstacles) else np.zeros((0, 3))
+        xref = reference_trajectory(x0, goal, self.cfg)
+        p = self.prob.pack_params(x0, self.theta, goal, lam, obs, xref)
+        _, active = pack_obstacles(obs, self.L.n_obs)
+        bounds = self.prob.bounds(x0, active)
+        if w0 is None:
+            w0, n_it = self._warm_start(x0, goal, obs, lam)
+        else:
+            n_it = iters or self.cfg.sqp_iters
+        if iters is not None:
+            n_it = iters
+        if isinstance(self.solver, RtiSolver):
+            res = self.solver.iterate(w0, p, *bounds, iters=n_it, tol=1e-6 if n_it > 1 else 0.0)
+        else:
+            res = self.solver.solve(w0, p, *bounds)
+        return res, p, bounds
+
+    def step(self, x, goal, obstacles, u_h_meas=(0.0, 0.0), deadman: bool = True, mode: str | None = None) -> PlanStep:
+        cfg = self.cfg
+        mode = mode or cfg.mode
+        lam = blend_weight(mode, cfg.lambda_)
+        x = np.asarray(x, float)
+        goal = np.asarray(goal, float)
+        u_h_meas = np.asarray(u_h_meas, float)
+        obs = np.asarray(obstacles, float).reshape(-1, 3) if np.size(obstacles) else np.zeros((0, 3))
+        res, p, bounds = self.solve(x, goal, obs, lam)
+        ok = res.success and np.isfinite(res.w).all() and res.violation < 1e-2
+        stop = False
+        if ok:
+            self.w_prev, self.fails_in_row = res.w, 0
+            w = res.w
+        else:
+            self.failed_solves += 1
+            self.fails_in_row += 1
+            if self.w_prev is not None and self.fails_in_row < min(self.L.N, 10):
+                w = shift_solution(self.L, self.w_prev)  # shifted last good plan
+                self.w_prev = w
+            else:
+                w, stop = None, True
+        if w is not None:
+            u0 = w[self.L.u_index(0)]
+            u_r, u_h_pred, path = u0[0:2].copy(), u0[2:4].copy(), self.L.states(w)
+            max_slack = float(np.max(np.abs(self.L.inputs(w)[:, 4])))
+        else:
+            u_r, u_h_pred, path, max_slack = np.zeros(2), np.zeros(2), np.tile(x, (self.L.N + 1, 1)), 0.0
+        adapting = False
+        cost = float("nan")
+        if ok and mode != "autonomy" and is_commanding(u_h_meas, deadman, cfg.adapt_threshold):
+            st = pgd_update(x, u_h_pred, u_h_meas, self.theta, goal, obs[:, :2], cfg.ts, cfg.adapt_gain,
+                            cfg.mu, cfg.theta_min, cfg.theta_max)
+            if np.all(np.isfinite(st.theta)):
+                self.theta, adapting, cost = st.theta, True, st.cost
+        u_h_used = u_h_meas if deadman else np.zeros(2)
+        if stop:
+            u = np.zeros(2)
+        else:
+            u = blend(u_r, u_h_used, lam, cfg.v_max, cfg.omega_max)
+        guarded = False
+        if cfg.command_guard and mode != "baseline" and len(obs) and not stop:
+            rin = obs[:, 2] + cfg.robot_radius + cfg.hard_margin
+            u, guarded = guard_command(x, u, obs, cfg.ts, rin, cfg.gamma_hard, cfg.v_max)
+        dist = np.hypot(x[0] - obs[:, 0], x[1] - obs[:, 1]) if len(obs) else np.array([np.inf])
+        return PlanStep(u=u, u_r=u_r, u_h_pred=u_h_pred, u_h_meas=u_h_meas, theta_hat=self.theta.copy(),
+                        lam=lam, mode=mode, ok=ok, stop=stop, status=res.status, iterations=res.iterations,
+                        solve_ms=res.solve_ms, violation=res.violation, max_slack=max_slack,
+                        min_barrier=float(np.min(dist) - cfg.d_th) if len(obs) else float("inf"),
+                        predicted_path=path, adapting=adapting, guarded=guarded,
+                        failed_solves=self.failed_solves, pgd_cost=cost)
