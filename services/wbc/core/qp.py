@@ -196,7 +196,7 @@ class OsqpWBCSolver:
         s = self._osqp.OSQP()
         s.setup(sp.csc_matrix(np.triu(p.H)), p.g, Aall, lo, hi, eps_abs=self.eps_abs, eps_rel=0.0,
                 max_iter=self.max_iter, verbose=False, polishing=True)
-        r = s.solve()
+        r = s.solve(raise_error=False)
         ok = str(r.info.status).lower().startswith("solved") and r.x is not None and np.all(np.isfinite(r.x))
         return WBCResult(x=np.asarray(r.x), found=bool(ok), status=str(r.info.status), iterations=int(r.info.iter),
                          solve_ms=1e3 * (time.perf_counter() - t0))

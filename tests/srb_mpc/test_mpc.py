@@ -1,0 +1,90 @@
+"""SRB NMPC: constraints hold, stand forces balance gravity, RTI-SQP converges to the IPOPT optimum."""
+
+import numpy as np
+import pytest
+
+from services.srb_mpc.core import gait as G
+from services.srb_mpc.core.mpc import IpoptSRB, SRBMPCConfig, SRBMPCError, SRBNMPC
+from services.srb_mpc.core.reference import base_reference
+from services.srb_mpc.core.srb_model import SRBParams
+
+FEET = np.array([[0.19, -0.142, 0.022], [0.19, 0.142, 0.022], [-0.19, -0.142, 0.022], [-0.19, 0.142, 0.022]])
+
+
+@pytest.fixture
+def params():
+    return SRBParams(mass=15.2, inertia=(0.17, 0.0, 0.0, 0.0, 0.48, 0.0, 0.0, 0.0, 0.53))
+
+
+def _problem(cfg, v, omega, walking):
+    x0 = np.zeros(12)
+    x0[2] = 0.30
+    x0[6] = v
+    ref = base_reference(x0, v, omega, cfg.horizon, cfg.dt, 0.30)
+    contact = G.contact_schedule(G.GaitConfig(), G.initial_gait_state(walking), cfg.horizon, cfg.dt)
+    feet = np.tile(FEET.reshape(-1), (cfg.horizon, 1))
+    return x0, ref, contact, feet
+
+
+def _check_constraints(cfg, sol, contact):
+    f = sol.u.reshape(cfg.horizon, 4, 3)
+    c = contact.astype(bool)
+    assert np.all(np.abs(f[~c]) < 1e-6), "force on a swing foot"
+    fz = f[..., 2][c]
+    assert np.all(fz >= cfg.f_min - 1e-4) and np.all(fz <= cfg.f_max + 1e-4)
+    ft = np.abs(f[..., :2][c])
+    assert np.all(ft <= cfg.mu * fz[:, None] + 1e-4), "outside the friction pyramid"
+
+
+def test_stand_forces_balance_gravity(params):
+    cfg = SRBMPCConfig()
+    mpc = SRBNMPC(cfg, params)
+    x0, ref, contact, feet = _problem(cfg, 0.0, 0.0, walking=False)
+    sol = mpc.solve(x0, ref, contact, feet)
+    assert sol.found
+    total = sol.u[0].reshape(4, 3).sum(axis=0)
+    np.testing.assert_allclose(total, [0.0, 0.0, params.mass * params.gravity], atol=0.5)
+    _check_constraints(cfg, sol, contact)
+
+
+def test_trot_respects_cones_bounds_and_swing(params):
+    cfg = SRBMPCConfig()
+    mpc = SRBNMPC(cfg, params)
+    x0, ref, contact, feet = _problem(cfg, 0.3, 0.5, walking=True)
+    sol = mpc.solve(x0, ref, contact, feet)
+    assert sol.found and np.all(np.isfinite(sol.x))
+    assert sol.x.shape == (cfg.horizon + 1, 12) and sol.u.shape == (cfg.horizon, 12)
+    _check_constraints(cfg, sol, contact)
+
+
+def test_sqp_iterations_reach_the_ipopt_optimum(params):
+    cfg = SRBMPCConfig(sqp_iters=8)
+    x0, ref, contact, feet = _problem(cfg, 0.3, 0.5, walking=True)
+    ours = SRBNMPC(cfg, params).solve(x0, ref, contact, feet)
+    base = IpoptSRB(cfg, params).solve(x0, ref, contact, feet)
+    assert base.found and ours.found
+    assert ours.cost == pytest.approx(base.cost, rel=1e-3)
+    np.testing.assert_allclose(ours.u, base.u, atol=0.5)
+
+
+def test_warm_start_is_used_and_reset(params):
+    cfg = SRBMPCConfig()
+    mpc = SRBNMPC(cfg, params)
+    x0, ref, contact, feet = _problem(cfg, 0.3, 0.0, walking=True)
+    mpc.solve(x0, ref, contact, feet)
+    assert mpc._u_warm is not None
+    mpc.reset()
+    assert mpc._u_warm is None
+
+
+def test_bad_inputs_rejected(params):
+    cfg = SRBMPCConfig()
+    mpc = SRBNMPC(cfg, params)
+    x0, ref, contact, feet = _problem(cfg, 0.0, 0.0, walking=False)
+    with pytest.raises(SRBMPCError, match="x_ref"):
+        mpc.solve(x0, ref[:-1], contact, feet)
+    x0[0] = np.nan
+    with pytest.raises(SRBMPCError, match="x0"):
+        mpc.solve(x0, ref, contact, feet)
+    with pytest.raises(SRBMPCError, match="horizon"):
+        SRBMPCConfig(horizon=5, dt=0.02)
