@@ -1,0 +1,78 @@
+"""Circle fit of one cluster: centre and radius of a vertical cylinder from its planar points."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = ["CircleFit", "fit_circle", "kasa_fit"]
+
+
+class CircleFit(NamedTuple):
+    centre: np.ndarray  # (2,) [m]
+    radius: float  # [m]
+    rms: float  # RMS of |p - c| - r [m]
+    iterations: int
+    ok: bool  # converged to a finite circle
+
+
+def kasa_fit(p: np.ndarray) -> tuple[np.ndarray, float] | None:
+    """Algebraic (Kasa) fit: least squares of x^2 + y^2 + D x + E y + F = 0; None if degenerate."""
+    A = np.column_stack([p[:, 0], p[:, 1], np.ones(len(p))])
+    b = -(p[:, 0] ** 2 + p[:, 1] ** 2)
+    sol, _, rank, _ = np.linalg.lstsq(A, b, rcond=None)
+    if rank < 3:
+        return None
+    D, E, F = sol
+    c = np.array([-D / 2, -E / 2])
+    r2 = c @ c - F
+    if not np.isfinite(r2) or r2 <= 0:
+        return None
+    return c, float(np.sqrt(r2))
+
+
+def fit_circle(points: np.ndarray, viewpoint: np.ndarray | None = None, radius_prior: float = 0.15,
+               prior_weight: float = 1.0, iterations: int = 20) -> CircleFit:
+    """Geometric circle fit with a weak radius prior (Gauss-Newton on (cx, cy, r)).
+
+    Minimises sum_i (|p_i - c| - r)^2 + w (r - r0)^2. The prior (w in units of "points")
+    only matters when the points cover a short arc, where centre and radius trade off; with
+    many points from several viewpoints the data decide. The start is the algebraic fit if it
+    is plausible, else the mean pushed away from ``viewpoint`` by r0 (a LiDAR sees the near
+    side of a cylinder).
+    """
+    p = np.asarray(points, dtype=float)[:, :2]
+    m = p.mean(axis=0)
+    c0 = None
+    k = kasa_fit(p) if len(p) >= 3 else None
+    if k is not None and 0.3 * radius_prior < k[1] < 3.0 * radius_prior:
+        c0, r = k
+    if c0 is None:
+        if viewpoint is not None and np.linalg.norm(m - viewpoint[:2]) > 1e-6:
+            u = (m - viewpoint[:2]) / np.linalg.norm(m - viewpoint[:2])
+        else:
+            u = np.array([1.0, 0.0])
+        c0, r = m + 0.8 * radius_prior * u, radius_prior
+    x = np.array([c0[0], c0[1], r])
+    sw = np.sqrt(prior_weight)
+    it = 0
+    for it in range(1, iterations + 1):
+        d = p - x[:2]
+        rho = np.linalg.norm(d, axis=1)
+        rho = np.maximum(rho, 1e-9)
+        res = np.concatenate([rho - x[2], [sw * (x[2] - radius_prior)]])
+        J = np.zeros((len(p) + 1, 3))
+        J[:-1, 0] = -d[:, 0] / rho
+        J[:-1, 1] = -d[:, 1] / rho
+        J[:-1, 2] = -1.0
+        J[-1, 2] = sw
+        H = J.T @ J + 1e-9 * np.eye(3)
+        step = -np.linalg.solve(H, J.T @ res)
+        x = x + step
+        if np.linalg.norm(step) < 1e-6:
+            break
+    rho = np.linalg.norm(p - x[:2], axis=1)
+    rms = float(np.sqrt(np.mean((rho - x[2]) ** 2)))
+    ok = bool(np.isfinite(x).all() and x[2] > 0)
+    return CircleFit(x[:2].copy(), float(x[2]), rms, it, ok)

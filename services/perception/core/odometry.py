@@ -1,0 +1,206 @@
+"""LiDAR odometry: KISS-ICP's registration, voxel map and adaptive threshold, with our guess.
+
+We use the pieces of ``kiss_icp.kiss_icp.KissICP`` (Vizzo et al., RA-L 2023) directly
+instead of ``KissICP.register_frame`` for three reasons: the initial guess is the
+base_state motion (not KISS's constant-velocity model) when it is known; the deskew uses
+the per-point time offsets and the base twist (KISS normalises the times to the frame and
+uses its last delta); and a frame may be skipped (bad input) without disturbing the map.
+Points are registered in the *base* frame, so the estimated pose is the base in the
+odometry frame, which is aligned at start with the scenario start pose.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from kiss_icp.config import KISSConfig
+from kiss_icp.mapping import get_voxel_hash_map
+from kiss_icp.registration import get_registration
+from kiss_icp.threshold import get_threshold_estimator
+from kiss_icp.voxelization import voxel_down_sample
+
+from .config import OdometryCfg
+from .geometry import matrix_from_planar, matrix_from_xyz_quat, planar_from_matrix, twist_from_velocities
+from .scan import PreparedScan
+
+__all__ = ["BasePrior", "OdometryEstimate", "LidarOdometry", "kiss_config"]
+
+
+@dataclass
+class BasePrior:
+    """The robot's own base estimate (BaseState) at the frame's reference time."""
+
+    position: np.ndarray  # (3,) world [m]
+    quat: np.ndarray  # (4,) (w, x, y, z), world <- base
+    lin_vel: np.ndarray  # (3,) world [m/s]
+    ang_vel: np.ndarray  # (3,) base frame [rad/s]
+
+    def matrix(self) -> np.ndarray:
+        return matrix_from_xyz_quat(self.position, self.quat)
+
+    def twist(self) -> np.ndarray:
+        """Body twist (v_b, omega_b) [m/s, rad/s]."""
+        return twist_from_velocities(self.matrix()[:3, :3], self.lin_vel, self.ang_vel)
+
+    def valid(self) -> bool:
+        arrs = (self.position, self.quat, self.lin_vel, self.ang_vel)
+        return all(np.isfinite(a).all() for a in arrs) and 0.9 < float(np.linalg.norm(self.quat)) < 1.1
+
+
+@dataclass
+class OdometryEstimate:
+    """One frame's odometry output."""
+
+    pose: np.ndarray  # 4x4 base in the odometry frame
+    x: float  # [m]
+    y: float  # [m]
+    yaw: float  # [rad]
+    covariance: np.ndarray  # (3, 3) of (x, y, yaw) [m^2, rad^2]
+    degraded: bool  # True: not registered; the pose is the base_state (or constant-velocity) prediction
+    reason: str  # "" | "first" | "bad_scan:<reason>" | "icp_rejected"
+    guess: str  # "base_state" | "constant_velocity" | "start"
+    sigma: float  # KISS adaptive threshold used [m]
+    n_source: int  # points registered
+
+
+def kiss_config(cfg: OdometryCfg) -> KISSConfig:
+    """KISS-ICP's own config object filled from ours (its factories take it)."""
+    k = KISSConfig()
+    k.data.max_range = cfg.max_range
+    k.data.min_range = cfg.min_range
+    k.data.deskew = cfg.deskew
+    k.mapping.voxel_size = cfg.voxel_size
+    k.mapping.max_points_per_voxel = cfg.max_points_per_voxel
+    k.registration.max_num_iterations = cfg.max_num_iterations
+    k.registration.convergence_criterion = cfg.convergence_criterion
+    k.registration.max_num_threads = cfg.max_num_threads
+    k.adaptive_threshold.initial_threshold = cfg.initial_threshold
+    k.adaptive_threshold.min_motion_th = cfg.min_motion_th
+    return k
+
+
+def _relative_rotation_angle(T: np.ndarray) -> float:
+    c = (np.trace(T[:3, :3]) - 1.0) / 2.0
+    return math.acos(max(-1.0, min(1.0, c)))
+
+
+class LidarOdometry:
+    """KISS-ICP odometry of the base, with base_state guesses and degraded fallback."""
+
+    def __init__(self, cfg: OdometryCfg):
+        self.cfg = cfg
+        k = kiss_config(cfg)
+        self.registration = get_registration(k)
+        self.local_map = get_voxel_hash_map(k)
+        self.threshold = get_threshold_estimator(k)
+        self.pose: np.ndarray | None = None  # last estimate (odom <- base)
+        self.last_delta = np.eye(4)  # last frame-to-frame motion (base frame)
+        self._prior_prev: np.ndarray | None = None  # base_state matrix at the last frame
+        self.n_degraded_run = 0
+        self.frames = 0
+        self._align: np.ndarray | None = None  # odom <- base_state world, planar
+
+    def set_reference(self, prior: BasePrior) -> None:
+        """Align the odometry frame: the base_state pose ``prior`` (the robot at the scenario
+        start, before it moves) maps onto ``cfg.start``. Without a call, the first frame's
+        base_state is taken as the start."""
+        B = prior.matrix()
+        x, y, yaw = planar_from_matrix(B)
+        self._align = matrix_from_planar(*self.cfg.start) @ np.linalg.inv(matrix_from_planar(x, y, yaw))
+
+    # -- guesses -----------------------------------------------------------------------
+    def _start_pose(self, prior: BasePrior | None) -> np.ndarray:
+        x, y, yaw = self.cfg.start
+        if prior is None:
+            return matrix_from_planar(x, y, yaw, self.cfg.base_height)
+        if self._align is None:
+            self.set_reference(prior)
+        return self._align @ prior.matrix()
+
+    def guess(self, prior: BasePrior | None) -> tuple[np.ndarray, str]:
+        """Predicted pose of this frame: last pose times the base_state motion (or the last delta)."""
+        assert self.pose is not None
+        if prior is not None and self._prior_prev is not None:
+            delta = np.linalg.inv(self._prior_prev) @ prior.matrix()
+            return self.pose @ delta, "base_state"
+        return self.pose @ self.last_delta, "constant_velocity"
+
+    def deskew_twist(self, prior: BasePrior | None, frame_period: float) -> np.ndarray | None:
+        """Body twist for deskewing: base_state velocities, else the last delta over one period."""
+        if not self.cfg.deskew:
+            return None
+        if prior is not None:
+            return prior.twist()
+        if self.pose is None:
+            return None
+        from scipy.spatial.transform import Rotation
+
+        d = self.last_delta
+        return np.concatenate([d[:3, 3], Rotation.from_matrix(d[:3, :3]).as_rotvec()]) / frame_period
+
+    # -- covariance --------------------------------------------------------------------
+    def _covariance(self) -> np.ndarray:
+        c = self.cfg
+        n = self.n_degraded_run
+        sxy2 = c.sigma_xy**2 + n * c.degraded_growth_xy**2
+        syaw2 = c.sigma_yaw**2 + n * c.degraded_growth_yaw**2
+        return np.diag([sxy2, sxy2, syaw2])
+
+    def _estimate(self, pose, degraded, reason, guess, sigma=0.0, n_source=0) -> OdometryEstimate:
+        x, y, yaw = planar_from_matrix(pose)
+        return OdometryEstimate(pose.copy(), x, y, yaw, self._covariance(), degraded, reason, guess, sigma, n_source)
+
+    def _advance(self, new_pose: np.ndarray, prior: BasePrior | None) -> None:
+        if self.pose is not None:
+            self.last_delta = np.linalg.inv(self.pose) @ new_pose
+        self.pose = new_pose
+        self._prior_prev = prior.matrix() if prior is not None else None
+        self.frames += 1
+
+    # -- frames ------------------------------------------------------------------------
+    def skip(self, prior: BasePrior | None, reason: str) -> OdometryEstimate:
+        """A frame that cannot be registered: follow the prediction, say so (degraded)."""
+        if self.pose is None:
+            new, g = self._start_pose(prior), "start"
+        else:
+            new, g = self.guess(prior)
+        self.n_degraded_run += 1
+        self._advance(new, prior)
+        return self._estimate(new, True, reason, g)
+
+    def register(self, scan: PreparedScan, prior: BasePrior | None) -> OdometryEstimate:
+        """Register a prepared (base-frame, deskewed) frame; update the local map."""
+        frame_ds = voxel_down_sample(scan.points, self.cfg.voxel_size * 0.5)
+        source = voxel_down_sample(frame_ds, self.cfg.voxel_size * 1.5)
+        if self.pose is None or self.local_map.empty() or (self.frames < self.cfg.bootstrap_frames and prior is not None):
+            if self.pose is None:
+                new, g = self._start_pose(prior), "start"
+            else:
+                new, g = self.guess(prior)
+            self.local_map.update(frame_ds, new)
+            self.n_degraded_run = 0
+            self._advance(new, prior)
+            return self._estimate(new, False, "bootstrap", g, self.cfg.initial_threshold, len(source))
+        initial, g = self.guess(prior)
+        sigma = max(float(self.threshold.get_threshold()), self.cfg.min_threshold)
+        new = self.registration.align_points_to_map(
+            points=source,
+            voxel_map=self.local_map,
+            initial_guess=initial,
+            max_correspondance_distance=3.0 * sigma,
+            kernel=sigma,
+        )
+        deviation = np.linalg.inv(initial) @ new
+        if (np.linalg.norm(deviation[:3, 3]) > self.cfg.max_guess_deviation_m
+                or _relative_rotation_angle(deviation) > self.cfg.max_guess_deviation_rad
+                or not np.isfinite(new).all()):
+            self.n_degraded_run += 1
+            self._advance(initial, prior)
+            return self._estimate(initial, True, "icp_rejected", g, sigma, len(source))
+        self.threshold.update_model_deviation(deviation)
+        self.local_map.update(frame_ds, new)
+        self.n_degraded_run = 0
+        self._advance(new, prior)
+        return self._estimate(new, False, "", g, sigma, len(source))

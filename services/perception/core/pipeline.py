@@ -1,0 +1,77 @@
+"""One perception frame: validate, deskew, KISS-ICP, detect, update the map."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import PerceptionConfig
+from .detection import FrameDetections, detect_obstacles
+from .obstacle_map import ObstacleMap, Track
+from .odometry import BasePrior, LidarOdometry, OdometryEstimate
+from .scan import BadScan, PreparedScan, prepare_scan
+
+__all__ = ["FrameResult", "PerceptionCore"]
+
+
+@dataclass
+class FrameResult:
+    odometry: OdometryEstimate
+    obstacles: list[Track]  # published tracks (confidence >= publish_confidence)
+    walls: np.ndarray  # (K, 4) wall segments x0 y0 x1 y1, odometry frame [m]
+    detections: FrameDetections | None  # this frame's raw detections (None if skipped)
+    bad_input: str  # "" or the reason the scan was skipped
+
+
+class PerceptionCore:
+    """The pure perception pipeline; one call of :meth:`process` per LiDAR frame."""
+
+    def __init__(self, cfg: PerceptionConfig | None = None):
+        self.cfg = cfg or PerceptionConfig()
+        self.odometry = LidarOdometry(self.cfg.odometry)
+        self.map = ObstacleMap(self.cfg.map, self.cfg.detection)
+        self.rng = np.random.default_rng(self.cfg.detection.seed)
+        self.bad_input: dict[str, int] = {}
+        self.frames = 0
+
+    def set_reference(self, prior: BasePrior) -> None:
+        """The base_state at the scenario start (see :meth:`LidarOdometry.set_reference`)."""
+        self.odometry.set_reference(prior)
+
+    def _count(self, reason: str) -> None:
+        self.bad_input[reason] = self.bad_input.get(reason, 0) + 1
+
+    def odometry_step(self, points, time_offsets, sensor_in_base, frame_period: float,
+                      prior: BasePrior | None) -> tuple[OdometryEstimate, PreparedScan | None, str]:
+        """Validate and register a frame; bad input is counted and skipped (degraded pose)."""
+        self.frames += 1
+        if prior is not None and not prior.valid():
+            self._count("base_state")
+            prior = None
+        c = self.cfg.odometry
+        try:
+            scan = prepare_scan(points, time_offsets, sensor_in_base, frame_period, c.min_range, c.max_range,
+                                c.min_points, self.odometry.deskew_twist(prior, float(frame_period)))
+        except BadScan as e:
+            self._count(e.reason)
+            return self.odometry.skip(prior, f"bad_scan:{e.reason}"), None, e.reason
+        return self.odometry.register(scan, prior), scan, ""
+
+    def detection_step(self, est: OdometryEstimate, scan: PreparedScan) -> FrameDetections:
+        """Detect in the registered frame and fold the detections into the map."""
+        R, t = est.pose[:3, :3], est.pose[:3, 3]
+        world = scan.points @ R.T + t
+        sensor_xy = (est.pose @ scan.sensor_in_base)[:2, 3]
+        det = detect_obstacles(world, sensor_xy, self.cfg.detection, self.map.walls.segments(), self.rng)
+        self.map.update(det.circles, det.walls, sensor_xy, det.band_points)
+        return det
+
+    def process(self, points, time_offsets, sensor_in_base, frame_period: float,
+                prior: BasePrior | None = None) -> FrameResult:
+        """One LiDAR frame (LidarScan arrays) and the base_state at its end -> odometry and obstacles."""
+        est, scan, bad = self.odometry_step(points, time_offsets, sensor_in_base, frame_period, prior)
+        det = None
+        if scan is not None and not (est.degraded and est.reason == "icp_rejected"):
+            det = self.detection_step(est, scan)
+        return FrameResult(est, self.map.published(), self.map.walls.segments(), det, bad)

@@ -1,0 +1,149 @@
+"""Walls: 2D RANSAC line runs in the height band, and their persistent merge."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["extract_wall_runs", "point_segment_distance", "WallMap"]
+
+
+def point_segment_distance(p: np.ndarray, segs: np.ndarray) -> np.ndarray:
+    """Distances (N, K) of points (N, 2) to segments (K, 4) x0 y0 x1 y1 [m]."""
+    if len(segs) == 0:
+        return np.full((len(p), 0), np.inf)
+    a = segs[:, :2][None]
+    b = segs[:, 2:][None]
+    ab = b - a
+    L2 = np.maximum(np.sum(ab**2, axis=2), 1e-12)
+    t = np.clip(np.sum((p[:, None] - a) * ab, axis=2) / L2, 0.0, 1.0)
+    q = a + t[..., None] * ab
+    return np.linalg.norm(p[:, None] - q, axis=2)
+
+
+def _fit_line(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(centroid, unit direction) by PCA."""
+    m = p.mean(axis=0)
+    _, _, vt = np.linalg.svd(p - m, full_matrices=False)
+    return m, vt[0]
+
+
+def extract_wall_runs(p2: np.ndarray, inlier_distance: float, min_inliers: int, min_length: float,
+                      max_gap: float, max_lines: int, iterations: int,
+                      rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Find long straight runs of points (walls) by sequential RANSAC on 2D points.
+
+    Returns segments (K, 4) and a boolean mask of the points that belong to them. A line's
+    inliers are split into runs at gaps > ``max_gap``; only runs of at least ``min_inliers``
+    points and ``min_length`` metres are walls (so a row of cylinders is never a wall).
+    """
+    n = len(p2)
+    used = np.zeros(n, dtype=bool)
+    tried = np.zeros(n, dtype=bool)
+    segs: list[np.ndarray] = []
+    fails = 0
+    for _ in range(max_lines):
+        free = np.flatnonzero(~used & ~tried)
+        if len(free) < min_inliers or fails >= 2:
+            break
+        q = p2[free]
+        ij = rng.integers(0, len(q), size=(iterations, 2))
+        d = q[ij[:, 1]] - q[ij[:, 0]]
+        L = np.linalg.norm(d, axis=1)
+        good = L > 0.2
+        if not good.any():
+            break
+        nrm = np.stack([-d[good, 1], d[good, 0]], axis=1) / L[good, None]
+        off = np.sum(nrm * q[ij[good, 0]], axis=1)
+        dist = np.abs(q @ nrm.T - off)  # (M, iters)
+        cnt = (dist < inlier_distance).sum(axis=0)
+        best = int(np.argmax(cnt))
+        if cnt[best] < min_inliers:
+            break
+        inl = dist[:, best] < inlier_distance
+        m, u = _fit_line(q[inl])
+        nv = np.array([-u[1], u[0]])
+        inl = np.abs((q - m) @ nv) < inlier_distance
+        t = (q[inl] - m) @ u
+        idx = free[inl]
+        order = np.argsort(t)
+        t, idx = t[order], idx[order]
+        breaks = np.flatnonzero(np.diff(t) > max_gap)
+        starts = np.concatenate([[0], breaks + 1])
+        ends = np.concatenate([breaks + 1, [len(t)]])
+        accepted = False
+        for s, e in zip(starts, ends):
+            if e - s >= min_inliers and t[e - 1] - t[s] >= min_length:
+                segs.append(np.concatenate([m + t[s] * u, m + t[e - 1] * u]))
+                used[idx[s:e]] = True
+                accepted = True
+        tried[idx] = True
+        fails = 0 if accepted else fails + 1
+    return (np.array(segs).reshape(-1, 4), used)
+
+
+@dataclass
+class _Wall:
+    normal: np.ndarray  # unit normal (2,)
+    offset: float  # n . p = offset
+    t0: float  # extent along the direction
+    t1: float
+    weight: float
+
+    def direction(self) -> np.ndarray:
+        return np.array([self.normal[1], -self.normal[0]])
+
+    def segment(self) -> np.ndarray:
+        u = self.direction()
+        base = self.normal * self.offset
+        return np.concatenate([base + self.t0 * u, base + self.t1 * u])
+
+
+class WallMap:
+    """Persistent wall segments in the odometry frame; new segments merge into collinear ones."""
+
+    def __init__(self, merge_angle_deg: float, merge_distance: float, merge_gap: float):
+        self.cos_tol = math.cos(math.radians(merge_angle_deg))
+        self.merge_distance = merge_distance
+        self.merge_gap = merge_gap
+        self.walls: list[_Wall] = []
+
+    def segments(self) -> np.ndarray:
+        return np.array([w.segment() for w in self.walls]).reshape(-1, 4)
+
+    def add(self, segs: np.ndarray) -> None:
+        for s in segs:
+            a, b = s[:2], s[2:]
+            L = float(np.linalg.norm(b - a))
+            if L < 1e-6:
+                continue
+            u = (b - a) / L
+            nrm = np.array([-u[1], u[0]])
+            merged = False
+            for w in self.walls:
+                if abs(float(w.normal @ nrm)) < self.cos_tol:
+                    continue
+                if max(abs(w.normal @ a - w.offset), abs(w.normal @ b - w.offset)) > self.merge_distance:
+                    continue
+                wu = w.direction()
+                ta, tb = sorted((float(wu @ a), float(wu @ b)))
+                if ta > w.t1 + self.merge_gap or tb < w.t0 - self.merge_gap:
+                    continue
+                n_new = nrm if w.normal @ nrm > 0 else -nrm
+                wt = w.weight + L
+                nn = (w.normal * w.weight + n_new * L) / wt
+                nn /= np.linalg.norm(nn)
+                mid = (a + b) / 2
+                w.offset = (w.offset * w.weight + float(n_new @ mid) * L) / wt
+                w.normal = nn
+                wu = w.direction()
+                ta, tb = sorted((float(wu @ a), float(wu @ b)))
+                w.t0, w.t1 = min(w.t0, ta), max(w.t1, tb)
+                w.weight = min(wt, 200.0)
+                merged = True
+                break
+            if not merged:
+                t0, t1 = float(u @ a), float(u @ b)
+                self.walls.append(_Wall(nrm, float(nrm @ a), min(t0, t1), max(t0, t1), L))
