@@ -1,0 +1,74 @@
+"""Typed, flat configuration of the Go2 bridge (one CLI flag per field)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .core.estimator import EstimatorConfig
+from .core.lowlevel import MotorMap
+from .core.remote import RemoteConfig
+from .core.safety import SafetyConfig
+from .dds import DdsConfig
+
+__all__ = ["Go2BridgeConfig"]
+
+
+@dataclass(frozen=True)
+class Go2BridgeConfig:
+    # DDS
+    domain_id: int = 0  # the Go2's DDS domain
+    interface: str = ""  # NIC on the robot's network (e.g. "eth0"); "" = Cyclone's choice
+    loopback: bool = False  # DDS on 127.0.0.1 only (the fake robot, tests)
+    dry_run: bool = False  # never create the rt/lowcmd writer: nothing is ever commanded
+    check_state_crc: bool = True  # reject rt/lowstate samples whose CRC is wrong
+    motor_map: str = "0,1,2,3,4,5,6,7,8,9,10,11"  # motor slot of each stack joint (FR FL RR RL x hip thigh calf)
+    # safety (core/safety.py)
+    cmd_timeout_ms: float = 50.0  # go2/low_cmd older than this -> damping [ms]
+    state_timeout_ms: float = 50.0  # rt/lowstate older than this -> not fresh [ms]
+    arm_samples: int = 100  # consecutive fresh ticks before leaving WAIT
+    damping_kd: float = 2.0  # [N*m*s/rad]
+    kp_max: float = 100.0  # [N*m/rad]
+    kd_max: float = 10.0  # [N*m*s/rad]
+    tau_max: float = 45.0  # [N*m]
+    estop_latch: bool = True
+    require_sport_mode_released: bool = True  # refuse while a writer on rt/sportmodestate exists
+    discovery_period_ms: float = 100.0  # how often the DDS discovery facts are re-read [ms]
+    # remote (core/remote.py)
+    publish_remote: bool = True  # Go2 remote -> teleop/command at 50 Hz
+    remote_v_max: float = 0.5  # [m/s]
+    remote_omega_max: float = 1.0  # [rad/s]
+    remote_deadman: str = "L1"
+    remote_estop: str = "L2+B"
+    # estimator (core/estimator.py)
+    publish_base_state: bool = True  # go2/base_state from the estimator
+    foot_force_scale: float = 1.0  # foot_force [N] = scale * (raw - offset)
+    foot_force_offset: float = 0.0
+    contact_force_low: float = 5.0  # [N] (after scaling)
+    contact_force_high: float = 30.0  # [N]
+
+    def dds(self) -> DdsConfig:
+        return DdsConfig(domain_id=self.domain_id, interface=self.interface, loopback=self.loopback)
+
+    def safety(self) -> SafetyConfig:
+        return SafetyConfig(cmd_timeout_ms=self.cmd_timeout_ms, state_timeout_ms=self.state_timeout_ms,
+                            arm_samples=self.arm_samples, damping_kd=self.damping_kd, kp_max=self.kp_max,
+                            kd_max=self.kd_max, tau_max=self.tau_max, estop_latch=self.estop_latch)
+
+    def remote(self) -> RemoteConfig:
+        return RemoteConfig(v_max=self.remote_v_max, omega_max=self.remote_omega_max,
+                            deadman_button=self.remote_deadman, estop_combo=tuple(self.remote_estop.split("+")))
+
+    def estimator(self) -> EstimatorConfig:
+        return EstimatorConfig(force_low=self.contact_force_low, force_high=self.contact_force_high)
+
+    def motors(self) -> MotorMap:
+        try:
+            slots = tuple(int(s) for s in self.motor_map.split(","))
+        except ValueError:
+            raise ValueError(f"motor_map: expected 12 comma-separated integers, got {self.motor_map!r}") from None
+        return MotorMap(slots)
+
+    def validate(self) -> None:
+        self.dds(), self.safety(), self.remote(), self.estimator(), self.motors()
+        if self.discovery_period_ms <= 0:
+            raise ValueError("discovery_period_ms must be > 0")
