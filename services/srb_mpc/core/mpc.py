@@ -224,7 +224,7 @@ class SRBNMPC:
         solver = proxsuite.proxqp.dense.QP(nv, 0, qp.C.shape[0], True)
         solver.settings.eps_abs = self.cfg.qp_eps
         solver.settings.eps_rel = 0.0
-        solver.settings.max_iter = 200
+        solver.settings.max_iter = 1000
         solver.settings.verbose = False
         solver.init(qp.H, qp.g, None, None, qp.C, qp.l, qp.u, qp.lb, qp.ub)
         solver.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START
@@ -243,10 +243,15 @@ class SRBNMPC:
         u_bar = None
         ok = True
         iters = 0
-        for _ in range(self.cfg.sqp_iters):
+        for it_sqp in range(self.cfg.sqp_iters):
             qp = self.build_qp(x0, x_ref, contact, feet, u_bar)
             u, ok_i, it = self._solve_qp(qp)
             iters += it
+            if not ok_i and it_sqp == 0 and u_bar is None and self._u_warm is not None:
+                # retry once from the gravity-sharing forces (a bad warm start can spoil the linearisation)
+                qp = self.build_qp(x0, x_ref, contact, feet, gravity_share(self.params, contact))
+                u, ok_i, it = self._solve_qp(qp)
+                iters += it
             ok = ok and ok_i and bool(np.all(np.isfinite(u)))
             if not ok:
                 break

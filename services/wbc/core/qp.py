@@ -152,29 +152,43 @@ class ProxsuiteWBCSolver:
         self.max_iter = max_iter
         self._solvers: dict[tuple[bool, ...], object] = {}
 
+    def _fresh(self, p: WBCProblem):
+        qp = proxsuite.proxqp.dense.QP(p.n, p.A.shape[0], p.C.shape[0], True)
+        qp.settings.eps_abs = self.eps_abs
+        qp.settings.eps_rel = 0.0
+        qp.settings.max_iter = self.max_iter
+        qp.settings.verbose = False
+        qp.init(p.H, p.g, p.A, p.b, p.C, p.l, p.u, p.lb, p.ub)
+        self._solvers[p.contact] = qp
+        return qp
+
     def solve(self, p: WBCProblem) -> WBCResult:
         t0 = time.perf_counter()
         qp = self._solvers.get(p.contact)
-        if qp is None:
-            qp = proxsuite.proxqp.dense.QP(p.n, p.A.shape[0], p.C.shape[0], True)
-            qp.settings.eps_abs = self.eps_abs
-            qp.settings.eps_rel = 0.0
-            qp.settings.max_iter = self.max_iter
-            qp.settings.verbose = False
-            qp.init(p.H, p.g, p.A, p.b, p.C, p.l, p.u, p.lb, p.ub)
-            self._solvers[p.contact] = qp
+        warm = qp is not None
+        if not warm:
+            qp = self._fresh(p)
         else:
             qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
             qp.update(p.H, p.g, p.A, p.b, p.C, p.l, p.u, p.lb, p.ub)
         qp.solve()
-        r = qp.results
-        ok = r.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
-        x = np.array(r.x)
-        ok = bool(ok and np.all(np.isfinite(x)))
+        ok, x, iters = self._read(qp)
+        if not ok and warm:  # a stale warm start can stall: retry once cold
+            qp = self._fresh(p)
+            qp.solve()
+            ok, x, it2 = self._read(qp)
+            iters += it2
         if not ok:
             self._solvers.pop(p.contact, None)
-        return WBCResult(x=x, found=ok, status=str(r.info.status).split(".")[-1], iterations=int(r.info.iter),
+        return WBCResult(x=x, found=ok, status=str(qp.results.info.status).split(".")[-1], iterations=iters,
                          solve_ms=1e3 * (time.perf_counter() - t0))
+
+    @staticmethod
+    def _read(qp) -> tuple[bool, np.ndarray, int]:
+        r = qp.results
+        x = np.array(r.x)
+        ok = r.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED and bool(np.all(np.isfinite(x)))
+        return bool(ok), x, int(r.info.iter)
 
 
 class OsqpWBCSolver:
