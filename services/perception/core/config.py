@@ -77,6 +77,7 @@ class DetectionCfg:
     voxel_size: float = 0.03  # open3d voxel grid before clustering [m]
     dbscan_eps: float = 0.20  # planar DBSCAN radius [m]
     dbscan_min_points: int = 3
+    max_detect_range: float = 5.0  # clusters farther from the sensor are ignored (too sparse) [m]
     min_radius: float = 0.03  # accepted circle radii [m]
     max_radius: float = 0.40
     max_fit_rms: float = 0.03  # circle fit RMS residual limit [m]

@@ -94,6 +94,9 @@ def detect_obstacles(points: np.ndarray, sensor_xy: np.ndarray, cfg: DetectionCf
         for lab in range(labels.max() + 1 if len(labels) else 0):
             c = q[labels == lab]
             m = c.mean(axis=0)
+            if np.linalg.norm(m - sensor_xy) > cfg.max_detect_range:
+                rej["range"] = rej.get("range", 0) + 1
+                continue
             extent = 2.0 * float(np.max(np.linalg.norm(c - m, axis=1)))
             if extent > cfg.max_cluster_extent:
                 _, s, vt = np.linalg.svd(c - m, full_matrices=False)

@@ -33,7 +33,7 @@ import numpy as np
 from .config import PlannerConfig
 from .models import wrap_angle
 
-__all__ = ["NX", "NU", "NlpLayout", "NmpcProblem", "build_nmpc", "reference_trajectory", "pack_obstacles"]
+__all__ = ["NX", "NU", "NlpLayout", "NmpcProblem", "build_nmpc", "stage_expressions", "reference_trajectory", "pack_obstacles"]
 
 NX = 3
 NU = 5  # u^R (2), u^H (2), delta (1)
@@ -161,49 +161,57 @@ def _wrap_sx(e):
     return ca.atan2(ca.sin(e), ca.cos(e))
 
 
+def stage_expressions(cfg: PlannerConfig, xk, uk, pc, xref_k):
+    """Stage k of (13): (f(x_k, u_k), phi (6), inequality rows [CBF (10)/(11), inner], wrapped e_k).
+
+    ``pc`` = [theta-hat (4), g (3), lambda (1), obstacles (3 n_max), active (n_max)];
+    CBF rows are psi_l - delta_k (>= 0), inner rows h^in_l(f) - (1 - gamma_in) h^in_l(x) (>= 0).
+    """
+    n_obs = cfg.max_obstacles
+    theta, goal, lam = pc[0:4], pc[4:7], pc[7]
+    o = ca.reshape(pc[8:8 + 3 * n_obs], 3, n_obs).T
+    active = pc[8 + 3 * n_obs:8 + 4 * n_obs]
+    t1xy, t1a, t2, t3 = theta[0], theta[1], theta[2], theta[3]
+    ts = cfg.ts
+    ur, uh, dk = uk[0:2], uk[2:4], uk[4]
+    u = lam * ur + (1 - lam) * uh  # (2)
+    c, s = ca.cos(xk[2]), ca.sin(xk[2])
+    fx = ca.vertcat(xk[0] + ts * c * u[0], xk[1] + ts * s * u[0], xk[2] + ts * u[1])  # (1), (3) Euler
+    # (6): B^T C^T M(theta1)(C(a + B u^H) - g) + M(theta2) u^H - theta3 sum_l B^T C_xy^T (..)/||..||^2
+    xh = ca.vertcat(xk[0] + ts * c * uh[0], xk[1] + ts * s * uh[0], xk[2] + ts * uh[1])
+    dxh = xh[0] - o[:, 0]
+    dyh = xh[1] - o[:, 1]
+    bar = ca.sum1(active * ts * (c * dxh + s * dyh) / (dxh**2 + dyh**2))
+    phi_v = t1xy * ts * (c * (xh[0] - goal[0]) + s * (xh[1] - goal[1])) + t2 * uh[0] - t3 * bar
+    phi_w = t1a * ts * _wrap_sx(xh[2] - goal[2]) + t2 * uh[1]
+    dist_now = ca.sqrt((xk[0] - o[:, 0]) ** 2 + (xk[1] - o[:, 1]) ** 2)
+    dist_next = ca.sqrt((fx[0] - o[:, 0]) ** 2 + (fx[1] - o[:, 1]) ** 2)
+    rows = [(dist_next - cfg.d_th) - (1 - cfg.gamma) * (dist_now - cfg.d_th) - dk]  # (10)/(11) with slack
+    if cfg.hard_barrier:
+        r_in = o[:, 2] + cfg.robot_radius + cfg.hard_margin
+        rows.append((dist_next - r_in) - (1 - cfg.gamma_hard) * (dist_now - r_in))
+    e = ca.vertcat(xk[0] - xref_k[0], xk[1] - xref_k[1], _wrap_sx(xk[2] - xref_k[2]))
+    return fx, ca.vertcat(phi_v, phi_w), ca.vertcat(*rows), e
+
+
 def build_nmpc(cfg: PlannerConfig) -> NmpcProblem:
     """Build the NLP (13) for ``cfg`` (horizon, weights, gamma, d_th, obstacle slots)."""
     N, n_obs = cfg.horizon, cfg.max_obstacles
     L = NlpLayout(N, n_obs, cfg.hard_barrier)
     w = ca.SX.sym("w", L.n_w)
     p = ca.SX.sym("p", L.n_p)
-    x0, theta, goal, lam = p[0:3], p[3:7], p[7:10], p[10]
-    o = ca.reshape(p[11:11 + 3 * n_obs], 3, n_obs).T  # (n_obs, 3) rows (x, y, r)
-    active = p[11 + 3 * n_obs:11 + 4 * n_obs]
+    pc = p[3:11 + 4 * n_obs]
     xref = ca.reshape(p[11 + 4 * n_obs:], NX, N + 1)
-    t1xy, t1a, t2, t3 = theta[0], theta[1], theta[2], theta[3]
-    ts = cfg.ts
-    r_in = o[:, 2] + cfg.robot_radius + cfg.hard_margin
-
     sq = lambda v: [math.sqrt(q) for q in v]  # noqa: E731
     sq_q, sq_p, sq_r, sq_h = sq(cfg.q_r), sq(cfg.p_r), sq(cfg.r_r), sq(cfg.r_h)
     res, g = [], []
     for k in range(N):
         xk, uk = w[L.x_index(k)], w[L.u_index(k)]
-        xk1 = w[L.x_index(k + 1)]
-        ur, uh, dk = uk[0:2], uk[2:4], uk[4]
-        u = lam * ur + (1 - lam) * uh
-        c, s = ca.cos(xk[2]), ca.sin(xk[2])
-        fx = ca.vertcat(xk[0] + ts * c * u[0], xk[1] + ts * s * u[0], xk[2] + ts * u[1])  # (3)
-        g.append(fx - xk1)
-        # (6) at (x_k, u^H_k): B^T C^T M(theta1)(C(a + B u^H) - g) + M(theta2) u^H - theta3 sum ...
-        xh = ca.vertcat(xk[0] + ts * c * uh[0], xk[1] + ts * s * uh[0], xk[2] + ts * uh[1])
-        dxh = xh[0] - o[:, 0]
-        dyh = xh[1] - o[:, 1]
-        bar = ca.sum1(active * ts * (c * dxh + s * dyh) / (dxh**2 + dyh**2))
-        phi_v = t1xy * ts * (c * (xh[0] - goal[0]) + s * (xh[1] - goal[1])) + t2 * uh[0] - t3 * bar
-        phi_w = t1a * ts * _wrap_sx(xh[2] - goal[2]) + t2 * uh[1]
-        g.append(ca.vertcat(phi_v, phi_w))
-        # (10)/(11): h(f(x_k, u_k)) - (1 - gamma) h(x_k) >= delta_k, every obstacle
-        dist_now = ca.sqrt((xk[0] - o[:, 0]) ** 2 + (xk[1] - o[:, 1]) ** 2)
-        dist_next = ca.sqrt((fx[0] - o[:, 0]) ** 2 + (fx[1] - o[:, 1]) ** 2)
-        g.append((dist_next - cfg.d_th) - (1 - cfg.gamma) * (dist_now - cfg.d_th) - dk)
-        if L.hard:
-            g.append((dist_next - r_in) - (1 - cfg.gamma_hard) * (dist_now - r_in))
-        e = ca.vertcat(xk[0] - xref[0, k], xk[1] - xref[1, k], _wrap_sx(xk[2] - xref[2, k]))
+        fx, phi, ineq, e = stage_expressions(cfg, xk, uk, pc, xref[:, k])
+        g += [fx - w[L.x_index(k + 1)], phi, ineq]
         res += [sq_q[i] * e[i] for i in range(3)]
-        res += [sq_r[i] * ur[i] for i in range(2)] + [sq_h[i] * uh[i] for i in range(2)]
-        res.append(math.sqrt(cfg.w) * dk)
+        res += [sq_r[i] * uk[i] for i in range(2)] + [sq_h[i] * uk[2 + i] for i in range(2)]
+        res.append(math.sqrt(cfg.w) * uk[4])
     xN = w[L.x_index(N)]
     eN = ca.vertcat(xN[0] - xref[0, N], xN[1] - xref[1, N], _wrap_sx(xN[2] - xref[2, N]))
     res += [sq_p[i] * eN[i] for i in range(3)]

@@ -110,7 +110,7 @@ class KinematicCfg:
     v_max: float = 0.4  # |v| saturation [m/s] (the paper's blended-command bound)
     omega_max: float = 0.8  # |omega| saturation [rad/s]
     cmd_timeout_s: float = 0.5  # older cmd_vel -> stand still [s]
-    base_height: float | None = None  # [m]; None: feet just on the floor in the home pose
+    base_height: float = 0.0  # [m]; <= 0: feet just on the floor in the home pose (0.2884 m)
 
     def __post_init__(self) -> None:
         _pos("kinematic.v_max", self.v_max)
@@ -125,7 +125,7 @@ class SimCfg:
     physics_dt: float = 0.001  # MuJoCo time step [s], <= 1 ms
     tick_s: float = 0.002  # control tick = clock period [s], an integer multiple of physics_dt
     seed: int = 0  # noise seed (LiDAR, estimator, IMU)
-    init_base_height: float | None = None  # [m]; None: feet just touching the floor in the home pose
+    init_base_height: float = 0.0  # [m]; <= 0: feet just touching the floor in the home pose (0.2884 m)
     fall_height: float = 0.15  # base height below which the robot has fallen [m]
     fall_angle: float = 1.0  # |roll| or |pitch| above which it has fallen [rad]
     lowlevel: LowLevelCfg = field(default_factory=LowLevelCfg)

@@ -95,9 +95,9 @@ class SimCore:
         self.kinematic = cfg.kinematic.enabled
         h_contact = home_contact_height()
         if self.kinematic:
-            h0 = cfg.kinematic.base_height if cfg.kinematic.base_height is not None else h_contact
+            h0 = cfg.kinematic.base_height if cfg.kinematic.base_height > 0 else h_contact
         else:
-            h0 = cfg.init_base_height if cfg.init_base_height is not None else h_contact
+            h0 = cfg.init_base_height if cfg.init_base_height > 0 else h_contact
         phys = PhysicsOptions(timestep=cfg.physics_dt)
         if scenario is None:
             xml = robot_mjcf(floor=True, base_height=h0, lidar=cfg.lidar_mount, physics=phys)

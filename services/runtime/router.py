@@ -1,0 +1,64 @@
+"""The stack's Zenoh router: a router-mode Zenoh session (the same Rust router as zenohd).
+
+``python -m services.runtime.router --listen tcp/127.0.0.1:7447``. On a LAN the robot runs
+it listening on its LAN address, and the workstation's services ``--connect`` to it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+import threading
+
+from .cli import setup_logging
+
+__all__ = ["main", "router_config"]
+
+
+def router_config(listen: list[str], config_file: str = ""):
+    import zenoh
+
+    if config_file:
+        conf = zenoh.Config.from_file(config_file)
+    else:
+        conf = zenoh.Config()
+        conf.insert_json5("mode", '"router"')
+        conf.insert_json5("listen/endpoints", json.dumps(listen))
+        conf.insert_json5("scouting/multicast/enabled", "false")
+    return conf
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m services.runtime.router",
+                                description="Run the Zenoh router of a Tandem stack.")
+    p.add_argument("--listen", action="append", metavar="ENDPOINT",
+                   help="endpoint to listen on, repeatable (default tcp/127.0.0.1:7447)")
+    p.add_argument("--zenoh-config", default="", help="router JSON5 config file (TLS, auth, ACL)")
+    p.add_argument("--log-level", default="INFO")
+    a = p.parse_args(argv)
+    setup_logging("router", a.log_level)
+    log = logging.getLogger("router")
+    import zenoh
+
+    listen = a.listen or ["tcp/127.0.0.1:7447"]
+    try:
+        session = zenoh.open(router_config(listen, a.zenoh_config))
+    except Exception as exc:
+        log.error("cannot start the router on %s: %s", ", ".join(listen), exc)
+        return 2
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    log.info("router %s listening on %s", session.zid(), ", ".join(listen))
+    print("ROUTER READY", flush=True)
+    stop.wait()
+    session.close()
+    log.info("router stopped")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

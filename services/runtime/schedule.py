@@ -1,0 +1,88 @@
+"""Release schedules on the stack clock (pure integer arithmetic, no clocks).
+
+A service of rate ``r`` [Hz] has release times ``t_n = n / r``. On a tick of period ``P``
+[ns] it is *released* at the first tick at or after each release time:
+``k_n = ceil(n * 1e9 / (r * P))``. 60 Hz on a 2 ms tick releases at 16 or 18 ms spacing,
+60 times per second exactly. Rates are taken as exact rationals (``Fraction``), so 1/3 Hz or
+66.666... Hz work without drift.
+
+Logical execution time: a release at tick ``k_n`` makes its outputs visible at its
+*deadline* tick, by default the next release ``k_{n+1}``, or ``k_n + deadline_ticks`` when a
+shorter deadline is declared (never later than the next release).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from fractions import Fraction
+
+__all__ = ["Schedule", "ScheduleError"]
+
+NS_PER_S = 1_000_000_000
+
+
+class ScheduleError(ValueError):
+    """An impossible rate, period or deadline."""
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """Releases of one service on a tick of ``period_ns``."""
+
+    rate_hz: Fraction
+    period_ns: int
+    deadline_ticks: int = 0  # 0: next release
+
+    @classmethod
+    def make(cls, rate_hz: float | Fraction, period_ns: int, deadline_ms: float | None = None) -> "Schedule":
+        rate = Fraction(rate_hz).limit_denominator(1_000_000) if not isinstance(rate_hz, Fraction) else rate_hz
+        if rate <= 0:
+            raise ScheduleError(f"rate_hz must be positive, got {rate_hz}")
+        if period_ns <= 0:
+            raise ScheduleError(f"period_ns must be positive, got {period_ns}")
+        if rate * period_ns > NS_PER_S:
+            raise ScheduleError(f"rate {float(rate)} Hz is faster than the tick ({NS_PER_S / period_ns:g} Hz)")
+        dl = 0
+        if deadline_ms is not None and deadline_ms > 0:
+            dl = max(1, -(-int(round(deadline_ms * 1e6)) // period_ns))
+        return cls(rate, period_ns, dl)
+
+    def release_tick(self, n: int) -> int:
+        """Tick of release n (ceil(n * 1e9 / (r * P)))."""
+        num = n * NS_PER_S * self.rate_hz.denominator
+        den = self.rate_hz.numerator * self.period_ns
+        return -(-num // den)
+
+    def index_at_or_after(self, tick: int) -> int:
+        """Smallest n with release_tick(n) >= tick."""
+        if tick <= 0:
+            return 0
+        # release_tick(n) >= tick  <=>  n * 1e9 * den_r >= (tick - 1) * num_r * P + 1 ... solve directly
+        num_r, den_r = self.rate_hz.numerator, self.rate_hz.denominator
+        n = ((tick - 1) * num_r * self.period_ns) // (NS_PER_S * den_r)
+        while self.release_tick(n) < tick:
+            n += 1
+        while n > 0 and self.release_tick(n - 1) >= tick:
+            n -= 1
+        return n
+
+    def is_release(self, tick: int) -> bool:
+        return self.release_tick(self.index_at_or_after(tick)) == tick
+
+    def deadline_of(self, n: int) -> int:
+        """Tick at which the outputs of release n become visible."""
+        nxt = self.release_tick(n + 1)
+        if self.deadline_ticks:
+            return min(self.release_tick(n) + self.deadline_ticks, nxt)
+        return nxt
+
+    def releases_in(self, start_tick: int, end_tick: int) -> list[int]:
+        """Release ticks k with start_tick <= k < end_tick."""
+        out = []
+        n = self.index_at_or_after(start_tick)
+        while True:
+            k = self.release_tick(n)
+            if k >= end_tick:
+                return out
+            out.append(k)
+            n += 1

@@ -1,0 +1,44 @@
+"""Rolling statistics for health: compute time percentiles and achieved rate."""
+
+from __future__ import annotations
+
+import threading
+from collections import deque
+
+import numpy as np
+
+__all__ = ["RollingStats"]
+
+
+class RollingStats:
+    """Thread-safe ring of the last ``n`` compute times [ms] and release stamps [ns]."""
+
+    def __init__(self, n: int = 2000) -> None:
+        self._compute = deque(maxlen=n)
+        self._stamps = deque(maxlen=n)
+        self._lock = threading.Lock()
+        self.releases = 0
+        self.max_ms = 0.0
+
+    def add(self, stamp_ns: int, compute_ms: float) -> None:
+        with self._lock:
+            self._compute.append(compute_ms)
+            self._stamps.append(stamp_ns)
+            self.releases += 1
+            if compute_ms > self.max_ms:
+                self.max_ms = compute_ms
+
+    def summary(self, window_ns: int = 2_000_000_000) -> tuple[float, float, float, float]:
+        """(p50 ms, p99 ms, max ms since start, achieved rate Hz over the last window of stack time)."""
+        with self._lock:
+            c = np.asarray(self._compute, dtype=float)
+            s = np.asarray(self._stamps, dtype=np.int64)
+        if c.size == 0:
+            return 0.0, 0.0, 0.0, 0.0
+        p50, p99 = np.percentile(c, [50, 99])
+        rate = 0.0
+        if s.size >= 2:
+            recent = s[s >= s[-1] - window_ns]
+            if recent.size >= 2 and recent[-1] > recent[0]:
+                rate = (recent.size - 1) * 1e9 / float(recent[-1] - recent[0])
+        return float(p50), float(p99), float(self.max_ms), rate

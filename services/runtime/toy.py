@@ -1,0 +1,122 @@
+"""Toy services for testing the runtime: a clock master and rate-R services.
+
+A toy service publishes one counter message per release on ``toy/<name>`` and records,
+for every release, what it consumed from the other toy topics (producer, producer's
+release tick, visibility stamp). At stop it writes that log as JSON to ``--record FILE``
+together with a SHA-256 digest of it, so tests can check logical execution time exactly and
+compare runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import sys
+import time
+from dataclasses import dataclass
+
+from shared_msgs import Header, topics
+from shared_msgs.codec import f64, i64, message, text
+from shared_msgs.topics import Topic
+
+from .cli import service_main
+from .config import RuntimeConfig
+from .node import Node
+
+__all__ = ["ToyMsg", "ToyService", "ToyMaster", "main"]
+
+
+@message("ToyMsg")
+class ToyMsg:
+    header: Header
+    producer: str = text()
+    release_tick: int = i64(0)
+    value: float = f64(0.0)
+
+
+def toy_topic(name: str) -> Topic:
+    return Topic(f"toy/{name}", ToyMsg, 0)
+
+
+@dataclass
+class ToyCfg:
+    name: str = "toy"
+    rate_hz: float = 10.0
+    deadline_ms: float = 0.0  # 0: next release
+    listen: str = ""  # comma-separated toy names to consume
+    work_ms: float = 0.0  # busy work per release [ms] (wall time; must not change results)
+    record: str = ""  # write the consumption log here at stop
+
+
+class ToyService(Node):
+    SERVICE = "toy"
+
+    def __init__(self, cfg: ToyCfg, rt: RuntimeConfig) -> None:
+        super().__init__(rt, name=cfg.name, rate_hz=cfg.rate_hz, deadline_ms=cfg.deadline_ms or None)
+        self.cfg = cfg
+        self.out = self.publisher(toy_topic(cfg.name))
+        self.ins = {n: self.latest(toy_topic(n)) for n in cfg.listen.split(",") if n}
+        self.log_rows: list = []
+
+    def step(self, t_ns: int) -> None:
+        if self.cfg.work_ms > 0:
+            t_end = time.perf_counter() + self.cfg.work_ms / 1e3
+            while time.perf_counter() < t_end:
+                pass
+        seen = {}
+        for n, inp in self.ins.items():
+            m = inp.get()
+            seen[n] = None if m is None else [m.release_tick, m.header.stamp_ns, m.value]
+        self.log_rows.append([self.tick, seen])
+        self.out.put(ToyMsg(header=Header(), producer=self.name, release_tick=self.tick, value=float(self.tick) * 0.5))
+
+    def on_stop(self) -> None:
+        if self.cfg.record:
+            blob = json.dumps(self.log_rows, sort_keys=True)
+            with open(self.cfg.record, "w") as f:
+                json.dump({"service": self.name, "rows": self.log_rows,
+                           "digest": hashlib.sha256(blob.encode()).hexdigest(),
+                           "deadline_misses": self.deadline_misses, "bad_messages": self.bad_messages}, f)
+
+
+class ToyMaster(Node):
+    """A 500 Hz clock master with no physics: publishes a tick counter on toy/master."""
+
+    SERVICE = "toy_master"
+
+    def __init__(self, cfg: ToyCfg, rt: RuntimeConfig) -> None:
+        rt.clock_master = True
+        super().__init__(rt, name=cfg.name, rate_hz=1e9 / rt.tick_ns, clock_master=True)
+        self.cfg = cfg
+        self.out = self.publisher(toy_topic(cfg.name))
+        self.ins = {n: self.latest(toy_topic(n)) for n in cfg.listen.split(",") if n}
+        self.log_rows: list = []
+
+    step = ToyService.step
+    on_stop = ToyService.on_stop
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    master = "--master" in argv
+    if master:
+        argv.remove("--master")
+
+    def extra(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--master", action="store_true", help="run as the clock master")
+        p.add_argument("--expect", default="", help="master: comma-separated services to wait for")
+        p.add_argument("--duration", type=float, default=0.0, help="master: stack seconds to run")
+
+    def overrides(a):
+        if not master:
+            return {}
+        return {"clock_master": True, "expect": [e for e in a.expect.split(",") if e], "duration_s": a.duration}
+
+    return service_main(ToyMaster if master else ToyService, ToyCfg, argv,
+                        description="Toy service for runtime tests.", name="runtime.toy",
+                        extra_args=extra, runtime_overrides=overrides)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,141 @@
+"""The sim bridge on the runtime: clock master, 500 Hz, physics in ``advance``.
+
+Per tick k (lockstep: after every service due at k has delivered):
+  step(k)    read ``go2/low_cmd`` (and ``planner/cmd_vel`` in kinematic mode) as visible at k;
+             publish the state at k: ``go2/low_state``, ``go2/base_state``, ``sim/truth``,
+             and ``go2/lidar`` at frame ends; the runtime then publishes ``clock`` k;
+  advance(k) physics from k to k+1 under the command visible at k (the WBC's command from
+             release k-1: one tick of transport latency, as on the robot).
+Every output is stamped by the runtime with its visibility time; for ``go2/lidar`` that is
+the frame end, so the frame starts at ``stamp_ns - frame_period`` and point i was measured
+at ``stamp_ns - frame_period + time_offsets[i]``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import logging
+import time
+from dataclasses import dataclass
+
+from deploy.scenario import load_scenario
+from services.runtime import Node, RuntimeConfig
+from shared_msgs import topics
+
+from .core import SimCfg, SimCore
+
+__all__ = ["SimBridgeCfg", "SimBridgeNode"]
+
+log = logging.getLogger("sim_bridge")
+
+
+@dataclass(frozen=True)
+class SimBridgeCfg(SimCfg):
+    """SimCfg plus the scenario and the node's own options."""
+
+    scenario: str = "lab_gA"  # scenario file or shipped name (deploy/scenarios)
+    viewer_every_ticks: int = 8  # --viewer: sync the passive viewer every this many ticks
+    summary: str = ""  # write a JSON summary (digest, counters, final truth) here at stop
+
+
+class SimBridgeNode(Node):
+    SERVICE = "sim_bridge"
+
+    def __init__(self, cfg: SimBridgeCfg, rt: RuntimeConfig, args=None):
+        kin = bool(getattr(args, "kinematic", False))
+        if kin and not cfg.kinematic.enabled:
+            cfg = dataclasses.replace(cfg, kinematic=dataclasses.replace(cfg.kinematic, enabled=True))
+        rt.clock_master = True
+        rt.tick_ns = cfg.tick_ns
+        super().__init__(rt, name="sim_bridge", rate_hz=1e9 / cfg.tick_ns, clock_master=True)
+        self.cfg = cfg
+        self.core = SimCore(load_scenario(cfg.scenario), cfg)
+        self.low_cmd = self.latest(topics.LOW_CMD, max_age_ms=cfg.lowlevel.watchdog_ms)
+        self.cmd_vel = self.latest(topics.CMD_VEL, max_age_ms=cfg.kinematic.cmd_timeout_s * 1e3)
+        self.pub_low = self.publisher(topics.LOW_STATE)
+        self.pub_base = self.publisher(topics.BASE_STATE)
+        self.pub_truth = self.publisher(topics.SIM_TRUTH)
+        self.pub_lidar = self.publisher(topics.LIDAR)
+        self._pending = None
+        self._cmd = None
+        self._vel = None
+        self.physics_ms = 0.0
+        self.lidar_ms = 0.0
+        self.viewer = None
+        self._want_viewer = bool(getattr(args, "viewer", False))
+        self._truth_hash = hashlib.sha256()
+        self._last_truth = None
+
+    def on_start(self) -> None:
+        if self._want_viewer:
+            try:
+                import mujoco.viewer
+
+                self.viewer = mujoco.viewer.launch_passive(self.core.m, self.core.d)
+            except Exception as exc:  # no display: keep running headless
+                self.log.error("--viewer: cannot open the MuJoCo viewer (%s); running headless", exc)
+        self.log.info("scenario %s, %s mode, physics dt %g s, %d substeps per tick",
+                      self.core.scenario.name, "kinematic" if self.core.kinematic else "dynamic",
+                      self.cfg.physics_dt, self.cfg.substeps)
+
+    def step(self, t_ns: int) -> None:
+        self._cmd = self.low_cmd.get()
+        self._vel = self.cmd_vel.get()
+        out = self._pending
+        if out is None:  # tick 0: the initial state
+            out = self.core._outputs()
+        self.pub_low.put(out.low_state)
+        self.pub_base.put(out.base_state)
+        self.pub_truth.put(out.truth)
+        if out.lidar is not None:
+            self.pub_lidar.put(out.lidar)
+        tr = out.truth
+        self._truth_hash.update(tr.position.tobytes() + tr.quat.tobytes() + tr.tick.to_bytes(8, "little"))
+        self._last_truth = tr
+
+    def advance(self, t_ns: int) -> None:
+        t0 = time.perf_counter()
+        out = self.core.step(self._cmd, self._vel)
+        self.physics_ms = (time.perf_counter() - t0) * 1e3 - out.lidar_ms
+        if out.lidar is not None:
+            self.lidar_ms = out.lidar_ms
+        self._pending = out
+        if self.viewer is not None and self.core.tick % self.cfg.viewer_every_ticks == 0:
+            if self.viewer.is_running():
+                self.viewer.sync()
+            else:
+                self.request_stop()
+
+    def health_state(self) -> str:
+        mode = self.core.ll.mode
+        return "fallback" if mode in ("watchdog", "damping", "startup_damping") and not self.core.kinematic else "ok"
+
+    def health_detail(self) -> dict:
+        d = self.core.counters()
+        d.update({"physics_ms": round(self.physics_ms, 4), "lidar_frame_ms": round(self.lidar_ms, 3),
+                  "scenario": self.core.scenario.name})
+        return d
+
+    def on_stop(self) -> None:
+        if self.viewer is not None:
+            try:
+                self.viewer.close()
+            except Exception:
+                pass
+        if self.cfg.summary:
+            tr = self._last_truth
+            summary = {
+                "truth_digest": self._truth_hash.hexdigest(),
+                "core_digest": self.core.truth_digest(),
+                "counters": self.core.counters(),
+                "bad_messages": self.bad_messages,
+                "final_truth": None if tr is None else {
+                    "tick": tr.tick, "position": tr.position.tolist(), "quat": tr.quat.tolist(),
+                    "fell": tr.fell, "fell_latched": tr.fell_latched,
+                    "obstacle_contacts_total": tr.obstacle_contacts_total,
+                },
+            }
+            with open(self.cfg.summary, "w") as f:
+                json.dump(summary, f, indent=1)
