@@ -1,0 +1,74 @@
+"""A plain joint PD to the home pose as a real service (for the process-level sim test).
+
+``python -m tests.sim_bridge.pd_node --summary FILE`` with the runtime flags. Publishes
+``go2/low_cmd`` at 500 Hz (deadline one tick) from the visible ``go2/low_state``; records
+every ``sim/truth`` it sees and writes a summary at stop.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+
+from services.go2_model import HOME_JOINT_ANGLES
+from services.runtime import Node, RuntimeConfig, service_main
+from shared_msgs import Header, LowCmd, topics
+
+
+@dataclass
+class PdCfg:
+    kp: float = 60.0
+    kd: float = 5.0
+    stop_after_s: float = 0.0  # > 0: stop sending commands after this much stack time (watchdog test)
+    summary: str = ""
+
+
+class PdNode(Node):
+    SERVICE = "pd_test"
+
+    def __init__(self, cfg: PdCfg, rt: RuntimeConfig):
+        super().__init__(rt, name="pd_test", rate_hz=500.0, deadline_ms=2.0)
+        self.cfg = cfg
+        self.state = self.latest(topics.LOW_STATE)
+        self.truth = self.queue(topics.SIM_TRUTH)
+        self.out = self.publisher(topics.LOW_CMD)
+        self.seen = 0
+        self.fell = False
+        self.min_z = 1e9
+        self.last = None
+        self.lidar = self.queue(topics.LIDAR)
+        self.lidar_frames = 0
+        self.cmds = 0
+
+    def step(self, t_ns: int) -> None:
+        for tr in self.truth.drain():
+            self.seen += 1
+            self.fell |= tr.fell
+            self.min_z = min(self.min_z, float(tr.position[2]))
+            self.last = tr
+        self.lidar_frames += len(self.lidar.drain())
+        if self.cfg.stop_after_s > 0 and t_ns >= self.cfg.stop_after_s * 1e9:
+            return
+        z = np.zeros(12)
+        self.out.put(LowCmd(header=Header(), q=HOME_JOINT_ANGLES.copy(), dq=z, kp=np.full(12, self.cfg.kp),
+                            kd=np.full(12, self.cfg.kd), tau=z.copy()))
+        self.cmds += 1
+
+    def on_stop(self) -> None:
+        if self.cfg.summary:
+            with open(self.cfg.summary, "w") as f:
+                json.dump({"truth_seen": self.seen, "fell": self.fell, "min_z": self.min_z, "cmds": self.cmds,
+                           "lidar_frames": self.lidar_frames,
+                           "last_tick": None if self.last is None else self.last.tick,
+                           "last_position": None if self.last is None else self.last.position.tolist()}, f)
+
+
+def main(argv=None) -> int:
+    return service_main(PdNode, PdCfg, argv, description="plain joint PD test service", name="pd_test")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,93 @@
+"""The sim bridge as a real process on Zenoh, in lockstep with a PD service (issue 4, item 11)."""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _env() -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    return env
+
+
+@pytest.fixture
+def router():
+    port = _free_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    p = subprocess.Popen([sys.executable, "-m", "services.runtime.router", "--listen", ep], cwd=ROOT, env=_env(),
+                         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    t_end = time.time() + 20
+    line = ""
+    while time.time() < t_end:
+        line = p.stdout.readline()
+        if "ROUTER READY" in line:
+            break
+    assert "ROUTER READY" in line, "router did not start"
+    yield ep
+    p.terminate()
+    try:
+        p.wait(10)
+    except subprocess.TimeoutExpired:
+        p.kill()
+
+
+def _run_pair(ep: str, tmp: Path, tag: str, duration: float, pd_args: list[str] = (), sim_args: list[str] = ()):
+    sim_sum = tmp / f"sim_{tag}.json"
+    pd_sum = tmp / f"pd_{tag}.json"
+    # client mode: with gossip and multicast off, peers do not reach each other through the router
+    common = ["--connect", ep, "--zenoh-mode", "client", "--log-level", "WARNING"]
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "services.sim_bridge", "--scenario", "lab_gA", "--expect", "pd_test",
+         "--duration", str(duration), "--summary", str(sim_sum), *sim_args, *common],
+        cwd=ROOT, env=_env(), stderr=subprocess.PIPE, text=True)
+    pd = subprocess.Popen(
+        [sys.executable, "-m", "tests.sim_bridge.pd_node", "--summary", str(pd_sum), *pd_args, *common],
+        cwd=ROOT, env=_env(), stderr=subprocess.PIPE, text=True)
+    try:
+        _, sim_err = sim.communicate(timeout=150)
+        _, pd_err = pd.communicate(timeout=30)
+    finally:
+        for p in (sim, pd):
+            if p.poll() is None:
+                p.kill()
+    assert sim.returncode == 0, sim_err[-3000:]
+    assert pd.returncode == 0, pd_err[-3000:]
+    return json.loads(sim_sum.read_text()), json.loads(pd_sum.read_text())
+
+
+def test_plain_pd_over_zenoh_holds_home_pose_5s_and_is_deterministic(router, tmp_path):
+    sim, pd = _run_pair(router, tmp_path, "a", 5.0)
+    assert sim["final_truth"]["tick"] == 2499  # the state published at the last release
+    assert not sim["final_truth"]["fell_latched"] and not pd["fell"]
+    assert pd["min_z"] > 0.24
+    assert pd["truth_seen"] >= 2490 and pd["lidar_frames"] >= 49
+    c = sim["counters"]
+    # every command is new at its tick once the runtime's subscriber callbacks keep FIFO order
+    # (zenoh's indirect callbacks can reorder low_cmd behind lockstep/done: see docs/sim_bridge.md)
+    assert c["cmds_rejected"] == 0 and c["watchdog_trips"] == 0 and c["cmds_accepted"] >= 2000
+    sim2, _ = _run_pair(router, tmp_path, "b", 1.0)
+    sim3, _ = _run_pair(router, tmp_path, "c", 1.0)
+    assert sim2["core_digest"] == sim3["core_digest"] and sim2["truth_digest"] == sim3["truth_digest"]
+
+
+def test_watchdog_damps_when_the_controller_goes_silent(router, tmp_path):
+    sim, pd = _run_pair(router, tmp_path, "w", 1.0, pd_args=["--stop-after-s", "0.5"])
+    c = sim["counters"]
+    assert c["watchdog_trips"] == 1 and c["mode"] == "watchdog"
