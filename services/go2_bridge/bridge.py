@@ -172,6 +172,24 @@ class Go2Bridge:
                 published = True
         return TickResult(d, res_state, res_base, res_teleop, published)
 
+    def damp_out(self, duration_s: float = 0.2, period_s: float = 0.002) -> int:
+        """On shutdown: send damping for ``duration_s`` if the bridge was commanding (never in dry run).
+
+        The robot holds its last command when rt/lowcmd stops, so a bridge that goes away
+        leaves damping, not a PD target, behind. Paced with sleep: call it only at stop.
+        """
+        import time
+
+        if self.link.writer is None or not self.safety.armed:
+            return 0
+        payload = encode_lowcmd(self.safety._damp, self.motor_map).payload
+        n = max(1, int(round(duration_s / period_s)))
+        for _ in range(n):
+            self.link.write_raw(payload)
+            self.n.lowcmd_written += 1
+            time.sleep(period_s)
+        return n
+
     def health(self) -> dict:
         d = self.last_decision
         return {
