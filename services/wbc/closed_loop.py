@@ -1,10 +1,13 @@
-"""In-process closed loop: MuJoCo Go2 + SRB NMPC (60 Hz) + WBC (500 Hz) on the stack's 2 ms tick schedule.
+"""In-process closed loop: the sim bridge's SimCore (MuJoCo Go2, the Go2 joint law, estimator
+noise) + SRB NMPC (60 Hz) + WBC (500 Hz) on the stack's 2 ms tick schedule.
 
 Same timing as the lockstep runtime (logical execution time): the SRB planner released at tick
 k reads the state of tick k and its plan becomes visible at its next release; the WBC released
 at tick k reads the state of tick k and its command is applied from tick k+1 (one-tick
-deadline). Between ticks the Go2 joint law tau = kp (q_des - q) + kd (dq_des - dq) + tau_ff is
-evaluated at every physics step (1 ms), as on the robot, and clipped to the torque limits.
+deadline). Between ticks SimCore evaluates the Go2 joint law tau = kp (q_des - q) + kd (dq_des - dq)
++ tau_ff at every physics step (1 ms), as on the robot, clipped to the torque limits. The
+controllers see the bridge's published (noisy) ``low_state`` / ``base_state``; the figures use
+``sim/truth``.
 
 Used by tests/wbc, bench/eval_loco.py (``--inprocess``) and bench/wbc.py / bench/srb.py
 (to record realistic problem instances).
@@ -18,12 +21,15 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from services.go2_model import (FOOT_FRAMES, home_q_pin, home_qpos, load_mujoco_model, load_pinocchio_model,
-                                load_params, mj_to_pin_q, mj_to_pin_v)
+from services.go2_model import home_q_pin, load_params, load_pinocchio_model
+from services.srb_mpc.core.plan_msg import plan_from_msg, plan_to_msg
 from services.srb_mpc.core.planner import BaseEstimate, PlannerConfig, SRBPlanner
 from services.srb_mpc.core.srb_model import quat_to_rpy, srb_params_from_pinocchio
+from shared_msgs import Header, LocoPlan, LowCmd, decode, encode
 
 from .core.controller import JointCommand, WBCConfig, WholeBodyController
+from .core.state import foot_positions, pin_state, to_low_cmd
+from .threads import single_thread_blas
 
 __all__ = ["LoopConfig", "LoopResult", "ClosedLoop", "hip_offsets_from_params", "make_planner", "make_wbc"]
 
@@ -126,71 +132,74 @@ class LoopResult:
 
 
 class ClosedLoop:
-    """MuJoCo + planner + WBC stepped tick by tick (see module docstring)."""
+    """SimCore (the sim bridge's pure core) + planner + WBC stepped tick by tick (see module docstring).
+
+    Every plan and command goes through the wire codec (encode/decode), as between processes.
+    """
 
     def __init__(self, planner_cfg: PlannerConfig | None = None, wbc_cfg: WBCConfig | None = None,
-                 record_problems: bool = False):
-        self.m = load_mujoco_model()
-        self.d = mujoco.MjData(self.m)
-        self.d.qpos[:] = home_qpos()
-        self.d.qvel[:] = 0.0
-        mujoco.mj_forward(self.m, self.d)
-        self.substeps = max(1, int(round(TICK / self.m.opt.timestep)))
+                 sim_cfg=None, scenario=None, start_after: float = 0.5):
+        """``start_after`` [s]: the stack sends nothing before this; the bridge holds its startup
+        "stand" PD (kp 60, kd 5) and the robot sinks into the home crouch (~0.268 m)."""
+        from services.sim_bridge.core import SimCfg, SimCore
+        from services.sim_bridge.core.config import LidarCfg, LowLevelCfg
+
+        single_thread_blas()
+        self.start_after = float(start_after)
+        self.sim_cfg = sim_cfg or SimCfg(lidar=LidarCfg(enabled=False), lowlevel=LowLevelCfg(startup="stand"))
+        self.core = SimCore(scenario, self.sim_cfg)
         self.planner = make_planner(planner_cfg)
         self.wbc = make_wbc(wbc_cfg)
-        self.tau_limit = np.asarray(load_params().torque_limits, dtype=float)
-        self.base_id = mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_BODY, "base")
+        self._fk_data = self.wbc.dyn.model.createData()
+        self.base_id = mujoco.mj_name2id(self.core.m, mujoco.mjtObj.mjOBJ_BODY, "base")
+        self.out = self.core._outputs()  # the state at tick 0, as the bridge publishes it
         self.plan_active = None
         self.plan_pending = None
-        self.cmd: JointCommand | None = None
+        self.low_cmd = None  # the LowCmd visible to the bridge at the current tick
+        self.last_cmd: JointCommand | None = None
         self.tick = 0
-        self.record_problems = record_problems
-        self.srb_inputs: list[tuple] = []
-        self.wbc_problems: list = []
         self._next_srb = 0
         self._last_srb_t = 0.0
-
-    def base_estimate(self) -> BaseEstimate:
-        d = self.d
-        return BaseEstimate(position=d.qpos[0:3].copy(), quat=d.qpos[3:7].copy(), lin_vel=d.qvel[0:3].copy(),
-                            ang_vel=d.qvel[3:6].copy())
-
-    def _apply(self, cmd: JointCommand | None, t: float, push: np.ndarray) -> None:
-        d = self.d
-        for _ in range(self.substeps):
-            if cmd is None:
-                tau = 40.0 * (home_qpos()[7:] - d.qpos[7:]) - 2.0 * d.qvel[6:]
-            else:
-                tau = cmd.kp * (cmd.q - d.qpos[7:]) + cmd.kd * (cmd.dq - d.qvel[6:]) + cmd.tau
-            d.ctrl[:] = np.clip(tau, -self.tau_limit, self.tau_limit)
-            d.xfrc_applied[self.base_id, 0:3] = push
-            mujoco.mj_step(self.m, d)
+        self.srb_released = False
 
     def step(self, v: float, omega: float, push: np.ndarray | None = None) -> None:
-        """One 2 ms tick: releases due at this tick compute from this tick's state; then physics."""
+        """One 2 ms tick: releases due at this tick compute from this tick's published state; then physics."""
         t = self.tick * TICK
-        d = self.d
-        q = mj_to_pin_q(d.qpos)
-        vv = mj_to_pin_v(d.qpos, d.qvel)
-        # SRB release (60 Hz): the plan of the previous release becomes visible now
-        if self.tick * TICK >= self._next_srb * (1.0 / 60.0) - 1e-9:
+        low, base = self.out.low_state, self.out.base_state
+        q, vv = pin_state(low, base)
+        self.srb_released = False
+        if t < self.start_after - 1e-9:  # the stack is not up yet: the bridge holds its startup pose
+            self.out = self.core.step(None)
+            self.last_cmd = None
+            self.tick += 1
+            self._next_srb = int(math.ceil((t + TICK) * 60.0 - 1e-6))
+            return
+        if t >= self._next_srb * (1.0 / 60.0) - 1e-9:  # SRB release (60 Hz)
             if self.plan_pending is not None:
-                self.plan_active = self.plan_pending
-            feet = self.wbc.dyn.terms(q, vv).foot_pos if self.wbc.last_terms is None else self.wbc.last_terms.foot_pos
-            est = self.base_estimate()
-            dt = t - self._last_srb_t if self._next_srb > 0 else 0.0
-            if self.record_problems:
-                self.srb_inputs.append((t, est, feet.copy(), v, omega, dt))
-            self.plan_pending = self.planner.step(t, est, feet, v, omega, dt)
+                self.plan_active = self.plan_pending  # the previous release's plan is visible now
+            feet = foot_positions(self.wbc.dyn.model, self._fk_data, q, self.wbc.dyn.foot_ids)
+            est = BaseEstimate(position=np.array(base.position), quat=np.array(base.quat),
+                               lin_vel=np.array(base.lin_vel), ang_vel=np.array(base.ang_vel))
+            dt = t - self._last_srb_t if self.plan_active is not None else 0.0
+            plan = self.planner.step(t, est, feet, v, omega, dt)
+            self.last_srb_ms = plan.solution.solve_ms
+            msg = decode(encode(plan_to_msg(plan, self.planner.failures)), LocoPlan)
+            self.plan_pending = plan_from_msg(msg, self.planner.cfg.gait)
             if self.plan_active is None:
                 self.plan_active = self.plan_pending
             self._last_srb_t = t
             self._next_srb += 1
-        new_cmd = self.wbc.compute(t, q, vv, self.plan_active)
-        if self.record_problems and self.wbc.last_problem is not None:
-            self.wbc_problems.append(self.wbc.last_problem)
-        self._apply(self.cmd, t, np.zeros(3) if push is None else push)
-        self.cmd = new_cmd
+            self.srb_released = True
+        cmd = self.wbc.compute(t, q, vv, self.plan_active)
+        self.last_cmd = cmd
+        lc = to_low_cmd(cmd)
+        lc.header = Header(stamp_ns=int(round((t + TICK) * 1e9)), seq=self.tick, source="wbc")  # as the runtime stamps it
+        wire_cmd = decode(encode(lc), LowCmd)
+        if push is not None:
+            self.core.d.xfrc_applied[self.base_id, 0:3] = push
+        self.out = self.core.step(self.low_cmd)  # physics k -> k+1 under the command visible at k
+        self.core.d.xfrc_applied[self.base_id, :] = 0.0
+        self.low_cmd = wire_cmd  # the WBC's output of release k is visible from tick k+1
         self.tick += 1
 
     def run(self, cfg: LoopConfig, progress=None) -> LoopResult:
@@ -199,7 +208,6 @@ class ClosedLoop:
         ts, vb, om, cv, co, hh, st = [], [], [], [], [], [], []
         wbc_ms, srb_ms = [], []
         fell, fall_t = False, None
-        srb_count = 0
         for k in range(n):
             t = k * TICK
             last_change, cur = 0.0, (0.0, 0.0)
@@ -208,33 +216,32 @@ class ClosedLoop:
                     last_change, cur = ti, (vi, wi)
             push = None
             if cfg.push_force and cfg.push_time <= t < cfg.push_time + cfg.push_duration:
-                R = _quat_rot(self.d.qpos[3:7])
+                R = _quat_rot(self.core.d.qpos[3:7])
                 push = R @ np.array([0.0, cfg.push_force, 0.0])
                 push[2] = 0.0
             self.step(cur[0], cur[1], push)
-            if self.cmd is not None and self.cmd.found:
-                wbc_ms.append(self.cmd.solve_ms)
-            if self.plan_pending is not None and self._next_srb != srb_count:
-                srb_count = self._next_srb
-                srb_ms.append(self.plan_pending.solution.solve_ms)
-            d = self.d
-            rpy = quat_to_rpy(d.qpos[3:7])
+            if self.last_cmd is not None and self.last_cmd.found:
+                wbc_ms.append(self.last_cmd.solve_ms)
+            if self.srb_released:
+                srb_ms.append(self.last_srb_ms)
+            tr = self.out.truth
+            rpy = quat_to_rpy(np.asarray(tr.quat))
             yaw = rpy[2]
-            v_fwd = math.cos(yaw) * d.qvel[0] + math.sin(yaw) * d.qvel[1]
-            w_z = (_quat_rot(d.qpos[3:7]) @ d.qvel[3:6])[2]
+            v_fwd = math.cos(yaw) * tr.lin_vel[0] + math.sin(yaw) * tr.lin_vel[1]
+            w_z = float((_quat_rot(np.asarray(tr.quat)) @ np.asarray(tr.ang_vel))[2])
             ts.append(t + TICK)
             vb.append(v_fwd)
             om.append(w_z)
             cv.append(cur[0] if t >= cfg.cmd_start else 0.0)
             co.append(cur[1] if t >= cfg.cmd_start else 0.0)
-            hh.append(d.qpos[2])
+            hh.append(float(tr.position[2]))
             in_push = cfg.push_force and cfg.push_time <= t < cfg.push_time + cfg.push_duration + cfg.settle
             st.append(t >= max(cfg.cmd_start, last_change) + cfg.settle and not in_push)
-            if d.qpos[2] < cfg.fall_height or abs(rpy[0]) > cfg.fall_tilt or abs(rpy[1]) > cfg.fall_tilt:
+            if tr.fell:
                 fell, fall_t = True, t
                 break
             if progress is not None and k % 2500 == 0:
-                progress(t, d.qpos[2], v_fwd, w_z)
+                progress(t, float(tr.position[2]), v_fwd, w_z)
         return LoopResult(fell=fell, fall_time=fall_t, t=np.array(ts), v_body=np.array(vb), omega=np.array(om),
                           cmd_v=np.array(cv), cmd_omega=np.array(co), height=np.array(hh), steady=np.array(st),
                           wbc_failures=self.wbc.failures, srb_failures=self.planner.failures,

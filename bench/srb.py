@@ -1,0 +1,110 @@
+"""`tandem bench srb`: SRB NMPC compute time per call, ours (RTI-SQP, CasADi + proxsuite) beside IPOPT.
+
+Inputs are real: the MPC problems (measured state, reference, contact schedule, lever arms) met
+by the planner in an in-process MuJoCo closed loop (stand-up, trot with (v, omega) step changes).
+Both solvers then replay the same sequence in order, each warm-started from its own previous
+solution, on one core. The baseline solves the same NLP (multiple shooting) with IPOPT to
+convergence; ``cost_gap`` says how far our one SQP iteration per call is from its optimum.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+
+
+def _record(duration: float) -> tuple[list, object]:
+    from services.wbc.closed_loop import ClosedLoop, LoopConfig
+
+    loop = ClosedLoop()
+    problems = []
+    mpc = loop.planner.mpc
+    orig = mpc.solve
+
+    def rec(x0, x_ref, contact, feet):
+        problems.append((np.array(x0), np.array(x_ref), np.array(contact), np.array(feet)))
+        return orig(x0, x_ref, contact, feet)
+
+    mpc.solve = rec
+    loop.run(LoopConfig(duration=duration, v=0.3, omega=0.0, cmd_start=1.0,
+                        schedule=[(duration * 0.4, 0.4, 0.6), (duration * 0.7, -0.3, -0.5)]))
+    return problems, loop.planner
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="tandem bench srb", description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=6.0, help="closed-loop time recorded [s]")
+    ap.add_argument("--baseline-calls", type=int, default=120, help="IPOPT calls (it is slow) [count]")
+    ap.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    args = ap.parse_args(argv)
+
+    from services.wbc.threads import pin_to_core, single_thread_blas
+
+    single_thread_blas()
+    core = pin_to_core()
+    from services.srb_mpc.core.mpc import IpoptSRB, SRBNMPC
+
+    print(f"recording {args.duration:.1f} s of closed-loop SRB problems ...", file=sys.stderr)
+    problems, planner = _record(args.duration)
+    cfg, params = planner.cfg.mpc, planner.params
+    ours = SRBNMPC(cfg, params)
+    base = IpoptSRB(cfg, params)
+    t_ours, t_base, costs_o, costs_b, fails_o, fails_b, du = [], [], [], [], 0, 0, []
+    nb = min(args.baseline_calls, len(problems))
+    sols_o = []
+    for p in problems:
+        t0 = time.perf_counter()
+        s = ours.solve(*p)
+        t_ours.append(1e3 * (time.perf_counter() - t0))
+        fails_o += not s.found
+        sols_o.append(s)
+    for i, p in enumerate(problems[:nb]):
+        t0 = time.perf_counter()
+        s = base.solve(*p)
+        t_base.append(1e3 * (time.perf_counter() - t0))
+        fails_b += not s.found
+        costs_b.append(s.cost)
+        costs_o.append(sols_o[i].cost)
+        du.append(float(np.max(np.abs(sols_o[i].u[0] - s.u[0]))))
+    t_ours = np.array(t_ours)
+    t_base = np.array(t_base)
+    gap = (np.array(costs_o) - np.array(costs_b)) / np.maximum(np.abs(np.array(costs_b)), 1e-9)
+    out = {
+        "median_ms": float(np.median(t_ours)),
+        "p99_ms": float(np.percentile(t_ours, 99)),
+        "max_ms": float(np.max(t_ours)),
+        "baseline_median_ms": float(np.median(t_base)),
+        "baseline_p99_ms": float(np.percentile(t_base, 99)),
+        "ratio": float(np.median(t_base) / np.median(t_ours)),
+        "calls": int(len(problems)),
+        "baseline_calls": int(nb),
+        "failures": int(fails_o),
+        "baseline_failures": int(fails_b),
+        "cost_gap_median": float(np.median(gap)),
+        "cost_gap_p90": float(np.percentile(gap, 90)),
+        "first_force_diff_median_N": float(np.median(du)),
+        "horizon": int(cfg.horizon),
+        "dt": float(cfg.dt),
+        "sqp_iters": int(cfg.sqp_iters),
+        "solver": "RTI-SQP: CasADi rollout+Jacobians, condensed dense QP in the stance forces, proxsuite",
+        "baseline": "IPOPT (CasADi nlpsol), same NLP, multiple shooting, warm-started",
+        "core": core,
+    }
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"SRB NMPC, N={cfg.horizon} x {cfg.dt} s, {len(problems)} closed-loop problems, core {core}")
+        print(f"{'':24}{'median ms':>10}{'p99 ms':>10}{'fails':>7}")
+        print(f"{'ours (RTI-SQP+proxsuite)':24}{out['median_ms']:10.3f}{out['p99_ms']:10.3f}{fails_o:7d}")
+        print(f"{'IPOPT (baseline)':24}{out['baseline_median_ms']:10.3f}{out['baseline_p99_ms']:10.3f}{fails_b:7d}")
+        print(f"ratio baseline/ours: {out['ratio']:.1f}x; cost gap to IPOPT: median {100 * out['cost_gap_median']:.2f} %, "
+              f"p90 {100 * out['cost_gap_p90']:.2f} %")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
