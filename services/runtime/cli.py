@@ -57,6 +57,10 @@ def add_runtime_args(p: argparse.ArgumentParser) -> None:
                         "follow: follow the sim clock in real time; wall: pace on the wall clock (hardware)")
     g.add_argument("--realtime", action="store_true", help="shorthand for --clock follow")
     g.add_argument("--log-level", default="INFO", help="DEBUG, INFO, WARNING, ERROR")
+    g.add_argument("--expect", default="", metavar="A,B",
+                   help="clock master only: services the lockstep barrier waits for")
+    g.add_argument("--duration", type=float, default=0.0, metavar="S",
+                   help="clock master only: stop after S seconds of stack time (0 = until stopped)")
 
 
 def runtime_from_args(a: argparse.Namespace, **overrides: Any) -> RuntimeConfig:
@@ -67,6 +71,8 @@ def runtime_from_args(a: argparse.Namespace, **overrides: Any) -> RuntimeConfig:
         zenoh_mode=a.zenoh_mode,
         clock="follow" if a.realtime and a.clock == "lockstep" else a.clock,
         log_level=a.log_level,
+        expect=[e for e in a.expect.split(",") if e],
+        duration_s=a.duration,
     )
     for k, v in overrides.items():
         setattr(rt, k, v)

@@ -105,13 +105,9 @@ def main(argv: list[str] | None = None) -> int:
 
     def extra(p: argparse.ArgumentParser) -> None:
         p.add_argument("--master", action="store_true", help="run as the clock master")
-        p.add_argument("--expect", default="", help="master: comma-separated services to wait for")
-        p.add_argument("--duration", type=float, default=0.0, help="master: stack seconds to run")
 
     def overrides(a):
-        if not master:
-            return {}
-        return {"clock_master": True, "expect": [e for e in a.expect.split(",") if e], "duration_s": a.duration}
+        return {"clock_master": True} if master else {}
 
     return service_main(ToyMaster if master else ToyService, ToyCfg, argv,
                         description="Toy service for runtime tests.", name="runtime.toy",

@@ -1,0 +1,208 @@
+"""``tandem``: the one command of the stack.
+
+    tandem up [--scenario lab_gA] [--mode shared] [--duration S] [--realtime] ...
+    tandem status
+    tandem bench <part> [--json]       transport | planner | sim | wbc | srb | perception
+    tandem eval <part> [...]           planner | loco | perception | estimator
+    tandem experiment <name> [...]     planner | study
+    tandem plot RUN_DIR
+    tandem scenario check FILE | tandem scenario random --seed N
+    tandem router [--listen EP]
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+import time
+from pathlib import Path
+
+__all__ = ["main"]
+
+BENCH_PARTS = ("transport", "planner", "sim", "wbc", "srb", "perception")
+EVAL_PARTS = ("planner", "loco", "perception", "estimator")
+EXPERIMENTS = ("planner", "study")
+
+
+def _dispatch(module: str, argv: list[str], what: str) -> int:
+    try:
+        mod = importlib.import_module(module)
+    except ModuleNotFoundError as exc:
+        if exc.name and (exc.name == module or module.startswith(exc.name + ".")):
+            print(f"tandem: {what} is not available in this build ({module} missing)", file=sys.stderr)
+            return 2
+        raise
+    return int(mod.main(argv) or 0)
+
+
+def _up_parser(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--stack", default="sim", help="stack file or name in deploy/stacks (default sim)")
+    p.add_argument("--profile", default="sim", choices=["sim", "robot", "workstation"],
+                   help="sim: all on this machine (default); robot / workstation: the two sides of a LAN split")
+    p.add_argument("--scenario", default="lab_gA", help="scenario file or name in deploy/scenarios (default lab_gA)")
+    p.add_argument("--mode", default="", choices=["", "shared", "baseline", "autonomy"],
+                   help="planner mode (default: the scenario's, shared)")
+    p.add_argument("--operator", default="sim",
+                   help="sim (the scenario's simulated operator) | joystick | keyboard | straight | car_like | adversarial")
+    p.add_argument("--duration", type=float, default=0.0,
+                   help="stop after this many seconds of stack time (default: the scenario's end)")
+    p.add_argument("--realtime", action="store_true", help="pace the sim to the wall clock (default lockstep)")
+    p.add_argument("--kinematic", action="store_true", help="kinematic base (no srb_mpc/wbc): the fast profile")
+    p.add_argument("--viewer", action="store_true", help="open MuJoCo's viewer")
+    p.add_argument("--json", action="store_true", help="print the run summary as one JSON object on stdout")
+    p.add_argument("--port", type=int, default=7447, help="router port on 127.0.0.1 (sim profile)")
+    p.add_argument("--listen", default="", help="router endpoint (robot profile), e.g. tcp/0.0.0.0:7447")
+    p.add_argument("--connect", default="", help="workstation profile: the robot's router, e.g. tcp/192.168.123.18:7447")
+    p.add_argument("--robot", default="go2", help="robot name (key prefix)")
+    p.add_argument("--run-dir", default="", help="where to write logs and results (default runs/<time>)")
+    p.add_argument("--quiet", action="store_true", help="no status lines")
+
+
+def cmd_up(a: argparse.Namespace) -> int:
+    from .launcher import REPO_ROOT, LaunchOptions, Launcher
+    from .scenario import ScenarioError, load_scenario
+    from .stack import StackError, load_stack
+
+    try:
+        stack = load_stack(a.stack)
+        scenario = load_scenario(a.scenario)
+    except (StackError, ScenarioError) as exc:
+        print(f"tandem up: error: {exc}", file=sys.stderr)
+        return 2
+    if a.profile == "workstation" and not a.connect:
+        print("tandem up: error: --profile workstation needs --connect tcp/ROBOT_HOST:7447", file=sys.stderr)
+        return 2
+    run_dir = Path(a.run_dir) if a.run_dir else REPO_ROOT / "runs" / time.strftime("%Y%m%d-%H%M%S")
+    listen = a.listen or f"tcp/127.0.0.1:{a.port}"
+    mode = a.mode or scenario.planner.mode
+    duration = a.duration if a.duration > 0 else scenario.run.time_limit
+    opts = LaunchOptions(
+        profile=a.profile, duration_s=duration, realtime=a.realtime, kinematic=a.kinematic, robot=a.robot,
+        listen=listen, connect=a.connect, run_dir=run_dir, quiet=a.quiet,
+        placeholders={
+            "scenario": scenario.source, "mode": mode, "operator": a.operator, "duration": repr(duration),
+            "viewer": "--viewer" if a.viewer else "", "kinematic": "--kinematic" if a.kinematic else "",
+        },
+    )
+    launcher = Launcher(stack, opts)
+    print(f"[tandem] stack {stack.name} ({a.profile}), scenario {scenario.name}, mode {mode}, "
+          f"{'real time' if a.realtime else 'lockstep'}, run dir {run_dir}", file=sys.stderr)
+    code = launcher.run()
+    summary = {
+        "stack": stack.name, "profile": a.profile, "scenario": scenario.name, "mode": mode,
+        "duration_s": duration, "exit_codes": launcher.exit_codes(), "skipped": launcher.skipped,
+        "failures": launcher.failures, "run_dir": str(run_dir),
+        "deadline_misses": {n: h.deadline_misses for n, h in launcher.board.latest.items()},
+        "bad_messages": {n: h.bad_messages for n, h in launcher.board.latest.items()},
+    }
+    summary_path = run_dir / "summary.json"
+    if summary_path.exists():  # the recorder/evaluator wrote a richer one
+        try:
+            summary = {**summary, **json.loads(summary_path.read_text())}
+        except json.JSONDecodeError:
+            pass
+    run_dir.mkdir(parents=True, exist_ok=True)
+    summary_path.write_text(json.dumps(summary, indent=2))
+    if a.json:
+        print(json.dumps(summary))
+    else:
+        print(f"[tandem] run finished with code {code}; summary in {summary_path}", file=sys.stderr)
+    return code
+
+
+def cmd_status(a: argparse.Namespace) -> int:
+    import zenoh
+
+    from services.runtime import RuntimeConfig, zenoh_config
+
+    from .launcher import HealthBoard
+
+    board = HealthBoard()
+    session = zenoh.open(zenoh_config(RuntimeConfig(robot=a.robot, connect=[a.connect], zenoh_mode="client")))
+    decls = board.attach(session, a.robot)
+    time.sleep(a.seconds)
+    rows = board.rows()
+    for d in decls:
+        d.undeclare()
+    session.close()
+    if not rows:
+        print(f"tandem status: no health heard from tandem/{a.robot}/health/* on {a.connect} in {a.seconds:g} s",
+              file=sys.stderr)
+        return 1
+    print("\n".join(rows))
+    return 0
+
+
+def cmd_scenario(a: argparse.Namespace) -> int:
+    from .scenario import ScenarioError, load_scenario, random_lab, scenario_to_toml
+
+    if a.action == "check":
+        try:
+            s = load_scenario(a.target)
+        except ScenarioError as exc:
+            print(f"tandem scenario: error: {exc}", file=sys.stderr)
+            return 2
+        print(f"{s.name}: {len(s.world.obstacles)} obstacles, start {s.robot.start}, goal {s.goal.pose}: ok")
+        return 0
+    print(scenario_to_toml(random_lab(a.seed, n_obstacles=a.obstacles)))
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    p = argparse.ArgumentParser(prog="tandem", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="cmd", metavar="COMMAND")
+    up = sub.add_parser("up", help="start a stack (router + services) and watch it")
+    _up_parser(up)
+    st = sub.add_parser("status", help="show the health of a running stack")
+    st.add_argument("--connect", default="tcp/127.0.0.1:7447")
+    st.add_argument("--robot", default="go2")
+    st.add_argument("--seconds", type=float, default=2.5, help="how long to listen for health [s]")
+    for name, parts, helptext in (("bench", BENCH_PARTS, "speed benchmarks"), ("eval", EVAL_PARTS, "quality evaluations"),
+                                  ("experiment", EXPERIMENTS, "experiments")):
+        sp = sub.add_parser(name, help=f"{helptext}: {', '.join(parts)}", add_help=False)
+        sp.add_argument("part", nargs="?", help=" | ".join(parts))
+    sc = sub.add_parser("scenario", help="check a scenario file, or print a random lab scenario")
+    sc.add_argument("action", choices=["check", "random"])
+    sc.add_argument("target", nargs="?", default="lab_gA")
+    sc.add_argument("--seed", type=int, default=0)
+    sc.add_argument("--obstacles", type=int, default=10)
+    sub.add_parser("plot", help="make the figures of a run from its recording", add_help=False)
+    sub.add_parser("router", help="run a Zenoh router", add_help=False)
+
+    if not argv or argv[0] in ("-h", "--help"):
+        p.print_help()
+        return 0
+    cmd, rest = argv[0], argv[1:]
+    if cmd in ("bench", "eval", "experiment"):
+        parts = {"bench": BENCH_PARTS, "eval": EVAL_PARTS, "experiment": EXPERIMENTS}[cmd]
+        if not rest or rest[0] in ("-h", "--help"):
+            print(f"usage: tandem {cmd} PART [args]   (PART: {', '.join(parts)}; tandem {cmd} PART --help)")
+            return 0 if rest else 2
+        part = rest[0].replace("-", "_")
+        if part not in parts:
+            print(f"tandem {cmd}: unknown part {rest[0]!r} (valid: {', '.join(parts)})", file=sys.stderr)
+            return 2
+        module = {"bench": f"bench.{part}", "eval": f"bench.eval_{part}", "experiment": f"bench.experiment_{part}"}[cmd]
+        return _dispatch(module, rest[1:], f"tandem {cmd} {part}")
+    if cmd == "plot":
+        return _dispatch("services.recorder.plot", rest, "tandem plot")
+    if cmd == "router":
+        from services.runtime.router import main as router_main
+
+        return router_main(rest)
+    a = p.parse_args(argv)
+    if a.cmd == "up":
+        return cmd_up(a)
+    if a.cmd == "status":
+        return cmd_status(a)
+    if a.cmd == "scenario":
+        return cmd_scenario(a)
+    p.print_help()
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

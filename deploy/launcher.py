@@ -1,0 +1,351 @@
+"""``tandem up``: start the router and the services of a stack as processes, watch them.
+
+One status line per service from its health (rate, compute p99, misses, bad messages);
+stops them all cleanly on Ctrl-C or when the clock master ends the run (``--duration``
+seconds of stack time, or the scenario's end). A service that dies is reported with its
+exit code and its last log lines, and ``tandem up`` exits non-zero, unless the stack gives
+it ``restart = "on-failure"``.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from .stack import ServiceSpec, Stack
+
+__all__ = ["Launcher", "LaunchOptions", "HealthBoard", "port_free", "REPO_ROOT"]
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+
+def port_free(host: str, port: int) -> bool:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind((host, port))
+        except OSError:
+            return False
+    return True
+
+
+def _endpoint_host_port(ep: str) -> tuple[str, int]:
+    body = ep.split("/", 1)[1]
+    host, _, port = body.rpartition(":")
+    return host.strip("[]") or "0.0.0.0", int(port)
+
+
+@dataclass
+class LaunchOptions:
+    profile: str = "sim"
+    duration_s: float = 0.0  # 0: until the master ends the run or Ctrl-C
+    realtime: bool = False
+    kinematic: bool = False
+    robot: str = "go2"
+    listen: str = "tcp/127.0.0.1:7447"  # router endpoint (sim, robot)
+    connect: str = ""  # workstation: the robot's router endpoint
+    run_dir: Path = field(default_factory=lambda: REPO_ROOT / "runs" / time.strftime("%Y%m%d-%H%M%S"))
+    placeholders: dict = field(default_factory=dict)
+    quiet: bool = False
+    status_period_s: float = 1.0
+    stop_timeout_s: float = 15.0
+
+
+class HealthBoard:
+    """Latest health of each service, from ``health/*`` over Zenoh."""
+
+    def __init__(self) -> None:
+        self.latest: dict = {}
+        self.alive: dict[str, bool] = {}
+        self.vanished: list[str] = []
+        self._lock = threading.Lock()
+
+    def attach(self, session, robot: str) -> list:
+        import shared_msgs
+        from shared_msgs import Health, topics
+        import zenoh
+
+        def on_health(smp):
+            try:
+                h = shared_msgs.decode(smp.payload.to_bytes(), Health)
+            except shared_msgs.DecodeError:
+                return
+            with self._lock:
+                self.latest[h.service] = h
+
+        def on_alive(smp):
+            svc = str(smp.key_expr).rsplit("/", 1)[-1]
+            with self._lock:
+                if smp.kind == zenoh.SampleKind.DELETE:
+                    if self.alive.get(svc):
+                        self.vanished.append(svc)
+                    self.alive[svc] = False
+                else:
+                    self.alive[svc] = True
+
+        return [
+            session.declare_subscriber(f"{topics.PREFIX}/{robot}/health/*", on_health),
+            session.liveliness().declare_subscriber(topics.liveliness_key(robot, "*"), on_alive, history=True),
+        ]
+
+    def rows(self) -> list[str]:
+        with self._lock:
+            items = sorted(self.latest.items())
+            alive = dict(self.alive)
+        out = []
+        for name, h in items:
+            st = h.state if alive.get(name, True) else "GONE"
+            out.append(
+                f"{name:<12} {st:<9} t={h.stack_time_ns / 1e9:7.2f}s rate {h.rate_hz:6.1f}/{h.rate_hz_target:<5g}Hz "
+                f"p99 {h.compute_ms_p99:7.2f} ms  misses {h.deadline_misses:<4d} bad {h.bad_messages:<5d}"
+            )
+        return out
+
+    def stack_time_s(self) -> float:
+        with self._lock:
+            return max((h.stack_time_ns for h in self.latest.values()), default=0) / 1e9
+
+
+@dataclass
+class _Proc:
+    spec: ServiceSpec
+    argv: list[str]
+    popen: subprocess.Popen | None = None
+    log_path: Path | None = None
+    restarts: int = 0
+    exit_code: int | None = None
+
+
+def _runnable(module: str) -> bool:
+    """``python -m module`` would run: a module file, or a package with __main__."""
+    try:
+        spec = importlib.util.find_spec(module)
+        if spec is None:
+            return False
+        if spec.submodule_search_locations is None:
+            return True
+        return importlib.util.find_spec(module + ".__main__") is not None
+    except (ModuleNotFoundError, ValueError):
+        return False
+
+
+def _tail(path: Path | None, n: int = 15) -> str:
+    if path is None or not path.exists():
+        return "(no log)"
+    lines = path.read_text(errors="replace").splitlines()
+    return "\n".join("    " + ln for ln in lines[-n:])
+
+
+class Launcher:
+    """Runs one stack. ``run()`` returns the exit code of ``tandem up``."""
+
+    def __init__(self, stack: Stack, opts: LaunchOptions, on_status: Callable[[list[str]], None] | None = None) -> None:
+        self.stack = stack
+        self.opts = opts
+        self.on_status = on_status
+        self.router: subprocess.Popen | None = None
+        self.procs: list[_Proc] = []
+        self.board = HealthBoard()
+        self._stop = threading.Event()
+        self.skipped: list[str] = []
+        self.failures: list[str] = []
+        self.master_exit: int | None = None
+
+    def log(self, msg: str) -> None:
+        if not self.opts.quiet:
+            print(f"[tandem] {msg}", file=sys.stderr, flush=True)
+
+    # ---- start ----------------------------------------------------------------------------
+
+    def _endpoint(self) -> str:
+        return self.opts.connect if self.opts.profile == "workstation" else self.opts.listen
+
+    def _start_router(self) -> None:
+        host, port = _endpoint_host_port(self.opts.listen)
+        if not port_free(host if host != "0.0.0.0" else "", port):
+            raise RuntimeError(f"router endpoint {self.opts.listen} is in use (another stack running? "
+                               f"stop it or pick another with --port)")
+        log = open(self.opts.run_dir / "logs" / "router.log", "w")
+        self.router = subprocess.Popen(
+            [sys.executable, "-m", "services.runtime.router", "--listen", self.opts.listen],
+            stdout=subprocess.PIPE, stderr=log, text=True, cwd=REPO_ROOT, env=self._env())
+        t_end = time.monotonic() + 20
+        assert self.router.stdout is not None
+        while time.monotonic() < t_end:
+            line = self.router.stdout.readline()
+            if "ROUTER READY" in line:
+                self.log(f"router up on {self.opts.listen}")
+                return
+            if self.router.poll() is not None:
+                break
+        raise RuntimeError(f"router did not start on {self.opts.listen}:\n{_tail(self.opts.run_dir / 'logs' / 'router.log')}")
+
+    def _env(self) -> dict:
+        env = dict(os.environ)
+        env["PYTHONPATH"] = str(REPO_ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+        env.setdefault("PYTHONUNBUFFERED", "1")
+        return env
+
+    def _argv(self, spec: ServiceSpec, lockstep_names: list[str]) -> list[str]:
+        ph = {"robot": self.opts.robot, "run_dir": str(self.opts.run_dir), **self.opts.placeholders}
+        try:
+            args = [x for x in (a.format(**ph) for a in spec.args) if x]
+        except KeyError as exc:
+            raise RuntimeError(f"service {spec.name}: placeholder {exc} has no value") from None
+        argv = [sys.executable, "-m", spec.module, *args, "--connect", self._endpoint(), "--robot", self.opts.robot]
+        if self.opts.profile != "sim":
+            argv += ["--clock", "wall"]
+        elif self.opts.realtime:
+            argv += ["--realtime"]
+        if spec.clock_master and self.opts.profile == "sim":
+            argv += ["--expect", ",".join(n for n in lockstep_names if n != spec.name)]
+            if self.opts.duration_s > 0:
+                argv += ["--duration", repr(self.opts.duration_s)]
+        return argv
+
+    def _spawn(self, p: _Proc) -> None:
+        p.log_path = self.opts.run_dir / "logs" / f"{p.spec.name}.log"
+        f = open(p.log_path, "a")
+        p.popen = subprocess.Popen(p.argv, stdout=f, stderr=subprocess.STDOUT, cwd=REPO_ROOT, env=self._env(),
+                                   start_new_session=True)
+        p.exit_code = None
+
+    # ---- run ------------------------------------------------------------------------------
+
+    def run(self) -> int:
+        import zenoh
+
+        (self.opts.run_dir / "logs").mkdir(parents=True, exist_ok=True)
+        specs = self.stack.for_profile(self.opts.profile, self.opts.kinematic)
+        runnable = []
+        for s in specs:
+            if not _runnable(s.module):
+                self.skipped.append(s.name)
+                self.log(f"service {s.name} ({s.module}) is not available in this build: skipped")
+            else:
+                runnable.append(s)
+        if not runnable:
+            self.log("no service to run")
+            return 2
+        if self.opts.profile == "sim" and not any(s.clock_master for s in runnable):
+            self.log("this stack has no clock master: nothing would advance the stack clock")
+            return 2
+        lockstep_names = [s.name for s in runnable if s.lockstep]
+        try:
+            if self.opts.profile in ("sim", "robot"):
+                self._start_router()
+            session = zenoh.open(self._monitor_config())
+        except RuntimeError as exc:
+            self.log(f"error: {exc}")
+            self._shutdown()
+            return 2
+        decls = self.board.attach(session, self.opts.robot)
+        # followers first, the clock master last (it waits for the others' joins anyway)
+        ordered = sorted(runnable, key=lambda s: s.clock_master)
+        for s in ordered:
+            p = _Proc(s, self._argv(s, lockstep_names))
+            self.procs.append(p)
+            self._spawn(p)
+            self.log(f"started {s.name}: {' '.join(p.argv[1:])}")
+        old_int = signal.signal(signal.SIGINT, lambda *_: self._stop.set())
+        old_term = signal.signal(signal.SIGTERM, lambda *_: self._stop.set())
+        code = 0
+        try:
+            code = self._watch()
+        finally:
+            signal.signal(signal.SIGINT, old_int)
+            signal.signal(signal.SIGTERM, old_term)
+            for d in decls:
+                try:
+                    d.undeclare()
+                except Exception:
+                    pass
+            self._shutdown()
+            session.close()
+        return code
+
+    def _monitor_config(self):
+        from services.runtime import RuntimeConfig, zenoh_config
+
+        return zenoh_config(RuntimeConfig(robot=self.opts.robot, connect=[self._endpoint()], zenoh_mode="client"))
+
+    def _watch(self) -> int:
+        next_status = time.monotonic() + self.opts.status_period_s
+        reported_gone: set[str] = set()
+        while not self._stop.is_set():
+            time.sleep(0.1)
+            for p in self.procs:
+                if p.popen is None or p.exit_code is not None:
+                    continue
+                rc = p.popen.poll()
+                if rc is None:
+                    continue
+                p.exit_code = rc
+                if p.spec.clock_master and rc == 0:
+                    self.master_exit = 0
+                    self.log(f"{p.spec.name} ended the run")
+                    return 0
+                if rc == 0:  # finished normally (e.g. after the master's stop clock)
+                    continue
+                how = f"signal {-rc}" if rc < 0 else f"exit code {rc}"
+                self.log(f"service {p.spec.name} died ({how}); last log lines:\n{_tail(p.log_path)}")
+                if p.spec.restart == "on-failure" and p.restarts < 3:
+                    p.restarts += 1
+                    self.log(f"restarting {p.spec.name} (restart {p.restarts} of 3)")
+                    self._spawn(p)
+                    continue
+                self.failures.append(f"{p.spec.name}: {how}")
+                return 1
+            for svc in list(self.board.vanished):
+                if svc not in reported_gone:
+                    reported_gone.add(svc)
+                    self.log(f"liveliness of {svc} vanished")
+            if time.monotonic() >= next_status:
+                next_status = time.monotonic() + self.opts.status_period_s
+                rows = self.board.rows()
+                if self.on_status:
+                    self.on_status(rows)
+                elif not self.opts.quiet and rows:
+                    print("\n".join(["[tandem] " + r for r in rows]), file=sys.stderr, flush=True)
+        self.log("stopping (Ctrl-C)")
+        return 0
+
+    def _shutdown(self) -> None:
+        live = [p for p in self.procs if p.popen is not None and p.popen.poll() is None]
+        for p in live:
+            try:
+                os.killpg(p.popen.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+        t_end = time.monotonic() + self.opts.stop_timeout_s
+        for p in live:
+            try:
+                rc = p.popen.wait(timeout=max(0.1, t_end - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                self.log(f"{p.spec.name} did not stop in {self.opts.stop_timeout_s:g} s: killed")
+                os.killpg(p.popen.pid, signal.SIGKILL)
+                rc = p.popen.wait()
+            p.exit_code = rc
+            if rc not in (0, -signal.SIGTERM):
+                self.failures.append(f"{p.spec.name}: exit code {rc} at stop")
+                self.log(f"{p.spec.name} exited with {rc} at stop; last log lines:\n{_tail(p.log_path)}")
+        if self.router is not None and self.router.poll() is None:
+            self.router.send_signal(signal.SIGTERM)
+            try:
+                self.router.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self.router.kill()
+        self.router = None
+
+    def exit_codes(self) -> dict[str, int | None]:
+        return {p.spec.name: p.exit_code for p in self.procs}

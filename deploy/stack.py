@@ -1,0 +1,120 @@
+"""Stack files (``deploy/stacks/*.toml``): which services run, with which arguments, where.
+
+```toml
+name = "sim"
+router = { listen = ["tcp/127.0.0.1:7447"] }
+
+[[service]]
+name = "sim_bridge"                 # service name (its health/liveliness name)
+module = "services.sim_bridge"      # run as python -m <module>
+args = ["--scenario", "{scenario}"] # placeholders: {scenario} {mode} {operator} {run_dir} {robot}
+host = "robot"                      # robot | workstation: which side of a LAN split runs it
+clock_master = true                 # the lockstep clock master (exactly one per sim stack)
+lockstep = true                     # takes part in the lockstep barrier (default true)
+restart = "never"                   # never | on-failure
+when = ""                           # "" | "kinematic" | "legged": run only in that base mode
+```
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover
+    import tomli as tomllib  # type: ignore[no-redef]
+
+__all__ = ["ServiceSpec", "Stack", "StackError", "load_stack", "STACK_DIR", "PROFILES"]
+
+STACK_DIR = Path(__file__).resolve().parent / "stacks"
+PROFILES = ("sim", "robot", "workstation")
+
+
+class StackError(ValueError):
+    """A malformed stack file; the message names the key."""
+
+
+@dataclass(frozen=True)
+class ServiceSpec:
+    name: str
+    module: str
+    args: tuple[str, ...] = ()
+    host: str = "robot"
+    clock_master: bool = False
+    lockstep: bool = True
+    restart: str = "never"
+    when: str = ""
+
+
+@dataclass(frozen=True)
+class Stack:
+    name: str
+    services: tuple[ServiceSpec, ...]
+    router_listen: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
+    source: str = ""
+
+    def for_profile(self, profile: str, kinematic: bool = False) -> list[ServiceSpec]:
+        if profile not in PROFILES:
+            raise StackError(f"profile {profile!r} is not one of {', '.join(PROFILES)}")
+        out = []
+        for s in self.services:
+            if s.when == "kinematic" and not kinematic:
+                continue
+            if s.when == "legged" and kinematic:
+                continue
+            if profile == "sim" or s.host == profile:
+                out.append(s)
+        return out
+
+
+_SERVICE_KEYS = {"name", "module", "args", "host", "clock_master", "lockstep", "restart", "when"}
+
+
+def load_stack(path: str | Path) -> Stack:
+    p = Path(path)
+    if not p.exists() and not p.suffix:
+        p = STACK_DIR / f"{p.name}.toml"
+    if not p.exists():
+        shipped = ", ".join(sorted(q.stem for q in STACK_DIR.glob("*.toml")))
+        raise StackError(f"stack file {str(path)!r} not found (shipped stacks: {shipped})")
+    try:
+        raw = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise StackError(f"{p}: not valid TOML: {exc}") from None
+    unknown = set(raw) - {"name", "router", "service"}
+    if unknown:
+        raise StackError(f"{p}: {sorted(unknown)[0]}: unknown key (valid: name, router, service)")
+    services = []
+    names = set()
+    for i, s in enumerate(raw.get("service", [])):
+        where = f"{p.name}: service[{i}]"
+        bad = set(s) - _SERVICE_KEYS
+        if bad:
+            raise StackError(f"{where}.{sorted(bad)[0]}: unknown key (valid: {', '.join(sorted(_SERVICE_KEYS))})")
+        for k in ("name", "module"):
+            if not isinstance(s.get(k), str) or not s[k]:
+                raise StackError(f"{where}.{k}: required string")
+        if s["name"] in names:
+            raise StackError(f"{where}.name: {s['name']!r} appears twice")
+        names.add(s["name"])
+        host = s.get("host", "robot")
+        if host not in ("robot", "workstation"):
+            raise StackError(f"{where}.host: {host!r} is not robot or workstation")
+        restart = s.get("restart", "never")
+        if restart not in ("never", "on-failure"):
+            raise StackError(f"{where}.restart: {restart!r} is not never or on-failure")
+        when = s.get("when", "")
+        if when not in ("", "kinematic", "legged"):
+            raise StackError(f"{where}.when: {when!r} is not '', kinematic or legged")
+        args = s.get("args", [])
+        if not isinstance(args, list) or not all(isinstance(x, str) for x in args):
+            raise StackError(f"{where}.args: expected a list of strings")
+        services.append(ServiceSpec(s["name"], s["module"], tuple(args), host, bool(s.get("clock_master", False)),
+                                    bool(s.get("lockstep", True)), restart, when))
+    if sum(s.clock_master for s in services) > 1:
+        raise StackError(f"{p.name}: more than one service has clock_master = true")
+    router = raw.get("router", {})
+    listen = tuple(router.get("listen", ["tcp/127.0.0.1:7447"]))
+    return Stack(raw.get("name", p.stem), tuple(services), listen, str(p))
