@@ -174,7 +174,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="tandem eval planner", description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", required=True, help="scenario TOML file or shipped name (lab_gA, ...)")
     ap.add_argument("--mode", choices=("shared", "baseline", "autonomy"), help="override planner.mode")
-    ap.add_argument("--solver", choices=("rti", "ipopt"), default="rti")
+    ap.add_argument("--solver", choices=("rti", "rti_hpipm", "ipopt"), default="rti")
     ap.add_argument("--sqp-iters", type=int, default=None)
     ap.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     ap.add_argument("--plot", type=Path, help="write Fig. 3-5 style PNGs into this directory")

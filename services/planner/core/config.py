@@ -40,8 +40,10 @@ class PlannerConfig:
     mu: float = 1.0  # PGD step size mu of (19)
     v_max: float = 0.4  # action box U^R and saturation of (20): |v| <= v_max [m/s]
     omega_max: float = 0.8  # |omega| <= omega_max [rad/s]
-    solver: Literal["rti", "ipopt"] = "rti"
+    solver: Literal["rti", "rti_hpipm", "ipopt"] = "rti"  # native C RTI | CasADi-HPIPM RTI | IPOPT
     sqp_iters: int = 1  # SQP (Gauss-Newton) iterations per tick for solver "rti"
+    prox: float = 10.0  # proximal (Levenberg-Marquardt) term of the GN-SQP steps; fixed points unchanged
+    max_violation: float = 0.05  # an RTI iterate violating (13) by more is not applied (fallback)
     ipopt_max_iter: int = 10  # as the paper runs IPOPT
     max_obstacles: int = 10  # obstacle slots in the NLP (unused slots are switched off)
     # --- design choices beyond the paper ----------------------------------------------
@@ -51,6 +53,7 @@ class PlannerConfig:
     hard_margin: float = 0.05  # extra margin of the inner barrier [m]
     gamma_hard: float = 0.3  # DT-CBF gain of the inner barrier
     command_guard: bool = True  # keep the applied command inside the inner barrier
+    takeover_s: float = 1.0  # after the guard fired: lambda = 1 (autonomy) for this long [s] (0: off)
     adapt_threshold: float = 0.02  # |u^H| (v [m/s] + omega [rad/s]) above which PGD adapts
     codegen: bool = True  # compile the RTI functions with gcc (casadi codegen)
 
@@ -73,7 +76,7 @@ class PlannerConfig:
                "theta0", "must lie inside [theta_min, theta_max]", self.theta0)
         _check(self.mu > 0, "mu", "must be positive", self.mu)
         _check(self.v_max > 0 and self.omega_max > 0, "v_max/omega_max", "must be positive", (self.v_max, self.omega_max))
-        _check(self.solver in ("rti", "ipopt"), "solver", "must be rti or ipopt", self.solver)
+        _check(self.solver in ("rti", "rti_hpipm", "ipopt"), "solver", "must be rti, rti_hpipm or ipopt", self.solver)
         _check(self.sqp_iters >= 1, "sqp_iters", "must be >= 1", self.sqp_iters)
         _check(self.max_obstacles >= 1, "max_obstacles", "must be >= 1", self.max_obstacles)
         _check(self.v_ref > 0, "v_ref", "must be positive", self.v_ref)

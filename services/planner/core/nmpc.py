@@ -117,8 +117,10 @@ class NmpcProblem:
         return np.concatenate([np.asarray(x0, float), np.asarray(theta, float), np.asarray(goal, float),
                                [float(lam)], obs.ravel(), active, np.asarray(xref, float).ravel()])
 
-    def bounds(self, x0, active: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(lbw, ubw, lbg, ubg): x_0 = x(t), u^R in U^R, equalities, CBF rows of live obstacles."""
+    def bounds(self, x0, active: np.ndarray, lam: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(lbw, ubw, lbg, ubg): x_0 = x(t), u^R in U^R, equalities, CBF rows of live obstacles.
+
+        With lambda = 0 (baseline: the robot has no authority) the inner-barrier rows are off."""
         L, cfg = self.layout, self.cfg
         lbw = np.full(L.n_w, -np.inf)
         ubw = np.full(L.n_w, np.inf)
@@ -137,7 +139,7 @@ class NmpcProblem:
             lbg[r["cbf"]] = ineq_lb
             ubg[r["cbf"]] = np.inf
             if L.hard:
-                lbg[r["hard"]] = ineq_lb
+                lbg[r["hard"]] = ineq_lb if lam > 0 else -np.inf
                 ubg[r["hard"]] = np.inf
         return lbw, ubw, lbg, ubg
 

@@ -14,6 +14,7 @@ from .blending import blend, guard_command
 from .config import PlannerConfig, blend_weight
 from .models import predicted_human_action, unicycle_step, wrap_angle
 from .nmpc import NX, build_nmpc, pack_obstacles, reference_trajectory
+from .rti_native import NativeRtiSolver
 from .solvers import IpoptSolver, RtiSolver, SolveResult
 
 __all__ = ["PlanStep", "SharedAutonomyPlanner", "initial_guess", "shift_solution"]
@@ -77,6 +78,8 @@ class SharedAutonomyPlanner:
         if solver is not None:
             self.solver = solver
         elif self.cfg.solver == "rti":
+            self.solver = NativeRtiSolver(self.prob, prox=self.cfg.prox)
+        elif self.cfg.solver == "rti_hpipm":
             self.solver = RtiSolver(self.prob, codegen=self.cfg.codegen)
         else:
             self.solver = IpoptSolver(self.prob, max_iter=self.cfg.ipopt_max_iter)
@@ -85,25 +88,32 @@ class SharedAutonomyPlanner:
     def reset(self, theta0=None) -> None:
         self.theta = np.array(theta0 if theta0 is not None else self.cfg.theta0, float)
         self.w_prev: np.ndarray | None = None  # last good solution
-        self.lam_prev: np.ndarray | None = None
+        self.w_iter: np.ndarray | None = None  # last RTI iterate (warm start while not applied)
         self.fails_in_row = 0
         self.failed_solves = 0
+        self.takeover_left = 0
 
     @property
     def n_decision_variables(self) -> int:
         return self.L.n_w
 
     def _warm_start(self, x0, goal, obstacles, lam) -> tuple[np.ndarray, int]:
+        if self.w_iter is not None and self.fails_in_row > 0:
+            w = shift_solution(self.L, self.w_iter)
+            return self._rewrap(w, x0), self.cfg.sqp_iters
         if self.w_prev is None:
             return initial_guess(self.cfg, self.L, x0, self.theta, goal, obstacles, lam), 30
         w = shift_solution(self.L, self.w_prev)
+        return self._rewrap(w, x0), self.cfg.sqp_iters
+
+    def _rewrap(self, w: np.ndarray, x0) -> np.ndarray:
         # keep the predicted yaw on the branch of the measured yaw (odometry wraps at +-pi)
         yaw_shift = x0[2] - self.L.states(w)[0, 2]
         turns = np.round(yaw_shift / (2 * np.pi)) * 2 * np.pi
         if turns != 0.0:
             for k in range(self.L.N + 1):
                 w[self.L.x_index(k).start + 2] += turns
-        return w, self.cfg.sqp_iters
+        return w
 
     def solve(self, x0, goal, obstacles, lam: float, w0=None, iters=None) -> tuple[SolveResult, np.ndarray, tuple]:
         """One solve of (13) at x(t) with the current theta-hat; returns (result, p, bounds)."""
@@ -112,14 +122,14 @@ class SharedAutonomyPlanner:
         xref = reference_trajectory(x0, goal, self.cfg)
         p = self.prob.pack_params(x0, self.theta, goal, lam, obs, xref)
         _, active = pack_obstacles(obs, self.L.n_obs)
-        bounds = self.prob.bounds(x0, active)
+        bounds = self.prob.bounds(x0, active, lam)
         if w0 is None:
             w0, n_it = self._warm_start(x0, goal, obs, lam)
         else:
             n_it = iters or self.cfg.sqp_iters
         if iters is not None:
             n_it = iters
-        if isinstance(self.solver, RtiSolver):
+        if isinstance(self.solver, (RtiSolver, NativeRtiSolver)):
             res = self.solver.iterate(w0, p, *bounds, iters=n_it, tol=1e-6 if n_it > 1 else 0.0)
         else:
             res = self.solver.solve(w0, p, *bounds)
@@ -127,14 +137,19 @@ class SharedAutonomyPlanner:
 
     def step(self, x, goal, obstacles, u_h_meas=(0.0, 0.0), deadman: bool = True, mode: str | None = None) -> PlanStep:
         cfg = self.cfg
-        mode = mode or cfg.mode
+        mode = requested = mode or cfg.mode
+        if self.takeover_left > 0 and mode == "shared":
+            self.takeover_left -= 1
+            mode = "autonomy"  # guard takeover: the operator was driving into the inner barrier
         lam = blend_weight(mode, cfg.lambda_)
         x = np.asarray(x, float)
         goal = np.asarray(goal, float)
         u_h_meas = np.asarray(u_h_meas, float)
         obs = np.asarray(obstacles, float).reshape(-1, 3) if np.size(obstacles) else np.zeros((0, 3))
         res, p, bounds = self.solve(x, goal, obs, lam)
-        ok = res.success and np.isfinite(res.w).all() and res.violation < 1e-2
+        ok = res.success and np.isfinite(res.w).all() and res.violation <= cfg.max_violation
+        if res.success and np.isfinite(res.w).all():
+            self.w_iter = res.w  # the RTI iterate carries on even when not applied
         stop = False
         if ok:
             self.w_prev, self.fails_in_row = res.w, 0
@@ -155,7 +170,7 @@ class SharedAutonomyPlanner:
             u_r, u_h_pred, path, max_slack = np.zeros(2), np.zeros(2), np.tile(x, (self.L.N + 1, 1)), 0.0
         adapting = False
         cost = float("nan")
-        if ok and mode != "autonomy" and is_commanding(u_h_meas, deadman, cfg.adapt_threshold):
+        if ok and is_commanding(u_h_meas, deadman, cfg.adapt_threshold):
             st = pgd_update(x, u_h_pred, u_h_meas, self.theta, goal, obs[:, :2], cfg.ts, cfg.adapt_gain,
                             cfg.mu, cfg.theta_min, cfg.theta_max)
             if np.all(np.isfinite(st.theta)):
@@ -169,6 +184,8 @@ class SharedAutonomyPlanner:
         if cfg.command_guard and mode != "baseline" and len(obs) and not stop:
             rin = obs[:, 2] + cfg.robot_radius + cfg.hard_margin
             u, guarded = guard_command(x, u, obs, cfg.ts, rin, cfg.gamma_hard, cfg.v_max)
+            if guarded and requested == "shared" and cfg.takeover_s > 0:
+                self.takeover_left = int(round(cfg.takeover_s / cfg.ts))
         dist = np.hypot(x[0] - obs[:, 0], x[1] - obs[:, 1]) if len(obs) else np.array([np.inf])
         return PlanStep(u=u, u_r=u_r, u_h_pred=u_h_pred, u_h_meas=u_h_meas, theta_hat=self.theta.copy(),
                         lam=lam, mode=mode, ok=ok, stop=stop, status=res.status, iterations=res.iterations,

@@ -62,7 +62,7 @@ def _build_library(cfg: PlannerConfig) -> tuple[ctypes.CDLL, int, int]:
         c_path = CACHE_DIR / f"planner_rti_{digest}.c"
         c_path.write_text(text)
         tmp = CACHE_DIR / f"planner_rti_{digest}.{os.getpid()}.tmp"
-        subprocess.run(["gcc", "-O2", "-shared", "-fPIC", "-o", str(tmp), str(c_path), "-lm"], check=True)
+        subprocess.run(["gcc", "-O3", "-march=native", "-ffp-contract=fast", "-shared", "-fPIC", "-o", str(tmp), str(c_path), "-lm"], check=True)
         os.replace(tmp, so)
     lib = ctypes.CDLL(str(so))
     lib.rti_iterate.restype = ctypes.c_int
@@ -74,13 +74,13 @@ def _build_library(cfg: PlannerConfig) -> tuple[ctypes.CDLL, int, int]:
 class NativeRtiSolver:
     """Gauss-Newton SQP on the exact NLP (13), QPs by a structured interior point in C."""
 
-    def __init__(self, prob: NmpcProblem, qp_max_iter: int = 40, qp_tol: float = 1e-8):
+    def __init__(self, prob: NmpcProblem, qp_max_iter: int = 40, qp_tol: float = 1e-8, prox: float = 0.0):
         self.prob = prob
         self.L = prob.layout
         cfg = prob.cfg
         self.cfg = cfg
         self.lib, self.nin, self.npc = _build_library(cfg)
-        self.weights = np.array([*cfg.q_r, *cfg.p_r, *cfg.r_r, *cfg.r_h, cfg.w, cfg.v_max, cfg.omega_max], float)
+        self.weights = np.array([*cfg.q_r, *cfg.p_r, *cfg.r_r, *cfg.r_h, cfg.w, cfg.v_max, cfg.omega_max, prox], float)
         self.qp_max_iter, self.qp_tol = qp_max_iter, qp_tol
         self.g_fun = ca.Function("g", [prob.w, prob.p], [prob.g])
         self.info = np.zeros(4)
@@ -99,7 +99,8 @@ class NativeRtiSolver:
         xref = np.ascontiguousarray(p[11 + 4 * n:])
         x0 = np.ascontiguousarray(p[0:3])
         active = pc[8 + 3 * n:8 + 4 * n] > 0.5
-        rows = np.concatenate([active] * (2 if L.hard else 1)).astype(np.int32)
+        rows = [active] + ([active & (p[10] > 0)] if L.hard else [])
+        rows = np.concatenate(rows).astype(np.int32)
         rc = self.lib.rti_iterate(L.N, self.npc, pc.ctypes.data_as(_dp), xref.ctypes.data_as(_dp),
                                   x0.ctypes.data_as(_dp), self.weights.ctypes.data_as(_dp),
                                   rows.ctypes.data_as(_ip), w.ctypes.data_as(_dp), int(iters),
