@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import math
 
+import mujoco
 import numpy as np
 
 from .config import EstimatorNoiseCfg
 
 __all__ = ["EstimatorNoise", "quat_mul", "small_angle_quat"]
+
+
+_IDENT = np.array([1.0, 0.0, 0.0, 0.0])
 
 
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -25,11 +29,13 @@ def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def small_angle_quat(rv: np.ndarray) -> np.ndarray:
     """Quaternion of the rotation vector ``rv`` [rad]."""
-    a = float(np.linalg.norm(rv))
+    x, y, z = float(rv[0]), float(rv[1]), float(rv[2])
+    a = math.sqrt(x * x + y * y + z * z)
     if a < 1e-12:
-        return np.array([1.0, *(0.5 * rv)]) / math.sqrt(1.0 + 0.25 * a * a)
+        k = 1.0 / math.sqrt(1.0 + 0.25 * a * a)
+        return np.array([k, 0.5 * x * k, 0.5 * y * k, 0.5 * z * k])
     s = math.sin(a / 2) / a
-    return np.array([math.cos(a / 2), s * rv[0], s * rv[1], s * rv[2]])
+    return np.array([math.cos(a / 2), s * x, s * y, s * z])
 
 
 class EstimatorNoise:
@@ -45,18 +51,20 @@ class EstimatorNoise:
     def base(self, pos, quat, lin_vel, ang_vel):
         """(position, quat, lin_vel, ang_vel) of the estimate, from the truth (same frames)."""
         c = self.cfg
-        r = self.rng
+        n = self.rng.standard_normal(15)
         sq = math.sqrt(self.dt)
-        self.drift_xy += r.normal(0.0, c.position_drift_std * sq, 2)
-        self.drift_yaw += r.normal(0.0, c.yaw_drift_std * sq)
-        n = r.normal(0.0, 1.0, 12)
+        self.drift_xy += (c.position_drift_std * sq) * n[12:14]
+        self.drift_yaw += c.yaw_drift_std * sq * float(n[14])
         p = np.array(pos, dtype=float)
         p[:2] += self.drift_xy
         p += c.position_noise_std * n[0:3]
-        dq = small_angle_quat(c.attitude_noise_std * n[3:6])
+        dq = small_angle_quat(c.attitude_noise_std * n[3:6]) if c.attitude_noise_std > 0 else _IDENT
         yq = np.array([math.cos(self.drift_yaw / 2), 0.0, 0.0, math.sin(self.drift_yaw / 2)])
-        q = quat_mul(yq, quat_mul(np.asarray(quat, dtype=float), dq))
-        q /= np.linalg.norm(q)
+        qa = np.empty(4)
+        q = np.empty(4)
+        mujoco.mju_mulQuat(qa, np.ascontiguousarray(quat, dtype=float), dq)
+        mujoco.mju_mulQuat(q, yq, qa)
+        mujoco.mju_normalize4(q)
         if q[0] < 0:
             q = -q
         v = np.asarray(lin_vel, dtype=float) + c.lin_vel_noise_std * n[6:9]

@@ -30,6 +30,7 @@ class JointTargets(NamedTuple):
 
 def validate_low_cmd(cmd, cfg: LowLevelCfg) -> str | None:
     """None if ``cmd`` may be applied, else the reason it is rejected (names the field)."""
+    arrs = []
     for name in _FIELDS:
         a = getattr(cmd, name, None)
         if a is None:
@@ -39,13 +40,15 @@ def validate_low_cmd(cmd, cfg: LowLevelCfg) -> str | None:
             return f"low_cmd.{name}: expected shape (12,), got {a.shape}"
         if a.dtype.kind not in "fiu":
             return f"low_cmd.{name}: expected numbers, got dtype {a.dtype}"
-        if not np.isfinite(a).all():
-            return f"low_cmd.{name}: contains NaN or inf"
-    kp = np.asarray(cmd.kp)
-    kd = np.asarray(cmd.kd)
-    if (kp < 0).any() or (kp > cfg.kp_max).any():
+        arrs.append(a)
+    st = np.stack(arrs)
+    if not np.isfinite(st).all():
+        bad = _FIELDS[int(np.flatnonzero(~np.isfinite(st).all(axis=1))[0])]
+        return f"low_cmd.{bad}: contains NaN or inf"
+    kp, kd = st[2], st[3]
+    if kp.min() < 0 or kp.max() > cfg.kp_max:
         return f"low_cmd.kp: gains must lie in [0, {cfg.kp_max}], got min {kp.min():.3g} max {kp.max():.3g}"
-    if (kd < 0).any() or (kd > cfg.kd_max).any():
+    if kd.min() < 0 or kd.max() > cfg.kd_max:
         return f"low_cmd.kd: gains must lie in [0, {cfg.kd_max}], got min {kd.min():.3g} max {kd.max():.3g}"
     if not isinstance(getattr(cmd, "damping", False), (bool, np.bool_)):
         return "low_cmd.damping: expected a bool"
@@ -62,6 +65,7 @@ class LowLevelController:
     def __init__(self, cfg: LowLevelCfg, torque_limits: np.ndarray, home_q: np.ndarray):
         self.cfg = cfg
         self.limit = np.asarray(torque_limits, dtype=float).copy()
+        self._neg_limit = -self.limit
         self.home_q = np.asarray(home_q, dtype=float).copy()
         self._targets: JointTargets | None = None
         self._damping_req = False
@@ -112,8 +116,15 @@ class LowLevelController:
 
     def torque(self, tg: JointTargets, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """The Go2 law, clipped to the torque limits [N*m]."""
-        tau = tg.kp * (tg.q - q) + tg.kd * (tg.dq - dq) + tg.tau
-        return np.clip(tau, -self.limit, self.limit)
+        tau = np.subtract(tg.q, q)
+        tau *= tg.kp
+        e = np.subtract(tg.dq, dq)
+        e *= tg.kd
+        tau += e
+        tau += tg.tau
+        np.minimum(tau, self.limit, out=tau)
+        np.maximum(tau, self._neg_limit, out=tau)
+        return tau
 
     def counters(self) -> dict:
         return {

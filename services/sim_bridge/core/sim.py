@@ -120,7 +120,14 @@ class SimCore:
         self._obst_geom = np.array([n.startswith(OBSTACLE_PREFIX) for n in names])
         self._wall_geom = np.array([n.startswith(WALL_PREFIX) for n in names])
         self._robot_geom = robot
+        self._robot_set = set(np.flatnonzero(robot).tolist())
+        self._obst_set = set(np.flatnonzero(self._obst_geom).tolist())
+        self._wall_set = set(np.flatnonzero(self._wall_geom).tolist())
         self.obstacles = scenario.obstacles_array() if scenario is not None else np.zeros((0, 3))
+        self._room = scenario.world.size if scenario is not None else (1e6, 1e6)
+        self._walls = bool(scenario is not None and scenario.world.walls)
+        # farthest any robot geom reaches from the base origin, planar, with margin [m]
+        self._reach = 0.75
         self.ll = LowLevelController(cfg.lowlevel, p.torque_limits, HOME_JOINT_ANGLES)
         self.noise = EstimatorNoise(cfg.estimator, cfg.tick_s, cfg.seed)
         self.lidar = L1Lidar(m, cfg.lidar, cfg.seed)
@@ -150,12 +157,16 @@ class SimCore:
 
     # -- bookkeeping -------------------------------------------------------------------
     def _base_R(self) -> np.ndarray:
-        return mats_from_quats(self.d.qpos[3:7][None])[0]
+        r = np.empty(9)
+        mujoco.mju_quat2Mat(r, self.d.qpos[3:7])
+        return r.reshape(3, 3)
 
     def sensor_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """LiDAR position (3,) and quaternion (4,) in the world from the current qpos."""
         rb = self._base_R()
-        return self.d.qpos[0:3] + rb @ self._mount_pos, _mat2quat(rb @ self._mount_R)
+        q = np.empty(4)
+        mujoco.mju_mulQuat(q, self.d.qpos[3:7], self._mount_quat)
+        return self.d.qpos[0:3] + rb @ self._mount_pos, q
 
     def _record_pose(self, tick: int) -> None:
         i = tick % self.frame_ticks if tick > 0 else 0
@@ -254,15 +265,23 @@ class SimCore:
         mujoco.mj_collision(self.m, d)
 
     # -- outputs -----------------------------------------------------------------------
-    def _contacts(self) -> tuple[int, int]:
+    def _contacts(self, clearance: float, pos: np.ndarray) -> tuple[int, int]:
         n = self.d.ncon
         if n == 0:
             return 0, 0
-        g = self.d.contact.geom[:n]
-        rob = self._robot_geom[g[:, 0]] | self._robot_geom[g[:, 1]]
-        obs = self._obst_geom[g[:, 0]] | self._obst_geom[g[:, 1]]
-        wal = self._wall_geom[g[:, 0]] | self._wall_geom[g[:, 1]]
-        return int(np.count_nonzero(rob & obs)), int(np.count_nonzero(rob & wal))
+        sx, sy = self._room
+        wall_gap = min(pos[0], pos[1], sx - pos[0], sy - pos[1]) if self._walls else 1e6
+        if clearance > self._reach and wall_gap > self._reach:
+            return 0, 0  # nothing of the robot can touch an obstacle or a wall
+        n_obs = n_wall = 0
+        robot, obst, wall = self._robot_set, self._obst_set, self._wall_set
+        for g1, g2 in self.d.contact.geom[:n].tolist():
+            if g1 in robot or g2 in robot:
+                if g1 in obst or g2 in obst:
+                    n_obs += 1
+                elif g1 in wall or g2 in wall:
+                    n_wall += 1
+        return n_obs, n_wall
 
     def _outputs(self) -> TickOutputs:
         d = self.d
@@ -290,9 +309,6 @@ class SimCore:
                        gyro=gyro, accel=acc, foot_force=foot, tick=self.tick)
         bp, bq, bv, bw = self.noise.base(pos, quat, lin_vel, ang_vel)
         base = BaseState(header=Header(stamp_ns=t_ns, source=SOURCE), position=bp, quat=bq, lin_vel=bv, ang_vel=bw, source="sim")
-        n_obs, n_wall = self._contacts()
-        if n_obs:
-            self.obstacle_contact_ticks += 1
         roll, pitch = _roll_pitch(quat)
         fell = bool(pos[2] < self.cfg.fall_height or abs(roll) > self.cfg.fall_angle or abs(pitch) > self.cfg.fall_angle)
         self.fell_latched |= fell
@@ -302,6 +318,9 @@ class SimCore:
             clr = float((dc - self.obstacles[:, 2]).min())
         else:
             dmin = clr = 1e6
+        n_obs, n_wall = self._contacts(clr, pos)
+        if n_obs:
+            self.obstacle_contact_ticks += 1
         truth = SimTruth(
             header=Header(stamp_ns=t_ns, source=SOURCE), position=pos, quat=quat, lin_vel=lin_vel, ang_vel=ang_vel,
             yaw=_yaw_of(quat), min_obstacle_distance=dmin, obstacle_contacts=n_obs,

@@ -1,0 +1,156 @@
+"""`tandem bench sim`: cost of one 2 ms sim-bridge tick and of one L1 LiDAR frame, beside raw mj_step.
+
+Ours: ``SimCore.step`` (2 physics steps of 1 ms with the Go2 law evaluated at each, command
+validation and watchdog, truth, noise models, output messages) plus publishing (msgpack
+encoding of low_state, base_state, sim/truth and clock, and a Zenoh put of each on a local
+session), with a plain joint PD command every tick, the Go2 standing in lab_gA.
+``tick_ms_*`` exclude the LiDAR frame cast (1 tick in 50), which has its own figures
+(``lidar_frame_ms_*``: pattern, pose interpolation, mj_multiRay casting, noise, encoding).
+Baseline, same run, same model and state: raw ``mujoco.mj_step`` with fixed controls,
+twice per tick (``baseline_median_ms``), i.e. the physics alone; ``ratio`` = baseline / ours.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+
+
+def _pd(k: int):
+    from services.go2_model import HOME_JOINT_ANGLES
+    from shared_msgs import Header, LowCmd
+
+    z = np.zeros(12)
+    return LowCmd(header=Header(stamp_ns=k * 2_000_000, seq=k, source="bench"), q=HOME_JOINT_ANGLES.copy(), dq=z,
+                  kp=np.full(12, 60.0), kd=np.full(12, 5.0), tau=z.copy())
+
+
+def _session():
+    try:
+        import zenoh
+
+        conf = zenoh.Config()
+        conf.insert_json5("mode", '"peer"')
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        conf.insert_json5("listen/endpoints", "[]")
+        return zenoh.open(conf)
+    except Exception as exc:  # pragma: no cover - no zenoh: encode only
+        print(f"bench sim: no Zenoh session ({exc}); publishing = encoding only", file=sys.stderr)
+        return None
+
+
+def run(ticks: int, scenario: str, kinematic_ticks: int) -> dict:
+    import mujoco
+
+    from services.sim_bridge.core import KinematicCfg, SimCfg, SimCore
+    from shared_msgs import Clock, Header, encode
+
+    core = SimCore(scenario, SimCfg())
+    cmds = [_pd(k) for k in range(ticks + 500)]
+    for k in range(500):  # settle into the stand (not timed)
+        core.step(cmds[k])
+    sess = _session()
+    pubs = [sess.declare_publisher(f"tandem/bench/sim/{n}") for n in ("low_state", "base_state", "truth", "clock", "lidar")] if sess else None
+    tick_ms, lidar_ms, lidar_pts = [], [], []
+    print(f"bench sim: {ticks} dynamic ticks in {scenario} ...", file=sys.stderr)
+    for k in range(500, 500 + ticks):
+        t0 = time.perf_counter()
+        out = core.step(cmds[k])
+        payloads = [encode(out.low_state), encode(out.base_state), encode(out.truth),
+                    encode(Clock(header=Header(stamp_ns=out.t_ns, source="sim_bridge"), tick=out.tick))]
+        if pubs:
+            for p, b in zip(pubs, payloads):
+                p.put(b)
+        t_l = 0.0
+        if out.lidar is not None:
+            tl0 = time.perf_counter()
+            b = encode(out.lidar)
+            if pubs:
+                pubs[4].put(b)
+            t_l = out.lidar_ms + (time.perf_counter() - tl0) * 1e3
+            lidar_ms.append(t_l)
+            lidar_pts.append(len(out.lidar.points))
+        tick_ms.append((time.perf_counter() - t0) * 1e3 - t_l)
+    fell = bool(core.fell_latched)
+    # baseline: raw mj_step of the same model from the same state, fixed controls
+    m = core.m
+    d = mujoco.MjData(m)
+    d.qpos[:] = core.d.qpos
+    d.qvel[:] = core.d.qvel
+    d.ctrl[:] = core.d.ctrl
+    mujoco.mj_forward(m, d)
+    step_us = []
+    for _ in range(2 * ticks):
+        t0 = time.perf_counter()
+        mujoco.mj_step(m, d)
+        step_us.append((time.perf_counter() - t0) * 1e6)
+    # kinematic mode (the fast whole-stack profile)
+    kin = SimCore(scenario, SimCfg(kinematic=KinematicCfg(enabled=True)))
+    kin_ms = []
+    for _ in range(kinematic_ticks):
+        t0 = time.perf_counter()
+        out = kin.step(cmd_vel=(0.3, 0.2))
+        kin_ms.append((time.perf_counter() - t0) * 1e3 - out.lidar_ms)
+    if sess:
+        sess.close()
+    t = np.array(tick_ms)
+    s = np.array(step_us)
+    base = 2 * float(np.median(s)) / 1e3
+    med = float(np.median(t))
+    return {
+        "median_ms": med,
+        "p99_ms": float(np.percentile(t, 99)),
+        "baseline_median_ms": base,
+        "ratio": base / med,
+        "tick_ms_median": med,
+        "tick_ms_p99": float(np.percentile(t, 99)),
+        "tick_ms_max": float(t.max()),
+        "lidar_frame_ms_median": float(np.median(lidar_ms)),
+        "lidar_frame_ms_p99": float(np.percentile(lidar_ms, 99)),
+        "lidar_points_per_frame_median": float(np.median(lidar_pts)),
+        "lidar_frames": len(lidar_ms),
+        "mj_step_us": float(np.median(s)),
+        "mj_step_us_p99": float(np.percentile(s, 99)),
+        "mj_steps_per_s": 1e6 / float(np.median(s)),
+        "kinematic_tick_ms_median": float(np.median(kin_ms)),
+        "ticks": ticks,
+        "scenario": scenario,
+        "physics_dt_s": core.cfg.physics_dt,
+        "substeps_per_tick": core.cfg.substeps,
+        "publishing": "msgpack + zenoh put" if pubs else "msgpack only",
+        "fell": fell,
+        "targets": {"tick_ms_median": 0.3, "lidar_frame_ms_median": 5.0},
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="tandem bench sim", description=__doc__.splitlines()[0])
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.add_argument("--ticks", type=int, default=3000, help="timed dynamic ticks (default 3000 = 6 s of stack time)")
+    p.add_argument("--scenario", default="lab_gA")
+    p.add_argument("--kinematic-ticks", type=int, default=1000)
+    a = p.parse_args(argv)
+    if a.ticks < 100:
+        print("tandem bench sim: --ticks must be at least 100", file=sys.stderr)
+        return 2
+    r = run(a.ticks, a.scenario, a.kinematic_ticks)
+    if a.json:
+        print(json.dumps(r))
+        return 0
+    print(f"sim bridge tick ({r['scenario']}, {r['substeps_per_tick']} x {r['physics_dt_s'] * 1e3:g} ms physics, {r['publishing']})")
+    print(f"  {'':28s} {'median':>9s} {'p99':>9s}   target")
+    print(f"  {'tick (ours) [ms]':28s} {r['tick_ms_median']:9.4f} {r['tick_ms_p99']:9.4f}   <= 0.3 median")
+    print(f"  {'2 x raw mj_step [ms]':28s} {r['baseline_median_ms']:9.4f} {'':9s}   (baseline; ratio {r['ratio']:.2f})")
+    print(f"  {'mj_step [us]':28s} {r['mj_step_us']:9.2f} {r['mj_step_us_p99']:9.2f}")
+    print(f"  {'LiDAR frame [ms]':28s} {r['lidar_frame_ms_median']:9.3f} {r['lidar_frame_ms_p99']:9.3f}   <= 5 median"
+          f"   ({r['lidar_points_per_frame_median']:.0f} points)")
+    print(f"  {'kinematic tick [ms]':28s} {r['kinematic_tick_ms_median']:9.4f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
