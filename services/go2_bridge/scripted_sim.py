@@ -19,6 +19,7 @@ per-tick estimate and truth.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -68,6 +69,9 @@ class ScriptedRun:
     true_vel: np.ndarray
     trust: np.ndarray
     foot_force: np.ndarray
+    base_vel: np.ndarray  # baseline: leg odometry alone (no filter, no IMU)
+    base_height: np.ndarray
+    update_ms: np.ndarray  # estimator update compute time per tick [ms]
     metrics: dict = field(default_factory=dict)
 
 
@@ -156,6 +160,7 @@ def run_scripted(cfg: MotionCfg = MotionCfg(), est_cfg: EstimatorConfig = Estima
     out_t = np.empty(n)
     ep, ev, tp, tv = (np.empty((n, 3)) for _ in range(4))
     tr, ff = np.empty((n, 4)), np.empty((n, 4))
+    bv, bh, um = np.empty((n, 3)), np.empty(n), np.empty(n)
     ramp = 0.5  # [s] blend from the start pose into the motion
     x0 = sim.d.qpos[0:3].copy()
     q_start = sim.d.qpos[7:].copy()
@@ -189,14 +194,17 @@ def run_scripted(cfg: MotionCfg = MotionCfg(), est_cfg: EstimatorConfig = Estima
                      kp=np.full(12, cfg.kp), kd=np.full(12, cfg.kd), tau=np.zeros(12))
         o = sim.step(cmd)
         ls = o.low_state
+        t_c = time.perf_counter()
         e = est.update(EstimatorInput(ls.q, ls.dq, ls.imu_quat, ls.gyro, ls.accel, ls.foot_force))
+        um[k] = (time.perf_counter() - t_c) * 1e3
+        bv[k], bh[k] = e.leg_odometry_vel, e.leg_odometry_height
         out_t[k] = o.t_ns * 1e-9
         ep[k], ev[k] = e.position, e.lin_vel
         tp[k], tv[k] = o.truth.position, o.truth.lin_vel
         tr[k], ff[k] = e.contact_trust, ls.foot_force
         if progress is not None and k % 2500 == 0:
             progress(k * tick_s)
-    run = ScriptedRun(cfg, out_t, ep, ev, tp, tv, tr, ff)
+    run = ScriptedRun(cfg, out_t, ep, ev, tp, tv, tr, ff, bv, bh, um)
     run.metrics = metrics(run)
     return run
 
@@ -218,4 +226,14 @@ def metrics(run: ScriptedRun) -> dict:
         "xy_drift_m": float(np.linalg.norm((run.est_pos[m][-1] - run.est_pos[m][0])[:2]
                                            - (run.true_pos[m][-1] - run.true_pos[m][0])[:2])),
         "stance_fraction": float((run.trust[m] > 0.5).mean()),
+        "baseline": "leg odometry alone (trust-weighted stance-foot velocity and height, no filter, no IMU)",
+        "baseline_vel_rms_mps": _nanrms(run.base_vel[m] - run.true_vel[m]),
+        "baseline_height_err_max_m": float(np.nanmax(np.abs(run.base_height[m] - run.true_pos[m, 2]))),
+        "update_ms_median": float(np.median(run.update_ms)),
+        "update_ms_p99": float(np.percentile(run.update_ms, 99)),
     }
+
+
+def _nanrms(d: np.ndarray) -> float:
+    ok = np.isfinite(d).all(axis=1)
+    return float(np.sqrt(np.mean(np.sum(d[ok] ** 2, axis=1))))

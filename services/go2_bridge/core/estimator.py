@@ -83,6 +83,8 @@ class BaseEstimate(NamedTuple):
     ang_vel: np.ndarray  # (3,) base frame [rad/s]
     contact_trust: np.ndarray  # (4,)
     foot_positions: np.ndarray  # (4, 3) world [m]
+    leg_odometry_vel: np.ndarray  # (3,) baseline: trust-weighted mean of the feet's implied base velocity [m/s]
+    leg_odometry_height: float  # baseline: trust-weighted kinematic height above the ground [m]
 
 
 def quat_to_rot(q: np.ndarray) -> np.ndarray:
@@ -202,7 +204,14 @@ class LinearKalmanEstimator:
         self.P = 0.5 * (P + P.T)
         self.x = x
         self.updates += 1
+        wsum = float(trust.sum())
+        if wsum > 1e-6:
+            leg_v = (trust[:, None] * dp_rel_w).sum(0) / wsum
+            leg_h = float((trust * (cfg.ground_height - p_rel_w[:, 2])).sum() / wsum)
+        else:
+            leg_v, leg_h = np.full(3, np.nan), float("nan")
         return BaseEstimate(
             position=x[0:3].copy(), quat=quat, lin_vel=x[3:6].copy(), ang_vel=omega.copy(),
             contact_trust=trust, foot_positions=x[6:].reshape(4, 3).copy(),
+            leg_odometry_vel=leg_v, leg_odometry_height=leg_h,
         )

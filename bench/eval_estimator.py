@@ -1,0 +1,70 @@
+"""``tandem eval estimator [--json]``: the go2_bridge state estimator against MuJoCo truth.
+
+Scripted motions of the MuJoCo Go2 (``services/go2_bridge/scripted_sim.py``; the trotting
+locomotion stack is not used): a supported diagonal trot at 0.3 m/s (default 60 s) and a
+standing sway (default 20 s). The estimator reads go2/low_state exactly as the bridge would
+(joint q/dq, IMU quaternion/gyro/accelerometer, foot touch forces) and is compared with the
+truth after a 1 s warm-up. Targets (issue 8, item 3): velocity RMS <= 0.05 m/s, height
+error <= 1 cm. The baseline, run on the same samples, is leg odometry alone (the
+trust-weighted stance-foot velocity and kinematic height, no filter, no IMU);
+``ratio`` = baseline velocity RMS / ours.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from services.go2_bridge.scripted_sim import MotionCfg, run_scripted
+
+__all__ = ["main"]
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="tandem eval estimator", description=__doc__.split("\n\n")[0])
+    p.add_argument("--trot-s", type=float, default=60.0, help="trot duration [s]")
+    p.add_argument("--sway-s", type=float, default=20.0, help="sway duration [s]")
+    p.add_argument("--speed", type=float, default=0.3, help="trot speed [m/s]")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true")
+    a = p.parse_args(argv)
+    runs = {}
+    for motion, dur in (("trot", a.trot_s), ("sway", a.sway_s)):
+        if dur <= 0:
+            continue
+        print(f"[eval estimator] {motion} {dur:.0f} s ...", file=sys.stderr)
+        r = run_scripted(MotionCfg(motion=motion, duration_s=dur, speed=a.speed, seed=a.seed),
+                         progress=lambda t: print(f"  t = {t:.0f} s", file=sys.stderr))
+        runs[motion] = r.metrics
+    head = runs.get("trot") or next(iter(runs.values()))
+    out = {
+        "headline": f"{head['motion']}: velocity RMS error [m/s]",
+        "vel_rms_mps": head["vel_rms_mps"],
+        "height_err_max_m": head["height_err_max_m"],
+        "baseline_vel_rms_mps": head["baseline_vel_rms_mps"],
+        "ratio": head["baseline_vel_rms_mps"] / head["vel_rms_mps"],
+        "median_ms": head["update_ms_median"],
+        "p99_ms": head["update_ms_p99"],
+        "targets": {"vel_rms_mps": 0.05, "height_err_m": 0.01},
+        "meets_targets": all(m["vel_rms_mps"] <= 0.05 and m["height_err_max_m"] <= 0.01 for m in runs.values()),
+        "runs": runs,
+    }
+    if a.json:
+        print(json.dumps(out))
+        return 0
+    print("go2_bridge estimator vs MuJoCo truth (after 1 s warm-up)")
+    print(f"{'motion':<6} {'dur s':>6} {'speed':>6} {'vel RMS':>8} {'x/y/z RMS m/s':>20} {'h RMS mm':>9} {'h max mm':>9}"
+          f" {'legodo RMS':>10} {'legodo hmax':>11} {'upd ms p50/p99':>15}")
+    for m in runs.values():
+        xyz = "/".join(f"{v:.3f}" for v in m["vel_rms_xyz_mps"])
+        print(f"{m['motion']:<6} {m['duration_s']:>6.0f} {m['true_speed_mean_mps']:>6.2f} {m['vel_rms_mps']:>8.4f}"
+              f" {xyz:>20} {1e3 * m['height_err_rms_m']:>9.2f} {1e3 * m['height_err_max_m']:>9.2f}"
+              f" {m['baseline_vel_rms_mps']:>10.4f} {1e3 * m['baseline_height_err_max_m']:>9.2f}mm"
+              f" {m['update_ms_median']:>7.3f}/{m['update_ms_p99']:.3f}")
+    print(f"targets: velocity RMS <= 0.05 m/s, height error <= 1 cm: {'met' if out['meets_targets'] else 'NOT met'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
