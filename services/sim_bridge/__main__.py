@@ -21,13 +21,10 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--kinematic", action="store_true",
                        help="the base follows planner/cmd_vel as the unicycle of eq. (3), legs in the home pose")
         p.add_argument("--viewer", action="store_true", help="open MuJoCo's passive viewer (headless by default)")
-        p.add_argument("--expect", default="", help="comma-separated services the lockstep clock waits for")
-        p.add_argument("--duration", type=float, default=0.0, help="stop after this much stack time [s] (0: run until stopped)")
         p.add_argument("--join-timeout", type=float, default=60.0, help="give up if expected services have not joined [s]")
 
     def overrides(a):
-        return {"clock_master": True, "expect": [e for e in a.expect.split(",") if e],
-                "duration_s": a.duration, "join_timeout_s": a.join_timeout}
+        return {"clock_master": True, "join_timeout_s": a.join_timeout}
 
     return service_main(SimBridgeNode, SimBridgeCfg, argv, description=DESCRIPTION, name="sim_bridge",
                         extra_args=extra, runtime_overrides=overrides)
