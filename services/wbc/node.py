@@ -1,0 +1,100 @@
+"""wbc on the runtime: 500 Hz, deadline one tick; reads go2/low_state, go2/base_state, loco/plan;
+publishes go2/low_cmd.
+
+Per release (read, compute, write):
+  read     the latest low_state / base_state (max age 10 ms) and loco/plan (max age ``plan_timeout_ms``);
+  compute  WholeBodyController.compute (one proxsuite QP); a stale plan or a failed QP gives the
+           controller's fallback (decayed torques, damped stand hold), counted in health;
+  write    go2/low_cmd (visible at the next tick).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+from services.runtime import Node, RuntimeConfig
+from shared_msgs import topics
+
+from .core.controller import WBCConfig
+
+__all__ = ["WbcNodeConfig", "WbcNode"]
+
+
+@dataclass(frozen=True)
+class WbcNodeConfig:
+    """Node settings (main WBC knobs; the rest keep the core's defaults)."""
+
+    rate_hz: float = 500.0  # release rate (paper: 500 Hz)
+    deadline_ms: float = 2.0  # one tick
+    mu: float = 0.6
+    w_force: float = 1e-3  # weight of the SRB-force task
+    kp_swing_joint: float = 20.0  # joint PD on swing legs [N*m/rad]
+    kd_stance: float = 1.0  # [N*m*s/rad]
+    plan_timeout_ms: float = 100.0  # older loco/plan -> fallback stand hold [ms]
+    start_after_s: float = 0.0  # publish nothing before this stack time [s] (the bridge holds its startup pose)
+
+    def validate(self) -> None:
+        if not 1.0 <= self.rate_hz <= 1000.0:
+            raise ValueError(f"rate_hz={self.rate_hz} must be in [1, 1000]")
+
+    def wbc_config(self) -> WBCConfig:
+        return replace(WBCConfig(), dt=1.0 / self.rate_hz, mu=self.mu, w_force=self.w_force,
+                       kp_swing_joint=self.kp_swing_joint, kd_stance=self.kd_stance)
+
+
+class WbcNode(Node):
+    SERVICE = "wbc"
+
+    def __init__(self, cfg: WbcNodeConfig, rt: RuntimeConfig):
+        super().__init__(rt, name="wbc", rate_hz=cfg.rate_hz, deadline_ms=cfg.deadline_ms)
+        cfg.validate()
+        from services.srb_mpc.core.gait import GaitConfig
+
+        from .closed_loop import make_wbc
+        from .threads import single_thread_blas
+
+        single_thread_blas()
+        self.cfg = cfg
+        self.wbc = make_wbc(cfg.wbc_config())
+        self._gait_defaults = GaitConfig()
+        self.low = self.latest(topics.LOW_STATE, max_age_ms=10.0)
+        self.base = self.latest(topics.BASE_STATE, max_age_ms=10.0)
+        self.plan_in = self.latest(topics.LOCO_PLAN, max_age_ms=cfg.plan_timeout_ms)
+        self.out = self.publisher(topics.LOW_CMD)
+        self._plan_key = None
+        self._plan = None
+        self.solve_ms = 0.0
+        self.stale_plan = 0
+
+    def step(self, t_ns: int) -> None:
+        t = t_ns * 1e-9
+        if t < self.cfg.start_after_s - 1e-9:
+            return
+        low, base = self.low.get(), self.base.get()
+        if low is None or base is None:
+            return
+        from services.srb_mpc.core.plan_msg import plan_from_msg
+
+        from .core.state import pin_state, to_low_cmd
+
+        m = self.plan_in.get()
+        if m is not None and self.plan_in.fresh():
+            key = (m.header.stamp_ns, m.header.seq)
+            if key != self._plan_key:
+                self._plan_key = key
+                self._plan = plan_from_msg(m, self._gait_defaults)
+            plan = self._plan
+        else:
+            plan = None
+            if self._plan is not None:
+                self.stale_plan += 1
+        q, v = pin_state(low, base)
+        cmd = self.wbc.compute(t, q, v, plan)
+        self.solve_ms = cmd.solve_ms
+        self.out.put(to_low_cmd(cmd))
+
+    def health_state(self) -> str:
+        return "ok" if self.wbc.failures == 0 else "degraded"
+
+    def health_detail(self) -> dict:
+        return {"wbc_failures": self.wbc.failures, "qp_ms": round(self.solve_ms, 4), "stale_plan_ticks": self.stale_plan}
