@@ -72,6 +72,11 @@ class Go2Bridge:
         self.n = Counters()
         self.latest: DecodedLowState | None = None
         self.latest_t_ns: int | None = None
+        self.motion_switcher = None
+        if cfg.sport_mode_check in ("both", "motion_switcher"):
+            from .motion_switcher import MotionSwitcherClient
+
+            self.motion_switcher = MotionSwitcherClient(self.link.dp)
         self.sport_writers = 0
         self.other_lowcmd_writers = 0
         self._next_discovery_ns = 0
@@ -104,11 +109,16 @@ class Go2Bridge:
 
     def preconditions(self, t_ns: int) -> Preconditions:
         fresh = self.latest_t_ns is not None and (t_ns - self.latest_t_ns) / 1e6 <= self.cfg.state_timeout_ms
-        return Preconditions(
-            state_fresh=fresh,
-            sport_mode_released=(self.sport_writers == 0) or not self.cfg.require_sport_mode_released,
-            no_other_lowcmd_writer=self.other_lowcmd_writers == 0,
-        )
+        check = self.cfg.sport_mode_check
+        released, why = True, []
+        if check in ("both", "discovery") and self.sport_writers:
+            released = False
+            why.append(f"{self.sport_writers} writer(s) on rt/sportmodestate")
+        if self.motion_switcher is not None and not self.motion_switcher.released(t_ns / 1e9):
+            released = False
+            why.append(self.motion_switcher.describe(t_ns / 1e9))
+        return Preconditions(state_fresh=fresh, sport_mode_released=released,
+                             no_other_lowcmd_writer=self.other_lowcmd_writers == 0, sport_detail="; ".join(why))
 
     @staticmethod
     def _joint_command(msg: LowCmd) -> JointCommand:
@@ -120,6 +130,8 @@ class Go2Bridge:
         """One 2 ms tick at stack (wall) time ``t_ns``; ``low_cmd`` is the latest go2/low_cmd."""
         states = self._read(t_ns)
         self._discover(t_ns)
+        if self.motion_switcher is not None:
+            self.motion_switcher.poll(t_ns / 1e9)
         res_state = res_base = res_teleop = None
         hdr = Header(stamp_ns=t_ns, source="go2_bridge")
         for s in states:
@@ -195,6 +207,7 @@ class Go2Bridge:
         return {
             "mode": d.mode.value if d else "none", "reason": d.reason if d else "",
             "dry_run": self.cfg.dry_run, "sport_mode_writers": self.sport_writers,
+            "motion_switcher_mode": None if self.motion_switcher is None else self.motion_switcher.mode_name,
             "other_lowcmd_writers": self.other_lowcmd_writers, "estop_latched": self.safety.estop_latched,
             **vars(self.n), "mode_ticks": dict(self.safety.counts),
         }

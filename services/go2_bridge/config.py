@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 from .core.estimator import EstimatorConfig
 from .core.lowlevel import MotorMap
@@ -31,7 +32,10 @@ class Go2BridgeConfig:
     kd_max: float = 10.0  # [N*m*s/rad]
     tau_max: float = 45.0  # [N*m]
     estop_latch: bool = True
-    require_sport_mode_released: bool = True  # refuse while a writer on rt/sportmodestate exists
+    # how "sport mode released" is established: motion_switcher = the robot's service answers
+    # CheckMode with no mode; discovery = no DDS writer on rt/sportmodestate; both (default);
+    # none = the operator vouches for it (not recommended)
+    sport_mode_check: Literal["both", "motion_switcher", "discovery", "none"] = "both"
     discovery_period_ms: float = 100.0  # how often the DDS discovery facts are re-read [ms]
     # remote (core/remote.py)
     publish_remote: bool = True  # Go2 remote -> teleop/command at 50 Hz
@@ -70,5 +74,7 @@ class Go2BridgeConfig:
 
     def validate(self) -> None:
         self.dds(), self.safety(), self.remote(), self.estimator(), self.motors()
+        if self.sport_mode_check not in ("both", "motion_switcher", "discovery", "none"):
+            raise ValueError(f"sport_mode_check: {self.sport_mode_check!r} is not one of both, motion_switcher, discovery, none")
         if self.discovery_period_ms <= 0:
             raise ValueError("discovery_period_ms must be > 0")

@@ -12,10 +12,12 @@ arrival times give the command rate and the largest gap. The report (JSON) lists
 the first violations.
 
 Scripted behaviour: ``--sport-mode-until-s T`` keeps a writer on rt/sportmodestate (the
-sport service is running) for T seconds; ``--malformed-every N`` replaces every N-th state
+sport service is running) for T seconds, or until a ReleaseMode request; the fake serves
+the motion_switcher service (CheckMode: "normal" while sport mode runs, "" after) unless
+``--no-motion-switcher``; ``--malformed-every N`` replaces every N-th state
 sample by a malformed one (cycling: wrong CRC, wrong head, garbage, NaN joint angle with a
-valid CRC); ``--remote-*`` sets the wireless_remote bytes; ``--remote-estop-at-s`` holds the
-e-stop combination (L2 + B) from then on.
+valid CRC); ``--remote-*`` sets the wireless_remote bytes; ``--remote-estop-at-s`` (or SIGUSR1) holds
+the e-stop combination (L2 + B) from then on. SIGTERM ends the run and writes the report.
 """
 
 from __future__ import annotations
@@ -141,6 +143,43 @@ class HungGo2:
             self.q += h * self.dq
 
 
+class MotionSwitcherServer:
+    """Answers CheckMode ("normal" while the sport service runs, "" after) and ReleaseMode."""
+
+    def __init__(self, dp) -> None:
+        from cyclonedds.pub import DataWriter
+        from cyclonedds.sub import DataReader
+        from cyclonedds.topic import Topic
+
+        from .core.unitree_api import Request_, Response_
+        from .motion_switcher import REQUEST_TOPIC, RESPONSE_TOPIC
+
+        self.reader = DataReader(dp, Topic(dp, REQUEST_TOPIC, Request_))
+        self.writer = DataWriter(dp, Topic(dp, RESPONSE_TOPIC, Response_))
+        self.requests = 0
+
+    def serve(self, sport_active: bool) -> bool:
+        """Answer pending requests; True if a ReleaseMode arrived."""
+        from .core.unitree_api import API_CHECK_MODE, API_RELEASE_MODE, Request_, Response_
+
+        release = False
+        for r in self.reader.take(N=16):
+            if not isinstance(r, Request_):
+                continue  # an InvalidSample: a client went away
+            self.requests += 1
+            rsp = Response_()
+            rsp.header.identity.id = r.header.identity.id
+            rsp.header.identity.api_id = r.header.identity.api_id
+            if r.header.identity.api_id == API_CHECK_MODE:
+                rsp.data = json.dumps({"form": "0", "name": "normal" if sport_active and not release else ""})
+            elif r.header.identity.api_id == API_RELEASE_MODE:
+                release = True
+            else:
+                rsp.header.status.code = 3104  # unsupported API (any non-zero code)
+            self.writer.write(rsp)
+        return release
+
+
 def _malformed(k: int, good: StateSample, mm: MotorMap) -> bytes:
     kind = k % 4
     if kind == 0:
@@ -164,6 +203,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rate-hz", type=float, default=500.0)
     ap.add_argument("--report", default="", help="write the JSON report here (default: stdout)")
     ap.add_argument("--sport-mode-until-s", type=float, default=0.0, help="sport service runs for this long")
+    ap.add_argument("--no-motion-switcher", action="store_true", help="do not serve rt/api/motion_switcher")
     ap.add_argument("--malformed-every", type=int, default=0)
     ap.add_argument("--remote-buttons", default="", help="e.g. L1 or L1+R1")
     ap.add_argument("--remote-ly", type=float, default=0.0)
@@ -174,6 +214,8 @@ def main(argv: list[str] | None = None) -> int:
     stop = {"flag": False}
     signal.signal(signal.SIGTERM, lambda *_: stop.__setitem__("flag", True))
     signal.signal(signal.SIGINT, lambda *_: stop.__setitem__("flag", True))
+    estop_now = {"flag": False}
+    signal.signal(signal.SIGUSR1, lambda *_: estop_now.__setitem__("flag", True))  # hold L2 + B from now on
 
     mm = MotorMap()
     link = DdsLink(DdsConfig(domain_id=a.domain_id, interface=a.interface, loopback=a.loopback), role="robot")
@@ -186,6 +228,7 @@ def main(argv: list[str] | None = None) -> int:
 
         # stands in for the sport service's writer; the bridge's check is type-agnostic (discovery)
         sport = DataWriter(link.dp, Topic(link.dp, SPORTSTATE_TOPIC, LowState_))
+    ms = None if a.no_motion_switcher else MotionSwitcherServer(link.dp)
     checker = CommandChecker(mm)
     robot = HungGo2(np.tile([0.0, 1.2, -2.6], 4))
     dt = 1.0 / a.rate_hz
@@ -200,6 +243,8 @@ def main(argv: list[str] | None = None) -> int:
         t = time.perf_counter() - t0
         if t >= a.duration_s:
             break
+        if ms is not None and ms.serve(sport is not None) and sport is not None:
+            a.sport_mode_until_s = t  # ReleaseMode received
         if sport is not None and t >= a.sport_mode_until_s:
             sport.__del__()  # deletes the DDS writer (the entity registry keeps it alive otherwise)
             sport = None
@@ -211,7 +256,7 @@ def main(argv: list[str] | None = None) -> int:
         robot.step(last_cmd, mm, dt)
         if k % 50 == 0:
             writers_seen = max(writers_seen, len(link.writers_on(LOWCMD_TOPIC)))
-        b = buttons + (("L2", "B") if 0 <= a.remote_estop_at_s <= t else ())
+        b = buttons + (("L2", "B") if estop_now["flag"] or 0 <= a.remote_estop_at_s <= t else ())
         s = StateSample(q=robot.q, dq=robot.dq, tau_est=robot.tau, foot_force=np.full(4, a.foot_force),
                         tick=int(t * 1000), wireless_remote=encode_remote(b, ly=a.remote_ly, rx=a.remote_rx))
         if a.malformed_every and k % a.malformed_every == a.malformed_every - 1:

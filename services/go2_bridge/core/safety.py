@@ -3,10 +3,11 @@
 Modes (:class:`Mode`):
 
 * ``WAIT``: a precondition does not hold; **nothing is published** on rt/lowcmd.
-  Preconditions: the robot is in low-level mode, i.e. sport mode released (no DDS writer
-  on ``rt/sportmodestate`` and no other writer on ``rt/lowcmd`` in the domain; both are
-  discovery facts, independent of the sport service's message types), and rt/lowstate has
-  been received fresh (< ``state_timeout_ms``) for ``arm_samples`` consecutive ticks.
+  Preconditions: the robot is in low-level mode, i.e. sport mode released (the robot's
+  motion_switcher service answers CheckMode with no mode, and no DDS writer on
+  ``rt/sportmodestate`` exists: see the bridge's ``sport_mode_check``), no other writer on
+  ``rt/lowcmd`` exists in the domain, and rt/lowstate has been received fresh
+  (< ``state_timeout_ms``) for ``arm_samples`` consecutive ticks.
 * ``DAMPING``: kp = 0, kd = ``damping_kd`` on every joint (the Go2's damping): when the
   latest go2/low_cmd is older than ``cmd_timeout_ms`` (50 ms), asks for damping, or was
   rejected, and when rt/lowstate goes stale after arming.
@@ -61,13 +62,14 @@ class SafetyConfig:
 @dataclass(frozen=True)
 class Preconditions:
     state_fresh: bool
-    sport_mode_released: bool  # no rt/sportmodestate writer in the domain
+    sport_mode_released: bool  # motion_switcher reports no mode and/or no rt/sportmodestate writer
     no_other_lowcmd_writer: bool
+    sport_detail: str = ""  # why sport mode counts as active
 
     def reasons(self) -> list[str]:
         out = []
         if not self.sport_mode_released:
-            out.append("sport mode active (a writer on rt/sportmodestate exists): release it first")
+            out.append(f"sport mode not released ({self.sport_detail or 'active'}): release it first")
         if not self.no_other_lowcmd_writer:
             out.append("another writer on rt/lowcmd exists")
         if not self.state_fresh:
