@@ -15,7 +15,7 @@ import numpy as np
 
 from services.go2_model import HOME_JOINT_ANGLES
 from services.runtime import Node, RuntimeConfig, service_main
-from shared_msgs import Header, LowCmd, topics
+from shared_msgs import CmdVel, Header, LowCmd, topics
 
 
 @dataclass
@@ -24,6 +24,8 @@ class PdCfg:
     kd: float = 5.0
     stop_after_s: float = 0.0  # > 0: stop sending commands after this much stack time (watchdog test)
     summary: str = ""
+    cmd_v: float = 0.0  # != 0: also publish planner/cmd_vel (v, omega) at 10 Hz (kinematic-mode test)
+    cmd_omega: float = 0.0
 
 
 class PdNode(Node):
@@ -35,6 +37,7 @@ class PdNode(Node):
         self.state = self.latest(topics.LOW_STATE)
         self.truth = self.queue(topics.SIM_TRUTH)
         self.out = self.publisher(topics.LOW_CMD)
+        self.vel = self.publisher(topics.CMD_VEL)
         self.seen = 0
         self.fell = False
         self.min_z = 1e9
@@ -50,6 +53,8 @@ class PdNode(Node):
             self.min_z = min(self.min_z, float(tr.position[2]))
             self.last = tr
         self.lidar_frames += len(self.lidar.drain())
+        if (self.cfg.cmd_v or self.cfg.cmd_omega) and self.tick % 50 == 0:
+            self.vel.put(CmdVel(header=Header(), v=self.cfg.cmd_v, omega=self.cfg.cmd_omega))
         if self.cfg.stop_after_s > 0 and t_ns >= self.cfg.stop_after_s * 1e9:
             return
         z = np.zeros(12)
