@@ -72,14 +72,24 @@ def test_bridge_round_trip_through_zenoh(tmp_path):
                         break
                 time.sleep(0.05)
             assert got["low"], "no go2/low_state through Zenoh"
+            def health_mode():
+                with lock:
+                    return json.loads(got["health"][-1].detail_json).get("mode") if got["health"] else None
+
             t0 = time.time()
             seq = 0
-            while time.time() - t0 < 2.0:  # go2/low_cmd for 2 s
+            while time.time() - t0 < 20.0:  # go2/low_cmd for >= 1 s, until health reports "active"
                 pub.put(encode(LowCmd(header=Header(stamp_ns=time.time_ns(), seq=seq, source="test"), q=Q_TARGET,
                                       dq=np.zeros(12), kp=np.full(12, 20.0), kd=np.full(12, 1.0), tau=np.zeros(12))))
                 seq += 1
+                if time.time() - t0 > 1.0 and health_mode() == "active":
+                    break
                 time.sleep(0.002)
-            time.sleep(1.5)  # stale -> damping
+            with lock:
+                q_active = np.array(got["low"][-1].q)
+            t1 = time.time()
+            while time.time() - t1 < 20.0 and health_mode() != "damping":  # stale -> damping
+                time.sleep(0.05)
             with lock:
                 low = list(got["low"])
                 base = list(got["base"])
@@ -102,7 +112,8 @@ def test_bridge_round_trip_through_zenoh(tmp_path):
     r = json.loads(rep.read_text())
     assert r["violations"] == {}, r["violation_examples"]
     assert r["lowcmd_active"] > 0 and r["lowcmd_damping"] > 0
-    assert np.abs(np.array(low[-1].q) - Q_TARGET).max() < 0.1  # the command reached the joints and back
+    assert np.abs(q_active - Q_TARGET).max() < 0.1  # the command reached the joints and back
     assert base and all(b.source == "estimator" for b in base)
     modes = [json.loads(h.detail_json).get("mode") for h in health]
-    assert "active" in modes and modes[-1] in ("damping", "wait_preconditions")
+    assert "active" in modes and modes[-1] == "damping"
+    assert low
