@@ -205,3 +205,24 @@ def test_low_state_imu_is_consistent_at_rest():
     assert np.abs(out.base_state.position - out.truth.position).max() < 0.05
     m = core.m
     assert m.opt.timestep <= 1e-3 and m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+
+
+def test_lidar_scan_message_frames_are_consistent(one_cylinder):
+    """base pose x sensor_in_base x point = the true hit point (up to the range noise)."""
+    core = SimCore(one_cylinder, SimCfg(kinematic=KinematicCfg(enabled=True)))
+    for _ in range(50):
+        out = core.step(cmd_vel=(0.0, 0.0))
+    scan, fr = out.lidar, out.lidar_frame
+    assert scan is not None and scan.points.dtype == np.float32 and scan.points.shape == (len(fr.points), 3)
+    sib = scan.sensor_in_base
+    r_bs = mats_from_quats(sib[3:][None])[0]
+    r_wb = mats_from_quats(out.truth.quat[None])[0]
+    world = out.truth.position + (sib[:3] + scan.points.astype(float) @ r_bs.T) @ r_wb.T
+    err = np.linalg.norm(world - fr.points_world, axis=1)
+    assert err.max() < 5 * core.cfg.lidar.range_noise_std + 1e-4
+    assert scan.frame_period == pytest.approx(0.1)
+    from shared_msgs import decode, encode
+    from shared_msgs.go2 import LidarScan
+
+    back = decode(encode(scan), LidarScan)
+    np.testing.assert_array_equal(back.points, scan.points)
