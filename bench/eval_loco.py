@@ -136,7 +136,13 @@ def run_processes(args) -> dict:
     t_wall = time.perf_counter()
     try:
         start("router", [py, "-m", "services.runtime.router", "--listen", ep, "--log-level", args.log_level])
-        time.sleep(1.0)
+        t_up = time.time() + 60.0
+        while time.time() < t_up:
+            try:
+                with socket.create_connection(("127.0.0.1", port), timeout=0.5):
+                    break
+            except OSError:
+                time.sleep(0.2)
         rt = RuntimeConfig(connect=[ep], robot=robot)
         with zenoh.open(zenoh_config(rt)) as session:
             def on_truth(s):

@@ -93,7 +93,7 @@ class SrbMpcNode(Node):
         self._data = self._model.createData()
         self._foot_ids = [self._model.getFrameId(f) for f in feet]
         self._fk = foot_positions
-        self.schedule = parse_schedule(cfg.cmd_schedule)
+        self.cmd_steps = parse_schedule(cfg.cmd_schedule)
         self.low = self.latest(topics.LOW_STATE, max_age_ms=50.0)
         self.base = self.latest(topics.BASE_STATE, max_age_ms=50.0)
         self.cmd = self.latest(topics.CMD_VEL, max_age_ms=cfg.cmd_timeout_ms)
@@ -103,9 +103,9 @@ class SrbMpcNode(Node):
         self.stale_cmd = 0
 
     def _command(self, t: float) -> tuple[float, float]:
-        if self.schedule:
+        if self.cmd_steps:
             v = w = 0.0
-            for (ti, vi, wi) in self.schedule:
+            for (ti, vi, wi) in self.cmd_steps:
                 if t >= ti - 1e-9:
                     v, w = vi, wi
             return v, w

@@ -86,8 +86,9 @@ class WbcNode(Node):
             plan = self._plan
         else:
             plan = None
-            if self._plan is not None:
-                self.stale_plan += 1
+            if self._plan is None:
+                return  # no plan yet: send nothing, the bridge keeps its startup hold
+            self.stale_plan += 1
         q, v = pin_state(low, base)
         cmd = self.wbc.compute(t, q, v, plan)
         self.solve_ms = cmd.solve_ms

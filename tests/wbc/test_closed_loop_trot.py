@@ -14,8 +14,9 @@ def test_stands_up_then_trots_at_0p3_without_falling():
     assert not m["fell"]
     assert m["wbc_failures"] == 0 and m["srb_failures"] == 0
     assert abs(m["mean_v"] - 0.3) < 0.05
-    # stood up from the home crouch (0.27 m keyframe) to the reference height
-    assert res.height[int(0.9 / 0.002)] > 0.275
+    # stood up from the home crouch (the bridge's startup hold sags to ~0.268 m) to the 0.28 m reference
+    assert res.height[int(0.49 / 0.002)] < 0.272
+    assert res.height[int(0.95 / 0.002)] > 0.273
     # it really trotted: the gait was walking and both diagonal pairs swung
     assert loop.planner.gait.mode == "walk"
 

@@ -123,7 +123,8 @@ class WholeBodyController:
         self.hips = np.array([[hx, hy, 0.0] for hx, hy in (hip_offsets or
                              ((0.1934, -0.142), (0.1934, 0.142), (-0.1934, -0.142), (-0.1934, 0.142)))])
         self.stand_q = np.tile([0.0, 0.9, -1.8], 4)
-        self.failures = 0
+        self.failures = 0  # failed QPs and bad states
+        self.no_plan_ticks = 0  # ticks held without a (fresh) plan
         self._fail_streak = 0
         self._prev_tau = np.zeros(12)
         self._prev_contact = np.ones(4, dtype=bool)
@@ -216,7 +217,10 @@ class WholeBodyController:
     def _fallback(self, q: np.ndarray, status: str) -> JointCommand:
         """Previous torques decayed, joints damped towards the stand pose; never NaN."""
         cfg = self.cfg
-        self.failures += 1
+        if status == "no_plan":
+            self.no_plan_ticks += 1
+        else:
+            self.failures += 1
         self._fail_streak += 1
         self._prev_tau = cfg.fail_decay * self._prev_tau
         q_des = self.stand_q.copy()
