@@ -108,6 +108,20 @@ class LoopResult:
         ker = np.ones(k) / k
         v_avg = np.convolve(self.v_body, ker, mode="same")
         w_avg = np.convolve(self.omega, ker, mode="same")
+        segments = []
+        cmd = np.stack([self.cmd_v, self.cmd_omega], axis=1)
+        change = np.flatnonzero(np.any(np.diff(cmd, axis=0) != 0, axis=1)) + 1
+        for c in change:  # the centred average must not reach across a command change
+            m[max(0, c - k // 2) : c] = False
+        for a, b in zip(np.concatenate([[0], change]), np.concatenate([change, [len(self.t)]])):
+            seg = m[a:b]
+            if not np.any(seg):
+                continue
+            idx = np.arange(a, b)[seg]
+            segments.append({"t_start": float(self.t[a]), "cmd_v": float(self.cmd_v[a]), "cmd_omega": float(self.cmd_omega[a]),
+                             "mean_v": float(np.mean(self.v_body[idx])), "mean_omega": float(np.mean(self.omega[idx])),
+                             "v_rms_error": float(np.sqrt(np.mean((v_avg[idx] - self.cmd_v[idx]) ** 2))),
+                             "omega_rms_error": float(np.sqrt(np.mean((w_avg[idx] - self.cmd_omega[idx]) ** 2)))})
         ev = v_avg[m] - self.cmd_v[m]
         ew = w_avg[m] - self.cmd_omega[m]
         ev_raw = self.v_body[m] - self.cmd_v[m]
@@ -128,6 +142,7 @@ class LoopResult:
             "wbc_median_ms": float(np.median(self.wbc_ms)) if self.wbc_ms else 0.0,
             "srb_median_ms": float(np.median(self.srb_ms)) if self.srb_ms else 0.0,
             "duration": float(self.t[-1]) if self.t.size else 0.0,
+            "segments": segments,
         }
 
 
