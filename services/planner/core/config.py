@@ -42,7 +42,9 @@ class PlannerConfig:
     omega_max: float = 0.8  # |omega| <= omega_max [rad/s]
     solver: Literal["rti", "rti_hpipm", "ipopt"] = "rti"  # native C RTI | CasADi-HPIPM RTI | IPOPT
     sqp_iters: int = 1  # SQP (Gauss-Newton) iterations per tick for solver "rti"
-    prox: float = 10.0  # proximal (Levenberg-Marquardt) term of the GN-SQP steps; fixed points unchanged
+    qp_tol: float = 1e-8  # interior-point tolerance of the stage QP (complementarity, residuals)
+    prox: float = 10.0  # proximal (Levenberg-Marquardt) weight on the state steps of GN-SQP; fixed points unchanged
+    prox_u: float = 0.0  # the same on the input steps
     max_violation: float = 0.05  # an RTI iterate violating (13) by more is not applied (fallback)
     ipopt_max_iter: int = 10  # as the paper runs IPOPT
     max_obstacles: int = 10  # obstacle slots in the NLP (unused slots are switched off)

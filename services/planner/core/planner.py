@@ -78,7 +78,7 @@ class SharedAutonomyPlanner:
         if solver is not None:
             self.solver = solver
         elif self.cfg.solver == "rti":
-            self.solver = NativeRtiSolver(self.prob, prox=self.cfg.prox)
+            self.solver = NativeRtiSolver(self.prob, prox=self.cfg.prox, prox_u=self.cfg.prox_u, qp_tol=self.cfg.qp_tol)
         elif self.cfg.solver == "rti_hpipm":
             self.solver = RtiSolver(self.prob, codegen=self.cfg.codegen)
         else:
@@ -92,6 +92,7 @@ class SharedAutonomyPlanner:
         self.fails_in_row = 0
         self.failed_solves = 0
         self.takeover_left = 0
+        self.lam_last: float | None = None
 
     @property
     def n_decision_variables(self) -> int:
@@ -146,7 +147,12 @@ class SharedAutonomyPlanner:
         goal = np.asarray(goal, float)
         u_h_meas = np.asarray(u_h_meas, float)
         obs = np.asarray(obstacles, float).reshape(-1, 3) if np.size(obstacles) else np.zeros((0, 3))
-        res, p, bounds = self.solve(x, goal, obs, lam)
+        # a change of lambda (takeover, mode switch) changes the NLP: iterate more on that tick
+        iters = None if self.lam_last in (None, lam) else max(self.cfg.sqp_iters, 5)
+        self.lam_last = lam
+        if iters is not None and self.w_prev is None:
+            iters = None
+        res, p, bounds = self.solve(x, goal, obs, lam, iters=iters)
         ok = res.success and np.isfinite(res.w).all() and res.violation <= cfg.max_violation
         if res.success and np.isfinite(res.w).all():
             self.w_iter = res.w  # the RTI iterate carries on even when not applied

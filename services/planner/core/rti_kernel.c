@@ -318,7 +318,7 @@ int rti_iterate(int N, int npc, const double *pc, const double *xref, const doub
   if (npc + 3 > 256) return -101;
   memcpy(pk, pc, sizeof(double) * npc);
   const double *qw = weights, *pw = weights + 3, *rw = weights + 6, *hw = weights + 8;
-  double ws = weights[10], vmax = weights[11], wmax = weights[12], reg = weights[13];
+  double ws = weights[10], vmax = weights[11], wmax = weights[12], reg = weights[13], regu = weights[14];
   int qp_total = 0, status = 0;
   double step = 0;
   memcpy(w, x0, 3 * sizeof(double));
@@ -348,7 +348,7 @@ int rti_iterate(int N, int npc, const double *pc, const double *xref, const doub
       }
       t->s0[5] = -(inv[0] * ph[0] + inv[1] * ph[1]);
       t->s0[6] = -(inv[2] * ph[0] + inv[3] * ph[1]);
-      double Hd[8] = {2 * qw[0] + reg, 2 * qw[1] + reg, 2 * qw[2] + reg, 2 * rw[0] + reg, 2 * rw[1] + reg, 2 * hw[0] + reg, 2 * hw[1] + reg, 2 * ws};
+      double Hd[8] = {2 * qw[0] + reg, 2 * qw[1] + reg, 2 * qw[2] + reg, 2 * rw[0] + regu, 2 * rw[1] + regu, 2 * hw[0] + regu, 2 * hw[1] + regu, 2 * ws};
       double gf[8] = {2 * qw[0] * e[0], 2 * qw[1] * e[1], 2 * qw[2] * e[2], 2 * rw[0] * zk[3], 2 * rw[1] * zk[4],
                       2 * hw[0] * zk[5], 2 * hw[1] * zk[6], 2 * ws * zk[7]};
       for (int i = 0; i < NT; ++i)

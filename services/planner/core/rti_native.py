@@ -74,13 +74,13 @@ def _build_library(cfg: PlannerConfig) -> tuple[ctypes.CDLL, int, int]:
 class NativeRtiSolver:
     """Gauss-Newton SQP on the exact NLP (13), QPs by a structured interior point in C."""
 
-    def __init__(self, prob: NmpcProblem, qp_max_iter: int = 40, qp_tol: float = 1e-8, prox: float = 0.0):
+    def __init__(self, prob: NmpcProblem, qp_max_iter: int = 40, qp_tol: float = 1e-8, prox: float = 0.0, prox_u: float | None = None):
         self.prob = prob
         self.L = prob.layout
         cfg = prob.cfg
         self.cfg = cfg
         self.lib, self.nin, self.npc = _build_library(cfg)
-        self.weights = np.array([*cfg.q_r, *cfg.p_r, *cfg.r_r, *cfg.r_h, cfg.w, cfg.v_max, cfg.omega_max, prox], float)
+        self.weights = np.array([*cfg.q_r, *cfg.p_r, *cfg.r_r, *cfg.r_h, cfg.w, cfg.v_max, cfg.omega_max, prox, prox if prox_u is None else prox_u], float)
         self.qp_max_iter, self.qp_tol = qp_max_iter, qp_tol
         self.g_fun = ca.Function("g", [prob.w, prob.p], [prob.g])
         self.info = np.zeros(4)
