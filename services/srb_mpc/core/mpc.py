@@ -46,6 +46,7 @@ class SRBMPCConfig:
     r_weight: float = 1e-4  # force weight R [1/N^2]
     sqp_iters: int = 1  # SQP iterations per call (1 = real-time iteration)
     qp_eps: float = 1e-5  # proxsuite absolute tolerance
+    codegen: bool = True  # compile the rollout/Jacobian function to C once (cached); False: CasADi's VM
 
     def __post_init__(self) -> None:
         if self.horizon < 2:
@@ -90,6 +91,44 @@ class CondensedQP:
     u_bar: np.ndarray  # forces of that rollout (N, 12)
     G: np.ndarray  # d(x_1..x_N)/dU_active
     active: np.ndarray  # indices of the QP variables in the flat (N*12,) force vector
+
+
+def compiled(fn: ca.Function) -> ca.Function:
+    """``fn`` generated to C and compiled once per machine (cache ``$TANDEM_CACHE`` or ~/.cache/tandem,
+    keyed by the code's hash); falls back to ``fn`` itself if no C compiler works."""
+    import hashlib
+    import logging
+    import os
+    import shutil
+    import subprocess
+    import tempfile
+
+    cc = shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
+    if cc is None:
+        return fn
+    cache = os.environ.get("TANDEM_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "tandem")
+    try:
+        os.makedirs(cache, exist_ok=True)
+        with tempfile.TemporaryDirectory() as tmp:
+            cwd = os.getcwd()
+            os.chdir(tmp)
+            try:
+                c_file = fn.generate(f"{fn.name()}.c", {"with_header": False})
+            finally:
+                os.chdir(cwd)
+            code = open(os.path.join(tmp, c_file), "rb").read()
+            tag = hashlib.sha256(code).hexdigest()[:16]
+            so = os.path.join(cache, f"{fn.name()}_{tag}.so")
+            if not os.path.exists(so):
+                logging.getLogger("srb_mpc").info("compiling %s to C (once, cached in %s) ...", fn.name(), cache)
+                part = so + f".{os.getpid()}.part"
+                subprocess.run([cc, "-O1", "-fPIC", "-shared", os.path.join(tmp, c_file), "-o", part, "-lm"],
+                               check=True, capture_output=True)
+                os.replace(part, so)
+        return ca.external(fn.name(), so)
+    except (OSError, subprocess.CalledProcessError, RuntimeError) as exc:
+        logging.getLogger("srb_mpc").warning("C code generation of %s failed (%s); using CasADi's VM", fn.name(), exc)
+        return fn
 
 
 def friction_rows(n_knots: int, mu: float) -> np.ndarray:
@@ -159,6 +198,8 @@ class SRBNMPC:
         xprev = ca.horzcat(x0s, xs[:, : n - 1])
         _, a_all, b_all = lin.map(n)(xprev, us, rs)
         self._roll_lin = ca.Function("roll_lin", [x0s, us, rs], [xs, a_all, b_all]).expand()
+        if self.cfg.codegen:
+            self._roll_lin = compiled(self._roll_lin)
         self._roll = ca.Function("roll", [x0s, us, rs], [xs]).expand()
         self.step_fn = step
         self._q = np.tile(np.asarray(self.cfg.q_weights, dtype=float), n)
