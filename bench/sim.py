@@ -4,8 +4,10 @@ Ours: ``SimCore.step`` (2 physics steps of 1 ms with the Go2 law evaluated at ea
 validation and watchdog, truth, noise models, output messages) plus publishing (msgpack
 encoding of low_state, base_state, sim/truth and clock, and a Zenoh put of each on a local
 session), with a plain joint PD command every tick, the Go2 standing in lab_gA.
-``tick_ms_*`` exclude the LiDAR frame cast (1 tick in 50), which has its own figures
-(``lidar_frame_ms_*``: pattern, pose interpolation, mj_multiRay casting, noise, encoding).
+``tick_ms_*`` exclude the LiDAR casting (done in 5 chunks a frame, every 10th tick), which
+has its own figures (``lidar_frame_ms_*``: the sum over a frame of pattern, pose
+interpolation, mj_multiRay casting, noise, assembly and encoding); ``tick_with_lidar_ms_*``
+include it.
 Baseline, same run, same model and state: raw ``mujoco.mj_step`` with fixed controls,
 twice per tick (``baseline_median_ms``), i.e. the physics alone; ``ratio`` = baseline / ours.
 """
@@ -55,7 +57,8 @@ def run(ticks: int, scenario: str, kinematic_ticks: int) -> dict:
         core.step(cmds[k])
     sess = _session()
     pubs = [sess.declare_publisher(f"tandem/bench/sim/{n}") for n in ("low_state", "base_state", "truth", "clock", "lidar")] if sess else None
-    tick_ms, lidar_ms, lidar_pts = [], [], []
+    tick_ms, tick_all_ms, lidar_ms, lidar_pts, chunk_ms = [], [], [], [], []
+    frame_acc = 0.0
     print(f"bench sim: {ticks} dynamic ticks in {scenario} ...", file=sys.stderr)
     for k in range(500, 500 + ticks):
         t0 = time.perf_counter()
@@ -65,16 +68,22 @@ def run(ticks: int, scenario: str, kinematic_ticks: int) -> dict:
         if pubs:
             for p, b in zip(pubs, payloads):
                 p.put(b)
-        t_l = 0.0
+        t_l = out.lidar_ms
+        chunk_ms.append(out.lidar_ms) if out.lidar_ms > 0 else None
+        frame_acc += out.lidar_ms
         if out.lidar is not None:
             tl0 = time.perf_counter()
             b = encode(out.lidar)
             if pubs:
                 pubs[4].put(b)
-            t_l = out.lidar_ms + (time.perf_counter() - tl0) * 1e3
-            lidar_ms.append(t_l)
+            t_enc = (time.perf_counter() - tl0) * 1e3
+            t_l += t_enc
+            lidar_ms.append(frame_acc + t_enc)
+            frame_acc = 0.0
             lidar_pts.append(len(out.lidar.points))
-        tick_ms.append((time.perf_counter() - t0) * 1e3 - t_l)
+        dt = (time.perf_counter() - t0) * 1e3
+        tick_all_ms.append(dt)
+        tick_ms.append(dt - t_l)
     fell = bool(core.fell_latched)
     # baseline: raw mj_step of the same model from the same state, fixed controls
     m = core.m
@@ -109,6 +118,11 @@ def run(ticks: int, scenario: str, kinematic_ticks: int) -> dict:
         "tick_ms_median": med,
         "tick_ms_p99": float(np.percentile(t, 99)),
         "tick_ms_max": float(t.max()),
+        "tick_with_lidar_ms_median": float(np.median(tick_all_ms)),
+        "tick_with_lidar_ms_p99": float(np.percentile(tick_all_ms, 99)),
+        "tick_with_lidar_ms_max": float(np.max(tick_all_ms)),
+        "lidar_chunk_ms_median": float(np.median(chunk_ms)),
+        "lidar_chunks_per_frame": core.cfg.lidar.chunks_per_frame,
         "lidar_frame_ms_median": float(np.median(lidar_ms)),
         "lidar_frame_ms_p99": float(np.percentile(lidar_ms, 99)),
         "lidar_points_per_frame_median": float(np.median(lidar_pts)),
@@ -148,6 +162,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  {'mj_step [us]':28s} {r['mj_step_us']:9.2f} {r['mj_step_us_p99']:9.2f}")
     print(f"  {'LiDAR frame [ms]':28s} {r['lidar_frame_ms_median']:9.3f} {r['lidar_frame_ms_p99']:9.3f}   <= 5 median"
           f"   ({r['lidar_points_per_frame_median']:.0f} points)")
+    print(f"  {'tick incl. LiDAR chunks [ms]':28s} {r['tick_with_lidar_ms_median']:9.4f} {r['tick_with_lidar_ms_p99']:9.4f}"
+          f"   (max {r['tick_with_lidar_ms_max']:.3f}; chunk median {r['lidar_chunk_ms_median']:.3f})")
     print(f"  {'kinematic tick [ms]':28s} {r['kinematic_tick_ms_median']:9.4f}")
     return 0
 

@@ -21,7 +21,7 @@ import time
 from dataclasses import dataclass
 
 from deploy.scenario import load_scenario
-from services.runtime import Node, RuntimeConfig
+from services.runtime import LatestInput, Node, RuntimeConfig
 from shared_msgs import topics
 
 from .core import SimCfg, SimCore
@@ -52,8 +52,10 @@ class SimBridgeNode(Node):
         super().__init__(rt, name="sim_bridge", rate_hz=1e9 / cfg.tick_ns, clock_master=True)
         self.cfg = cfg
         self.core = SimCore(load_scenario(cfg.scenario), cfg)
-        self.low_cmd = self.latest(topics.LOW_CMD, max_age_ms=cfg.lowlevel.watchdog_ms)
-        self.cmd_vel = self.latest(topics.CMD_VEL, max_age_ms=cfg.kinematic.cmd_timeout_s * 1e3)
+        # Commands are subscribed in on_start with direct (in-order) Zenoh callbacks; see there.
+        self.low_cmd = LatestInput(topics.LOW_CMD, self._count_bad, cfg.lowlevel.watchdog_ms)
+        self.cmd_vel = LatestInput(topics.CMD_VEL, self._count_bad, cfg.kinematic.cmd_timeout_s * 1e3)
+        self._direct_subs: list = []
         self.pub_low = self.publisher(topics.LOW_STATE)
         self.pub_base = self.publisher(topics.BASE_STATE)
         self.pub_truth = self.publisher(topics.SIM_TRUTH)
@@ -62,13 +64,27 @@ class SimBridgeNode(Node):
         self._cmd = None
         self._vel = None
         self.physics_ms = 0.0
-        self.lidar_ms = 0.0
+        self.lidar_ms = 0.0  # casting time of the last complete frame [ms]
+        self._lidar_acc = 0.0
         self.viewer = None
         self._want_viewer = bool(getattr(args, "viewer", False))
         self._truth_hash = hashlib.sha256()
         self._last_truth = None
 
     def on_start(self) -> None:
+        # The runtime hands its subscribers plain callables, which zenoh-python runs on one
+        # thread per subscriber ("indirect"), so a low_cmd can be handed over after the
+        # lockstep/done that followed it on the wire: the bridge would apply the previous
+        # command at some ticks, depending on thread scheduling. A direct callback runs on
+        # Zenoh's receive path in arrival order, before the done is even queued, so the
+        # command of tick k is in the buffer when the barrier of tick k opens.
+        import zenoh
+
+        for inp in (self.low_cmd, self.cmd_vel):
+            cb = inp.on_payload
+            self._direct_subs.append(self.session.declare_subscriber(
+                self.key(inp.topic), zenoh.handlers.Callback(lambda smp, cb=cb: cb(smp.payload.to_bytes()), indirect=False)))
+            self._inputs.append(inp)  # the runtime sets its visibility cut each release and reports its age
         if self._want_viewer:
             try:
                 import mujoco.viewer
@@ -99,8 +115,9 @@ class SimBridgeNode(Node):
         t0 = time.perf_counter()
         out = self.core.step(self._cmd, self._vel)
         self.physics_ms = (time.perf_counter() - t0) * 1e3 - out.lidar_ms
+        self._lidar_acc += out.lidar_ms
         if out.lidar is not None:
-            self.lidar_ms = out.lidar_ms
+            self.lidar_ms, self._lidar_acc = self._lidar_acc, 0.0
         self._pending = out
         if self.viewer is not None and self.core.tick % self.cfg.viewer_every_ticks == 0:
             if self.viewer.is_running():
@@ -119,6 +136,11 @@ class SimBridgeNode(Node):
         return d
 
     def on_stop(self) -> None:
+        for sub in self._direct_subs:
+            try:
+                sub.undeclare()
+            except Exception:
+                pass
         if self.viewer is not None:
             try:
                 self.viewer.close()

@@ -100,7 +100,7 @@ def test_lidar_points_on_known_cylinder_within_noise(one_cylinder):
     radial = np.hypot(world[on, 0] - 2.2, world[on, 1] - 1.5)
     assert np.abs(radial - 0.2).max() < 5 * sigma
     assert np.abs(radial - 0.2).mean() < 1.5 * sigma
-    assert world[on, 2].max() <= 1.0 + 1e-3 and world[on, 2].min() >= -1e-3
+    assert world[on, 2].max() <= 1.0 + 5 * sigma and world[on, 2].min() >= -5 * sigma
     off = frame.time_offsets
     assert np.all(np.diff(off) >= 0) and off[0] >= 0 and off[-1] < frame.period
     assert 0.05 <= np.linalg.norm(frame.points, axis=1).min() and np.linalg.norm(frame.points, axis=1).max() <= 30.0

@@ -87,9 +87,8 @@ def test_plain_pd_over_zenoh_holds_home_pose_5s_and_is_deterministic(router, tmp
     assert pd["min_z"] > 0.24
     assert pd["truth_seen"] >= 2490 and pd["lidar_frames"] >= 49
     c = sim["counters"]
-    # every command is new at its tick once the runtime's subscriber callbacks keep FIFO order
-    # (zenoh's indirect callbacks can reorder low_cmd behind lockstep/done: see docs/sim_bridge.md)
-    assert c["cmds_rejected"] == 0 and c["watchdog_trips"] == 0 and c["cmds_accepted"] >= 2000
+    # every tick applies the command of the tick before (the bridge's direct, in-order subscription)
+    assert c["cmds_rejected"] == 0 and c["watchdog_trips"] == 0 and c["cmds_accepted"] == 2499
     sim2, _ = _run_pair(router, tmp_path, "b", 1.0)
     sim3, _ = _run_pair(router, tmp_path, "c", 1.0)
     assert sim2["core_digest"] == sim3["core_digest"] and sim2["truth_digest"] == sim3["truth_digest"]

@@ -63,6 +63,7 @@ class LidarCfg:
     range_max: float = 30.0  # [m]
     range_noise_std: float = 0.01  # Gaussian range noise [m] (the L1's +-2 cm class)
     ray_bin_s: float = 0.002  # rays within one bin share an origin (mj_multiRay); <= v * bin / 2 error [s]
+    chunks_per_frame: int = 5  # SimCore casts a frame in this many pieces as it goes (flat tick cost)
 
     def __post_init__(self) -> None:
         for n in ("points_per_second", "frame_rate_hz", "horizontal_hz", "vertical_hz", "range_max", "ray_bin_s"):
@@ -71,6 +72,8 @@ class LidarCfg:
         _pos("lidar.range_noise_std", self.range_noise_std, allow_zero=True)
         if not self.range_min < self.range_max:
             raise SimBridgeError(f"lidar.range_min ({self.range_min}) must be below lidar.range_max ({self.range_max})")
+        if isinstance(self.chunks_per_frame, bool) or not isinstance(self.chunks_per_frame, int) or self.chunks_per_frame < 1:
+            raise SimBridgeError(f"lidar.chunks_per_frame: expected a positive integer, got {self.chunks_per_frame!r}")
         if not -90.0 <= self.elevation_min_deg < self.elevation_max_deg <= 90.0:
             raise SimBridgeError("lidar.elevation_min_deg / elevation_max_deg: need -90 <= min < max <= 90")
 
@@ -145,6 +148,8 @@ class SimCfg:
         fr = self.lidar.frame_period / self.tick_s
         if abs(fr - round(fr)) > 1e-9:
             raise SimBridgeError(f"lidar.frame_rate_hz: the frame period must be a whole number of ticks (tick_s = {self.tick_s})")
+        if int(round(fr)) % self.lidar.chunks_per_frame:
+            raise SimBridgeError(f"lidar.chunks_per_frame ({self.lidar.chunks_per_frame}) must divide the {int(round(fr))} ticks of a frame")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise SimBridgeError(f"seed: expected a non-negative integer, got {self.seed!r}")
 

@@ -138,32 +138,83 @@ class L1Lidar:
         ``data`` must hold the lab's geom poses (any ``mj_forward``/``mj_kinematics`` does;
         the lab is static, so casting after the frame is the same as casting during it).
         """
+        self.begin_frame(t0)
+        return self.end_frame(data, track)
+
+    # -- chunked casting: begin_frame, cast_until (any number of times), end_frame ---------
+    def begin_frame(self, t0: float) -> None:
+        """Start the next frame at stack time ``t0`` [s]: its rays and their times are fixed now."""
         c = self.cfg
         n = c.points_per_frame
-        period = c.frame_period
-        _, dirs = self.pattern(self.next_index, n)
+        _, self._dirs = self.pattern(self.next_index, n)
         self.next_index += n
-        off = np.arange(n) / c.points_per_second  # point i at t0 + i / pps
-        t_abs = t0 + off
-        p_s, r_s = track.at(t_abs)
+        self._off = np.arange(n) / c.points_per_second  # point i at t0 + i / pps
+        self._t0 = t0
+        nb = max(1, int(round(c.frame_period / c.ray_bin_s)))
+        self._edges = np.searchsorted(self._off, np.arange(nb + 1) * c.ray_bin_s - 1e-12)
+        self._edges[-1] = n
+        self._bin = 0  # next bin to cast
+        self._parts: list[tuple] = []
+
+    def cast_until(self, data: mujoco.MjData, track: PoseTrack, t: float) -> None:
+        """Cast every bin of the current frame that ends at or before stack time ``t`` [s]."""
+        c = self.cfg
+        nb = len(self._edges) - 1
+        b1 = min(nb, int(np.floor((t - self._t0) / c.ray_bin_s + 1e-9)))
+        if b1 > self._bin:
+            self._cast_bins(data, track, self._bin, b1)
+            self._bin = b1
+
+    def end_frame(self, data: mujoco.MjData, track: PoseTrack) -> LidarFrame:
+        """Cast what is left and return the frame."""
+        nb = len(self._edges) - 1
+        if self._bin < nb:
+            self._cast_bins(data, track, self._bin, nb)
+            self._bin = nb
+        parts = self._parts
+        cat = [np.concatenate([p[i] for p in parts]) for i in range(5)] if parts else None
+        c = self.cfg
+        if cat is None:
+            z = np.zeros((0, 3))
+            cat = [z, np.zeros(0), np.zeros(0), np.zeros(0, dtype=np.int32), z]
+        pts, off, inten, gid, hit_w = cat
+        return LidarFrame(
+            t0=self._t0,
+            period=c.frame_period,
+            points=pts.astype(np.float32),
+            time_offsets=off.astype(np.float32),
+            intensity=inten.astype(np.float32),
+            geom_ids=gid.astype(np.int32),
+            points_world=hit_w,
+            rays_cast=c.points_per_frame,
+        )
+
+    def _cast_bins(self, data: mujoco.MjData, track: PoseTrack, b0: int, b1: int) -> None:
+        c = self.cfg
+        e = self._edges
+        lo0, hi1 = int(e[b0]), int(e[b1])
+        n = hi1 - lo0
+        if n <= 0:
+            return
+        t0 = self._t0
+        off = self._off[lo0:hi1]
+        dirs = self._dirs[lo0:hi1]
+        p_s, r_s = track.at(t0 + off)
         dw = np.einsum("nij,nj->ni", r_s, dirs)
-        nb = max(1, int(round(period / c.ray_bin_s)))
-        edges = np.searchsorted(off, np.arange(nb + 1) * c.ray_bin_s - 1e-12)
-        edges[-1] = n
         dist = np.empty(n)
         gid = np.empty(n, dtype=np.int32)
         normal = np.empty((n, 3))
         origin = np.empty((n, 3))
-        origins = track.positions_at(t0 + (np.arange(nb) + 0.5) * c.ray_bin_s)
-        for b in range(nb):
-            lo, hi = edges[b], edges[b + 1]
+        origins = track.positions_at(t0 + (np.arange(b0, b1) + 0.5) * c.ray_bin_s)
+        for j, b in enumerate(range(b0, b1)):
+            lo, hi = int(e[b]) - lo0, int(e[b + 1]) - lo0
             if hi <= lo:
                 continue
-            o = origins[b]
+            o = origins[j]
             origin[lo:hi] = o
             vec = np.ascontiguousarray(dw[lo:hi]).reshape(-1)
-            gseg = gid[lo:hi]
-            dseg = dist[lo:hi]
+            gseg = np.empty(hi - lo, dtype=np.int32)
+            dseg = np.empty(hi - lo)
             nseg = np.empty((hi - lo) * 3)
             mujoco.mj_multiRay(self.m, data, o, vec, self.geomgroup, 1, -1, gseg, dseg, nseg, hi - lo, c.range_max + 1.0)
             gid[lo:hi] = gseg
@@ -177,13 +228,4 @@ class L1Lidar:
         pts = dirs[ok] * noisy[ok, None]
         cosi = np.abs(np.einsum("ni,ni->n", normal[ok], dw[ok]))
         inten = np.clip(self.reflectivity[gid[ok]] * cosi, 0.0, 1.0)
-        return LidarFrame(
-            t0=t0,
-            period=period,
-            points=pts.astype(np.float32),
-            time_offsets=off[ok].astype(np.float32),
-            intensity=inten.astype(np.float32),
-            geom_ids=gid[ok].copy(),
-            points_world=hit_w[ok],
-            rays_cast=n,
-        )
+        self._parts.append((pts, off[ok], inten, gid[ok], hit_w[ok]))

@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import math
 import os
+import time
 from dataclasses import dataclass
 
 import mujoco
@@ -52,9 +53,9 @@ class TickOutputs:
     low_state: LowState
     base_state: BaseState
     truth: SimTruth
-    lidar: LidarScan | None = None  # at frame boundaries (header.stamp_ns = frame start)
+    lidar: LidarScan | None = None  # at frame ends (header.stamp_ns = frame end = t_ns; the frame started frame_period earlier)
     lidar_frame: LidarFrame | None = None  # the same frame with evaluation extras
-    lidar_ms: float = 0.0  # compute time of the frame [ms] (bench bookkeeping; not part of the state)
+    lidar_ms: float = 0.0  # LiDAR casting done in this tick [ms] (a chunk, or the last chunk + assembly; bookkeeping only)
 
 
 def _mat2quat(r: np.ndarray) -> np.ndarray:
@@ -131,6 +132,7 @@ class SimCore:
         self.ll = LowLevelController(cfg.lowlevel, p.torque_limits, HOME_JOINT_ANGLES)
         self.noise = EstimatorNoise(cfg.estimator, cfg.tick_s, cfg.seed)
         self.lidar = L1Lidar(m, cfg.lidar, cfg.seed)
+        self._still_lidar: L1Lidar | None = None  # lidar_frame_at's own scanner (leaves the stream alone)
         sid = m.site(LIDAR_SITE).id
         self._mount_pos = m.site_pos[sid].copy()
         self._mount_quat = m.site_quat[sid].copy()
@@ -142,6 +144,8 @@ class SimCore:
         self._tr_p = np.zeros((n, 3))
         self._tr_q = np.zeros((n, 4))
         self._record_pose(0)
+        self._chunk_ticks = self.frame_ticks // cfg.lidar.chunks_per_frame
+        self.lidar.begin_frame(0.0)
         self.lidar_frames = 0
         self.obstacle_contact_ticks = 0
         self.fell_latched = False
@@ -206,22 +210,28 @@ class SimCore:
         self.tick += 1
         self._record_pose(self.tick)
         out = self._outputs()
-        if self.cfg.lidar.enabled and self.tick % self.frame_ticks == 0:
-            import time
-
-            t0 = time.perf_counter()
-            fr = self.lidar.scan(self.d, PoseTrack(self._tr_t.copy(), self._tr_p.copy(), self._tr_q.copy()),
-                                 self.t - self.cfg.lidar.frame_period)
-            out.lidar_frame = fr
-            out.lidar = LidarScan(
-                header=Header(stamp_ns=self.t_ns - self.frame_ticks * self.tick_ns, source=SOURCE),
-                points=fr.points, time_offsets=fr.time_offsets, intensity=fr.intensity,
-                frame_period=fr.period, sensor_in_base=self.sensor_in_base.copy(),
-            )
-            self._digest.update(fr.points.tobytes())
-            self.lidar_frames += 1
-            self._tr_t[0], self._tr_p[0], self._tr_q[0] = self._tr_t[-1], self._tr_p[-1], self._tr_q[-1]
-            out.lidar_ms = (time.perf_counter() - t0) * 1e3
+        if self.cfg.lidar.enabled:
+            j = self.tick % self.frame_ticks
+            if j == 0 or j % self._chunk_ticks == 0:
+                t0 = time.perf_counter()
+                m = (j if j else self.frame_ticks) + 1  # ring entries of this frame so far
+                track = PoseTrack(self._tr_t[:m], self._tr_p[:m], self._tr_q[:m])
+                if j:
+                    self.lidar.cast_until(self.d, track, self.t)
+                    out.lidar_ms = (time.perf_counter() - t0) * 1e3
+                else:
+                    fr = self.lidar.end_frame(self.d, track)
+                    out.lidar_frame = fr
+                    out.lidar = LidarScan(
+                        header=Header(stamp_ns=self.t_ns, source=SOURCE),
+                        points=fr.points, time_offsets=fr.time_offsets, intensity=fr.intensity,
+                        frame_period=fr.period, sensor_in_base=self.sensor_in_base.copy(),
+                    )
+                    self._digest.update(fr.points.tobytes())
+                    self.lidar_frames += 1
+                    self._tr_t[0], self._tr_p[0], self._tr_q[0] = self._tr_t[-1], self._tr_p[-1], self._tr_q[-1]
+                    self.lidar.begin_frame(self.t)
+                    out.lidar_ms = (time.perf_counter() - t0) * 1e3
         return out
 
     def _step_kinematic(self, cmd_vel, t: float) -> None:
@@ -342,13 +352,15 @@ class SimCore:
     def lidar_frame_at(self, x: float, y: float, yaw: float, z: float | None = None) -> LidarFrame:
         """One frame from a base held still at (x, y, z, yaw) in the home pose (perception tests).
 
-        Uses the next points of the non-repetitive pattern; does not change the simulation.
+        Uses its own scanner (pattern and noise stream), so the simulation's frames are unchanged.
         """
         rz = np.array([[math.cos(yaw), -math.sin(yaw), 0.0], [math.sin(yaw), math.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
         zb = self.base_z0 if z is None else z
         p = np.array([x, y, zb]) + rz @ self._mount_pos
         q = _mat2quat(rz @ self._mount_R)
-        return self.lidar.scan(self.d, PoseTrack.static(p, q), self.t)
+        if self._still_lidar is None:
+            self._still_lidar = L1Lidar(self.m, self.cfg.lidar, self.cfg.seed + 7919)
+        return self._still_lidar.scan(self.d, PoseTrack.static(p, q), self.t)
 
     def counters(self) -> dict:
         """Health detail: low-level mode and counters, LiDAR frames, contacts, falls."""
