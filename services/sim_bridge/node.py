@@ -17,6 +17,8 @@ import dataclasses
 import hashlib
 import json
 import logging
+import os
+import sys
 import time
 from dataclasses import dataclass
 
@@ -85,7 +87,10 @@ class SimBridgeNode(Node):
             self._direct_subs.append(self.session.declare_subscriber(
                 self.key(inp.topic), zenoh.handlers.Callback(lambda smp, cb=cb: cb(smp.payload.to_bytes()), indirect=False)))
             self._inputs.append(inp)  # the runtime sets its visibility cut each release and reports its age
-        if self._want_viewer:
+        if self._want_viewer and sys.platform.startswith("linux") and not (
+                os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            self.log.error("--viewer: no display (DISPLAY / WAYLAND_DISPLAY unset); running headless")
+        elif self._want_viewer:
             try:
                 import mujoco.viewer
 
