@@ -115,3 +115,22 @@ def test_lab_has_obstacles_and_walls():
 def test_bad_physics_option_is_rejected():
     with pytest.raises(g.Go2ModelError, match="timestep"):
         g.PhysicsOptions(timestep=0.002)
+
+
+def test_lab_geometry_heights_and_wall_faces():
+    from dataclasses import replace
+
+    sc = load_scenario("short_corridor")
+    m = g.load_mujoco_model(sc)
+    o = m.geom("obstacle_0")
+    assert o.size[1] * 2 == pytest.approx(1.0) and o.size[0] == pytest.approx(sc.world.obstacles[0].r)
+    sx, sy = sc.world.size
+    for i in range(4):
+        assert m.geom(f"wall_{i}").size[2] * 2 == pytest.approx(2.0)
+    assert m.geom_pos[m.geom("wall_0").id][1] + m.geom("wall_0").size[1] == pytest.approx(0.0)
+    assert m.geom_pos[m.geom("wall_1").id][1] - m.geom("wall_1").size[1] == pytest.approx(sy)
+    assert m.geom_pos[m.geom("wall_2").id][0] + m.geom("wall_2").size[0] == pytest.approx(0.0)
+    assert m.geom_pos[m.geom("wall_3").id][0] - m.geom("wall_3").size[0] == pytest.approx(sx)
+    open_lab = replace(sc, world=replace(sc.world, walls=False))
+    m2 = g.load_mujoco_model(open_lab)
+    assert not any(m2.geom(i).name.startswith(g.WALL_PREFIX) for i in range(m2.ngeom))
