@@ -114,8 +114,15 @@ class KinematicCfg:
     omega_max: float = 0.8  # |omega| saturation [rad/s]
     cmd_timeout_s: float = 0.5  # older cmd_vel -> stand still [s]
     base_height: float = 0.0  # [m]; <= 0: feet just on the floor in the home pose (0.2884 m)
+    cmd_schedule: str = ""  # "t:v:w,t:v:w": a scripted path [s, m/s, rad/s] instead of cmd_vel
 
     def __post_init__(self) -> None:
+        from .kinematic import parse_cmd_schedule
+
+        try:
+            parse_cmd_schedule(self.cmd_schedule)
+        except ValueError as exc:
+            raise SimBridgeError(str(exc)) from None
         _pos("kinematic.v_max", self.v_max)
         _pos("kinematic.omega_max", self.omega_max)
         _pos("kinematic.cmd_timeout_s", self.cmd_timeout_s)

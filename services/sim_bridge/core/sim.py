@@ -34,7 +34,7 @@ from shared_msgs.sim import SimTruth
 
 from .config import SimBridgeError, SimCfg
 from .estimator import EstimatorNoise
-from .kinematic import Unicycle
+from .kinematic import Unicycle, parse_cmd_schedule, schedule_at
 from .lidar import L1Lidar, LidarFrame, PoseTrack, mats_from_quats
 from .lowlevel import LowLevelController
 
@@ -155,6 +155,7 @@ class SimCore:
             x, y, yaw = (scenario.robot.start if scenario is not None else (0.0, 0.0, 0.0))
             self.uni = Unicycle(x, y, yaw, cfg.kinematic.v_max, cfg.kinematic.omega_max)
         self._cmd_vel = (0.0, 0.0, False)
+        self._schedule = parse_cmd_schedule(cfg.kinematic.cmd_schedule)
         self._cmd_vel_t = -np.inf
         self._cmd_vel_key = None
         self._tau = np.zeros(12)
@@ -251,7 +252,9 @@ class SimCore:
                         self.ll.rejected += 1
                         self.ll.last_reject_reason = "cmd_vel: not finite"
         v, w, stop = self._cmd_vel
-        if stop or t - self._cmd_vel_t > self.cfg.kinematic.cmd_timeout_s:
+        if self._schedule:
+            v, w = schedule_at(self._schedule, t)
+        elif stop or t - self._cmd_vel_t > self.cfg.kinematic.cmd_timeout_s:
             v, w = 0.0, 0.0
         u = self.uni
         u.step(v, w, self.cfg.tick_s)
