@@ -39,6 +39,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="tandem bench srb", description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=6.0, help="closed-loop time recorded [s]")
     ap.add_argument("--baseline-calls", type=int, default=120, help="IPOPT calls (it is slow) [count]")
+    ap.add_argument("--linearize", default="shifted", choices=["shifted", "rollout"],
+                    help="RTI linearisation points (see SRBMPCConfig.linearize)")
+    ap.add_argument("--sqp-iters", type=int, default=1, help="SQP iterations per call")
     ap.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     args = ap.parse_args(argv)
 
@@ -50,7 +53,10 @@ def main(argv: list[str] | None = None) -> int:
 
     print(f"recording {args.duration:.1f} s of closed-loop SRB problems ...", file=sys.stderr)
     problems, planner = _record(args.duration)
-    cfg, params = planner.cfg.mpc, planner.params
+    from dataclasses import replace
+
+    cfg = replace(planner.cfg.mpc, linearize=args.linearize, sqp_iters=args.sqp_iters)
+    params = planner.params
     ours = SRBNMPC(cfg, params)
     base = IpoptSRB(cfg, params)
     t_ours, t_base, costs_o, costs_b, fails_o, fails_b, du = [], [], [], [], 0, 0, []
@@ -90,6 +96,7 @@ def main(argv: list[str] | None = None) -> int:
         "horizon": int(cfg.horizon),
         "dt": float(cfg.dt),
         "sqp_iters": int(cfg.sqp_iters),
+        "linearize": cfg.linearize,
         "solver": "RTI-SQP: CasADi rollout+Jacobians, condensed dense QP in the stance forces, proxsuite",
         "baseline": "IPOPT (CasADi nlpsol), same NLP, multiple shooting, warm-started",
         "core": core,

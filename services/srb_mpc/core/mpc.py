@@ -46,6 +46,7 @@ class SRBMPCConfig:
     r_weight: float = 1e-4  # force weight R [1/N^2]
     sqp_iters: int = 1  # SQP iterations per call (1 = real-time iteration)
     qp_eps: float = 1e-5  # proxsuite absolute tolerance
+    linearize: str = "shifted"  # "shifted": at the previous solution's states (multiple-shooting RTI); "rollout": along the rollout of the shifted forces
     codegen: bool = True  # compile the rollout/Jacobian function to C once (cached); False: CasADi's VM
 
     def __post_init__(self) -> None:
@@ -59,6 +60,8 @@ class SRBMPCConfig:
             raise SRBMPCError(f"need 0 <= f_min ({self.f_min}) < f_max ({self.f_max})")
         if len(self.q_weights) != NX:
             raise SRBMPCError(f"q_weights needs {NX} values, got {len(self.q_weights)}")
+        if self.linearize not in ("shifted", "rollout"):
+            raise SRBMPCError(f"linearize={self.linearize!r} is not one of shifted, rollout")
         if self.sqp_iters < 1:
             raise SRBMPCError(f"sqp_iters={self.sqp_iters} must be >= 1")
 
@@ -202,9 +205,13 @@ class SRBNMPC:
             self._roll_lin = compiled(self._roll_lin)
         self._roll = ca.Function("roll", [x0s, us, rs], [xs]).expand()
         self.step_fn = step
+        xk = ca.MX.sym("Xk", NX, n)
+        fn_k, a_k, b_k = lin.map(n)(xk, us, rs)
+        self._lin_at = ca.Function("lin_at", [xk, us, rs], [fn_k, a_k, b_k]).expand()
         self._q = np.tile(np.asarray(self.cfg.q_weights, dtype=float), n)
         self._C = friction_rows(n, self.cfg.mu)
         self._u_warm: np.ndarray | None = None
+        self._x_warm: np.ndarray | None = None
         self._warm_contact: np.ndarray | None = None
 
     def reset(self) -> None:
@@ -222,7 +229,8 @@ class SRBNMPC:
         u[mask] = ref[mask]
         return u
 
-    def build_qp(self, x0, x_ref, contact, feet, u_bar: np.ndarray | None = None) -> CondensedQP:
+    def build_qp(self, x0, x_ref, contact, feet, u_bar: np.ndarray | None = None,
+                 about_reference: bool = False, x_lin: np.ndarray | None = None) -> CondensedQP:
         """Linearise the NLP along the rollout of u_bar (default: shifted warm start) and condense.
 
         Swing-foot forces are fixed at zero by eliminating them: the QP variables are the
@@ -235,10 +243,30 @@ class SRBNMPC:
         u_bar = np.array(u_bar, dtype=float)
         cmask = np.repeat(np.asarray(contact, dtype=bool), 3, axis=1)
         u_bar[~cmask] = 0.0
-        xs, a_all, b_all = self._roll_lin(x0, u_bar.T, feet.T)
-        xs = np.asarray(xs).T  # (N, 12): x_1..x_N
-        a_all = np.asarray(a_all)
-        b_all = np.asarray(b_all)
+        if about_reference or x_lin is not None:
+            # linearise at given points (x0, then the reference or the shifted previous states) instead of
+            # a rollout: a tumbling open-loop rollout cannot spoil the Jacobians; the free response d
+            # of the affine model carries the defects
+            if x_lin is None:
+                x_lin = np.vstack([x0[None, :], x_ref[:-1]])
+            else:
+                x_lin = np.vstack([x0[None, :], np.asarray(x_lin, dtype=float)[1:n]])
+            fn_k, a_all, b_all = (np.asarray(v) for v in self._lin_at(x_lin.T, u_bar.T, feet.T))
+            d = np.empty((n, NX))
+            prev = x0
+            for k in range(n):
+                A = a_all[:, k * NX : (k + 1) * NX]
+                B = b_all[:, k * NU : (k + 1) * NU]
+                prev = fn_k[:, k] + A @ (prev - x_lin[k]) - B @ u_bar[k]
+                d[k] = prev
+            xs = d  # X = G U + d: the response to U = 0 of the affine model
+            u_off = np.zeros_like(u_bar)
+        else:
+            xs, a_all, b_all = self._roll_lin(x0, u_bar.T, feet.T)
+            xs = np.asarray(xs).T  # (N, 12): x_1..x_N
+            a_all = np.asarray(a_all)
+            b_all = np.asarray(b_all)
+            u_off = u_bar
         active = np.flatnonzero(cmask.reshape(-1))
         G = np.zeros((NX * n, NU * n))
         G[0:NX, 0:NU] = b_all[:, 0:NU]
@@ -249,7 +277,7 @@ class SRBNMPC:
         q = self._q
         rw = self.cfg.r_weight
         u_ref = gravity_share(self.params, contact).reshape(-1)[active]
-        e = (xs - x_ref).reshape(-1) - Ga @ u_bar.reshape(-1)[active]  # X - Xref = Ga Ua + e
+        e = (xs - x_ref).reshape(-1) - Ga @ u_off.reshape(-1)[active]  # X - Xref = Ga Ua + e
         GtQ = Ga.T * q
         H = 2.0 * (GtQ @ Ga) + 2.0 * rw * np.eye(active.size)
         g = 2.0 * (GtQ @ e) - 2.0 * rw * u_ref
@@ -285,12 +313,17 @@ class SRBNMPC:
         ok = True
         iters = 0
         for it_sqp in range(self.cfg.sqp_iters):
-            qp = self.build_qp(x0, x_ref, contact, feet, u_bar)
+            cold = it_sqp == 0 and self._u_warm is None  # no warm start: linearise about the reference
+            x_lin = None
+            if not cold and self.cfg.linearize == "shifted":
+                x_lin = self._x_warm if it_sqp == 0 else None
+            qp = self.build_qp(x0, x_ref, contact, feet, u_bar, about_reference=cold, x_lin=x_lin)
             u, ok_i, it = self._solve_qp(qp)
             iters += it
-            if not ok_i and it_sqp == 0 and u_bar is None and self._u_warm is not None:
-                # retry once from the gravity-sharing forces (a bad warm start can spoil the linearisation)
-                qp = self.build_qp(x0, x_ref, contact, feet, gravity_share(self.params, contact))
+            if not ok_i and it_sqp == 0 and not cold:
+                # retry once linearised about the reference (a bad warm start can spoil the linearisation)
+                qp = self.build_qp(x0, x_ref, contact, feet, gravity_share(self.params, contact),
+                                   about_reference=True)
                 u, ok_i, it = self._solve_qp(qp)
                 iters += it
             ok = ok and ok_i and bool(np.all(np.isfinite(u)))
@@ -304,6 +337,7 @@ class SRBNMPC:
         xs = np.asarray(self._roll(np.asarray(x0, dtype=float), u_bar.T, np.asarray(feet, dtype=float).T)).T
         x_traj = np.vstack([np.asarray(x0, dtype=float)[None, :], xs])
         self._u_warm = u_bar.copy()
+        self._x_warm = np.vstack([x_traj[2:], x_traj[-1:]])  # states shifted by one knot, (N, 12)
         self._warm_contact = np.asarray(contact).copy()
         cost = self.cost(x_traj, u_bar, x_ref, contact)
         return SRBSolution(x=x_traj, u=u_bar, found=True, status="solved", iterations=iters,
