@@ -76,7 +76,13 @@ static int riccati_factor(int N) {
         for (int l = 0; l < 3; ++l) { ru += t->B[l * 3 + i] * PB[l * 3 + j]; rx += t->B[l * 3 + i] * PA[l * 3 + j]; }
         Ruu[i * 3 + j] = ru; t->Rux[i * 3 + j] = rx;
       }
-    if (chol3(Ruu, t->Lu)) return -1;
+    /* tiny relative regularisation against round-off when lam/s is huge near the solution */
+    double tr = Ruu[0] + Ruu[4] + Ruu[8];
+    for (int i = 0; i < 3; ++i) Ruu[i * 4] += 1e-13 * tr;
+    if (chol3(Ruu, t->Lu)) {
+      for (int i = 0; i < 3; ++i) Ruu[i * 4] += 1e-8 * tr;
+      if (chol3(Ruu, t->Lu)) return -1;
+    }
     for (int j = 0; j < 3; ++j) {
       double col[3] = {t->Rux[0 * 3 + j], t->Rux[1 * 3 + j], t->Rux[2 * 3 + j]};
       cholsolve3(t->Lu, col);

@@ -1,0 +1,77 @@
+import numpy as np
+
+from bench.eval_planner import config_from_scenario, run_closed_loop
+from deploy.scenario import load_scenario
+from services.planner.core.blending import blend, guard_command, saturate
+from services.planner.core.config import blend_weight
+from services.planner.core.models import unicycle_step
+from services.planner.core.planner import SharedAutonomyPlanner
+
+
+def test_blend_and_saturation():
+    u = blend([0.4, 0.8], [0.4, -0.8], 0.35, 0.4, 0.8)
+    assert np.allclose(u, [0.4, 0.35 * 0.8 - 0.65 * 0.8])
+    assert np.allclose(saturate([2.0, -3.0], 0.4, 0.8), [0.4, -0.8])
+    assert blend_weight("baseline", 0.35) == 0.0 and blend_weight("autonomy", 0.35) == 1.0
+
+
+def test_guard_keeps_inner_barrier(rng):
+    o = np.array([[1.0, 0.0, 0.125]])
+    rin = 0.375
+    for _ in range(200):
+        x = np.array([rng.uniform(0.0, 2.0), rng.uniform(-1, 1), rng.uniform(-np.pi, np.pi)])
+        h0 = np.hypot(*(x[:2] - o[0, :2])) - rin
+        if h0 < 0:
+            continue
+        u, _ = guard_command(x, np.array([rng.uniform(-0.4, 0.4), 0.3]), o, 0.1, rin, 0.3, 0.4)
+        h1 = np.hypot(*(unicycle_step(x, u, 0.1)[:2] - o[0, :2])) - rin
+        assert h1 >= 0.7 * h0 - 1e-9
+
+
+def test_autonomy_with_zero_slack_is_forward_invariant():
+    """lambda = 1, paper's CBF only (no inner barrier, no guard): h >= 0 along the run and
+    h(x_{t+1}) >= (1 - gamma) h(x_t) at every tick whose slack is zero."""
+    sc = load_scenario("short_corridor")
+    cfg = config_from_scenario(sc, mode="autonomy", hard_barrier=False, command_guard=False, sqp_iters=2)
+    pl = SharedAutonomyPlanner(cfg)
+    o = sc.obstacles_array()
+    goal = np.array(sc.goal.pose)
+    x = np.array(sc.robot.start)
+    h = lambda z: np.hypot(z[0] - o[:, 0], z[1] - o[:, 1]) - cfg.d_th  # noqa: E731
+    checked = 0
+    for _ in range(120):
+        st = pl.step(x, goal, o, (0.0, 0.0), deadman=False)
+        assert st.ok
+        xn = unicycle_step(x, st.u, cfg.ts)
+        if abs(pl.w_prev[pl.L.u_index(0)][4]) < 1e-7:
+            assert np.all(h(xn) >= (1 - cfg.gamma) * h(x) - 1e-4)
+            checked += 1
+        x = xn
+        assert np.all(h(x) >= -1e-4)
+        if np.hypot(*(x[:2] - goal[:2])) < sc.goal.tolerance:
+            break
+    assert checked > 30
+
+
+def test_shared_mode_reaches_goal_without_collision_short_corridor():
+    sc = load_scenario("short_corridor")
+    cfg = config_from_scenario(sc)
+    out = run_closed_loop(sc, cfg)
+    assert out["reached"] and out["collisions"] == 0
+    assert out["n_decision_variables"] == 803
+
+
+def test_failed_solve_uses_shifted_plan_then_stops(lab):
+    cfg = config_from_scenario(lab)
+    pl = SharedAutonomyPlanner(cfg)
+    x, g, o = np.array(lab.robot.start), np.array(lab.goal.pose), lab.obstacles_array()
+    first = pl.step(x, g, o, (0.3, 0.0))
+    assert first.ok
+    good = pl.w_prev.copy()
+    pl.solver.qp_max_iter = 1  # the real solver, made to fail
+    st = pl.step(x, g, o, (0.3, 0.0))
+    assert not st.ok and not st.stop and st.failed_solves == 1
+    assert np.allclose(st.u_r, good[pl.L.u_index(1)][:2])  # shifted last good plan
+    for _ in range(12):
+        st = pl.step(x, g, o, (0.3, 0.0))
+    assert st.stop and np.allclose(st.u, 0.0)
