@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 
@@ -118,6 +119,10 @@ def run(ticks: int, scenario: str, kinematic_ticks: int) -> dict:
         "tick_ms_median": med,
         "tick_ms_p99": float(np.percentile(t, 99)),
         "tick_ms_max": float(t.max()),
+        "tick_ms_min": float(t.min()),
+        "lidar_frame_ms_min": float(np.min(lidar_ms)),
+        "mj_step_us_min": float(s.min()),
+        "load_average_1min": _load(),
         "tick_with_lidar_ms_median": float(np.median(tick_all_ms)),
         "tick_with_lidar_ms_p99": float(np.percentile(tick_all_ms, 99)),
         "tick_with_lidar_ms_max": float(np.max(tick_all_ms)),
@@ -141,6 +146,15 @@ def run(ticks: int, scenario: str, kinematic_ticks: int) -> dict:
     }
 
 
+def _load() -> float:
+    try:
+        import os
+
+        return float(os.getloadavg()[0])
+    except (OSError, AttributeError):
+        return -1.0
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="tandem bench sim", description=__doc__.splitlines()[0])
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -156,11 +170,12 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(r))
         return 0
     print(f"sim bridge tick ({r['scenario']}, {r['substeps_per_tick']} x {r['physics_dt_s'] * 1e3:g} ms physics, {r['publishing']})")
-    print(f"  {'':28s} {'median':>9s} {'p99':>9s}   target")
-    print(f"  {'tick (ours) [ms]':28s} {r['tick_ms_median']:9.4f} {r['tick_ms_p99']:9.4f}   <= 0.3 median")
+    print(f"  (load average {r['load_average_1min']:.1f} on {os.cpu_count()} cores; min = least loaded sample)")
+    print(f"  {'':28s} {'median':>9s} {'p99':>9s} {'min':>9s}   target")
+    print(f"  {'tick (ours) [ms]':28s} {r['tick_ms_median']:9.4f} {r['tick_ms_p99']:9.4f} {r['tick_ms_min']:9.4f}   <= 0.3 median")
     print(f"  {'2 x raw mj_step [ms]':28s} {r['baseline_median_ms']:9.4f} {'':9s}   (baseline; ratio {r['ratio']:.2f})")
-    print(f"  {'mj_step [us]':28s} {r['mj_step_us']:9.2f} {r['mj_step_us_p99']:9.2f}")
-    print(f"  {'LiDAR frame [ms]':28s} {r['lidar_frame_ms_median']:9.3f} {r['lidar_frame_ms_p99']:9.3f}   <= 5 median"
+    print(f"  {'mj_step [us]':28s} {r['mj_step_us']:9.2f} {r['mj_step_us_p99']:9.2f} {r['mj_step_us_min']:9.2f}")
+    print(f"  {'LiDAR frame [ms]':28s} {r['lidar_frame_ms_median']:9.3f} {r['lidar_frame_ms_p99']:9.3f} {r['lidar_frame_ms_min']:9.3f}   <= 5 median"
           f"   ({r['lidar_points_per_frame_median']:.0f} points)")
     print(f"  {'tick incl. LiDAR chunks [ms]':28s} {r['tick_with_lidar_ms_median']:9.4f} {r['tick_with_lidar_ms_p99']:9.4f}"
           f"   (max {r['tick_with_lidar_ms_max']:.3f}; chunk median {r['lidar_chunk_ms_median']:.3f})")

@@ -109,6 +109,10 @@ class SimCore:
         self.d = mujoco.MjData(self.m)
         mujoco.mj_resetDataKeyframe(self.m, self.d, 0)
         mujoco.mj_forward(self.m, self.d)
+        # views onto MjData's memory (valid for the life of self.d; saves a wrapper per access)
+        self._qpos, self._qvel, self._ctrl, self._sdata = self.d.qpos, self.d.qvel, self.d.ctrl, self.d.sensordata
+        self._q_base, self._q_quat, self._q_joint = self._qpos[0:3], self._qpos[3:7], self._qpos[7:]
+        self._v_lin, self._v_ang, self._v_joint = self._qvel[0:3], self._qvel[3:6], self._qvel[6:]
         self.base_z0 = h0
         m = self.m
         self.tick = 0
@@ -163,15 +167,15 @@ class SimCore:
     # -- bookkeeping -------------------------------------------------------------------
     def _base_R(self) -> np.ndarray:
         r = np.empty(9)
-        mujoco.mju_quat2Mat(r, self.d.qpos[3:7])
+        mujoco.mju_quat2Mat(r, self._q_quat)
         return r.reshape(3, 3)
 
     def sensor_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """LiDAR position (3,) and quaternion (4,) in the world from the current qpos."""
         rb = self._base_R()
         q = np.empty(4)
-        mujoco.mju_mulQuat(q, self.d.qpos[3:7], self._mount_quat)
-        return self.d.qpos[0:3] + rb @ self._mount_pos, q
+        mujoco.mju_mulQuat(q, self._q_quat, self._mount_quat)
+        return self._q_base + rb @ self._mount_pos, q
 
     def _record_pose(self, tick: int) -> None:
         i = tick % self.frame_ticks if tick > 0 else 0
@@ -203,9 +207,10 @@ class SimCore:
         else:
             tg = self.ll.active(t)
             d, m = self.d, self.m
+            qj, vj, ctrl = self._q_joint, self._v_joint, self._ctrl
             for _ in range(self.substeps):
-                tau = self.ll.torque(tg, d.qpos[7:], d.qvel[6:])
-                d.ctrl[:] = tau
+                tau = self.ll.torque(tg, qj, vj)
+                ctrl[:] = tau
                 mujoco.mj_step(m, d)
             self._tau = tau
         self.tick += 1
@@ -299,10 +304,10 @@ class SimCore:
     def _outputs(self) -> TickOutputs:
         d = self.d
         t_ns = self.t_ns
-        pos = d.qpos[0:3].copy()
-        quat = d.qpos[3:7].copy()
-        lin_vel = d.qvel[0:3].copy()
-        ang_vel = d.qvel[3:6].copy()
+        pos = self._q_base.copy()
+        quat = self._q_quat.copy()
+        lin_vel = self._v_lin.copy()
+        ang_vel = self._v_ang.copy()
         if self.kinematic:
             yaw = self.uni.yaw
             v, w = self.uni.v, self.uni.omega
@@ -313,12 +318,12 @@ class SimCore:
             tau = np.zeros(12)
         else:
             a, n = self._sens["imu_acc"]
-            acc = d.sensordata[a:a + n].copy()
-            foot = d.sensordata[self._touch_adr].copy()
+            acc = self._sdata[a:a + n].copy()
+            foot = self._sdata[self._touch_adr]
             tau = self._tau.copy()
         gyro, acc = self.noise.imu(ang_vel, acc)
         hdr = Header(stamp_ns=t_ns, source=SOURCE)
-        low = LowState(header=hdr, q=d.qpos[7:].copy(), dq=d.qvel[6:].copy(), tau_est=tau, imu_quat=quat.copy(),
+        low = LowState(header=hdr, q=self._q_joint.copy(), dq=self._v_joint.copy(), tau_est=tau, imu_quat=quat.copy(),
                        gyro=gyro, accel=acc, foot_force=foot, tick=self.tick)
         bp, bq, bv, bw = self.noise.base(pos, quat, lin_vel, ang_vel)
         base = BaseState(header=Header(stamp_ns=t_ns, source=SOURCE), position=bp, quat=bq, lin_vel=bv, ang_vel=bw, source="sim")
@@ -342,8 +347,8 @@ class SimCore:
         )
         dg = self._digest
         dg.update(self.tick.to_bytes(8, "little"))
-        dg.update(d.qpos.tobytes())
-        dg.update(d.qvel.tobytes())
+        dg.update(self._qpos.tobytes())
+        dg.update(self._qvel.tobytes())
         dg.update(bp.tobytes())
         return TickOutputs(self.tick, t_ns, low, base, truth)
 
