@@ -41,6 +41,7 @@ from .model import (
     pin_to_mj_q,
     pin_to_mj_v,
     wire_to_model,
+    write_mjcf,
 )
 from .params import JOINT_KINDS, LEGS, PARAMS_FILE, Go2ModelError, Go2Params, load_params
 
@@ -49,6 +50,6 @@ __all__ = [
     "WALL_PREFIX", "LidarMount", "PhysicsOptions", "lab_mjcf", "robot_mjcf", "FOOT_FRAMES",
     "HOME_JOINT_ANGLES", "MODEL_TO_WIRE", "STANDING_HEIGHT", "WIRE_TO_MODEL", "PinocchioGo2",
     "home_contact_height", "home_q_pin", "home_qpos", "load_mujoco_model", "load_pinocchio_model",
-    "mj_to_pin_q", "mj_to_pin_v", "model_to_wire", "pin_to_mj_q", "pin_to_mj_v", "wire_to_model",
+    "mj_to_pin_q", "mj_to_pin_v", "model_to_wire", "pin_to_mj_q", "pin_to_mj_v", "wire_to_model", "write_mjcf",
     "JOINT_KINDS", "LEGS", "PARAMS_FILE", "Go2ModelError", "Go2Params", "load_params",
 ]

@@ -32,6 +32,7 @@ __all__ = [
     "STANDING_HEIGHT",
     "PinocchioGo2",
     "load_mujoco_model",
+    "write_mjcf",
     "load_pinocchio_model",
     "wire_to_model",
     "model_to_wire",
@@ -67,6 +68,21 @@ def model_to_wire(x: np.ndarray) -> np.ndarray:
     return x[..., MODEL_TO_WIRE]
 
 
+def write_mjcf(path: str | os.PathLike, scenario=None, **kw) -> str:
+    """Write the MJCF (robot on a floor, or in a scenario's lab) to ``path``; returns the XML."""
+    if scenario is None:
+        xml = robot_mjcf(floor=True, **kw)
+    else:
+        if isinstance(scenario, (str, os.PathLike)):
+            from deploy.scenario import load_scenario
+
+            scenario = load_scenario(scenario)
+        xml = lab_mjcf(scenario, **kw)
+    with open(path, "w") as f:
+        f.write(xml)
+    return xml
+
+
 def load_mujoco_model(
     scenario=None,
     *,
@@ -99,13 +115,17 @@ class PinocchioGo2(NamedTuple):
     foot_frames: tuple[str, ...]  # frame names of the foot sphere centres, FR FL RR RL
 
 
-@lru_cache(maxsize=1)
-def _pin_xml_path() -> str:
+def _build_pin_from_mjcf():
+    import pinocchio as pin
+
     xml = robot_mjcf(floor=False, base_height=0.0)
     fd, path = tempfile.mkstemp(prefix="tandem_go2_", suffix=".xml")
-    with os.fdopen(fd, "w") as f:
-        f.write(xml)
-    return path
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(xml)
+        return pin.buildModelFromMJCF(path)
+    finally:
+        os.unlink(path)
 
 
 def load_pinocchio_model() -> PinocchioGo2:
@@ -116,9 +136,7 @@ def load_pinocchio_model() -> PinocchioGo2:
     with flat ground lies ``foot_radius`` = 0.022 m below it). Rotor armature, damping, dry
     friction, joint and torque limits are carried over by the parser.
     """
-    import pinocchio as pin
-
-    model = pin.buildModelFromMJCF(_pin_xml_path())
+    model = _build_pin_from_mjcf()
     # the parser bounds the free-flyer at +-1.01; give the base translation room in a lab
     model.lowerPositionLimit[:3] = -100.0
     model.upperPositionLimit[:3] = 100.0

@@ -134,3 +134,9 @@ def test_lab_geometry_heights_and_wall_faces():
     open_lab = replace(sc, world=replace(sc.world, walls=False))
     m2 = g.load_mujoco_model(open_lab)
     assert not any(m2.geom(i).name.startswith(g.WALL_PREFIX) for i in range(m2.ngeom))
+
+
+def test_write_mjcf_roundtrip(tmp_path):
+    xml = g.write_mjcf(tmp_path / "go2.xml", "lab_gA")
+    m = mujoco.MjModel.from_xml_path(str(tmp_path / "go2.xml"))
+    assert m.nu == 12 and "obstacle_0" in xml
