@@ -228,7 +228,8 @@ def run_processes(args) -> dict:
               "expected_samples": int(round(args.duration / TICK)), "logs": tmp,
               "srb_compute_ms_p50": float(health["srb_mpc"].compute_ms_p50) if "srb_mpc" in health else None,
               "wbc_compute_ms_p50": float(health["wbc"].compute_ms_p50) if "wbc" in health else None,
-              "deadline_misses": {k: int(v.deadline_misses) for k, v in health.items()}})
+              "deadline_misses": {k: int(v.deadline_misses) for k, v in health.items()},
+              "health_detail": {k: json.loads(v.detail_json) for k, v in health.items() if k in ("srb_mpc", "wbc")}})
     return m
 
 

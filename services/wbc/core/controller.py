@@ -105,8 +105,8 @@ def sample_plan(plan, t: float) -> PlanSample:
 
     gc, gs = plan.gait_cfg, plan.gait
     contact = G.contact_at(gc, gs, tau)
-    ttd = np.array([G.time_to_touchdown(gc, G.GaitState(phase=(gs.phase + tau / gc.period) % 1.0, mode=gs.mode,
-                                                       locked=gs.locked, idle_time=gs.idle_time), i) for i in range(4)])
+    ph = (gs.phase + tau / gc.period) % 1.0
+    ttd = np.where(contact, 0.0, (1.0 - (ph + np.asarray(gc.offsets)) % 1.0) * gc.period)
     return PlanSample(base_pos=lerp(plan.base_pos), base_rpy=lerp(plan.base_rpy), base_vel=lerp(plan.base_vel),
                       base_omega=lerp(plan.base_omega), grf=plan.grf[k].reshape(4, 3).copy(), contact=contact,
                       swing_s=G.swing_progress(gc, gs, tau), time_to_td=ttd, gait=gs)

@@ -61,7 +61,7 @@ class Go2Dynamics:
             df[3 * i : 3 * i + 3] = pin.getFrameClassicalAcceleration(m, d, fid, lwa).linear
             fp[i] = d.oMf[fid].translation
             fv[i] = pin.getFrameVelocity(m, d, fid, lwa).linear
-        M = np.triu(d.M) + np.triu(d.M, 1).T
+        M = d.M.copy()  # computeAllTerms fills the whole (symmetric) matrix
         ob = d.oMf[self.base_id]
         return RobotTerms(M=M, h=d.nle.copy(), base_pos=ob.translation.copy(), base_rot=ob.rotation.copy(),
                           base_vel=np.concatenate([vb.linear, vb.angular]), J_base=Jb.copy(),

@@ -27,6 +27,8 @@ __all__ = ["Task", "WBCProblem", "WBCResult", "build_wbc_qp", "ProxsuiteWBCSolve
 NQ_DDOT = 18
 NTAU = 12
 _BIG = 1e6
+_NEG_EYE_TAU = -np.eye(NTAU)
+_DIAG_QDD = (np.arange(NQ_DDOT), np.arange(NQ_DDOT))
 
 
 @dataclass
@@ -107,7 +109,7 @@ def build_wbc_qp(
     b = np.zeros(NQ_DDOT + nf)
     A[:NQ_DDOT, :NQ_DDOT] = M
     A[:NQ_DDOT, NQ_DDOT : NQ_DDOT + nf] = -Jc.T
-    A[6:NQ_DDOT, NQ_DDOT + nf :] = -np.eye(NTAU)
+    A[6:NQ_DDOT, NQ_DDOT + nf :] = _NEG_EYE_TAU
     b[:NQ_DDOT] = -h
     if nc:
         A[NQ_DDOT:, :NQ_DDOT] = Jc
@@ -121,12 +123,14 @@ def build_wbc_qp(
         WA = t.weight * t.A
         H[:NQ_DDOT, :NQ_DDOT] += 2.0 * (WA.T @ t.A)
         g[:NQ_DDOT] -= 2.0 * (WA.T @ t.b)
-    H[:NQ_DDOT, :NQ_DDOT] += 2.0 * w_qdd * np.eye(NQ_DDOT)
+    H[_DIAG_QDD] += 2.0 * w_qdd
     if nc:
         fr = np.concatenate([np.asarray(f_ref, dtype=float)[i] for i in idx])
-        H[NQ_DDOT : NQ_DDOT + nf, NQ_DDOT : NQ_DDOT + nf] += 2.0 * w_force * np.eye(nf)
+        fi = np.arange(NQ_DDOT, NQ_DDOT + nf)
+        H[fi, fi] += 2.0 * w_force
         g[NQ_DDOT : NQ_DDOT + nf] -= 2.0 * w_force * fr
-    H[NQ_DDOT + nf :, NQ_DDOT + nf :] += 2.0 * w_tau * np.eye(NTAU)
+    ti = np.arange(NQ_DDOT + nf, n)
+    H[ti, ti] += 2.0 * w_tau
     # inequalities: friction pyramid
     C = np.zeros((4 * nc, n))
     blk = np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu], [0.0, -1.0, -mu]])
