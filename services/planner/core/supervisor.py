@@ -1,0 +1,100 @@
+"""Input supervision around the planner (DESIGN "Safety layers"), pure: no clocks, no I/O.
+
+Per release: stale or missing odometry, goal or obstacles -> stop; e-stop -> stop; teleop
+missing or stale -> ``no_teleop`` fallback (``autonomy``: lambda = 1 with u^H = 0 and no
+adaptation, as the paper does when nobody commands; or ``stop``); otherwise the planner's
+blended command (20). A failed solve is handled inside the planner (shifted last good plan,
+then a stop), never garbage.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from .config import PlannerConfig
+from .planner import PlanStep, SharedAutonomyPlanner
+
+__all__ = ["SupervisorConfig", "Inputs", "Decision", "PlannerSupervisor"]
+
+
+@dataclass(frozen=True)
+class SupervisorConfig:
+    odom_max_age_ms: float = 300.0  # odometry older than this: stop
+    obstacles_max_age_ms: float = 1000.0  # older: keep the last list (static world) but report degraded
+    teleop_max_age_ms: float = 200.0  # older: the no_teleop fallback
+    no_teleop: Literal["autonomy", "stop"] = "autonomy"
+
+
+@dataclass
+class Inputs:
+    """What the node read at one release (None: never received). Ages in [ms]."""
+
+    pose: tuple[float, float, float] | None
+    pose_age_ms: float
+    obstacles: np.ndarray | None  # (n, 3) x, y, r
+    obstacles_age_ms: float
+    goal: tuple[float, float, float] | None
+    teleop: tuple[float, float, bool, bool] | None  # v, omega, deadman, estop
+    teleop_age_ms: float
+
+
+@dataclass
+class Decision:
+    v: float
+    omega: float
+    stop: bool
+    mode: str  # shared | baseline | autonomy | fallback
+    reason: str  # "" or why it stopped / fell back
+    plan: PlanStep | None = None
+
+
+@dataclass
+class PlannerSupervisor:
+    planner_cfg: PlannerConfig = field(default_factory=PlannerConfig)
+    cfg: SupervisorConfig = field(default_factory=SupervisorConfig)
+
+    def __post_init__(self) -> None:
+        self.planner = SharedAutonomyPlanner(self.planner_cfg)
+        self.counts = {"stale_odometry": 0, "no_goal": 0, "estop": 0, "teleop_fallback": 0,
+                       "stale_obstacles": 0}
+        self._last_obstacles: np.ndarray | None = None
+
+    def _stop(self, why: str) -> Decision:
+        self.counts[why] = self.counts.get(why, 0) + 1
+        return Decision(0.0, 0.0, True, "fallback", why)
+
+    def release(self, inp: Inputs) -> Decision:
+        c = self.cfg
+        if inp.teleop is not None and inp.teleop[3] and 0 <= inp.teleop_age_ms <= c.teleop_max_age_ms:
+            return self._stop("estop")
+        if inp.pose is None or inp.pose_age_ms < 0 or inp.pose_age_ms > c.odom_max_age_ms:
+            return self._stop("stale_odometry")
+        if inp.goal is None:
+            return self._stop("no_goal")
+        if inp.obstacles is not None and 0 <= inp.obstacles_age_ms <= c.obstacles_max_age_ms:
+            self._last_obstacles = np.asarray(inp.obstacles, float).reshape(-1, 3)
+        elif inp.obstacles is not None:
+            self.counts["stale_obstacles"] += 1
+            if self._last_obstacles is None:
+                self._last_obstacles = np.asarray(inp.obstacles, float).reshape(-1, 3)
+        if self._last_obstacles is None:
+            return self._stop("no_obstacles")
+        obs = self._last_obstacles
+        if len(obs) > self.planner_cfg.max_obstacles:  # keep the nearest (documented limitation)
+            d = np.hypot(obs[:, 0] - inp.pose[0], obs[:, 1] - inp.pose[1])
+            obs = obs[np.argsort(d)[: self.planner_cfg.max_obstacles]]
+        teleop_ok = inp.teleop is not None and 0 <= inp.teleop_age_ms <= c.teleop_max_age_ms
+        mode = None
+        if teleop_ok:
+            u_h, deadman = (inp.teleop[0], inp.teleop[1]), bool(inp.teleop[2])
+        else:
+            self.counts["teleop_fallback"] += 1
+            if c.no_teleop == "stop":
+                return self._stop("teleop_fallback")
+            u_h, deadman, mode = (0.0, 0.0), False, "autonomy"
+        st = self.planner.step(np.array(inp.pose, float), np.array(inp.goal, float), obs, u_h, deadman, mode=mode)
+        return Decision(float(st.u[0]), float(st.u[1]), bool(st.stop), "fallback" if st.stop else st.mode,
+                        "failed_solves" if st.stop else ("" if teleop_ok else "teleop_fallback"), st)

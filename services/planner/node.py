@@ -1,0 +1,79 @@
+"""Planner node: odometry, obstacles, teleop command, goal in; planner/cmd_vel and
+planner/status out at 10 Hz on the stack clock. The logic lives in core.supervisor."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from services.runtime import Node, RuntimeConfig
+from shared_msgs import topics
+from shared_msgs.codec import Header
+from shared_msgs.planner import CmdVel, PlannerStatus
+
+from .core.config import PlannerConfig
+from .core.supervisor import Inputs, PlannerSupervisor, SupervisorConfig
+
+__all__ = ["PlannerNodeConfig", "PlannerNode"]
+
+
+@dataclass
+class PlannerNodeConfig:
+    rate_hz: float = 10.0  # the paper's 10 Hz
+    deadline_ms: float = 30.0  # outputs visible 30 ms after release (about the paper's solve time)
+    scenario: str = ""  # optional scenario file: goal (until mission/goal arrives)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
+
+
+class PlannerNode(Node):
+    SERVICE = "planner"
+
+    def __init__(self, cfg: PlannerNodeConfig, rt: RuntimeConfig):
+        super().__init__(rt, name="planner", rate_hz=cfg.rate_hz, deadline_ms=cfg.deadline_ms)
+        self.cfg = cfg
+        self.core = PlannerSupervisor(cfg.planner, cfg.supervisor)
+        self.odom = self.latest(topics.ODOMETRY, max_age_ms=cfg.supervisor.odom_max_age_ms)
+        self.obstacles = self.latest(topics.OBSTACLES, max_age_ms=cfg.supervisor.obstacles_max_age_ms)
+        self.teleop = self.latest(topics.TELEOP_COMMAND, max_age_ms=cfg.supervisor.teleop_max_age_ms)
+        self.goal_in = self.latest(topics.MISSION_GOAL)
+        self.out = self.publisher(topics.CMD_VEL)
+        self.status = self.publisher(topics.PLANNER_STATUS)
+        self.default_goal = None
+        if cfg.scenario:
+            from deploy.scenario import load_scenario
+            self.default_goal = tuple(load_scenario(cfg.scenario).goal.pose)
+
+    def step(self, t_ns: int) -> None:
+        # read
+        o, ob, tc, g = self.odom.get(), self.obstacles.get(), self.teleop.get(), self.goal_in.get()
+        inp = Inputs(
+            pose=None if o is None else (o.x, o.y, o.yaw), pose_age_ms=self.odom.age_ms(),
+            obstacles=None if ob is None else np.column_stack([np.asarray(ob.centres).reshape(-1, 2),
+                                                               np.asarray(ob.radii).reshape(-1)]),
+            obstacles_age_ms=self.obstacles.age_ms(),
+            goal=(g.x, g.y, g.yaw) if g is not None else self.default_goal,
+            teleop=None if tc is None else (tc.v, tc.omega, tc.deadman, tc.estop), teleop_age_ms=self.teleop.age_ms())
+        # compute + arbitrate
+        d = self.core.release(inp)
+        # write
+        self.out.put(CmdVel(header=Header(), v=d.v, omega=d.omega, stop=d.stop, mode=d.mode))
+        st = d.plan
+        if st is not None:
+            self.status.put(PlannerStatus(
+                header=Header(), theta_hat=np.asarray(st.theta_hat, float), u_h_pred=np.asarray(st.u_h_pred, float),
+                u_h_meas=np.asarray(st.u_h_meas, float), u_r=np.asarray(st.u_r, float),
+                u=np.array([d.v, d.omega]), solve_ms=float(st.solve_ms), iterations=int(st.iterations),
+                solver_status=st.status, max_slack=float(st.max_slack),
+                min_barrier=float(st.min_barrier) if np.isfinite(st.min_barrier) else 1e9,
+                predicted_path=np.asarray(st.predicted_path, float), failed_solves=int(st.failed_solves),
+                adapting=bool(st.adapting), mode=d.mode))
+
+    def health_detail(self) -> dict:
+        return {"failed_solves": self.core.planner.failed_solves, **self.core.counts}
+
+    def health_state(self) -> str:
+        c = self.core.counts
+        return "fallback" if self.core.planner.fails_in_row > 0 or c.get("stale_odometry") else "ok"

@@ -1,0 +1,49 @@
+import numpy as np
+import pytest
+
+from services.planner.core.config import PlannerConfig
+from services.planner.core.supervisor import Inputs, PlannerSupervisor, SupervisorConfig
+
+
+@pytest.fixture(scope="module")
+def sup(lab):
+    return PlannerSupervisor(PlannerConfig(horizon=30), SupervisorConfig())
+
+
+def _inp(lab, **kw):
+    base = dict(pose=tuple(lab.robot.start), pose_age_ms=50.0, obstacles=lab.obstacles_array(), obstacles_age_ms=50.0,
+                goal=tuple(lab.goal.pose), teleop=(0.3, 0.0, True, False), teleop_age_ms=10.0)
+    base.update(kw)
+    return Inputs(**base)
+
+
+def test_nominal_release_blends(sup, lab):
+    d = sup.release(_inp(lab))
+    assert not d.stop and d.mode == "shared" and d.plan is not None and d.plan.ok
+
+
+def test_stale_odometry_stops(sup, lab):
+    d = sup.release(_inp(lab, pose_age_ms=900.0))
+    assert d.stop and d.reason == "stale_odometry" and (d.v, d.omega) == (0.0, 0.0)
+    assert sup.release(_inp(lab, pose=None, pose_age_ms=-1.0)).stop
+
+
+def test_estop_stops_whatever_the_planner_says(sup, lab):
+    d = sup.release(_inp(lab, teleop=(0.4, 0.0, True, True)))
+    assert d.stop and d.reason == "estop"
+
+
+def test_stale_teleop_falls_back_to_autonomy(sup, lab):
+    d = sup.release(_inp(lab, teleop_age_ms=5000.0))
+    assert not d.stop and d.mode == "autonomy" and d.reason == "teleop_fallback"
+    assert not d.plan.adapting
+
+
+def test_stale_teleop_can_stop(lab):
+    s = PlannerSupervisor(PlannerConfig(horizon=20), SupervisorConfig(no_teleop="stop"))
+    d = s.release(_inp(lab, teleop=None, teleop_age_ms=-1.0))
+    assert d.stop and d.reason == "teleop_fallback"
+
+
+def test_missing_goal_stops(sup, lab):
+    assert sup.release(_inp(lab, goal=None)).reason == "no_goal"
