@@ -26,6 +26,7 @@ class PdCfg:
     summary: str = ""
     cmd_v: float = 0.0  # != 0: also publish planner/cmd_vel (v, omega) at 10 Hz (kinematic-mode test)
     cmd_omega: float = 0.0
+    wiggle: float = 0.0  # > 0: thigh targets home + wiggle * sin(2 pi 2 Hz t) [rad] (a time-varying command)
 
 
 class PdNode(Node):
@@ -58,7 +59,10 @@ class PdNode(Node):
         if self.cfg.stop_after_s > 0 and t_ns >= self.cfg.stop_after_s * 1e9:
             return
         z = np.zeros(12)
-        self.out.put(LowCmd(header=Header(), q=HOME_JOINT_ANGLES.copy(), dq=z, kp=np.full(12, self.cfg.kp),
+        q = HOME_JOINT_ANGLES.copy()
+        if self.cfg.wiggle:
+            q[1::3] += self.cfg.wiggle * np.sin(2 * np.pi * 2.0 * t_ns * 1e-9)
+        self.out.put(LowCmd(header=Header(), q=q, dq=z, kp=np.full(12, self.cfg.kp),
                             kd=np.full(12, self.cfg.kd), tau=z.copy()))
         self.cmds += 1
 

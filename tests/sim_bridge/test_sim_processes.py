@@ -89,9 +89,11 @@ def test_plain_pd_over_zenoh_holds_home_pose_5s_and_is_deterministic(router, tmp
     c = sim["counters"]
     # every tick applies the command of the tick before (the bridge's direct, in-order subscription)
     assert c["cmds_rejected"] == 0 and c["watchdog_trips"] == 0 and c["cmds_accepted"] == 2499
-    sim2, _ = _run_pair(router, tmp_path, "b", 1.0)
-    sim3, _ = _run_pair(router, tmp_path, "c", 1.0)
+    # a time-varying command: the same digest twice means every tick applied the same command
+    sim2, _ = _run_pair(router, tmp_path, "b", 1.0, pd_args=["--wiggle", "0.2"])
+    sim3, _ = _run_pair(router, tmp_path, "c", 1.0, pd_args=["--wiggle", "0.2"])
     assert sim2["core_digest"] == sim3["core_digest"] and sim2["truth_digest"] == sim3["truth_digest"]
+    assert sim2["core_digest"] != sim["core_digest"]
 
 
 def test_watchdog_damps_when_the_controller_goes_silent(router, tmp_path):
