@@ -208,6 +208,9 @@ class SRBNMPC:
         xk = ca.MX.sym("Xk", NX, n)
         fn_k, a_k, b_k = lin.map(n)(xk, us, rs)
         self._lin_at = ca.Function("lin_at", [xk, us, rs], [fn_k, a_k, b_k]).expand()
+        if self.cfg.codegen:
+            self._lin_at = compiled(self._lin_at)
+            self._roll = compiled(self._roll)
         self._q = np.tile(np.asarray(self.cfg.q_weights, dtype=float), n)
         self._C = friction_rows(n, self.cfg.mu)
         self._u_warm: np.ndarray | None = None
