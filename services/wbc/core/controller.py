@@ -35,8 +35,8 @@ class WBCConfig:
     f_max: float = 250.0  # [N]
     kp_base_lin: tuple[float, float, float] = (60.0, 60.0, 150.0)  # [1/s^2]
     kd_base_lin: tuple[float, float, float] = (15.0, 15.0, 25.0)  # [1/s]
-    kp_base_ang: tuple[float, float, float] = (250.0, 250.0, 120.0)
-    kd_base_ang: tuple[float, float, float] = (25.0, 25.0, 20.0)
+    kp_base_ang: tuple[float, float, float] = (250.0, 250.0, 300.0)
+    kd_base_ang: tuple[float, float, float] = (25.0, 25.0, 35.0)
     kp_swing: float = 900.0
     kd_swing: float = 50.0
     w_base_lin: float = 20.0
