@@ -237,3 +237,38 @@ def metrics(run: ScriptedRun) -> dict:
 def _nanrms(d: np.ndarray) -> float:
     ok = np.isfinite(d).all(axis=1)
     return float(np.sqrt(np.mean(np.sum(d[ok] ** 2, axis=1))))
+
+
+def run_closed_loop_trot(duration_s: float = 60.0, speed: float = 0.3, est_cfg: EstimatorConfig = EstimatorConfig(),
+                         progress=None) -> ScriptedRun:
+    """The locomotion stack's own trot (services.wbc.closed_loop: SimCore + SRB NMPC + WBC, in
+    process) at ``speed``; the estimator observes go2/low_state (the controllers use the sim's
+    base_state, so this measures the estimator, not the estimator in the loop)."""
+    from services.wbc.closed_loop import ClosedLoop
+
+    cl = ClosedLoop()
+    kin = LegKinematics()
+    est = LinearKalmanEstimator(est_cfg, kin)
+    cfg = MotionCfg(motion="trot", duration_s=duration_s, speed=speed, warmup_s=3.0)
+    n = int(round(duration_s / 0.002))
+    cols = {k: [] for k in ("t", "ep", "ev", "tp", "tv", "tr", "ff", "bv", "bh", "um")}
+    for k in range(n):
+        t = k * 0.002
+        cl.step(speed if t >= 1.5 else 0.0, 0.0)
+        ls, tr = cl.out.low_state, cl.out.truth
+        if tr.fell:
+            raise RuntimeError(f"the closed-loop trot fell at t = {t:.2f} s")
+        t_c = time.perf_counter()
+        e = est.update(EstimatorInput(ls.q, ls.dq, ls.imu_quat, ls.gyro, ls.accel, ls.foot_force))
+        for key, v in (("t", t + 0.002), ("ep", e.position), ("ev", e.lin_vel), ("tp", tr.position), ("tv", tr.lin_vel),
+                       ("tr", e.contact_trust), ("ff", ls.foot_force), ("bv", e.leg_odometry_vel),
+                       ("bh", e.leg_odometry_height), ("um", (time.perf_counter() - t_c) * 1e3)):
+            cols[key].append(np.array(v))
+        if progress is not None and k % 2500 == 0:
+            progress(t)
+    a = {k: np.array(v) for k, v in cols.items()}
+    run = ScriptedRun(cfg, a["t"], a["ep"], a["ev"], a["tp"], a["tv"], a["tr"], a["ff"], a["bv"], a["bh"], a["um"])
+    run.metrics = metrics(run)
+    run.metrics["motion"] = "loco_trot"
+    run.metrics["height_err_mean_m"] = float(np.mean((run.est_pos - run.true_pos)[run.t >= cfg.warmup_s, 2]))
+    return run

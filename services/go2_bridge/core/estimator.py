@@ -47,7 +47,7 @@ class EstimatorConfig:
     process_noise_v: float = 0.02  # imu_process_noise_velocity
     process_noise_foot: float = 0.002  # foot_process_noise_position
     sensor_noise_p_foot: float = 0.001  # foot_sensor_noise_position [m]
-    sensor_noise_v_foot: float = 0.1  # foot_sensor_noise_velocity [m/s]
+    sensor_noise_v_foot: float = 0.3  # foot_sensor_noise_velocity [m/s] (Cheetah 0.1; 0.3 on the MuJoCo trot)
     sensor_noise_z_foot: float = 0.001  # foot_height_sensor_noise [m]
     swing_noise_factor: float = 100.0  # high_suspect_number
     force_low: float = 5.0  # foot force at which trust starts rising [foot_force units]
