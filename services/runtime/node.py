@@ -38,6 +38,19 @@ from .stats import RollingStats
 __all__ = ["Node", "NodeError"]
 
 
+def _direct(fn):
+    """Run the callback on Zenoh's receive thread, in arrival order.
+
+    zenoh-python's default ("indirect") callbacks run each subscriber on its own Python
+    thread, which loses the order between subscribers; the lockstep barrier needs the
+    order (a service's data before its ``done``), so every runtime subscriber is direct.
+    Callbacks only decode and buffer: they never call back into Zenoh.
+    """
+    import zenoh
+
+    return zenoh.handlers.Callback(fn, indirect=False)
+
+
 class NodeError(RuntimeError):
     """The node could not start or its lockstep partners are gone."""
 
@@ -154,7 +167,7 @@ class Node:
         try:
             for inp in self._inputs:
                 cb = inp.on_payload
-                decls.append(s.declare_subscriber(self.key(inp.topic), lambda smp, cb=cb: cb(smp.payload.to_bytes())))
+                decls.append(s.declare_subscriber(self.key(inp.topic), _direct(lambda smp, cb=cb: cb(smp.payload.to_bytes()))))
             for pub in self._pubs:
                 pub._zpub = s.declare_publisher(
                     self.key(pub.topic), congestion_control=zenoh.CongestionControl.BLOCK, express=True
@@ -238,8 +251,8 @@ class Node:
                     self._dead.discard(svc)
 
         if not self.is_master:
-            decls.append(s.declare_subscriber(self.key(topics.CLOCK), on_clock))
-        decls.append(s.declare_subscriber(self.key(topics.LOCKSTEP_DONE), on_done))
+            decls.append(s.declare_subscriber(self.key(topics.CLOCK), _direct(on_clock)))
+        decls.append(s.declare_subscriber(self.key(topics.LOCKSTEP_DONE), _direct(on_done)))
         decls.append(s.liveliness().declare_subscriber(topics.liveliness_key(self.rt.robot, "*"), on_alive, history=True))
         kw = dict(congestion_control=zenoh.CongestionControl.BLOCK, express=True)
         self._done_pub = s.declare_publisher(self.key(topics.LOCKSTEP_DONE), **kw)

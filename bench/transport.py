@@ -1,0 +1,166 @@
+"""``tandem bench transport``: one-way hop latency between two processes over the router.
+
+Two payloads: a ``LowState`` (the 500 Hz message) and a 20,000-point ``LidarScan`` (10 Hz).
+Each is sent both through the runtime (``Publisher.put``: stamp, validate, encode; the
+receiver's ``LatestInput``: decode and validate) and as a raw ``zenoh put`` of the same
+encoded bytes received as bytes, interleaved message by message so both see the same
+machine. Latency = receive time - send time on the shared CLOCK_MONOTONIC. The headline is
+the runtime's overhead at p99 for the small message (goal: below 100 us).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["main"]
+
+
+def _payloads():
+    import shared_msgs as m
+
+    small = m.LowState(header=m.Header(), q=np.linspace(-1, 1, 12), dq=np.ones(12), tau_est=np.ones(12),
+                       imu_quat=np.array([1.0, 0, 0, 0]), gyro=np.ones(3), accel=np.ones(3), foot_force=np.ones(4))
+    rng = np.random.default_rng(0)
+    n = 20_000
+    big = m.LidarScan(header=m.Header(), points=rng.normal(size=(n, 3)).astype("<f4"),
+                      time_offsets=np.sort(rng.uniform(0, 0.1, n)).astype("<f4"),
+                      intensity=np.ones(n, dtype="<f4"), sensor_in_base=np.array([0.28, 0, 0.1, 1, 0, 0, 0.0]))
+    return {"small": (m.topics.LOW_STATE, small), "cloud": (m.topics.LIDAR, big)}
+
+
+def _receiver(endpoint: str, out: str, counts: dict) -> int:
+    import zenoh
+
+    from services.runtime import LatestInput, RuntimeConfig, zenoh_config
+    from shared_msgs import topics
+
+    s = zenoh.open(zenoh_config(RuntimeConfig(connect=[endpoint])))
+    lat: dict[str, list] = {f"{k}_{p}": [] for k in counts for p in ("raw", "runtime")}
+    subs = []
+    for kind, (topic, _) in _payloads().items():
+        inp = LatestInput(topic, lambda *_: None)
+
+        def on_rt(smp, inp=inp, kind=kind):
+            inp.on_payload(smp.payload.to_bytes())
+            msg = inp.get()
+            lat[f"{kind}_runtime"].append(time.monotonic_ns() - msg.header.stamp_ns)
+
+        def on_raw(smp, kind=kind):
+            now = time.monotonic_ns()
+            _ = smp.payload.to_bytes()
+            lat[f"{kind}_raw"].append(now - int(smp.attachment.to_bytes().decode()))
+
+        subs.append(s.declare_subscriber(f"bench/rt/{kind}", on_rt))
+        subs.append(s.declare_subscriber(f"bench/raw/{kind}", on_raw))
+    print("RECEIVER READY", flush=True)
+    sys.stdin.readline()  # the sender closes stdin when done
+    time.sleep(0.5)
+    Path(out).write_text(json.dumps(lat))
+    s.close()
+    return 0
+
+
+def _pct(a: list, q: float) -> float:
+    return float(np.percentile(np.asarray(a) / 1e3, q)) if a else float("nan")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="tandem bench transport", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.add_argument("--small", type=int, default=2500, help="small messages per path (at 500 Hz)")
+    p.add_argument("--clouds", type=int, default=40, help="point clouds per path (at 10 Hz)")
+    p.add_argument("--role", default="sender", help=argparse.SUPPRESS)
+    p.add_argument("--endpoint", default="", help=argparse.SUPPRESS)
+    p.add_argument("--out", default="", help=argparse.SUPPRESS)
+    a = p.parse_args(argv)
+    if a.role == "receiver":
+        return _receiver(a.endpoint, a.out, {"small": a.small, "cloud": a.clouds})
+
+    import tempfile
+
+    import zenoh
+
+    import shared_msgs as m
+    from services.runtime import Publisher, RuntimeConfig, zenoh_config
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    ep = f"tcp/127.0.0.1:{port}"
+    tmp = Path(tempfile.mkdtemp(prefix="tandem-bench-"))
+    router = subprocess.Popen([sys.executable, "-m", "services.runtime.router", "--listen", ep],
+                              stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    assert "ROUTER READY" in router.stdout.readline()
+    recv = subprocess.Popen([sys.executable, "-m", "bench.transport", "--role", "receiver", "--endpoint", ep,
+                             "--out", str(tmp / "lat.json"), "--small", str(a.small), "--clouds", str(a.clouds)],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    assert "RECEIVER READY" in recv.stdout.readline()
+    s = zenoh.open(zenoh_config(RuntimeConfig(connect=[ep])))
+    kw = dict(congestion_control=zenoh.CongestionControl.BLOCK, express=True)
+    time.sleep(1.0)
+    plan = [("small", a.small, 1 / 500), ("cloud", a.clouds, 1 / 10)]
+    payloads = _payloads()
+    for kind, count, period in plan:
+        topic, msg = payloads[kind]
+        rt_pub = Publisher(topic, s.declare_publisher(f"bench/rt/{kind}", **kw), "bench", time.monotonic_ns)
+        raw_pub = s.declare_publisher(f"bench/raw/{kind}", **kw)
+        raw_bytes = m.encode(msg)
+        print(f"[bench transport] {kind}: {count} messages per path at {1 / period:g} Hz", file=sys.stderr)
+        t_next = time.monotonic()
+        for i in range(count):
+            t_next += period
+            raw_pub.put(raw_bytes, attachment=str(time.monotonic_ns()).encode())
+            time.sleep(period / 4)
+            rt_pub.put(msg)  # header.stamp_ns = send time (the bench's stamp function)
+            d = t_next - time.monotonic()
+            if d > 0:
+                time.sleep(d)
+    recv.stdin.close()
+    recv.wait(timeout=60)
+    s.close()
+    router.terminate()
+    router.wait(timeout=10)
+    lat = json.loads((tmp / "lat.json").read_text())
+    res = {}
+    for kind in ("small", "cloud"):
+        for path in ("runtime", "raw"):
+            v = lat[f"{kind}_{path}"]
+            res[f"{kind}_{path}_p50_us"] = _pct(v, 50)
+            res[f"{kind}_{path}_p99_us"] = _pct(v, 99)
+            res[f"{kind}_{path}_received"] = len(v)
+    overhead_p99 = res["small_runtime_p99_us"] - res["small_raw_p99_us"]
+    out = {
+        "median_ms": res["small_runtime_p50_us"] / 1e3,
+        "p99_ms": res["small_runtime_p99_us"] / 1e3,
+        "baseline_median_ms": res["small_raw_p50_us"] / 1e3,
+        "baseline_p99_ms": res["small_raw_p99_us"] / 1e3,
+        "ratio": res["small_raw_p50_us"] / res["small_runtime_p50_us"],
+        "runtime_overhead_p99_us": overhead_p99,
+        "runtime_overhead_p50_us": res["small_runtime_p50_us"] - res["small_raw_p50_us"],
+        "goal_overhead_p99_us": 100.0,
+        **res,
+    }
+    if a.json:
+        print(json.dumps(out))
+    else:
+        print(f"{'path':<18}{'p50 [us]':>10}{'p99 [us]':>10}{'received':>10}")
+        for kind in ("small", "cloud"):
+            for path in ("runtime", "raw"):
+                print(f"{kind + ' ' + path:<18}{res[f'{kind}_{path}_p50_us']:>10.1f}{res[f'{kind}_{path}_p99_us']:>10.1f}"
+                      f"{res[f'{kind}_{path}_received']:>10d}")
+        print(f"runtime overhead, small message: p50 {out['runtime_overhead_p50_us']:.1f} us, "
+              f"p99 {overhead_p99:.1f} us (goal < 100 us); ratio raw/runtime p50 {out['ratio']:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,50 @@
+#!/usr/bin/env bash
+# Set up Tandem on a fresh Debian/Ubuntu machine (system libraries, virtual environment,
+# Python packages) if needed, then run the demo or the tests.
+#   bash deploy/run.sh demo [tandem up flags]   # the simulated demo: tandem up with defaults
+#   bash deploy/run.sh test [pytest flags]      # the whole test suite
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$here"
+what="${1:-demo}"; shift || true
+
+say() { printf '[setup] %s\n' "$*" >&2; }
+
+# 1. System libraries: open3d needs libusb-1.0 (and libgomp) on Debian/Ubuntu.
+need_apt=()
+ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so' || need_apt+=(libusb-1.0-0)
+ldconfig -p 2>/dev/null | grep -q 'libgomp.so' || need_apt+=(libgomp1)
+if [ ${#need_apt[@]} -gt 0 ]; then
+  if [ "$(id -u)" = 0 ]; then SUDO=""; elif command -v sudo >/dev/null; then SUDO="sudo"; else
+    say "missing system libraries: ${need_apt[*]}; install them with: apt-get install ${need_apt[*]}"; exit 1; fi
+  say "installing system libraries: ${need_apt[*]}"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need_apt[@]}" >/dev/null
+fi
+
+# 2. Virtual environment with the project and its Python packages.
+PY="${PYTHON:-}"
+if [ -z "$PY" ]; then
+  for c in python3.11 python3.12 python3.10 python3; do
+    if command -v "$c" >/dev/null && "$c" -c 'import sys; sys.exit(sys.version_info < (3, 10))'; then PY="$c"; break; fi
+  done
+fi
+[ -n "$PY" ] || { say "need Python >= 3.10"; exit 1; }
+if [ ! -x .venv/bin/python ]; then
+  say "creating .venv with $($PY --version)"
+  "$PY" -m venv .venv
+fi
+stamp=".venv/.tandem-installed"
+want="$(sha256sum pyproject.toml | cut -d' ' -f1)"
+if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
+  say "installing Python packages (first time: a few minutes)"
+  .venv/bin/python -m pip install -q --upgrade pip
+  .venv/bin/python -m pip install -q -e ".[test]"
+  echo "$want" > "$stamp"
+fi
+
+case "$what" in
+  demo) exec .venv/bin/tandem up "$@" ;;
+  test) exec .venv/bin/python -m pytest "$@" ;;
+  *) exec .venv/bin/tandem "$what" "$@" ;;
+esac

@@ -1,0 +1,81 @@
+"""Lockstep over a real Zenoh router between real processes: exact releases, exact LET, reproducible."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import time
+
+import pytest
+
+from services.runtime import Schedule
+from tests.conftest import spawn
+
+SERVICES = {"a": (10, "b,c"), "b": (60, "a,c"), "c": (500, "a,b")}
+P = 2_000_000
+
+
+def _busy(stop_at: float) -> None:
+    x = 0
+    while time.time() < stop_at:
+        x += 1
+
+
+def run_toys(router, tmp, duration=2.0, realtime=False, extra_master=()):
+    procs = []
+    flags = ["--connect", router.endpoint] + (["--realtime"] if realtime else [])
+    for name, (rate, listen) in SERVICES.items():
+        procs.append(spawn(["-m", "services.runtime.toy", "--name", name, "--rate-hz", str(rate), "--listen", listen,
+                            "--record", str(tmp / f"{name}.json"), *flags], tmp / f"{name}.log"))
+    master = spawn(["-m", "services.runtime.toy", "--master", "--name", "m", "--expect", "a,b,c",
+                    "--duration", str(duration), *flags, *extra_master], tmp / "m.log")
+    assert master.wait(timeout=240) == 0, (tmp / "m.log").read_text()[-2000:]
+    for p in procs:
+        assert p.wait(timeout=60) == 0
+    return {n: json.load(open(tmp / f"{n}.json")) for n in SERVICES}
+
+
+def expected_view(consumer_tick: int, producer: str) -> list | None:
+    """What LET says a consumer released at consumer_tick sees of producer."""
+    s = Schedule.make(SERVICES[producer][0], P)
+    best = None
+    n = 0
+    while s.release_tick(n) < consumer_tick + 1:
+        if s.deadline_of(n) <= consumer_tick:
+            best = n
+        n += 1
+    if best is None:
+        return None
+    k = s.release_tick(best)
+    return [k, s.deadline_of(best) * P, k * 0.5]
+
+
+def test_lockstep_exact_releases_let_and_reproducible(router, tmp_path):
+    r1 = run_toys(router, tmp_path / "1" if (tmp_path / "1").mkdir() is None else None)
+    assert [len(r1[n]["rows"]) for n in "abc"] == [20, 120, 1000]
+    for name, rec in r1.items():
+        for tick, seen in rec["rows"]:
+            for prod, view in seen.items():
+                assert view == expected_view(tick, prod), (name, tick, prod)
+    # second run with the other core loaded: identical digests
+    (tmp_path / "2").mkdir()
+    load = multiprocessing.Process(target=_busy, args=(time.time() + 120,))
+    load.start()
+    try:
+        r2 = run_toys(router, tmp_path / "2")
+    finally:
+        load.terminate()
+    assert {n: r1[n]["digest"] for n in "abc"} == {n: r2[n]["digest"] for n in "abc"}
+
+
+def test_realtime_keeps_rates(router, tmp_path):
+    t0 = time.monotonic()
+    rec = run_toys(router, tmp_path, duration=3.0, realtime=True)
+    wall = time.monotonic() - t0
+    assert wall >= 2.9  # paced to the wall clock, not faster
+    counts = [len(rec[n]["rows"]) for n in "abc"]
+    # loose bounds: pacing, not speed (a loaded machine may skip a few releases, counted as misses)
+    for count, target, name in zip(counts, (30, 180, 1500), "abc"):
+        misses = rec[name]["deadline_misses"]
+        assert count + misses >= 0.75 * target and count <= target + 1, (name, count, misses)
