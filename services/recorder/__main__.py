@@ -1,0 +1,17 @@
+"""python -m services.recorder: every topic into one MCAP file, then the summary and figures."""
+
+from __future__ import annotations
+
+import sys
+
+
+def main(argv: list[str] | None = None) -> int:
+    from services.runtime import service_main
+
+    from .node import RecorderConfig, RecorderNode
+
+    return service_main(RecorderNode, RecorderConfig, argv, description=__doc__)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

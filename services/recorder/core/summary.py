@@ -1,0 +1,91 @@
+"""A run's summary from its recording: the figures `tandem up --json` reports."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .mcap_io import read_run
+
+__all__ = ["summarize", "collect"]
+
+
+def collect(mcap_path: str | Path) -> dict:
+    """Time series of truth, planner status, teleop and health from a recording."""
+    truth_t, pos, yaw, dmin, contacts, fell = [], [], [], [], [], []
+    st_t, theta, uh_pred, uh_meas, u_r, u, solve, slack, failed = [], [], [], [], [], [], [], [], 0
+    health: dict = {}
+    tele_t, tele = [], []
+    for name, m in read_run(mcap_path, {"sim/truth", "planner/status", "teleop/command", "health"}):
+        t = m.header.stamp_ns / 1e9
+        if name == "sim/truth":
+            if truth_t and t == truth_t[-1]:
+                continue
+            truth_t.append(t)
+            pos.append(np.asarray(m.position[:2], float))
+            yaw.append(m.yaw)
+            dmin.append(m.min_obstacle_distance)
+            contacts.append(m.obstacle_contacts)
+            fell.append(m.fell)
+        elif name == "planner/status":
+            st_t.append(t)
+            theta.append(np.asarray(m.theta_hat, float))
+            uh_pred.append(np.asarray(m.u_h_pred, float))
+            uh_meas.append(np.asarray(m.u_h_meas, float))
+            u_r.append(np.asarray(m.u_r, float))
+            u.append(np.asarray(m.u, float))
+            solve.append(m.solve_ms)
+            slack.append(m.max_slack)
+            failed = max(failed, m.failed_solves)
+        elif name == "teleop/command":
+            tele_t.append(t)
+            tele.append((m.v, m.omega, m.deadman, m.estop))
+        elif name.startswith("health/"):
+            health[m.service] = m
+    arr = lambda x, n: np.asarray(x, float).reshape(-1, n)  # noqa: E731
+    return {
+        "truth_t": np.asarray(truth_t), "pos": arr(pos, 2), "yaw": np.asarray(yaw), "dmin": np.asarray(dmin),
+        "contacts": np.asarray(contacts, int), "fell": np.asarray(fell, bool),
+        "status_t": np.asarray(st_t), "theta": arr(theta, 4), "uh_pred": arr(uh_pred, 2), "uh_meas": arr(uh_meas, 2),
+        "u_r": arr(u_r, 2), "u": arr(u, 2), "solve_ms": np.asarray(solve), "slack": np.asarray(slack),
+        "failed_solves": failed, "health": health, "teleop_t": np.asarray(tele_t), "teleop": tele,
+    }
+
+
+def summarize(mcap_path: str | Path, goal: tuple[float, float, float], tolerance: float = 0.25,
+              obstacle_radius_plus: float = 0.2, obstacles=None) -> dict:
+    """reached, time_to_goal_s, min_obstacle_distance_m, collisions, fell, ... of one run."""
+    d = collect(mcap_path)
+    out: dict = {"recorded_truth_samples": int(d["truth_t"].size)}
+    if d["truth_t"].size:
+        dist = np.hypot(d["pos"][:, 0] - goal[0], d["pos"][:, 1] - goal[1])
+        hit = np.nonzero(dist <= tolerance)[0]
+        out["reached"] = bool(hit.size)
+        out["time_to_goal_s"] = float(d["truth_t"][hit[0]]) if hit.size else None
+        out["final_goal_distance_m"] = float(dist[-1])
+        out["min_obstacle_distance_m"] = float(np.min(d["dmin"]))
+        c = d["contacts"] > 0
+        out["collisions"] = int(np.count_nonzero(c[1:] & ~c[:-1]) + (1 if c.size and c[0] else 0))
+        out["contact_ticks"] = int(np.count_nonzero(c))
+        out["fell"] = bool(d["fell"].any())
+        out["path_length_m"] = float(np.sum(np.hypot(*np.diff(d["pos"], axis=0).T))) if len(d["pos"]) > 1 else 0.0
+        if obstacles is not None and len(obstacles):
+            ob = np.asarray(obstacles, float)
+            cc = np.hypot(d["pos"][:, None, 0] - ob[None, :, 0], d["pos"][:, None, 1] - ob[None, :, 1]) - ob[None, :, 2]
+            out["close_calls"] = int(np.count_nonzero(np.min(cc, axis=1) < obstacle_radius_plus))
+    else:
+        out.update(reached=False, time_to_goal_s=None, fell=None, collisions=None, min_obstacle_distance_m=None)
+    if d["solve_ms"].size:
+        s = d["solve_ms"]
+        out["planner_solve_ms"] = {"median": float(np.median(s)), "p95": float(np.percentile(s, 95)),
+                                   "p99": float(np.percentile(s, 99)), "max": float(np.max(s))}
+        out["theta_hat_final"] = [float(v) for v in d["theta"][-1]]
+        out["max_slack"] = float(np.max(d["slack"]))
+        out["failed_solves"] = int(d["failed_solves"])
+    out["deadline_misses"] = {k: int(h.deadline_misses) for k, h in sorted(d["health"].items())}
+    out["bad_messages"] = {k: int(h.bad_messages) for k, h in sorted(d["health"].items())}
+    out["compute_ms_p99"] = {k: float(h.compute_ms_p99) for k, h in sorted(d["health"].items())}
+    return out

@@ -1,0 +1,102 @@
+"""Recorder node: every topic of the stack into ``<run_dir>/run.mcap``; at the end of the
+run (the master's stop clock, or SIGINT/SIGTERM) the summary and the figures.
+
+It takes no part in the lockstep barrier: it only listens (``tandem/<robot>/**``, except
+the barrier's own bookkeeping and liveliness), on Zenoh's receive thread in arrival order.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import zenoh
+
+import shared_msgs
+from services.runtime import Node, RuntimeConfig
+from shared_msgs import topics
+
+from .core import McapRecorder, summarize
+
+__all__ = ["RecorderConfig", "RecorderNode"]
+
+SKIP = ("/lockstep/", "/alive/")
+
+
+@dataclass
+class RecorderConfig:
+    run_dir: str = "runs/latest"
+    scenario: str = ""  # copied into the run dir; goal and obstacles for the summary
+    plots: bool = True  # write the figures at the end
+
+
+class RecorderNode(Node):
+    SERVICE = "recorder"
+
+    def __init__(self, cfg: RecorderConfig, rt: RuntimeConfig):
+        rt.clock = "wall"  # a listener, not a lockstep participant
+        super().__init__(rt, name="recorder", rate_hz=1.0)
+        self.cfg = cfg
+        self.run_dir = Path(cfg.run_dir)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.rec = McapRecorder(self.run_dir / "run.mcap")
+        self.scenario = None
+        if cfg.scenario:
+            from deploy.scenario import load_scenario
+
+            self.scenario = load_scenario(cfg.scenario)
+            if self.scenario.source:
+                shutil.copy(self.scenario.source, self.run_dir / "scenario.toml")
+        self._sub = None
+        self._clock_key = self.key(topics.CLOCK)
+
+    def on_start(self) -> None:
+        prefix = f"{topics.PREFIX}/{self.rt.robot}/"
+
+        def on_sample(smp):
+            key = str(smp.key_expr)
+            if any(s in key[len(prefix) - 1:] for s in SKIP):
+                return
+            payload = smp.payload.to_bytes()
+            ok = self.rec.add(key, payload)
+            if not ok:
+                self._count_bad(key, "not a valid message")
+            elif key == self._clock_key:
+                try:
+                    if shared_msgs.decode(payload, shared_msgs.Clock).stop:
+                        self.request_stop()
+                except shared_msgs.DecodeError:
+                    pass
+
+        self._sub = self.session.declare_subscriber(prefix + "**", zenoh.handlers.Callback(on_sample, indirect=False))
+
+    def step(self, t_ns: int) -> None:
+        pass
+
+    def on_stop(self) -> None:
+        time.sleep(0.3)  # let the last messages in flight land
+        if self._sub is not None:
+            self._sub.undeclare()
+            self._sub = None
+        self.rec.close()
+        self.log.info("recorded %d messages on %d topics into %s", self.rec.count, len(self.rec.per_topic), self.rec.path)
+        if self.scenario is None:
+            return
+        try:
+            sc = self.scenario
+            summ = summarize(self.rec.path, sc.goal.pose, sc.goal.tolerance, obstacles=sc.obstacles_array())
+            summ["recorded_messages"] = self.rec.count
+            summ["recorded_topics"] = {k.split("/", 2)[2]: n for k, n in sorted(self.rec.per_topic.items())}
+            (self.run_dir / "summary.json").write_text(json.dumps(summ, indent=2))
+            if self.cfg.plots:
+                from .plot import plot_run
+
+                plot_run(self.run_dir)
+        except Exception:
+            self.log.exception("summary/plots failed (the recording is intact)")
+
+    def health_detail(self) -> dict:
+        return {"recorded": self.rec.count, "topics": len(self.rec.per_topic), "rejected": self.rec.bad}

@@ -1,0 +1,125 @@
+"""``tandem plot RUN_DIR [--compare OTHER_RUN]``: the paper's figures from a recording alone.
+
+* ``trajectory.png``: the lab from above, obstacles with their d_th keep-out circles, path.
+* ``fig3_human_velocity.png``: measured vs predicted human velocities (Fig. 3).
+* ``fig4_min_distance.png``: minimum distance to the nearest obstacle over time, against
+  d_th and the collision line, optionally beside a second run (shared vs baseline, Fig. 4).
+* ``fig5_theta_hat.png``: the estimated parameters theta-hat over time (Fig. 5).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["plot_run", "main"]
+
+
+def _load_scenario(run_dir: Path):
+    from deploy.scenario import load_scenario
+
+    p = run_dir / "scenario.toml"
+    return load_scenario(p) if p.exists() else None
+
+
+def plot_run(run_dir: str | Path, compare: str | Path | None = None) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .core.summary import collect
+
+    run_dir = Path(run_dir)
+    mcap = run_dir / "run.mcap"
+    if not mcap.exists():
+        raise FileNotFoundError(f"{mcap}: no recording in {run_dir}")
+    d = collect(mcap)
+    sc = _load_scenario(run_dir)
+    d_th = sc.planner.d_th if sc else 0.5
+    out = []
+
+    fig, ax = plt.subplots(figsize=(8, 5.5))
+    if sc:
+        ax.add_patch(plt.Rectangle((0, 0), *sc.world.size, fill=False, lw=2, color="k"))
+        for o in sc.world.obstacles:
+            ax.add_patch(plt.Circle((o.x, o.y), o.r, color="0.3"))
+            ax.add_patch(plt.Circle((o.x, o.y), d_th, fill=False, ls="--", color="tab:red", lw=0.8))
+        ax.plot(*sc.robot.start[:2], "go", label="start")
+        gx, gy, gyaw = sc.goal.pose
+        ax.arrow(gx, gy, 0.3 * np.cos(gyaw), 0.3 * np.sin(gyaw), width=0.03, color="tab:blue")
+        ax.plot(gx, gy, "b*", ms=12, label="goal")
+    if d["pos"].size:
+        ax.plot(d["pos"][:, 0], d["pos"][:, 1], "-", color="tab:orange", label="robot (truth)")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_title(f"{sc.name if sc else run_dir.name}: path, obstacles and d_th = {d_th} m")
+    out.append(run_dir / "trajectory.png")
+    fig.savefig(out[-1], dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+    if d["status_t"].size:
+        fig, axs = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+        for i, (lab, unit) in enumerate((("v^H", "m/s"), ("omega^H", "rad/s"))):
+            axs[i].plot(d["status_t"], d["uh_meas"][:, i], label=f"measured {lab}")
+            axs[i].plot(d["status_t"], d["uh_pred"][:, i], "--", label=f"predicted {lab} (Boltzmann model)")
+            axs[i].set_ylabel(f"{lab} [{unit}]")
+            axs[i].legend(fontsize=8)
+        axs[1].set_xlabel("t [s]")
+        fig.suptitle("Human-commanded vs predicted velocities (cf. Fig. 3)")
+        out.append(run_dir / "fig3_human_velocity.png")
+        fig.savefig(out[-1], dpi=110, bbox_inches="tight")
+        plt.close(fig)
+
+        fig, ax = plt.subplots(figsize=(8, 4))
+        labels = ("theta1_xy", "theta1_yaw", "theta2", "theta3")
+        for i in range(4):
+            ax.plot(d["status_t"], d["theta"][:, i], label=labels[i])
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("theta-hat")
+        ax.legend(fontsize=8)
+        ax.set_title("Estimated human parameters, PGD (19) (cf. Fig. 5)")
+        out.append(run_dir / "fig5_theta_hat.png")
+        fig.savefig(out[-1], dpi=110, bbox_inches="tight")
+        plt.close(fig)
+
+    if d["truth_t"].size:
+        fig, ax = plt.subplots(figsize=(8, 4))
+        ax.plot(d["truth_t"], d["dmin"], label=run_dir.name)
+        if compare:
+            d2 = collect(Path(compare) / "run.mcap")
+            ax.plot(d2["truth_t"], d2["dmin"], label=Path(compare).name)
+        ax.axhline(d_th, ls="--", color="tab:red", label="d_th")
+        r = sc.world.obstacles[0].r if sc and sc.world.obstacles else 0.125
+        ax.axhline(r + 0.2, ls=":", color="k", label="obstacle radius + 0.2 m (collision)")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("distance to nearest obstacle centre [m]")
+        ax.legend(fontsize=8)
+        ax.set_title("Minimum distance to obstacles (cf. Fig. 4)")
+        out.append(run_dir / "fig4_min_distance.png")
+        fig.savefig(out[-1], dpi=110, bbox_inches="tight")
+        plt.close(fig)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="tandem plot", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("run_dir", help="a run directory with run.mcap (and scenario.toml)")
+    p.add_argument("--compare", default=None, help="a second run to overlay in the distance figure")
+    a = p.parse_args(argv)
+    try:
+        for f in plot_run(a.run_dir, a.compare):
+            print(f)
+    except FileNotFoundError as exc:
+        print(f"tandem plot: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

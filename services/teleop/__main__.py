@@ -1,0 +1,17 @@
+"""python -m services.teleop: the operator's command (joystick, keyboard, simulated) at 50 Hz."""
+
+from __future__ import annotations
+
+import sys
+
+
+def main(argv: list[str] | None = None) -> int:
+    from services.runtime import service_main
+
+    from .node import TeleopConfig, TeleopNode
+
+    return service_main(TeleopNode, TeleopConfig, argv, description=__doc__)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,18 @@
+"""Pure teleop logic: operator models and device decoding (no I/O, no clocks)."""
+
+from .devices import JoystickMapping, JoystickState, KeyboardState, js_event, joystick_command
+from .operators import (
+    OPERATORS,
+    AdversarialDriver,
+    BoltzmannDriver,
+    CarLikeDriver,
+    Command,
+    Driver,
+    StraightDriver,
+    make_driver,
+)
+
+__all__ = [
+    "JoystickMapping", "JoystickState", "KeyboardState", "js_event", "joystick_command", "OPERATORS",
+    "AdversarialDriver", "BoltzmannDriver", "CarLikeDriver", "Command", "Driver", "StraightDriver", "make_driver",
+]

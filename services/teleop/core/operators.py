@@ -1,0 +1,148 @@
+"""Simulated operators: the paper's noisily rational Boltzmann human and scripted drivers.
+
+Every driver is ``act(x, goal, obstacles) -> Command`` with x = (p_x, p_y, alpha) the robot
+pose the operator sees, goal g = (x, y, yaw) and obstacles an (n, 3) array of (x, y, r);
+the operator knows both, as the paper assumes (Sec. II-A). Commands lie in the planner's
+box (|v| <= v_max, |omega| <= omega_max).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple, Protocol
+
+import numpy as np
+
+__all__ = ["Command", "Driver", "BoltzmannDriver", "StraightDriver", "CarLikeDriver", "AdversarialDriver",
+           "make_driver", "OPERATORS"]
+
+OPERATORS = ("boltzmann", "straight", "car_like", "adversarial", "none")
+
+
+class Command(NamedTuple):
+    v: float  # [m/s]
+    omega: float  # [rad/s]
+    deadman: bool = True
+
+
+class Driver(Protocol):
+    def act(self, x, goal, obstacles) -> Command: ...
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def _clip(v: float, lim: float) -> float:
+    return max(-lim, min(lim, v))
+
+
+@dataclass
+class BoltzmannDriver:
+    """u^H ~ P(u^H | x, theta) of eq. (4), by the planner's exact sampler (BoltzmannOperator)."""
+
+    theta: tuple[float, float, float, float] = (4.0, 1.0, 0.5, 0.05)
+    beta: float = 100.0
+    seed: int = 0
+    v_max: float = 0.4
+    omega_max: float = 0.8
+    goal_tolerance: float = 0.25  # [m] the operator lets go inside it
+
+    def __post_init__(self) -> None:
+        from services.planner.core.models import BoltzmannOperator
+
+        self._op = BoltzmannOperator(theta=tuple(self.theta), beta=self.beta, seed=self.seed,
+                                     v_max=self.v_max, omega_max=self.omega_max)
+
+    def act(self, x, goal, obstacles) -> Command:
+        if math.hypot(goal[0] - x[0], goal[1] - x[1]) < self.goal_tolerance:
+            return Command(0.0, 0.0, False)
+        v, w = self._op.act(np.asarray(x, float), np.asarray(goal, float), np.asarray(obstacles, float).reshape(-1, 3))
+        return Command(float(v), float(w), True)
+
+
+@dataclass
+class StraightDriver:
+    """Heads for the goal on a straight line, ignoring obstacles (the naive operator)."""
+
+    v_max: float = 0.4
+    omega_max: float = 0.8
+    k_heading: float = 1.5  # yaw-rate gain [1/s]
+    goal_tolerance: float = 0.25
+
+    def act(self, x, goal, obstacles) -> Command:
+        dx, dy = goal[0] - x[0], goal[1] - x[1]
+        dist = math.hypot(dx, dy)
+        if dist < self.goal_tolerance:
+            return Command(0.0, 0.0, False)
+        err = _wrap(math.atan2(dy, dx) - x[2])
+        v = self.v_max * max(0.0, math.cos(err)) * min(1.0, dist / 0.5)
+        return Command(v, _clip(self.k_heading * err, self.omega_max), True)
+
+
+@dataclass
+class CarLikeDriver:
+    """The novice of Sec. V-C who drives like a car: never turns in place.
+
+    Yaw rate is allowed only while moving, |omega| <= v / r_min (minimum turning radius),
+    and forward speed never drops below v_min while steering.
+    """
+
+    v_max: float = 0.4
+    omega_max: float = 0.8
+    v_min: float = 0.15  # [m/s]
+    r_min: float = 0.5  # [m] minimum turning radius
+    k_heading: float = 1.5
+    goal_tolerance: float = 0.25
+
+    def act(self, x, goal, obstacles) -> Command:
+        dx, dy = goal[0] - x[0], goal[1] - x[1]
+        dist = math.hypot(dx, dy)
+        if dist < self.goal_tolerance:
+            return Command(0.0, 0.0, False)
+        err = _wrap(math.atan2(dy, dx) - x[2])
+        v = max(self.v_min, self.v_max * (0.5 + 0.5 * math.cos(err)) * min(1.0, dist / 0.5))
+        w = _clip(self.k_heading * err, min(self.omega_max, v / self.r_min))
+        return Command(v, w, True)
+
+
+@dataclass
+class AdversarialDriver:
+    """Steers at the nearest obstacle ahead at full speed (tests the safety layers)."""
+
+    v_max: float = 0.4
+    omega_max: float = 0.8
+    k_heading: float = 2.0
+
+    def act(self, x, goal, obstacles) -> Command:
+        obs = np.asarray(obstacles, float).reshape(-1, 3)
+        if obs.shape[0] == 0:
+            return Command(self.v_max, 0.0, True)
+        d = np.hypot(obs[:, 0] - x[0], obs[:, 1] - x[1])
+        bearing = np.arctan2(obs[:, 1] - x[1], obs[:, 0] - x[0]) - x[2]
+        ahead = np.cos(bearing) > 0.0
+        i = int(np.argmin(np.where(ahead, d, d + 100.0)))
+        err = _wrap(float(bearing[i]))
+        return Command(self.v_max, _clip(self.k_heading * err, self.omega_max), True)
+
+
+class _Idle:
+    def act(self, x, goal, obstacles) -> Command:
+        return Command(0.0, 0.0, False)
+
+
+def make_driver(model: str, theta=(4.0, 1.0, 0.5, 0.05), beta: float = 100.0, seed: int = 0,
+                v_max: float = 0.4, omega_max: float = 0.8) -> Driver:
+    """A driver by name: boltzmann | straight | car_like | adversarial | none."""
+    if model == "boltzmann":
+        return BoltzmannDriver(tuple(theta), beta, seed, v_max, omega_max)
+    if model == "straight":
+        return StraightDriver(v_max, omega_max)
+    if model == "car_like":
+        return CarLikeDriver(v_max, omega_max)
+    if model == "adversarial":
+        return AdversarialDriver(v_max, omega_max)
+    if model == "none":
+        return _Idle()
+    raise ValueError(f"operator model {model!r} is not one of {', '.join(OPERATORS)}")
