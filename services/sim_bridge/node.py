@@ -23,7 +23,7 @@ import time
 from dataclasses import dataclass
 
 from deploy.scenario import load_scenario
-from services.runtime import LatestInput, Node, RuntimeConfig
+from services.runtime import Node, RuntimeConfig
 from shared_msgs import topics
 
 from .core import SimCfg, SimCore
@@ -54,10 +54,8 @@ class SimBridgeNode(Node):
         super().__init__(rt, name="sim_bridge", rate_hz=1e9 / cfg.tick_ns, clock_master=True)
         self.cfg = cfg
         self.core = SimCore(load_scenario(cfg.scenario), cfg)
-        # Commands are subscribed in on_start with direct (in-order) Zenoh callbacks; see there.
-        self.low_cmd = LatestInput(topics.LOW_CMD, self._count_bad, cfg.lowlevel.watchdog_ms)
-        self.cmd_vel = LatestInput(topics.CMD_VEL, self._count_bad, cfg.kinematic.cmd_timeout_s * 1e3)
-        self._direct_subs: list = []
+        self.low_cmd = self.latest(topics.LOW_CMD, max_age_ms=cfg.lowlevel.watchdog_ms)
+        self.cmd_vel = self.latest(topics.CMD_VEL, max_age_ms=cfg.kinematic.cmd_timeout_s * 1e3)
         self.pub_low = self.publisher(topics.LOW_STATE)
         self.pub_base = self.publisher(topics.BASE_STATE)
         self.pub_truth = self.publisher(topics.SIM_TRUTH)
@@ -74,19 +72,6 @@ class SimBridgeNode(Node):
         self._last_truth = None
 
     def on_start(self) -> None:
-        # The runtime hands its subscribers plain callables, which zenoh-python runs on one
-        # thread per subscriber ("indirect"), so a low_cmd can be handed over after the
-        # lockstep/done that followed it on the wire: the bridge would apply the previous
-        # command at some ticks, depending on thread scheduling. A direct callback runs on
-        # Zenoh's receive path in arrival order, before the done is even queued, so the
-        # command of tick k is in the buffer when the barrier of tick k opens.
-        import zenoh
-
-        for inp in (self.low_cmd, self.cmd_vel):
-            cb = inp.on_payload
-            self._direct_subs.append(self.session.declare_subscriber(
-                self.key(inp.topic), zenoh.handlers.Callback(lambda smp, cb=cb: cb(smp.payload.to_bytes()), indirect=False)))
-            self._inputs.append(inp)  # the runtime sets its visibility cut each release and reports its age
         if self._want_viewer and sys.platform.startswith("linux") and not (
                 os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
             self.log.error("--viewer: no display (DISPLAY / WAYLAND_DISPLAY unset); running headless")
@@ -141,11 +126,6 @@ class SimBridgeNode(Node):
         return d
 
     def on_stop(self) -> None:
-        for sub in self._direct_subs:
-            try:
-                sub.undeclare()
-            except Exception:
-                pass
         if self.viewer is not None:
             try:
                 self.viewer.close()
