@@ -80,7 +80,7 @@ def cmd_up(a: argparse.Namespace) -> int:
     duration = a.duration if a.duration > 0 else scenario.run.time_limit
     opts = LaunchOptions(
         profile=a.profile, duration_s=duration, realtime=a.realtime, kinematic=a.kinematic, robot=a.robot,
-        listen=listen, connect=a.connect, run_dir=run_dir, quiet=a.quiet,
+        listen=listen, connect=a.connect, run_dir=run_dir, quiet=a.quiet, goal=tuple(scenario.goal.pose),
         placeholders={
             "scenario": scenario.source, "mode": mode, "operator": a.operator, "duration": repr(duration),
             "viewer": "--viewer" if a.viewer else "", "kinematic": "--kinematic" if a.kinematic else "",

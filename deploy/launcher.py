@@ -56,9 +56,10 @@ class LaunchOptions:
     connect: str = ""  # workstation: the robot's router endpoint
     run_dir: Path = field(default_factory=lambda: REPO_ROOT / "runs" / time.strftime("%Y%m%d-%H%M%S"))
     placeholders: dict = field(default_factory=dict)
+    goal: tuple | None = None  # for the progress line
     quiet: bool = False
     status_period_s: float = 1.0
-    stop_timeout_s: float = 15.0
+    stop_timeout_s: float = 90.0
 
 
 class HealthBoard:
@@ -68,6 +69,8 @@ class HealthBoard:
         self.latest: dict = {}
         self.alive: dict[str, bool] = {}
         self.vanished: list[str] = []
+        self.truth = None  # every 50th sim/truth (10 Hz), for the progress line
+        self._truth_n = 0
         self._lock = threading.Lock()
 
     def attach(self, session, robot: str) -> list:
@@ -93,7 +96,17 @@ class HealthBoard:
                 else:
                     self.alive[svc] = True
 
+        def on_truth(smp):
+            self._truth_n += 1
+            if self._truth_n % 50 != 1:
+                return
+            try:
+                self.truth = shared_msgs.decode(smp.payload.to_bytes(), shared_msgs.SimTruth)
+            except shared_msgs.DecodeError:
+                pass
+
         return [
+            session.declare_subscriber(topics.key(robot, topics.SIM_TRUTH), on_truth),
             session.declare_subscriber(f"{topics.PREFIX}/{robot}/health/*", on_health),
             session.liveliness().declare_subscriber(topics.liveliness_key(robot, "*"), on_alive, history=True),
         ]
@@ -110,6 +123,21 @@ class HealthBoard:
                 f"p99 {h.compute_ms_p99:7.2f} ms  misses {h.deadline_misses:<4d} bad {h.bad_messages:<5d}"
             )
         return out
+
+    def progress(self, goal=None, time_limit: float = 0.0) -> str:
+        t = self.truth
+        if t is None:
+            return ""
+        s = f"t = {t.header.stamp_ns / 1e9:6.1f} s" + (f" / {time_limit:g} s" if time_limit else "")
+        s += f"  pose ({t.position[0]:.2f}, {t.position[1]:.2f}, {t.yaw:+.2f})"
+        if goal is not None:
+            s += f"  to goal {((t.position[0] - goal[0]) ** 2 + (t.position[1] - goal[1]) ** 2) ** 0.5:5.2f} m"
+        s += f"  nearest obstacle {t.min_obstacle_distance:4.2f} m"
+        if t.obstacle_contacts_total:
+            s += f"  CONTACT ticks {t.obstacle_contacts_total}"
+        if t.fell:
+            s += "  FELL"
+        return s
 
     def stack_time_s(self) -> float:
         with self._lock:
@@ -313,6 +341,9 @@ class Launcher:
             if time.monotonic() >= next_status:
                 next_status = time.monotonic() + self.opts.status_period_s
                 rows = self.board.rows()
+                prog = self.board.progress(self.opts.goal, self.opts.duration_s)
+                if prog:
+                    rows = [prog] + rows
                 if self.on_status:
                     self.on_status(rows)
                 elif not self.opts.quiet and rows:

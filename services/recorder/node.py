@@ -1,14 +1,16 @@
 """Recorder node: every topic of the stack into ``<run_dir>/run.mcap``; at the end of the
 run (the master's stop clock, or SIGINT/SIGTERM) the summary and the figures.
 
-It takes no part in the lockstep barrier: it only listens (``tandem/<robot>/**``, except
-the barrier's own bookkeeping and liveliness), on Zenoh's receive thread in arrival order.
+It listens to ``tandem/<robot>/**`` (except the barrier's own bookkeeping and liveliness)
+on Zenoh's receive thread in arrival order, and joins the lockstep at 1 Hz only so that the
+clock master waits for it before tick 0.
 """
 
 from __future__ import annotations
 
 import json
 import shutil
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,7 +39,8 @@ class RecorderNode(Node):
     SERVICE = "recorder"
 
     def __init__(self, cfg: RecorderConfig, rt: RuntimeConfig):
-        rt.clock = "wall"  # a listener, not a lockstep participant
+        # A 1 Hz lockstep participant with no outputs: the clock master waits for its join,
+        # so the recording starts at tick 0 and is the same on every machine.
         super().__init__(rt, name="recorder", rate_hz=1.0)
         self.cfg = cfg
         self.run_dir = Path(cfg.run_dir)
@@ -52,6 +55,7 @@ class RecorderNode(Node):
                 shutil.copy(self.scenario.source, self.run_dir / "scenario.toml")
         self._sub = None
         self._clock_key = self.key(topics.CLOCK)
+        self._saw_stop = threading.Event()
 
     def on_start(self) -> None:
         prefix = f"{topics.PREFIX}/{self.rt.robot}/"
@@ -61,15 +65,10 @@ class RecorderNode(Node):
             if any(s in key[len(prefix) - 1:] for s in SKIP):
                 return
             payload = smp.payload.to_bytes()
-            ok = self.rec.add(key, payload)
-            if not ok:
+            if not self.rec.add(key, payload):
                 self._count_bad(key, "not a valid message")
-            elif key == self._clock_key:
-                try:
-                    if shared_msgs.decode(payload, shared_msgs.Clock).stop:
-                        self.request_stop()
-                except shared_msgs.DecodeError:
-                    pass
+            elif key == self._clock_key and shared_msgs.decode(payload, shared_msgs.Clock).stop:
+                self._saw_stop.set()
 
         self._sub = self.session.declare_subscriber(prefix + "**", zenoh.handlers.Callback(on_sample, indirect=False))
 
@@ -77,7 +76,12 @@ class RecorderNode(Node):
         pass
 
     def on_stop(self) -> None:
-        time.sleep(0.3)  # let the last messages in flight land
+        # A stop (SIGTERM from tandem up, or the stop clock) may come while messages are
+        # still queued for us: keep recording until the master's stop clock has come
+        # through this subscription, which is in order with everything before it.
+        if not self._saw_stop.wait(timeout=60.0):
+            self.log.warning("stopped before the clock master's end of run: the recording may be cut short")
+        time.sleep(0.2)
         if self._sub is not None:
             self._sub.undeclare()
             self._sub = None
