@@ -1,0 +1,241 @@
+"""``tandem experiment study``: the paper's user study (Sec. V-B), simulated or with people.
+
+Simulated (default): ``--operators`` simulated operators of varied theta and noise (beta),
+each doing 4 trials (targets gA and gB, shared and baseline, order randomised per
+operator), every trial a real ``tandem up`` of the stack. Prints success rate, collisions
+and the minimum-distance distribution, shared vs baseline, writes ``results.json``, a
+Markdown table, and the figures (Fig. 3 and Fig. 5 of a representative operator, Fig. 4
+shared vs baseline) under ``--out``.
+
+Protocol (``--protocol --participant ID``): for real participants with a joystick: the
+trial order is randomised and blinded (the mode is never shown), after each target pair
+the paper's Table I questions are asked on a 7-point Likert scale and recorded per trial.
+``--analyze DIR`` runs the paired t-test the paper reports on the recorded answers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import random
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["main", "simulated_operators", "trial_order", "QUESTIONS", "paired_t"]
+
+QUESTIONS = (
+    "Q1: I could command the robot to do what I intended with ease.",
+    "Q2: I could feel the assistive movements from the robot.",
+    "Q3: Autonomy assisted me in completing the task.",
+)
+TRIALS = (("lab_gA", "shared"), ("lab_gA", "baseline"), ("lab_gB", "shared"), ("lab_gB", "baseline"))
+
+
+def simulated_operators(n: int, seed: int = 0) -> list[dict]:
+    """n operators: theta log-normally around the goal-directed (4, 1, 0.5, 0.05), beta in [30, 300]."""
+    rng = np.random.default_rng(seed)
+    base = np.array([4.0, 1.0, 0.5, 0.05])
+    ops = []
+    for i in range(n):
+        theta = base * np.exp(rng.normal(0.0, 0.35, 4))
+        beta = float(np.exp(rng.uniform(math.log(30.0), math.log(300.0))))
+        ops.append({"id": f"S{i + 1:02d}", "theta": [round(float(t), 4) for t in theta], "beta": round(beta, 2),
+                    "seed": int(1000 + i)})
+    return ops
+
+
+def trial_order(participant: str, seed: int = 0) -> list[tuple[str, str]]:
+    """Randomised order of the 4 trials for one participant (reproducible from its id)."""
+    rng = random.Random(f"{seed}:{participant}")
+    order = list(TRIALS)
+    rng.shuffle(order)
+    return order
+
+
+def paired_t(a: list[float], b: list[float]) -> dict:
+    """Paired t-test of a vs b (scipy.stats.ttest_rel)."""
+    from scipy import stats
+
+    if len(a) != len(b) or len(a) < 2:
+        return {"n": len(a), "t": None, "p": None}
+    r = stats.ttest_rel(a, b)
+    return {"n": len(a), "t": float(r.statistic), "p": float(r.pvalue), "mean_a": float(np.mean(a)),
+            "mean_b": float(np.mean(b))}
+
+
+def run_trial(scenario_name: str, mode: str, op: dict, kinematic: bool, run_dir: Path, duration: float | None,
+              port: int) -> dict:
+    """One real `tandem up` of the stack with this operator and mode; returns its summary."""
+    from deploy.launcher import LaunchOptions, Launcher
+    from deploy.scenario import OperatorCfg, load_scenario, scenario_to_toml
+    from deploy.stack import load_stack
+
+    sc = load_scenario(scenario_name)
+    sc = replace(sc, operator=OperatorCfg(model="boltzmann", theta=tuple(op["theta"]), beta=op["beta"], seed=op["seed"]),
+                 planner=replace(sc.planner, mode=mode), name=f"{sc.name}-{op['id']}-{mode}")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    sc_path = run_dir / "trial_scenario.toml"
+    sc_path.write_text(scenario_to_toml(sc))
+    dur = duration or sc.run.time_limit
+    opts = LaunchOptions(profile="sim", duration_s=dur, kinematic=kinematic, listen=f"tcp/127.0.0.1:{port}",
+                         run_dir=run_dir, quiet=True, goal=tuple(sc.goal.pose),
+                         placeholders={"scenario": str(sc_path), "mode": mode, "operator": "sim", "duration": repr(dur),
+                                       "viewer": "", "kinematic": "--kinematic" if kinematic else ""})
+    code = Launcher(load_stack("sim"), opts).run()
+    summ = json.loads((run_dir / "summary.json").read_text()) if (run_dir / "summary.json").exists() else {}
+    summ["exit_code"] = code
+    return summ
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def simulated(a: argparse.Namespace) -> int:
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    ops = simulated_operators(a.operators, a.seed)
+    rows = []
+    t0 = time.monotonic()
+    total = len(ops) * len(TRIALS)
+    for i, op in enumerate(ops):
+        for j, (scn, mode) in enumerate(trial_order(op["id"], a.seed)):
+            k = i * len(TRIALS) + j + 1
+            rd = out / f"{op['id']}-{scn}-{mode}"
+            print(f"[study] trial {k}/{total}: operator {op['id']} (theta {op['theta']}, beta {op['beta']}), "
+                  f"{scn}, {mode} ... ", end="", file=sys.stderr, flush=True)
+            s = run_trial(scn, mode, op, a.kinematic, rd, a.duration, _free_port())
+            rows.append({"operator": op["id"], "scenario": scn, "mode": mode, "run_dir": str(rd), **{
+                k2: s.get(k2) for k2 in ("reached", "time_to_goal_s", "min_obstacle_distance_m", "collisions", "fell",
+                                         "close_calls", "exit_code", "theta_hat_final", "planner_solve_ms")}})
+            print(f"reached={s.get('reached')} dmin={s.get('min_obstacle_distance_m')} collisions={s.get('collisions')} "
+                  f"({time.monotonic() - t0:.0f} s)", file=sys.stderr, flush=True)
+    res = {"profile": "kinematic" if a.kinematic else "legged", "operators": ops, "trials": rows}
+    agg = {}
+    for mode in ("shared", "baseline"):
+        r = [x for x in rows if x["mode"] == mode]
+        d = [x["min_obstacle_distance_m"] for x in r if x["min_obstacle_distance_m"] is not None]
+        agg[mode] = {
+            "trials": len(r), "success_rate": float(np.mean([bool(x["reached"]) for x in r])) if r else None,
+            "collisions": int(sum(x["collisions"] or 0 for x in r)), "falls": int(sum(bool(x["fell"]) for x in r)),
+            "min_distance_m": {"min": float(np.min(d)), "median": float(np.median(d)), "max": float(np.max(d))} if d else None,
+            "time_to_goal_s_median": float(np.median([x["time_to_goal_s"] for x in r if x["time_to_goal_s"]]))
+            if any(x["time_to_goal_s"] for x in r) else None,
+        }
+    res["aggregate"] = agg
+    (out / "results.json").write_text(json.dumps(res, indent=2))
+    md = ["| mode | trials | success rate | collisions | falls | min distance [m] min / median / max | median time to goal [s] |",
+          "|---|---|---|---|---|---|---|"]
+    for mode, g in agg.items():
+        mdist = g["min_distance_m"]
+        md.append(f"| {mode} | {g['trials']} | {g['success_rate']:.2f} | {g['collisions']} | {g['falls']} | "
+                  + (f"{mdist['min']:.2f} / {mdist['median']:.2f} / {mdist['max']:.2f}" if mdist else "-")
+                  + f" | {g['time_to_goal_s_median'] if g['time_to_goal_s_median'] is None else round(g['time_to_goal_s_median'], 1)} |")
+    (out / "results.md").write_text("\n".join(md) + "\n")
+    # figures: a representative operator (the first), Fig. 3/5 from its shared gA run, Fig. 4 shared vs baseline
+    try:
+        from services.recorder.plot import plot_run
+
+        rep = ops[0]["id"]
+        plot_run(out / f"{rep}-lab_gA-shared", compare=out / f"{rep}-lab_gA-baseline")
+    except Exception as exc:  # figures are a convenience; the table stands
+        print(f"[study] figures failed: {exc}", file=sys.stderr)
+    if a.json:
+        print(json.dumps(res))
+    else:
+        print("\n".join(md))
+    return 0
+
+
+def protocol(a: argparse.Namespace) -> int:
+    out = Path(a.out) / "participants"
+    out.mkdir(parents=True, exist_ok=True)
+    order = trial_order(a.participant, a.seed)
+    rec = {"participant": a.participant, "order": order, "trials": []}
+    print(f"Participant {a.participant}: 4 trials. Steer with the joystick (L1 deadman, Circle e-stop).")
+    for i, (scn, mode) in enumerate(order, 1):
+        input(f"Trial {i}/4, target {scn[-2:]}: press Enter to start ")
+        port = _free_port()
+        s = run_trial_joystick(scn, mode, Path(a.out) / f"{a.participant}-{i}", port)
+        answers = []
+        for q in QUESTIONS:
+            while True:
+                ans = input(f"{q}  (1 = strongly disagree ... 7 = strongly agree): ").strip()
+                if ans.isdigit() and 1 <= int(ans) <= 7:
+                    answers.append(int(ans))
+                    break
+                print("please answer with a whole number from 1 to 7")
+        rec["trials"].append({"scenario": scn, "mode": mode, "likert": answers, "summary": s})
+        (out / f"{a.participant}.json").write_text(json.dumps(rec, indent=2))
+    print(f"recorded in {out / (a.participant + '.json')}")
+    return 0
+
+
+def run_trial_joystick(scn: str, mode: str, run_dir: Path, port: int) -> dict:
+    from deploy.launcher import LaunchOptions, Launcher
+    from deploy.scenario import load_scenario
+    from deploy.stack import load_stack
+
+    sc = load_scenario(scn)
+    opts = LaunchOptions(profile="sim", duration_s=sc.run.time_limit, realtime=True, listen=f"tcp/127.0.0.1:{port}",
+                         run_dir=run_dir, quiet=True, goal=tuple(sc.goal.pose),
+                         placeholders={"scenario": sc.source, "mode": mode, "operator": "joystick",
+                                       "duration": repr(sc.run.time_limit), "viewer": "--viewer", "kinematic": ""})
+    Launcher(load_stack("sim"), opts).run()
+    p = run_dir / "summary.json"
+    return json.loads(p.read_text()) if p.exists() else {}
+
+
+def analyze(path: str) -> int:
+    recs = [json.loads(p.read_text()) for p in sorted(Path(path).glob("*.json"))]
+    if not recs:
+        print(f"tandem experiment study: no participant records in {path}", file=sys.stderr)
+        return 2
+    res = {}
+    for qi, q in enumerate(QUESTIONS):
+        for target in ("lab_gA", "lab_gB"):
+            sa, ba = [], []
+            for r in recs:
+                t = {x["mode"]: x["likert"][qi] for x in r["trials"] if x["scenario"] == target}
+                if "shared" in t and "baseline" in t:
+                    sa.append(t["shared"])
+                    ba.append(t["baseline"])
+            res[f"{q[:2]} {target}"] = paired_t(sa, ba)
+    print(json.dumps(res, indent=2))
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="tandem experiment study", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--operators", type=int, default=12, help="simulated operators (the paper had 12 subjects)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--kinematic", action="store_true", help="kinematic base (fast profile) instead of the legged stack")
+    p.add_argument("--duration", type=float, default=None, help="stack seconds per trial (default: scenario's limit)")
+    p.add_argument("--out", default="runs/study", help="output directory")
+    p.add_argument("--json", action="store_true", help="print the results as one JSON object on stdout")
+    p.add_argument("--protocol", action="store_true", help="run the protocol with a real participant (joystick)")
+    p.add_argument("--participant", default="", help="participant id for --protocol")
+    p.add_argument("--analyze", default="", metavar="DIR", help="paired t-tests on recorded participants in DIR")
+    a = p.parse_args(argv)
+    if a.analyze:
+        return analyze(a.analyze)
+    if a.protocol:
+        if not a.participant:
+            print("tandem experiment study: --protocol needs --participant ID", file=sys.stderr)
+            return 2
+        return protocol(a)
+    return simulated(a)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
