@@ -8,8 +8,8 @@ with the base_state at the frame end as its prior. Figures (issue 6, item 3):
 * yaw_drift_deg: |final yaw error|
 * centre_error_cm_max, radius_error_cm_max: over the obstacles that came within 4 m,
   the published map at the end of the run against the scenario
-* missed: obstacles not published within 2 frames (the frame they were first within 4 m
-  and visible, >= 3 returns on them, and the next one)
+* missed: obstacles not published within 2 frames of the frame they were first within
+  4 m and visible (>= 3 returns on them): latency 0, 1 or 2 frames is in time
 * false_obstacles: distinct published track ids never within 0.3 m of a real obstacle
 """
 
@@ -32,6 +32,7 @@ __all__ = ["main", "run_eval"]
 
 DETECT_RANGE = 4.0  # [m]
 MATCH = 0.30  # [m] a track within this of a true centre is that obstacle
+MAX_LATENCY = 2  # [frames] "detected within 2 frames"
 
 
 def _visible_counts(points_w: np.ndarray, obstacles: np.ndarray, height: float) -> np.ndarray:
@@ -123,7 +124,7 @@ def run_eval(scenario: str, distance: float = 20.0, speed: float = 0.35, noise: 
     yaw_err = abs(math.degrees(wrap_angle(res.odometry.yaw - prev[2])))
     relevant = np.flatnonzero(first_visible >= 0)
     latency = {int(j): (int(first_detected[j] - first_visible[j]) if first_detected[j] >= 0 else None) for j in relevant}
-    missed = [j for j, lat in latency.items() if lat is None or lat > 1]
+    missed = [j for j, lat in latency.items() if lat is None or lat > MAX_LATENCY]
     centre_err, radius_err = {}, {}
     final = res.obstacles
     for j in relevant:
@@ -150,6 +151,7 @@ def run_eval(scenario: str, distance: float = 20.0, speed: float = 0.35, noise: 
         "centre_error_cm": centre_err,
         "radius_error_cm": radius_err,
         "detection_latency_frames": latency,
+        "max_latency_frames": max([v for v in latency.values() if v is not None], default=None),
         "missed": len(missed) + len([j for j in not_in_final if j not in missed]),
         "missed_ids": sorted(set(int(j) for j in missed) | set(not_in_final)),
         "false_obstacles": len(false_ids),
@@ -166,7 +168,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenario", default="lab_gA", help="scenario file or shipped name")
     ap.add_argument("--distance", type=float, default=20.0, help="path length [m]")
     ap.add_argument("--speed", type=float, default=0.35, help="[m/s]")
-    ap.add_argument("--lidar", choices=["sim", "synthetic"], default="synthetic")
+    ap.add_argument("--lidar", choices=["sim", "synthetic"], default="sim",
+                    help="sim: the sim bridge core (default); synthetic: our analytic ray caster")
     ap.add_argument("--noise", type=float, default=0.01, help="synthetic range noise 1-sigma [m]")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)

@@ -2,7 +2,7 @@
 
 Used by the tests and the bench, and by the eval when ``--lidar synthetic`` is chosen.
 The pattern imitates the Unitree L1: 360 deg azimuth x 90 deg elevation, non-repetitive
-(a golden-ratio sequence that never repeats across frames), ~21,600 points/s, per-point
+(a fresh random draw of directions per frame), ~21,600 points/s, per-point
 time offsets, and motion distortion (every ray is cast from the sensor pose at its time).
 """
 
@@ -51,15 +51,20 @@ class L1Pattern:
     period: float = 0.1  # [s]
     el_min_deg: float = -35.0
     el_max_deg: float = 55.0
+    seed: int = 0
 
     def directions(self, frame: int) -> tuple[np.ndarray, np.ndarray]:
-        """Unit directions (N, 3) and time offsets (N,) [s] of frame number ``frame``."""
+        """Unit directions (N, 3) and time offsets (N,) [s] of frame number ``frame``.
+
+        Directions are a fresh uniform draw (in solid angle) per frame: a low-discrepancy
+        lattice shifted frame to frame gives point-to-point ICP a systematic yaw bias,
+        which the sim bridge's L1 pattern shows too (docs/perception.md).
+        """
         n = self.points_per_frame
-        i = np.arange(frame * n, (frame + 1) * n, dtype=np.float64)
-        g1, g2 = 0.6180339887498949, 0.7548776662466927  # golden / plastic ratios (R2 sequence)
-        az = 2 * math.pi * np.mod(i * g1, 1.0)
+        rng = np.random.default_rng([self.seed, frame])
+        az = rng.uniform(0.0, 2 * math.pi, n)
         s_lo, s_hi = math.sin(math.radians(self.el_min_deg)), math.sin(math.radians(self.el_max_deg))
-        sz = s_lo + (s_hi - s_lo) * np.mod(i * g2 + 0.5, 1.0)  # uniform in solid angle
+        sz = rng.uniform(s_lo, s_hi, n)
         cz = np.sqrt(1 - sz**2)
         d = np.stack([cz * np.cos(az), cz * np.sin(az), sz], axis=1)
         t = np.arange(n) * (self.period / n)

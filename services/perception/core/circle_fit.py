@@ -33,19 +33,22 @@ def kasa_fit(p: np.ndarray) -> tuple[np.ndarray, float] | None:
 
 
 def fit_circle(points: np.ndarray, viewpoint: np.ndarray | None = None, radius_prior: float = 0.15,
-               prior_weight: float = 1.0, iterations: int = 20) -> CircleFit:
+               prior_weight: float = 1.0, iterations: int = 20,
+               init: tuple[np.ndarray, float] | None = None) -> CircleFit:
     """Geometric circle fit with a weak radius prior (Gauss-Newton on (cx, cy, r)).
 
     Minimises sum_i (|p_i - c| - r)^2 + w (r - r0)^2. The prior (w in units of "points")
     only matters when the points cover a short arc, where centre and radius trade off; with
     many points from several viewpoints the data decide. The start is the algebraic fit if it
     is plausible, else the mean pushed away from ``viewpoint`` by r0 (a LiDAR sees the near
-    side of a cylinder).
+    side of a cylinder); ``init`` (centre, radius) warm-starts a refit.
     """
     p = np.asarray(points, dtype=float)[:, :2]
     m = p.mean(axis=0)
     c0 = None
-    k = kasa_fit(p) if len(p) >= 3 else None
+    if init is not None:
+        c0, r = np.asarray(init[0], dtype=float), float(init[1])
+    k = kasa_fit(p) if c0 is None and len(p) >= 3 else None
     if k is not None and 0.3 * radius_prior < k[1] < 3.0 * radius_prior:
         c0, r = k
     if c0 is None:
@@ -54,25 +57,27 @@ def fit_circle(points: np.ndarray, viewpoint: np.ndarray | None = None, radius_p
         else:
             u = np.array([1.0, 0.0])
         c0, r = m + 0.8 * radius_prior * u, radius_prior
-    x = np.array([c0[0], c0[1], r])
-    sw = np.sqrt(prior_weight)
+    cx, cy, r = float(c0[0]), float(c0[1]), float(r)
+    px, py = p[:, 0], p[:, 1]
+    n = float(len(p))
+    w = float(prior_weight)
     it = 0
     for it in range(1, iterations + 1):
-        d = p - x[:2]
-        rho = np.linalg.norm(d, axis=1)
-        rho = np.maximum(rho, 1e-9)
-        res = np.concatenate([rho - x[2], [sw * (x[2] - radius_prior)]])
-        J = np.zeros((len(p) + 1, 3))
-        J[:-1, 0] = -d[:, 0] / rho
-        J[:-1, 1] = -d[:, 1] / rho
-        J[:-1, 2] = -1.0
-        J[-1, 2] = sw
-        H = J.T @ J + 1e-9 * np.eye(3)
-        step = -np.linalg.solve(H, J.T @ res)
-        x = x + step
-        if np.linalg.norm(step) < 1e-6:
+        dx, dy = px - cx, py - cy
+        rho = np.sqrt(np.maximum(dx * dx + dy * dy, 1e-18))
+        a, b = -dx / rho, -dy / rho  # d rho / d (cx, cy)
+        e = rho - r
+        saa, sab, sbb = a @ a, a @ b, b @ b
+        sa, sb = a.sum(), b.sum()
+        H = np.array([[saa + 1e-9, sab, -sa], [sab, sbb + 1e-9, -sb], [-sa, -sb, n + w]])
+        g = np.array([a @ e, b @ e, -e.sum() + w * (r - radius_prior)])
+        step = -np.linalg.solve(H, g)
+        cx, cy, r = cx + step[0], cy + step[1], r + step[2]
+        if step @ step < 1e-10:  # 1e-5 m
             break
-    rho = np.linalg.norm(p - x[:2], axis=1)
+    x = np.array([cx, cy, r])
+    d = p - x[:2]
+    rho = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
     rms = float(np.sqrt(np.mean((rho - x[2]) ** 2)))
     ok = bool(np.isfinite(x).all() and x[2] > 0)
     return CircleFit(x[:2].copy(), float(x[2]), rms, it, ok)

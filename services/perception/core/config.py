@@ -28,7 +28,7 @@ def _positive(obj, *names: str) -> None:
 class OdometryCfg:
     """KISS-ICP settings and the fallback model of degraded frames."""
 
-    voxel_size: float = 0.12  # KISS-ICP map voxel [m]; source = voxel*1.5, map points = voxel*0.5
+    voxel_size: float = 0.08  # KISS-ICP map voxel [m]; source = voxel*1.5, map points = voxel*0.5
     max_range: float = 15.0  # points farther than this from the sensor are dropped [m]
     min_range: float = 0.35  # closer points (the robot's own body) are dropped [m]
     max_points_per_voxel: int = 20
@@ -38,22 +38,32 @@ class OdometryCfg:
     max_num_iterations: int = 30
     convergence_criterion: float = 1e-3
     max_num_threads: int = 1
+    ground_height: float = 0.08  # points this low (odom frame, at the guess) are floor [m]
+    ground_voxel: float = 0.3  # floor points are thinned to one per this voxel before ICP [m]
     bootstrap_frames: int = 5  # first frames go into the map at the base_state pose, unregistered
     deskew: bool = True  # per-point deskew with the base twist and time_offsets
     min_points: int = 200  # fewer valid points: the frame is skipped (degraded)
     max_guess_deviation_m: float = 0.25  # ICP farther than this from the base_state guess: rejected [m]
     max_guess_deviation_rad: float = 0.15  # ... or rotated more than this [rad]
-    sigma_xy: float = 0.02  # 1-sigma of a good registration, x and y [m]
-    sigma_yaw: float = 0.005  # ... yaw [rad]
-    degraded_growth_xy: float = 0.02  # added 1-sigma per degraded frame [m]
-    degraded_growth_yaw: float = 0.01  # ... [rad]
+    # Planar Kalman fusion of the base_state motion (prediction) and the KISS-ICP pose
+    # (measurement against the local map); see docs/perception.md.
+    sigma_xy: float = 0.05  # ICP measurement 1-sigma, x and y [m]
+    sigma_yaw: float = 0.03  # ... yaw [rad]
+    q_xy: float = 0.003  # base_state motion 1-sigma per frame, x and y [m]
+    q_yaw: float = 0.003  # ... yaw [rad]
+    q_cv_xy: float = 0.03  # constant-velocity prediction (no base_state) 1-sigma per frame [m]
+    q_cv_yaw: float = 0.02  # ... [rad]
+    innovation_smoothing: float = 0.1  # EMA weight of the innovation mean (adaptive process noise)
+    initial_sigma_xy: float = 0.01  # start pose 1-sigma [m]
+    initial_sigma_yaw: float = 0.005  # [rad]
     base_height: float = 0.30  # initial base height above the floor if no base_state is known [m]
     start: tuple[float, float, float] = (0.0, 0.0, 0.0)  # odometry frame aligned here: x y [m], yaw [rad]
 
     def __post_init__(self) -> None:
         _positive(self, "voxel_size", "max_range", "initial_threshold", "min_threshold",
                   "max_num_iterations", "convergence_criterion", "min_points",
-                  "max_guess_deviation_m", "max_guess_deviation_rad", "sigma_xy", "sigma_yaw",
+                  "max_guess_deviation_m", "max_guess_deviation_rad", "sigma_xy", "sigma_yaw", "q_xy", "q_yaw",
+                  "q_cv_xy", "q_cv_yaw", "initial_sigma_xy", "initial_sigma_yaw",
                   "base_height", "max_points_per_voxel")
         if not 0.0 <= self.min_range < self.max_range:
             raise ConfigError(f"OdometryCfg.min_range: must lie in [0, max_range), got {self.min_range!r}")
@@ -71,22 +81,27 @@ class DetectionCfg:
     ground_distance: float = 0.03  # RANSAC plane inlier distance [m]
     ground_iterations: int = 100
     ground_max_tilt_deg: float = 10.0  # plane normal within this of vertical, else no ground found
-    band_min: float = 0.12  # obstacle height band above the ground [m]
+    accumulate_frames: int = 10  # detection runs on the band points of this many frames (odom frame)
+    band_min: float = 0.06  # obstacle height band above the ground [m]
     band_max: float = 1.6
     wall_band_max: float = 2.5  # walls are searched up to this height [m]
     voxel_size: float = 0.03  # open3d voxel grid before clustering [m]
     dbscan_eps: float = 0.20  # planar DBSCAN radius [m]
-    dbscan_min_points: int = 3
+    dbscan_min_points: int = 4
     max_detect_range: float = 5.0  # clusters farther from the sensor are ignored (too sparse) [m]
     min_radius: float = 0.03  # accepted circle radii [m]
     max_radius: float = 0.40
     max_fit_rms: float = 0.03  # circle fit RMS residual limit [m]
     radius_prior: float = 0.15  # weak prior of the circle fit's radius [m] (not the truth, 0.125)
     radius_prior_weight: float = 1.0  # prior weight in "points" (residual^2 units)
+    flat_ratio: float = 1.15  # line-fit RMS below this x the circle-fit RMS: a straight (wall) piece
+    flat_min_span: float = 0.08  # ... when the cluster spans at least this [m]
+    collinear_support: int = 6  # other band points on a cluster's line (0.3-2 m away): a wall piece
+    min_span: float = 0.05  # clusters narrower than this are not fitted [m]
     max_cluster_extent: float = 0.9  # larger clusters are structure: wall segment or dropped [m]
     wall_inlier_distance: float = 0.05  # RANSAC line inlier distance [m]
-    wall_min_inliers: int = 25
-    wall_min_length: float = 1.0  # [m]
+    wall_min_inliers: int = 12
+    wall_min_length: float = 0.6  # [m]
     wall_max_gap: float = 0.5  # a wall run breaks at a gap larger than this [m]
     wall_max_lines: int = 8
     wall_iterations: int = 64

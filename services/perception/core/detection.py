@@ -17,7 +17,7 @@ from .circle_fit import fit_circle
 from .config import DetectionCfg
 from .walls import extract_wall_runs, point_segment_distance
 
-__all__ = ["CircleDetection", "FrameDetections", "remove_ground", "detect_obstacles"]
+__all__ = ["CircleDetection", "FrameDetections", "remove_ground", "band_points", "detect_obstacles", "detect_in_band"]
 
 
 @dataclass
@@ -63,36 +63,62 @@ def _voxel(points: np.ndarray, size: float) -> np.ndarray:
     return np.asarray(pc.voxel_down_sample(size).points)
 
 
+def band_points(points: np.ndarray, cfg: DetectionCfg) -> tuple[np.ndarray, bool]:
+    """Ground removed, height band kept: (M, 3) of (x, y, height above the floor), ground found."""
+    if len(points) == 0:
+        return np.zeros((0, 3)), False
+    h, found = remove_ground(points, cfg)
+    band = (h >= cfg.band_min) & (h <= cfg.wall_band_max)
+    return np.column_stack([points[band, :2], h[band]]), found
+
+
 def detect_obstacles(points: np.ndarray, sensor_xy: np.ndarray, cfg: DetectionCfg,
                      known_walls: np.ndarray | None = None,
                      rng: np.random.Generator | None = None) -> FrameDetections:
     """Cylinders and wall segments in one deskewed frame given in the odometry frame (N, 3)."""
+    band, found = band_points(points, cfg)
+    out = detect_in_band(band, np.ones(len(band), dtype=bool), sensor_xy, cfg, known_walls, rng)
+    out.ground_found = found
+    return out
+
+
+def detect_in_band(pts: np.ndarray, current: np.ndarray, sensor_xy: np.ndarray, cfg: DetectionCfg,
+                   known_walls: np.ndarray | None = None,
+                   rng: np.random.Generator | None = None) -> FrameDetections:
+    """Walls and cylinders in band points (M, 3) of (x, y, height), e.g. several frames'.
+
+    ``current`` marks the points of the newest frame: the see-through test of the map and
+    each detection's ``points`` (what a track accumulates) use only those.
+    """
     rng = rng or np.random.default_rng(cfg.seed)
     out = FrameDetections()
-    if len(points) == 0:
+    if len(pts) == 0:
         return out
-    h, out.ground_found = remove_ground(points, cfg)
-    band = (h >= cfg.band_min) & (h <= cfg.wall_band_max)
-    if not band.any():
-        return out
-    pts = np.column_stack([points[band, :2], h[band]])
-    pts = _voxel(pts, cfg.voxel_size)  # planar xy, height as z
+    # voxel grid (planar xy, height as z); a point's "current" flag survives if any of its voxel's is
+    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+    pc.colors = o3d.utility.Vector3dVector(np.repeat(current.astype(float)[:, None], 3, axis=1))
+    ds = pc.voxel_down_sample(cfg.voxel_size)
+    pts = np.asarray(ds.points)
+    cur = np.asarray(ds.colors)[:, 0] > 0
     p2 = pts[:, :2]
     segs, on_wall = extract_wall_runs(p2, cfg.wall_inlier_distance, cfg.wall_min_inliers, cfg.wall_min_length,
                                       cfg.wall_max_gap, cfg.wall_max_lines, cfg.wall_iterations, rng)
     walls = segs if known_walls is None or len(known_walls) == 0 else np.vstack([segs, known_walls])
     if len(walls):
         on_wall |= point_segment_distance(p2, walls).min(axis=1) < cfg.wall_clearance
-    obst = (~on_wall) & (pts[:, 2] <= cfg.band_max)
-    out.band_points = p2[pts[:, 2] <= cfg.band_max]
+    low = pts[:, 2] <= cfg.band_max
+    obst = (~on_wall) & low
+    out.band_points = p2[low & cur]
     q = p2[obst]
+    qcur = cur[obst]
     found_walls = [segs]
     rej: dict[str, int] = {}
     if len(q) >= cfg.dbscan_min_points:
-        pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.column_stack([q, np.zeros(len(q))])))
-        labels = np.asarray(pc.cluster_dbscan(cfg.dbscan_eps, cfg.dbscan_min_points))
+        pcq = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.column_stack([q, np.zeros(len(q))])))
+        labels = np.asarray(pcq.cluster_dbscan(cfg.dbscan_eps, cfg.dbscan_min_points))
         for lab in range(labels.max() + 1 if len(labels) else 0):
-            c = q[labels == lab]
+            sel = labels == lab
+            c = q[sel]
             m = c.mean(axis=0)
             if np.linalg.norm(m - sensor_xy) > cfg.max_detect_range:
                 rej["range"] = rej.get("range", 0) + 1
@@ -107,7 +133,22 @@ def detect_obstacles(points: np.ndarray, sensor_xy: np.ndarray, cfg: DetectionCf
                 else:
                     rej["large_structure"] = rej.get("large_structure", 0) + 1
                 continue
+            _, sv, vt = np.linalg.svd(c - m, full_matrices=False)
+            span = float(np.ptp((c - m) @ vt[0]))
+            if span < cfg.min_span:
+                rej["small"] = rej.get("small", 0) + 1
+                continue
+            rel = p2[low] - m
+            along = rel @ vt[0]
+            off = np.abs(rel @ vt[1])
+            support = int(np.sum((off < cfg.wall_inlier_distance) & (np.abs(along) > 0.3) & (np.abs(along) < 2.0)))
+            if support >= cfg.collinear_support:
+                rej["collinear"] = rej.get("collinear", 0) + 1  # lies on a longer line: a wall piece
+                continue
             fit = fit_circle(c, sensor_xy, cfg.radius_prior, cfg.radius_prior_weight)
+            if span >= cfg.flat_min_span and sv[1] / np.sqrt(len(c)) < cfg.flat_ratio * fit.rms:
+                rej["flat"] = rej.get("flat", 0) + 1  # a line explains it as well: a wall piece
+                continue
             if not fit.ok or not cfg.min_radius <= fit.radius <= cfg.max_radius:
                 rej["radius"] = rej.get("radius", 0) + 1
                 continue
@@ -117,7 +158,7 @@ def detect_obstacles(points: np.ndarray, sensor_xy: np.ndarray, cfg: DetectionCf
             if np.linalg.norm(fit.centre - sensor_xy) <= np.linalg.norm(m - sensor_xy):
                 rej["concave"] = rej.get("concave", 0) + 1  # centre in front of its own surface
                 continue
-            out.circles.append(CircleDetection(fit.centre, fit.radius, fit.rms, c))
+            out.circles.append(CircleDetection(fit.centre, fit.radius, fit.rms, c[qcur[sel]]))
     out.walls = np.vstack(found_walls)
     out.rejected = rej
     return out

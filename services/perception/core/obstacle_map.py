@@ -17,7 +17,7 @@ import numpy as np
 from .circle_fit import fit_circle
 from .config import DetectionCfg, MapCfg
 from .detection import CircleDetection
-from .walls import WallMap, point_segment_distance
+from .walls import WallMap
 
 __all__ = ["Track", "ObstacleMap"]
 
@@ -49,7 +49,8 @@ class ObstacleMap:
 
     # -- helpers -----------------------------------------------------------------------
     def _refit(self, t: Track) -> None:
-        fit = fit_circle(t.points, None, self.det.radius_prior, self.det.radius_prior_weight)
+        fit = fit_circle(t.points, None, self.det.radius_prior, self.det.radius_prior_weight,
+                         init=(t.centre, t.radius))
         if fit.ok and self.det.min_radius <= fit.radius <= self.det.max_radius and fit.rms <= 2 * self.det.max_fit_rms:
             t.centre, t.radius, t.rms = fit.centre, fit.radius, fit.rms
 
@@ -91,7 +92,7 @@ class ObstacleMap:
                     pairs.append((dist, i, j))
         used_d = set()
         for dist, i, j in sorted(pairs):
-            if i in used_d or j in hit:
+            if i in used_d or j in hit or len(circles[i].points) == 0:
                 continue
             used_d.add(i)
             hit.add(j)
@@ -102,7 +103,7 @@ class ObstacleMap:
             t.confidence += c.hit_gain * (1.0 - t.confidence)
             self._refit(t)
         for i, d in enumerate(circles):
-            if i not in used_d:
+            if i not in used_d and len(d.points):
                 self._new(d)
         for j, t in enumerate(self.tracks):
             if j in hit or t.first_frame == self.frame:
@@ -111,7 +112,7 @@ class ObstacleMap:
                     self._see_through(t, sensor_xy, band_points) >= c.see_through_min_rays:
                 t.confidence *= 1.0 - c.miss_decay
         self._merge()
-        self._drop()
+        self._drop(sensor_xy)
 
     def _merge(self) -> None:
         merged = True
@@ -135,7 +136,25 @@ class ObstacleMap:
                 if merged:
                     break
 
-    def _drop(self) -> None:
+    def _behind_wall(self, t: Track, sensor_xy: np.ndarray, segs: np.ndarray) -> bool:
+        """The track's centre lies on the far side of a known wall (line extended 0.5 m) from the sensor."""
+        for x0, y0, x1, y1 in segs:
+            a, b = np.array([x0, y0]), np.array([x1, y1])
+            L = float(np.linalg.norm(b - a))
+            if L < 1e-6:
+                continue
+            u = (b - a) / L
+            n = np.array([-u[1], u[0]])
+            s_sensor = float(n @ (sensor_xy - a))
+            s_track = float(n @ (t.centre - a))
+            along = float(u @ (t.centre - a))
+            if s_sensor * s_track < 0 and -0.5 <= along <= L + 0.5:
+                return True
+            if abs(s_track) < t.radius + self.det.wall_clearance and -0.5 <= along <= L + 0.5:
+                return True
+        return False
+
+    def _drop(self, sensor_xy: np.ndarray) -> None:
         c = self.cfg
         segs = self.walls.segments()
         keep = []
@@ -143,7 +162,7 @@ class ObstacleMap:
             if t.confidence < c.drop_confidence or self.frame - t.last_frame > c.forget_after_frames:
                 self.stats["forgotten"] += 1
                 continue
-            if len(segs) and point_segment_distance(t.centre[None], segs).min() < t.radius + self.det.wall_clearance:
+            if len(segs) and self._behind_wall(t, sensor_xy, segs):
                 self.stats["wall_dropped"] += 1
                 continue
             keep.append(t)

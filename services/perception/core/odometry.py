@@ -22,7 +22,7 @@ from kiss_icp.threshold import get_threshold_estimator
 from kiss_icp.voxelization import voxel_down_sample
 
 from .config import OdometryCfg
-from .geometry import matrix_from_planar, matrix_from_xyz_quat, planar_from_matrix, twist_from_velocities
+from .geometry import matrix_from_planar, matrix_from_xyz_quat, planar_from_matrix, twist_from_velocities, wrap_angle
 from .scan import PreparedScan
 
 __all__ = ["BasePrior", "OdometryEstimate", "LidarOdometry", "kiss_config"]
@@ -57,7 +57,7 @@ class OdometryEstimate:
     x: float  # [m]
     y: float  # [m]
     yaw: float  # [rad]
-    covariance: np.ndarray  # (3, 3) of (x, y, yaw) [m^2, rad^2]
+    covariance: np.ndarray  # (3, 3) of (x, y, yaw) [m^2, rad^2]: the fusion's posterior
     degraded: bool  # True: not registered; the pose is the base_state (or constant-velocity) prediction
     reason: str  # "" | "first" | "bad_scan:<reason>" | "icp_rejected"
     guess: str  # "base_state" | "constant_velocity" | "start"
@@ -100,6 +100,8 @@ class LidarOdometry:
         self._prior_prev: np.ndarray | None = None  # base_state matrix at the last frame
         self.n_degraded_run = 0
         self.frames = 0
+        self._innov_mean = np.zeros(3)
+        self.P = np.diag([cfg.initial_sigma_xy**2, cfg.initial_sigma_xy**2, cfg.initial_sigma_yaw**2])
         self._align: np.ndarray | None = None  # odom <- base_state world, planar
 
     def set_reference(self, prior: BasePrior) -> None:
@@ -140,17 +142,41 @@ class LidarOdometry:
         d = self.last_delta
         return np.concatenate([d[:3, 3], Rotation.from_matrix(d[:3, :3]).as_rotvec()]) / frame_period
 
-    # -- covariance --------------------------------------------------------------------
-    def _covariance(self) -> np.ndarray:
+    # -- covariance and fusion ---------------------------------------------------------
+    def _predict_cov(self, guess: str) -> None:
         c = self.cfg
-        n = self.n_degraded_run
-        sxy2 = c.sigma_xy**2 + n * c.degraded_growth_xy**2
-        syaw2 = c.sigma_yaw**2 + n * c.degraded_growth_yaw**2
-        return np.diag([sxy2, sxy2, syaw2])
+        if guess == "base_state":
+            q = np.diag([c.q_xy**2, c.q_xy**2, c.q_yaw**2])
+        else:
+            q = np.diag([c.q_cv_xy**2, c.q_cv_xy**2, c.q_cv_yaw**2])
+        # adaptive part: a persistent innovation means the prediction drifts (a biased
+        # base_state); its running mean inflates the process noise so ICP takes over
+        self.P = self.P + q + np.diag(self._innov_mean**2)
+
+    def _fuse(self, initial: np.ndarray, icp: np.ndarray) -> np.ndarray:
+        """Kalman update of the planar pose: prediction ``initial`` (covariance self.P), measurement
+        ``icp`` (covariance diag(sigma_xy^2, sigma_xy^2, sigma_yaw^2)). Height, roll and pitch are
+        ICP's (the floor fixes them)."""
+        c = self.cfg
+        R = np.diag([c.sigma_xy**2, c.sigma_xy**2, c.sigma_yaw**2])
+        K = self.P @ np.linalg.inv(self.P + R)
+        xp, yp, ap = planar_from_matrix(initial)
+        xm, ym, am = planar_from_matrix(icp)
+        innov = np.array([xm - xp, ym - yp, wrap_angle(am - ap)])
+        a = self.cfg.innovation_smoothing
+        self._innov_mean = (1 - a) * self._innov_mean + a * innov
+        dx = K @ innov
+        self.P = (np.eye(3) - K) @ self.P
+        self.P = 0.5 * (self.P + self.P.T)
+        yaw_f = ap + dx[2]
+        R_tilt = matrix_from_planar(0, 0, -am)[:3, :3] @ icp[:3, :3]
+        T = matrix_from_planar(xp + dx[0], yp + dx[1], yaw_f, float(icp[2, 3]))
+        T[:3, :3] = T[:3, :3] @ R_tilt
+        return T
 
     def _estimate(self, pose, degraded, reason, guess, sigma=0.0, n_source=0) -> OdometryEstimate:
         x, y, yaw = planar_from_matrix(pose)
-        return OdometryEstimate(pose.copy(), x, y, yaw, self._covariance(), degraded, reason, guess, sigma, n_source)
+        return OdometryEstimate(pose.copy(), x, y, yaw, self.P.copy(), degraded, reason, guess, sigma, n_source)
 
     def _advance(self, new_pose: np.ndarray, prior: BasePrior | None) -> None:
         if self.pose is not None:
@@ -166,40 +192,57 @@ class LidarOdometry:
             new, g = self._start_pose(prior), "start"
         else:
             new, g = self.guess(prior)
+            self._predict_cov(g)
         self.n_degraded_run += 1
         self._advance(new, prior)
         return self._estimate(new, True, reason, g)
 
+    def _thin_floor(self, points: np.ndarray, guess: np.ndarray) -> np.ndarray:
+        """Floor points thinned to one per ``ground_voxel``.
+
+        The L1 looks down: ~90 % of its returns are floor within a metre of the robot.
+        They fix only z, roll and pitch, and with point-to-point ICP a moving robot's new
+        floor points find their nearest map neighbours behind it (a bias); a few suffice.
+        """
+        z = points @ guess[2, :3] + guess[2, 3]
+        floor = z < self.cfg.ground_height
+        if not floor.any():
+            return points
+        thin = voxel_down_sample(points[floor], self.cfg.ground_voxel)
+        return np.vstack([points[~floor], thin])
+
     def register(self, scan: PreparedScan, prior: BasePrior | None) -> OdometryEstimate:
-        """Register a prepared (base-frame, deskewed) frame; update the local map."""
-        frame_ds = voxel_down_sample(scan.points, self.cfg.voxel_size * 0.5)
+        """Register a prepared (base-frame, deskewed) frame, fuse, update the local map."""
+        if self.pose is None:
+            initial, g = self._start_pose(prior), "start"
+        else:
+            initial, g = self.guess(prior)
+            self._predict_cov(g)
+        pts = self._thin_floor(scan.points, initial)
+        frame_ds = voxel_down_sample(pts, self.cfg.voxel_size * 0.5)
         source = voxel_down_sample(frame_ds, self.cfg.voxel_size * 1.5)
-        if self.pose is None or self.local_map.empty() or (self.frames < self.cfg.bootstrap_frames and prior is not None):
-            if self.pose is None:
-                new, g = self._start_pose(prior), "start"
-            else:
-                new, g = self.guess(prior)
-            self.local_map.update(frame_ds, new)
+        if g == "start" or self.local_map.empty() or (self.frames < self.cfg.bootstrap_frames and prior is not None):
+            self.local_map.update(frame_ds, initial)
             self.n_degraded_run = 0
-            self._advance(new, prior)
-            return self._estimate(new, False, "bootstrap", g, self.cfg.initial_threshold, len(source))
-        initial, g = self.guess(prior)
+            self._advance(initial, prior)
+            return self._estimate(initial, False, "bootstrap", g, self.cfg.initial_threshold, len(source))
         sigma = max(float(self.threshold.get_threshold()), self.cfg.min_threshold)
-        new = self.registration.align_points_to_map(
+        icp = self.registration.align_points_to_map(
             points=source,
             voxel_map=self.local_map,
             initial_guess=initial,
             max_correspondance_distance=3.0 * sigma,
             kernel=sigma,
         )
-        deviation = np.linalg.inv(initial) @ new
-        if (np.linalg.norm(deviation[:3, 3]) > self.cfg.max_guess_deviation_m
-                or _relative_rotation_angle(deviation) > self.cfg.max_guess_deviation_rad
-                or not np.isfinite(new).all()):
+        deviation = np.linalg.inv(initial) @ icp
+        if (not np.isfinite(icp).all()
+                or np.linalg.norm(deviation[:3, 3]) > self.cfg.max_guess_deviation_m
+                or _relative_rotation_angle(deviation) > self.cfg.max_guess_deviation_rad):
             self.n_degraded_run += 1
             self._advance(initial, prior)
             return self._estimate(initial, True, "icp_rejected", g, sigma, len(source))
         self.threshold.update_model_deviation(deviation)
+        new = self._fuse(initial, icp)
         self.local_map.update(frame_ds, new)
         self.n_degraded_run = 0
         self._advance(new, prior)

@@ -7,7 +7,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import PerceptionConfig
-from .detection import FrameDetections, detect_obstacles
+from collections import deque
+
+from .detection import FrameDetections, band_points, detect_in_band
 from .obstacle_map import ObstacleMap, Track
 from .odometry import BasePrior, LidarOdometry, OdometryEstimate
 from .scan import BadScan, PreparedScan, prepare_scan
@@ -34,6 +36,7 @@ class PerceptionCore:
         self.rng = np.random.default_rng(self.cfg.detection.seed)
         self.bad_input: dict[str, int] = {}
         self.frames = 0
+        self._window: deque = deque(maxlen=self.cfg.detection.accumulate_frames)
 
     def set_reference(self, prior: BasePrior) -> None:
         """The base_state at the scenario start (see :meth:`LidarOdometry.set_reference`)."""
@@ -63,7 +66,13 @@ class PerceptionCore:
         R, t = est.pose[:3, :3], est.pose[:3, 3]
         world = scan.points @ R.T + t
         sensor_xy = (est.pose @ scan.sensor_in_base)[:2, 3]
-        det = detect_obstacles(world, sensor_xy, self.cfg.detection, self.map.walls.segments(), self.rng)
+        band, found = band_points(world, self.cfg.detection)
+        self._window.append(band)
+        stacked = np.vstack(list(self._window))
+        current = np.zeros(len(stacked), dtype=bool)
+        current[len(stacked) - len(band):] = True
+        det = detect_in_band(stacked, current, sensor_xy, self.cfg.detection, self.map.walls.segments(), self.rng)
+        det.ground_found = found
         self.map.update(det.circles, det.walls, sensor_xy, det.band_points)
         return det
 

@@ -1,0 +1,115 @@
+"""``tandem bench perception [--json]``: per-frame cost of KISS-ICP odometry, detection, total.
+
+Frames: the synthetic L1-like lab (deploy/scenarios/lab_gA.toml) along the eval loop,
+with the pattern density chosen so that a frame holds ~2,160 returns. Ours: validation,
+per-point deskew and KISS-ICP registration with the base_state guess (``odometry_step``),
+then ground/band/voxel/walls/DBSCAN/circle fits and the map update (``detection_step``).
+Baseline, same process, same frames: KISS-ICP's own pipeline ``KissICP.register_frame``
+(its deskew, voxelisation, registration, map update) with the same KISS config. Both on
+one thread (``max_num_threads = 1``, OMP_NUM_THREADS = 1). Headline = total per frame.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+__all__ = ["main"]
+
+
+def _frames(n: int, target_points: int):
+    from deploy.scenario import load_scenario
+    from services.perception.synthetic import LAB_LOOP, LabScene, L1Pattern, simulate_frame, unicycle_trajectory, waypoint_follower
+
+    sc = load_scenario("lab_gA")
+    scene = LabScene.from_scenario(sc)
+    traj = unicycle_trajectory(waypoint_follower(LAB_LOOP), n * 0.1 + 1.0, sc.robot.start)
+    probe = simulate_frame(scene, traj, 0, L1Pattern())
+    pat = L1Pattern(points_per_frame=int(round(2160 * target_points / max(len(probe.points), 1))))
+    rng = np.random.default_rng(0)
+    return sc, traj, [simulate_frame(scene, traj, k, pat, rng=rng) for k in range(n)]
+
+
+def _stats(a: list[float]) -> dict:
+    x = 1e3 * np.asarray(a)
+    return {"median_ms": round(float(np.median(x)), 3), "p99_ms": round(float(np.percentile(x, 99)), 3),
+            "mean_ms": round(float(np.mean(x)), 3)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="tandem bench perception", description=__doc__.split("\n")[0])
+    ap.add_argument("--frames", type=int, default=200, help="frames to time (20 s of the loop)")
+    ap.add_argument("--points", type=int, default=2160, help="target returns per frame")
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args(argv)
+    from kiss_icp.kiss_icp import KissICP
+
+    from services.perception.core import PerceptionConfig, PerceptionCore
+    from services.perception.core.config import OdometryCfg
+    from services.perception.core.odometry import kiss_config
+
+    print(f"generating {a.frames} frames ...", file=sys.stderr)
+    sc, traj, frames = _frames(a.frames, a.points)
+    cfg = PerceptionConfig(odometry=OdometryCfg(start=tuple(sc.robot.start), max_num_threads=1))
+    core = PerceptionCore(cfg)
+    core.set_reference(traj.prior(0.0))
+    t_odo, t_det, t_tot, t_base = [], [], [], []
+    skip = cfg.odometry.bootstrap_frames
+    for k, f in enumerate(frames):
+        t0 = time.perf_counter()
+        est, scan, _ = core.odometry_step(f.points, f.time_offsets, f.sensor_in_base, f.period, f.prior)
+        t1 = time.perf_counter()
+        if scan is not None:
+            core.detection_step(est, scan)
+        t2 = time.perf_counter()
+        if k >= skip:
+            t_odo.append(t1 - t0)
+            t_det.append(t2 - t1)
+            t_tot.append(t2 - t0)
+    kiss = KissICP(kiss_config(cfg.odometry))
+    for k, f in enumerate(frames):
+        pts, ts = f.points.astype(np.float64), f.time_offsets.astype(np.float64)
+        t0 = time.perf_counter()
+        kiss.register_frame(pts, ts)
+        if k >= skip:
+            t_base.append(time.perf_counter() - t0)
+    tot, base = _stats(t_tot), _stats(t_base)
+    out = {
+        "median_ms": tot["median_ms"],
+        "p99_ms": tot["p99_ms"],
+        "baseline_median_ms": base["median_ms"],
+        "baseline_p99_ms": base["p99_ms"],
+        "ratio": round(base["median_ms"] / max(tot["median_ms"], 1e-9), 3),
+        "kiss_icp_step": _stats(t_odo),
+        "detection_step": _stats(t_det),
+        "total": tot,
+        "baseline_kiss_register_frame": base,
+        "points_per_frame_mean": round(float(np.mean([len(f.points) for f in frames])), 1),
+        "frames_timed": len(t_tot),
+        "target_total_median_ms": 25.0,
+        "threads": 1,
+    }
+    if a.json:
+        print(json.dumps(out))
+    else:
+        print(f"perception per frame, {out['points_per_frame_mean']} points, {len(t_tot)} frames, 1 thread")
+        print(f"{'part':34s} {'median ms':>10s} {'p99 ms':>10s}")
+        for name, s in (("ours: KISS-ICP step (odometry_step)", out["kiss_icp_step"]),
+                        ("ours: detection + map", out["detection_step"]),
+                        ("ours: total", tot),
+                        ("baseline: KissICP.register_frame", base)):
+            print(f"{name:34s} {s['median_ms']:10.2f} {s['p99_ms']:10.2f}")
+        print(f"ratio baseline/ours (median) {out['ratio']:.3f}; target total <= 25 ms median")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
