@@ -176,11 +176,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--mode", choices=("shared", "baseline", "autonomy"), help="override planner.mode")
     ap.add_argument("--solver", choices=("rti", "rti_hpipm", "ipopt"), default="rti")
     ap.add_argument("--sqp-iters", type=int, default=None)
+    ap.add_argument("--reference", choices=("path", "goal"), default=None, help="x_ref design (default: path)")
+    ap.add_argument("--no-guard", action="store_true", help="paper formulation only: no inner barrier, no guard")
     ap.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     ap.add_argument("--plot", type=Path, help="write Fig. 3-5 style PNGs into this directory")
     a = ap.parse_args(argv)
     sc = load_scenario(a.scenario)
-    cfg = config_from_scenario(sc, mode=a.mode, solver=a.solver, sqp_iters=a.sqp_iters)
+    extra = {"hard_barrier": False, "command_guard": False} if a.no_guard else {}
+    cfg = config_from_scenario(sc, mode=a.mode, solver=a.solver, sqp_iters=a.sqp_iters, reference=a.reference, **extra)
     planner = SharedAutonomyPlanner(cfg)
     res = run_closed_loop(sc, cfg, planner, record=a.plot is not None)
     if a.plot is not None:

@@ -49,6 +49,7 @@ class PlannerConfig:
     ipopt_max_iter: int = 10  # as the paper runs IPOPT
     max_obstacles: int = 10  # obstacle slots in the NLP (unused slots are switched off)
     # --- design choices beyond the paper ----------------------------------------------
+    reference: Literal["path", "goal"] = "path"  # x_ref: path walked at v_ref | the goal itself (constant)
     v_ref: float = 0.3  # nominal speed of the reference path x_ref toward the goal [m/s]
     hard_barrier: bool = True  # un-slackened inner DT-CBF at r_l + robot_radius + margin
     robot_radius: float = 0.2  # robot half-width used by the inner barrier and eval [m]
@@ -82,6 +83,7 @@ class PlannerConfig:
         _check(self.sqp_iters >= 1, "sqp_iters", "must be >= 1", self.sqp_iters)
         _check(self.max_obstacles >= 1, "max_obstacles", "must be >= 1", self.max_obstacles)
         _check(self.v_ref > 0, "v_ref", "must be positive", self.v_ref)
+        _check(self.reference in ("path", "goal"), "reference", "must be path or goal", self.reference)
         _check(self.robot_radius >= 0 and self.hard_margin >= 0, "robot_radius/hard_margin", "must be >= 0",
                (self.robot_radius, self.hard_margin))
 

@@ -234,6 +234,10 @@ def reference_trajectory(x0, goal, cfg: PlannerConfig, obstacles=None) -> np.nda
     x0 = np.asarray(x0, float)
     goal = np.asarray(goal, float)
     N = cfg.horizon
+    if cfg.reference == "goal":  # the literal reading: x_ref = g at every stage
+        ref = np.tile(goal, (N + 1, 1))
+        ref[:, 2] = x0[2] + wrap_angle(goal[2] - x0[2])
+        return ref
     d = goal[:2] - x0[:2]
     dist = float(np.hypot(*d))
     s = np.minimum(np.arange(N + 1) * cfg.ts * cfg.v_ref, dist)

@@ -84,6 +84,9 @@ class NativeRtiSolver:
         self.qp_max_iter, self.qp_tol = qp_max_iter, qp_tol
         self.g_fun = ca.Function("g", [prob.w, prob.p], [prob.g])
         self.info = np.zeros(4)
+        self.max_retries = 2
+        self.retries = 0
+        self.last_violation = 0.0
 
     def iterate(self, w, p, lbw, ubw, lbg, ubg, iters: int = 1, tol: float = 0.0, check: bool = False) -> SolveResult:
         """``iters`` GN-SQP steps from ``w`` at parameters ``p`` (bounds as built by NmpcProblem.bounds).
@@ -101,10 +104,23 @@ class NativeRtiSolver:
         active = pc[8 + 3 * n:8 + 4 * n] > 0.5
         rows = [active] + ([active & (p[10] > 0)] if L.hard else [])
         rows = np.concatenate(rows).astype(np.int32)
-        rc = self.lib.rti_iterate(L.N, self.npc, pc.ctypes.data_as(_dp), xref.ctypes.data_as(_dp),
-                                  x0.ctypes.data_as(_dp), self.weights.ctypes.data_as(_dp),
-                                  rows.ctypes.data_as(_ip), w.ctypes.data_as(_dp), int(iters),
-                                  self.qp_max_iter, self.qp_tol, float(tol), self.info.ctypes.data_as(_dp))
+        w_start = w.copy()
+        base = self.weights[13:15].copy()
+        for attempt in range(self.max_retries + 1):
+            # Levenberg-Marquardt safeguard: a step that blows the violation up is redone with a
+            # 10x stronger proximal term (fixed points, i.e. the KKT points of (13), are unchanged)
+            self.weights[13:15] = base * (10.0 ** attempt)
+            if attempt:
+                w[:] = w_start
+            rc = self.lib.rti_iterate(L.N, self.npc, pc.ctypes.data_as(_dp), xref.ctypes.data_as(_dp),
+                                      x0.ctypes.data_as(_dp), self.weights.ctypes.data_as(_dp),
+                                      rows.ctypes.data_as(_ip), w.ctypes.data_as(_dp), int(iters),
+                                      self.qp_max_iter, self.qp_tol, float(tol), self.info.ctypes.data_as(_dp))
+            if rc == 0 and self.info[1] <= max(4.0 * self.last_violation, 1e-2):
+                break
+        self.weights[13:15] = base
+        self.retries = attempt
+        self.last_violation = float(self.info[1]) if rc == 0 else self.last_violation
         solve_ms = (time.perf_counter() - t0) * 1e3
         ok = rc == 0 and bool(np.all(np.isfinite(w)))
         viol = float(self.info[1])

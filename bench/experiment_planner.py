@@ -1,0 +1,126 @@
+"""`tandem experiment planner`: random cluttered labs, shared vs baseline, and the ablation.
+
+Each run is the kinematic closed loop of `tandem eval planner` on a `random_lab(seed)`
+scenario with a simulated Boltzmann operator of varied goal-directed theta and noise
+(beta). Reports success (goal within 0.25 m before the time limit), collisions (steps
+closer than r + 0.2 m), the minimum-distance distribution, time to goal and solve times,
+for: baseline (lambda = 0), shared (lambda = 0.35, w = 1e3), and the paper's ablation
+lambda in {0.1, 0.35, 0.5} (w = 1e3) and w in {10, 1e3, 1e4} (lambda = 0.35).
+Default 20 scenarios (--n 100 for the full set); --jobs parallel processes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+
+import numpy as np
+
+__all__ = ["main", "CONFIGS", "scenario_for"]
+
+CONFIGS = [  # name, mode, lambda, w
+    ("baseline", "baseline", 0.35, 1e3),
+    ("shared", "shared", 0.35, 1e3),
+    ("lambda=0.1", "shared", 0.1, 1e3),
+    ("lambda=0.5", "shared", 0.5, 1e3),
+    ("w=10", "shared", 0.35, 10.0),
+    ("w=1e4", "shared", 0.35, 1e4),
+]
+
+
+def scenario_for(seed: int, time_limit: float):
+    from deploy.scenario import OperatorCfg, random_lab
+    rng = np.random.default_rng(10_000 + seed)
+    theta = (float(rng.uniform(2.0, 6.0)), float(rng.uniform(0.5, 2.0)), float(rng.uniform(0.3, 1.0)),
+             float(rng.uniform(0.02, 0.2)))
+    beta = float(rng.choice([30.0, 100.0, 300.0]))
+    return random_lab(seed, operator=OperatorCfg(theta=theta, beta=beta, seed=seed), time_limit=time_limit)
+
+
+_PLANNERS: dict = {}
+
+
+def _run(job):
+    seed, name, mode, lam, w, time_limit = job
+    from bench.eval_planner import config_from_scenario, run_closed_loop
+    from services.planner.core.planner import SharedAutonomyPlanner
+    sc = scenario_for(seed, time_limit)
+    cfg = config_from_scenario(sc, mode=mode, lambda_=lam, w=w)
+    pl = _PLANNERS.get(cfg)
+    if pl is None:
+        pl = _PLANNERS[cfg] = SharedAutonomyPlanner(cfg)
+    out = run_closed_loop(sc, cfg, pl)
+    return {"seed": seed, "config": name, "reached": out["reached"], "time_to_goal_s": out["time_to_goal_s"],
+            "min_d": out["min_obstacle_distance_m"], "collisions": out["collisions"],
+            "failed_solves": out["failed_solves"], "solve_median_ms": out["solve_ms"]["median"],
+            "solve_p99_ms": out["solve_ms"]["p99"], "guarded": out["guarded_steps"], "max_slack": out["max_slack"]}
+
+
+def summarise(rows: list[dict]) -> list[dict]:
+    out = []
+    for name, *_ in CONFIGS:
+        r = [x for x in rows if x["config"] == name]
+        if not r:
+            continue
+        md = np.array([x["min_d"] for x in r])
+        tg = [x["time_to_goal_s"] for x in r if x["reached"]]
+        out.append({
+            "config": name, "runs": len(r), "success_rate": float(np.mean([x["reached"] for x in r])),
+            "runs_with_collision": int(sum(x["collisions"] > 0 for x in r)),
+            "collision_steps": int(sum(x["collisions"] for x in r)),
+            "min_d_p5": float(np.percentile(md, 5)), "min_d_median": float(np.median(md)),
+            "min_d_min": float(md.min()),
+            "time_to_goal_median_s": float(np.median(tg)) if tg else None,
+            "failed_solves": int(sum(x["failed_solves"] for x in r)),
+            "guarded_steps": int(sum(x["guarded"] for x in r)),
+            "solve_median_ms": float(np.median([x["solve_median_ms"] for x in r])),
+        })
+    return out
+
+
+def table(summary: list[dict]) -> str:
+    head = ("| config | runs | success | runs w/ collision | min dist p5 / median / min [m] | "
+            "time to goal median [s] | failed solves | guard steps | solve median [ms] |")
+    lines = [head, "|" + "---|" * 9]
+    for s in summary:
+        tg = "-" if s["time_to_goal_median_s"] is None else f"{s['time_to_goal_median_s']:.1f}"
+        lines.append(f"| {s['config']} | {s['runs']} | {100 * s['success_rate']:.0f}% | {s['runs_with_collision']} | "
+                     f"{s['min_d_p5']:.3f} / {s['min_d_median']:.3f} / {s['min_d_min']:.3f} | {tg} | "
+                     f"{s['failed_solves']} | {s['guarded_steps']} | {s['solve_median_ms']:.2f} |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="tandem experiment planner", description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=20, help="random lab scenarios (the issue's full set: 100)")
+    ap.add_argument("--first-seed", type=int, default=0)
+    ap.add_argument("--time-limit", type=float, default=60.0, help="[s] of simulated time per run")
+    ap.add_argument("--configs", default=",".join(c[0] for c in CONFIGS), help="comma-separated subset")
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args(argv)
+    wanted = set(a.configs.split(","))
+    jobs = [(s, *c, a.time_limit) for c in CONFIGS if c[0] in wanted
+            for s in range(a.first_seed, a.first_seed + a.n)]
+    t0 = time.time()
+    rows = []
+    with ProcessPoolExecutor(max_workers=a.jobs) as ex:
+        for i, r in enumerate(ex.map(_run, jobs, chunksize=max(1, len(jobs) // (8 * a.jobs)))):
+            rows.append(r)
+            if (i + 1) % 10 == 0:
+                print(f"  {i + 1}/{len(jobs)} runs, {time.time() - t0:.0f} s", file=sys.stderr, flush=True)
+    summary = summarise(rows)
+    if a.json:
+        print(json.dumps({"n_scenarios": a.n, "summary": summary, "runs": rows}))
+    else:
+        print(f"{a.n} random labs (seeds {a.first_seed}..{a.first_seed + a.n - 1}), {time.time() - t0:.0f} s")
+        print(table(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
