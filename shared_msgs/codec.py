@@ -121,6 +121,10 @@ class _Spec:
     dtype: np.dtype | None
     shape: tuple[int, ...] | None
     finite: bool
+    dtype_str: str = ""
+    fixed_shape: list | None = None  # the shape as a list when no dimension is free
+    nbytes: int = 0  # for fixed shapes
+    check_finite: bool = False  # a float array whose values must be finite
 
 
 def message(name: str) -> Callable[[type[T]], type[T]]:
@@ -137,7 +141,11 @@ def message(name: str) -> Callable[[type[T]], type[T]]:
             md = f.metadata
             if "kind" not in md:
                 raise TypeError(f"{cls.__name__}.{f.name}: declare it with f64/i64/flag/text/texts/array")
-            specs.append(_Spec(f.name, md["kind"], md.get("dtype"), md.get("shape"), md.get("finite", True)))
+            dt, shape = md.get("dtype"), md.get("shape")
+            fixed = list(shape) if shape is not None and all(d >= 0 for d in shape) else None
+            nbytes = int(np.prod(fixed)) * dt.itemsize if fixed is not None else 0
+            specs.append(_Spec(f.name, md["kind"], dt, shape, md.get("finite", True), dt.str if dt is not None else "",
+                               fixed, nbytes, bool(dt is not None and dt.kind == "f" and md.get("finite", True))))
         names = [f.name for f in dataclasses.fields(cls)]
         if names[0] != "header":
             raise TypeError(f"{cls.__name__}: the first field must be `header: Header`")
@@ -158,15 +166,31 @@ def registry() -> dict[str, type]:
 
 
 def _check_array(spec: _Spec, a: Any, err: type[ValueError], where: str) -> np.ndarray:
-    if not isinstance(a, np.ndarray):
-        raise err(f"{where}.{spec.name}: expected numpy array, got {type(a).__name__}")
+    """Type, dtype and shape of one array field (finiteness is checked per message)."""
+    if type(a) is not np.ndarray:
+        if not isinstance(a, np.ndarray):
+            raise err(f"{where}.{spec.name}: expected numpy array, got {type(a).__name__}")
     if a.dtype != spec.dtype:
         raise err(f"{where}.{spec.name}: expected dtype {spec.dtype}, got {a.dtype}")
-    if a.ndim != len(spec.shape) or any(s >= 0 and s != d for s, d in zip(spec.shape, a.shape)):
+    if spec.fixed_shape is not None:
+        if a.shape != spec.shape:
+            raise err(f"{where}.{spec.name}: expected shape {spec.shape}, got {a.shape}")
+    elif a.ndim != len(spec.shape) or any(s >= 0 and s != d for s, d in zip(spec.shape, a.shape)):
         raise err(f"{where}.{spec.name}: expected shape {spec.shape}, got {a.shape}")
-    if spec.finite and a.dtype.kind == "f" and a.size and not np.isfinite(a).all():
-        raise err(f"{where}.{spec.name}: contains NaN or inf")
     return a
+
+
+def _nonfinite(specs_raws: list, err: type[ValueError], where: str) -> None:
+    """One finiteness check over all float arrays of a message; on failure, name the field."""
+    by_dtype: dict[str, list] = {}
+    for spec, raw in specs_raws:
+        by_dtype.setdefault(spec.dtype_str, []).append(raw)
+    for dts, raws in by_dtype.items():
+        joined = raws[0] if len(raws) == 1 else b"".join(raws)
+        if joined and not np.isfinite(np.frombuffer(joined, dtype=dts)).all():
+            for spec, raw in specs_raws:
+                if raw and not np.isfinite(np.frombuffer(raw, dtype=spec.dtype_str)).all():
+                    raise err(f"{where}.{spec.name}: contains NaN or inf")
 
 
 def encode(msg: Any) -> bytes:
@@ -178,6 +202,7 @@ def encode(msg: Any) -> bytes:
     h = msg.header
     out: list[Any] = [cls._wire_name, SCHEMA_VERSION, int(h.stamp_ns), int(h.seq), str(h.source)]
     where = cls.__name__
+    fl: list = []
     for s in specs:
         v = getattr(msg, s.name)
         k = s.kind
@@ -190,7 +215,10 @@ def encode(msg: Any) -> bytes:
             out.append(v)
         elif k == _ARRAY:
             a = _check_array(s, v, EncodeError, where)
-            out.append([s.dtype.str, list(a.shape), np.ascontiguousarray(a).tobytes()])
+            raw = a.tobytes()
+            if s.check_finite:
+                fl.append((s, raw))
+            out.append([s.dtype_str, s.fixed_shape if s.fixed_shape is not None else list(a.shape), raw])
         elif k == _INT:
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
                 raise EncodeError(f"{where}.{s.name}: expected an integer, got {v!r}")
@@ -207,6 +235,8 @@ def encode(msg: Any) -> bytes:
             if not isinstance(v, (list, tuple)) or not all(isinstance(x, str) for x in v):
                 raise EncodeError(f"{where}.{s.name}: expected a list of strings, got {v!r}")
             out.append(list(v))
+    if fl:
+        _nonfinite(fl, EncodeError, where)
     return msgpack.packb(out, use_bin_type=True)
 
 
@@ -228,38 +258,45 @@ def _decode_fields(cls: type, items: list, where: str) -> Any:
     if not isinstance(source, str):
         raise DecodeError(f"{where}.header.source: expected a string, got {source!r}")
     kwargs: dict[str, Any] = {"header": Header(SCHEMA_VERSION, stamp, seq, source)}
+    fl: list = []
     for s, v in zip(specs, items[5:]):
         k = s.kind
         if k == _FLOAT:
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise DecodeError(f"{where}.{s.name}: expected a number, got {type(v).__name__}")
-            v = float(v)
-            if not math.isfinite(v):
+            if type(v) is not float:
+                if type(v) is not int:
+                    raise DecodeError(f"{where}.{s.name}: expected a number, got {type(v).__name__}")
+                v = float(v)
+            if v - v != 0.0:  # NaN or inf
                 raise DecodeError(f"{where}.{s.name}: is not finite ({v})")
         elif k == _ARRAY:
-            if not isinstance(v, list) or len(v) != 3:
+            if type(v) is not list or len(v) != 3:
                 raise DecodeError(f"{where}.{s.name}: expected [dtype, shape, bytes]")
             dts, shape, raw = v
-            if dts != s.dtype.str:
-                raise DecodeError(f"{where}.{s.name}: expected dtype {s.dtype.str}, got {dts!r}")
-            if (
-                not isinstance(shape, list)
-                or len(shape) != len(s.shape)
-                or not all(isinstance(d, int) and not isinstance(d, bool) and d >= 0 for d in shape)
-                or any(e >= 0 and e != d for e, d in zip(s.shape, shape))
-            ):
-                raise DecodeError(f"{where}.{s.name}: expected shape {s.shape}, got {shape!r}")
-            if not isinstance(raw, bytes):
+            if dts != s.dtype_str:
+                raise DecodeError(f"{where}.{s.name}: expected dtype {s.dtype_str}, got {dts!r}")
+            if type(raw) is not bytes:
                 raise DecodeError(f"{where}.{s.name}: array payload is not bytes")
-            n = 1
-            for d in shape:
-                n *= d
-            if len(raw) != n * s.dtype.itemsize:
+            if s.fixed_shape is not None:
+                if shape != s.fixed_shape or any(type(d) is not int for d in shape):
+                    raise DecodeError(f"{where}.{s.name}: expected shape {s.shape}, got {shape!r}")
+                n_bytes = s.nbytes
+            else:
+                if (
+                    type(shape) is not list
+                    or len(shape) != len(s.shape)
+                    or not all(type(d) is int and d >= 0 for d in shape)
+                    or any(e >= 0 and e != d for e, d in zip(s.shape, shape))
+                ):
+                    raise DecodeError(f"{where}.{s.name}: expected shape {s.shape}, got {shape!r}")
+                n = 1
+                for d in shape:
+                    n *= d
+                n_bytes = n * s.dtype.itemsize
+            if len(raw) != n_bytes:
                 raise DecodeError(f"{where}.{s.name}: {len(raw)} bytes for shape {shape} of {s.dtype}")
-            a = np.frombuffer(raw, dtype=s.dtype).reshape(shape)
-            if s.finite and s.dtype.kind == "f" and n and not np.isfinite(a).all():
-                raise DecodeError(f"{where}.{s.name}: contains NaN or inf")
-            v = a
+            if s.check_finite:
+                fl.append((s, raw))
+            v = np.frombuffer(raw, dtype=s.dtype).reshape(shape)
         elif k == _INT:
             if isinstance(v, bool) or not isinstance(v, int) or not _I64_MIN <= v <= _I64_MAX:
                 raise DecodeError(f"{where}.{s.name}: expected a 64-bit integer, got {v!r}")
@@ -273,6 +310,8 @@ def _decode_fields(cls: type, items: list, where: str) -> Any:
             if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
                 raise DecodeError(f"{where}.{s.name}: expected a list of strings")
         kwargs[s.name] = v
+    if fl:
+        _nonfinite(fl, DecodeError, where)
     return cls(**kwargs)
 
 
