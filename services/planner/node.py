@@ -4,7 +4,8 @@ planner/status out at 10 Hz on the stack clock. The logic lives in core.supervis
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from typing import Literal
 
 import numpy as np
 
@@ -23,7 +24,11 @@ __all__ = ["PlannerNodeConfig", "PlannerNode"]
 class PlannerNodeConfig:
     rate_hz: float = 10.0  # the paper's 10 Hz
     deadline_ms: float = 30.0  # outputs visible 30 ms after release (about the paper's solve time)
-    scenario: str = ""  # optional scenario file: goal (until mission/goal arrives)
+    scenario: str = ""  # optional scenario: its goal (until mission/goal arrives), its obstacles (until
+    # perception publishes), and its [planner] lambda, theta0, w, d_th, gamma, horizon (mode: --planner-mode)
+    # planner obstacles: perception's list | the scenario's map (the paper assumes known obstacle
+    # positions) | both (map + detections farther than 0.3 m from every map cylinder)
+    obstacle_source: Literal["perception", "scenario", "both"] = "both"
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
 
@@ -33,7 +38,18 @@ class PlannerNode(Node):
 
     def __init__(self, cfg: PlannerNodeConfig, rt: RuntimeConfig):
         super().__init__(rt, name="planner", rate_hz=cfg.rate_hz, deadline_ms=cfg.deadline_ms)
+        self.default_goal = None
+        self.default_obstacles = None
+        if cfg.scenario:
+            from deploy.scenario import load_scenario
+            sc = load_scenario(cfg.scenario)
+            self.default_goal = tuple(sc.goal.pose)
+            self.default_obstacles = sc.obstacles_array()
+            pl = sc.planner
+            cfg = replace(cfg, planner=replace(cfg.planner, lambda_=pl.lambda_, theta0=tuple(pl.theta0), w=pl.w,
+                                               d_th=pl.d_th, gamma=pl.gamma, horizon=pl.horizon))
         self.cfg = cfg
+        self.log.info("planner config: %s", cfg)
         self.core = PlannerSupervisor(cfg.planner, cfg.supervisor)
         self.odom = self.latest(topics.ODOMETRY, max_age_ms=cfg.supervisor.odom_max_age_ms)
         self.obstacles = self.latest(topics.OBSTACLES, max_age_ms=cfg.supervisor.obstacles_max_age_ms)
@@ -41,19 +57,14 @@ class PlannerNode(Node):
         self.goal_in = self.latest(topics.MISSION_GOAL)
         self.out = self.publisher(topics.CMD_VEL)
         self.status = self.publisher(topics.PLANNER_STATUS)
-        self.default_goal = None
-        if cfg.scenario:
-            from deploy.scenario import load_scenario
-            self.default_goal = tuple(load_scenario(cfg.scenario).goal.pose)
 
     def step(self, t_ns: int) -> None:
         # read
         o, ob, tc, g = self.odom.get(), self.obstacles.get(), self.teleop.get(), self.goal_in.get()
+        obs, obs_age = self._obstacles(ob)
         inp = Inputs(
             pose=None if o is None else (o.x, o.y, o.yaw), pose_age_ms=self.odom.age_ms(),
-            obstacles=None if ob is None else np.column_stack([np.asarray(ob.centres).reshape(-1, 2),
-                                                               np.asarray(ob.radii).reshape(-1)]),
-            obstacles_age_ms=self.obstacles.age_ms(),
+            obstacles=obs, obstacles_age_ms=obs_age,
             goal=(g.x, g.y, g.yaw) if g is not None else self.default_goal,
             teleop=None if tc is None else (tc.v, tc.omega, tc.deadman, tc.estop), teleop_age_ms=self.teleop.age_ms())
         # compute + arbitrate
@@ -70,6 +81,17 @@ class PlannerNode(Node):
                 min_barrier=float(st.min_barrier) if np.isfinite(st.min_barrier) else 1e9,
                 predicted_path=np.asarray(st.predicted_path, float), failed_solves=int(st.failed_solves),
                 adapting=bool(st.adapting), mode=d.mode))
+
+    def _obstacles(self, ob):
+        seen = None if ob is None else np.column_stack([np.asarray(ob.centres, float).reshape(-1, 2),
+                                                        np.asarray(ob.radii, float).reshape(-1)])
+        src, prior = self.cfg.obstacle_source, self.default_obstacles
+        if src == "perception" or prior is None:
+            return seen, self.obstacles.age_ms()
+        if src == "scenario" or seen is None or not self.obstacles.fresh():
+            return prior, 0.0
+        keep = [r for r in seen if np.min(np.hypot(prior[:, 0] - r[0], prior[:, 1] - r[1])) > 0.3]
+        return (np.vstack([prior, np.array(keep)]) if keep else prior), 0.0
 
     def health_detail(self) -> dict:
         return {"failed_solves": self.core.planner.failed_solves, **self.core.counts}

@@ -47,3 +47,12 @@ def test_stale_teleop_can_stop(lab):
 
 def test_missing_goal_stops(sup, lab):
     assert sup.release(_inp(lab, goal=None)).reason == "no_goal"
+
+
+def test_odometry_jump_stops_one_release(lab):
+    s = PlannerSupervisor(PlannerConfig(horizon=20), SupervisorConfig())
+    assert not s.release(_inp(lab)).stop
+    x, y, a = lab.robot.start
+    d = s.release(_inp(lab, pose=(x - 1.0, y, a)))
+    assert d.stop and d.reason == "odometry_jump"
+    assert not s.release(_inp(lab, pose=(x - 1.0, y, a))).stop

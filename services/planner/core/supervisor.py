@@ -1,6 +1,8 @@
 """Input supervision around the planner (DESIGN "Safety layers"), pure: no clocks, no I/O.
 
-Per release: stale or missing odometry, goal or obstacles -> stop; e-stop -> stop; teleop
+Per release: stale or missing odometry, goal or obstacles -> stop; odometry that jumps away
+from the pose the unicycle (3) predicts from the last command -> stop for that release;
+e-stop -> stop; teleop
 missing or stale -> ``no_teleop`` fallback (``autonomy``: lambda = 1 with u^H = 0 and no
 adaptation, as the paper does when nobody commands; or ``stop``); otherwise the planner's
 blended command (20). A failed solve is handled inside the planner (shifted last good plan,
@@ -15,6 +17,7 @@ from typing import Literal
 import numpy as np
 
 from .config import PlannerConfig
+from .models import unicycle_step, wrap_angle
 from .planner import PlanStep, SharedAutonomyPlanner
 
 __all__ = ["SupervisorConfig", "Inputs", "Decision", "PlannerSupervisor"]
@@ -26,6 +29,8 @@ class SupervisorConfig:
     obstacles_max_age_ms: float = 1000.0  # older: keep the last list (static world) but report degraded
     teleop_max_age_ms: float = 200.0  # older: the no_teleop fallback
     no_teleop: Literal["autonomy", "stop"] = "autonomy"
+    max_pose_jump_m: float = 0.3  # odometry farther than this from the pose predicted by (3): stop this tick
+    max_yaw_jump: float = 0.6  # [rad], likewise
 
 
 @dataclass
@@ -59,10 +64,13 @@ class PlannerSupervisor:
     def __post_init__(self) -> None:
         self.planner = SharedAutonomyPlanner(self.planner_cfg)
         self.counts = {"stale_odometry": 0, "no_goal": 0, "estop": 0, "teleop_fallback": 0,
-                       "stale_obstacles": 0}
+                       "stale_obstacles": 0, "odometry_jump": 0}
         self._last_obstacles: np.ndarray | None = None
+        self._pred: np.ndarray | None = None  # pose predicted for the next release
 
     def _stop(self, why: str) -> Decision:
+        if why != "odometry_jump":
+            self._pred = None
         self.counts[why] = self.counts.get(why, 0) + 1
         return Decision(0.0, 0.0, True, "fallback", why)
 
@@ -74,6 +82,13 @@ class PlannerSupervisor:
             return self._stop("stale_odometry")
         if inp.goal is None:
             return self._stop("no_goal")
+        pose = np.array(inp.pose, float)
+        pred, self._pred = self._pred, None
+        if pred is not None:
+            jump = float(np.hypot(*(pose[:2] - pred[:2])))
+            if jump > c.max_pose_jump_m or abs(float(wrap_angle(pose[2] - pred[2]))) > c.max_yaw_jump:
+                self._pred = pose  # compare the next pose with this one
+                return self._stop("odometry_jump")
         if inp.obstacles is not None and 0 <= inp.obstacles_age_ms <= c.obstacles_max_age_ms:
             self._last_obstacles = np.asarray(inp.obstacles, float).reshape(-1, 3)
         elif inp.obstacles is not None:
@@ -95,6 +110,7 @@ class PlannerSupervisor:
             if c.no_teleop == "stop":
                 return self._stop("teleop_fallback")
             u_h, deadman, mode = (0.0, 0.0), False, "autonomy"
-        st = self.planner.step(np.array(inp.pose, float), np.array(inp.goal, float), obs, u_h, deadman, mode=mode)
+        st = self.planner.step(pose, np.array(inp.goal, float), obs, u_h, deadman, mode=mode)
+        self._pred = unicycle_step(pose, st.u, self.planner_cfg.ts)
         return Decision(float(st.u[0]), float(st.u[1]), bool(st.stop), "fallback" if st.stop else st.mode,
                         "failed_solves" if st.stop else ("" if teleop_ok else "teleop_fallback"), st)
