@@ -15,7 +15,7 @@ from .loco import LocoPlan
 from .perception import Obstacles, Odometry
 from .planner import CmdVel, PlannerStatus
 from .sim import SimTruth
-from .system import Clock, Health, LockstepDone, LockstepJoin, MissionGoal
+from .system import Clock, Health, LockstepDone, LockstepJoin, MissionGoal, MissionStop
 from .teleop import TeleopCommand
 from . import topics
 
@@ -23,5 +23,5 @@ __all__ = [
     "SCHEMA_VERSION", "DecodeError", "EncodeError", "Header", "decode", "decode_any", "encode",
     "registry", "JOINT_NAMES", "LEG_NAMES", "BaseState", "LidarScan", "LowCmd", "LowState",
     "LocoPlan", "Obstacles", "Odometry", "CmdVel", "PlannerStatus", "SimTruth", "Clock",
-    "Health", "LockstepDone", "LockstepJoin", "MissionGoal", "TeleopCommand", "topics",
+    "Health", "LockstepDone", "LockstepJoin", "MissionGoal", "MissionStop", "TeleopCommand", "topics",
 ]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from .codec import Header, array, f64, flag, i64, message, text, texts
 
-__all__ = ["Clock", "LockstepJoin", "LockstepDone", "Health", "MissionGoal"]
+__all__ = ["Clock", "LockstepJoin", "LockstepDone", "Health", "MissionGoal", "MissionStop"]
 
 
 @message("Clock")
@@ -69,3 +69,15 @@ class MissionGoal:
     y: float = f64(0.0, "m")
     yaw: float = f64(0.0, "rad")
     tolerance: float = f64(0.25, "m")
+
+
+@message("MissionStop")
+class MissionStop:
+    """Ask the clock master to end the run (e.g. the operator saw the robot reach the goal).
+
+    A lockstep input of the master like any other: it ends the run at the tick where it
+    becomes visible, so the end is as reproducible as the rest.
+    """
+
+    header: Header
+    reason: str = text("", "why the run ends, e.g. 'goal reached'")

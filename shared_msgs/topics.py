@@ -36,11 +36,12 @@ CMD_VEL = Topic("planner/cmd_vel", planner.CmdVel, 10)
 PLANNER_STATUS = Topic("planner/status", planner.PlannerStatus, 10)
 LOCO_PLAN = Topic("loco/plan", loco.LocoPlan, 60)
 MISSION_GOAL = Topic("mission/goal", system.MissionGoal, 0)
+MISSION_STOP = Topic("mission/stop", system.MissionStop, 0)
 SIM_TRUTH = Topic("sim/truth", sim.SimTruth, 500)
 HEALTH = Topic("health", system.Health, 1)  # per service: health/<service>
 
 ALL = (CLOCK, LOCKSTEP_JOIN, LOCKSTEP_DONE, LOW_STATE, BASE_STATE, LOW_CMD, LIDAR, ODOMETRY,
-       OBSTACLES, TELEOP_COMMAND, CMD_VEL, PLANNER_STATUS, LOCO_PLAN, MISSION_GOAL, SIM_TRUTH, HEALTH)
+       OBSTACLES, TELEOP_COMMAND, CMD_VEL, PLANNER_STATUS, LOCO_PLAN, MISSION_GOAL, MISSION_STOP, SIM_TRUTH, HEALTH)
 
 
 def key(robot: str, topic: Topic | str) -> str:

@@ -93,6 +93,9 @@ class Node:
         self._dead: set[str] = set()
         self._joins: dict[str, LockstepJoin] = {}
         self._got_clock = threading.Event()
+        self.stop_reason = ""
+        # the clock master ends the run at the tick where a mission/stop becomes visible
+        self._mission_stop = self.latest(topics.MISSION_STOP) if self.is_master else None
 
     # ---- declarations (call in __init__) ---------------------------------------------------
 
@@ -433,6 +436,13 @@ class Node:
                     self._stop.wait(wait)
                 elif wait < -period / 1e9:
                     self.deadline_misses += 1
+            if not stop:  # after the barrier: a mission/stop visible at k has arrived by now
+                self._mission_stop.set_cut(k * period if lockstep else None, k * period)
+                ms = self._mission_stop.get()
+                if ms is not None:
+                    stop = True
+                    self.stop_reason = ms.reason or "mission/stop"
+                    self.log.info("mission stop from %s at tick %d: %s", ms.header.source, k, self.stop_reason)
             if stop:
                 c = Clock(header=Header(stamp_ns=k * period, source=self.name), tick=k, period_ns=period,
                           lockstep=lockstep, delivered=delivered, stop=True)

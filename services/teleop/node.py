@@ -41,6 +41,8 @@ class TeleopConfig:
     v_max: float = 0.4  # [m/s] the planner's box
     omega_max: float = 0.8  # [rad/s]
     truth_max_age_ms: float = 200.0  # a simulated operator lets go when it cannot see the robot
+    end_at_goal: bool = True  # a simulated operator ends the trial (mission/stop) once at the goal
+    goal_hold_s: float = 1.0  # ... after the robot stayed within the goal tolerance this long [s]
 
     def validate(self) -> None:
         if self.rate_hz <= 0 or self.decision_period_s <= 0:
@@ -56,6 +58,10 @@ class TeleopNode(Node):
         super().__init__(rt, name="teleop", rate_hz=cfg.rate_hz)
         self.cfg = cfg
         self.out = self.publisher(topics.TELEOP_COMMAND)
+        self.stop_pub = self.publisher(topics.MISSION_STOP)
+        self.goal_tolerance = 0.25
+        self._at_goal_since_ns: int | None = None
+        self._stop_sent = False
         self.truth = self.latest(topics.SIM_TRUTH, max_age_ms=cfg.truth_max_age_ms)
         self.goal_in = self.latest(topics.MISSION_GOAL)
         self.driver = None
@@ -70,6 +76,7 @@ class TeleopNode(Node):
 
             sc = load_scenario(cfg.scenario)
             self.goal = tuple(sc.goal.pose)
+            self.goal_tolerance = sc.goal.tolerance
             self.obstacles = sc.obstacles_array()
             model = sc.operator.model if cfg.operator == "sim" else cfg.operator
             if model not in ("joystick", "keyboard"):
@@ -139,9 +146,25 @@ class TeleopNode(Node):
                     x = (float(tr.position[0]), float(tr.position[1]), float(tr.yaw))
                     c = self.driver.act(x, self.goal, self.obstacles)
                     self._cmd = (c.v, c.omega, c.deadman, False)
+                    self._check_goal(x, t_ns)
         v, w, deadman, estop = self._cmd
         self.out.put(TeleopCommand(header=Header(), v=float(v), omega=float(w), deadman=bool(deadman),
                                    estop=bool(estop), device=self.device))
+
+    def _check_goal(self, x, t_ns: int) -> None:
+        if not self.cfg.end_at_goal or self._stop_sent:
+            return
+        if math.hypot(x[0] - self.goal[0], x[1] - self.goal[1]) > self.goal_tolerance:
+            self._at_goal_since_ns = None
+            return
+        if self._at_goal_since_ns is None:
+            self._at_goal_since_ns = t_ns
+        if t_ns - self._at_goal_since_ns >= self.cfg.goal_hold_s * 1e9:
+            from shared_msgs import MissionStop
+
+            self.stop_pub.put(MissionStop(header=Header(), reason="goal reached"))
+            self._stop_sent = True
+            self.log.info("goal reached: ending the trial")
 
     def health_detail(self) -> dict:
         v, w, deadman, estop = self._cmd

@@ -19,8 +19,12 @@ def collect(mcap_path: str | Path) -> dict:
     st_t, theta, uh_pred, uh_meas, u_r, u, solve, slack, failed = [], [], [], [], [], [], [], [], 0
     health: dict = {}
     tele_t, tele = [], []
-    for name, m in read_run(mcap_path, {"sim/truth", "planner/status", "teleop/command", "health"}):
+    ended_by = None
+    for name, m in read_run(mcap_path, {"sim/truth", "planner/status", "teleop/command", "health", "mission/stop"}):
         t = m.header.stamp_ns / 1e9
+        if name == "mission/stop":
+            ended_by = ended_by or {"reason": m.reason, "by": m.header.source, "t_s": t}
+            continue
         if name == "sim/truth":
             if truth_t and t == truth_t[-1]:
                 continue
@@ -52,6 +56,7 @@ def collect(mcap_path: str | Path) -> dict:
         "status_t": np.asarray(st_t), "theta": arr(theta, 4), "uh_pred": arr(uh_pred, 2), "uh_meas": arr(uh_meas, 2),
         "u_r": arr(u_r, 2), "u": arr(u, 2), "solve_ms": np.asarray(solve), "slack": np.asarray(slack),
         "failed_solves": failed, "health": health, "teleop_t": np.asarray(tele_t), "teleop": tele,
+        "ended_by": ended_by,
     }
 
 
@@ -59,7 +64,9 @@ def summarize(mcap_path: str | Path, goal: tuple[float, float, float], tolerance
               obstacle_radius_plus: float = 0.2, obstacles=None) -> dict:
     """reached, time_to_goal_s, min_obstacle_distance_m, collisions, fell, ... of one run."""
     d = collect(mcap_path)
-    out: dict = {"recorded_truth_samples": int(d["truth_t"].size)}
+    out: dict = {"recorded_truth_samples": int(d["truth_t"].size),
+                 "ended_by": d["ended_by"] or {"reason": "time limit or stop"},
+                 "stack_time_s": float(d["truth_t"][-1]) if d["truth_t"].size else 0.0}
     if d["truth_t"].size:
         dist = np.hypot(d["pos"][:, 0] - goal[0], d["pos"][:, 1] - goal[1])
         hit = np.nonzero(dist <= tolerance)[0]
