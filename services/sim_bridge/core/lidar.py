@@ -200,26 +200,23 @@ class L1Lidar:
         off = self._off[lo0:hi1]
         dirs = self._dirs[lo0:hi1]
         p_s, r_s = track.at(t0 + off)
-        dw = np.einsum("nij,nj->ni", r_s, dirs)
+        dw = np.ascontiguousarray(np.einsum("nij,nj->ni", r_s, dirs))
+        dw_flat = dw.reshape(-1)
         dist = np.empty(n)
         gid = np.empty(n, dtype=np.int32)
-        normal = np.empty((n, 3))
+        normal_flat = np.empty(3 * n)
         origin = np.empty((n, 3))
         origins = track.positions_at(t0 + (np.arange(b0, b1) + 0.5) * c.ray_bin_s)
+        gg, cutoff, m = self.geomgroup, c.range_max + 1.0, self.m
         for j, b in enumerate(range(b0, b1)):
             lo, hi = int(e[b]) - lo0, int(e[b + 1]) - lo0
             if hi <= lo:
                 continue
             o = origins[j]
             origin[lo:hi] = o
-            vec = np.ascontiguousarray(dw[lo:hi]).reshape(-1)
-            gseg = np.empty(hi - lo, dtype=np.int32)
-            dseg = np.empty(hi - lo)
-            nseg = np.empty((hi - lo) * 3)
-            mujoco.mj_multiRay(self.m, data, o, vec, self.geomgroup, 1, -1, gseg, dseg, nseg, hi - lo, c.range_max + 1.0)
-            gid[lo:hi] = gseg
-            dist[lo:hi] = dseg
-            normal[lo:hi] = nseg.reshape(-1, 3)
+            mujoco.mj_multiRay(m, data, o, dw_flat[3 * lo:3 * hi], gg, 1, -1, gid[lo:hi], dist[lo:hi],
+                               normal_flat[3 * lo:3 * hi], hi - lo, cutoff)
+        normal = normal_flat.reshape(n, 3)
         hit_w = origin + dw * dist[:, None]
         # distance from each ray's own sensor position (the origin shift is within a bin)
         true_r = np.einsum("ni,ni->n", hit_w - p_s, dw)
