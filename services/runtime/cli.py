@@ -135,12 +135,33 @@ def _parse_value(t: Any, raw: Any, key: str) -> Any:
     return raw
 
 
+def _field_comments(cls: type, prefix: str = "", out: dict | None = None) -> dict:
+    """Trailing ``# comments`` of a config dataclass's fields, used as their --help."""
+    import inspect
+    import re
+
+    out = {} if out is None else out
+    try:
+        src = inspect.getsource(cls)
+    except (OSError, TypeError):
+        src = ""
+    for m in re.finditer(r"^\s+(\w+)\s*:[^#\n]*#\s*(.+)$", src, re.M):
+        out.setdefault(prefix + m.group(1), m.group(2).strip())
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        if dataclasses.is_dataclass(hints[f.name]):
+            _field_comments(hints[f.name], prefix + f.name + "_", out)
+    return out
+
+
 def add_config_args(p: argparse.ArgumentParser, cfg_cls: type) -> None:
     g = p.add_argument_group(f"{cfg_cls.__name__} (also settable in --config FILE.toml)")
+    comments = _field_comments(cfg_cls)
     for name, f, t in _iter_fields(cfg_cls):
         default = f.default if f.default is not dataclasses.MISSING else (
             f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
-        helptxt = (f.metadata.get("help", "") + f" (default {default!r})").strip()
+        helptxt = (f.metadata.get("help", "") or comments.get(name, "")).replace("%", "%%")
+        helptxt = (helptxt + f" (default {default!r})").strip()
         if get_origin(t) is Literal:
             helptxt += f"; one of {', '.join(map(str, get_args(t)))}"
         g.add_argument(_flag(name), dest="cfg__" + name, default=None, metavar="V", help=helptxt)
