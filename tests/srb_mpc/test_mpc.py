@@ -6,14 +6,18 @@ import pytest
 from services.srb_mpc.core import gait as G
 from services.srb_mpc.core.mpc import IpoptSRB, SRBMPCConfig, SRBMPCError, SRBNMPC
 from services.srb_mpc.core.reference import base_reference
-from services.srb_mpc.core.srb_model import SRBParams
 
 FEET = np.array([[0.19, -0.142, 0.022], [0.19, 0.142, 0.022], [-0.19, -0.142, 0.022], [-0.19, 0.142, 0.022]])
 
 
-@pytest.fixture
+@pytest.fixture(scope="module")
 def params():
-    return SRBParams(mass=15.2, inertia=(0.17, 0.0, 0.0, 0.0, 0.48, 0.0, 0.0, 0.0, 0.53))
+    """The Go2's lumped body from go2_model (the same as the planner's, so the compiled functions are shared)."""
+    from services.go2_model import home_q_pin, load_pinocchio_model
+    from services.srb_mpc.core.srb_model import srb_params_from_pinocchio
+
+    model, _ = load_pinocchio_model()
+    return srb_params_from_pinocchio(model, home_q_pin(0.28))[0]
 
 
 def _problem(cfg, v, omega, walking):
