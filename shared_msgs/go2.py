@@ -58,7 +58,8 @@ class BaseState:
 class LidarScan:
     """One LiDAR frame in the sensor frame (bridge -> perception), 10 Hz.
 
-    ``header.stamp_ns`` is the frame start; point i was measured at stamp + time_offsets[i].
+    ``header.stamp_ns`` is when the frame becomes visible, its end: the frame started at
+    ``stamp - frame_period``, and point i was measured at that start + time_offsets[i].
     """
 
     header: Header

@@ -273,9 +273,28 @@ def service_main(
     signal.signal(signal.SIGINT, _stop)
     signal.signal(signal.SIGTERM, _stop)
     try:
-        return node.run()
+        code = node.run()
     except KeyboardInterrupt:
-        return 0
+        code = 0
+    _exit_if_program(code)
+    return code
+
+
+def _exit_if_program(code: int) -> None:
+    """As a program (python -m services.X), leave without interpreter teardown.
+
+    Native libraries' threads (TBB, OpenMP, Zenoh's runtime) can abort a process at
+    teardown ("terminate called without an active exception") after all work is done and
+    written; the node has closed its session and files by now, so skip the teardown.
+    """
+    import os
+
+    spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+    if spec is not None and spec.name.startswith("services."):
+        logging.shutdown()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
 
 
 def _wants_args(cls: Any) -> bool:
