@@ -87,3 +87,17 @@ def test_failed_input_never_sends_nan(wbc):
     assert np.all(cmd.kd > 0)
     cmd2 = wbc.compute(0.004, q, np.zeros(18), None)
     assert not cmd2.found and np.all(np.abs(cmd2.tau) <= np.abs(cmd.tau) + 1e-12)  # torques decay
+
+
+def test_plan_sampling_matches_the_gait_scheduler():
+    """The WBC's vectorised schedule equals services/srb_mpc/core/gait.py at every instant."""
+    from services.wbc.core.controller import sample_plan
+
+    q = home_q_pin(0.28)
+    plan = _stand_plan(q)
+    plan.gait = G.initial_gait_state(True)
+    plan.gait = G.advance_gait(plan.gait_cfg, plan.gait, 0.13, 0.3, 0.0)
+    for tau in np.linspace(0.0, 0.39, 40):
+        ps = sample_plan(plan, tau)
+        np.testing.assert_array_equal(ps.contact, G.contact_at(plan.gait_cfg, plan.gait, tau))
+        np.testing.assert_allclose(ps.swing_s, G.swing_progress(plan.gait_cfg, plan.gait, tau), atol=1e-12)

@@ -104,12 +104,18 @@ def sample_plan(plan, t: float) -> PlanSample:
         return (1.0 - a) * x[k] + a * x[k + 1]
 
     gc, gs = plan.gait_cfg, plan.gait
-    contact = G.contact_at(gc, gs, tau)
     ph = (gs.phase + tau / gc.period) % 1.0
-    ttd = np.where(contact, 0.0, (1.0 - (ph + np.asarray(gc.offsets)) % 1.0) * gc.period)
+    lp = (ph + np.asarray(gc.offsets)) % 1.0  # per-leg phase
+    if gs.mode == "walk":  # the common case, vectorised (same result as G.contact_at / G.swing_progress)
+        contact = lp < gc.duty
+        swing_s = np.where(contact, 0.0, np.clip((lp - gc.duty) / (1.0 - gc.duty), 0.0, 1.0))
+    else:
+        contact = G.contact_at(gc, gs, tau)
+        swing_s = G.swing_progress(gc, gs, tau)
+    ttd = np.where(contact, 0.0, (1.0 - lp) * gc.period)
     return PlanSample(base_pos=lerp(plan.base_pos), base_rpy=lerp(plan.base_rpy), base_vel=lerp(plan.base_vel),
                       base_omega=lerp(plan.base_omega), grf=plan.grf[k].reshape(4, 3).copy(), contact=contact,
-                      swing_s=G.swing_progress(gc, gs, tau), time_to_td=ttd, gait=gs)
+                      swing_s=swing_s, time_to_td=ttd, gait=gs)
 
 
 class WholeBodyController:
