@@ -3,7 +3,8 @@
 Both solve the same NLP (13) (N = 100, 10 obstacles, 803 variables) on the same sequence of
 closed-loop states (the shared-mode kinematic run of a lab scenario: state, theta-hat and
 lambda of every tick), each warm-started from its own shifted previous solution, in one
-process pinned to one core. Accuracy: the constraint violation of every solution, and the
+process pinned to one core. Headline times are wall clock around the solver call from
+Python; the cpu_* keys are the thread CPU time of the same calls (robust to other load). Accuracy: the constraint violation of every solution, and the
 distance of the robot action u^R_{t|t} and of the applied blended action from a fully
 converged IPOPT solution (tol 1e-8) at the same state.
 """
@@ -16,7 +17,10 @@ import os
 import sys
 import time
 
-import numpy as np
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):  # one core for both solvers
+    os.environ.setdefault(_v, "1")
+
+import numpy as np  # noqa: E402
 
 from deploy.scenario import load_scenario
 from bench.eval_planner import config_from_scenario
@@ -81,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     conv = None if a.no_converged else IpoptSolver(pl.prob, max_iter=1000, tol=1e-8)
     obs, goal = sc.obstacles_array(), np.array(sc.goal.pose)
     L = pl.L
-    t_ours, t_ref, v_ours, v_ref, e_ur, e_u, e_ur_ref, it_ref = [], [], [], [], [], [], [], []
+    t_ours, t_ref, v_ours, v_ref, e_ur, e_u, e_ur_ref, it_ref, c_ours, c_ref = [], [], [], [], [], [], [], [], [], []
     w_o = w_r = lam_r = None
     for i, s in enumerate(states):
         p, bd = _params(pl, s, goal, obs)
@@ -93,19 +97,25 @@ def main(argv: list[str] | None = None) -> int:
             w_r, lam_r = rr.w, rr.lam_g
             continue
         ws_o = pl._rewrap(shift_solution(L, w_o), s["x"])
-        best = np.inf
+        best, best_cpu = np.inf, np.inf
         for _ in range(a.repeat):
+            c0 = time.thread_time()
             r = ours.iterate(ws_o, p, *bd, iters=cfg.sqp_iters)
+            best_cpu = min(best_cpu, (time.thread_time() - c0) * 1e3)
             best = min(best, r.solve_ms)
         t_ours.append(best)
+        c_ours.append(best_cpu)
         w_o = r.w if r.success else ws_o
         v_ours.append(r.violation)
         ws_r = pl._rewrap(shift_solution(L, w_r), s["x"])
-        best_r = np.inf
+        best_r, best_rc = np.inf, np.inf
         for _ in range(a.repeat):
+            c0 = time.thread_time()
             rr = ref.solve(ws_r, p, *bd, lam_g0=lam_r)
+            best_rc = min(best_rc, (time.thread_time() - c0) * 1e3)
             best_r = min(best_r, rr.solve_ms)
         t_ref.append(best_r)
+        c_ref.append(best_rc)
         v_ref.append(rr.violation)
         it_ref.append(rr.iterations)
         w_r, lam_r = rr.w, rr.lam_g
@@ -137,6 +147,11 @@ def main(argv: list[str] | None = None) -> int:
         "reference_p99_ms": float(np.percentile(tr, 99)),
         "baseline_median_ms": float(np.median(tr)),
         "ratio": float(np.median(tr) / np.median(to)),
+        "cpu_median_ms": float(np.median(c_ours)),
+        "cpu_p99_ms": float(np.percentile(c_ours, 99)),
+        "reference_cpu_median_ms": float(np.median(c_ref)),
+        "cpu_ratio": float(np.median(c_ref) / np.median(c_ours)),
+        "load_average_1min": os.getloadavg()[0],
         "max_constraint_violation": float(np.max(v_ours)),
         "median_constraint_violation": float(np.median(v_ours)),
         "reference_max_constraint_violation": float(np.max(v_ref)),
