@@ -114,6 +114,7 @@ class SrbMpcNode(Node):
             self.stale_cmd += 1
             return 0.0, 0.0
         if c.stop:
+            self.planner.request_stand()
             return 0.0, 0.0
         return float(c.v), float(c.omega)
 

@@ -90,3 +90,14 @@ def test_bad_config_rejected():
         G.GaitConfig(period=5.0)
     with pytest.raises(G.GaitError, match="duty"):
         G.GaitConfig(duty=0.1)
+
+
+def test_request_stand_skips_the_delay():
+    from services.srb_mpc.core.planner import SRBPlanner
+
+    p = SRBPlanner()
+    p.gait = G.initial_gait_state(True)
+    p.request_stand()
+    cfg = p.cfg.gait
+    gs = G.advance_gait(cfg, p.gait, 0.002, 0.0, 0.0)
+    assert gs.mode in ("stopping", "stand")

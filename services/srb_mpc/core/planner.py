@@ -132,6 +132,13 @@ class SRBPlanner:
                 footholds[i] = cur
         return feet.reshape(n, 12), footholds
 
+    def request_stand(self) -> None:
+        """Come to a stand now (e-stop / stop flag): skip the zero-command delay; swing legs still land."""
+        gs = self.gait
+        if gs.mode == "walk":
+            self.gait = G.GaitState(phase=gs.phase, mode=gs.mode, locked=gs.locked,
+                                    idle_time=max(gs.idle_time, self.cfg.gait.stand_delay))
+
     def step(self, t: float, est: BaseEstimate, feet_now: np.ndarray, v: float, omega: float,
              dt: float) -> PlanData:
         """One 60 Hz release: advance the gait by dt [s], solve the NMPC at the measured state."""
