@@ -40,6 +40,10 @@ class OdometryCfg:
     max_num_threads: int = 1
     ground_height: float = 0.08  # points this low (odom frame, at the guess) are floor [m]
     ground_voxel: float = 0.3  # floor points are thinned to one per this voxel before ICP [m]
+    min_motion: float = 0.01  # base_state motion since the last registration below this (and
+    min_rotation: float = 0.01  # rotation [rad] below this): standing, no ICP, pose = prediction [m]
+    keyframe_distance: float = 0.0  # the map takes a frame only after this much motion [m] (0: every frame)
+    keyframe_angle: float = 0.0  # ... or this much rotation since the last map frame [rad]
     bootstrap_frames: int = 5  # first frames go into the map at the base_state pose, unregistered
     deskew: bool = True  # per-point deskew with the base twist and time_offsets
     min_points: int = 200  # fewer valid points: the frame is skipped (degraded)
@@ -47,13 +51,13 @@ class OdometryCfg:
     max_guess_deviation_rad: float = 0.15  # ... or rotated more than this [rad]
     # Planar Kalman fusion of the base_state motion (prediction) and the KISS-ICP pose
     # (measurement against the local map); see docs/perception.md.
-    sigma_xy: float = 0.05  # ICP measurement 1-sigma, x and y [m]
-    sigma_yaw: float = 0.03  # ... yaw [rad]
+    sigma_xy: float = 0.08  # ICP measurement 1-sigma, x and y [m]
+    sigma_yaw: float = 0.04  # ... yaw [rad]
     q_xy: float = 0.003  # base_state motion 1-sigma per frame, x and y [m]
     q_yaw: float = 0.003  # ... yaw [rad]
     q_cv_xy: float = 0.03  # constant-velocity prediction (no base_state) 1-sigma per frame [m]
     q_cv_yaw: float = 0.02  # ... [rad]
-    innovation_smoothing: float = 0.1  # EMA weight of the innovation mean (adaptive process noise)
+    innovation_smoothing: float = 0.0  # EMA weight of the innovation mean (adaptive process noise)
     initial_sigma_xy: float = 0.01  # start pose 1-sigma [m]
     initial_sigma_yaw: float = 0.005  # [rad]
     base_height: float = 0.30  # initial base height above the floor if no base_state is known [m]

@@ -59,7 +59,7 @@ class OdometryEstimate:
     yaw: float  # [rad]
     covariance: np.ndarray  # (3, 3) of (x, y, yaw) [m^2, rad^2]: the fusion's posterior
     degraded: bool  # True: not registered; the pose is the base_state (or constant-velocity) prediction
-    reason: str  # "" | "first" | "bad_scan:<reason>" | "icp_rejected"
+    reason: str  # "" | "bootstrap" | "standing" | "bad_scan:<reason>" | "icp_rejected" | "no_lidar"
     guess: str  # "base_state" | "constant_velocity" | "start"
     sigma: float  # KISS adaptive threshold used [m]
     n_source: int  # points registered
@@ -101,6 +101,8 @@ class LidarOdometry:
         self.n_degraded_run = 0
         self.frames = 0
         self._innov_mean = np.zeros(3)
+        self._key_pose: np.ndarray | None = None
+        self._reg_prior: np.ndarray | None = None  # base_state at the last registration  # pose of the last frame added to the map
         self.P = np.diag([cfg.initial_sigma_xy**2, cfg.initial_sigma_xy**2, cfg.initial_sigma_yaw**2])
         self._align: np.ndarray | None = None  # odom <- base_state world, planar
 
@@ -211,6 +213,15 @@ class LidarOdometry:
         thin = voxel_down_sample(points[floor], self.cfg.ground_voxel)
         return np.vstack([points[~floor], thin])
 
+    def _is_keyframe(self, pose: np.ndarray) -> bool:
+        """Keyframes only: a standing robot adding every frame to the map would ratchet
+        the L1 pattern's small registration bias into drift (we measured ~0.7 deg/3 s)."""
+        if self._key_pose is None or (self.cfg.keyframe_distance <= 0 and self.cfg.keyframe_angle <= 0):
+            return True
+        d = np.linalg.inv(self._key_pose) @ pose
+        return bool(np.linalg.norm(d[:3, 3]) >= self.cfg.keyframe_distance
+                    or _relative_rotation_angle(d) >= self.cfg.keyframe_angle)
+
     def register(self, scan: PreparedScan, prior: BasePrior | None) -> OdometryEstimate:
         """Register a prepared (base-frame, deskewed) frame, fuse, update the local map."""
         if self.pose is None:
@@ -223,10 +234,22 @@ class LidarOdometry:
         source = voxel_down_sample(frame_ds, self.cfg.voxel_size * 1.5)
         if g == "start" or self.local_map.empty() or (self.frames < self.cfg.bootstrap_frames and prior is not None):
             self.local_map.update(frame_ds, initial)
+            self._key_pose = initial
             self.n_degraded_run = 0
             self._advance(initial, prior)
             return self._estimate(initial, False, "bootstrap", g, self.cfg.initial_threshold, len(source))
         sigma = max(float(self.threshold.get_threshold()), self.cfg.min_threshold)
+        if prior is not None and self._reg_prior is not None:
+            moved = np.linalg.inv(self._reg_prior) @ prior.matrix()
+            if (np.linalg.norm(moved[:2, 3]) < self.cfg.min_motion
+                    and _relative_rotation_angle(moved) < self.cfg.min_rotation):
+                # standing: registering the L1's shifting pattern against the map would only
+                # add its small bias; keep the prediction (not degraded)
+                self._advance(initial, prior)
+                self.n_degraded_run = 0
+                return self._estimate(initial, False, "standing", g, sigma, len(source))
+        if prior is not None:
+            self._reg_prior = prior.matrix()
         icp = self.registration.align_points_to_map(
             points=source,
             voxel_map=self.local_map,
@@ -243,7 +266,9 @@ class LidarOdometry:
             return self._estimate(initial, True, "icp_rejected", g, sigma, len(source))
         self.threshold.update_model_deviation(deviation)
         new = self._fuse(initial, icp)
-        self.local_map.update(frame_ds, new)
+        if self._is_keyframe(new):
+            self.local_map.update(frame_ds, new)
+            self._key_pose = new
         self.n_degraded_run = 0
         self._advance(new, prior)
         return self._estimate(new, False, "", g, sigma, len(source))

@@ -1,0 +1,170 @@
+"""The perception node: go2/lidar + go2/base_state in, perception/odometry + obstacles out.
+
+Released at 10 Hz (the LiDAR frame rate). Per release (read, compute, write):
+
+* read: every new ``go2/lidar`` frame (a queue; normally one) and the ``go2/base_state``
+  messages since the last release (a queue, kept for 1 s); the base_state nearest to a
+  frame's end (stamp + frame_period) is its prior. The first base_state ever seen aligns
+  the odometry frame with the scenario start pose.
+* compute: :class:`~services.perception.core.PerceptionCore` (pure).
+* write: ``perception/odometry`` and ``perception/obstacles`` per frame. Without any frame
+  for more than two frame periods the node keeps publishing odometry predicted from the
+  base_state, flagged ``degraded`` with a growing covariance (bad_input "no_lidar").
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from deploy.scenario import load_scenario
+from services.runtime import Node, RuntimeConfig
+from shared_msgs import topics
+from shared_msgs.codec import Header
+from shared_msgs.perception import Obstacles, Odometry
+
+from .core import BasePrior, DetectionCfg, FrameResult, MapCfg, OdometryCfg, PerceptionConfig, PerceptionCore
+
+__all__ = ["PerceptionNodeCfg", "PerceptionNode", "prior_from_base_state", "obstacles_message", "odometry_message"]
+
+log = logging.getLogger("perception")
+
+
+@dataclass
+class PerceptionNodeCfg:
+    """The node's config: the scenario (for the start pose) and the core's settings."""
+
+    scenario: str = ""  # scenario file or shipped name; its robot.start aligns the odometry frame
+    rate_hz: float = 10.0  # releases per second (the LiDAR frame rate)
+    summary: str = ""  # write a JSON summary (counters, final pose, map) here at stop
+    odometry: OdometryCfg = field(default_factory=OdometryCfg)
+    detection: DetectionCfg = field(default_factory=DetectionCfg)
+    map: MapCfg = field(default_factory=MapCfg)
+
+    def core_config(self) -> PerceptionConfig:
+        od = self.odometry
+        if self.scenario:
+            od.start = tuple(float(v) for v in load_scenario(self.scenario).robot.start)
+        return PerceptionConfig(odometry=od, detection=self.detection, map=self.map)
+
+
+def prior_from_base_state(bs) -> BasePrior:
+    return BasePrior(np.array(bs.position, dtype=float), np.array(bs.quat, dtype=float),
+                     np.array(bs.lin_vel, dtype=float), np.array(bs.ang_vel, dtype=float))
+
+
+def odometry_message(res: FrameResult) -> Odometry:
+    o = res.odometry
+    return Odometry(header=Header(), x=float(o.x), y=float(o.y), yaw=float(o.yaw),
+                    covariance=np.ascontiguousarray(o.covariance, dtype="<f8"), degraded=bool(o.degraded))
+
+
+def obstacles_message(res: FrameResult) -> Obstacles:
+    tr = res.obstacles
+    return Obstacles(
+        header=Header(),
+        centres=np.array([t.centre for t in tr], dtype="<f8").reshape(-1, 2),
+        radii=np.array([t.radius for t in tr], dtype="<f8").reshape(-1),
+        ids=np.array([t.id for t in tr], dtype="<i8").reshape(-1),
+        confidence=np.array([t.confidence for t in tr], dtype="<f8").reshape(-1),
+        walls=np.ascontiguousarray(res.walls, dtype="<f8").reshape(-1, 4),
+    )
+
+
+class PerceptionNode(Node):
+    SERVICE = "perception"
+
+    def __init__(self, cfg: PerceptionNodeCfg, rt: RuntimeConfig, args=None):
+        super().__init__(rt, name="perception", rate_hz=cfg.rate_hz)
+        self.cfg = cfg
+        self.core_cfg = cfg.core_config()
+        self.core = PerceptionCore(self.core_cfg)
+        self.lidar = self.queue(topics.LIDAR, maxlen=20)
+        self.base = self.queue(topics.BASE_STATE, maxlen=1000)
+        self.pub_odom = self.publisher(topics.ODOMETRY)
+        self.pub_obst = self.publisher(topics.OBSTACLES)
+        self._base: deque = deque(maxlen=600)  # (stamp_ns, BasePrior), ~1.2 s at 500 Hz
+        self._ref_set = False
+        self._last_frame_ns: int | None = None
+        self.frames = 0
+        self.degraded = 0
+        self.compute_ms = 0.0
+        self._last: FrameResult | None = None
+        self.reasons: dict[str, int] = {}
+
+    def on_start(self) -> None:
+        self.log.info("perception config: %s", self.core_cfg.as_dict())
+
+    def _prior_at(self, t_ns: int) -> BasePrior | None:
+        if not self._base:
+            return None
+        stamp, prior = min(self._base, key=lambda sp: abs(sp[0] - t_ns))
+        return prior if abs(stamp - t_ns) <= 50_000_000 else None
+
+    def step(self, t_ns: int) -> None:
+        for bs in self.base.drain():
+            p = prior_from_base_state(bs)
+            if not self._ref_set and p.valid():
+                self.core.set_reference(p)
+                self._ref_set = True
+            self._base.append((bs.header.stamp_ns, p))
+        scans = self.lidar.drain()
+        t0 = time.perf_counter()
+        for scan in scans:
+            end_ns = scan.header.stamp_ns + int(round(scan.frame_period * 1e9))
+            if end_ns > t_ns:
+                # the runtime stamps a message with its publication time (the frame end),
+                # not the frame start that LidarScan's doc promises: take the stamp as the end
+                end_ns = scan.header.stamp_ns
+            res = self.core.process(scan.points, scan.time_offsets, scan.sensor_in_base, scan.frame_period,
+                                    self._prior_at(end_ns))
+            self._publish(res)
+            self._last_frame_ns = t_ns
+        if not scans and self._last_frame_ns is not None and self._base and \
+                t_ns - self._last_frame_ns > 2.5e9 / self.cfg.rate_hz:
+            self.core._count("no_lidar")
+            est = self.core.odometry.skip(self._base[-1][1], "no_lidar")
+            res = FrameResult(est, self.core.map.published(), self.core.map.walls.segments(), None, "no_lidar")
+            self._publish(res)
+        self.compute_ms = (time.perf_counter() - t0) * 1e3
+
+    def _publish(self, res: FrameResult) -> None:
+        self.frames += 1
+        self.degraded += int(res.odometry.degraded and res.odometry.reason != "bootstrap")
+        self._last = res
+        key = f"{res.odometry.reason or 'registered'}/{res.odometry.guess}"
+        self.reasons[key] = self.reasons.get(key, 0) + 1
+        self.pub_odom.put(odometry_message(res))
+        self.pub_obst.put(obstacles_message(res))
+
+    def health_state(self) -> str:
+        return "degraded" if self._last is not None and self._last.odometry.degraded and \
+            self._last.odometry.reason != "bootstrap" else "ok"
+
+    def health_detail(self) -> dict:
+        return {"frames": self.frames, "degraded_frames": self.degraded, "odometry": dict(self.reasons), "bad_input": dict(self.core.bad_input),
+                "tracks": len(self.core.map.tracks), "walls": len(self.core.map.walls.walls),
+                "compute_ms": round(self.compute_ms, 2)}
+
+    def on_stop(self) -> None:
+        if self.cfg.summary:
+            import json
+
+            r = self._last
+            summary = {
+                "frames": self.frames,
+                "degraded_frames": self.degraded,
+                "odometry_reasons": dict(self.reasons),
+                "bad_input": dict(self.core.bad_input),
+                "bad_messages": getattr(self, "bad_messages", {}),
+                "pose": None if r is None else [r.odometry.x, r.odometry.y, r.odometry.yaw],
+                "obstacles": [] if r is None else [[float(t.centre[0]), float(t.centre[1]), float(t.radius), int(t.id)]
+                                                   for t in r.obstacles],
+                "walls": 0 if r is None else int(len(r.walls)),
+            }
+            with open(self.cfg.summary, "w") as f:
+                json.dump(summary, f)
