@@ -1,0 +1,9 @@
+"""wbc: the whole-body QP (paper Sec. IV), 500 Hz: loco/plan + go2/low_state + go2/base_state -> go2/low_cmd.
+
+Core (pure): ``core.dynamics`` (Pinocchio terms), ``core.qp`` (``build_wbc_qp``,
+``ProxsuiteWBCSolver``, ``OsqpWBCSolver`` baseline), ``core.controller``
+(``WholeBodyController.compute`` -> ``JointCommand``), ``core.state`` (messages <-> Pinocchio
+state, ``LowCmd``). ``closed_loop.ClosedLoop``: SimCore + planner + WBC in one process on the
+stack's tick schedule. Node: ``node.WbcNode``; CLI: ``python -m services.wbc --help``.
+See docs/locomotion.md.
+"""
