@@ -75,6 +75,13 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     cpus = sorted(os.sched_getaffinity(0))
     os.sched_setaffinity(0, {a.cpu if a.cpu is not None else cpus[0]})
+    try:
+        return _run(a)
+    finally:
+        os.sched_setaffinity(0, cpus)
+
+
+def _run(a) -> int:
     sc = load_scenario(a.scenario)
     cfg = config_from_scenario(sc, sqp_iters=a.sqp_iters)
     _log(f"bench planner: recording {a.steps} closed-loop states of {sc.name} ...")
