@@ -2,7 +2,8 @@
 
 Three motions of the MuJoCo Go2 (``services/go2_bridge/scripted_sim.py``): the locomotion
 stack's own closed-loop trot at 0.3 m/s (srb_mpc + wbc in process, default 30 s; the
-headline), a scripted supported diagonal trot at 0.3 m/s (default 60 s) and a scripted
+headline; with the foot compliance c calibrated on the sway, and with c = 0), a scripted
+supported diagonal trot at 0.3 m/s (default 60 s) and a scripted
 standing sway (default 20 s). The estimator reads go2/low_state exactly as the bridge would
 (joint q/dq, IMU quaternion/gyro/accelerometer, foot touch forces) and is compared with the
 truth after a 1 s warm-up. Targets (issue 8, item 3): velocity RMS <= 0.05 m/s, height
@@ -17,7 +18,8 @@ import argparse
 import json
 import sys
 
-from services.go2_bridge.scripted_sim import MotionCfg, run_closed_loop_trot, run_scripted
+from services.go2_bridge.core.estimator import EstimatorConfig
+from services.go2_bridge.scripted_sim import MotionCfg, calibrate_foot_compliance, run_closed_loop_trot, run_scripted
 
 __all__ = ["main"]
 
@@ -39,11 +41,16 @@ def main(argv: list[str] | None = None) -> int:
         r = run_scripted(MotionCfg(motion=motion, duration_s=dur, speed=a.speed, seed=a.seed),
                          progress=lambda t: print(f"  t = {t:.0f} s", file=sys.stderr))
         runs[motion] = r.metrics
+    calib = None
     if a.loco_s > 0:
+        calib = calibrate_foot_compliance()
+        print(f"[eval estimator] foot compliance from the sway: {calib}", file=sys.stderr)
         print(f"[eval estimator] loco_trot {a.loco_s:.0f} s (srb_mpc + wbc closed loop) ...", file=sys.stderr)
-        r = run_closed_loop_trot(a.loco_s, a.speed, progress=lambda t: print(f"  t = {t:.0f} s", file=sys.stderr))
-        runs["loco_trot"] = r.metrics
-    head = runs.get("loco_trot") or runs.get("trot") or next(iter(runs.values()))
+        cfgs = {"c=0": EstimatorConfig(), "c=sway": EstimatorConfig(foot_compliance=calib["foot_compliance"])}
+        rs = run_closed_loop_trot(a.loco_s, a.speed, cfgs, progress=lambda t: print(f"  t = {t:.0f} s", file=sys.stderr))
+        for name, r in rs.items():
+            runs[r.metrics["motion"]] = r.metrics
+    head = runs.get("loco_trot[c=sway]") or runs.get("trot") or next(iter(runs.values()))
     out = {
         "headline": f"{head['motion']}: velocity RMS error [m/s]",
         "vel_rms_mps": head["vel_rms_mps"],
@@ -54,17 +61,20 @@ def main(argv: list[str] | None = None) -> int:
         "p99_ms": head["update_ms_p99"],
         "targets": {"vel_rms_mps": 0.05, "height_err_m": 0.01},
         "meets_targets": all(m["vel_rms_mps"] <= 0.05 and m["height_err_max_m"] <= 0.01 for m in runs.values()),
+        "foot_compliance_calibration": calib,
         "runs": runs,
     }
     if a.json:
         print(json.dumps(out))
         return 0
     print("go2_bridge estimator vs MuJoCo truth (after 1 s warm-up)")
-    print(f"{'motion':<9} {'dur s':>6} {'speed':>6} {'vel RMS':>8} {'x/y/z RMS m/s':>20} {'h RMS mm':>9} {'h max mm':>9}"
+    if calib:
+        print(f"foot compliance c calibrated on the sway: {calib['foot_compliance']:.3g} m/N ({calib['samples']} samples)")
+    print(f"{'motion':<18} {'dur s':>6} {'speed':>6} {'vel RMS':>8} {'x/y/z RMS m/s':>20} {'h RMS mm':>9} {'h max mm':>9}"
           f" {'legodo RMS':>10} {'legodo hmax':>11} {'upd ms p50/p99':>15}")
     for m in runs.values():
         xyz = "/".join(f"{v:.3f}" for v in m["vel_rms_xyz_mps"])
-        print(f"{m['motion']:<9} {m['duration_s']:>6.0f} {m['true_speed_mean_mps']:>6.2f} {m['vel_rms_mps']:>8.4f}"
+        print(f"{m['motion']:<18} {m['duration_s']:>6.0f} {m['true_speed_mean_mps']:>6.2f} {m['vel_rms_mps']:>8.4f}"
               f" {xyz:>20} {1e3 * m['height_err_rms_m']:>9.2f} {1e3 * m['height_err_max_m']:>9.2f}"
               f" {m['baseline_vel_rms_mps']:>10.4f} {1e3 * m['baseline_height_err_max_m']:>9.2f}mm"
               f" {m['update_ms_median']:>7.3f}/{m['update_ms_p99']:.3f}")
