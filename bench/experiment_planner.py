@@ -102,6 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--configs", default=",".join(c[0] for c in CONFIGS), help="comma-separated subset")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--runs-out", default="", help="append every finished run as one JSON line to this file")
     a = ap.parse_args(argv)
     wanted = set(a.configs.split(","))
     jobs = [(s, *c, a.time_limit) for c in CONFIGS if c[0] in wanted
@@ -111,6 +112,9 @@ def main(argv: list[str] | None = None) -> int:
     with ProcessPoolExecutor(max_workers=a.jobs) as ex:
         for i, r in enumerate(ex.map(_run, jobs, chunksize=max(1, len(jobs) // (8 * a.jobs)))):
             rows.append(r)
+            if a.runs_out:
+                with open(a.runs_out, "a") as fh:
+                    fh.write(json.dumps(r) + "\n")
             if (i + 1) % 10 == 0:
                 print(f"  {i + 1}/{len(jobs)} runs, {time.time() - t0:.0f} s", file=sys.stderr, flush=True)
     summary = summarise(rows)

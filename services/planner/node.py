@@ -69,6 +69,7 @@ class PlannerNode(Node):
             teleop=None if tc is None else (tc.v, tc.omega, tc.deadman, tc.estop), teleop_age_ms=self.teleop.age_ms())
         # compute + arbitrate
         d = self.core.release(inp)
+        self.last_decision = d
         # write
         self.out.put(CmdVel(header=Header(), v=d.v, omega=d.omega, stop=d.stop, mode=d.mode))
         st = d.plan
@@ -97,5 +98,9 @@ class PlannerNode(Node):
         return {"failed_solves": self.core.planner.failed_solves, **self.core.counts}
 
     def health_state(self) -> str:
-        c = self.core.counts
-        return "fallback" if self.core.planner.fails_in_row > 0 or c.get("stale_odometry") else "ok"
+        d = getattr(self, "last_decision", None)
+        if d is None:
+            return "ok"
+        if d.stop or d.mode == "fallback":
+            return "fallback"
+        return "degraded" if d.reason or self.core.planner.fails_in_row > 0 else "ok"
