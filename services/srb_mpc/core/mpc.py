@@ -17,7 +17,7 @@ from the previous solution. Baseline route: the same NLP (multiple shooting) thr
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np

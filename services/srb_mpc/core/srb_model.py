@@ -15,7 +15,7 @@ discretised with one explicit-midpoint (RK2) step of ``dt`` per knot (zero-order
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np

@@ -10,8 +10,7 @@ joints are held by a damped PD on the stand pose; every failure is counted.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
@@ -20,7 +19,7 @@ from services.srb_mpc.core import gait as G
 from services.srb_mpc.core.srb_model import rpy_to_matrix
 
 from .dynamics import Go2Dynamics, RobotTerms
-from .qp import NQ_DDOT, ProxsuiteWBCSolver, Task, WBCProblem, build_wbc_qp
+from .qp import ProxsuiteWBCSolver, Task, WBCProblem, build_wbc_qp
 
 __all__ = ["WBCConfig", "JointCommand", "PlanSample", "WholeBodyController", "sample_plan"]
 
