@@ -1,7 +1,8 @@
 """``tandem bench perception [--json]``: per-frame cost of KISS-ICP odometry, detection, total.
 
-Frames: the synthetic L1-like lab (deploy/scenarios/lab_gA.toml) along the eval loop,
-with the pattern density chosen so that a frame holds ~2,160 returns. Ours: validation,
+Frames: the sim bridge's L1 (2,160 rays per 10 Hz frame, mj_multiRay on the MuJoCo lab of
+deploy/scenarios/lab_gA.toml, kinematic base along the eval loop), generated before timing;
+``--lidar synthetic``: our analytic ray caster with ~2,160 returns per frame. Ours: validation,
 per-point deskew and KISS-ICP registration with the base_state guess (``odometry_step``),
 then ground/band/voxel/walls/DBSCAN/circle fits and the map update (``detection_step``).
 Baseline, same process, same frames: KISS-ICP's own pipeline ``KissICP.register_frame``
@@ -23,6 +24,26 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 __all__ = ["main"]
+
+
+class _F:
+    def __init__(self, points, time_offsets, sensor_in_base, period, prior):
+        self.points, self.time_offsets, self.sensor_in_base, self.period, self.prior = \
+            points, time_offsets, sensor_in_base, period, prior
+
+
+def _sim_frames(n: int):
+    from bench._perception_sim import sim_source
+    from deploy.scenario import load_scenario
+
+    sc = load_scenario("lab_gA")
+    ref, frames, _ = sim_source(sc, 1e9, 0.35)
+    out = []
+    for (pts, toff, sib, period, prior, _truth) in frames:
+        out.append(_F(np.array(pts), np.array(toff), np.array(sib), period, prior))
+        if len(out) >= n:
+            break
+    return sc, ref, out
 
 
 def _frames(n: int, target_points: int):
@@ -48,6 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="tandem bench perception", description=__doc__.split("\n")[0])
     ap.add_argument("--frames", type=int, default=200, help="frames to time (20 s of the loop)")
     ap.add_argument("--points", type=int, default=2160, help="target returns per frame")
+    ap.add_argument("--lidar", choices=["sim", "synthetic"], default="sim")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     from kiss_icp.kiss_icp import KissICP
@@ -57,10 +79,14 @@ def main(argv: list[str] | None = None) -> int:
     from services.perception.core.odometry import kiss_config
 
     print(f"generating {a.frames} frames ...", file=sys.stderr)
-    sc, traj, frames = _frames(a.frames, a.points)
+    if a.lidar == "sim":
+        sc, ref, frames = _sim_frames(a.frames)
+    else:
+        sc, traj, frames = _frames(a.frames, a.points)
+        ref = traj.prior(0.0)
     cfg = PerceptionConfig(odometry=OdometryCfg(start=tuple(sc.robot.start), max_num_threads=1))
     core = PerceptionCore(cfg)
-    core.set_reference(traj.prior(0.0))
+    core.set_reference(ref)
     t_odo, t_det, t_tot, t_base = [], [], [], []
     skip = cfg.odometry.bootstrap_frames
     for k, f in enumerate(frames):
@@ -96,6 +122,7 @@ def main(argv: list[str] | None = None) -> int:
         "frames_timed": len(t_tot),
         "target_total_median_ms": 25.0,
         "threads": 1,
+        "lidar": a.lidar,
     }
     if a.json:
         print(json.dumps(out))

@@ -101,11 +101,16 @@ def detect_in_band(pts: np.ndarray, current: np.ndarray, sensor_xy: np.ndarray, 
     pts = np.asarray(ds.points)
     cur = np.asarray(ds.colors)[:, 0] > 0
     p2 = pts[:, :2]
-    segs, on_wall = extract_wall_runs(p2, cfg.wall_inlier_distance, cfg.wall_min_inliers, cfg.wall_min_length,
-                                      cfg.wall_max_gap, cfg.wall_max_lines, cfg.wall_iterations, rng)
-    walls = segs if known_walls is None or len(known_walls) == 0 else np.vstack([segs, known_walls])
-    if len(walls):
-        on_wall |= point_segment_distance(p2, walls).min(axis=1) < cfg.wall_clearance
+    on_wall = np.zeros(len(p2), dtype=bool)
+    if known_walls is not None and len(known_walls):
+        on_wall = point_segment_distance(p2, known_walls).min(axis=1) < cfg.wall_clearance
+    free = np.flatnonzero(~on_wall)  # new walls are searched only among points off the known ones
+    segs, new_wall = extract_wall_runs(p2[free], cfg.wall_inlier_distance, cfg.wall_min_inliers,
+                                       cfg.wall_min_length, cfg.wall_max_gap, cfg.wall_max_lines,
+                                       cfg.wall_iterations, rng)
+    on_wall[free[new_wall]] = True
+    if len(segs):
+        on_wall |= point_segment_distance(p2, segs).min(axis=1) < cfg.wall_clearance
     low = pts[:, 2] <= cfg.band_max
     obst = (~on_wall) & low
     out.band_points = p2[low & cur]

@@ -137,22 +137,22 @@ class ObstacleMap:
                     break
 
     def _behind_wall(self, t: Track, sensor_xy: np.ndarray, segs: np.ndarray) -> bool:
-        """The track's centre lies on the far side of a known wall (line extended 0.5 m) from the sensor."""
-        for x0, y0, x1, y1 in segs:
-            a, b = np.array([x0, y0]), np.array([x1, y1])
-            L = float(np.linalg.norm(b - a))
-            if L < 1e-6:
-                continue
-            u = (b - a) / L
-            n = np.array([-u[1], u[0]])
-            s_sensor = float(n @ (sensor_xy - a))
-            s_track = float(n @ (t.centre - a))
-            along = float(u @ (t.centre - a))
-            if s_sensor * s_track < 0 and -0.5 <= along <= L + 0.5:
-                return True
-            if abs(s_track) < t.radius + self.det.wall_clearance and -0.5 <= along <= L + 0.5:
-                return True
-        return False
+        """The track's centre lies on the far side of a known wall (line extended 0.5 m) from
+        the sensor, or within radius + clearance of its line."""
+        a, b = segs[:, :2], segs[:, 2:]
+        L = np.linalg.norm(b - a, axis=1)
+        ok = L > 1e-6
+        if not ok.any():
+            return False
+        a, b, L = a[ok], b[ok], L[ok]
+        u = (b - a) / L[:, None]
+        n = np.stack([-u[:, 1], u[:, 0]], axis=1)
+        s_sensor = np.sum(n * (sensor_xy - a), axis=1)
+        s_track = np.sum(n * (t.centre - a), axis=1)
+        along = np.sum(u * (t.centre - a), axis=1)
+        within = (along >= -0.5) & (along <= L + 0.5)
+        hit = within & ((s_sensor * s_track < 0) | (np.abs(s_track) < t.radius + self.det.wall_clearance))
+        return bool(hit.any())
 
     def _drop(self, sensor_xy: np.ndarray) -> None:
         c = self.cfg
