@@ -119,6 +119,9 @@ def run_eval(scenario: str, distance: float = 20.0, speed: float = 0.35, noise: 
             log(f"frame {k}: odom err {math.hypot(res.odometry.x - x, res.odometry.y - y):.3f} m, "
                 f"{len(res.obstacles)} obstacles, {len(res.walls)} walls")
     frames_n = k + 1
+    # the base_state alone (the robot's own estimate), aligned like the odometry frame
+    bx, by, byaw = planar_from_matrix(core.odometry._align @ prior.matrix()) if prior is not None and \
+        core.odometry._align is not None else (float("nan"),) * 3
     ex, ey = res.odometry.x - prev[0], res.odometry.y - prev[1]
     pos_err = math.hypot(ex, ey)
     yaw_err = abs(math.degrees(wrap_angle(res.odometry.yaw - prev[2])))
@@ -145,6 +148,8 @@ def run_eval(scenario: str, distance: float = 20.0, speed: float = 0.35, noise: 
         "final_position_error_m": round(pos_err, 4),
         "drift_percent": round(100 * pos_err / max(travelled, 1e-9), 3),
         "yaw_drift_deg": round(yaw_err, 3),
+        "base_state_drift_percent": round(100 * math.hypot(bx - prev[0], by - prev[1]) / max(travelled, 1e-9), 3),
+        "base_state_yaw_drift_deg": round(abs(math.degrees(wrap_angle(byaw - prev[2]))), 3),
         "obstacles_within_4m": int(len(relevant)),
         "centre_error_cm_max": max(centre_err.values()) if centre_err else None,
         "radius_error_cm_max": max(radius_err.values()) if radius_err else None,

@@ -100,7 +100,7 @@ class DetectionCfg:
     radius_prior_weight: float = 1.0  # prior weight in "points" (residual^2 units)
     flat_ratio: float = 1.15  # line-fit RMS below this x the circle-fit RMS: a straight (wall) piece
     flat_min_span: float = 0.08  # ... when the cluster spans at least this [m]
-    collinear_support: int = 6  # other band points on a cluster's line (0.3-2 m away): a wall piece
+    collinear_support: int = 4  # 10 cm bins with band points on a cluster's line 0.3-2 m away: a wall piece
     min_span: float = 0.05  # clusters narrower than this are not fitted [m]
     max_cluster_extent: float = 0.9  # larger clusters are structure: wall segment or dropped [m]
     wall_inlier_distance: float = 0.05  # RANSAC line inlier distance [m]
