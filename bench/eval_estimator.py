@@ -67,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.json:
         print(json.dumps(out))
         return 0
-    print("go2_bridge estimator vs MuJoCo truth (after 1 s warm-up)")
+    print("go2_bridge estimator vs MuJoCo truth (after the warm-up: 1 s scripted, 3 s closed loop incl. stand-up)")
     if calib:
         print(f"foot compliance c calibrated on the sway: {calib['foot_compliance']:.3g} m/N ({calib['samples']} samples)")
     print(f"{'motion':<18} {'dur s':>6} {'speed':>6} {'vel RMS':>8} {'x/y/z RMS m/s':>20} {'h RMS mm':>9} {'h max mm':>9}"

@@ -49,6 +49,8 @@ class Go2BridgeConfig:
     foot_force_offset: float = 0.0
     contact_force_low: float = 5.0  # [N] (after scaling)
     contact_force_high: float = 30.0  # [N]
+    foot_compliance: float = 0.0  # foot sink per newton [m/N]; calibrate on the robot (docs/hardware.md)
+    touchdown_ramp_s: float = 0.02  # contact trust ramps in after touchdown [s]
 
     def dds(self) -> DdsConfig:
         return DdsConfig(domain_id=self.domain_id, interface=self.interface, loopback=self.loopback)
@@ -63,7 +65,8 @@ class Go2BridgeConfig:
                             deadman_button=self.remote_deadman, estop_combo=tuple(self.remote_estop.split("+")))
 
     def estimator(self) -> EstimatorConfig:
-        return EstimatorConfig(force_low=self.contact_force_low, force_high=self.contact_force_high)
+        return EstimatorConfig(force_low=self.contact_force_low, force_high=self.contact_force_high,
+                               foot_compliance=self.foot_compliance, touchdown_ramp_s=self.touchdown_ramp_s)
 
     def motors(self) -> MotorMap:
         try:

@@ -152,10 +152,10 @@ class MotionSwitcherServer:
         from cyclonedds.topic import Topic
 
         from .core.unitree_api import Request_, Response_
-        from .motion_switcher import REQUEST_TOPIC, RESPONSE_TOPIC
+        from .motion_switcher import REQUEST_TOPIC, RESPONSE_TOPIC, RPC_READER_QOS, RPC_WRITER_QOS
 
-        self.reader = DataReader(dp, Topic(dp, REQUEST_TOPIC, Request_))
-        self.writer = DataWriter(dp, Topic(dp, RESPONSE_TOPIC, Response_))
+        self.reader = DataReader(dp, Topic(dp, REQUEST_TOPIC, Request_), qos=RPC_READER_QOS)
+        self.writer = DataWriter(dp, Topic(dp, RESPONSE_TOPIC, Response_), qos=RPC_WRITER_QOS)
         self.requests = 0
 
     def serve(self, sport_active: bool) -> bool:

@@ -15,6 +15,7 @@ import itertools
 import sys
 import time
 
+from cyclonedds.core import Policy, Qos
 from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
@@ -25,13 +26,17 @@ __all__ = ["MotionSwitcherClient", "REQUEST_TOPIC", "RESPONSE_TOPIC", "main"]
 
 REQUEST_TOPIC = "rt/api/motion_switcher/request"
 RESPONSE_TOPIC = "rt/api/motion_switcher/response"
+# writers reliable (match any reader), readers best effort (match any writer); a few deep, so a
+# CheckMode written right after a ReleaseMode does not replace it in a reader's cache
+RPC_WRITER_QOS = Qos(Policy.Reliability.Reliable(max_blocking_time=100_000_000), Policy.History.KeepLast(32))
+RPC_READER_QOS = Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(32))
 _ids = itertools.count(int(time.time() * 1e3) % (1 << 40))
 
 
 class MotionSwitcherClient:
     def __init__(self, dp, period_s: float = 0.5, max_age_s: float = 1.5) -> None:
-        self.req = DataWriter(dp, Topic(dp, REQUEST_TOPIC, Request_))
-        self.rsp = DataReader(dp, Topic(dp, RESPONSE_TOPIC, Response_))
+        self.req = DataWriter(dp, Topic(dp, REQUEST_TOPIC, Request_), qos=RPC_WRITER_QOS)
+        self.rsp = DataReader(dp, Topic(dp, RESPONSE_TOPIC, Response_), qos=RPC_READER_QOS)
         self.period_s, self.max_age_s = period_s, max_age_s
         self.pending: dict[int, int] = {}  # request id -> api id
         self.mode_name: str | None = None  # last reported mode ("" = released)

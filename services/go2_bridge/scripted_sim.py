@@ -141,6 +141,40 @@ def _sway_targets(kin: LegKinematics, cfg: MotionCfg, t: float, q0: np.ndarray) 
     return leg_ik(kin, nom - off, q0, iters=4)
 
 
+def calibrate_foot_compliance(duration_s: float = 4.0) -> dict:
+    """Foot sink per newton of the simulated contact, from the scripted *sway* (not the trot).
+
+    Fits (foot sphere bottom height) = -c F + z0 over the stance samples of MuJoCo's touch
+    force and foot site height (both from the same forward pass). On the robot the same
+    figure comes from the rubber feet: measure the base height standing on four and on
+    three legs. Returns {"foot_compliance": c [m/N], "offset_m": z0, "samples": n}.
+    """
+    import mujoco
+
+    captured = []
+    from services.sim_bridge.core import SimCore
+
+    orig = SimCore.step
+
+    def step(self, low_cmd=None, cmd_vel=None):
+        out = orig(self, low_cmd, cmd_vel)
+        m, d = self.m, self.d
+        for i, leg in enumerate(("FR", "FL", "RR", "RL")):
+            sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"{leg}_foot")
+            captured.append((d.sensordata[self._touch_adr[i]], d.site_xpos[sid][2] - self.params.foot_radius))
+        return out
+
+    SimCore.step = step
+    try:
+        run_scripted(MotionCfg(motion="sway", duration_s=duration_s))
+    finally:
+        SimCore.step = orig
+    a = np.array(captured)
+    a = a[a[:, 0] > 5.0]
+    slope, z0 = np.polyfit(a[:, 0], a[:, 1], 1)
+    return {"foot_compliance": float(max(0.0, -slope)), "offset_m": float(z0), "samples": int(len(a))}
+
+
 def run_scripted(cfg: MotionCfg = MotionCfg(), est_cfg: EstimatorConfig = EstimatorConfig(),
                  progress=None) -> ScriptedRun:
     """Run one scripted motion in MuJoCo with the estimator on go2/low_state; metrics vs truth."""
@@ -239,36 +273,48 @@ def _nanrms(d: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum(d[ok] ** 2, axis=1))))
 
 
-def run_closed_loop_trot(duration_s: float = 60.0, speed: float = 0.3, est_cfg: EstimatorConfig = EstimatorConfig(),
-                         progress=None) -> ScriptedRun:
+def run_closed_loop_trot(duration_s: float = 60.0, speed: float = 0.3,
+                         est_cfgs: dict | None = None, progress=None) -> dict:
     """The locomotion stack's own trot (services.wbc.closed_loop: SimCore + SRB NMPC + WBC, in
-    process) at ``speed``; the estimator observes go2/low_state (the controllers use the sim's
-    base_state, so this measures the estimator, not the estimator in the loop)."""
+    process) at ``speed``; one estimator per entry of ``est_cfgs`` (name -> EstimatorConfig)
+    observes the same go2/low_state stream (the controllers use the sim's base_state, so this
+    measures the estimator, not the estimator in the loop). Returns name -> ScriptedRun."""
     from services.wbc.closed_loop import ClosedLoop
 
+    est_cfgs = est_cfgs or {"default": EstimatorConfig()}
     cl = ClosedLoop()
     kin = LegKinematics()
-    est = LinearKalmanEstimator(est_cfg, kin)
+    ests = {name: LinearKalmanEstimator(c, kin) for name, c in est_cfgs.items()}
     cfg = MotionCfg(motion="trot", duration_s=duration_s, speed=speed, warmup_s=3.0)
     n = int(round(duration_s / 0.002))
-    cols = {k: [] for k in ("t", "ep", "ev", "tp", "tv", "tr", "ff", "bv", "bh", "um")}
+    keys = ("ep", "ev", "tr", "bv", "bh", "um")
+    cols = {name: {k: [] for k in keys} for name in ests}
+    common = {k: [] for k in ("t", "tp", "tv", "ff")}
     for k in range(n):
         t = k * 0.002
         cl.step(speed if t >= 1.5 else 0.0, 0.0)
         ls, tr = cl.out.low_state, cl.out.truth
         if tr.fell:
             raise RuntimeError(f"the closed-loop trot fell at t = {t:.2f} s")
-        t_c = time.perf_counter()
-        e = est.update(EstimatorInput(ls.q, ls.dq, ls.imu_quat, ls.gyro, ls.accel, ls.foot_force))
-        for key, v in (("t", t + 0.002), ("ep", e.position), ("ev", e.lin_vel), ("tp", tr.position), ("tv", tr.lin_vel),
-                       ("tr", e.contact_trust), ("ff", ls.foot_force), ("bv", e.leg_odometry_vel),
-                       ("bh", e.leg_odometry_height), ("um", (time.perf_counter() - t_c) * 1e3)):
-            cols[key].append(np.array(v))
+        inp = EstimatorInput(ls.q, ls.dq, ls.imu_quat, ls.gyro, ls.accel, ls.foot_force)
+        for name, est in ests.items():
+            t_c = time.perf_counter()
+            e = est.update(inp)
+            c = cols[name]
+            for key, v in (("ep", e.position), ("ev", e.lin_vel), ("tr", e.contact_trust), ("bv", e.leg_odometry_vel),
+                           ("bh", e.leg_odometry_height), ("um", (time.perf_counter() - t_c) * 1e3)):
+                c[key].append(np.array(v))
+        for key, v in (("t", t + 0.002), ("tp", tr.position), ("tv", tr.lin_vel), ("ff", ls.foot_force)):
+            common[key].append(np.array(v))
         if progress is not None and k % 2500 == 0:
             progress(t)
-    a = {k: np.array(v) for k, v in cols.items()}
-    run = ScriptedRun(cfg, a["t"], a["ep"], a["ev"], a["tp"], a["tv"], a["tr"], a["ff"], a["bv"], a["bh"], a["um"])
-    run.metrics = metrics(run)
-    run.metrics["motion"] = "loco_trot"
-    run.metrics["height_err_mean_m"] = float(np.mean((run.est_pos - run.true_pos)[run.t >= cfg.warmup_s, 2]))
-    return run
+    cm = {k: np.array(v) for k, v in common.items()}
+    out = {}
+    for name in ests:
+        a = {k: np.array(v) for k, v in cols[name].items()}
+        run = ScriptedRun(cfg, cm["t"], a["ep"], a["ev"], cm["tp"], cm["tv"], a["tr"], cm["ff"], a["bv"], a["bh"], a["um"])
+        run.metrics = metrics(run)
+        run.metrics["motion"] = f"loco_trot[{name}]"
+        run.metrics["height_err_mean_m"] = float(np.mean((run.est_pos - run.true_pos)[run.t >= cfg.warmup_s, 2]))
+        out[name] = run
+    return out

@@ -70,3 +70,16 @@ def test_estimator_on_scripted_supported_trot_in_mujoco():
     assert 0.3 < m["stance_fraction"] < 0.8  # feet really lift off
     assert m["vel_rms_mps"] <= 0.05
     assert m["height_err_max_m"] <= 0.01
+
+
+def test_estimator_on_the_locomotion_stacks_closed_loop_trot():
+    from services.go2_bridge.core.estimator import EstimatorConfig
+    from services.go2_bridge.scripted_sim import calibrate_foot_compliance, run_closed_loop_trot
+
+    c = calibrate_foot_compliance(duration_s=3.0)["foot_compliance"]  # from the sway, not the trot
+    assert 1e-6 < c < 1e-3
+    runs = run_closed_loop_trot(7.0, 0.3, {"c": EstimatorConfig(foot_compliance=c)})
+    m = runs["c"].metrics
+    assert m["true_speed_mean_mps"] > 0.2
+    assert m["vel_rms_mps"] <= 0.05
+    assert m["height_err_max_m"] <= 0.01

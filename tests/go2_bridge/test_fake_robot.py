@@ -86,19 +86,22 @@ def test_round_trip_sport_mode_malformed_stale_damping(tmp_path):
     d = Driver(b)
     try:
         assert d.run("wait", until=armed), d.rec[-1][3].decision.reason if d.rec else "no ticks"
-        d.run("cmd", seconds=1.0, commanding=True)
-        d.run("stale", seconds=0.5)
+        near = lambda r: r.low_state is not None and np.abs(r.low_state.q - Q_TARGET).max() < 0.05  # noqa: E731
+        assert d.run("cmd", until=near, commanding=True)  # the PD command reached the fake's joints
+        d.run("cmd", seconds=0.2, commanding=True)
+        assert d.run("stale", until=lambda r: r.decision.reason.startswith("go2/low_cmd stale"))
+        d.run("stale", seconds=0.2)
     finally:
         b.close()
         r = _report(p, rep)
     # every command the robot saw is well formed, and none came while the sport service ran
-    assert r["violations"] == {} and r["lowcmd_received"] == r["lowcmd_valid"] > 100
+    assert r["violations"] == {} and r["lowcmd_received"] == r["lowcmd_valid"] > 0
     assert r["first_lowcmd_s"] >= r["sport_released_at_s"]
     assert r["lowcmd_active"] > 0 and r["lowcmd_damping"] > 0
     assert r["lowcmd_writers_seen"] == 1  # positive control for the dry-run test's discovery check
     assert np.abs(np.array(r["final_q"]) - Q_TARGET).max() < 0.1  # the PD command reached the joints
     h = b.health()
-    assert h["state_malformed"] > 0 and h["state_samples"] > 100
+    assert h["state_malformed"] > 0 and h["state_samples"] > 0
     assert any("sport mode not released" in x[3].decision.reason for x in d.rec if x[0] == "wait")
     assert d.modes("cmd")[-1] == Mode.ACTIVE
     # stale low_cmd (> 50 ms) -> damping, never active; fresh -> active

@@ -82,7 +82,9 @@ def test_bridge_round_trip_through_zenoh(tmp_path):
                 pub.put(encode(LowCmd(header=Header(stamp_ns=time.time_ns(), seq=seq, source="test"), q=Q_TARGET,
                                       dq=np.zeros(12), kp=np.full(12, 20.0), kd=np.full(12, 1.0), tau=np.zeros(12))))
                 seq += 1
-                if time.time() - t0 > 1.0 and health_mode() == "active":
+                with lock:
+                    near = bool(got["low"]) and np.abs(np.array(got["low"][-1].q) - Q_TARGET).max() < 0.1
+                if time.time() - t0 > 1.0 and near and health_mode() == "active":
                     break
                 time.sleep(0.002)
             with lock:

@@ -12,16 +12,22 @@ a = R a_imu + g (the IMU's specific force rotated to the world, plus gravity).
 Measurements per foot i (28 in all):
   p_i - p = R r_i                             (kinematic foot position, 3)
   v      = -R (omega x r_i + dr_i/dt)         (stance foot does not move, 3)
-  p_i,z  = ground height                      (stance foot on flat ground, 1)
+  p_i,z  = ground height - c F_i              (stance foot on flat ground, sunk by c F_i, 1)
 where r_i is the contact point of the foot sphere (centre minus radius along world down,
 expressed in the base frame) and dr_i/dt the velocity of the calf's material point there
 (so a rolling foot is not mistaken for base motion).
 
 Contact detection: each foot's trust t_i in [0, 1] rises smoothly from ``force_low`` to
-``force_high`` of its foot force; a foot with low trust gets its process noise multiplied
+``force_high`` of its foot force, and over ``touchdown_ramp_s`` after a touchdown (impacts
+slip); a foot with low trust gets its process noise multiplied
 by ``swing_noise_factor`` (its stored point is free to move) and its measurement noise
 by 1 + (1 - t_i) * swing_noise_factor, and its velocity and height measurements are
 blended towards the prediction, as in the Cheetah estimator.
+
+Foot compliance (``foot_compliance`` c [m/N], 0 = rigid): a loaded foot sinks by c F (the
+rubber foot on the robot, the soft contact in MuJoCo: 4-5 mm at trot loads), so the stance
+height measurement is ground - c F_i and each foot's implied base velocity gets -c dF_i/dt
+in z.
 """
 
 from __future__ import annotations
@@ -53,10 +59,14 @@ class EstimatorConfig:
     force_low: float = 5.0  # foot force at which trust starts rising [foot_force units]
     force_high: float = 30.0  # foot force of full trust [foot_force units]
     ground_height: float = 0.0  # world z of the flat ground [m]
+    foot_compliance: float = 0.0  # foot/ground sink per newton of foot force [m/N] (stance height = ground - c F)
+    touchdown_ramp_s: float = 0.02  # trust ramps in over this long after a touchdown (impacts slip) [s]
     foot_radius: float = 0.022  # [m]
     initial_height: float | None = None  # None: from kinematics at the first update
 
     def __post_init__(self) -> None:
+        if self.foot_compliance < 0:
+            raise ValueError(f"foot_compliance must be >= 0, got {self.foot_compliance}")
         if self.dt <= 0 or not 0 <= self.force_low < self.force_high:
             raise ValueError("need dt > 0 and 0 <= force_low < force_high")
         for k in ("process_noise_p", "process_noise_v", "process_noise_foot", "sensor_noise_p_foot",
@@ -135,6 +145,8 @@ class LinearKalmanEstimator:
         self.P = np.eye(n) * 100.0
         self.initialised = False
         self.updates = 0
+        self._in_contact_s = np.full(4, 1e9)  # time in contact per foot [s]
+        self._force_prev = None
 
     def reset(self) -> None:
         self.x[:] = 0.0
@@ -152,8 +164,15 @@ class LinearKalmanEstimator:
             raise EstimatorError(f"estimator input imu_quat: norm {n:.3f} is not a rotation")
 
     def contact_trust(self, foot_force: np.ndarray) -> np.ndarray:
-        s = np.clip((np.asarray(foot_force, float) - self.cfg.force_low) / (self.cfg.force_high - self.cfg.force_low), 0, 1)
-        return s * s * (3 - 2 * s)  # smoothstep
+        """Per-foot trust in [0, 1] from the foot force (and the time since touchdown, if configured)."""
+        f = np.asarray(foot_force, float)
+        s = np.clip((f - self.cfg.force_low) / (self.cfg.force_high - self.cfg.force_low), 0, 1)
+        trust = s * s * (3 - 2 * s)  # smoothstep
+        if self.cfg.touchdown_ramp_s > 0:
+            self._in_contact_s = np.where(f > self.cfg.force_low, self._in_contact_s + self.cfg.dt, 0.0)
+            r = np.clip(self._in_contact_s / self.cfg.touchdown_ramp_s, 0, 1)
+            trust = trust * r * r * (3 - 2 * r)
+        return trust
 
     def update(self, inp: EstimatorInput) -> BaseEstimate:
         self._check(inp)
@@ -170,6 +189,11 @@ class LinearKalmanEstimator:
         trust = self.contact_trust(inp.foot_force)
         p_rel_w = r_c @ R.T  # (4, 3) R r_i
         dp_rel_w = -((np.cross(omega, r_c) + dr_c) @ R.T)  # base velocity implied by each foot
+        force = np.maximum(0.0, np.asarray(inp.foot_force, float))
+        if cfg.foot_compliance > 0 and self._force_prev is not None:
+            # the contact point sinks at -c dF/dt: the base moves with it
+            dp_rel_w[:, 2] -= cfg.foot_compliance * (force - self._force_prev) / cfg.dt
+        self._force_prev = force
 
         if not self.initialised:
             h = cfg.initial_height
@@ -194,7 +218,8 @@ class LinearKalmanEstimator:
             Rd[24 + i] *= 1.0 + s * cfg.swing_noise_factor
             y[3 * i:3 * i + 3] = -p_rel_w[i]
             y[12 + 3 * i:15 + 3 * i] = (1.0 - trust[i]) * v0 + trust[i] * dp_rel_w[i]
-            y[24 + i] = (1.0 - trust[i]) * x[8 + 3 * i] + trust[i] * (cfg.ground_height)
+            z_ground = cfg.ground_height - cfg.foot_compliance * max(0.0, float(inp.foot_force[i]))
+            y[24 + i] = (1.0 - trust[i]) * x[8 + 3 * i] + trust[i] * z_ground
         P = self.A @ self.P @ self.A.T + np.diag(Qd)
         C = self.C
         S = C @ P @ C.T + np.diag(Rd)
