@@ -93,6 +93,8 @@ class SharedAutonomyPlanner:
         self.failed_solves = 0
         self.takeover_left = 0
         self.lam_last: float | None = None
+        self.hard_dropped = False
+        self.hard_dropped_count = 0
 
     @property
     def n_decision_variables(self) -> int:
@@ -116,21 +118,24 @@ class SharedAutonomyPlanner:
                 w[self.L.x_index(k).start + 2] += turns
         return w
 
-    def solve(self, x0, goal, obstacles, lam: float, w0=None, iters=None) -> tuple[SolveResult, np.ndarray, tuple]:
+    def solve(self, x0, goal, obstacles, lam: float, w0=None, iters=None,
+              hard: bool = True) -> tuple[SolveResult, np.ndarray, tuple]:
         """One solve of (13) at x(t) with the current theta-hat; returns (result, p, bounds)."""
         x0 = np.asarray(x0, float)
         obs = np.asarray(obstacles, float).reshape(-1, 3) if np.size(obstacles) else np.zeros((0, 3))
         xref = reference_trajectory(x0, goal, self.cfg)
         p = self.prob.pack_params(x0, self.theta, goal, lam, obs, xref)
         _, active = pack_obstacles(obs, self.L.n_obs)
-        bounds = self.prob.bounds(x0, active, lam)
+        bounds = self.prob.bounds(x0, active, lam if hard else 0.0)
         if w0 is None:
             w0, n_it = self._warm_start(x0, goal, obs, lam)
         else:
             n_it = iters or self.cfg.sqp_iters
         if iters is not None:
             n_it = iters
-        if isinstance(self.solver, (RtiSolver, NativeRtiSolver)):
+        if isinstance(self.solver, NativeRtiSolver):
+            res = self.solver.iterate(w0, p, *bounds, iters=n_it, tol=1e-6 if n_it > 1 else 0.0, hard=hard)
+        elif isinstance(self.solver, RtiSolver):
             res = self.solver.iterate(w0, p, *bounds, iters=n_it, tol=1e-6 if n_it > 1 else 0.0)
         else:
             res = self.solver.solve(w0, p, *bounds)
@@ -152,7 +157,23 @@ class SharedAutonomyPlanner:
         self.lam_last = lam
         if iters is not None and self.w_prev is None:
             iters = None
-        res, p, bounds = self.solve(x, goal, obs, lam, iters=iters)
+        if self.fails_in_row >= 3:  # stuck: restart the iteration from a fresh rollout
+            w0 = initial_guess(cfg, self.L, x, self.theta, goal, obs, lam)
+            res, p, bounds = self.solve(x, goal, obs, lam, w0=w0, iters=10)
+        else:
+            res, p, bounds = self.solve(x, goal, obs, lam, iters=iters)
+        self.hard_dropped = False
+        if not res.success and cfg.hard_barrier and lam > 0:
+            # the inner barrier made the predicted problem infeasible (the predicted human cannot be
+            # kept out with lambda authority): solve this tick with the paper's constraints only; the
+            # command guard still keeps the *applied* command outside the inner radius
+            w0 = self.w_iter if self.w_iter is not None else None
+            if w0 is not None:
+                w0 = self._rewrap(shift_solution(self.L, w0), x)
+            res, p, bounds = self.solve(x, goal, obs, lam, w0=w0, iters=max(cfg.sqp_iters, 2) if w0 is not None else None,
+                                        hard=False)
+            self.hard_dropped = res.success
+            self.hard_dropped_count += int(res.success)
         ok = res.success and np.isfinite(res.w).all() and res.violation <= cfg.max_violation
         if res.success and np.isfinite(res.w).all():
             self.w_iter = res.w  # the RTI iterate carries on even when not applied

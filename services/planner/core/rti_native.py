@@ -88,7 +88,8 @@ class NativeRtiSolver:
         self.retries = 0
         self.last_violation = 0.0
 
-    def iterate(self, w, p, lbw, ubw, lbg, ubg, iters: int = 1, tol: float = 0.0, check: bool = False) -> SolveResult:
+    def iterate(self, w, p, lbw, ubw, lbg, ubg, iters: int = 1, tol: float = 0.0, check: bool = False,
+                hard: bool = True) -> SolveResult:
         """``iters`` GN-SQP steps from ``w`` at parameters ``p`` (bounds as built by NmpcProblem.bounds).
 
         The bounds are implied by p (x_0 = x(t), U^R, live obstacle rows); ``check`` re-evaluates
@@ -102,7 +103,7 @@ class NativeRtiSolver:
         xref = np.ascontiguousarray(p[11 + 4 * n:])
         x0 = np.ascontiguousarray(p[0:3])
         active = pc[8 + 3 * n:8 + 4 * n] > 0.5
-        rows = [active] + ([active & (p[10] > 0)] if L.hard else [])
+        rows = [active] + ([active & (p[10] > 0) & hard] if L.hard else [])
         rows = np.concatenate(rows).astype(np.int32)
         w_start = w.copy()
         base = self.weights[13:15].copy()
