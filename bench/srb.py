@@ -5,6 +5,7 @@ by the planner in an in-process MuJoCo closed loop (stand-up, trot with (v, omeg
 Both solvers then replay the same sequence in order, each warm-started from its own previous
 solution, on one core. The baseline solves the same NLP (multiple shooting) with IPOPT to
 convergence; ``cost_gap`` says how far our one SQP iteration per call is from its optimum.
+``median_ms``/``p99_ms`` are wall time; ``cpu_*`` thread CPU time (not inflated by preemption).
 """
 
 from __future__ import annotations
@@ -61,17 +62,21 @@ def main(argv: list[str] | None = None) -> int:
     base = IpoptSRB(cfg, params)
     t_ours, t_base, costs_o, costs_b, fails_o, fails_b, du = [], [], [], [], 0, 0, []
     nb = min(args.baseline_calls, len(problems))
-    sols_o = []
+    sols_o, c_ours, c_base = [], [], []
     for p in problems:
+        c0 = time.thread_time()
         t0 = time.perf_counter()
         s = ours.solve(*p)
         t_ours.append(1e3 * (time.perf_counter() - t0))
+        c_ours.append(1e3 * (time.thread_time() - c0))
         fails_o += not s.found
         sols_o.append(s)
     for i, p in enumerate(problems[:nb]):
+        c0 = time.thread_time()
         t0 = time.perf_counter()
         s = base.solve(*p)
         t_base.append(1e3 * (time.perf_counter() - t0))
+        c_base.append(1e3 * (time.thread_time() - c0))
         fails_b += not s.found
         costs_b.append(s.cost)
         costs_o.append(sols_o[i].cost)
@@ -86,6 +91,9 @@ def main(argv: list[str] | None = None) -> int:
         "baseline_median_ms": float(np.median(t_base)),
         "baseline_p99_ms": float(np.percentile(t_base, 99)),
         "ratio": float(np.median(t_base) / np.median(t_ours)),
+        "cpu_median_ms": float(np.median(c_ours)),
+        "cpu_p99_ms": float(np.percentile(c_ours, 99)),
+        "baseline_cpu_median_ms": float(np.median(c_base)),
         "calls": int(len(problems)),
         "baseline_calls": int(nb),
         "failures": int(fails_o),
@@ -108,6 +116,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{'':24}{'median ms':>10}{'p99 ms':>10}{'fails':>7}")
         print(f"{'ours (RTI-SQP+proxsuite)':24}{out['median_ms']:10.3f}{out['p99_ms']:10.3f}{fails_o:7d}")
         print(f"{'IPOPT (baseline)':24}{out['baseline_median_ms']:10.3f}{out['baseline_p99_ms']:10.3f}{fails_b:7d}")
+        print(f"thread CPU time (excludes preemption): ours median {out['cpu_median_ms']:.3f} / p99 {out['cpu_p99_ms']:.3f} ms, "
+              f"IPOPT median {out['baseline_cpu_median_ms']:.1f} ms")
         print(f"ratio baseline/ours: {out['ratio']:.1f}x; cost gap to IPOPT: median {100 * out['cost_gap_median']:.2f} %, "
               f"p90 {100 * out['cost_gap_p90']:.2f} %")
     return 0

@@ -5,7 +5,8 @@ Inputs are real: the (state, plan) pairs the WBC met in an in-process MuJoCo clo
 sequence in order on one core; they differ only in the QP solver (ours: proxsuite dense,
 warm-started per contact pattern; baseline: OSQP on the same QP, warm-started by nothing but
 its own defaults, polished, same tolerance). ``median_ms`` is the whole tick (Pinocchio terms,
-tasks, QP build and solve, PD targets); ``qp_*`` keys are the solver call alone.
+tasks, QP build and solve, PD targets) in wall time; ``cpu_*`` the same in thread CPU time
+(what a shared, preempting machine does not inflate); ``qp_*`` keys are the solver call alone.
 """
 
 from __future__ import annotations
@@ -49,13 +50,15 @@ def _replay(calls, solver) -> tuple[np.ndarray, np.ndarray, int, list]:
         return r
 
     wbc.solver.solve = timed
-    tick_ms, taus = [], []
+    tick_ms, cpu_ms, taus = [], [], []
     for (t, q, v, plan) in calls:
+        c0 = time.thread_time()
         t0 = time.perf_counter()
         cmd = wbc.compute(t, q, v, plan)
         tick_ms.append(1e3 * (time.perf_counter() - t0))
+        cpu_ms.append(1e3 * (time.thread_time() - c0))
         taus.append(cmd.tau)
-    return np.array(tick_ms), np.array(qp_ms), wbc.failures, taus
+    return np.array(tick_ms), np.array(qp_ms), wbc.failures, taus, np.array(cpu_ms)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -72,8 +75,8 @@ def main(argv: list[str] | None = None) -> int:
 
     print(f"recording {args.duration:.1f} s of closed-loop WBC ticks ...", file=sys.stderr)
     calls = _record(args.duration)
-    tick_o, qp_o, fail_o, tau_o = _replay(calls, ProxsuiteWBCSolver())
-    tick_b, qp_b, fail_b, tau_b = _replay(calls, OsqpWBCSolver())
+    tick_o, qp_o, fail_o, tau_o, cpu_o = _replay(calls, ProxsuiteWBCSolver())
+    tick_b, qp_b, fail_b, tau_b, cpu_b = _replay(calls, OsqpWBCSolver())
     dtau = np.max(np.abs(np.array(tau_o) - np.array(tau_b)), axis=1)
     out = {
         "median_ms": float(np.median(tick_o)),
@@ -87,6 +90,10 @@ def main(argv: list[str] | None = None) -> int:
         "baseline_qp_median_ms": float(np.median(qp_b)),
         "baseline_qp_p99_ms": float(np.percentile(qp_b, 99)),
         "qp_ratio": float(np.median(qp_b) / np.median(qp_o)),
+        "cpu_median_ms": float(np.median(cpu_o)),
+        "cpu_p99_ms": float(np.percentile(cpu_o, 99)),
+        "baseline_cpu_median_ms": float(np.median(cpu_b)),
+        "baseline_cpu_p99_ms": float(np.percentile(cpu_b, 99)),
         "ticks": int(len(calls)),
         "failures": int(fail_o),
         "baseline_failures": int(fail_b),
@@ -104,6 +111,8 @@ def main(argv: list[str] | None = None) -> int:
               f"{out['qp_p99_ms']:9.3f}{fail_o:7d}")
         print(f"{'OSQP (baseline)':22}{out['baseline_median_ms']:10.3f}{out['baseline_p99_ms']:10.3f}"
               f"{out['baseline_qp_median_ms']:9.3f}{out['baseline_qp_p99_ms']:9.3f}{fail_b:7d}")
+        print(f"thread CPU time per tick (excludes preemption): ours median {out['cpu_median_ms']:.3f} / p99 "
+              f"{out['cpu_p99_ms']:.3f} ms, OSQP {out['baseline_cpu_median_ms']:.3f} / {out['baseline_cpu_p99_ms']:.3f} ms")
         print(f"ratio baseline/ours: tick {out['ratio']:.2f}x, QP {out['qp_ratio']:.2f}x; "
               f"median |tau_ours - tau_osqp|_max = {out['tau_diff_median_Nm']:.3g} N*m")
     return 0
