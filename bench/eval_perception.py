@@ -10,7 +10,8 @@ with the base_state at the frame end as its prior. Figures (issue 6, item 3):
   the published map at the end of the run against the scenario
 * missed: obstacles not published within 2 frames of the frame they were first within
   4 m and visible (>= 3 returns on them): latency 0, 1 or 2 frames is in time
-* false_obstacles: distinct published track ids never within 0.3 m of a real obstacle
+* false_obstacles: distinct track ids published at some frame while farther than 0.3 m
+  from every real obstacle
 """
 
 from __future__ import annotations
@@ -68,7 +69,7 @@ def synthetic_source(sc, distance: float, speed: float, noise: float):
 
 
 def run_eval(scenario: str, distance: float = 20.0, speed: float = 0.35, noise: float = 0.01,
-             source: str = "synthetic", cfg: PerceptionConfig | None = None, log=None) -> dict:
+             source: str = "sim", cfg: PerceptionConfig | None = None, log=None, seed: int = 0) -> dict:
     sc = load_scenario(scenario)
     cfg = cfg or PerceptionConfig(odometry=OdometryCfg(start=tuple(sc.robot.start)))
     cfg.odometry.start = tuple(sc.robot.start)
@@ -78,7 +79,7 @@ def run_eval(scenario: str, distance: float = 20.0, speed: float = 0.35, noise: 
     else:
         from bench._perception_sim import sim_source  # noqa: PLC0415
 
-        ref, frames, desc = sim_source(sc, distance, speed)
+        ref, frames, desc = sim_source(sc, distance, speed, seed=seed)
     core.set_reference(ref)
     obs = sc.obstacles_array()
     first_visible = np.full(len(obs), -1)
@@ -176,9 +177,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lidar", choices=["sim", "synthetic"], default="sim",
                     help="sim: the sim bridge core (default); synthetic: our analytic ray caster")
     ap.add_argument("--noise", type=float, default=0.01, help="synthetic range noise 1-sigma [m]")
+    ap.add_argument("--seed", type=int, default=0, help="sim bridge noise seed (LiDAR, estimator)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
-    r = run_eval(a.scenario, a.distance, a.speed, a.noise, a.lidar, log=lambda s: print(s, file=sys.stderr))
+    r = run_eval(a.scenario, a.distance, a.speed, a.noise, a.lidar, log=lambda s: print(s, file=sys.stderr),
+                 seed=a.seed)
     if a.json:
         print(json.dumps(r))
     else:

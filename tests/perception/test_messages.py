@@ -1,0 +1,33 @@
+"""The node's outputs encode and decode through the wire codec (dtypes, shapes, finiteness)."""
+
+import numpy as np
+
+from services.perception.core import PerceptionCore
+from services.perception.node import obstacles_message, odometry_message
+from services.perception.synthetic import simulate_frame
+from shared_msgs import Obstacles, Odometry, decode, encode
+
+from .conftest import make_cfg
+
+
+def test_outputs_round_trip(scene, straight):
+    core = PerceptionCore(make_cfg((straight.x[0], straight.y[0], straight.yaw[0])))
+    core.set_reference(straight.prior(0.0))
+    for k in range(6):
+        f = simulate_frame(scene, straight, k)
+        res = core.process(f.points, f.time_offsets, f.sensor_in_base, f.period, f.prior)
+    o = decode(encode(odometry_message(res)), Odometry)
+    assert abs(o.x - res.odometry.x) < 1e-12 and o.covariance.shape == (3, 3)
+    ob = decode(encode(obstacles_message(res)), Obstacles)
+    assert len(ob.centres) == len(res.obstacles) > 0
+    assert ob.walls.shape[1] == 4 and len(ob.walls) > 0
+    assert np.all((ob.confidence > 0) & (ob.confidence <= 1))
+    assert len(set(ob.ids.tolist())) == len(ob.ids)
+
+
+def test_degraded_output_still_encodes(scene, straight):
+    core = PerceptionCore(make_cfg((straight.x[0], straight.y[0], straight.yaw[0])))
+    res = core.process(np.zeros((0, 3), np.float32), np.zeros(0, np.float32), np.array([0, 0, 0, 1.0, 0, 0, 0]), 0.1, None)
+    o = decode(encode(odometry_message(res)), Odometry)
+    assert o.degraded and np.isfinite(o.covariance).all()
+    assert len(decode(encode(obstacles_message(res)), Obstacles).centres) == 0
