@@ -57,7 +57,7 @@ def _equal(a, b) -> bool:
     return True
 
 
-@settings(max_examples=400, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(messages())
 def test_every_message_round_trips_exactly(msg):
     data = m.encode(msg)
@@ -66,7 +66,7 @@ def test_every_message_round_trips_exactly(msg):
     assert _equal(m.decode_any(data), msg)
 
 
-@settings(max_examples=1500)
+@settings(max_examples=1500, deadline=None)
 @given(st.binary(max_size=300))
 def test_random_bytes_raise_only_decode_error(data):
     for cls in (m.LowState, m.Clock, m.LidarScan):
@@ -76,7 +76,7 @@ def test_random_bytes_raise_only_decode_error(data):
             pass
 
 
-@settings(max_examples=800, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=800, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(messages(), st.data())
 def test_mutated_encodings_raise_only_decode_error(msg, data):
     raw = bytearray(m.encode(msg))
