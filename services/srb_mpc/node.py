@@ -97,12 +97,20 @@ class SrbMpcNode(Node):
         self.low = self.latest(topics.LOW_STATE, max_age_ms=50.0)
         self.base = self.latest(topics.BASE_STATE, max_age_ms=50.0)
         self.cmd = self.latest(topics.CMD_VEL, max_age_ms=cfg.cmd_timeout_ms)
+        # DESIGN safety: the joystick's e-stop goes straight to a stand, whatever the planner says
+        self.teleop = self.latest(topics.TELEOP_COMMAND)
+        self.estops = 0
         self.out = self.publisher(topics.LOCO_PLAN)
         self._last_t: float | None = None
         self.solve_ms = 0.0
         self.stale_cmd = 0
 
     def _command(self, t: float) -> tuple[float, float]:
+        tc = self.teleop.get()
+        if tc is not None and tc.estop:
+            self.estops += 1
+            self.planner.request_stand()
+            return 0.0, 0.0
         if self.cmd_steps:
             v = w = 0.0
             for (ti, vi, wi) in self.cmd_steps:
@@ -143,4 +151,4 @@ class SrbMpcNode(Node):
 
     def health_detail(self) -> dict:
         return {"srb_failures": self.planner.failures, "solve_ms": round(self.solve_ms, 3),
-                "gait_mode": self.planner.gait.mode, "stale_cmd_releases": self.stale_cmd}
+                "gait_mode": self.planner.gait.mode, "stale_cmd_releases": self.stale_cmd, "estop_releases": self.estops}
