@@ -19,7 +19,7 @@ import json
 import sys
 
 from services.go2_bridge.core.estimator import EstimatorConfig
-from services.go2_bridge.scripted_sim import MotionCfg, calibrate_foot_compliance, run_closed_loop_trot, run_scripted
+from services.go2_bridge.scripted_sim import MotionCfg, calibrate_foot_compliance, run_closed_loop_trot, run_estimator_in_the_loop, run_scripted
 
 __all__ = ["main"]
 
@@ -29,6 +29,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--trot-s", type=float, default=60.0, help="trot duration [s]")
     p.add_argument("--sway-s", type=float, default=20.0, help="sway duration [s]")
     p.add_argument("--loco-s", type=float, default=30.0, help="closed-loop trot of the locomotion stack [s] (0: skip)")
+    p.add_argument("--in-loop-s", type=float, default=20.0,
+                   help="closed-loop trot with the controllers on the estimator's base_state [s] (0: skip)")
     p.add_argument("--speed", type=float, default=0.3, help="trot speed [m/s]")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", action="store_true")
@@ -50,7 +52,15 @@ def main(argv: list[str] | None = None) -> int:
         rs = run_closed_loop_trot(a.loco_s, a.speed, cfgs, progress=lambda t: print(f"  t = {t:.0f} s", file=sys.stderr))
         for name, r in rs.items():
             runs[r.metrics["motion"]] = r.metrics
-    head = runs.get("loco_trot[c=sway]") or runs.get("trot") or next(iter(runs.values()))
+    in_loop = None
+    if a.in_loop_s > 0:
+        c = (calib or calibrate_foot_compliance())["foot_compliance"]
+        print(f"[eval estimator] estimator in the loop {a.in_loop_s:.0f} s ...", file=sys.stderr)
+        in_loop = run_estimator_in_the_loop(a.in_loop_s, a.speed, EstimatorConfig(foot_compliance=c))
+    head = runs.get("loco_trot[c=sway]") or runs.get("trot") or next(iter(runs.values()), None)
+    if head is None:
+        print("tandem eval estimator: every motion was skipped (give --loco-s, --trot-s or --sway-s > 0)", file=sys.stderr)
+        return 2
     out = {
         "headline": f"{head['motion']}: velocity RMS error [m/s]",
         "vel_rms_mps": head["vel_rms_mps"],
@@ -62,6 +72,7 @@ def main(argv: list[str] | None = None) -> int:
         "targets": {"vel_rms_mps": 0.05, "height_err_m": 0.01},
         "meets_targets": all(m["vel_rms_mps"] <= 0.05 and m["height_err_max_m"] <= 0.01 for m in runs.values()),
         "foot_compliance_calibration": calib,
+        "estimator_in_loop": in_loop,
         "runs": runs,
     }
     if a.json:
@@ -78,6 +89,11 @@ def main(argv: list[str] | None = None) -> int:
               f" {xyz:>20} {1e3 * m['height_err_rms_m']:>9.2f} {1e3 * m['height_err_max_m']:>9.2f}"
               f" {m['baseline_vel_rms_mps']:>10.4f} {1e3 * m['baseline_height_err_max_m']:>9.2f}mm"
               f" {m['update_ms_median']:>7.3f}/{m['update_ms_p99']:.3f}")
+    if in_loop:
+        print(f"estimator in the loop ({in_loop['duration']:.0f} s, controllers on go2/base_state from the estimator):"
+              f" fell {in_loop['fell']}, mean v {in_loop['mean_v']:.3f} m/s, cycle-averaged v RMS error vs command"
+              f" {in_loop['v_rms_error']:.4f} m/s; estimator vel RMS {in_loop['est_vel_rms_mps']:.4f} m/s,"
+              f" h max {1e3 * in_loop['est_height_err_max_m']:.2f} mm")
     print(f"targets: velocity RMS <= 0.05 m/s, height error <= 1 cm: {'met' if out['meets_targets'] else 'NOT met'}")
     return 0
 

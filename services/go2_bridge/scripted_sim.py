@@ -318,3 +318,44 @@ def run_closed_loop_trot(duration_s: float = 60.0, speed: float = 0.3,
         run.metrics["height_err_mean_m"] = float(np.mean((run.est_pos - run.true_pos)[run.t >= cfg.warmup_s, 2]))
         out[name] = run
     return out
+
+
+def run_estimator_in_the_loop(duration_s: float = 20.0, speed: float = 0.3,
+                              est_cfg: EstimatorConfig = EstimatorConfig()) -> dict:
+    """The locomotion stack's closed-loop trot with the controllers on **this estimator's**
+    go2/base_state instead of the sim's (what the robot does). Returns the loop's metrics plus
+    the estimator's errors against truth."""
+    from shared_msgs.go2 import BaseState
+    from services.wbc.closed_loop import ClosedLoop, LoopConfig
+
+    cl = ClosedLoop()
+    est = LinearKalmanEstimator(est_cfg, LegKinematics())
+    errs = []
+    orig = cl.core.step
+
+    def feed(ls):
+        return est.update(EstimatorInput(ls.q, ls.dq, ls.imu_quat, ls.gyro, ls.accel, ls.foot_force))
+
+    def step(low_cmd=None, cmd_vel=None):
+        o = orig(low_cmd, cmd_vel)
+        e = feed(o.low_state)
+        o.base_state = BaseState(header=o.base_state.header, position=e.position, quat=e.quat, lin_vel=e.lin_vel,
+                                 ang_vel=e.ang_vel, source="estimator")
+        errs.append((o.t_ns * 1e-9, *(e.lin_vel - o.truth.lin_vel), e.position[2] - o.truth.position[2]))
+        return o
+
+    cl.core.step = step
+    e0 = feed(cl.out.low_state)
+    cl.out.base_state = BaseState(header=cl.out.base_state.header, position=e0.position, quat=e0.quat,
+                                  lin_vel=e0.lin_vel, ang_vel=e0.ang_vel, source="estimator")
+    res = cl.run(LoopConfig(duration=duration_s, v=speed))
+    m = res.metrics()
+    a = np.array(errs)
+    a = a[a[:, 0] >= 3.0]
+    m.update({
+        "motion": "estimator_in_loop",
+        "est_vel_rms_mps": float(np.sqrt(np.mean(np.sum(a[:, 1:4] ** 2, axis=1)))) if len(a) else float("nan"),
+        "est_height_err_max_m": float(np.abs(a[:, 4]).max()) if len(a) else float("nan"),
+    })
+    m.pop("segments", None)
+    return m

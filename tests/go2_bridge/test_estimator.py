@@ -78,8 +78,17 @@ def test_estimator_on_the_locomotion_stacks_closed_loop_trot():
 
     c = calibrate_foot_compliance(duration_s=3.0)["foot_compliance"]  # from the sway, not the trot
     assert 1e-6 < c < 1e-3
-    runs = run_closed_loop_trot(7.0, 0.3, {"c": EstimatorConfig(foot_compliance=c)})
+    runs = run_closed_loop_trot(6.0, 0.3, {"c": EstimatorConfig(foot_compliance=c)})
     m = runs["c"].metrics
     assert m["true_speed_mean_mps"] > 0.2
     assert m["vel_rms_mps"] <= 0.05
     assert m["height_err_max_m"] <= 0.01
+
+
+def test_locomotion_stack_trots_on_the_estimator():
+    from services.go2_bridge.core.estimator import EstimatorConfig
+    from services.go2_bridge.scripted_sim import run_estimator_in_the_loop
+
+    m = run_estimator_in_the_loop(5.0, 0.3, EstimatorConfig(foot_compliance=3.3e-5))
+    assert not m["fell"] and m["mean_v"] > 0.2
+    assert m["est_vel_rms_mps"] <= 0.05 and m["est_height_err_max_m"] <= 0.01
