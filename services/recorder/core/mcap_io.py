@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import threading
 from pathlib import Path
 from typing import Iterator
 
@@ -54,8 +55,13 @@ class McapRecorder:
         self.count = 0
         self.bad = 0
         self.per_topic: dict[str, int] = {}
+        self._lock = threading.Lock()  # Zenoh may call back from more than one thread
 
     def add(self, key: str, payload: bytes, recv_ns: int = 0) -> bool:
+        with self._lock:
+            return self._add(key, payload)
+
+    def _add(self, key: str, payload: bytes) -> bool:
         try:
             msg = shared_msgs.decode_any(payload)
         except DecodeError:
@@ -78,10 +84,11 @@ class McapRecorder:
         return True
 
     def close(self) -> None:
-        if self._f.closed:
-            return
-        self._w.finish()
-        self._f.close()
+        with self._lock:
+            if self._f.closed:
+                return
+            self._w.finish()
+            self._f.close()
 
 
 def read_run(path: str | Path, topics: set[str] | None = None) -> Iterator[tuple[str, object]]:
@@ -95,4 +102,9 @@ def read_run(path: str | Path, topics: set[str] | None = None) -> Iterator[tuple
             name = parts[2] if len(parts) == 3 else channel.topic
             if topics is not None and name not in topics and not any(name.startswith(t + "/") for t in topics):
                 continue
-            yield name, shared_msgs.decode_any(message.data)
+            try:
+                yield name, shared_msgs.decode_any(message.data)
+            except DecodeError as exc:  # a damaged record must not hide the rest of the run
+                import logging
+
+                logging.getLogger("recorder").warning("skipping an undecodable record on %s: %s", channel.topic, exc)
