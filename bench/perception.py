@@ -88,25 +88,31 @@ def main(argv: list[str] | None = None) -> int:
     core = PerceptionCore(cfg)
     core.set_reference(ref)
     t_odo, t_det, t_tot, t_base = [], [], [], []
+    c_tot, c_base = [], []  # thread CPU time: the shared machine preempts, wall time overstates
     skip = cfg.odometry.bootstrap_frames
     for k, f in enumerate(frames):
+        c0 = time.thread_time()
         t0 = time.perf_counter()
         est, scan, _ = core.odometry_step(f.points, f.time_offsets, f.sensor_in_base, f.period, f.prior)
         t1 = time.perf_counter()
         if scan is not None:
             core.detection_step(est, scan)
         t2 = time.perf_counter()
+        c2 = time.thread_time()
         if k >= skip:
+            c_tot.append(c2 - c0)
             t_odo.append(t1 - t0)
             t_det.append(t2 - t1)
             t_tot.append(t2 - t0)
     kiss = KissICP(kiss_config(cfg.odometry))
     for k, f in enumerate(frames):
         pts, ts = f.points.astype(np.float64), f.time_offsets.astype(np.float64)
+        c0 = time.thread_time()
         t0 = time.perf_counter()
         kiss.register_frame(pts, ts)
         if k >= skip:
             t_base.append(time.perf_counter() - t0)
+            c_base.append(time.thread_time() - c0)
     tot, base = _stats(t_tot), _stats(t_base)
     out = {
         "median_ms": tot["median_ms"],
@@ -118,6 +124,8 @@ def main(argv: list[str] | None = None) -> int:
         "detection_step": _stats(t_det),
         "total": tot,
         "baseline_kiss_register_frame": base,
+        "cpu_total": _stats(c_tot),
+        "cpu_baseline": _stats(c_base),
         "points_per_frame_mean": round(float(np.mean([len(f.points) for f in frames])), 1),
         "frames_timed": len(t_tot),
         "target_total_median_ms": 25.0,
@@ -134,7 +142,9 @@ def main(argv: list[str] | None = None) -> int:
                         ("ours: total", tot),
                         ("baseline: KissICP.register_frame", base)):
             print(f"{name:34s} {s['median_ms']:10.2f} {s['p99_ms']:10.2f}")
-        print(f"ratio baseline/ours (median) {out['ratio']:.3f}; target total <= 25 ms median")
+        print(f"{'thread CPU: ours total':34s} {out['cpu_total']['median_ms']:10.2f} {out['cpu_total']['p99_ms']:10.2f}")
+        print(f"{'thread CPU: baseline':34s} {out['cpu_baseline']['median_ms']:10.2f} {out['cpu_baseline']['p99_ms']:10.2f}")
+        print(f"ratio baseline/ours (median wall) {out['ratio']:.3f}; target total <= 25 ms median")
     return 0
 
 

@@ -146,7 +146,9 @@ def detect_in_band(pts: np.ndarray, current: np.ndarray, sensor_xy: np.ndarray, 
             rel = p2[low] - m
             along = rel @ vt[0]
             off = np.abs(rel @ vt[1])
-            on_line = (off < cfg.wall_inlier_distance) & (np.abs(along) > 0.3) & (np.abs(along) < 2.0)
+            # the line of a few-point cluster is uncertain by a few degrees: widen with distance
+            tol = cfg.wall_inlier_distance + cfg.collinear_slope * np.abs(along)
+            on_line = (off < tol) & (np.abs(along) > 0.3) & (np.abs(along) < 2.0)
             # distinct 10 cm bins along the line: a wall continues, a line crossing a wall
             # (a cylinder's tangent meeting the wall behind it) fills one or two bins
             support = len(np.unique(np.floor(along[on_line] / 0.1)))
