@@ -79,7 +79,7 @@ class RecorderNode(Node):
         # A stop (SIGTERM from tandem up, or the stop clock) may come while messages are
         # still queued for us: keep recording until the master's stop clock has come
         # through this subscription, which is in order with everything before it.
-        if not self._saw_stop.wait(timeout=60.0):
+        if self.rt.clock != "wall" and not self._saw_stop.wait(timeout=60.0):
             self.log.warning("stopped before the clock master's end of run: the recording may be cut short")
         time.sleep(0.2)
         if self._sub is not None:
