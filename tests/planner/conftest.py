@@ -25,7 +25,13 @@ def paper_cfg():
     return PlannerConfig()
 
 
-def random_case(rng, lab):
+def _random_case(rng, lab):
     x = np.array([rng.uniform(0.5, 7.5), rng.uniform(0.5, 4.9), rng.uniform(-np.pi, np.pi)])
     u = np.array([rng.uniform(-0.4, 0.4), rng.uniform(-0.8, 0.8)])
     return x, u, np.array(lab.goal.pose), lab.obstacles_array()
+
+
+@pytest.fixture
+def random_case():
+    """random_case(rng, lab) -> (x, u, goal, obstacles) inside the lab."""
+    return _random_case

@@ -2,10 +2,9 @@ import numpy as np
 
 from services.planner.core.adaptation import is_commanding, pgd_cost, pgd_gradient, pgd_update, project_theta
 from services.planner.core.models import BoltzmannOperator, predicted_human_action, unicycle_step
-from tests.planner.conftest import random_case
 
 
-def test_implicit_gradient_matches_resolving_phi(rng, lab):
+def test_implicit_gradient_matches_resolving_phi(rng, lab, random_case):
     th = np.array([0.4, 5.0, 2.0, 2.0])
     for _ in range(8):
         x, _, g, o = random_case(rng, lab)
@@ -19,7 +18,7 @@ def test_implicit_gradient_matches_resolving_phi(rng, lab):
             assert np.allclose(du[:, i], (up - um) / 2e-6, rtol=1e-4, atol=1e-7)
 
 
-def test_pgd_gradient_is_gradient_of_cost(rng, lab):
+def test_pgd_gradient_is_gradient_of_cost(rng, lab, random_case):
     th = np.array([0.4, 5.0, 2.0, 2.0])
     x, _, g, o = random_case(rng, lab)
     u_meas = np.array([0.3, -0.2])

@@ -6,7 +6,6 @@ from services.planner.core.models import (BoltzmannOperator, boltzmann_log_densi
                                           human_residual_jacobians, human_value, predicted_human_action,
                                           unicycle_B, unicycle_step, wrap_angle)
 from services.planner.core.nmpc import pack_obstacles, stage_expressions
-from tests.planner.conftest import random_case
 
 
 def test_unicycle_is_input_affine():
@@ -21,7 +20,7 @@ def test_wrap_angle_range():
     assert np.allclose(np.cos(w), np.cos(a)) and np.allclose(np.sin(w), np.sin(a))
 
 
-def test_phi_is_half_gradient_of_q(rng, lab, theta):
+def test_phi_is_half_gradient_of_q(rng, lab, theta, random_case):
     for _ in range(20):
         x, u, g, o = random_case(rng, lab)
         grad = np.zeros(2)
@@ -32,7 +31,7 @@ def test_phi_is_half_gradient_of_q(rng, lab, theta):
         assert np.allclose(2 * human_action_residual(x, u, theta, g, o, 0.1), grad, rtol=1e-5, atol=1e-6)
 
 
-def test_phi_jacobians_match_finite_differences(rng, lab, theta):
+def test_phi_jacobians_match_finite_differences(rng, lab, theta, random_case):
     for _ in range(10):
         x, u, g, o = random_case(rng, lab)
         j_u, j_th = human_residual_jacobians(x, u, theta, g, o, 0.1)
@@ -48,7 +47,7 @@ def test_phi_jacobians_match_finite_differences(rng, lab, theta):
             assert np.allclose(j_th[:, i], fd, rtol=1e-5, atol=1e-8)
 
 
-def test_nlp_stage_uses_the_same_phi(rng, lab, theta):
+def test_nlp_stage_uses_the_same_phi(rng, lab, theta, random_case):
     cfg = PlannerConfig()
     xs, us, pc = ca.SX.sym("x", 3), ca.SX.sym("u", 5), ca.SX.sym("p", 8 + 4 * cfg.max_obstacles)
     xr = ca.SX.sym("r", 3)
@@ -64,7 +63,7 @@ def test_nlp_stage_uses_the_same_phi(rng, lab, theta):
         assert np.allclose(np.asarray(fxv).ravel(), unicycle_step(x, 0.35 * ur + 0.65 * u, 0.1))
 
 
-def test_predicted_human_action_solves_phi(rng, lab, theta):
+def test_predicted_human_action_solves_phi(rng, lab, theta, random_case):
     for _ in range(10):
         x, _, g, o = random_case(rng, lab)
         u = predicted_human_action(x, theta, g, o, 0.1)
