@@ -101,7 +101,8 @@ class DetectionCfg:
     flat_ratio: float = 1.15  # line-fit RMS below this x the circle-fit RMS: a straight (wall) piece
     flat_min_span: float = 0.08  # ... when the cluster spans at least this [m]
     collinear_support: int = 4  # 10 cm bins with band points on a cluster's line 0.3-2 m away: a wall piece
-    collinear_slope: float = 0.08  # ... the line's tolerance grows this much per metre along it
+    collinear_slope: float = 0.0  # ... the line's tolerance grows this much per metre along it (0.08 drops early
+    # wall pieces on the sim but hides cylinders 0.6 m from a dense wall: see docs)
     min_span: float = 0.05  # clusters narrower than this are not fitted [m]
     max_cluster_extent: float = 0.9  # larger clusters are structure: wall segment or dropped [m]
     wall_inlier_distance: float = 0.05  # RANSAC line inlier distance [m]
