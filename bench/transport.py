@@ -42,23 +42,27 @@ def _receiver(endpoint: str, out: str, counts: dict) -> int:
     from shared_msgs import topics
 
     s = zenoh.open(zenoh_config(RuntimeConfig(connect=[endpoint])))
-    lat: dict[str, list] = {f"{k}_{p}": [] for k in counts for p in ("raw", "runtime")}
+    lat: dict[str, list] = {f"{k}_{p}": [] for k in counts for p in ("raw", "runtime", "arrive")}
     subs = []
     for kind, (topic, _) in _payloads().items():
         inp = LatestInput(topic, lambda *_: None)
 
         def on_rt(smp, inp=inp, kind=kind):
+            t_in = time.monotonic_ns()
             inp.on_payload(smp.payload.to_bytes())
             msg = inp.get()
-            lat[f"{kind}_runtime"].append(time.monotonic_ns() - msg.header.stamp_ns)
+            t_out = time.monotonic_ns()
+            lat[f"{kind}_runtime"].append(t_out - msg.header.stamp_ns)
+            lat[f"{kind}_arrive"].append(t_in - msg.header.stamp_ns)
 
         def on_raw(smp, kind=kind):
             now = time.monotonic_ns()
             _ = smp.payload.to_bytes()
             lat[f"{kind}_raw"].append(now - int(smp.attachment.to_bytes().decode()))
 
-        subs.append(s.declare_subscriber(f"bench/rt/{kind}", on_rt))
-        subs.append(s.declare_subscriber(f"bench/raw/{kind}", on_raw))
+        # both paths on Zenoh's receive thread, as the runtime's subscribers are
+        subs.append(s.declare_subscriber(f"bench/rt/{kind}", zenoh.handlers.Callback(on_rt, indirect=False)))
+        subs.append(s.declare_subscriber(f"bench/raw/{kind}", zenoh.handlers.Callback(on_raw, indirect=False)))
     print("RECEIVER READY", flush=True)
     sys.stdin.readline()  # the sender closes stdin when done
     time.sleep(0.5)
@@ -118,9 +122,16 @@ def main(argv: list[str] | None = None) -> int:
         t_next = time.monotonic()
         for i in range(count):
             t_next += period
-            raw_pub.put(raw_bytes, attachment=str(time.monotonic_ns()).encode())
-            time.sleep(period / 4)
-            rt_pub.put(msg)  # header.stamp_ns = send time (the bench's stamp function)
+            # alternate which path goes first after the pacing sleep, so neither gets the
+            # systematically warmer (or colder) network thread
+            if i % 2 == 0:
+                raw_pub.put(raw_bytes, attachment=str(time.monotonic_ns()).encode())
+                time.sleep(period / 4)
+                rt_pub.put(msg)  # header.stamp_ns = send time (the bench's stamp function)
+            else:
+                rt_pub.put(msg)
+                time.sleep(period / 4)
+                raw_pub.put(raw_bytes, attachment=str(time.monotonic_ns()).encode())
             d = t_next - time.monotonic()
             if d > 0:
                 time.sleep(d)
@@ -132,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
     lat = json.loads((tmp / "lat.json").read_text())
     res = {}
     for kind in ("small", "cloud"):
-        for path in ("runtime", "raw"):
+        for path in ("runtime", "raw", "arrive"):
             v = lat[f"{kind}_{path}"]
             res[f"{kind}_{path}_p50_us"] = _pct(v, 50)
             res[f"{kind}_{path}_p99_us"] = _pct(v, 99)
