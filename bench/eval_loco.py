@@ -5,7 +5,7 @@ srb_mpc and wbc run as separate processes in lockstep; srb_mpc gets the command 
 ``--cmd-schedule`` (no planner); this process only listens to ``sim/truth`` and the services'
 health. ``--inprocess`` runs the same cores in one process on the same tick schedule
 (services/wbc/closed_loop.py: SimCore + planner + WBC, plans and commands through the codec);
-it is the only path that can push the robot (``--push``), because the sim bridge has no push input.
+``--push N`` pushes the base sideways (world y) through the sim bridge's ``--push`` schedule.
 
 Figures: steady state = from ``--settle`` s after each command change, outside the push
 window. ``v_rms_error`` / ``omega_rms_error`` use the velocities averaged over one gait cycle
@@ -108,8 +108,6 @@ def run_processes(args) -> dict:
     from services.runtime import RuntimeConfig, zenoh_config
     from shared_msgs import Health, SimTruth, decode, topics
 
-    if args.push:
-        raise SystemExit("eval loco: --push needs --inprocess (the sim bridge has no push input yet)")
     port = _free_port()
     ep = f"tcp/127.0.0.1:{port}"
     robot = f"eval{os.getpid()}"
@@ -170,7 +168,8 @@ def run_processes(args) -> dict:
             start("wbc", [py, "-m", "services.wbc", *common, "--start-after-s", str(args.start_after)])
             start("sim_bridge", [py, "-m", "services.sim_bridge", *common, "--scenario", scen, "--expect",
                                  "srb_mpc,wbc", "--duration", str(args.duration), "--lidar-enabled", "false",
-                                 "--lowlevel-startup", "stand", "--summary", os.path.join(tmp, "sim_summary.json")])
+                                 "--lowlevel-startup", "stand", "--summary", os.path.join(tmp, "sim_summary.json"),
+                                 *(["--push", f"{args.push_time}:0:{args.push}:{args.push_duration}"] if args.push else [])])
             sim = procs[-1]
             deadline = time.time() + args.timeout
             while sim.poll() is None and time.time() < deadline:
@@ -230,7 +229,26 @@ def run_processes(args) -> dict:
               "wbc_compute_ms_p50": float(health["wbc"].compute_ms_p50) if "wbc" in health else None,
               "deadline_misses": {k: int(v.deadline_misses) for k, v in health.items()},
               "health_detail": {k: json.loads(v.detail_json) for k, v in health.items() if k in ("srb_mpc", "wbc")}})
+    try:  # the sim bridge's own account of the push (ticks with the force on)
+        with open(os.path.join(tmp, "sim_summary.json")) as f:
+            sim_summary = json.load(f)
+        m["push_ticks"] = int(_find(sim_summary, "push_ticks") or 0)
+        m["push_applied"] = m["push_ticks"] > 0
+    except (OSError, ValueError):
+        m["push_applied"] = None
     return m
+
+
+def _find(d, key):
+    """First value of ``key`` anywhere in a nested JSON object."""
+    if isinstance(d, dict):
+        if key in d:
+            return d[key]
+        for v in d.values():
+            r = _find(v, key)
+            if r is not None:
+                return r
+    return None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -239,7 +257,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--v", type=float, default=0.3, help="forward speed command [m/s] (box: [-0.4, 0.4])")
     ap.add_argument("--omega", type=float, default=0.0, help="yaw-rate command [rad/s] (box: [-0.8, 0.8])")
     ap.add_argument("--duration", type=float, default=10.0, help="stack time [s]")
-    ap.add_argument("--push", type=float, default=0.0, help="lateral push on the base [N] (needs --inprocess)")
+    ap.add_argument("--push", type=float, default=0.0, help="lateral push on the base [N] (world y)")
     ap.add_argument("--push-time", type=float, default=5.0, help="[s]")
     ap.add_argument("--push-duration", type=float, default=0.1, help="[s]")
     ap.add_argument("--cmd-start", type=float, default=1.5, help="command applied from [s] (stand-up before)")

@@ -143,8 +143,12 @@ class SimCfg:
     lidar_mount: LidarMount = field(default_factory=LidarMount)
     estimator: EstimatorNoiseCfg = field(default_factory=EstimatorNoiseCfg)
     kinematic: KinematicCfg = field(default_factory=KinematicCfg)
+    push: str = ""  # scripted pushes on the base "t:fx:fy:duration,..." [s, N, N, s] (world frame)
 
     def __post_init__(self) -> None:
+        from .kinematic import parse_push_schedule
+
+        parse_push_schedule(self.push)  # raises SimBridgeError naming the bad entry
         if not 0.0 < self.physics_dt <= 0.001:
             raise SimBridgeError(f"physics_dt: must lie in (0, 0.001] s, got {self.physics_dt}")
         n = self.tick_s / self.physics_dt

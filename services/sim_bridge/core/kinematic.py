@@ -68,3 +68,20 @@ class Unicycle:
             self.y -= v / w * (math.cos(y1) - math.cos(self.yaw))
         self.yaw = math.atan2(math.sin(self.yaw + w * dt), math.cos(self.yaw + w * dt))
         self.v, self.omega = v, w
+
+
+def parse_push_schedule(text: str) -> tuple[tuple[float, float, float, float], ...]:
+    """``"t:fx:fy:duration,..."`` -> ((t [s], fx [N], fy [N], duration [s]), ...), for pushes on the base."""
+    from .config import SimBridgeError
+
+    out = []
+    for i, item in enumerate(x for x in text.replace(" ", "").split(",") if x):
+        parts = item.split(":")
+        try:
+            t, fx, fy, dur = (float(v) for v in parts)
+        except ValueError:
+            raise SimBridgeError(f"push[{i}]: {item!r} is not t:fx:fy:duration") from None
+        if not all(math.isfinite(v) for v in (t, fx, fy, dur)) or t < 0 or dur <= 0:
+            raise SimBridgeError(f"push[{i}]: {item!r} needs t >= 0, a positive duration and finite forces")
+        out.append((t, fx, fy, dur))
+    return tuple(out)

@@ -163,6 +163,11 @@ class SimCore:
         self._cmd_vel_t = -np.inf
         self._cmd_vel_key = None
         self._tau = np.zeros(12)
+        from .kinematic import parse_push_schedule
+
+        self._pushes = parse_push_schedule(cfg.push)
+        self._base_body = mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_BODY, "base")
+        self.pushes_applied = 0
 
     # -- bookkeeping -------------------------------------------------------------------
     def _base_R(self) -> np.ndarray:
@@ -207,6 +212,13 @@ class SimCore:
         else:
             tg = self.ll.active(t)
             d, m = self.d, self.m
+            if self._pushes:
+                f = np.zeros(2)
+                for (t0, fx, fy, dur) in self._pushes:
+                    if t0 - 1e-9 <= t < t0 + dur - 1e-9:
+                        f += (fx, fy)
+                d.xfrc_applied[self._base_body, :2] = f
+                self.pushes_applied += int(bool(f.any()))
             qj, vj, ctrl = self._q_joint, self._v_joint, self._ctrl
             for _ in range(self.substeps):
                 tau = self.ll.torque(tg, qj, vj)
@@ -379,5 +391,6 @@ class SimCore:
             "obstacle_contact_ticks": self.obstacle_contact_ticks,
             "fell": self.fell_latched,
             "kinematic": self.kinematic,
+            "push_ticks": self.pushes_applied,
         })
         return c
