@@ -52,7 +52,7 @@ class PlannerConfig:
     reference: Literal["path", "goal"] = "path"  # x_ref: path walked at v_ref | the goal itself (constant)
     v_ref: float = 0.3  # nominal speed of the reference path x_ref toward the goal [m/s]
     hard_barrier: bool = True  # un-slackened inner DT-CBF at r_l + robot_radius + margin
-    robot_radius: float = 0.2  # robot half-width used by the inner barrier and eval [m]
+    robot_radius: float = 0.3  # robot footprint radius of the inner barrier [m]: the Go2 touched a cylinder at 0.368 m centre distance with 0.2
     hard_margin: float = 0.05  # extra margin of the inner barrier [m]
     gamma_hard: float = 0.3  # DT-CBF gain of the inner barrier
     command_guard: bool = True  # keep the applied command inside the inner barrier
