@@ -38,6 +38,12 @@ def _clip(v: float, lim: float) -> float:
     return max(-lim, min(lim, v))
 
 
+def _goal_bearing(x, goal) -> tuple[float, float]:
+    """(distance to the goal [m], bearing of the goal relative to the heading [rad])."""
+    dx, dy = goal[0] - x[0], goal[1] - x[1]
+    return math.hypot(dx, dy), _wrap(math.atan2(dy, dx) - x[2])
+
+
 @dataclass
 class BoltzmannDriver:
     """u^H ~ P(u^H | x, theta) of eq. (4), by the planner's exact sampler (BoltzmannOperator)."""
@@ -72,11 +78,9 @@ class StraightDriver:
     goal_tolerance: float = 0.25
 
     def act(self, x, goal, obstacles) -> Command:
-        dx, dy = goal[0] - x[0], goal[1] - x[1]
-        dist = math.hypot(dx, dy)
+        dist, err = _goal_bearing(x, goal)
         if dist < self.goal_tolerance:
             return Command(0.0, 0.0, False)
-        err = _wrap(math.atan2(dy, dx) - x[2])
         v = self.v_max * max(0.0, math.cos(err)) * min(1.0, dist / 0.5)
         return Command(v, _clip(self.k_heading * err, self.omega_max), True)
 
@@ -97,11 +101,9 @@ class CarLikeDriver:
     goal_tolerance: float = 0.25
 
     def act(self, x, goal, obstacles) -> Command:
-        dx, dy = goal[0] - x[0], goal[1] - x[1]
-        dist = math.hypot(dx, dy)
+        dist, err = _goal_bearing(x, goal)
         if dist < self.goal_tolerance:
             return Command(0.0, 0.0, False)
-        err = _wrap(math.atan2(dy, dx) - x[2])
         v = max(self.v_min, self.v_max * (0.5 + 0.5 * math.cos(err)) * min(1.0, dist / 0.5))
         w = _clip(self.k_heading * err, min(self.omega_max, v / self.r_min))
         return Command(v, w, True)
