@@ -42,7 +42,7 @@ __all__ = [
     "registry",
 ]
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: Clock.delivered_ticks, per-rate clock keys
 
 T = TypeVar("T")
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from .codec import Header, array, f64, flag, i64, message, text, texts
 
 __all__ = ["Clock", "LockstepJoin", "LockstepDone", "Health", "MissionGoal", "MissionStop"]
@@ -9,13 +11,22 @@ __all__ = ["Clock", "LockstepJoin", "LockstepDone", "Health", "MissionGoal", "Mi
 
 @message("Clock")
 class Clock:
-    """One tick of the stack clock (sim bridge -> all)."""
+    """One tick of the stack clock (sim bridge -> all).
+
+    Published on ``clock`` every tick (with ``delivered`` = the services due at this tick),
+    and on ``clock/hz/<rate>`` at the release ticks of each joined rate only, so that a 10 Hz
+    service wakes 10 times a second, not 500 (``delivered`` then covers the ticks since that
+    rate's previous release).
+    """
 
     header: Header
     tick: int = i64(0, "", "tick index k; stack time = k * period_ns")
     period_ns: int = i64(2_000_000, "ns", "tick period")
     lockstep: bool = flag(True, "True: logical execution time with a barrier; False: paced to wall time")
-    delivered: list = texts("services whose outputs became visible at this tick (their done arrived)")
+    delivered: list = texts("services whose outputs became visible since the receiver's previous release "
+                            "(their done reached the master)")
+    delivered_ticks: np.ndarray = array("int64", (-1,), "ticks",
+                                        "for each of delivered: the deadline tick of its newest visible outputs")
     stop: bool = flag(False, "the clock master is ending the run; services stop after this tick")
 
 

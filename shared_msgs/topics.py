@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 from . import go2, loco, perception, planner, sim, system, teleop
 
-__all__ = ["Topic", "ALL", "key", "health_key", "liveliness_key", "PREFIX"]
+__all__ = ["Topic", "ALL", "clock_for_rate", "key", "health_key", "liveliness_key", "PREFIX"]
 
 PREFIX = "tandem"
 
@@ -23,6 +23,23 @@ class Topic:
 
 
 CLOCK = Topic("clock", system.Clock, 500)
+
+
+def clock_for_rate(rate_hz) -> Topic:
+    """``clock/hz/<rate>``: the ticks at which a service of this rate is released.
+
+    The rate is taken as the exact rational the schedules use (``Fraction`` limited to a
+    denominator of 10^6), written ``60`` or ``200_3`` for 66.666... Hz.
+    """
+    from fractions import Fraction
+
+    r = rate_hz if isinstance(rate_hz, Fraction) else Fraction(rate_hz).limit_denominator(1_000_000)
+    if r <= 0:
+        raise ValueError(f"clock_for_rate: rate must be positive, got {rate_hz!r}")
+    return Topic(f"clock/hz/{r.numerator}" if r.denominator == 1 else f"clock/hz/{r.numerator}_{r.denominator}",
+                 system.Clock, float(r))
+
+
 LOCKSTEP_JOIN = Topic("lockstep/join", system.LockstepJoin, 0)
 LOCKSTEP_DONE = Topic("lockstep/done", system.LockstepDone, 0)
 LOW_STATE = Topic("go2/low_state", go2.LowState, 500)

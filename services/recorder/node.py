@@ -25,7 +25,7 @@ from .core import McapRecorder, summarize
 
 __all__ = ["RecorderConfig", "RecorderNode"]
 
-SKIP = ("/lockstep/", "/alive/")
+SKIP = ("/lockstep/", "/alive/", "/clock/hz/")  # clock/hz/*: per-rate copies of clock
 
 
 @dataclass

@@ -12,13 +12,20 @@ sleeps or publishes outside ``step``; the runtime does the rest:
   before that. A run is a pure function of its inputs, whatever the machine's load.
 * **follow** (sim ``--realtime``): releases follow ``clock`` as it comes; no barrier; if the
   node falls behind it skips to the newest tick and counts the missed releases.
+
+A follower listens to ``clock/hz/<its rate>``, which the master publishes only at that rate's
+release ticks (it learns the rates from the joins), not to the 500 Hz ``clock``: a Python
+Zenoh callback costs about 0.1 ms of CPU, so 500 wake-ups a second per service would eat a
+core of the 2-core machines between them.
 * **wall** (hardware): releases paced on the wall clock.
 """
 
 from __future__ import annotations
 
+import gc
 import json
 import logging
+import sys
 import queue
 import threading
 import time
@@ -51,6 +58,17 @@ def _direct(fn):
     return zenoh.handlers.Callback(fn, indirect=False)
 
 
+class _RateGroup:
+    """The master's ``clock/hz/<rate>`` publisher and what it still owes that rate's followers."""
+
+    def __init__(self, sched: Schedule, pub, first_tick: int) -> None:
+        self.sched = sched
+        self.pub = pub
+        self.n = sched.index_at_or_after(first_tick)
+        self.next_tick = sched.release_tick(self.n)
+        self.pending: dict[str, int] = {}  # service -> deadline tick of its newest delivered outputs
+
+
 class NodeError(RuntimeError):
     """The node could not start or its lockstep partners are gone."""
 
@@ -81,6 +99,8 @@ class Node:
         self.tick = 0
         self.stats = RollingStats()
         self.deadline_misses = 0
+        self.late_episodes = 0  # clock master, real time: runs of ticks more than a period late
+        self.lag_max_ms = 0.0  # clock master, real time: the largest lag behind the wall clock
         self.bad_messages = 0
         self._bad_log_count = 0
         self.session = None
@@ -92,6 +112,7 @@ class Node:
         self._done_cv = threading.Condition()
         self._dead: set[str] = set()
         self._joins: dict[str, LockstepJoin] = {}
+        self._join_count = 0
         self._got_clock = threading.Event()
         self.stop_reason = ""
         # the clock master ends the run at the tick where a mission/stop becomes visible
@@ -182,6 +203,12 @@ class Node:
             health = threading.Thread(target=self._health_loop, name=f"{self.name}-health", daemon=True)
             health.start()
             self.on_start()
+            # Real-time hygiene (harmless in lockstep): move everything built so far out of the
+            # collector's way, so a full collection does not stall a 2 ms loop for tens of ms, and
+            # let a thread that wants the GIL get it within 1 ms instead of Python's 5 ms.
+            gc.collect()
+            gc.freeze()
+            sys.setswitchinterval(0.001)
             self.log.info("running (rate %g Hz, clock %s%s)", self.rate_hz, self.rt.clock,
                           ", clock master" if self.is_master else "")
             if self.is_master:
@@ -227,6 +254,10 @@ class Node:
             except shared_msgs.DecodeError as exc:
                 self._count_bad("clock", str(exc))
                 return
+            if len(c.delivered_ticks) != len(c.delivered):
+                self._count_bad("clock", f"tick {c.tick}: {len(c.delivered)} delivered services but "
+                                         f"{len(c.delivered_ticks)} delivered ticks")
+                return
             self._got_clock.set()
             self._clockq.put(c)
 
@@ -254,7 +285,7 @@ class Node:
                     self._dead.discard(svc)
 
         if not self.is_master:
-            decls.append(s.declare_subscriber(self.key(topics.CLOCK), _direct(on_clock)))
+            decls.append(s.declare_subscriber(self.key(topics.clock_for_rate(self.rate_hz)), _direct(on_clock)))
         decls.append(s.declare_subscriber(self.key(topics.LOCKSTEP_DONE), _direct(on_done)))
         decls.append(s.liveliness().declare_subscriber(topics.liveliness_key(self.rt.robot, "*"), on_alive, history=True))
         kw = dict(congestion_control=zenoh.CongestionControl.BLOCK, express=True)
@@ -271,9 +302,35 @@ class Node:
                     return
                 with self._done_cv:
                     self._joins[j.service] = j
+                    self._join_count += 1
                     self._done_cv.notify_all()
 
             decls.append(s.declare_subscriber(self.key(topics.LOCKSTEP_JOIN), on_join))
+
+    def _declare_clock_pub(self, t: Topic):
+        import zenoh
+
+        return self.session.declare_publisher(self.key(t), congestion_control=zenoh.CongestionControl.BLOCK,
+                                              express=True)
+
+    def _publish_clock(self, k: int, period: int, lockstep: bool, delivered: list[str],
+                       groups: "dict[str, _RateGroup]", stop: bool) -> None:
+        """Tick k on ``clock`` and on the ``clock/hz/<rate>`` of every rate released at k."""
+        hdr = Header(stamp_ns=k * period, source=self.name)
+        c = Clock(header=hdr, tick=k, period_ns=period, lockstep=lockstep, delivered=delivered,
+                  delivered_ticks=np.full(len(delivered), k, dtype=np.int64), stop=stop)
+        self._clock_pub.put(shared_msgs.encode(c))
+        for g in groups.values():
+            for m in delivered:
+                g.pending[m] = k
+            if stop or g.next_tick == k:
+                gc = Clock(header=hdr, tick=k, period_ns=period, lockstep=lockstep, delivered=list(g.pending),
+                           delivered_ticks=np.fromiter(g.pending.values(), dtype=np.int64, count=len(g.pending)),
+                           stop=stop)
+                g.pub.put(shared_msgs.encode(gc))
+                g.pending.clear()
+                g.n += 1
+                g.next_tick = g.sched.release_tick(g.n)
 
     def _wait_done(self, service: str, tick: int) -> bool:
         """Block until ``service`` delivered its outputs of deadline ``tick`` here. False if it died."""
@@ -344,9 +401,9 @@ class Node:
                     self.deadline_misses += skipped
                 c = newest
             if c.lockstep:
-                for svc in c.delivered:
+                for svc, dtick in zip(c.delivered, c.delivered_ticks.tolist()):
                     if svc != self.name:
-                        self._wait_done(svc, c.tick)
+                        self._wait_done(svc, dtick)
             if c.stop:
                 break
             k = c.tick
@@ -409,8 +466,11 @@ class Node:
             self.log.info("lockstep with %s", ", ".join(f"{k} {float(v.rate_hz):g} Hz" for k, v in members.items()) or "no services")
         next_n = {m: 0 for m in members}
         next_deadline = {m: members[m].deadline_of(0) for m in members}
+        groups: dict[str, _RateGroup] = {}  # clock/hz/<rate> of every rate that joined
+        joins_seen = -1
         end_tick = int(round(self.rt.duration_s * 1e9 / period)) if self.rt.duration_s > 0 else None
         wall0 = time.monotonic_ns()
+        late = False
         k = 0
         while True:
             if self._stop.is_set():
@@ -434,8 +494,13 @@ class Node:
                 wait = (target - time.monotonic_ns()) / 1e9
                 if wait > 0:
                     self._stop.wait(wait)
+                    late = False
                 elif wait < -period / 1e9:
                     self.deadline_misses += 1
+                    if not late:
+                        self.late_episodes += 1
+                    late = True
+                    self.lag_max_ms = max(self.lag_max_ms, -wait * 1e3)
             if not stop:  # after the barrier: a mission/stop visible at k has arrived by now
                 self._mission_stop.set_cut(k * period if lockstep else None, k * period)
                 ms = self._mission_stop.get()
@@ -443,15 +508,19 @@ class Node:
                     stop = True
                     self.stop_reason = ms.reason or "mission/stop"
                     self.log.info("mission stop from %s at tick %d: %s", ms.header.source, k, self.stop_reason)
+            if self._join_count != joins_seen:  # a new rate joined: its clock starts at k
+                with self._done_cv:
+                    joins_seen = self._join_count
+                    rates = {j.rate_hz for j in self._joins.values()}
+                for r in rates:
+                    t = topics.clock_for_rate(r)
+                    if t.name not in groups:
+                        groups[t.name] = _RateGroup(Schedule.make(r, period), self._declare_clock_pub(t), k)
             if stop:
-                c = Clock(header=Header(stamp_ns=k * period, source=self.name), tick=k, period_ns=period,
-                          lockstep=lockstep, delivered=delivered, stop=True)
-                self._clock_pub.put(shared_msgs.encode(c))
+                self._publish_clock(k, period, lockstep, delivered, groups, stop=True)
                 break
             self._release(k, period, lockstep, k)
-            c = Clock(header=Header(stamp_ns=k * period, source=self.name), tick=k, period_ns=period,
-                      lockstep=lockstep, delivered=delivered, stop=False)
-            self._clock_pub.put(shared_msgs.encode(c))
+            self._publish_clock(k, period, lockstep, delivered, groups, stop=False)
             try:
                 self.advance(k * period)
             except Exception:
@@ -460,6 +529,9 @@ class Node:
                 self._stop.set()
             k += 1
         self.log.info("clock stopped at tick %d (%.3f s of stack time)", k, k * period / 1e9)
+        if not lockstep:
+            self.log.info("real time: %d ticks more than a period late, in %d episodes; largest lag %.1f ms",
+                          self.deadline_misses, self.late_episodes, self.lag_max_ms)
 
     # ---- health ------------------------------------------------------------------------------
 
