@@ -54,6 +54,9 @@ class PlannerConfig:
     hard_barrier: bool = True  # un-slackened inner DT-CBF at r_l + robot_radius + margin
     robot_radius: float = 0.3  # robot footprint radius of the inner barrier [m]: the Go2 touched a cylinder at 0.368 m centre distance with 0.2
     hard_margin: float = 0.05  # extra margin of the inner barrier [m]
+    plan_margin: float = 0.03  # the NLP's inner barrier lies this much outside the command guard's [m], so that
+    # RTI's small constraint violations and the command's transport delay stay clear of the guard (without it the
+    # guard and the plan can deadlock at the barrier: the plan brushes it, the guard stops v, the plan repeats)
     gamma_hard: float = 0.3  # DT-CBF gain of the inner barrier
     command_guard: bool = True  # keep the applied command inside the inner barrier
     takeover_s: float = 1.0  # after the guard fired: lambda = 1 (autonomy) for this long [s] (0: off)
@@ -84,8 +87,8 @@ class PlannerConfig:
         _check(self.max_obstacles >= 1, "max_obstacles", "must be >= 1", self.max_obstacles)
         _check(self.v_ref > 0, "v_ref", "must be positive", self.v_ref)
         _check(self.reference in ("path", "goal"), "reference", "must be path or goal", self.reference)
-        _check(self.robot_radius >= 0 and self.hard_margin >= 0, "robot_radius/hard_margin", "must be >= 0",
-               (self.robot_radius, self.hard_margin))
+        _check(self.robot_radius >= 0 and self.hard_margin >= 0 and self.plan_margin >= 0,
+               "robot_radius/hard_margin/plan_margin", "must be >= 0", (self.robot_radius, self.hard_margin, self.plan_margin))
 
     @property
     def blend(self) -> float:

@@ -190,7 +190,7 @@ def stage_expressions(cfg: PlannerConfig, xk, uk, pc, xref_k):
     dist_next = ca.sqrt((fx[0] - o[:, 0]) ** 2 + (fx[1] - o[:, 1]) ** 2)
     rows = [(dist_next - cfg.d_th) - (1 - cfg.gamma) * (dist_now - cfg.d_th) - dk]  # (10)/(11) with slack
     if cfg.hard_barrier:
-        r_in = o[:, 2] + cfg.robot_radius + cfg.hard_margin
+        r_in = o[:, 2] + cfg.robot_radius + cfg.hard_margin + cfg.plan_margin  # the guard's radius + plan_margin
         rows.append((dist_next - r_in) - (1 - cfg.gamma_hard) * (dist_now - r_in))
     e = ca.vertcat(xk[0] - xref_k[0], xk[1] - xref_k[1], _wrap_sx(xk[2] - xref_k[2]))
     return fx, ca.vertcat(phi_v, phi_w), ca.vertcat(*rows), e
