@@ -58,6 +58,12 @@ def _up_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--robot", default="go2", help="robot name (key prefix)")
     p.add_argument("--run-dir", default="", help="where to write logs and results (default runs/<time>)")
     p.add_argument("--quiet", action="store_true", help="no status lines")
+    p.add_argument("--priorities", choices=("auto", "on", "off"), default="auto",
+                   help="apply the stack file's real-time priorities (SCHED_FIFO, nice): auto = only when paced "
+                        "by the wall clock (--realtime, the robot), where they keep the 500 Hz loops on time")
+    p.add_argument("--table-every", type=float, default=10.0, metavar="SEC",
+                   help="print the per-service health table every SEC seconds of wall time, and at once "
+                        "when a service's state, misses or bad-message count change (default 10)")
 
 
 def cmd_up(a: argparse.Namespace) -> int:
@@ -74,13 +80,17 @@ def cmd_up(a: argparse.Namespace) -> int:
     if a.profile == "workstation" and not a.connect:
         print("tandem up: error: --profile workstation needs --connect tcp/ROBOT_HOST:7447", file=sys.stderr)
         return 2
+    if not a.table_every > 0:
+        print(f"tandem up: error: --table-every must be a positive number of seconds, got {a.table_every:g}",
+              file=sys.stderr)
+        return 2
     run_dir = Path(a.run_dir) if a.run_dir else REPO_ROOT / "runs" / time.strftime("%Y%m%d-%H%M%S")
     listen = a.listen or f"tcp/127.0.0.1:{a.port}"
     mode = a.mode or scenario.planner.mode
     duration = a.duration if a.duration > 0 else scenario.run.time_limit
     opts = LaunchOptions(
         profile=a.profile, duration_s=duration, realtime=a.realtime, kinematic=a.kinematic, robot=a.robot,
-        listen=listen, connect=a.connect, run_dir=run_dir, quiet=a.quiet, goal=tuple(scenario.goal.pose),
+        listen=listen, connect=a.connect, run_dir=run_dir, quiet=a.quiet, table_period_s=a.table_every, priorities=a.priorities, goal=tuple(scenario.goal.pose),
         placeholders={
             "scenario": scenario.source, "mode": mode, "operator": a.operator, "duration": repr(duration),
             "viewer": "--viewer" if a.viewer else "", "kinematic": "--kinematic" if a.kinematic else "",
@@ -96,6 +106,7 @@ def cmd_up(a: argparse.Namespace) -> int:
         "failures": launcher.failures, "run_dir": str(run_dir),
         "deadline_misses": {n: h.deadline_misses for n, h in launcher.board.latest.items()},
         "bad_messages": {n: h.bad_messages for n, h in launcher.board.latest.items()},
+        "scheduling": launcher.sched_applied,
     }
     summary_path = run_dir / "summary.json"
     if summary_path.exists():  # the recorder/evaluator wrote a richer one
@@ -107,9 +118,37 @@ def cmd_up(a: argparse.Namespace) -> int:
     summary_path.write_text(json.dumps(summary, indent=2))
     if a.json:
         print(json.dumps(summary))
-    else:
-        print(f"[tandem] run finished with code {code}; summary in {summary_path}", file=sys.stderr)
+    elif not a.quiet:
+        for line in summary_lines(summary):
+            print("[tandem] " + line, file=sys.stderr)
+    print(f"[tandem] run finished with code {code}; summary in {summary_path}", file=sys.stderr)
     return code
+
+
+def summary_lines(s: dict) -> list[str]:
+    """The run summary for people: outcome, safety, timing, what was learned, where the figures are."""
+    out = []
+    if "reached" in s:
+        ttg = s.get("time_to_goal_s")
+        out.append(f"goal: {'REACHED in %.1f s' % ttg if s['reached'] and ttg is not None else 'not reached'}"
+                   f" (ended by {s.get('ended_by', {}).get('reason', 'time limit')} at {s.get('stack_time_s', 0):.1f} s"
+                   f" of stack time)")
+        md = s.get("min_obstacle_distance_m")
+        out.append(f"safety: {s.get('collisions', 0)} collisions, {'FELL' if s.get('fell') else 'no fall'}, "
+                   f"min. centre distance to an obstacle {md:.2f} m" if md is not None else
+                   f"safety: {s.get('collisions', 0)} collisions, {'FELL' if s.get('fell') else 'no fall'}")
+    miss = s.get("deadline_misses") or {}
+    out.append("deadline misses: " + (", ".join(f"{k} {v}" for k, v in sorted(miss.items())) or "no health heard"))
+    ps = s.get("planner_solve_ms")
+    if ps:
+        out.append(f"planner solve: median {ps['median']:.2f} ms, p99 {ps['p99']:.2f} ms (wall)")
+    th = s.get("theta_hat_final")
+    if th:
+        out.append("theta-hat final: (" + ", ".join(f"{v:.3g}" for v in th) + ")")
+    figs = sorted(p.name for p in Path(s.get("run_dir", ".")).glob("*.png"))
+    if figs:
+        out.append("figures: " + ", ".join(figs))
+    return out
 
 
 def cmd_status(a: argparse.Namespace) -> int:

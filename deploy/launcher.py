@@ -58,7 +58,9 @@ class LaunchOptions:
     placeholders: dict = field(default_factory=dict)
     goal: tuple | None = None  # for the progress line
     quiet: bool = False
-    status_period_s: float = 1.0
+    priorities: str = "auto"  # auto (wall-clock runs only) | on | off: the stack file's SCHED_FIFO priorities / nice
+    status_period_s: float = 1.0  # the progress line
+    table_period_s: float = 10.0  # the per-service health table (also at once when a service's state changes)
     stop_timeout_s: float = 90.0
 
 
@@ -110,6 +112,12 @@ class HealthBoard:
             session.declare_subscriber(f"{topics.PREFIX}/{robot}/health/*", on_health),
             session.liveliness().declare_subscriber(topics.liveliness_key(robot, "*"), on_alive, history=True),
         ]
+
+    def signature(self) -> tuple:
+        """What makes the table worth showing at once: states, liveness, misses, bad messages."""
+        with self._lock:
+            return tuple((n, h.state, self.alive.get(n, True), h.deadline_misses, h.bad_messages)
+                         for n, h in sorted(self.latest.items()))
 
     def rows(self) -> list[str]:
         with self._lock:
@@ -188,6 +196,7 @@ class Launcher:
         self.skipped: list[str] = []
         self.failures: list[str] = []
         self.master_exit: int | None = None
+        self.sched_applied: dict[str, str] = {}
 
     def log(self, msg: str) -> None:
         if not self.opts.quiet:
@@ -206,7 +215,9 @@ class Launcher:
         log = open(self.opts.run_dir / "logs" / "router.log", "w")
         self.router = subprocess.Popen(
             [sys.executable, "-m", "services.runtime.router", "--listen", self.opts.listen],
-            stdout=subprocess.PIPE, stderr=log, text=True, cwd=REPO_ROOT, env=self._env())
+            stdout=subprocess.PIPE, stderr=log, text=True, cwd=REPO_ROOT, env=self._env(),
+            preexec_fn=self._sched_fn(self.stack.router_priority, 0))
+        self._note_sched("router", self.router.pid, self.stack.router_priority, 0)
         t_end = time.monotonic() + 20
         assert self.router.stdout is not None
         while time.monotonic() < t_end:
@@ -245,8 +256,56 @@ class Launcher:
         p.log_path = self.opts.run_dir / "logs" / f"{p.spec.name}.log"
         f = open(p.log_path, "a")
         p.popen = subprocess.Popen(p.argv, stdout=f, stderr=subprocess.STDOUT, cwd=REPO_ROOT, env=self._env(),
-                                   start_new_session=True)
+                                   start_new_session=True, preexec_fn=self._sched_fn(p.spec.priority, p.spec.nice))
+        self._note_sched(p.spec.name, p.popen.pid, p.spec.priority, p.spec.nice)
         p.exit_code = None
+
+    # ---- scheduling -----------------------------------------------------------------------
+
+    def priorities_on(self) -> bool:
+        """Whether the stack file's priorities apply: wall-clock pacing only, unless forced."""
+        if self.opts.priorities in ("on", "off"):
+            return self.opts.priorities == "on"
+        return self.opts.realtime or self.opts.profile != "sim"
+
+    def _sched_fn(self, priority: int, nice: int):
+        """A preexec_fn setting SCHED_FIFO (or nice) in the child, so every thread it starts inherits it."""
+        if not self.priorities_on() or (priority <= 0 and nice == 0) or not hasattr(os, "sched_setscheduler"):
+            return None
+
+        def apply() -> None:  # runs in the child between fork and exec: no logging here
+            try:
+                if priority > 0:
+                    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+                elif nice:
+                    os.nice(nice)
+            except OSError:
+                pass  # not permitted: the parent notices and says so
+
+        return apply
+
+    def _note_sched(self, name: str, pid: int, priority: int, nice: int) -> None:
+        if not self.priorities_on() or (priority <= 0 and nice == 0) or not hasattr(os, "sched_getscheduler"):
+            return
+        try:
+            got_fifo = os.sched_getscheduler(pid) == os.SCHED_FIFO
+            got_nice = os.getpriority(os.PRIO_PROCESS, pid)
+        except OSError:  # already gone
+            return
+        if priority > 0:
+            self.sched_applied[name] = f"FIFO {priority}" if got_fifo else "normal (SCHED_FIFO not permitted)"
+        else:
+            self.sched_applied[name] = f"nice {got_nice}"
+
+    def sched_summary(self) -> str:
+        if not self.sched_applied:
+            return ""
+        denied = [n for n, v in self.sched_applied.items() if "not permitted" in v]
+        s = "scheduling: " + ", ".join(f"{n} {v}" for n, v in self.sched_applied.items() if n not in denied)
+        if denied:
+            s += (f"; SCHED_FIFO not permitted for {', '.join(denied)} (needs root, CAP_SYS_NICE or an rtprio "
+                  f"limit): expect deadline misses under load")
+        return s
 
     # ---- run ------------------------------------------------------------------------------
 
@@ -285,6 +344,8 @@ class Launcher:
             self.procs.append(p)
             self._spawn(p)
             self.log(f"started {s.name}: {' '.join(p.argv[1:])}")
+        if self.sched_applied:
+            self.log(self.sched_summary())
         old_int = signal.signal(signal.SIGINT, lambda *_: self._stop.set())
         old_term = signal.signal(signal.SIGTERM, lambda *_: self._stop.set())
         code = 0
@@ -309,6 +370,7 @@ class Launcher:
 
     def _watch(self) -> int:
         next_status = time.monotonic() + self.opts.status_period_s
+        next_table, last_sig = 0.0, None
         reported_gone: set[str] = set()
         while not self._stop.is_set():
             time.sleep(0.1)
@@ -339,8 +401,13 @@ class Launcher:
                     reported_gone.add(svc)
                     self.log(f"liveliness of {svc} vanished")
             if time.monotonic() >= next_status:
-                next_status = time.monotonic() + self.opts.status_period_s
-                rows = self.board.rows()
+                now = time.monotonic()
+                next_status = now + self.opts.status_period_s
+                sig = self.board.signature()
+                rows = []
+                if now >= next_table or sig != last_sig:
+                    rows = self.board.rows()
+                    next_table, last_sig = now + self.opts.table_period_s, sig
                 prog = self.board.progress(self.opts.goal, self.opts.duration_s)
                 if prog:
                     rows = [prog] + rows

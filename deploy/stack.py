@@ -13,7 +13,13 @@ clock_master = true                 # the lockstep clock master (exactly one per
 lockstep = true                     # takes part in the lockstep barrier (default true)
 restart = "never"                   # never | on-failure
 when = ""                           # "" | "kinematic" | "legged": run only in that base mode
+priority = 70                       # real-time runs: SCHED_FIFO priority 1-99 (0: normal scheduling)
+nice = 0                            # real-time runs: nice value -20..19 for normal-scheduled services
 ```
+
+``router = { listen = [...], priority = 75 }`` sets the router's priority the same way.
+Priorities apply only when the stack is paced by the wall clock (``tandem up --realtime``, the
+robot): in lockstep nothing depends on who runs first.
 """
 
 from __future__ import annotations
@@ -46,6 +52,8 @@ class ServiceSpec:
     lockstep: bool = True
     restart: str = "never"
     when: str = ""
+    priority: int = 0  # SCHED_FIFO priority in wall-clock runs (0: normal scheduling)
+    nice: int = 0  # nice value in wall-clock runs (normal scheduling only)
 
 
 @dataclass(frozen=True)
@@ -54,6 +62,7 @@ class Stack:
     services: tuple[ServiceSpec, ...]
     router_listen: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
     source: str = ""
+    router_priority: int = 0
 
     def for_profile(self, profile: str, kinematic: bool = False) -> list[ServiceSpec]:
         if profile not in PROFILES:
@@ -69,7 +78,13 @@ class Stack:
         return out
 
 
-_SERVICE_KEYS = {"name", "module", "args", "host", "clock_master", "lockstep", "restart", "when"}
+_SERVICE_KEYS = {"name", "module", "args", "host", "clock_master", "lockstep", "restart", "when", "priority", "nice"}
+
+
+def _int_in(v, lo: int, hi: int, where: str) -> int:
+    if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+        raise StackError(f"{where}: expected an integer in [{lo}, {hi}], got {v!r}")
+    return v
 
 
 def load_stack(path: str | Path) -> Stack:
@@ -111,10 +126,16 @@ def load_stack(path: str | Path) -> Stack:
         args = s.get("args", [])
         if not isinstance(args, list) or not all(isinstance(x, str) for x in args):
             raise StackError(f"{where}.args: expected a list of strings")
+        prio = _int_in(s.get("priority", 0), 0, 99, f"{where}.priority")
+        nice = _int_in(s.get("nice", 0), -20, 19, f"{where}.nice")
         services.append(ServiceSpec(s["name"], s["module"], tuple(args), host, bool(s.get("clock_master", False)),
-                                    bool(s.get("lockstep", True)), restart, when))
+                                    bool(s.get("lockstep", True)), restart, when, prio, nice))
     if sum(s.clock_master for s in services) > 1:
         raise StackError(f"{p.name}: more than one service has clock_master = true")
     router = raw.get("router", {})
+    bad = set(router) - {"listen", "priority"}
+    if bad:
+        raise StackError(f"{p.name}: router.{sorted(bad)[0]}: unknown key (valid: listen, priority)")
     listen = tuple(router.get("listen", ["tcp/127.0.0.1:7447"]))
-    return Stack(raw.get("name", p.stem), tuple(services), listen, str(p))
+    rprio = _int_in(router.get("priority", 0), 0, 99, f"{p.name}: router.priority")
+    return Stack(raw.get("name", p.stem), tuple(services), listen, str(p), rprio)
