@@ -58,6 +58,9 @@ def _up_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--robot", default="go2", help="robot name (key prefix)")
     p.add_argument("--run-dir", default="", help="where to write logs and results (default runs/<time>)")
     p.add_argument("--quiet", action="store_true", help="no status lines")
+    p.add_argument("--zenoh-mode", choices=("client", "peer"), default="client",
+                   help="the services' Zenoh mode: client = every message through the router, one FIFO path "
+                        "per source (what lockstep relies on); peer = direct links between services")
     p.add_argument("--priorities", choices=("auto", "on", "off"), default="auto",
                    help="apply the stack file's real-time priorities (SCHED_FIFO, nice): auto = only when paced "
                         "by the wall clock (--realtime, the robot), where they keep the 500 Hz loops on time")
@@ -90,7 +93,7 @@ def cmd_up(a: argparse.Namespace) -> int:
     duration = a.duration if a.duration > 0 else scenario.run.time_limit
     opts = LaunchOptions(
         profile=a.profile, duration_s=duration, realtime=a.realtime, kinematic=a.kinematic, robot=a.robot,
-        listen=listen, connect=a.connect, run_dir=run_dir, quiet=a.quiet, table_period_s=a.table_every, priorities=a.priorities, goal=tuple(scenario.goal.pose),
+        listen=listen, connect=a.connect, run_dir=run_dir, quiet=a.quiet, table_period_s=a.table_every, priorities=a.priorities, zenoh_mode=a.zenoh_mode, goal=tuple(scenario.goal.pose),
         placeholders={
             "scenario": scenario.source, "mode": mode, "operator": a.operator, "duration": repr(duration),
             "viewer": "--viewer" if a.viewer else "", "kinematic": "--kinematic" if a.kinematic else "",

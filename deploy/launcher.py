@@ -58,6 +58,7 @@ class LaunchOptions:
     placeholders: dict = field(default_factory=dict)
     goal: tuple | None = None  # for the progress line
     quiet: bool = False
+    zenoh_mode: str = "client"  # services' Zenoh mode: client (all through the router) | peer (direct links)
     priorities: str = "auto"  # auto (wall-clock runs only) | on | off: the stack file's SCHED_FIFO priorities / nice
     status_period_s: float = 1.0  # the progress line
     table_period_s: float = 10.0  # the per-service health table (also at once when a service's state changes)
@@ -242,6 +243,8 @@ class Launcher:
         except KeyError as exc:
             raise RuntimeError(f"service {spec.name}: placeholder {exc} has no value") from None
         argv = [sys.executable, "-m", spec.module, *args, "--connect", self._endpoint(), "--robot", self.opts.robot]
+        if self.opts.zenoh_mode != "client":
+            argv += ["--zenoh-mode", self.opts.zenoh_mode]
         if self.opts.profile != "sim":
             argv += ["--clock", "wall"]
         elif self.opts.realtime:

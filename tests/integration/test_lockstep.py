@@ -79,3 +79,46 @@ def test_realtime_keeps_rates(router, tmp_path):
     for count, target, name in zip(counts, (30, 180, 1500), "abc"):
         misses = rec[name]["deadline_misses"]
         assert count + misses >= 0.75 * target and count <= target + 1, (name, count, misses)
+
+
+def test_followers_get_clock_only_at_their_releases(router, tmp_path):
+    """clock/hz/<rate> carries exactly the release ticks of that rate, with what was delivered since."""
+    import zenoh
+
+    import shared_msgs
+    from services.runtime import RuntimeConfig, zenoh_config
+    from shared_msgs import topics
+
+    got: dict[str, list] = {"clock": [], "10": [], "60": [], "500": []}
+    sess = zenoh.open(zenoh_config(RuntimeConfig(connect=[router.endpoint])))
+    subs = []
+    for k in got:
+        key = topics.key("go2", topics.CLOCK if k == "clock" else topics.clock_for_rate(float(k)))
+        subs.append(sess.declare_subscriber(
+            key, lambda smp, k=k: got[k].append(shared_msgs.decode(smp.payload.to_bytes(), shared_msgs.Clock))))
+    try:
+        time.sleep(0.5)
+        run_toys(router, tmp_path, duration=2.0)
+        time.sleep(0.5)
+    finally:
+        sess.close()
+    for rate, n in (("10", 20), ("60", 120), ("500", 1000)):
+        s = Schedule.make(float(rate), P)
+        ticks = [c.tick for c in got[rate] if not c.stop]
+        assert ticks == [s.release_tick(i) for i in range(n)], rate
+        assert got[rate][-1].stop and got[rate][-1].tick == 1000
+    assert [c.tick for c in got["clock"]] == list(range(1001))
+    # what a 10 Hz follower waits for: every service that delivered since its previous release,
+    # each with the deadline tick of its newest outputs
+    sb, sc = Schedule.make(60, P), Schedule.make(500, P)
+    for prev, c in zip(got["10"], got["10"][1:]):
+        if c.stop:
+            break
+        seen = dict(zip(c.delivered, c.delivered_ticks.tolist()))
+        want = {}
+        for name, s in (("b", sb), ("c", sc)):
+            dl = [s.deadline_of(i) for i in range(s.index_at_or_after(0), s.index_at_or_after(c.tick + 1) + 1)]
+            dl = [d for d in dl if prev.tick < d <= c.tick]
+            if dl:
+                want[name] = max(dl)
+        assert {k: v for k, v in seen.items() if k in want} == want, c.tick
