@@ -116,8 +116,10 @@ def simulated(a: argparse.Namespace) -> int:
             s = run_trial(scn, mode, op, a.kinematic, rd, a.duration, _free_port())
             rows.append({"operator": op["id"], "scenario": scn, "mode": mode, "run_dir": str(rd), **{
                 k2: s.get(k2) for k2 in ("reached", "time_to_goal_s", "min_obstacle_distance_m", "collisions", "fell",
-                                         "close_calls", "exit_code", "theta_hat_final", "planner_solve_ms")}})
+                                         "wall_collisions", "min_wall_distance_m", "close_calls", "exit_code",
+                                         "theta_hat_final", "planner_solve_ms")}})
             print(f"reached={s.get('reached')} dmin={s.get('min_obstacle_distance_m')} collisions={s.get('collisions')} "
+                  f"wall_dmin={s.get('min_wall_distance_m')} wall_collisions={s.get('wall_collisions')} "
                   f"({time.monotonic() - t0:.0f} s)", file=sys.stderr, flush=True)
     res = {"profile": "kinematic" if a.kinematic else "legged", "operators": ops, "trials": rows}
     agg = {}
@@ -127,19 +129,25 @@ def simulated(a: argparse.Namespace) -> int:
         agg[mode] = {
             "trials": len(r), "success_rate": float(np.mean([bool(x["reached"]) for x in r])) if r else None,
             "collisions": int(sum(x["collisions"] or 0 for x in r)), "falls": int(sum(bool(x["fell"]) for x in r)),
+            "wall_collisions": int(sum(x.get("wall_collisions") or 0 for x in r)),
+            "min_wall_distance_m": min((x["min_wall_distance_m"] for x in r if x.get("min_wall_distance_m") is not None),
+                                       default=None),
             "min_distance_m": {"min": float(np.min(d)), "median": float(np.median(d)), "max": float(np.max(d))} if d else None,
             "time_to_goal_s_median": float(np.median([x["time_to_goal_s"] for x in r if x["time_to_goal_s"]]))
             if any(x["time_to_goal_s"] for x in r) else None,
         }
     res["aggregate"] = agg
     (out / "results.json").write_text(json.dumps(res, indent=2))
-    md = ["| mode | trials | success rate | collisions | falls | min distance [m] min / median / max | median time to goal [s] |",
-          "|---|---|---|---|---|---|---|"]
+    md = ["| mode | trials | success rate | collisions | falls | min distance [m] min / median / max | median time to goal [s] "
+          "| wall contacts | min wall distance [m] |",
+          "|---|---|---|---|---|---|---|---|---|"]
     for mode, g in agg.items():
         mdist = g["min_distance_m"]
         md.append(f"| {mode} | {g['trials']} | {g['success_rate']:.2f} | {g['collisions']} | {g['falls']} | "
                   + (f"{mdist['min']:.2f} / {mdist['median']:.2f} / {mdist['max']:.2f}" if mdist else "-")
-                  + f" | {g['time_to_goal_s_median'] if g['time_to_goal_s_median'] is None else round(g['time_to_goal_s_median'], 1)} |")
+                  + f" | {g['time_to_goal_s_median'] if g['time_to_goal_s_median'] is None else round(g['time_to_goal_s_median'], 1)} "
+                  + f"| {g['wall_collisions']} | "
+                  + (f"{g['min_wall_distance_m']:.2f}" if g["min_wall_distance_m"] is not None else "-") + " |")
     (out / "results.md").write_text("\n".join(md) + "\n")
     # figures: a representative operator (the first), Fig. 3/5 from its shared gA run, Fig. 4 shared vs baseline
     try:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -87,6 +88,11 @@ def cmd_up(a: argparse.Namespace) -> int:
         print(f"tandem up: error: --table-every must be a positive number of seconds, got {a.table_every:g}",
               file=sys.stderr)
         return 2
+    if a.realtime and not a.kinematic and a.profile == "sim" and (os.cpu_count() or 1) < 4:
+        print(f"[tandem] warning: the legged simulated stack needs about 2.3 cores in real time (measured on a "
+              f"2-core machine: sim bridge 0.7, wbc 0.5, srb_mpc 0.25, router 0.2, perception 0.2, recorder 0.2); "
+              f"this machine has {os.cpu_count()}: expect deadline misses and possibly a fall. Lockstep (the "
+              f"default) gives the same physics at any speed; --kinematic fits in real time here.", file=sys.stderr)
     run_dir = Path(a.run_dir) if a.run_dir else REPO_ROOT / "runs" / time.strftime("%Y%m%d-%H%M%S")
     listen = a.listen or f"tcp/127.0.0.1:{a.port}"
     mode = a.mode or scenario.planner.mode

@@ -16,6 +16,7 @@ from shared_msgs.planner import CmdVel, PlannerStatus
 
 from .core.config import PlannerConfig
 from .core.supervisor import Inputs, PlannerSupervisor, SupervisorConfig
+from .core.walls import room_walls
 
 __all__ = ["PlannerNodeConfig", "PlannerNode"]
 
@@ -40,11 +41,14 @@ class PlannerNode(Node):
         super().__init__(rt, name="planner", rate_hz=cfg.rate_hz, deadline_ms=cfg.deadline_ms)
         self.default_goal = None
         self.default_obstacles = None
+        self.default_walls = None  # the scenario room's walls (x1, y1, x2, y2)
         if cfg.scenario:
             from deploy.scenario import load_scenario
             sc = load_scenario(cfg.scenario)
             self.default_goal = tuple(sc.goal.pose)
             self.default_obstacles = sc.obstacles_array()
+            if sc.world.walls:
+                self.default_walls = room_walls(*sc.world.size[:2])
             pl = sc.planner
             cfg = replace(cfg, planner=replace(cfg.planner, lambda_=pl.lambda_, theta0=tuple(pl.theta0), w=pl.w,
                                                d_th=pl.d_th, gamma=pl.gamma, horizon=pl.horizon))
@@ -66,7 +70,8 @@ class PlannerNode(Node):
             pose=None if o is None else (o.x, o.y, o.yaw), pose_age_ms=self.odom.age_ms(),
             obstacles=obs, obstacles_age_ms=obs_age,
             goal=(g.x, g.y, g.yaw) if g is not None else self.default_goal,
-            teleop=None if tc is None else (tc.v, tc.omega, tc.deadman, tc.estop), teleop_age_ms=self.teleop.age_ms())
+            teleop=None if tc is None else (tc.v, tc.omega, tc.deadman, tc.estop), teleop_age_ms=self.teleop.age_ms(),
+            walls=self._walls(ob))
         # compute + arbitrate
         d = self.core.release(inp)
         self.last_decision = d
@@ -93,6 +98,14 @@ class PlannerNode(Node):
             return prior, 0.0
         keep = [r for r in seen if np.min(np.hypot(prior[:, 0] - r[0], prior[:, 1] - r[1])) > 0.3]
         return (np.vstack([prior, np.array(keep)]) if keep else prior), 0.0
+
+    def _walls(self, ob):
+        """Wall segments for the barriers: the scenario's room (map), else perception's detected walls."""
+        if self.cfg.obstacle_source != "perception" and self.default_walls is not None:
+            return self.default_walls
+        if ob is not None and self.obstacles.fresh() and np.size(ob.walls):
+            return np.asarray(ob.walls, float).reshape(-1, 4)
+        return None
 
     def health_detail(self) -> dict:
         return {"failed_solves": self.core.planner.failed_solves, **self.core.counts}

@@ -91,7 +91,8 @@ class RecorderNode(Node):
             return
         try:
             sc = self.scenario
-            summ = summarize(self.rec.path, sc.goal.pose, sc.goal.tolerance, obstacles=sc.obstacles_array())
+            summ = summarize(self.rec.path, sc.goal.pose, sc.goal.tolerance, obstacles=sc.obstacles_array(),
+                             room=tuple(sc.world.size[:2]) if sc.world.walls else None)
             summ["recorded_messages"] = self.rec.count
             summ["recorded_topics"] = {k.split("/", 2)[2]: n for k, n in sorted(self.rec.per_topic.items())}
             (self.run_dir / "summary.json").write_text(json.dumps(summ, indent=2))

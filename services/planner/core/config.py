@@ -47,7 +47,10 @@ class PlannerConfig:
     prox_u: float = 0.0  # the same on the input steps
     max_violation: float = 0.05  # an RTI iterate violating (13) by more is not applied (fallback)
     ipopt_max_iter: int = 10  # as the paper runs IPOPT
-    max_obstacles: int = 10  # obstacle slots in the NLP (unused slots are switched off)
+    max_obstacles: int = 12  # obstacle slots in the NLP: cylinders + wall circles (unused slots are switched off)
+    wall_slots: int = 2  # walls within wall_range enter as circles tangent to them (core/walls.py); 0: off
+    wall_radius: float = 50.0  # radius of a wall's tangent circle [m]
+    wall_range: float = 2.5  # walls nearer than this to the robot are barriers [m]
     # --- design choices beyond the paper ----------------------------------------------
     reference: Literal["path", "goal"] = "path"  # x_ref: path walked at v_ref | the goal itself (constant)
     v_ref: float = 0.3  # nominal speed of the reference path x_ref toward the goal [m/s]

@@ -19,6 +19,7 @@ import numpy as np
 from .config import PlannerConfig
 from .models import unicycle_step, wrap_angle
 from .planner import PlanStep, SharedAutonomyPlanner
+from .walls import wall_circles
 
 __all__ = ["SupervisorConfig", "Inputs", "Decision", "PlannerSupervisor"]
 
@@ -44,6 +45,7 @@ class Inputs:
     goal: tuple[float, float, float] | None
     teleop: tuple[float, float, bool, bool] | None  # v, omega, deadman, estop
     teleop_age_ms: float
+    walls: np.ndarray | None = None  # (m, 4) wall segments x1, y1, x2, y2 [m], in the odometry frame
 
 
 @dataclass
@@ -98,9 +100,14 @@ class PlannerSupervisor:
         if self._last_obstacles is None:
             return self._stop("no_obstacles")
         obs = self._last_obstacles
-        if len(obs) > self.planner_cfg.max_obstacles:  # keep the nearest (documented limitation)
-            d = np.hypot(obs[:, 0] - inp.pose[0], obs[:, 1] - inp.pose[1])
-            obs = obs[np.argsort(d)[: self.planner_cfg.max_obstacles]]
+        pc = self.planner_cfg
+        if inp.walls is not None and len(inp.walls) and pc.wall_slots > 0:
+            # walls as tangent circles at the current pose (core/walls.py), in the same barrier slots
+            wc = wall_circles(pose, inp.walls, pc.wall_radius, pc.wall_range, pc.wall_slots)
+            obs = np.vstack([obs, wc]) if len(wc) else obs
+        if len(obs) > pc.max_obstacles:  # keep the nearest surfaces (documented limitation)
+            d = np.hypot(obs[:, 0] - inp.pose[0], obs[:, 1] - inp.pose[1]) - obs[:, 2]
+            obs = obs[np.argsort(d)[: pc.max_obstacles]]
         teleop_ok = inp.teleop is not None and 0 <= inp.teleop_age_ms <= c.teleop_max_age_ms
         mode = None
         if teleop_ok:

@@ -19,6 +19,7 @@ def collect(mcap_path: str | Path) -> dict:
     st_t, theta, uh_pred, uh_meas, u_r, u, solve, slack, failed = [], [], [], [], [], [], [], [], 0
     health: dict = {}
     tele_t, tele = [], []
+    wall_c: list = []
     ended_by = None
     for name, m in read_run(mcap_path, {"sim/truth", "planner/status", "teleop/command", "health", "mission/stop"}):
         t = m.header.stamp_ns / 1e9
@@ -33,6 +34,7 @@ def collect(mcap_path: str | Path) -> dict:
             yaw.append(m.yaw)
             dmin.append(m.min_obstacle_distance)
             contacts.append(m.obstacle_contacts)
+            wall_c.append(m.wall_contacts)
             fell.append(m.fell)
         elif name == "planner/status":
             st_t.append(t)
@@ -52,7 +54,7 @@ def collect(mcap_path: str | Path) -> dict:
     arr = lambda x, n: np.asarray(x, float).reshape(-1, n)  # noqa: E731
     return {
         "truth_t": np.asarray(truth_t), "pos": arr(pos, 2), "yaw": np.asarray(yaw), "dmin": np.asarray(dmin),
-        "contacts": np.asarray(contacts, int), "fell": np.asarray(fell, bool),
+        "contacts": np.asarray(contacts, int), "wall_contacts": np.asarray(wall_c, int), "fell": np.asarray(fell, bool),
         "status_t": np.asarray(st_t), "theta": arr(theta, 4), "uh_pred": arr(uh_pred, 2), "uh_meas": arr(uh_meas, 2),
         "u_r": arr(u_r, 2), "u": arr(u, 2), "solve_ms": np.asarray(solve), "slack": np.asarray(slack),
         "failed_solves": failed, "health": health, "teleop_t": np.asarray(tele_t), "teleop": tele,
@@ -61,7 +63,7 @@ def collect(mcap_path: str | Path) -> dict:
 
 
 def summarize(mcap_path: str | Path, goal: tuple[float, float, float], tolerance: float = 0.25,
-              obstacle_radius_plus: float = 0.2, obstacles=None) -> dict:
+              obstacle_radius_plus: float = 0.2, obstacles=None, room=None) -> dict:
     """reached, time_to_goal_s, min_obstacle_distance_m, collisions, fell, ... of one run."""
     d = collect(mcap_path)
     out: dict = {"recorded_truth_samples": int(d["truth_t"].size),
@@ -78,6 +80,12 @@ def summarize(mcap_path: str | Path, goal: tuple[float, float, float], tolerance
         out["collisions"] = int(np.count_nonzero(c[1:] & ~c[:-1]) + (1 if c.size and c[0] else 0))
         out["contact_ticks"] = int(np.count_nonzero(c))
         out["fell"] = bool(d["fell"].any())
+        w = d["wall_contacts"] > 0
+        out["wall_collisions"] = int(np.count_nonzero(w[1:] & ~w[:-1]) + (1 if w.size and w[0] else 0))
+        if room is not None:  # (size_x, size_y) of a walled room: the base centre's closest approach to a wall
+            p = d["pos"]
+            out["min_wall_distance_m"] = float(np.min(np.minimum.reduce(
+                [p[:, 0], p[:, 1], room[0] - p[:, 0], room[1] - p[:, 1]])))
         out["path_length_m"] = float(np.sum(np.hypot(*np.diff(d["pos"], axis=0).T))) if len(d["pos"]) > 1 else 0.0
         if obstacles is not None and len(obstacles):
             ob = np.asarray(obstacles, float)
