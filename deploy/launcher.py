@@ -375,6 +375,7 @@ class Launcher:
         next_status = time.monotonic() + self.opts.status_period_s
         next_table, last_sig = 0.0, None
         reported_gone: set[str] = set()
+        gone_since: dict[str, float] = {}
         while not self._stop.is_set():
             time.sleep(0.1)
             for p in self.procs:
@@ -400,9 +401,17 @@ class Launcher:
                 self.failures.append(f"{p.spec.name}: {how}")
                 return 1
             for svc in list(self.board.vanished):
-                if svc not in reported_gone:
+                if svc in reported_gone:
+                    continue
+                # a token vanishing as its process exits is an ordinary end (or a death, reported
+                # with its exit code above); say it only for a live process or one on another host
+                seen = gone_since.setdefault(svc, time.monotonic())
+                mine = next((p for p in self.procs if p.spec.name == svc), None)
+                if mine is not None and mine.popen is not None and mine.popen.poll() is not None:
                     reported_gone.add(svc)
-                    self.log(f"liveliness of {svc} vanished")
+                elif time.monotonic() - seen > 1.0:
+                    reported_gone.add(svc)
+                    self.log(f"liveliness of {svc} vanished" + (" while its process still runs" if mine else ""))
             if time.monotonic() >= next_status:
                 now = time.monotonic()
                 next_status = now + self.opts.status_period_s
