@@ -194,7 +194,7 @@ class Node:
                 decls.append(s.declare_subscriber(self.key(inp.topic), _direct(lambda smp, cb=cb: cb(smp.payload.to_bytes()))))
             for pub in self._pubs:
                 pub._zpub = s.declare_publisher(
-                    self.key(pub.topic), congestion_control=zenoh.CongestionControl.BLOCK, express=True
+                    self.key(pub.topic), congestion_control=self._congestion(), express=True
                 )
             self._health_pub = s.declare_publisher(topics.health_key(self.rt.robot, self.name), express=True)
             self._token = s.liveliness().declare_token(topics.liveliness_key(self.rt.robot, self.name))
@@ -288,7 +288,7 @@ class Node:
             decls.append(s.declare_subscriber(self.key(topics.clock_for_rate(self.rate_hz)), _direct(on_clock)))
         decls.append(s.declare_subscriber(self.key(topics.LOCKSTEP_DONE), _direct(on_done)))
         decls.append(s.liveliness().declare_subscriber(topics.liveliness_key(self.rt.robot, "*"), on_alive, history=True))
-        kw = dict(congestion_control=zenoh.CongestionControl.BLOCK, express=True)
+        kw = dict(congestion_control=self._congestion(), express=True)
         self._done_pub = s.declare_publisher(self.key(topics.LOCKSTEP_DONE), **kw)
         self._join_pub = s.declare_publisher(self.key(topics.LOCKSTEP_JOIN), **kw)
         if self.is_master:
@@ -307,10 +307,19 @@ class Node:
 
             decls.append(s.declare_subscriber(self.key(topics.LOCKSTEP_JOIN), on_join))
 
+    def _congestion(self):
+        """BLOCK in lockstep (every message must arrive: the run is a function of all of them);
+        DROP on the wall clock, where a subscriber that cannot keep up (a starved recorder, a
+        workstation on Wi-Fi) must not stall the router and with it the 500 Hz loops: a dropped
+        latest value is replaced 2 ms later, a blocked control loop is not."""
+        import zenoh
+
+        return zenoh.CongestionControl.BLOCK if self.rt.clock == "lockstep" else zenoh.CongestionControl.DROP
+
     def _declare_clock_pub(self, t: Topic):
         import zenoh
 
-        return self.session.declare_publisher(self.key(t), congestion_control=zenoh.CongestionControl.BLOCK,
+        return self.session.declare_publisher(self.key(t), congestion_control=self._congestion(),
                                               express=True)
 
     def _publish_clock(self, k: int, period: int, lockstep: bool, delivered: list[str],
