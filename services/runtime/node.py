@@ -39,7 +39,7 @@ from shared_msgs.topics import Topic
 
 from .config import RuntimeConfig, zenoh_config
 from .io import InputBase, LatestInput, Publisher, QueueInput
-from .schedule import Schedule
+from .schedule import Schedule, ScheduleError
 from .stats import RollingStats
 
 __all__ = ["Node", "NodeError"]
@@ -317,8 +317,6 @@ class Node:
         return zenoh.CongestionControl.BLOCK if self.rt.clock == "lockstep" else zenoh.CongestionControl.DROP
 
     def _declare_clock_pub(self, t: Topic):
-        import zenoh
-
         return self.session.declare_publisher(self.key(t), congestion_control=self._congestion(),
                                               express=True)
 
@@ -333,10 +331,10 @@ class Node:
             for m in delivered:
                 g.pending[m] = k
             if stop or g.next_tick == k:
-                gc = Clock(header=hdr, tick=k, period_ns=period, lockstep=lockstep, delivered=list(g.pending),
-                           delivered_ticks=np.fromiter(g.pending.values(), dtype=np.int64, count=len(g.pending)),
-                           stop=stop)
-                g.pub.put(shared_msgs.encode(gc))
+                gclock = Clock(header=hdr, tick=k, period_ns=period, lockstep=lockstep, delivered=list(g.pending),
+                               delivered_ticks=np.fromiter(g.pending.values(), dtype=np.int64, count=len(g.pending)),
+                               stop=stop)
+                g.pub.put(shared_msgs.encode(gclock))
                 g.pending.clear()
                 g.n += 1
                 g.next_tick = g.sched.release_tick(g.n)
@@ -471,12 +469,19 @@ class Node:
                     self._done_cv.wait(0.2)
                 for e in expect:
                     j = self._joins[e]
-                    members[e] = Schedule(Schedule.make(j.rate_hz, period).rate_hz, period, j.deadline_ticks)
+                    try:
+                        members[e] = Schedule(Schedule.make(j.rate_hz, period).rate_hz, period, j.deadline_ticks)
+                    except ScheduleError as exc:
+                        self.log.error("lockstep: %s joined with rate %r Hz, which the %g Hz clock cannot serve: %s",
+                                       e, j.rate_hz, 1e9 / period, exc)
+                        self.exit_code = 2
+                        return
             self.log.info("lockstep with %s", ", ".join(f"{k} {float(v.rate_hz):g} Hz" for k, v in members.items()) or "no services")
         next_n = {m: 0 for m in members}
         next_deadline = {m: members[m].deadline_of(0) for m in members}
         groups: dict[str, _RateGroup] = {}  # clock/hz/<rate> of every rate that joined
         joins_seen = -1
+        bad_rates: set[str] = set()
         end_tick = int(round(self.rt.duration_s * 1e9 / period)) if self.rt.duration_s > 0 else None
         wall0 = time.monotonic_ns()
         late = False
@@ -522,9 +527,15 @@ class Node:
                     joins_seen = self._join_count
                     rates = {j.rate_hz for j in self._joins.values()}
                 for r in rates:
-                    t = topics.clock_for_rate(r)
-                    if t.name not in groups:
-                        groups[t.name] = _RateGroup(Schedule.make(r, period), self._declare_clock_pub(t), k)
+                    try:
+                        t = topics.clock_for_rate(r)
+                        if t.name not in groups and t.name not in bad_rates:
+                            groups[t.name] = _RateGroup(Schedule.make(r, period), self._declare_clock_pub(t), k)
+                    except (ScheduleError, ValueError) as exc:  # a join no schedule can serve
+                        key = f"{r!r}"
+                        if key not in bad_rates:
+                            bad_rates.add(key)
+                            self._count_bad("lockstep/join", f"rate {r!r} Hz: {exc}")
             if stop:
                 self._publish_clock(k, period, lockstep, delivered, groups, stop=True)
                 break

@@ -122,3 +122,35 @@ def test_followers_get_clock_only_at_their_releases(router, tmp_path):
             if dl:
                 want[name] = max(dl)
         assert {k: v for k, v in seen.items() if k in want} == want, c.tick
+
+
+def test_a_join_no_schedule_can_serve_is_rejected_not_fatal(router, tmp_path):
+    """A stray join at 1 MHz (faster than the 500 Hz tick) is counted as bad; the run goes on exactly."""
+    import threading
+
+    import zenoh
+
+    import shared_msgs
+    from services.runtime import RuntimeConfig, zenoh_config
+    from shared_msgs import Header, LockstepJoin, topics
+
+    sess = zenoh.open(zenoh_config(RuntimeConfig(connect=[router.endpoint])))
+    pub = sess.declare_publisher(topics.key("go2", topics.LOCKSTEP_JOIN))
+    stop = threading.Event()
+
+    def spam():
+        while not stop.is_set():
+            pub.put(shared_msgs.encode(LockstepJoin(header=Header(source="stray"), service="stray", rate_hz=1e6)))
+            stop.wait(0.05)
+
+    th = threading.Thread(target=spam, daemon=True)
+    th.start()
+    try:
+        rec = run_toys(router, tmp_path, duration=2.0)
+    finally:
+        stop.set()
+        th.join()
+        sess.close()
+    assert [len(rec[n]["rows"]) for n in "abc"] == [20, 120, 1000]
+    log = (tmp_path / "m.log").read_text()
+    assert "rejected message on lockstep/join" in log and "1000000.0 Hz" in log, log[-2000:]
