@@ -20,7 +20,7 @@ from deploy.scenario import Scenario, load_scenario
 from services.planner.core.config import PlannerConfig
 from services.planner.core.models import BoltzmannOperator, unicycle_step
 from services.planner.core.planner import SharedAutonomyPlanner
-from services.planner.core.walls import room_walls, wall_circles
+from services.planner.core.walls import room_walls, with_walls
 
 __all__ = ["main", "run_closed_loop", "config_from_scenario"]
 
@@ -55,7 +55,8 @@ def run_closed_loop(sc: Scenario, cfg: PlannerConfig, planner: SharedAutonomyPla
     obs = sc.obstacles_array()
     goal = np.array(sc.goal.pose, float)
     x = np.array(sc.robot.start, float)
-    walls = room_walls(*sc.world.size[:2]) if sc.world.walls and cfg.wall_slots > 0 else None
+    sx, sy = sc.world.size[:2]
+    walls = room_walls(sx, sy) if sc.world.walls else None
     min_wall = np.inf
     n_steps = int(round(sc.run.time_limit / cfg.ts))
     rin = obs[:, 2] + 0.2  # item 7's collision measure: closer than r + 0.2 m
@@ -66,8 +67,7 @@ def run_closed_loop(sc: Scenario, cfg: PlannerConfig, planner: SharedAutonomyPla
     for i in range(n_steps + 1):
         d = np.hypot(x[0] - obs[:, 0], x[1] - obs[:, 1]) if len(obs) else np.array([np.inf])
         min_d = min(min_d, float(np.min(d)))
-        if sc.world.walls:
-            sx, sy = sc.world.size[:2]
+        if walls is not None:
             min_wall = min(min_wall, float(min(x[0], x[1], sx - x[0], sy - x[1])))
         collisions += int(np.any(d < rin))
         if np.hypot(*(x[:2] - goal[:2])) <= sc.goal.tolerance:
@@ -79,11 +79,7 @@ def run_closed_loop(sc: Scenario, cfg: PlannerConfig, planner: SharedAutonomyPla
             u_h, deadman = np.zeros(2), False
         else:
             u_h, deadman = np.array(op.act(x, goal, obs)), True
-        obs_nlp = obs
-        if walls is not None:  # the node's walls-as-barriers (services/planner/core/walls.py)
-            wc = wall_circles(x, walls, cfg.wall_radius, cfg.wall_range, cfg.wall_slots)
-            obs_nlp = np.vstack([obs, wc]) if len(wc) else obs
-        st = planner.step(x, goal, obs_nlp, u_h, deadman=deadman)
+        st = planner.step(x, goal, with_walls(obs, x, walls, cfg), u_h, deadman=deadman)  # as the node does
         guarded += int(st.guarded)
         max_viol = max(max_viol, st.violation)
         max_slack = max(max_slack, st.max_slack)

@@ -99,7 +99,8 @@ def cmd_up(a: argparse.Namespace) -> int:
     duration = a.duration if a.duration > 0 else scenario.run.time_limit
     opts = LaunchOptions(
         profile=a.profile, duration_s=duration, realtime=a.realtime, kinematic=a.kinematic, robot=a.robot,
-        listen=listen, connect=a.connect, run_dir=run_dir, quiet=a.quiet, table_period_s=a.table_every, priorities=a.priorities, zenoh_mode=a.zenoh_mode, goal=tuple(scenario.goal.pose),
+        listen=listen, connect=a.connect, run_dir=run_dir, quiet=a.quiet, table_period_s=a.table_every,
+        priorities=a.priorities, zenoh_mode=a.zenoh_mode, goal=tuple(scenario.goal.pose),
         placeholders={
             "scenario": scenario.source, "mode": mode, "operator": a.operator, "duration": repr(duration),
             "viewer": "--viewer" if a.viewer else "", "kinematic": "--kinematic" if a.kinematic else "",
@@ -142,10 +143,13 @@ def summary_lines(s: dict) -> list[str]:
         out.append(f"goal: {'REACHED in %.1f s' % ttg if s['reached'] and ttg is not None else 'not reached'}"
                    f" (ended by {s.get('ended_by', {}).get('reason', 'time limit')} at {s.get('stack_time_s', 0):.1f} s"
                    f" of stack time)")
-        md = s.get("min_obstacle_distance_m")
-        out.append(f"safety: {s.get('collisions', 0)} collisions, {'FELL' if s.get('fell') else 'no fall'}, "
-                   f"min. centre distance to an obstacle {md:.2f} m" if md is not None else
-                   f"safety: {s.get('collisions', 0)} collisions, {'FELL' if s.get('fell') else 'no fall'}")
+        safety = (f"safety: {s.get('collisions', 0)} obstacle and {s.get('wall_collisions', 0)} wall collisions, "
+                  f"{'FELL' if s.get('fell') else 'no fall'}")
+        if s.get("min_obstacle_distance_m") is not None:
+            safety += f", min. centre distance to an obstacle {s['min_obstacle_distance_m']:.2f} m"
+        if s.get("min_wall_distance_m") is not None:
+            safety += f", to a wall {s['min_wall_distance_m']:.2f} m"
+        out.append(safety)
     miss = s.get("deadline_misses") or {}
     out.append("deadline misses: " + (", ".join(f"{k} {v}" for k, v in sorted(miss.items())) or "no health heard"))
     ps = s.get("planner_solve_ms")

@@ -271,9 +271,12 @@ class Launcher:
             return self.opts.priorities == "on"
         return self.opts.realtime or self.opts.profile != "sim"
 
+    def _sched_wanted(self, priority: int, nice: int) -> bool:
+        return self.priorities_on() and (priority > 0 or nice != 0) and hasattr(os, "sched_setscheduler")
+
     def _sched_fn(self, priority: int, nice: int):
         """A preexec_fn setting SCHED_FIFO (or nice) in the child, so every thread it starts inherits it."""
-        if not self.priorities_on() or (priority <= 0 and nice == 0) or not hasattr(os, "sched_setscheduler"):
+        if not self._sched_wanted(priority, nice):
             return None
 
         def apply() -> None:  # runs in the child between fork and exec: no logging here
@@ -288,7 +291,7 @@ class Launcher:
         return apply
 
     def _note_sched(self, name: str, pid: int, priority: int, nice: int) -> None:
-        if not self.priorities_on() or (priority <= 0 and nice == 0) or not hasattr(os, "sched_getscheduler"):
+        if not self._sched_wanted(priority, nice):
             return
         try:
             got_fifo = os.sched_getscheduler(pid) == os.SCHED_FIFO

@@ -25,19 +25,18 @@ class Topic:
 CLOCK = Topic("clock", system.Clock, 500)
 
 
-def clock_for_rate(rate_hz) -> Topic:
+def clock_for_rate(rate) -> Topic:
     """``clock/hz/<rate>``: the ticks at which a service of this rate is released.
 
-    The rate is taken as the exact rational the schedules use (``Fraction`` limited to a
-    denominator of 10^6), written ``60`` or ``200_3`` for 66.666... Hz.
+    ``rate`` is the exact rational the schedules use (``services.runtime.schedule.exact_rate``),
+    written ``60`` or ``200_3`` for 66.666... Hz.
     """
     from fractions import Fraction
 
-    r = rate_hz if isinstance(rate_hz, Fraction) else Fraction(rate_hz).limit_denominator(1_000_000)
-    if r <= 0:
-        raise ValueError(f"clock_for_rate: rate must be positive, got {rate_hz!r}")
-    return Topic(f"clock/hz/{r.numerator}" if r.denominator == 1 else f"clock/hz/{r.numerator}_{r.denominator}",
-                 system.Clock, float(r))
+    if not isinstance(rate, Fraction) or rate <= 0:
+        raise ValueError(f"clock_for_rate: expected a positive Fraction (exact_rate), got {rate!r}")
+    return Topic(f"clock/hz/{rate.numerator}" if rate.denominator == 1 else f"clock/hz/{rate.numerator}_{rate.denominator}",
+                 system.Clock, float(rate))
 
 
 LOCKSTEP_JOIN = Topic("lockstep/join", system.LockstepJoin, 0)

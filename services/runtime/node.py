@@ -39,7 +39,7 @@ from shared_msgs.topics import Topic
 
 from .config import RuntimeConfig, zenoh_config
 from .io import InputBase, LatestInput, Publisher, QueueInput
-from .schedule import Schedule, ScheduleError
+from .schedule import Schedule, ScheduleError, exact_rate
 from .stats import RollingStats
 
 __all__ = ["Node", "NodeError"]
@@ -285,7 +285,7 @@ class Node:
                     self._dead.discard(svc)
 
         if not self.is_master:
-            decls.append(s.declare_subscriber(self.key(topics.clock_for_rate(self.rate_hz)), _direct(on_clock)))
+            decls.append(s.declare_subscriber(self.key(topics.clock_for_rate(exact_rate(self.rate_hz))), _direct(on_clock)))
         decls.append(s.declare_subscriber(self.key(topics.LOCKSTEP_DONE), _direct(on_done)))
         decls.append(s.liveliness().declare_subscriber(topics.liveliness_key(self.rt.robot, "*"), on_alive, history=True))
         kw = dict(congestion_control=self._congestion(), express=True)
@@ -481,7 +481,7 @@ class Node:
         next_deadline = {m: members[m].deadline_of(0) for m in members}
         groups: dict[str, _RateGroup] = {}  # clock/hz/<rate> of every rate that joined
         joins_seen = -1
-        bad_rates: set[str] = set()
+        bad_rates: set[float] = set()
         end_tick = int(round(self.rt.duration_s * 1e9 / period)) if self.rt.duration_s > 0 else None
         wall0 = time.monotonic_ns()
         late = False
@@ -526,16 +526,16 @@ class Node:
                 with self._done_cv:
                     joins_seen = self._join_count
                     rates = {j.rate_hz for j in self._joins.values()}
-                for r in rates:
+                for r in rates - bad_rates:
                     try:
-                        t = topics.clock_for_rate(r)
-                        if t.name not in groups and t.name not in bad_rates:
-                            groups[t.name] = _RateGroup(Schedule.make(r, period), self._declare_clock_pub(t), k)
-                    except (ScheduleError, ValueError) as exc:  # a join no schedule can serve
-                        key = f"{r!r}"
-                        if key not in bad_rates:
-                            bad_rates.add(key)
-                            self._count_bad("lockstep/join", f"rate {r!r} Hz: {exc}")
+                        sched = Schedule.make(r, period)
+                    except ScheduleError as exc:  # a join no schedule can serve: counted once, never fatal
+                        bad_rates.add(r)
+                        self._count_bad("lockstep/join", f"rate {r!r} Hz: {exc}")
+                        continue
+                    t = topics.clock_for_rate(sched.rate_hz)
+                    if t.name not in groups:
+                        groups[t.name] = _RateGroup(sched, self._declare_clock_pub(t), k)
             if stop:
                 self._publish_clock(k, period, lockstep, delivered, groups, stop=True)
                 break

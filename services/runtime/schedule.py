@@ -16,13 +16,27 @@ from __future__ import annotations
 from dataclasses import dataclass
 from fractions import Fraction
 
-__all__ = ["Schedule", "ScheduleError"]
+__all__ = ["Schedule", "ScheduleError", "exact_rate"]
 
 NS_PER_S = 1_000_000_000
 
 
 class ScheduleError(ValueError):
     """An impossible rate, period or deadline."""
+
+
+def exact_rate(rate_hz: float | Fraction) -> Fraction:
+    """The exact rational every schedule (and the per-rate clock key) uses for a rate [Hz]."""
+    if isinstance(rate_hz, Fraction):
+        rate = rate_hz
+    else:
+        try:
+            rate = Fraction(rate_hz).limit_denominator(1_000_000)
+        except (ValueError, OverflowError, TypeError):
+            raise ScheduleError(f"rate_hz must be a finite number, got {rate_hz!r}") from None
+    if rate <= 0:
+        raise ScheduleError(f"rate_hz must be positive, got {rate_hz}")
+    return rate
 
 
 @dataclass(frozen=True)
@@ -35,9 +49,7 @@ class Schedule:
 
     @classmethod
     def make(cls, rate_hz: float | Fraction, period_ns: int, deadline_ms: float | None = None) -> "Schedule":
-        rate = Fraction(rate_hz).limit_denominator(1_000_000) if not isinstance(rate_hz, Fraction) else rate_hz
-        if rate <= 0:
-            raise ScheduleError(f"rate_hz must be positive, got {rate_hz}")
+        rate = exact_rate(rate_hz)
         if period_ns <= 0:
             raise ScheduleError(f"period_ns must be positive, got {period_ns}")
         if rate * period_ns > NS_PER_S:

@@ -87,13 +87,14 @@ def test_followers_get_clock_only_at_their_releases(router, tmp_path):
 
     import shared_msgs
     from services.runtime import RuntimeConfig, zenoh_config
+    from services.runtime.schedule import exact_rate
     from shared_msgs import topics
 
     got: dict[str, list] = {"clock": [], "10": [], "60": [], "500": []}
     sess = zenoh.open(zenoh_config(RuntimeConfig(connect=[router.endpoint])))
     subs = []
     for k in got:
-        key = topics.key("go2", topics.CLOCK if k == "clock" else topics.clock_for_rate(float(k)))
+        key = topics.key("go2", topics.CLOCK if k == "clock" else topics.clock_for_rate(exact_rate(float(k))))
         subs.append(sess.declare_subscriber(
             key, lambda smp, k=k: got[k].append(shared_msgs.decode(smp.payload.to_bytes(), shared_msgs.Clock))))
     try:

@@ -19,7 +19,7 @@ import numpy as np
 from .config import PlannerConfig
 from .models import unicycle_step, wrap_angle
 from .planner import PlanStep, SharedAutonomyPlanner
-from .walls import wall_circles
+from .walls import with_walls
 
 __all__ = ["SupervisorConfig", "Inputs", "Decision", "PlannerSupervisor"]
 
@@ -101,10 +101,7 @@ class PlannerSupervisor:
             return self._stop("no_obstacles")
         obs = self._last_obstacles
         pc = self.planner_cfg
-        if inp.walls is not None and len(inp.walls) and pc.wall_slots > 0:
-            # walls as tangent circles at the current pose (core/walls.py), in the same barrier slots
-            wc = wall_circles(pose, inp.walls, pc.wall_radius, pc.wall_range, pc.wall_slots)
-            obs = np.vstack([obs, wc]) if len(wc) else obs
+        obs = with_walls(obs, pose, inp.walls, pc)  # walls as tangent circles at this pose, same barrier slots
         if len(obs) > pc.max_obstacles:  # keep the nearest surfaces (documented limitation)
             d = np.hypot(obs[:, 0] - inp.pose[0], obs[:, 1] - inp.pose[1]) - obs[:, 2]
             obs = obs[np.argsort(d)[: pc.max_obstacles]]

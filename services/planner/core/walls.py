@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["room_walls", "wall_circles"]
+__all__ = ["room_walls", "wall_circles", "with_walls"]
 
 
 def room_walls(size_x: float, size_y: float) -> np.ndarray:
@@ -26,9 +26,8 @@ def room_walls(size_x: float, size_y: float) -> np.ndarray:
 def wall_circles(p, segments, radius: float = 50.0, max_range: float = 2.5, max_n: int = 2) -> np.ndarray:
     """(k, 3) circles (x, y, R) tangent to the ``max_n`` nearest segments within ``max_range`` of p.
 
-    ``segments``: (m, 4) wall segments (x1, y1, x2, y2) [m]. A robot standing on a wall's line
-    gets the circle on the side of the segment's normal that points away from the room's
-    inside as seen from the segment's midpoint: no such case arises in use.
+    ``segments``: (m, 4) wall segments (x1, y1, x2, y2) [m]. The circle lies on the far side of
+    the wall from p; for p exactly on a segment, on the side of its normal (y2 - y1, x1 - x2).
     """
     seg = np.asarray(segments, float).reshape(-1, 4) if np.size(segments) else np.zeros((0, 4))
     if len(seg) == 0 or max_n <= 0:
@@ -47,3 +46,12 @@ def wall_circles(p, segments, radius: float = 50.0, max_range: float = 2.5, max_
                  np.column_stack([ab[:, 1], -ab[:, 0]]) / np.sqrt(L2)[:, None])
     order = [i for i in np.argsort(dist) if dist[i] <= max_range][:max_n]
     return np.array([[*(q[i] + radius * n[i]), radius] for i in order]).reshape(-1, 3)
+
+
+def with_walls(obstacles, p, segments, cfg) -> np.ndarray:
+    """``obstacles`` (n, 3) plus the wall circles of ``cfg`` (a PlannerConfig) at pose p."""
+    obs = np.asarray(obstacles, float).reshape(-1, 3) if np.size(obstacles) else np.zeros((0, 3))
+    if segments is None or not np.size(segments) or cfg.wall_slots <= 0:
+        return obs
+    wc = wall_circles(p, segments, cfg.wall_radius, cfg.wall_range, cfg.wall_slots)
+    return np.vstack([obs, wc]) if len(wc) else obs
