@@ -19,8 +19,12 @@ __all__ = ["sim_source", "prior_from_base_state"]
 
 
 def prior_from_base_state(bs) -> BasePrior:
-    return BasePrior(np.asarray(bs.position, float), np.asarray(bs.quat, float),
-                     np.asarray(bs.lin_vel, float), np.asarray(bs.ang_vel, float))
+    return BasePrior(
+        np.asarray(bs.position, float),
+        np.asarray(bs.quat, float),
+        np.asarray(bs.lin_vel, float),
+        np.asarray(bs.ang_vel, float),
+    )
 
 
 def sim_source(sc, distance: float, speed: float, seed: int = 0, waypoints=None):
@@ -47,7 +51,13 @@ def sim_source(sc, distance: float, speed: float, seed: int = 0, waypoints=None)
             if out.lidar is not None:
                 s = out.lidar
                 truth = matrix_from_xyz_quat(out.truth.position, out.truth.quat)
-                yield (s.points, s.time_offsets, s.sensor_in_base, s.frame_period,
-                       prior_from_base_state(out.base_state), truth)
+                yield (
+                    s.points,
+                    s.time_offsets,
+                    s.sensor_in_base,
+                    s.frame_period,
+                    prior_from_base_state(out.base_state),
+                    truth,
+                )
 
     return ref, frames(), "sim_bridge SimCore L1 (mj_multiRay on the MuJoCo lab), kinematic mode, seed %d" % seed

@@ -19,7 +19,13 @@ import json
 import sys
 
 from services.go2_bridge.core.estimator import EstimatorConfig
-from services.go2_bridge.scripted_sim import MotionCfg, calibrate_foot_compliance, run_closed_loop_trot, run_estimator_in_the_loop, run_scripted
+from services.go2_bridge.scripted_sim import (
+    MotionCfg,
+    calibrate_foot_compliance,
+    run_closed_loop_trot,
+    run_estimator_in_the_loop,
+    run_scripted,
+)
 
 __all__ = ["main"]
 
@@ -29,8 +35,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--trot-s", type=float, default=60.0, help="trot duration [s]")
     p.add_argument("--sway-s", type=float, default=20.0, help="sway duration [s]")
     p.add_argument("--loco-s", type=float, default=30.0, help="closed-loop trot of the locomotion stack [s] (0: skip)")
-    p.add_argument("--in-loop-s", type=float, default=20.0,
-                   help="closed-loop trot with the controllers on the estimator's base_state [s] (0: skip)")
+    p.add_argument(
+        "--in-loop-s",
+        type=float,
+        default=20.0,
+        help="closed-loop trot with the controllers on the estimator's base_state [s] (0: skip)",
+    )
     p.add_argument("--speed", type=float, default=0.3, help="trot speed [m/s]")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", action="store_true")
@@ -40,8 +50,10 @@ def main(argv: list[str] | None = None) -> int:
         if dur <= 0:
             continue
         print(f"[eval estimator] {motion} {dur:.0f} s ...", file=sys.stderr)
-        r = run_scripted(MotionCfg(motion=motion, duration_s=dur, speed=a.speed, seed=a.seed),
-                         progress=lambda t: print(f"  t = {t:.0f} s", file=sys.stderr))
+        r = run_scripted(
+            MotionCfg(motion=motion, duration_s=dur, speed=a.speed, seed=a.seed),
+            progress=lambda t: print(f"  t = {t:.0f} s", file=sys.stderr),
+        )
         runs[motion] = r.metrics
     calib = None
     if a.loco_s > 0:
@@ -49,7 +61,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"[eval estimator] foot compliance from the sway: {calib}", file=sys.stderr)
         print(f"[eval estimator] loco_trot {a.loco_s:.0f} s (srb_mpc + wbc closed loop) ...", file=sys.stderr)
         cfgs = {"c=0": EstimatorConfig(), "c=sway": EstimatorConfig(foot_compliance=calib["foot_compliance"])}
-        rs = run_closed_loop_trot(a.loco_s, a.speed, cfgs, progress=lambda t: print(f"  t = {t:.0f} s", file=sys.stderr))
+        rs = run_closed_loop_trot(
+            a.loco_s, a.speed, cfgs, progress=lambda t: print(f"  t = {t:.0f} s", file=sys.stderr)
+        )
         for name, r in rs.items():
             runs[r.metrics["motion"]] = r.metrics
     in_loop = None
@@ -59,7 +73,9 @@ def main(argv: list[str] | None = None) -> int:
         in_loop = run_estimator_in_the_loop(a.in_loop_s, a.speed, EstimatorConfig(foot_compliance=c))
     head = runs.get("loco_trot[c=sway]") or runs.get("trot") or next(iter(runs.values()), None)
     if head is None:
-        print("tandem eval estimator: every motion was skipped (give --loco-s, --trot-s or --sway-s > 0)", file=sys.stderr)
+        print(
+            "tandem eval estimator: every motion was skipped (give --loco-s, --trot-s or --sway-s > 0)", file=sys.stderr
+        )
         return 2
     out = {
         "headline": f"{head['motion']}: velocity RMS error [m/s]",
@@ -80,20 +96,28 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     print("go2_bridge estimator vs MuJoCo truth (after the warm-up: 1 s scripted, 3 s closed loop incl. stand-up)")
     if calib:
-        print(f"foot compliance c calibrated on the sway: {calib['foot_compliance']:.3g} m/N ({calib['samples']} samples)")
-    print(f"{'motion':<18} {'dur s':>6} {'speed':>6} {'vel RMS':>8} {'x/y/z RMS m/s':>20} {'h RMS mm':>9} {'h max mm':>9}"
-          f" {'legodo RMS':>10} {'legodo hmax':>11} {'upd ms p50/p99':>15}")
+        print(
+            f"foot compliance c calibrated on the sway: {calib['foot_compliance']:.3g} m/N ({calib['samples']} samples)"
+        )
+    print(
+        f"{'motion':<18} {'dur s':>6} {'speed':>6} {'vel RMS':>8} {'x/y/z RMS m/s':>20} {'h RMS mm':>9} {'h max mm':>9}"
+        f" {'legodo RMS':>10} {'legodo hmax':>11} {'upd ms p50/p99':>15}"
+    )
     for m in runs.values():
         xyz = "/".join(f"{v:.3f}" for v in m["vel_rms_xyz_mps"])
-        print(f"{m['motion']:<18} {m['duration_s']:>6.0f} {m['true_speed_mean_mps']:>6.2f} {m['vel_rms_mps']:>8.4f}"
-              f" {xyz:>20} {1e3 * m['height_err_rms_m']:>9.2f} {1e3 * m['height_err_max_m']:>9.2f}"
-              f" {m['baseline_vel_rms_mps']:>10.4f} {1e3 * m['baseline_height_err_max_m']:>9.2f}mm"
-              f" {m['update_ms_median']:>7.3f}/{m['update_ms_p99']:.3f}")
+        print(
+            f"{m['motion']:<18} {m['duration_s']:>6.0f} {m['true_speed_mean_mps']:>6.2f} {m['vel_rms_mps']:>8.4f}"
+            f" {xyz:>20} {1e3 * m['height_err_rms_m']:>9.2f} {1e3 * m['height_err_max_m']:>9.2f}"
+            f" {m['baseline_vel_rms_mps']:>10.4f} {1e3 * m['baseline_height_err_max_m']:>9.2f}mm"
+            f" {m['update_ms_median']:>7.3f}/{m['update_ms_p99']:.3f}"
+        )
     if in_loop:
-        print(f"estimator in the loop ({in_loop['duration']:.0f} s, controllers on go2/base_state from the estimator):"
-              f" fell {in_loop['fell']}, mean v {in_loop['mean_v']:.3f} m/s, cycle-averaged v RMS error vs command"
-              f" {in_loop['v_rms_error']:.4f} m/s; estimator vel RMS {in_loop['est_vel_rms_mps']:.4f} m/s,"
-              f" h max {1e3 * in_loop['est_height_err_max_m']:.2f} mm")
+        print(
+            f"estimator in the loop ({in_loop['duration']:.0f} s, controllers on go2/base_state from the estimator):"
+            f" fell {in_loop['fell']}, mean v {in_loop['mean_v']:.3f} m/s, cycle-averaged v RMS error vs command"
+            f" {in_loop['v_rms_error']:.4f} m/s; estimator vel RMS {in_loop['est_vel_rms_mps']:.4f} m/s,"
+            f" h max {1e3 * in_loop['est_height_err_max_m']:.2f} mm"
+        )
     print(f"targets: velocity RMS <= 0.05 m/s, height error <= 1 cm: {'met' if out['meets_targets'] else 'NOT met'}")
     return 0
 

@@ -68,15 +68,27 @@ def _metrics_from_series(t, v_fwd, w_z, h, sched, args, fell, fall_time, wbc_f, 
     steady = np.zeros(t.shape, dtype=bool)
     for i, ti in enumerate(t):
         last, cur = 0.0, (0.0, 0.0)
-        for (s, v, w) in sched:
+        for s, v, w in sched:
             if ti - TICK >= s - 1e-9:
                 last, cur = s, (v, w)
         cv[i], cw[i] = cur
         in_push = args.push and args.push_time <= ti < args.push_time + args.push_duration + args.settle
         steady[i] = ti >= max(args.cmd_start, last) + args.settle and not in_push
-    r = LoopResult(fell=fell, fall_time=fall_time, t=t, v_body=np.asarray(v_fwd), omega=np.asarray(w_z), cmd_v=cv,
-                   cmd_omega=cw, height=np.asarray(h), steady=steady, wbc_failures=wbc_f, srb_failures=srb_f,
-                   wbc_ms=[], srb_ms=[])
+    r = LoopResult(
+        fell=fell,
+        fall_time=fall_time,
+        t=t,
+        v_body=np.asarray(v_fwd),
+        omega=np.asarray(w_z),
+        cmd_v=cv,
+        cmd_omega=cw,
+        height=np.asarray(h),
+        steady=steady,
+        wbc_failures=wbc_f,
+        srb_failures=srb_f,
+        wbc_ms=[],
+        srb_ms=[],
+    )
     return r.metrics()
 
 
@@ -90,12 +102,21 @@ def run_inprocess(args) -> dict:
     if args.trot_in_place:
         loop.planner.gait = G.initial_gait_state(True)
     sched = _schedule(args)
-    cfg = LoopConfig(duration=args.duration, v=args.v, omega=args.omega, cmd_start=args.cmd_start,
-                     schedule=sched[1:] if len(sched) > 1 else [], push_force=args.push, push_time=args.push_time,
-                     push_duration=args.push_duration, settle=args.settle)
+    cfg = LoopConfig(
+        duration=args.duration,
+        v=args.v,
+        omega=args.omega,
+        cmd_start=args.cmd_start,
+        schedule=sched[1:] if len(sched) > 1 else [],
+        push_force=args.push,
+        push_time=args.push_time,
+        push_duration=args.push_duration,
+        settle=args.settle,
+    )
     t0 = time.perf_counter()
-    res = loop.run(cfg, progress=lambda t, h, v, w: print(f"  t={t:6.1f} s  h={h:.3f} m  v={v:+.3f}  w={w:+.3f}",
-                                                           file=sys.stderr))
+    res = loop.run(
+        cfg, progress=lambda t, h, v, w: print(f"  t={t:6.1f} s  h={h:.3f} m  v={v:+.3f}  w={w:+.3f}", file=sys.stderr)
+    )
     m = res.metrics()
     m.update({"path": "inprocess", "wall_s": time.perf_counter() - t0, "push_applied": bool(args.push)})
     return m
@@ -143,14 +164,23 @@ def run_processes(args) -> dict:
                 time.sleep(0.2)
         rt = RuntimeConfig(connect=[ep], robot=robot)
         with zenoh.open(zenoh_config(rt)) as session:
+
             def on_truth(s):
                 try:
                     m = decode(bytes(s.payload.to_bytes()), SimTruth)
                 except Exception:
                     return
                 with lock:
-                    truth.append((m.header.stamp_ns, np.array(m.position), np.array(m.quat), np.array(m.lin_vel),
-                                  np.array(m.ang_vel), bool(m.fell)))
+                    truth.append(
+                        (
+                            m.header.stamp_ns,
+                            np.array(m.position),
+                            np.array(m.quat),
+                            np.array(m.lin_vel),
+                            np.array(m.ang_vel),
+                            bool(m.fell),
+                        )
+                    )
 
             def on_health(s):
                 try:
@@ -160,16 +190,48 @@ def run_processes(args) -> dict:
                 with lock:
                     health[m.service] = m
 
-            subs = [session.declare_subscriber(topics.key(robot, topics.SIM_TRUTH), on_truth),
-                    session.declare_subscriber(f"{topics.PREFIX}/{robot}/health/**", on_health)]
-            start("srb_mpc", [py, "-m", "services.srb_mpc", *common, "--cmd-schedule", sched_txt,
-                              "--start-after-s", str(args.start_after), "--trot-in-place",
-                              "true" if args.trot_in_place else "false"])
+            subs = [
+                session.declare_subscriber(topics.key(robot, topics.SIM_TRUTH), on_truth),
+                session.declare_subscriber(f"{topics.PREFIX}/{robot}/health/**", on_health),
+            ]
+            start(
+                "srb_mpc",
+                [
+                    py,
+                    "-m",
+                    "services.srb_mpc",
+                    *common,
+                    "--cmd-schedule",
+                    sched_txt,
+                    "--start-after-s",
+                    str(args.start_after),
+                    "--trot-in-place",
+                    "true" if args.trot_in_place else "false",
+                ],
+            )
             start("wbc", [py, "-m", "services.wbc", *common, "--start-after-s", str(args.start_after)])
-            start("sim_bridge", [py, "-m", "services.sim_bridge", *common, "--scenario", scen, "--expect",
-                                 "srb_mpc,wbc", "--duration", str(args.duration), "--lidar-enabled", "false",
-                                 "--lowlevel-startup", "stand", "--summary", os.path.join(tmp, "sim_summary.json"),
-                                 *(["--push", f"{args.push_time}:0:{args.push}:{args.push_duration}"] if args.push else [])])
+            start(
+                "sim_bridge",
+                [
+                    py,
+                    "-m",
+                    "services.sim_bridge",
+                    *common,
+                    "--scenario",
+                    scen,
+                    "--expect",
+                    "srb_mpc,wbc",
+                    "--duration",
+                    str(args.duration),
+                    "--lidar-enabled",
+                    "false",
+                    "--lowlevel-startup",
+                    "stand",
+                    "--summary",
+                    os.path.join(tmp, "sim_summary.json"),
+                    *(["--push", f"{args.push_time}:0:{args.push}:{args.push_duration}"] if args.push else []),
+                ],
+            )
             sim = procs[-1]
             deadline = time.time() + args.timeout
             while sim.poll() is None and time.time() < deadline:
@@ -199,7 +261,7 @@ def run_processes(args) -> dict:
         raise SystemExit(f"eval loco: no sim/truth received; logs in {tmp}:\n" + json.dumps(tails, indent=1))
     t, vf, wz, h = [], [], [], []
     fell, fall_t = False, None
-    for (stamp, pos, quat, lv, av, fl) in rows:
+    for stamp, pos, quat, lv, av, fl in rows:
         ti = stamp * 1e-9
         w_, x_, y_, z_ = quat / np.linalg.norm(quat)
         yaw = math.atan2(2 * (w_ * z_ + x_ * y_), 1 - 2 * (y_ * y_ + z_ * z_))
@@ -221,14 +283,22 @@ def run_processes(args) -> dict:
         except Exception:
             return -1
 
-    m = _metrics_from_series(t, vf, wz, h, sched, args, fell, fall_t, detail("wbc", "wbc_failures"),
-                             detail("srb_mpc", "srb_failures"))
-    m.update({"path": "processes", "wall_s": time.perf_counter() - t_wall, "truth_samples": len(rows),
-              "expected_samples": int(round(args.duration / TICK)), "logs": tmp,
-              "srb_compute_ms_p50": float(health["srb_mpc"].compute_ms_p50) if "srb_mpc" in health else None,
-              "wbc_compute_ms_p50": float(health["wbc"].compute_ms_p50) if "wbc" in health else None,
-              "deadline_misses": {k: int(v.deadline_misses) for k, v in health.items()},
-              "health_detail": {k: json.loads(v.detail_json) for k, v in health.items() if k in ("srb_mpc", "wbc")}})
+    m = _metrics_from_series(
+        t, vf, wz, h, sched, args, fell, fall_t, detail("wbc", "wbc_failures"), detail("srb_mpc", "srb_failures")
+    )
+    m.update(
+        {
+            "path": "processes",
+            "wall_s": time.perf_counter() - t_wall,
+            "truth_samples": len(rows),
+            "expected_samples": int(round(args.duration / TICK)),
+            "logs": tmp,
+            "srb_compute_ms_p50": float(health["srb_mpc"].compute_ms_p50) if "srb_mpc" in health else None,
+            "wbc_compute_ms_p50": float(health["wbc"].compute_ms_p50) if "wbc" in health else None,
+            "deadline_misses": {k: int(v.deadline_misses) for k, v in health.items()},
+            "health_detail": {k: json.loads(v.detail_json) for k, v in health.items() if k in ("srb_mpc", "wbc")},
+        }
+    )
     try:  # the sim bridge's own account of the push (ticks with the force on)
         with open(os.path.join(tmp, "sim_summary.json")) as f:
             sim_summary = json.load(f)
@@ -252,8 +322,12 @@ def _find(d, key):
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="tandem eval loco", description=__doc__.splitlines()[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    ap = argparse.ArgumentParser(
+        prog="tandem eval loco",
+        description=__doc__.splitlines()[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=__doc__,
+    )
     ap.add_argument("--v", type=float, default=0.3, help="forward speed command [m/s] (box: [-0.4, 0.4])")
     ap.add_argument("--omega", type=float, default=0.0, help="yaw-rate command [rad/s] (box: [-0.8, 0.8])")
     ap.add_argument("--duration", type=float, default=10.0, help="stack time [s]")
@@ -263,7 +337,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cmd-start", type=float, default=1.5, help="command applied from [s] (stand-up before)")
     ap.add_argument("--steps", default="", help="extra command steps 't:v:w,t:v:w'")
     ap.add_argument("--settle", type=float, default=2.0, help="steady state from this long after a change [s]")
-    ap.add_argument("--start-after", type=float, default=0.5, help="stack silent before this: robot in the home crouch [s]")
+    ap.add_argument(
+        "--start-after", type=float, default=0.5, help="stack silent before this: robot in the home crouch [s]"
+    )
     ap.add_argument("--trot-in-place", action="store_true", help="trot from the start and never stand")
     ap.add_argument("--inprocess", action="store_true", help="the same cores in one process (no Zenoh)")
     ap.add_argument("--timeout", type=float, default=1800.0, help="wall-clock limit of the process path [s]")
@@ -279,10 +355,22 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps(m))
     else:
-        print(f"eval loco ({m['path']}): v={args.v:+.2f} m/s, omega={args.omega:+.2f} rad/s, {args.duration:.0f} s"
-              + (f", push {args.push:.0f} N at {args.push_time:.1f} s" if args.push else ""))
-        for k in ("fell", "mean_v", "mean_omega", "v_rms_error", "omega_rms_error", "v_rms_error_raw",
-                  "omega_rms_error_raw", "mean_height", "wbc_failures", "srb_failures"):
+        print(
+            f"eval loco ({m['path']}): v={args.v:+.2f} m/s, omega={args.omega:+.2f} rad/s, {args.duration:.0f} s"
+            + (f", push {args.push:.0f} N at {args.push_time:.1f} s" if args.push else "")
+        )
+        for k in (
+            "fell",
+            "mean_v",
+            "mean_omega",
+            "v_rms_error",
+            "omega_rms_error",
+            "v_rms_error_raw",
+            "omega_rms_error_raw",
+            "mean_height",
+            "wbc_failures",
+            "srb_failures",
+        ):
             val = m.get(k)
             print(f"  {k:22} {val:.4f}" if isinstance(val, float) else f"  {k:22} {val}")
     return 0

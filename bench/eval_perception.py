@@ -48,7 +48,14 @@ def _visible_counts(points_w: np.ndarray, obstacles: np.ndarray, height: float) 
 
 def synthetic_source(sc, distance: float, speed: float, noise: float):
     """Frames from the analytic L1-like ray caster (services/perception/synthetic.py)."""
-    from services.perception.synthetic import LAB_LOOP, LabScene, L1Pattern, simulate_frame, unicycle_trajectory, waypoint_follower
+    from services.perception.synthetic import (
+        LAB_LOOP,
+        L1Pattern,
+        LabScene,
+        simulate_frame,
+        unicycle_trajectory,
+        waypoint_follower,
+    )
 
     scene = LabScene.from_scenario(sc)
     duration = distance / speed + 6.0
@@ -68,8 +75,16 @@ def synthetic_source(sc, distance: float, speed: float, noise: float):
     return traj.prior(0.0), frames(), "synthetic analytic ray caster (services/perception/synthetic.py)"
 
 
-def run_eval(scenario: str, distance: float = 20.0, speed: float = 0.35, noise: float = 0.01,
-             source: str = "sim", cfg: PerceptionConfig | None = None, log=None, seed: int = 0) -> dict:
+def run_eval(
+    scenario: str,
+    distance: float = 20.0,
+    speed: float = 0.35,
+    noise: float = 0.01,
+    source: str = "sim",
+    cfg: PerceptionConfig | None = None,
+    log=None,
+    seed: int = 0,
+) -> dict:
     sc = load_scenario(scenario)
     cfg = cfg or PerceptionConfig(odometry=OdometryCfg(start=tuple(sc.robot.start)))
     cfg.odometry.start = tuple(sc.robot.start)
@@ -117,17 +132,24 @@ def run_eval(scenario: str, distance: float = 20.0, speed: float = 0.35, noise: 
             else:
                 false_ids.add(tr.id)
         if log and k % 100 == 0:
-            log(f"frame {k}: odom err {math.hypot(res.odometry.x - x, res.odometry.y - y):.3f} m, "
-                f"{len(res.obstacles)} obstacles, {len(res.walls)} walls")
+            log(
+                f"frame {k}: odom err {math.hypot(res.odometry.x - x, res.odometry.y - y):.3f} m, "
+                f"{len(res.obstacles)} obstacles, {len(res.walls)} walls"
+            )
     frames_n = k + 1
     # the base_state alone (the robot's own estimate), aligned like the odometry frame
-    bx, by, byaw = planar_from_matrix(core.odometry._align @ prior.matrix()) if prior is not None and \
-        core.odometry._align is not None else (float("nan"),) * 3
+    bx, by, byaw = (
+        planar_from_matrix(core.odometry._align @ prior.matrix())
+        if prior is not None and core.odometry._align is not None
+        else (float("nan"),) * 3
+    )
     ex, ey = res.odometry.x - prev[0], res.odometry.y - prev[1]
     pos_err = math.hypot(ex, ey)
     yaw_err = abs(math.degrees(wrap_angle(res.odometry.yaw - prev[2])))
     relevant = np.flatnonzero(first_visible >= 0)
-    latency = {int(j): (int(first_detected[j] - first_visible[j]) if first_detected[j] >= 0 else None) for j in relevant}
+    latency = {
+        int(j): (int(first_detected[j] - first_visible[j]) if first_detected[j] >= 0 else None) for j in relevant
+    }
     missed = [j for j, lat in latency.items() if lat is None or lat > MAX_LATENCY]
     centre_err, radius_err = {}, {}
     final = res.obstacles
@@ -174,14 +196,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenario", default="lab_gA", help="scenario file or shipped name")
     ap.add_argument("--distance", type=float, default=20.0, help="path length [m]")
     ap.add_argument("--speed", type=float, default=0.35, help="[m/s]")
-    ap.add_argument("--lidar", choices=["sim", "synthetic"], default="sim",
-                    help="sim: the sim bridge core (default); synthetic: our analytic ray caster")
+    ap.add_argument(
+        "--lidar",
+        choices=["sim", "synthetic"],
+        default="sim",
+        help="sim: the sim bridge core (default); synthetic: our analytic ray caster",
+    )
     ap.add_argument("--noise", type=float, default=0.01, help="synthetic range noise 1-sigma [m]")
     ap.add_argument("--seed", type=int, default=0, help="sim bridge noise seed (LiDAR, estimator)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
-    r = run_eval(a.scenario, a.distance, a.speed, a.noise, a.lidar, log=lambda s: print(s, file=sys.stderr),
-                 seed=a.seed)
+    r = run_eval(
+        a.scenario, a.distance, a.speed, a.noise, a.lidar, log=lambda s: print(s, file=sys.stderr), seed=a.seed
+    )
     if a.json:
         print(json.dumps(r))
     else:

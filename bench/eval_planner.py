@@ -28,8 +28,15 @@ __all__ = ["main", "run_closed_loop", "config_from_scenario"]
 def config_from_scenario(sc: Scenario, **overrides) -> PlannerConfig:
     """PlannerConfig with the scenario's [planner] values (and explicit overrides)."""
     pl = sc.planner
-    kw = dict(mode=pl.mode, lambda_=pl.lambda_, theta0=tuple(pl.theta0), w=pl.w, d_th=pl.d_th,
-              gamma=pl.gamma, horizon=pl.horizon)
+    kw = dict(
+        mode=pl.mode,
+        lambda_=pl.lambda_,
+        theta0=tuple(pl.theta0),
+        w=pl.w,
+        d_th=pl.d_th,
+        gamma=pl.gamma,
+        horizon=pl.horizon,
+    )
     kw.update({k: v for k, v in overrides.items() if v is not None})
     return PlannerConfig(**kw)
 
@@ -37,15 +44,23 @@ def config_from_scenario(sc: Scenario, **overrides) -> PlannerConfig:
 def _operator(sc: Scenario, cfg: PlannerConfig):
     op = sc.operator
     if op.model == "boltzmann":
-        return BoltzmannOperator(theta=tuple(op.theta), beta=op.beta, seed=op.seed, ts=cfg.ts, d_th=cfg.d_th,
-                                 v_max=cfg.v_max, omega_max=cfg.omega_max)
+        return BoltzmannOperator(
+            theta=tuple(op.theta),
+            beta=op.beta,
+            seed=op.seed,
+            ts=cfg.ts,
+            d_th=cfg.d_th,
+            v_max=cfg.v_max,
+            omega_max=cfg.omega_max,
+        )
     if op.model == "none":
         return None
     raise SystemExit(f"operator.model {op.model!r}: the kinematic eval runs 'boltzmann' or 'none' operators")
 
 
-def run_closed_loop(sc: Scenario, cfg: PlannerConfig, planner: SharedAutonomyPlanner | None = None,
-                    record: bool = False) -> dict:
+def run_closed_loop(
+    sc: Scenario, cfg: PlannerConfig, planner: SharedAutonomyPlanner | None = None, record: bool = False
+) -> dict:
     """Run one scenario to the goal or the time limit; returns the metrics (and traces)."""
     planner = planner or SharedAutonomyPlanner(cfg)
     if planner.cfg != cfg:
@@ -60,8 +75,23 @@ def run_closed_loop(sc: Scenario, cfg: PlannerConfig, planner: SharedAutonomyPla
     min_wall = np.inf
     n_steps = int(round(sc.run.time_limit / cfg.ts))
     rin = obs[:, 2] + 0.2  # item 7's collision measure: closer than r + 0.2 m
-    tr = {k: [] for k in ("t", "x", "u", "u_r", "u_h_meas", "u_h_pred", "theta", "dmin", "solve_ms",
-                          "adapting", "max_slack", "guarded")}
+    tr = {
+        k: []
+        for k in (
+            "t",
+            "x",
+            "u",
+            "u_r",
+            "u_h_meas",
+            "u_h_pred",
+            "theta",
+            "dmin",
+            "solve_ms",
+            "adapting",
+            "max_slack",
+            "guarded",
+        )
+    }
     min_d, collisions, reached, t_goal, guarded = np.inf, 0, False, None, 0
     max_viol, max_slack = 0.0, 0.0
     for i in range(n_steps + 1):
@@ -84,9 +114,19 @@ def run_closed_loop(sc: Scenario, cfg: PlannerConfig, planner: SharedAutonomyPla
         max_viol = max(max_viol, st.violation)
         max_slack = max(max_slack, st.max_slack)
         if record:
-            for k, v in (("t", i * cfg.ts), ("x", x.copy()), ("u", st.u), ("u_r", st.u_r), ("u_h_meas", u_h),
-                         ("u_h_pred", st.u_h_pred), ("theta", st.theta_hat), ("dmin", float(np.min(d))),
-                         ("adapting", st.adapting), ("max_slack", st.max_slack), ("guarded", st.guarded)):
+            for k, v in (
+                ("t", i * cfg.ts),
+                ("x", x.copy()),
+                ("u", st.u),
+                ("u_r", st.u_r),
+                ("u_h_meas", u_h),
+                ("u_h_pred", st.u_h_pred),
+                ("theta", st.theta_hat),
+                ("dmin", float(np.min(d))),
+                ("adapting", st.adapting),
+                ("max_slack", st.max_slack),
+                ("guarded", st.guarded),
+            ):
                 tr[k].append(v)
         tr["solve_ms"].append(st.solve_ms)
         x = unicycle_step(x, st.u, cfg.ts)
@@ -101,8 +141,12 @@ def run_closed_loop(sc: Scenario, cfg: PlannerConfig, planner: SharedAutonomyPla
         "min_obstacle_distance_m": min_d,
         "min_wall_distance_m": min_wall if np.isfinite(min_wall) else None,
         "collisions": collisions,
-        "solve_ms": {"median": float(np.median(sm)), "p95": float(np.percentile(sm, 95)),
-                     "p99": float(np.percentile(sm, 99)), "max": float(np.max(sm))},
+        "solve_ms": {
+            "median": float(np.median(sm)),
+            "p95": float(np.percentile(sm, 95)),
+            "p99": float(np.percentile(sm, 99)),
+            "max": float(np.max(sm)),
+        },
         "failed_solves": planner.failed_solves,
         "theta_hat_final": [float(v) for v in planner.theta],
         "n_decision_variables": planner.n_decision_variables,
@@ -118,6 +162,7 @@ def run_closed_loop(sc: Scenario, cfg: PlannerConfig, planner: SharedAutonomyPla
 
 def _plot(shared: dict, baseline: dict, out_dir: Path, name: str) -> list[str]:
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 

@@ -16,7 +16,6 @@ import json
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import replace
 
 import numpy as np
 
@@ -34,9 +33,14 @@ CONFIGS = [  # name, mode, lambda, w
 
 def scenario_for(seed: int, time_limit: float):
     from deploy.scenario import OperatorCfg, random_lab
+
     rng = np.random.default_rng(10_000 + seed)
-    theta = (float(rng.uniform(2.0, 6.0)), float(rng.uniform(0.5, 2.0)), float(rng.uniform(0.3, 1.0)),
-             float(rng.uniform(0.02, 0.2)))
+    theta = (
+        float(rng.uniform(2.0, 6.0)),
+        float(rng.uniform(0.5, 2.0)),
+        float(rng.uniform(0.3, 1.0)),
+        float(rng.uniform(0.02, 0.2)),
+    )
     beta = float(rng.choice([30.0, 100.0, 300.0]))
     return random_lab(seed, operator=OperatorCfg(theta=theta, beta=beta, seed=seed), time_limit=time_limit)
 
@@ -48,16 +52,26 @@ def _run(job):
     seed, name, mode, lam, w, time_limit = job
     from bench.eval_planner import config_from_scenario, run_closed_loop
     from services.planner.core.planner import SharedAutonomyPlanner
+
     sc = scenario_for(seed, time_limit)
     cfg = config_from_scenario(sc, mode=mode, lambda_=lam, w=w)
     pl = _PLANNERS.get(cfg)
     if pl is None:
         pl = _PLANNERS[cfg] = SharedAutonomyPlanner(cfg)
     out = run_closed_loop(sc, cfg, pl)
-    return {"seed": seed, "config": name, "reached": out["reached"], "time_to_goal_s": out["time_to_goal_s"],
-            "min_d": out["min_obstacle_distance_m"], "collisions": out["collisions"],
-            "failed_solves": out["failed_solves"], "solve_median_ms": out["solve_ms"]["median"],
-            "solve_p99_ms": out["solve_ms"]["p99"], "guarded": out["guarded_steps"], "max_slack": out["max_slack"]}
+    return {
+        "seed": seed,
+        "config": name,
+        "reached": out["reached"],
+        "time_to_goal_s": out["time_to_goal_s"],
+        "min_d": out["min_obstacle_distance_m"],
+        "collisions": out["collisions"],
+        "failed_solves": out["failed_solves"],
+        "solve_median_ms": out["solve_ms"]["median"],
+        "solve_p99_ms": out["solve_ms"]["p99"],
+        "guarded": out["guarded_steps"],
+        "max_slack": out["max_slack"],
+    }
 
 
 def summarise(rows: list[dict]) -> list[dict]:
@@ -68,29 +82,38 @@ def summarise(rows: list[dict]) -> list[dict]:
             continue
         md = np.array([x["min_d"] for x in r])
         tg = [x["time_to_goal_s"] for x in r if x["reached"]]
-        out.append({
-            "config": name, "runs": len(r), "success_rate": float(np.mean([x["reached"] for x in r])),
-            "runs_with_collision": int(sum(x["collisions"] > 0 for x in r)),
-            "collision_steps": int(sum(x["collisions"] for x in r)),
-            "min_d_p5": float(np.percentile(md, 5)), "min_d_median": float(np.median(md)),
-            "min_d_min": float(md.min()),
-            "time_to_goal_median_s": float(np.median(tg)) if tg else None,
-            "failed_solves": int(sum(x["failed_solves"] for x in r)),
-            "guarded_steps": int(sum(x["guarded"] for x in r)),
-            "solve_median_ms": float(np.median([x["solve_median_ms"] for x in r])),
-        })
+        out.append(
+            {
+                "config": name,
+                "runs": len(r),
+                "success_rate": float(np.mean([x["reached"] for x in r])),
+                "runs_with_collision": int(sum(x["collisions"] > 0 for x in r)),
+                "collision_steps": int(sum(x["collisions"] for x in r)),
+                "min_d_p5": float(np.percentile(md, 5)),
+                "min_d_median": float(np.median(md)),
+                "min_d_min": float(md.min()),
+                "time_to_goal_median_s": float(np.median(tg)) if tg else None,
+                "failed_solves": int(sum(x["failed_solves"] for x in r)),
+                "guarded_steps": int(sum(x["guarded"] for x in r)),
+                "solve_median_ms": float(np.median([x["solve_median_ms"] for x in r])),
+            }
+        )
     return out
 
 
 def table(summary: list[dict]) -> str:
-    head = ("| config | runs | success | runs w/ collision | min dist p5 / median / min [m] | "
-            "time to goal median [s] | failed solves | guard steps | solve median [ms] |")
+    head = (
+        "| config | runs | success | runs w/ collision | min dist p5 / median / min [m] | "
+        "time to goal median [s] | failed solves | guard steps | solve median [ms] |"
+    )
     lines = [head, "|" + "---|" * 9]
     for s in summary:
         tg = "-" if s["time_to_goal_median_s"] is None else f"{s['time_to_goal_median_s']:.1f}"
-        lines.append(f"| {s['config']} | {s['runs']} | {100 * s['success_rate']:.0f}% | {s['runs_with_collision']} | "
-                     f"{s['min_d_p5']:.3f} / {s['min_d_median']:.3f} / {s['min_d_min']:.3f} | {tg} | "
-                     f"{s['failed_solves']} | {s['guarded_steps']} | {s['solve_median_ms']:.2f} |")
+        lines.append(
+            f"| {s['config']} | {s['runs']} | {100 * s['success_rate']:.0f}% | {s['runs_with_collision']} | "
+            f"{s['min_d_p5']:.3f} / {s['min_d_median']:.3f} / {s['min_d_min']:.3f} | {tg} | "
+            f"{s['failed_solves']} | {s['guarded_steps']} | {s['solve_median_ms']:.2f} |"
+        )
     return "\n".join(lines)
 
 
@@ -105,8 +128,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs-out", default="", help="append every finished run as one JSON line to this file")
     a = ap.parse_args(argv)
     wanted = set(a.configs.split(","))
-    jobs = [(s, *c, a.time_limit) for c in CONFIGS if c[0] in wanted
-            for s in range(a.first_seed, a.first_seed + a.n)]
+    jobs = [(s, *c, a.time_limit) for c in CONFIGS if c[0] in wanted for s in range(a.first_seed, a.first_seed + a.n)]
     t0 = time.time()
     rows = []
     with ProcessPoolExecutor(max_workers=a.jobs) as ex:

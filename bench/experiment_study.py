@@ -44,8 +44,14 @@ def simulated_operators(n: int, seed: int = 0) -> list[dict]:
     for i in range(n):
         theta = base * np.exp(rng.normal(0.0, 0.35, 4))
         beta = float(np.exp(rng.uniform(math.log(30.0), math.log(300.0))))
-        ops.append({"id": f"S{i + 1:02d}", "theta": [round(float(t), 4) for t in theta], "beta": round(beta, 2),
-                    "seed": int(1000 + i)})
+        ops.append(
+            {
+                "id": f"S{i + 1:02d}",
+                "theta": [round(float(t), 4) for t in theta],
+                "beta": round(beta, 2),
+                "seed": int(1000 + i),
+            }
+        )
     return ops
 
 
@@ -64,28 +70,51 @@ def paired_t(a: list[float], b: list[float]) -> dict:
     if len(a) != len(b) or len(a) < 2:
         return {"n": len(a), "t": None, "p": None}
     r = stats.ttest_rel(a, b)
-    return {"n": len(a), "t": float(r.statistic), "p": float(r.pvalue), "mean_a": float(np.mean(a)),
-            "mean_b": float(np.mean(b))}
+    return {
+        "n": len(a),
+        "t": float(r.statistic),
+        "p": float(r.pvalue),
+        "mean_a": float(np.mean(a)),
+        "mean_b": float(np.mean(b)),
+    }
 
 
-def run_trial(scenario_name: str, mode: str, op: dict, kinematic: bool, run_dir: Path, duration: float | None,
-              port: int) -> dict:
+def run_trial(
+    scenario_name: str, mode: str, op: dict, kinematic: bool, run_dir: Path, duration: float | None, port: int
+) -> dict:
     """One real `tandem up` of the stack with this operator and mode; returns its summary."""
-    from deploy.launcher import LaunchOptions, Launcher
+    from deploy.launcher import Launcher, LaunchOptions
     from deploy.scenario import OperatorCfg, load_scenario, scenario_to_toml
     from deploy.stack import load_stack
 
     sc = load_scenario(scenario_name)
-    sc = replace(sc, operator=OperatorCfg(model="boltzmann", theta=tuple(op["theta"]), beta=op["beta"], seed=op["seed"]),
-                 planner=replace(sc.planner, mode=mode), name=f"{sc.name}-{op['id']}-{mode}")
+    sc = replace(
+        sc,
+        operator=OperatorCfg(model="boltzmann", theta=tuple(op["theta"]), beta=op["beta"], seed=op["seed"]),
+        planner=replace(sc.planner, mode=mode),
+        name=f"{sc.name}-{op['id']}-{mode}",
+    )
     run_dir.mkdir(parents=True, exist_ok=True)
     sc_path = run_dir / "trial_scenario.toml"
     sc_path.write_text(scenario_to_toml(sc))
     dur = duration or sc.run.time_limit
-    opts = LaunchOptions(profile="sim", duration_s=dur, kinematic=kinematic, listen=f"tcp/127.0.0.1:{port}",
-                         run_dir=run_dir, quiet=True, goal=tuple(sc.goal.pose),
-                         placeholders={"scenario": str(sc_path), "mode": mode, "operator": "sim", "duration": repr(dur),
-                                       "viewer": "", "kinematic": "--kinematic" if kinematic else ""})
+    opts = LaunchOptions(
+        profile="sim",
+        duration_s=dur,
+        kinematic=kinematic,
+        listen=f"tcp/127.0.0.1:{port}",
+        run_dir=run_dir,
+        quiet=True,
+        goal=tuple(sc.goal.pose),
+        placeholders={
+            "scenario": str(sc_path),
+            "mode": mode,
+            "operator": "sim",
+            "duration": repr(dur),
+            "viewer": "",
+            "kinematic": "--kinematic" if kinematic else "",
+        },
+    )
     code = Launcher(load_stack("sim"), opts).run()
     summ = json.loads((run_dir / "summary.json").read_text()) if (run_dir / "summary.json").exists() else {}
     summ["exit_code"] = code
@@ -111,43 +140,83 @@ def simulated(a: argparse.Namespace) -> int:
         for j, (scn, mode) in enumerate(trial_order(op["id"], a.seed)):
             k = i * len(TRIALS) + j + 1
             rd = out / f"{op['id']}-{scn}-{mode}"
-            print(f"[study] trial {k}/{total}: operator {op['id']} (theta {op['theta']}, beta {op['beta']}), "
-                  f"{scn}, {mode} ... ", end="", file=sys.stderr, flush=True)
+            print(
+                f"[study] trial {k}/{total}: operator {op['id']} (theta {op['theta']}, beta {op['beta']}), "
+                f"{scn}, {mode} ... ",
+                end="",
+                file=sys.stderr,
+                flush=True,
+            )
             s = run_trial(scn, mode, op, a.kinematic, rd, a.duration, _free_port())
-            rows.append({"operator": op["id"], "scenario": scn, "mode": mode, "run_dir": str(rd), **{
-                k2: s.get(k2) for k2 in ("reached", "time_to_goal_s", "min_obstacle_distance_m", "collisions", "fell",
-                                         "wall_collisions", "min_wall_distance_m", "close_calls", "exit_code",
-                                         "theta_hat_final", "planner_solve_ms")}})
-            print(f"reached={s.get('reached')} dmin={s.get('min_obstacle_distance_m')} collisions={s.get('collisions')} "
-                  f"wall_dmin={s.get('min_wall_distance_m')} wall_collisions={s.get('wall_collisions')} "
-                  f"({time.monotonic() - t0:.0f} s)", file=sys.stderr, flush=True)
+            rows.append(
+                {
+                    "operator": op["id"],
+                    "scenario": scn,
+                    "mode": mode,
+                    "run_dir": str(rd),
+                    **{
+                        k2: s.get(k2)
+                        for k2 in (
+                            "reached",
+                            "time_to_goal_s",
+                            "min_obstacle_distance_m",
+                            "collisions",
+                            "fell",
+                            "wall_collisions",
+                            "min_wall_distance_m",
+                            "close_calls",
+                            "exit_code",
+                            "theta_hat_final",
+                            "planner_solve_ms",
+                        )
+                    },
+                }
+            )
+            print(
+                f"reached={s.get('reached')} dmin={s.get('min_obstacle_distance_m')} collisions={s.get('collisions')} "
+                f"wall_dmin={s.get('min_wall_distance_m')} wall_collisions={s.get('wall_collisions')} "
+                f"({time.monotonic() - t0:.0f} s)",
+                file=sys.stderr,
+                flush=True,
+            )
     res = {"profile": "kinematic" if a.kinematic else "legged", "operators": ops, "trials": rows}
     agg = {}
     for mode in ("shared", "baseline"):
         r = [x for x in rows if x["mode"] == mode]
         d = [x["min_obstacle_distance_m"] for x in r if x["min_obstacle_distance_m"] is not None]
         agg[mode] = {
-            "trials": len(r), "success_rate": float(np.mean([bool(x["reached"]) for x in r])) if r else None,
-            "collisions": int(sum(x["collisions"] or 0 for x in r)), "falls": int(sum(bool(x["fell"]) for x in r)),
+            "trials": len(r),
+            "success_rate": float(np.mean([bool(x["reached"]) for x in r])) if r else None,
+            "collisions": int(sum(x["collisions"] or 0 for x in r)),
+            "falls": int(sum(bool(x["fell"]) for x in r)),
             "wall_collisions": int(sum(x.get("wall_collisions") or 0 for x in r)),
-            "min_wall_distance_m": min((x["min_wall_distance_m"] for x in r if x.get("min_wall_distance_m") is not None),
-                                       default=None),
-            "min_distance_m": {"min": float(np.min(d)), "median": float(np.median(d)), "max": float(np.max(d))} if d else None,
+            "min_wall_distance_m": min(
+                (x["min_wall_distance_m"] for x in r if x.get("min_wall_distance_m") is not None), default=None
+            ),
+            "min_distance_m": {"min": float(np.min(d)), "median": float(np.median(d)), "max": float(np.max(d))}
+            if d
+            else None,
             "time_to_goal_s_median": float(np.median([x["time_to_goal_s"] for x in r if x["time_to_goal_s"]]))
-            if any(x["time_to_goal_s"] for x in r) else None,
+            if any(x["time_to_goal_s"] for x in r)
+            else None,
         }
     res["aggregate"] = agg
     (out / "results.json").write_text(json.dumps(res, indent=2))
-    md = ["| mode | trials | success rate | collisions | falls | min distance [m] min / median / max | median time to goal [s] "
-          "| wall contacts | min wall distance [m] |",
-          "|---|---|---|---|---|---|---|---|---|"]
+    md = [
+        "| mode | trials | success rate | collisions | falls | min distance [m] min / median / max | median time to goal [s] "
+        "| wall contacts | min wall distance [m] |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for mode, g in agg.items():
         mdist = g["min_distance_m"]
-        md.append(f"| {mode} | {g['trials']} | {g['success_rate']:.2f} | {g['collisions']} | {g['falls']} | "
-                  + (f"{mdist['min']:.2f} / {mdist['median']:.2f} / {mdist['max']:.2f}" if mdist else "-")
-                  + f" | {g['time_to_goal_s_median'] if g['time_to_goal_s_median'] is None else round(g['time_to_goal_s_median'], 1)} "
-                  + f"| {g['wall_collisions']} | "
-                  + (f"{g['min_wall_distance_m']:.2f}" if g["min_wall_distance_m"] is not None else "-") + " |")
+        md.append(
+            f"| {mode} | {g['trials']} | {g['success_rate']:.2f} | {g['collisions']} | {g['falls']} | "
+            + (f"{mdist['min']:.2f} / {mdist['median']:.2f} / {mdist['max']:.2f}" if mdist else "-")
+            + f" | {g['time_to_goal_s_median'] if g['time_to_goal_s_median'] is None else round(g['time_to_goal_s_median'], 1)} "
+            + f"| {g['wall_collisions']} | "
+            + (f"{g['min_wall_distance_m']:.2f}" if g["min_wall_distance_m"] is not None else "-")
+            + " |"
+        )
     (out / "results.md").write_text("\n".join(md) + "\n")
     # figures: a representative operator (the first), Fig. 3/5 from its shared gA run, Fig. 4 shared vs baseline
     try:
@@ -189,15 +258,28 @@ def protocol(a: argparse.Namespace) -> int:
 
 
 def run_trial_joystick(scn: str, mode: str, run_dir: Path, port: int) -> dict:
-    from deploy.launcher import LaunchOptions, Launcher
+    from deploy.launcher import Launcher, LaunchOptions
     from deploy.scenario import load_scenario
     from deploy.stack import load_stack
 
     sc = load_scenario(scn)
-    opts = LaunchOptions(profile="sim", duration_s=sc.run.time_limit, realtime=True, listen=f"tcp/127.0.0.1:{port}",
-                         run_dir=run_dir, quiet=True, goal=tuple(sc.goal.pose),
-                         placeholders={"scenario": sc.source, "mode": mode, "operator": "joystick",
-                                       "duration": repr(sc.run.time_limit), "viewer": "--viewer", "kinematic": ""})
+    opts = LaunchOptions(
+        profile="sim",
+        duration_s=sc.run.time_limit,
+        realtime=True,
+        listen=f"tcp/127.0.0.1:{port}",
+        run_dir=run_dir,
+        quiet=True,
+        goal=tuple(sc.goal.pose),
+        placeholders={
+            "scenario": sc.source,
+            "mode": mode,
+            "operator": "joystick",
+            "duration": repr(sc.run.time_limit),
+            "viewer": "--viewer",
+            "kinematic": "",
+        },
+    )
     Launcher(load_stack("sim"), opts).run()
     p = run_dir / "summary.json"
     return json.loads(p.read_text()) if p.exists() else {}
@@ -223,8 +305,9 @@ def analyze(path: str) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="tandem experiment study", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="tandem experiment study", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--operators", type=int, default=12, help="simulated operators (the paper had 12 subjects)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--kinematic", action="store_true", help="kinematic base (fast profile) instead of the legged stack")

@@ -28,8 +28,13 @@ __all__ = ["main"]
 
 class _F:
     def __init__(self, points, time_offsets, sensor_in_base, period, prior):
-        self.points, self.time_offsets, self.sensor_in_base, self.period, self.prior = \
-            points, time_offsets, sensor_in_base, period, prior
+        self.points, self.time_offsets, self.sensor_in_base, self.period, self.prior = (
+            points,
+            time_offsets,
+            sensor_in_base,
+            period,
+            prior,
+        )
 
 
 def _sim_frames(n: int):
@@ -39,7 +44,7 @@ def _sim_frames(n: int):
     sc = load_scenario("lab_gA")
     ref, frames, _ = sim_source(sc, 1e9, 0.35)
     out = []
-    for (pts, toff, sib, period, prior, _truth) in frames:
+    for pts, toff, sib, period, prior, _truth in frames:
         out.append(_F(np.array(pts), np.array(toff), np.array(sib), period, prior))
         if len(out) >= n:
             break
@@ -48,7 +53,14 @@ def _sim_frames(n: int):
 
 def _frames(n: int, target_points: int):
     from deploy.scenario import load_scenario
-    from services.perception.synthetic import LAB_LOOP, LabScene, L1Pattern, simulate_frame, unicycle_trajectory, waypoint_follower
+    from services.perception.synthetic import (
+        LAB_LOOP,
+        L1Pattern,
+        LabScene,
+        simulate_frame,
+        unicycle_trajectory,
+        waypoint_follower,
+    )
 
     sc = load_scenario("lab_gA")
     scene = LabScene.from_scenario(sc)
@@ -61,8 +73,11 @@ def _frames(n: int, target_points: int):
 
 def _stats(a: list[float]) -> dict:
     x = 1e3 * np.asarray(a)
-    return {"median_ms": round(float(np.median(x)), 3), "p99_ms": round(float(np.percentile(x, 99)), 3),
-            "mean_ms": round(float(np.mean(x)), 3)}
+    return {
+        "median_ms": round(float(np.median(x)), 3),
+        "p99_ms": round(float(np.percentile(x, 99)), 3),
+        "mean_ms": round(float(np.mean(x)), 3),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -137,13 +152,19 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print(f"perception per frame, {out['points_per_frame_mean']} points, {len(t_tot)} frames, 1 thread")
         print(f"{'part':34s} {'median ms':>10s} {'p99 ms':>10s}")
-        for name, s in (("ours: KISS-ICP step (odometry_step)", out["kiss_icp_step"]),
-                        ("ours: detection + map", out["detection_step"]),
-                        ("ours: total", tot),
-                        ("baseline: KissICP.register_frame", base)):
+        for name, s in (
+            ("ours: KISS-ICP step (odometry_step)", out["kiss_icp_step"]),
+            ("ours: detection + map", out["detection_step"]),
+            ("ours: total", tot),
+            ("baseline: KissICP.register_frame", base),
+        ):
             print(f"{name:34s} {s['median_ms']:10.2f} {s['p99_ms']:10.2f}")
-        print(f"{'thread CPU: ours total':34s} {out['cpu_total']['median_ms']:10.2f} {out['cpu_total']['p99_ms']:10.2f}")
-        print(f"{'thread CPU: baseline':34s} {out['cpu_baseline']['median_ms']:10.2f} {out['cpu_baseline']['p99_ms']:10.2f}")
+        print(
+            f"{'thread CPU: ours total':34s} {out['cpu_total']['median_ms']:10.2f} {out['cpu_total']['p99_ms']:10.2f}"
+        )
+        print(
+            f"{'thread CPU: baseline':34s} {out['cpu_baseline']['median_ms']:10.2f} {out['cpu_baseline']['p99_ms']:10.2f}"
+        )
         print(f"ratio baseline/ours (median wall) {out['ratio']:.3f}; target total <= 25 ms median")
     return 0
 

@@ -22,8 +22,8 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):  # one
 
 import numpy as np  # noqa: E402
 
-from deploy.scenario import load_scenario
 from bench.eval_planner import config_from_scenario
+from deploy.scenario import load_scenario
 from services.planner.core.blending import blend
 from services.planner.core.models import BoltzmannOperator, unicycle_step
 from services.planner.core.nmpc import pack_obstacles, reference_trajectory
@@ -165,15 +165,25 @@ def _run(a) -> int:
         "reference_median_iterations": float(np.median(it_ref)),
     }
     if e_ur:
-        res.update({
-            "robot_action_error_vs_converged": {"median": float(np.median(e_ur)), "p95": float(np.percentile(e_ur, 95)),
-                                                "max": float(np.max(e_ur))},
-            "applied_action_error_vs_converged": {"median": float(np.median(e_u)), "p95": float(np.percentile(e_u, 95)),
-                                                  "max": float(np.max(e_u))},
-            "reference_robot_action_error_vs_converged": {"median": float(np.median(e_ur_ref)),
-                                                          "p95": float(np.percentile(e_ur_ref, 95)),
-                                                          "max": float(np.max(e_ur_ref))},
-        })
+        res.update(
+            {
+                "robot_action_error_vs_converged": {
+                    "median": float(np.median(e_ur)),
+                    "p95": float(np.percentile(e_ur, 95)),
+                    "max": float(np.max(e_ur)),
+                },
+                "applied_action_error_vs_converged": {
+                    "median": float(np.median(e_u)),
+                    "p95": float(np.percentile(e_u, 95)),
+                    "max": float(np.max(e_u)),
+                },
+                "reference_robot_action_error_vs_converged": {
+                    "median": float(np.median(e_ur_ref)),
+                    "p95": float(np.percentile(e_ur_ref, 95)),
+                    "max": float(np.max(e_ur_ref)),
+                },
+            }
+        )
     if a.json:
         print(json.dumps(res))
     else:

@@ -28,8 +28,14 @@ def _pd(k: int):
     from shared_msgs import Header, LowCmd
 
     z = np.zeros(12)
-    return LowCmd(header=Header(stamp_ns=k * 2_000_000, seq=k, source="bench"), q=HOME_JOINT_ANGLES.copy(), dq=z,
-                  kp=np.full(12, 60.0), kd=np.full(12, 5.0), tau=z.copy())
+    return LowCmd(
+        header=Header(stamp_ns=k * 2_000_000, seq=k, source="bench"),
+        q=HOME_JOINT_ANGLES.copy(),
+        dq=z,
+        kp=np.full(12, 60.0),
+        kd=np.full(12, 5.0),
+        tau=z.copy(),
+    )
 
 
 def _session():
@@ -57,15 +63,26 @@ def run(ticks: int, scenario: str, kinematic_ticks: int) -> dict:
     for k in range(500):  # settle into the stand (not timed)
         core.step(cmds[k])
     sess = _session()
-    pubs = [sess.declare_publisher(f"tandem/bench/sim/{n}") for n in ("low_state", "base_state", "truth", "clock", "lidar")] if sess else None
+    pubs = (
+        [
+            sess.declare_publisher(f"tandem/bench/sim/{n}")
+            for n in ("low_state", "base_state", "truth", "clock", "lidar")
+        ]
+        if sess
+        else None
+    )
     tick_ms, tick_all_ms, lidar_ms, lidar_pts, chunk_ms = [], [], [], [], []
     frame_acc = 0.0
     print(f"bench sim: {ticks} dynamic ticks in {scenario} ...", file=sys.stderr)
     for k in range(500, 500 + ticks):
         t0 = time.perf_counter()
         out = core.step(cmds[k])
-        payloads = [encode(out.low_state), encode(out.base_state), encode(out.truth),
-                    encode(Clock(header=Header(stamp_ns=out.t_ns, source="sim_bridge"), tick=out.tick))]
+        payloads = [
+            encode(out.low_state),
+            encode(out.base_state),
+            encode(out.truth),
+            encode(Clock(header=Header(stamp_ns=out.t_ns, source="sim_bridge"), tick=out.tick)),
+        ]
         if pubs:
             for p, b in zip(pubs, payloads):
                 p.put(b)
@@ -169,16 +186,24 @@ def main(argv: list[str] | None = None) -> int:
     if a.json:
         print(json.dumps(r))
         return 0
-    print(f"sim bridge tick ({r['scenario']}, {r['substeps_per_tick']} x {r['physics_dt_s'] * 1e3:g} ms physics, {r['publishing']})")
+    print(
+        f"sim bridge tick ({r['scenario']}, {r['substeps_per_tick']} x {r['physics_dt_s'] * 1e3:g} ms physics, {r['publishing']})"
+    )
     print(f"  (load average {r['load_average_1min']:.1f} on {os.cpu_count()} cores; min = least loaded sample)")
     print(f"  {'':28s} {'median':>9s} {'p99':>9s} {'min':>9s}   target")
-    print(f"  {'tick (ours) [ms]':28s} {r['tick_ms_median']:9.4f} {r['tick_ms_p99']:9.4f} {r['tick_ms_min']:9.4f}   <= 0.3 median")
+    print(
+        f"  {'tick (ours) [ms]':28s} {r['tick_ms_median']:9.4f} {r['tick_ms_p99']:9.4f} {r['tick_ms_min']:9.4f}   <= 0.3 median"
+    )
     print(f"  {'2 x raw mj_step [ms]':28s} {r['baseline_median_ms']:9.4f} {'':9s}   (baseline; ratio {r['ratio']:.2f})")
     print(f"  {'mj_step [us]':28s} {r['mj_step_us']:9.2f} {r['mj_step_us_p99']:9.2f} {r['mj_step_us_min']:9.2f}")
-    print(f"  {'LiDAR frame [ms]':28s} {r['lidar_frame_ms_median']:9.3f} {r['lidar_frame_ms_p99']:9.3f} {r['lidar_frame_ms_min']:9.3f}   <= 5 median"
-          f"   ({r['lidar_points_per_frame_median']:.0f} points)")
-    print(f"  {'tick incl. LiDAR chunks [ms]':28s} {r['tick_with_lidar_ms_median']:9.4f} {r['tick_with_lidar_ms_p99']:9.4f}"
-          f"   (max {r['tick_with_lidar_ms_max']:.3f}; chunk median {r['lidar_chunk_ms_median']:.3f})")
+    print(
+        f"  {'LiDAR frame [ms]':28s} {r['lidar_frame_ms_median']:9.3f} {r['lidar_frame_ms_p99']:9.3f} {r['lidar_frame_ms_min']:9.3f}   <= 5 median"
+        f"   ({r['lidar_points_per_frame_median']:.0f} points)"
+    )
+    print(
+        f"  {'tick incl. LiDAR chunks [ms]':28s} {r['tick_with_lidar_ms_median']:9.4f} {r['tick_with_lidar_ms_p99']:9.4f}"
+        f"   (max {r['tick_with_lidar_ms_max']:.3f}; chunk median {r['lidar_chunk_ms_median']:.3f})"
+    )
     print(f"  {'kinematic tick [ms]':28s} {r['kinematic_tick_ms_median']:9.4f}")
     return 0
 

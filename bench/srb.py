@@ -31,8 +31,15 @@ def _record(duration: float) -> tuple[list, object]:
         return orig(x0, x_ref, contact, feet)
 
     mpc.solve = rec
-    loop.run(LoopConfig(duration=duration, v=0.3, omega=0.0, cmd_start=1.0,
-                        schedule=[(duration * 0.4, 0.4, 0.6), (duration * 0.7, -0.3, -0.5)]))
+    loop.run(
+        LoopConfig(
+            duration=duration,
+            v=0.3,
+            omega=0.0,
+            cmd_start=1.0,
+            schedule=[(duration * 0.4, 0.4, 0.6), (duration * 0.7, -0.3, -0.5)],
+        )
+    )
     return problems, loop.planner
 
 
@@ -40,8 +47,12 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="tandem bench srb", description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=6.0, help="closed-loop time recorded [s]")
     ap.add_argument("--baseline-calls", type=int, default=120, help="IPOPT calls (it is slow) [count]")
-    ap.add_argument("--linearize", default="shifted", choices=["shifted", "rollout"],
-                    help="RTI linearisation points (see SRBMPCConfig.linearize)")
+    ap.add_argument(
+        "--linearize",
+        default="shifted",
+        choices=["shifted", "rollout"],
+        help="RTI linearisation points (see SRBMPCConfig.linearize)",
+    )
     ap.add_argument("--sqp-iters", type=int, default=1, help="SQP iterations per call")
     ap.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     args = ap.parse_args(argv)
@@ -50,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
 
     single_thread_blas()
     core = pin_to_core()
-    from services.srb_mpc.core.mpc import IpoptSRB, SRBNMPC
+    from services.srb_mpc.core.mpc import SRBNMPC, IpoptSRB
 
     print(f"recording {args.duration:.1f} s of closed-loop SRB problems ...", file=sys.stderr)
     problems, planner = _record(args.duration)
@@ -116,10 +127,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{'':24}{'median ms':>10}{'p99 ms':>10}{'fails':>7}")
         print(f"{'ours (RTI-SQP+proxsuite)':24}{out['median_ms']:10.3f}{out['p99_ms']:10.3f}{fails_o:7d}")
         print(f"{'IPOPT (baseline)':24}{out['baseline_median_ms']:10.3f}{out['baseline_p99_ms']:10.3f}{fails_b:7d}")
-        print(f"thread CPU time (excludes preemption): ours median {out['cpu_median_ms']:.3f} / p99 {out['cpu_p99_ms']:.3f} ms, "
-              f"IPOPT median {out['baseline_cpu_median_ms']:.1f} ms")
-        print(f"ratio baseline/ours: {out['ratio']:.1f}x; cost gap to IPOPT: median {100 * out['cost_gap_median']:.2f} %, "
-              f"p90 {100 * out['cost_gap_p90']:.2f} %")
+        print(
+            f"thread CPU time (excludes preemption): ours median {out['cpu_median_ms']:.3f} / p99 {out['cpu_p99_ms']:.3f} ms, "
+            f"IPOPT median {out['baseline_cpu_median_ms']:.1f} ms"
+        )
+        print(
+            f"ratio baseline/ours: {out['ratio']:.1f}x; cost gap to IPOPT: median {100 * out['cost_gap_median']:.2f} %, "
+            f"p90 {100 * out['cost_gap_p90']:.2f} %"
+        )
     return 0
 
 

@@ -25,13 +25,25 @@ __all__ = ["main"]
 def _payloads():
     import shared_msgs as m
 
-    small = m.LowState(header=m.Header(), q=np.linspace(-1, 1, 12), dq=np.ones(12), tau_est=np.ones(12),
-                       imu_quat=np.array([1.0, 0, 0, 0]), gyro=np.ones(3), accel=np.ones(3), foot_force=np.ones(4))
+    small = m.LowState(
+        header=m.Header(),
+        q=np.linspace(-1, 1, 12),
+        dq=np.ones(12),
+        tau_est=np.ones(12),
+        imu_quat=np.array([1.0, 0, 0, 0]),
+        gyro=np.ones(3),
+        accel=np.ones(3),
+        foot_force=np.ones(4),
+    )
     rng = np.random.default_rng(0)
     n = 20_000
-    big = m.LidarScan(header=m.Header(), points=rng.normal(size=(n, 3)).astype("<f4"),
-                      time_offsets=np.sort(rng.uniform(0, 0.1, n)).astype("<f4"),
-                      intensity=np.ones(n, dtype="<f4"), sensor_in_base=np.array([0.28, 0, 0.1, 1, 0, 0, 0.0]))
+    big = m.LidarScan(
+        header=m.Header(),
+        points=rng.normal(size=(n, 3)).astype("<f4"),
+        time_offsets=np.sort(rng.uniform(0, 0.1, n)).astype("<f4"),
+        intensity=np.ones(n, dtype="<f4"),
+        sensor_in_base=np.array([0.28, 0, 0.1, 1, 0, 0, 0.0]),
+    )
     return {"small": (m.topics.LOW_STATE, small), "cloud": (m.topics.LIDAR, big)}
 
 
@@ -39,7 +51,6 @@ def _receiver(endpoint: str, out: str, counts: dict) -> int:
     import zenoh
 
     from services.runtime import LatestInput, RuntimeConfig, zenoh_config
-    from shared_msgs import topics
 
     s = zenoh.open(zenoh_config(RuntimeConfig(connect=[endpoint])))
     lat: dict[str, list] = {f"{k}_{p}": [] for k in counts for p in ("raw", "runtime", "arrive")}
@@ -76,8 +87,9 @@ def _pct(a: list, q: float) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="tandem bench transport", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="tandem bench transport", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--small", type=int, default=2500, help="small messages per path (at 500 Hz)")
     p.add_argument("--clouds", type=int, default=40, help="point clouds per path (at 10 Hz)")
@@ -88,25 +100,46 @@ def main(argv: list[str] | None = None) -> int:
     if a.role == "receiver":
         return _receiver(a.endpoint, a.out, {"small": a.small, "cloud": a.clouds})
 
+    import socket
     import tempfile
 
     import zenoh
 
     import shared_msgs as m
     from services.runtime import Publisher, RuntimeConfig, zenoh_config
-    import socket
 
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         port = sock.getsockname()[1]
     ep = f"tcp/127.0.0.1:{port}"
     tmp = Path(tempfile.mkdtemp(prefix="tandem-bench-"))
-    router = subprocess.Popen([sys.executable, "-m", "services.runtime.router", "--listen", ep],
-                              stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    router = subprocess.Popen(
+        [sys.executable, "-m", "services.runtime.router", "--listen", ep],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
     assert "ROUTER READY" in router.stdout.readline()
-    recv = subprocess.Popen([sys.executable, "-m", "bench.transport", "--role", "receiver", "--endpoint", ep,
-                             "--out", str(tmp / "lat.json"), "--small", str(a.small), "--clouds", str(a.clouds)],
-                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    recv = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "bench.transport",
+            "--role",
+            "receiver",
+            "--endpoint",
+            ep,
+            "--out",
+            str(tmp / "lat.json"),
+            "--small",
+            str(a.small),
+            "--clouds",
+            str(a.clouds),
+        ],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     assert "RECEIVER READY" in recv.stdout.readline()
     s = zenoh.open(zenoh_config(RuntimeConfig(connect=[ep])))
     kw = dict(congestion_control=zenoh.CongestionControl.BLOCK, express=True)
@@ -166,10 +199,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{'path':<18}{'p50 [us]':>10}{'p99 [us]':>10}{'received':>10}")
         for kind in ("small", "cloud"):
             for path in ("runtime", "raw"):
-                print(f"{kind + ' ' + path:<18}{res[f'{kind}_{path}_p50_us']:>10.1f}{res[f'{kind}_{path}_p99_us']:>10.1f}"
-                      f"{res[f'{kind}_{path}_received']:>10d}")
-        print(f"runtime overhead, small message: p50 {out['runtime_overhead_p50_us']:.1f} us, "
-              f"p99 {overhead_p99:.1f} us (goal < 100 us); ratio raw/runtime p50 {out['ratio']:.2f}")
+                print(
+                    f"{kind + ' ' + path:<18}{res[f'{kind}_{path}_p50_us']:>10.1f}{res[f'{kind}_{path}_p99_us']:>10.1f}"
+                    f"{res[f'{kind}_{path}_received']:>10d}"
+                )
+        print(
+            f"runtime overhead, small message: p50 {out['runtime_overhead_p50_us']:.1f} us, "
+            f"p99 {overhead_p99:.1f} us (goal < 100 us); ratio raw/runtime p50 {out['ratio']:.2f}"
+        )
     return 0
 
 

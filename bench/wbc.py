@@ -31,8 +31,15 @@ def _record(duration: float) -> list:
         return orig(t, q, v, plan)
 
     loop.wbc.compute = rec
-    loop.run(LoopConfig(duration=duration, v=0.3, omega=0.0, cmd_start=1.0,
-                        schedule=[(duration * 0.4, 0.4, 0.6), (duration * 0.7, -0.3, -0.5)]))
+    loop.run(
+        LoopConfig(
+            duration=duration,
+            v=0.3,
+            omega=0.0,
+            cmd_start=1.0,
+            schedule=[(duration * 0.4, 0.4, 0.6), (duration * 0.7, -0.3, -0.5)],
+        )
+    )
     return calls
 
 
@@ -51,7 +58,7 @@ def _replay(calls, solver) -> tuple[np.ndarray, np.ndarray, int, list]:
 
     wbc.solver.solve = timed
     tick_ms, cpu_ms, taus = [], [], []
-    for (t, q, v, plan) in calls:
+    for t, q, v, plan in calls:
         c0 = time.thread_time()
         t0 = time.perf_counter()
         cmd = wbc.compute(t, q, v, plan)
@@ -107,14 +114,22 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print(f"WBC tick (Pinocchio + QP), {len(calls)} closed-loop ticks, core {core}")
         print(f"{'':22}{'tick med':>10}{'tick p99':>10}{'QP med':>9}{'QP p99':>9}{'fails':>7}   [ms]")
-        print(f"{'ours (proxsuite)':22}{out['median_ms']:10.3f}{out['p99_ms']:10.3f}{out['qp_median_ms']:9.3f}"
-              f"{out['qp_p99_ms']:9.3f}{fail_o:7d}")
-        print(f"{'OSQP (baseline)':22}{out['baseline_median_ms']:10.3f}{out['baseline_p99_ms']:10.3f}"
-              f"{out['baseline_qp_median_ms']:9.3f}{out['baseline_qp_p99_ms']:9.3f}{fail_b:7d}")
-        print(f"thread CPU time per tick (excludes preemption): ours median {out['cpu_median_ms']:.3f} / p99 "
-              f"{out['cpu_p99_ms']:.3f} ms, OSQP {out['baseline_cpu_median_ms']:.3f} / {out['baseline_cpu_p99_ms']:.3f} ms")
-        print(f"ratio baseline/ours: tick {out['ratio']:.2f}x, QP {out['qp_ratio']:.2f}x; "
-              f"median |tau_ours - tau_osqp|_max = {out['tau_diff_median_Nm']:.3g} N*m")
+        print(
+            f"{'ours (proxsuite)':22}{out['median_ms']:10.3f}{out['p99_ms']:10.3f}{out['qp_median_ms']:9.3f}"
+            f"{out['qp_p99_ms']:9.3f}{fail_o:7d}"
+        )
+        print(
+            f"{'OSQP (baseline)':22}{out['baseline_median_ms']:10.3f}{out['baseline_p99_ms']:10.3f}"
+            f"{out['baseline_qp_median_ms']:9.3f}{out['baseline_qp_p99_ms']:9.3f}{fail_b:7d}"
+        )
+        print(
+            f"thread CPU time per tick (excludes preemption): ours median {out['cpu_median_ms']:.3f} / p99 "
+            f"{out['cpu_p99_ms']:.3f} ms, OSQP {out['baseline_cpu_median_ms']:.3f} / {out['baseline_cpu_p99_ms']:.3f} ms"
+        )
+        print(
+            f"ratio baseline/ours: tick {out['ratio']:.2f}x, QP {out['qp_ratio']:.2f}x; "
+            f"median |tau_ours - tau_osqp|_max = {out['tau_diff_median_Nm']:.3g} N*m"
+        )
     return 0
 
 

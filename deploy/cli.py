@@ -1,13 +1,13 @@
 """``tandem``: the one command of the stack.
 
-    tandem up [--scenario lab_gA] [--mode shared] [--duration S] [--realtime] ...
-    tandem status
-    tandem bench <part> [--json]       transport | planner | sim | wbc | srb | perception
-    tandem eval <part> [...]           planner | loco | perception | estimator
-    tandem experiment <name> [...]     planner | study
-    tandem plot RUN_DIR
-    tandem scenario check FILE | tandem scenario random --seed N
-    tandem router [--listen EP]
+tandem up [--scenario lab_gA] [--mode shared] [--duration S] [--realtime] ...
+tandem status
+tandem bench <part> [--json]       transport | planner | sim | wbc | srb | perception
+tandem eval <part> [...]           planner | loco | perception | estimator
+tandem experiment <name> [...]     planner | study
+tandem plot RUN_DIR
+tandem scenario check FILE | tandem scenario random --seed N
+tandem router [--listen EP]
 """
 
 from __future__ import annotations
@@ -40,38 +40,68 @@ def _dispatch(module: str, argv: list[str], what: str) -> int:
 
 def _up_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--stack", default="sim", help="stack file or name in deploy/stacks (default sim)")
-    p.add_argument("--profile", default="sim", choices=["sim", "robot", "workstation"],
-                   help="sim: all on this machine (default); robot / workstation: the two sides of a LAN split")
+    p.add_argument(
+        "--profile",
+        default="sim",
+        choices=["sim", "robot", "workstation"],
+        help="sim: all on this machine (default); robot / workstation: the two sides of a LAN split",
+    )
     p.add_argument("--scenario", default="lab_gA", help="scenario file or name in deploy/scenarios (default lab_gA)")
-    p.add_argument("--mode", default="", choices=["", "shared", "baseline", "autonomy"],
-                   help="planner mode (default: the scenario's, shared)")
-    p.add_argument("--operator", default="sim",
-                   help="sim (the scenario's simulated operator) | joystick | keyboard | straight | car_like | adversarial")
-    p.add_argument("--duration", type=float, default=0.0,
-                   help="stop after this many seconds of stack time (default: the scenario's end)")
+    p.add_argument(
+        "--mode",
+        default="",
+        choices=["", "shared", "baseline", "autonomy"],
+        help="planner mode (default: the scenario's, shared)",
+    )
+    p.add_argument(
+        "--operator",
+        default="sim",
+        help="sim (the scenario's simulated operator) | joystick | keyboard | straight | car_like | adversarial",
+    )
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=0.0,
+        help="stop after this many seconds of stack time (default: the scenario's end)",
+    )
     p.add_argument("--realtime", action="store_true", help="pace the sim to the wall clock (default lockstep)")
     p.add_argument("--kinematic", action="store_true", help="kinematic base (no srb_mpc/wbc): the fast profile")
     p.add_argument("--viewer", action="store_true", help="open MuJoCo's viewer")
     p.add_argument("--json", action="store_true", help="print the run summary as one JSON object on stdout")
     p.add_argument("--port", type=int, default=7447, help="router port on 127.0.0.1 (sim profile)")
     p.add_argument("--listen", default="", help="router endpoint (robot profile), e.g. tcp/0.0.0.0:7447")
-    p.add_argument("--connect", default="", help="workstation profile: the robot's router, e.g. tcp/192.168.123.18:7447")
+    p.add_argument(
+        "--connect", default="", help="workstation profile: the robot's router, e.g. tcp/192.168.123.18:7447"
+    )
     p.add_argument("--robot", default="go2", help="robot name (key prefix)")
     p.add_argument("--run-dir", default="", help="where to write logs and results (default runs/<time>)")
     p.add_argument("--quiet", action="store_true", help="no status lines")
-    p.add_argument("--zenoh-mode", choices=("client", "peer"), default="client",
-                   help="the services' Zenoh mode: client = every message through the router, one FIFO path "
-                        "per source (what lockstep relies on); peer = direct links between services")
-    p.add_argument("--priorities", choices=("auto", "on", "off"), default="auto",
-                   help="apply the stack file's real-time priorities (SCHED_FIFO, nice): auto = only when paced "
-                        "by the wall clock (--realtime, the robot), where they keep the 500 Hz loops on time")
-    p.add_argument("--table-every", type=float, default=10.0, metavar="SEC",
-                   help="print the per-service health table every SEC seconds of wall time, and at once "
-                        "when a service's state, misses or bad-message count change (default 10)")
+    p.add_argument(
+        "--zenoh-mode",
+        choices=("client", "peer"),
+        default="client",
+        help="the services' Zenoh mode: client = every message through the router, one FIFO path "
+        "per source (what lockstep relies on); peer = direct links between services",
+    )
+    p.add_argument(
+        "--priorities",
+        choices=("auto", "on", "off"),
+        default="auto",
+        help="apply the stack file's real-time priorities (SCHED_FIFO, nice): auto = only when paced "
+        "by the wall clock (--realtime, the robot), where they keep the 500 Hz loops on time",
+    )
+    p.add_argument(
+        "--table-every",
+        type=float,
+        default=10.0,
+        metavar="SEC",
+        help="print the per-service health table every SEC seconds of wall time, and at once "
+        "when a service's state, misses or bad-message count change (default 10)",
+    )
 
 
 def cmd_up(a: argparse.Namespace) -> int:
-    from .launcher import REPO_ROOT, LaunchOptions, Launcher
+    from .launcher import REPO_ROOT, Launcher, LaunchOptions
     from .scenario import ScenarioError, load_scenario
     from .stack import StackError, load_stack
 
@@ -85,35 +115,63 @@ def cmd_up(a: argparse.Namespace) -> int:
         print("tandem up: error: --profile workstation needs --connect tcp/ROBOT_HOST:7447", file=sys.stderr)
         return 2
     if not a.table_every > 0:
-        print(f"tandem up: error: --table-every must be a positive number of seconds, got {a.table_every:g}",
-              file=sys.stderr)
+        print(
+            f"tandem up: error: --table-every must be a positive number of seconds, got {a.table_every:g}",
+            file=sys.stderr,
+        )
         return 2
     if a.realtime and not a.kinematic and a.profile == "sim" and (os.cpu_count() or 1) < 4:
-        print(f"[tandem] warning: the legged simulated stack needs about 2.3 cores in real time (measured on a "
-              f"2-core machine: sim bridge 0.7, wbc 0.5, srb_mpc 0.25, router 0.2, perception 0.2, recorder 0.2); "
-              f"this machine has {os.cpu_count()}: expect deadline misses and possibly a fall. Lockstep (the "
-              f"default) gives the same physics at any speed; --kinematic fits in real time here.", file=sys.stderr)
+        print(
+            f"[tandem] warning: the legged simulated stack needs about 2.3 cores in real time (measured on a "
+            f"2-core machine: sim bridge 0.7, wbc 0.5, srb_mpc 0.25, router 0.2, perception 0.2, recorder 0.2); "
+            f"this machine has {os.cpu_count()}: expect deadline misses and possibly a fall. Lockstep (the "
+            f"default) gives the same physics at any speed; --kinematic fits in real time here.",
+            file=sys.stderr,
+        )
     run_dir = Path(a.run_dir) if a.run_dir else REPO_ROOT / "runs" / time.strftime("%Y%m%d-%H%M%S")
     listen = a.listen or f"tcp/127.0.0.1:{a.port}"
     mode = a.mode or scenario.planner.mode
     duration = a.duration if a.duration > 0 else scenario.run.time_limit
     opts = LaunchOptions(
-        profile=a.profile, duration_s=duration, realtime=a.realtime, kinematic=a.kinematic, robot=a.robot,
-        listen=listen, connect=a.connect, run_dir=run_dir, quiet=a.quiet, table_period_s=a.table_every,
-        priorities=a.priorities, zenoh_mode=a.zenoh_mode, goal=tuple(scenario.goal.pose),
+        profile=a.profile,
+        duration_s=duration,
+        realtime=a.realtime,
+        kinematic=a.kinematic,
+        robot=a.robot,
+        listen=listen,
+        connect=a.connect,
+        run_dir=run_dir,
+        quiet=a.quiet,
+        table_period_s=a.table_every,
+        priorities=a.priorities,
+        zenoh_mode=a.zenoh_mode,
+        goal=tuple(scenario.goal.pose),
         placeholders={
-            "scenario": scenario.source, "mode": mode, "operator": a.operator, "duration": repr(duration),
-            "viewer": "--viewer" if a.viewer else "", "kinematic": "--kinematic" if a.kinematic else "",
+            "scenario": scenario.source,
+            "mode": mode,
+            "operator": a.operator,
+            "duration": repr(duration),
+            "viewer": "--viewer" if a.viewer else "",
+            "kinematic": "--kinematic" if a.kinematic else "",
         },
     )
     launcher = Launcher(stack, opts)
-    print(f"[tandem] stack {stack.name} ({a.profile}), scenario {scenario.name}, mode {mode}, "
-          f"{'real time' if a.realtime else 'lockstep'}, run dir {run_dir}", file=sys.stderr)
+    print(
+        f"[tandem] stack {stack.name} ({a.profile}), scenario {scenario.name}, mode {mode}, "
+        f"{'real time' if a.realtime else 'lockstep'}, run dir {run_dir}",
+        file=sys.stderr,
+    )
     code = launcher.run()
     summary = {
-        "stack": stack.name, "profile": a.profile, "scenario": scenario.name, "mode": mode,
-        "duration_s": duration, "exit_codes": launcher.exit_codes(), "skipped": launcher.skipped,
-        "failures": launcher.failures, "run_dir": str(run_dir),
+        "stack": stack.name,
+        "profile": a.profile,
+        "scenario": scenario.name,
+        "mode": mode,
+        "duration_s": duration,
+        "exit_codes": launcher.exit_codes(),
+        "skipped": launcher.skipped,
+        "failures": launcher.failures,
+        "run_dir": str(run_dir),
         "deadline_misses": {n: h.deadline_misses for n, h in launcher.board.latest.items()},
         "bad_messages": {n: h.bad_messages for n, h in launcher.board.latest.items()},
         "scheduling": launcher.sched_applied,
@@ -140,11 +198,15 @@ def summary_lines(s: dict) -> list[str]:
     out = []
     if "reached" in s:
         ttg = s.get("time_to_goal_s")
-        out.append(f"goal: {'REACHED in %.1f s' % ttg if s['reached'] and ttg is not None else 'not reached'}"
-                   f" (ended by {s.get('ended_by', {}).get('reason', 'time limit')} at {s.get('stack_time_s', 0):.1f} s"
-                   f" of stack time)")
-        safety = (f"safety: {s.get('collisions', 0)} obstacle and {s.get('wall_collisions', 0)} wall collisions, "
-                  f"{'FELL' if s.get('fell') else 'no fall'}")
+        out.append(
+            f"goal: {'REACHED in %.1f s' % ttg if s['reached'] and ttg is not None else 'not reached'}"
+            f" (ended by {s.get('ended_by', {}).get('reason', 'time limit')} at {s.get('stack_time_s', 0):.1f} s"
+            f" of stack time)"
+        )
+        safety = (
+            f"safety: {s.get('collisions', 0)} obstacle and {s.get('wall_collisions', 0)} wall collisions, "
+            f"{'FELL' if s.get('fell') else 'no fall'}"
+        )
         if s.get("min_obstacle_distance_m") is not None:
             safety += f", min. centre distance to an obstacle {s['min_obstacle_distance_m']:.2f} m"
         if s.get("min_wall_distance_m") is not None:
@@ -180,8 +242,10 @@ def cmd_status(a: argparse.Namespace) -> int:
         d.undeclare()
     session.close()
     if not rows:
-        print(f"tandem status: no health heard from tandem/{a.robot}/health/* on {a.connect} in {a.seconds:g} s",
-              file=sys.stderr)
+        print(
+            f"tandem status: no health heard from tandem/{a.robot}/health/* on {a.connect} in {a.seconds:g} s",
+            file=sys.stderr,
+        )
         return 1
     print("\n".join(rows))
     return 0
@@ -204,7 +268,9 @@ def cmd_scenario(a: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    p = argparse.ArgumentParser(prog="tandem", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="tandem", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     sub = p.add_subparsers(dest="cmd", metavar="COMMAND")
     up = sub.add_parser("up", help="start a stack (router + services) and watch it")
     _up_parser(up)
@@ -212,8 +278,11 @@ def main(argv: list[str] | None = None) -> int:
     st.add_argument("--connect", default="tcp/127.0.0.1:7447")
     st.add_argument("--robot", default="go2")
     st.add_argument("--seconds", type=float, default=2.5, help="how long to listen for health [s]")
-    for name, parts, helptext in (("bench", BENCH_PARTS, "speed benchmarks"), ("eval", EVAL_PARTS, "quality evaluations"),
-                                  ("experiment", EXPERIMENTS, "experiments")):
+    for name, parts, helptext in (
+        ("bench", BENCH_PARTS, "speed benchmarks"),
+        ("eval", EVAL_PARTS, "quality evaluations"),
+        ("experiment", EXPERIMENTS, "experiments"),
+    ):
         sp = sub.add_parser(name, help=f"{helptext}: {', '.join(parts)}", add_help=False)
         sp.add_argument("part", nargs="?", help=" | ".join(parts))
     sc = sub.add_parser("scenario", help="check a scenario file, or print a random lab scenario")

@@ -10,7 +10,6 @@ it ``restart = "on-failure"``.
 from __future__ import annotations
 
 import importlib.util
-import json
 import os
 import signal
 import socket
@@ -18,9 +17,9 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 from .stack import ServiceSpec, Stack
 
@@ -77,9 +76,10 @@ class HealthBoard:
         self._lock = threading.Lock()
 
     def attach(self, session, robot: str) -> list:
+        import zenoh
+
         import shared_msgs
         from shared_msgs import Health, topics
-        import zenoh
 
         def on_health(smp):
             try:
@@ -117,8 +117,10 @@ class HealthBoard:
     def signature(self) -> tuple:
         """What makes the table worth showing at once: states, liveness, misses, bad messages."""
         with self._lock:
-            return tuple((n, h.state, self.alive.get(n, True), h.deadline_misses, h.bad_messages)
-                         for n, h in sorted(self.latest.items()))
+            return tuple(
+                (n, h.state, self.alive.get(n, True), h.deadline_misses, h.bad_messages)
+                for n, h in sorted(self.latest.items())
+            )
 
     def rows(self) -> list[str]:
         with self._lock:
@@ -211,13 +213,20 @@ class Launcher:
     def _start_router(self) -> None:
         host, port = _endpoint_host_port(self.opts.listen)
         if not port_free(host if host != "0.0.0.0" else "", port):
-            raise RuntimeError(f"router endpoint {self.opts.listen} is in use (another stack running? "
-                               f"stop it or pick another with --port)")
+            raise RuntimeError(
+                f"router endpoint {self.opts.listen} is in use (another stack running? "
+                f"stop it or pick another with --port)"
+            )
         log = open(self.opts.run_dir / "logs" / "router.log", "w")
         self.router = subprocess.Popen(
             [sys.executable, "-m", "services.runtime.router", "--listen", self.opts.listen],
-            stdout=subprocess.PIPE, stderr=log, text=True, cwd=REPO_ROOT, env=self._env(),
-            preexec_fn=self._sched_fn(self.stack.router_priority, 0))
+            stdout=subprocess.PIPE,
+            stderr=log,
+            text=True,
+            cwd=REPO_ROOT,
+            env=self._env(),
+            preexec_fn=self._sched_fn(self.stack.router_priority, 0),
+        )
         self._note_sched("router", self.router.pid, self.stack.router_priority, 0)
         t_end = time.monotonic() + 20
         assert self.router.stdout is not None
@@ -228,7 +237,9 @@ class Launcher:
                 return
             if self.router.poll() is not None:
                 break
-        raise RuntimeError(f"router did not start on {self.opts.listen}:\n{_tail(self.opts.run_dir / 'logs' / 'router.log')}")
+        raise RuntimeError(
+            f"router did not start on {self.opts.listen}:\n{_tail(self.opts.run_dir / 'logs' / 'router.log')}"
+        )
 
     def _env(self) -> dict:
         env = dict(os.environ)
@@ -258,8 +269,15 @@ class Launcher:
     def _spawn(self, p: _Proc) -> None:
         p.log_path = self.opts.run_dir / "logs" / f"{p.spec.name}.log"
         f = open(p.log_path, "a")
-        p.popen = subprocess.Popen(p.argv, stdout=f, stderr=subprocess.STDOUT, cwd=REPO_ROOT, env=self._env(),
-                                   start_new_session=True, preexec_fn=self._sched_fn(p.spec.priority, p.spec.nice))
+        p.popen = subprocess.Popen(
+            p.argv,
+            stdout=f,
+            stderr=subprocess.STDOUT,
+            cwd=REPO_ROOT,
+            env=self._env(),
+            start_new_session=True,
+            preexec_fn=self._sched_fn(p.spec.priority, p.spec.nice),
+        )
         self._note_sched(p.spec.name, p.popen.pid, p.spec.priority, p.spec.nice)
         p.exit_code = None
 
@@ -309,8 +327,10 @@ class Launcher:
         denied = [n for n, v in self.sched_applied.items() if "not permitted" in v]
         s = "scheduling: " + ", ".join(f"{n} {v}" for n, v in self.sched_applied.items() if n not in denied)
         if denied:
-            s += (f"; SCHED_FIFO not permitted for {', '.join(denied)} (needs root, CAP_SYS_NICE or an rtprio "
-                  f"limit): expect deadline misses under load")
+            s += (
+                f"; SCHED_FIFO not permitted for {', '.join(denied)} (needs root, CAP_SYS_NICE or an rtprio "
+                f"limit): expect deadline misses under load"
+            )
         return s
 
     # ---- run ------------------------------------------------------------------------------

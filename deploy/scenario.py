@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import random
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
@@ -145,9 +145,7 @@ def _table(raw: dict, key: str, allowed: set[str], required: set[str] = frozense
         raise ScenarioError(f"{key}: expected a table, got {sub!r}")
     unknown = set(sub) - allowed
     if unknown:
-        raise ScenarioError(
-            f"{key}.{sorted(unknown)[0]}: unknown key (valid keys: {', '.join(sorted(allowed))})"
-        )
+        raise ScenarioError(f"{key}.{sorted(unknown)[0]}: unknown key (valid keys: {', '.join(sorted(allowed))})")
     for r in sorted(required):
         if r not in sub:
             raise ScenarioError(f"{key}.{r}: required key is missing")
@@ -308,12 +306,26 @@ def scenario_to_toml(s: Scenario) -> str:
     lines += ["", "[robot]", f"start = {_fmt(list(s.robot.start))}"]
     lines += ["", "[goal]", f"pose = {_fmt(list(s.goal.pose))}", f"tolerance = {s.goal.tolerance!r}"]
     op = s.operator
-    lines += ["", "[operator]", f"model = {_fmt(op.model)}", f"theta = {_fmt(list(op.theta))}",
-              f"beta = {op.beta!r}", f"seed = {op.seed}"]
+    lines += [
+        "",
+        "[operator]",
+        f"model = {_fmt(op.model)}",
+        f"theta = {_fmt(list(op.theta))}",
+        f"beta = {op.beta!r}",
+        f"seed = {op.seed}",
+    ]
     pl = s.planner
-    lines += ["", "[planner]", f"mode = {_fmt(pl.mode)}", f"lambda = {pl.lambda_!r}",
-              f"theta0 = {_fmt(list(pl.theta0))}", f"w = {pl.w!r}", f"d_th = {pl.d_th!r}",
-              f"gamma = {pl.gamma!r}", f"horizon = {pl.horizon}"]
+    lines += [
+        "",
+        "[planner]",
+        f"mode = {_fmt(pl.mode)}",
+        f"lambda = {pl.lambda_!r}",
+        f"theta0 = {_fmt(list(pl.theta0))}",
+        f"w = {pl.w!r}",
+        f"d_th = {pl.d_th!r}",
+        f"gamma = {pl.gamma!r}",
+        f"horizon = {pl.horizon}",
+    ]
     lines += ["", "[run]", f"time_limit = {s.run.time_limit!r}", ""]
     return "\n".join(lines)
 

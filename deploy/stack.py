@@ -24,7 +24,7 @@ robot): in lockstep nothing depends on who runs first.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 try:
@@ -128,8 +128,20 @@ def load_stack(path: str | Path) -> Stack:
             raise StackError(f"{where}.args: expected a list of strings")
         prio = _int_in(s.get("priority", 0), 0, 99, f"{where}.priority")
         nice = _int_in(s.get("nice", 0), -20, 19, f"{where}.nice")
-        services.append(ServiceSpec(s["name"], s["module"], tuple(args), host, bool(s.get("clock_master", False)),
-                                    bool(s.get("lockstep", True)), restart, when, prio, nice))
+        services.append(
+            ServiceSpec(
+                s["name"],
+                s["module"],
+                tuple(args),
+                host,
+                bool(s.get("clock_master", False)),
+                bool(s.get("lockstep", True)),
+                restart,
+                when,
+                prio,
+                nice,
+            )
+        )
     if sum(s.clock_master for s in services) > 1:
         raise StackError(f"{p.name}: more than one service has clock_master = true")
     router = raw.get("router", {})

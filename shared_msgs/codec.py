@@ -18,8 +18,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable, TypeVar
+from typing import Any, TypeVar
 
 import msgpack
 import numpy as np
@@ -144,8 +145,19 @@ def message(name: str) -> Callable[[type[T]], type[T]]:
             dt, shape = md.get("dtype"), md.get("shape")
             fixed = list(shape) if shape is not None and all(d >= 0 for d in shape) else None
             nbytes = int(np.prod(fixed)) * dt.itemsize if fixed is not None else 0
-            specs.append(_Spec(f.name, md["kind"], dt, shape, md.get("finite", True), dt.str if dt is not None else "",
-                               fixed, nbytes, bool(dt is not None and dt.kind == "f" and md.get("finite", True))))
+            specs.append(
+                _Spec(
+                    f.name,
+                    md["kind"],
+                    dt,
+                    shape,
+                    md.get("finite", True),
+                    dt.str if dt is not None else "",
+                    fixed,
+                    nbytes,
+                    bool(dt is not None and dt.kind == "f" and md.get("finite", True)),
+                )
+            )
         names = [f.name for f in dataclasses.fields(cls)]
         if names[0] != "header":
             raise TypeError(f"{cls.__name__}: the first field must be `header: Header`")

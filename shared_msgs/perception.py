@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .codec import Header, array, f64, flag, i64, message, text
+from .codec import Header, array, f64, flag, message, text
 
 __all__ = ["Odometry", "Obstacles"]
 

@@ -22,7 +22,9 @@ class SimTruth:
     obstacle_contacts_total: int = i64(0, "", "cumulative ticks with an obstacle contact")
     fell: bool = flag(False, "base height < 0.15 m or |roll| or |pitch| > 1 rad")
     tick: int = i64(0)
-    min_obstacle_clearance: float = f64(0.0, "m", "planar distance from the base centre to the nearest obstacle surface (1e6: no obstacles)")
+    min_obstacle_clearance: float = f64(
+        0.0, "m", "planar distance from the base centre to the nearest obstacle surface (1e6: no obstacles)"
+    )
     wall_contacts: int = i64(0, "", "MuJoCo contacts between robot and the room's walls this tick")
     fell_latched: bool = flag(False, "the robot has fallen at some tick of this run")
     kinematic: bool = flag(False, "the base is the kinematic unicycle (--kinematic), not physics")

@@ -23,10 +23,12 @@ class Clock:
     tick: int = i64(0, "", "tick index k; stack time = k * period_ns")
     period_ns: int = i64(2_000_000, "ns", "tick period")
     lockstep: bool = flag(True, "True: logical execution time with a barrier; False: paced to wall time")
-    delivered: list = texts("services whose outputs became visible since the receiver's previous release "
-                            "(their done reached the master)")
-    delivered_ticks: np.ndarray = array("int64", (-1,), "ticks",
-                                        "for each of delivered: the deadline tick of its newest visible outputs")
+    delivered: list = texts(
+        "services whose outputs became visible since the receiver's previous release (their done reached the master)"
+    )
+    delivered_ticks: np.ndarray = array(
+        "int64", (-1,), "ticks", "for each of delivered: the deadline tick of its newest visible outputs"
+    )
     stop: bool = flag(False, "the clock master is ending the run; services stop after this tick")
 
 

@@ -35,8 +35,11 @@ def clock_for_rate(rate) -> Topic:
 
     if not isinstance(rate, Fraction) or rate <= 0:
         raise ValueError(f"clock_for_rate: expected a positive Fraction (exact_rate), got {rate!r}")
-    return Topic(f"clock/hz/{rate.numerator}" if rate.denominator == 1 else f"clock/hz/{rate.numerator}_{rate.denominator}",
-                 system.Clock, float(rate))
+    return Topic(
+        f"clock/hz/{rate.numerator}" if rate.denominator == 1 else f"clock/hz/{rate.numerator}_{rate.denominator}",
+        system.Clock,
+        float(rate),
+    )
 
 
 LOCKSTEP_JOIN = Topic("lockstep/join", system.LockstepJoin, 0)
@@ -56,8 +59,25 @@ MISSION_STOP = Topic("mission/stop", system.MissionStop, 0)
 SIM_TRUTH = Topic("sim/truth", sim.SimTruth, 500)
 HEALTH = Topic("health", system.Health, 1)  # per service: health/<service>
 
-ALL = (CLOCK, LOCKSTEP_JOIN, LOCKSTEP_DONE, LOW_STATE, BASE_STATE, LOW_CMD, LIDAR, ODOMETRY,
-       OBSTACLES, TELEOP_COMMAND, CMD_VEL, PLANNER_STATUS, LOCO_PLAN, MISSION_GOAL, MISSION_STOP, SIM_TRUTH, HEALTH)
+ALL = (
+    CLOCK,
+    LOCKSTEP_JOIN,
+    LOCKSTEP_DONE,
+    LOW_STATE,
+    BASE_STATE,
+    LOW_CMD,
+    LIDAR,
+    ODOMETRY,
+    OBSTACLES,
+    TELEOP_COMMAND,
+    CMD_VEL,
+    PLANNER_STATUS,
+    LOCO_PLAN,
+    MISSION_GOAL,
+    MISSION_STOP,
+    SIM_TRUTH,
+    HEALTH,
+)
 
 
 def key(robot: str, topic: Topic | str) -> str:

@@ -32,8 +32,14 @@ class Router:
     def __init__(self) -> None:
         self.port = free_port()
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
-        self.proc = subprocess.Popen([PY, "-m", "services.runtime.router", "--listen", self.endpoint],
-                                     stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, cwd=REPO, env=env())
+        self.proc = subprocess.Popen(
+            [PY, "-m", "services.runtime.router", "--listen", self.endpoint],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            text=True,
+            cwd=REPO,
+            env=env(),
+        )
         t_end = time.monotonic() + 20
         while time.monotonic() < t_end:
             if "ROUTER READY" in self.proc.stdout.readline():

@@ -10,9 +10,12 @@ from .node import Go2BridgeNode
 
 def main(argv: list[str] | None = None) -> int:
     return service_main(
-        Go2BridgeNode, Go2BridgeConfig, argv, name="go2_bridge",
+        Go2BridgeNode,
+        Go2BridgeConfig,
+        argv,
+        name="go2_bridge",
         description="Unitree Go2 low-level bridge over DDS (rt/lowcmd, rt/lowstate) and state estimator.\n"
-                    "Runs on the wall clock. Start with --dry-run on a hung robot first (docs/hardware.md).",
+        "Runs on the wall clock. Start with --dry-run on a hung robot first (docs/hardware.md).",
         runtime_overrides=lambda a: {"clock": "wall"},
     )
 

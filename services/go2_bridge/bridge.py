@@ -10,7 +10,7 @@ nothing or the bridge is a dry run). It returns the stack messages to publish.
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -22,7 +22,7 @@ from .config import Go2BridgeConfig
 from .core.estimator import EstimatorError, EstimatorInput, LinearKalmanEstimator
 from .core.lowlevel import DecodedLowState, JointCommand, SampleError, decode_lowstate, encode_lowcmd
 from .core.remote import RemoteError, decode_remote, remote_to_teleop
-from .core.safety import CommandRejected, Decision, Mode, Preconditions, SafetySupervisor, check_command
+from .core.safety import CommandRejected, Decision, Preconditions, SafetySupervisor, check_command
 from .dds import LOWCMD_TOPIC, SPORTSTATE_TOPIC, DdsLink
 
 __all__ = ["Go2Bridge", "TickResult"]
@@ -117,16 +117,26 @@ class Go2Bridge:
         if self.motion_switcher is not None and not self.motion_switcher.released(t_ns / 1e9):
             released = False
             why.append(self.motion_switcher.describe(t_ns / 1e9))
-        return Preconditions(state_fresh=fresh, sport_mode_released=released,
-                             no_other_lowcmd_writer=self.other_lowcmd_writers == 0, sport_detail="; ".join(why))
+        return Preconditions(
+            state_fresh=fresh,
+            sport_mode_released=released,
+            no_other_lowcmd_writer=self.other_lowcmd_writers == 0,
+            sport_detail="; ".join(why),
+        )
 
     @staticmethod
     def _joint_command(msg: LowCmd) -> JointCommand:
-        return JointCommand(q=np.asarray(msg.q), dq=np.asarray(msg.dq), kp=np.asarray(msg.kp),
-                            kd=np.asarray(msg.kd), tau=np.asarray(msg.tau))
+        return JointCommand(
+            q=np.asarray(msg.q),
+            dq=np.asarray(msg.dq),
+            kp=np.asarray(msg.kp),
+            kd=np.asarray(msg.kd),
+            tau=np.asarray(msg.tau),
+        )
 
-    def tick(self, t_ns: int, low_cmd: LowCmd | None, low_cmd_age_ms: float | None,
-             teleop_estop: bool = False) -> TickResult:
+    def tick(
+        self, t_ns: int, low_cmd: LowCmd | None, low_cmd_age_ms: float | None, teleop_estop: bool = False
+    ) -> TickResult:
         """One 2 ms tick at stack (wall) time ``t_ns``; ``low_cmd`` is the latest go2/low_cmd."""
         states = self._read(t_ns)
         self._discover(t_ns)
@@ -139,15 +149,30 @@ class Go2Bridge:
                 ff = self.cfg.foot_force_scale * (s.foot_force - self.cfg.foot_force_offset)
                 try:
                     e = self.estimator.update(EstimatorInput(s.q, s.dq, s.imu_quat, s.gyro, s.accel, ff))
-                    res_base = BaseState(header=hdr, position=e.position, quat=e.quat, lin_vel=e.lin_vel,
-                                         ang_vel=e.ang_vel, source="estimator")
+                    res_base = BaseState(
+                        header=hdr,
+                        position=e.position,
+                        quat=e.quat,
+                        lin_vel=e.lin_vel,
+                        ang_vel=e.ang_vel,
+                        source="estimator",
+                    )
                 except EstimatorError:
                     self.n.estimator_errors += 1
         if states:
             s = states[-1]
             ff = self.cfg.foot_force_scale * (s.foot_force - self.cfg.foot_force_offset)
-            res_state = LowState(header=hdr, q=s.q, dq=s.dq, tau_est=s.tau_est, imu_quat=s.imu_quat, gyro=s.gyro,
-                                 accel=s.accel, foot_force=ff, tick=s.tick)
+            res_state = LowState(
+                header=hdr,
+                q=s.q,
+                dq=s.dq,
+                tau_est=s.tau_est,
+                imu_quat=s.imu_quat,
+                gyro=s.gyro,
+                accel=s.accel,
+                foot_force=ff,
+                tick=s.tick,
+            )
             try:
                 r = decode_remote(s.wireless_remote)
                 fields = remote_to_teleop(r, self.remote_cfg)
@@ -169,8 +194,13 @@ class Go2Bridge:
                 cmd = None
                 self.n.cmd_rejected += 1
                 self.n.last_rejected = str(exc)
-        d = self.safety.decide(self.preconditions(t_ns), cmd, low_cmd_age_ms if cmd is not None else None,
-                               asks_damping, teleop_estop or self.remote_estop)
+        d = self.safety.decide(
+            self.preconditions(t_ns),
+            cmd,
+            low_cmd_age_ms if cmd is not None else None,
+            asks_damping,
+            teleop_estop or self.remote_estop,
+        )
         if d.mode != (self.last_decision.mode if self.last_decision else None):
             log.info("mode %s: %s", d.mode.value, d.reason)
         self.last_decision = d
@@ -205,11 +235,15 @@ class Go2Bridge:
     def health(self) -> dict:
         d = self.last_decision
         return {
-            "mode": d.mode.value if d else "none", "reason": d.reason if d else "",
-            "dry_run": self.cfg.dry_run, "sport_mode_writers": self.sport_writers,
+            "mode": d.mode.value if d else "none",
+            "reason": d.reason if d else "",
+            "dry_run": self.cfg.dry_run,
+            "sport_mode_writers": self.sport_writers,
             "motion_switcher_mode": None if self.motion_switcher is None else self.motion_switcher.mode_name,
-            "other_lowcmd_writers": self.other_lowcmd_writers, "estop_latched": self.safety.estop_latched,
-            **vars(self.n), "mode_ticks": dict(self.safety.counts),
+            "other_lowcmd_writers": self.other_lowcmd_writers,
+            "estop_latched": self.safety.estop_latched,
+            **vars(self.n),
+            "mode_ticks": dict(self.safety.counts),
         }
 
     def close(self) -> None:

@@ -56,17 +56,32 @@ class Go2BridgeConfig:
         return DdsConfig(domain_id=self.domain_id, interface=self.interface, loopback=self.loopback)
 
     def safety(self) -> SafetyConfig:
-        return SafetyConfig(cmd_timeout_ms=self.cmd_timeout_ms, state_timeout_ms=self.state_timeout_ms,
-                            arm_samples=self.arm_samples, damping_kd=self.damping_kd, kp_max=self.kp_max,
-                            kd_max=self.kd_max, tau_max=self.tau_max, estop_latch=self.estop_latch)
+        return SafetyConfig(
+            cmd_timeout_ms=self.cmd_timeout_ms,
+            state_timeout_ms=self.state_timeout_ms,
+            arm_samples=self.arm_samples,
+            damping_kd=self.damping_kd,
+            kp_max=self.kp_max,
+            kd_max=self.kd_max,
+            tau_max=self.tau_max,
+            estop_latch=self.estop_latch,
+        )
 
     def remote(self) -> RemoteConfig:
-        return RemoteConfig(v_max=self.remote_v_max, omega_max=self.remote_omega_max,
-                            deadman_button=self.remote_deadman, estop_combo=tuple(self.remote_estop.split("+")))
+        return RemoteConfig(
+            v_max=self.remote_v_max,
+            omega_max=self.remote_omega_max,
+            deadman_button=self.remote_deadman,
+            estop_combo=tuple(self.remote_estop.split("+")),
+        )
 
     def estimator(self) -> EstimatorConfig:
-        return EstimatorConfig(force_low=self.contact_force_low, force_high=self.contact_force_high,
-                               foot_compliance=self.foot_compliance, touchdown_ramp_s=self.touchdown_ramp_s)
+        return EstimatorConfig(
+            force_low=self.contact_force_low,
+            force_high=self.contact_force_high,
+            foot_compliance=self.foot_compliance,
+            touchdown_ramp_s=self.touchdown_ramp_s,
+        )
 
     def motors(self) -> MotorMap:
         try:
@@ -78,6 +93,8 @@ class Go2BridgeConfig:
     def validate(self) -> None:
         self.dds(), self.safety(), self.remote(), self.estimator(), self.motors()
         if self.sport_mode_check not in ("both", "motion_switcher", "discovery", "none"):
-            raise ValueError(f"sport_mode_check: {self.sport_mode_check!r} is not one of both, motion_switcher, discovery, none")
+            raise ValueError(
+                f"sport_mode_check: {self.sport_mode_check!r} is not one of both, motion_switcher, discovery, none"
+            )
         if self.discovery_period_ms <= 0:
             raise ValueError("discovery_period_ms must be > 0")

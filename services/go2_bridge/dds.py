@@ -12,13 +12,12 @@ confines DDS to 127.0.0.1 with unicast discovery (tests, the fake robot).
 
 from __future__ import annotations
 
-import os
 import uuid
 from dataclasses import dataclass, field
 
 from cyclonedds._clayer import ddspy_take, ddspy_write
 from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsPublication
-from cyclonedds.core import InstanceState, Qos, ReadCondition, SampleState, ViewState, Policy
+from cyclonedds.core import InstanceState, Policy, Qos, ReadCondition, SampleState, ViewState
 from cyclonedds.domain import Domain, DomainParticipant
 from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
@@ -57,8 +56,10 @@ def cyclonedds_xml(cfg: DdsConfig) -> str:
         general = f'<Interfaces><NetworkInterface name="{cfg.interface}"/></Interfaces>' if cfg.interface else ""
     disc = ""
     if peers:
-        disc = ("<Discovery><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>60</MaxAutoParticipantIndex>"
-                "<Peers>" + "".join(f'<Peer address="{p}"/>' for p in peers) + "</Peers></Discovery>")
+        disc = (
+            "<Discovery><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>60</MaxAutoParticipantIndex>"
+            "<Peers>" + "".join(f'<Peer address="{p}"/>' for p in peers) + "</Peers></Discovery>"
+        )
     return f'<CycloneDDS><Domain id="any"><General>{general}</General>{disc}</Domain></CycloneDDS>'
 
 

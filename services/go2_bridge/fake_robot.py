@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import signal
 import sys
@@ -32,12 +31,20 @@ import time
 
 import numpy as np
 
+from .core.layout import layout_of
 from .core.lowlevel import (
-    HEAD, LEVEL_LOW, MODE_SERVO, POS_STOP, VEL_STOP, MotorMap, SampleError, StateSample, decode_lowcmd,
+    HEAD,
+    LEVEL_LOW,
+    MODE_SERVO,
+    POS_STOP,
+    VEL_STOP,
+    MotorMap,
+    SampleError,
+    StateSample,
+    decode_lowcmd,
     encode_lowstate,
 )
 from .core.remote import encode_remote
-from .core.layout import layout_of
 from .core.unitree_idl import LowCmd_
 from .dds import LOWCMD_TOPIC, SPORTSTATE_TOPIC, DdsConfig, DdsLink
 
@@ -77,23 +84,35 @@ class CommandChecker:
             return None
         bad = False
         if not c.crc_ok:
-            self._bad("crc", f"{c.crc:#010x} != {c.crc_expected:#010x}"); bad = True
+            self._bad("crc", f"{c.crc:#010x} != {c.crc_expected:#010x}")
+            bad = True
         if c.head != HEAD:
-            self._bad("head", c.head.hex()); bad = True
+            self._bad("head", c.head.hex())
+            bad = True
         if c.level_flag != LEVEL_LOW:
-            self._bad("level_flag", hex(c.level_flag)); bad = True
+            self._bad("level_flag", hex(c.level_flag))
+            bad = True
         if (c.mode != MODE_SERVO).any():
-            self._bad("motor_mode", str(c.mode.tolist())); bad = True
+            self._bad("motor_mode", str(c.mode.tolist()))
+            bad = True
         slots = list(self.mm.motor_of_joint)
         for name in ("q", "dq", "tau", "kp", "kd"):
             if not np.isfinite(getattr(c, name)).all():
-                self._bad("non_finite", name); bad = True
+                self._bad("non_finite", name)
+                bad = True
         if (c.kp[slots] < 0).any() or (c.kd[slots] < 0).any():
-            self._bad("gains", "negative kp or kd"); bad = True
+            self._bad("gains", "negative kp or kd")
+            bad = True
         for s in self.mm.unused_slots:
-            if not (np.float32(c.q[s]) == np.float32(POS_STOP) and c.dq[s] == VEL_STOP and c.kp[s] == 0
-                    and c.kd[s] == 0 and c.tau[s] == 0):
-                self._bad("unused_motor", f"slot {s} not at the stop values"); bad = True
+            if not (
+                np.float32(c.q[s]) == np.float32(POS_STOP)
+                and c.dq[s] == VEL_STOP
+                and c.kp[s] == 0
+                and c.kd[s] == 0
+                and c.tau[s] == 0
+            ):
+                self._bad("unused_motor", f"slot {s} not at the stop values")
+                bad = True
                 break
         if bad:
             return None
@@ -109,8 +128,12 @@ class CommandChecker:
         a = np.array(self.arrivals)
         gaps = np.diff(a) * 1e3 if len(a) > 1 else np.zeros(0)
         return {
-            "lowcmd_received": self.n, "lowcmd_valid": self.ok, "lowcmd_damping": self.damping,
-            "lowcmd_active": self.active, "violations": self.violations, "violation_examples": self.examples,
+            "lowcmd_received": self.n,
+            "lowcmd_valid": self.ok,
+            "lowcmd_damping": self.damping,
+            "lowcmd_active": self.active,
+            "violations": self.violations,
+            "violation_examples": self.examples,
             "rate_hz": float((len(a) - 1) / (a[-1] - a[0])) if len(a) > 1 and a[-1] > a[0] else 0.0,
             "gap_ms_p50": float(np.median(gaps)) if len(gaps) else 0.0,
             "gap_ms_p99": float(np.percentile(gaps, 99)) if len(gaps) else 0.0,
@@ -257,8 +280,14 @@ def main(argv: list[str] | None = None) -> int:
         if k % 50 == 0:
             writers_seen = max(writers_seen, len(link.writers_on(LOWCMD_TOPIC)))
         b = buttons + (("L2", "B") if estop_now["flag"] or 0 <= a.remote_estop_at_s <= t else ())
-        s = StateSample(q=robot.q, dq=robot.dq, tau_est=robot.tau, foot_force=np.full(4, a.foot_force),
-                        tick=int(t * 1000), wireless_remote=encode_remote(b, ly=a.remote_ly, rx=a.remote_rx))
+        s = StateSample(
+            q=robot.q,
+            dq=robot.dq,
+            tau_est=robot.tau,
+            foot_force=np.full(4, a.foot_force),
+            tick=int(t * 1000),
+            wireless_remote=encode_remote(b, ly=a.remote_ly, rx=a.remote_rx),
+        )
         if a.malformed_every and k % a.malformed_every == a.malformed_every - 1:
             link.write_raw(_malformed(malformed_sent, s, mm))
             malformed_sent += 1
@@ -270,8 +299,17 @@ def main(argv: list[str] | None = None) -> int:
         if delay > 0:
             time.sleep(delay)
     rep = checker.report()
-    rep.update({"lowcmd_writers_seen": writers_seen, "lowstate_sent": k, "malformed_sent": malformed_sent, "sport_released_at_s": sport_released_at,
-                "final_q": robot.q.tolist(), "final_dq": robot.dq.tolist(), "duration_s": time.perf_counter() - t0})
+    rep.update(
+        {
+            "lowcmd_writers_seen": writers_seen,
+            "lowstate_sent": k,
+            "malformed_sent": malformed_sent,
+            "sport_released_at_s": sport_released_at,
+            "final_q": robot.q.tolist(),
+            "final_dq": robot.dq.tolist(),
+            "duration_s": time.perf_counter() - t0,
+        }
+    )
     txt = json.dumps(rep)
     if a.report:
         with open(a.report, "w") as f:

@@ -83,8 +83,7 @@ class MotionSwitcherClient:
                 self.last_error = str(exc)
 
     def released(self, now_s: float) -> bool:
-        return (self.last_reply_s is not None and now_s - self.last_reply_s <= self.max_age_s
-                and self.mode_name == "")
+        return self.last_reply_s is not None and now_s - self.last_reply_s <= self.max_age_s and self.mode_name == ""
 
     def describe(self, now_s: float) -> str:
         if self.last_reply_s is None:
@@ -97,14 +96,18 @@ class MotionSwitcherClient:
 def main(argv: list[str] | None = None) -> int:
     from .dds import DdsConfig, DdsLink
 
-    ap = argparse.ArgumentParser(prog="python -m services.go2_bridge.motion_switcher", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m services.go2_bridge.motion_switcher", description=__doc__.split("\n\n")[0]
+    )
     ap.add_argument("action", choices=["check", "release"])
     ap.add_argument("--domain-id", type=int, default=0)
     ap.add_argument("--interface", default="")
     ap.add_argument("--loopback", action="store_true")
     ap.add_argument("--timeout-s", type=float, default=3.0)
     a = ap.parse_args(argv)
-    link = DdsLink(DdsConfig(domain_id=a.domain_id, interface=a.interface, loopback=a.loopback), role="bridge", dry_run=True)
+    link = DdsLink(
+        DdsConfig(domain_id=a.domain_id, interface=a.interface, loopback=a.loopback), role="bridge", dry_run=True
+    )
     ms = MotionSwitcherClient(link.dp, period_s=0.3)
     t0 = time.monotonic()
     if a.action == "release":

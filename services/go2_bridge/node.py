@@ -31,8 +31,13 @@ class Go2BridgeNode(Node):
         self.pub_low = self.publisher(topics.LOW_STATE)
         self.pub_base = self.publisher(topics.BASE_STATE)
         self.pub_teleop = self.publisher(topics.TELEOP_COMMAND)
-        self.log.info("go2_bridge: DDS domain %d, interface %r%s%s", cfg.domain_id, cfg.interface,
-                      " (loopback)" if cfg.loopback else "", " DRY RUN: rt/lowcmd is never published" if cfg.dry_run else "")
+        self.log.info(
+            "go2_bridge: DDS domain %d, interface %r%s%s",
+            cfg.domain_id,
+            cfg.interface,
+            " (loopback)" if cfg.loopback else "",
+            " DRY RUN: rt/lowcmd is never published" if cfg.dry_run else "",
+        )
 
     def step(self, t_ns: int) -> None:
         cmd = self.low_cmd.get()

@@ -91,8 +91,8 @@ def leg_ik(kin: LegKinematics, targets: np.ndarray, q0: np.ndarray, iters: int =
         for i, fid in enumerate(kin.frame_ids):
             e = targets[i] - data.oMf[fid].translation
             err_max = max(err_max, float(np.abs(e).max()))
-            J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3, 6 + 3 * i:9 + 3 * i]
-            q[3 * i:3 * i + 3] += np.linalg.solve(J.T @ J + 1e-6 * np.eye(3), J.T @ e)
+            J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3, 6 + 3 * i : 9 + 3 * i]
+            q[3 * i : 3 * i + 3] += np.linalg.solve(J.T @ J + 1e-6 * np.eye(3), J.T @ e)
         if err_max < 1e-9:
             break
     return q
@@ -136,8 +136,13 @@ def _trot_table(kin: LegKinematics, cfg: MotionCfg, tick_s: float) -> tuple[np.n
 
 def _sway_targets(kin: LegKinematics, cfg: MotionCfg, t: float, q0: np.ndarray) -> np.ndarray:
     nom = _nominal_feet(kin, cfg.height)
-    off = np.array([0.02 * math.sin(2 * math.pi * 0.4 * t), 0.03 * math.sin(2 * math.pi * 0.5 * t),
-                    0.025 * math.sin(2 * math.pi * 0.7 * t)])
+    off = np.array(
+        [
+            0.02 * math.sin(2 * math.pi * 0.4 * t),
+            0.03 * math.sin(2 * math.pi * 0.5 * t),
+            0.025 * math.sin(2 * math.pi * 0.7 * t),
+        ]
+    )
     return leg_ik(kin, nom - off, q0, iters=4)
 
 
@@ -175,8 +180,9 @@ def calibrate_foot_compliance(duration_s: float = 4.0) -> dict:
     return {"foot_compliance": float(max(0.0, -slope)), "offset_m": float(z0), "samples": int(len(a))}
 
 
-def run_scripted(cfg: MotionCfg = MotionCfg(), est_cfg: EstimatorConfig = EstimatorConfig(),
-                 progress=None) -> ScriptedRun:
+def run_scripted(
+    cfg: MotionCfg = MotionCfg(), est_cfg: EstimatorConfig = EstimatorConfig(), progress=None
+) -> ScriptedRun:
     """Run one scripted motion in MuJoCo with the estimator on go2/low_state; metrics vs truth."""
     import mujoco
 
@@ -224,8 +230,14 @@ def run_scripted(cfg: MotionCfg = MotionCfg(), est_cfg: EstimatorConfig = Estima
             q_des = (1 - a) * q_start + a * q_des
             dq_des = (q_des - q_prev) / tick_s if k else np.zeros(12)
             q_prev = q_des
-        cmd = LowCmd(header=Header(stamp_ns=k * sim.tick_ns, seq=k, source="scripted"), q=q_des, dq=dq_des,
-                     kp=np.full(12, cfg.kp), kd=np.full(12, cfg.kd), tau=np.zeros(12))
+        cmd = LowCmd(
+            header=Header(stamp_ns=k * sim.tick_ns, seq=k, source="scripted"),
+            q=q_des,
+            dq=dq_des,
+            kp=np.full(12, cfg.kp),
+            kd=np.full(12, cfg.kd),
+            tau=np.zeros(12),
+        )
         o = sim.step(cmd)
         ls = o.low_state
         t_c = time.perf_counter()
@@ -251,14 +263,17 @@ def metrics(run: ScriptedRun) -> dict:
         "motion": run.cfg.motion,
         "duration_s": run.cfg.duration_s,
         "samples": int(m.sum()),
-        "vel_rms_mps": float(np.sqrt(np.mean(np.sum(dv ** 2, axis=1)))),
-        "vel_rms_xyz_mps": [float(x) for x in np.sqrt(np.mean(dv ** 2, axis=0))],
-        "height_err_rms_m": float(np.sqrt(np.mean(dz ** 2))),
+        "vel_rms_mps": float(np.sqrt(np.mean(np.sum(dv**2, axis=1)))),
+        "vel_rms_xyz_mps": [float(x) for x in np.sqrt(np.mean(dv**2, axis=0))],
+        "height_err_rms_m": float(np.sqrt(np.mean(dz**2))),
         "height_err_max_m": float(np.abs(dz).max()),
         "true_speed_mean_mps": float(np.mean(np.linalg.norm(run.true_vel[m, :2], axis=1))),
         "true_height_mean_m": float(run.true_pos[m, 2].mean()),
-        "xy_drift_m": float(np.linalg.norm((run.est_pos[m][-1] - run.est_pos[m][0])[:2]
-                                           - (run.true_pos[m][-1] - run.true_pos[m][0])[:2])),
+        "xy_drift_m": float(
+            np.linalg.norm(
+                (run.est_pos[m][-1] - run.est_pos[m][0])[:2] - (run.true_pos[m][-1] - run.true_pos[m][0])[:2]
+            )
+        ),
         "stance_fraction": float((run.trust[m] > 0.5).mean()),
         "baseline": "leg odometry alone (trust-weighted stance-foot velocity and height, no filter, no IMU)",
         "baseline_vel_rms_mps": _nanrms(run.base_vel[m] - run.true_vel[m]),
@@ -273,8 +288,9 @@ def _nanrms(d: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum(d[ok] ** 2, axis=1))))
 
 
-def run_closed_loop_trot(duration_s: float = 60.0, speed: float = 0.3,
-                         est_cfgs: dict | None = None, progress=None) -> dict:
+def run_closed_loop_trot(
+    duration_s: float = 60.0, speed: float = 0.3, est_cfgs: dict | None = None, progress=None
+) -> dict:
     """The locomotion stack's own trot (services.wbc.closed_loop: SimCore + SRB NMPC + WBC, in
     process) at ``speed``; one estimator per entry of ``est_cfgs`` (name -> EstimatorConfig)
     observes the same go2/low_state stream (the controllers use the sim's base_state, so this
@@ -301,8 +317,14 @@ def run_closed_loop_trot(duration_s: float = 60.0, speed: float = 0.3,
             t_c = time.perf_counter()
             e = est.update(inp)
             c = cols[name]
-            for key, v in (("ep", e.position), ("ev", e.lin_vel), ("tr", e.contact_trust), ("bv", e.leg_odometry_vel),
-                           ("bh", e.leg_odometry_height), ("um", (time.perf_counter() - t_c) * 1e3)):
+            for key, v in (
+                ("ep", e.position),
+                ("ev", e.lin_vel),
+                ("tr", e.contact_trust),
+                ("bv", e.leg_odometry_vel),
+                ("bh", e.leg_odometry_height),
+                ("um", (time.perf_counter() - t_c) * 1e3),
+            ):
                 c[key].append(np.array(v))
         for key, v in (("t", t + 0.002), ("tp", tr.position), ("tv", tr.lin_vel), ("ff", ls.foot_force)):
             common[key].append(np.array(v))
@@ -312,7 +334,9 @@ def run_closed_loop_trot(duration_s: float = 60.0, speed: float = 0.3,
     out = {}
     for name in ests:
         a = {k: np.array(v) for k, v in cols[name].items()}
-        run = ScriptedRun(cfg, cm["t"], a["ep"], a["ev"], cm["tp"], cm["tv"], a["tr"], cm["ff"], a["bv"], a["bh"], a["um"])
+        run = ScriptedRun(
+            cfg, cm["t"], a["ep"], a["ev"], cm["tp"], cm["tv"], a["tr"], cm["ff"], a["bv"], a["bh"], a["um"]
+        )
         run.metrics = metrics(run)
         run.metrics["motion"] = f"loco_trot[{name}]"
         run.metrics["height_err_mean_m"] = float(np.mean((run.est_pos - run.true_pos)[run.t >= cfg.warmup_s, 2]))
@@ -320,13 +344,14 @@ def run_closed_loop_trot(duration_s: float = 60.0, speed: float = 0.3,
     return out
 
 
-def run_estimator_in_the_loop(duration_s: float = 20.0, speed: float = 0.3,
-                              est_cfg: EstimatorConfig = EstimatorConfig()) -> dict:
+def run_estimator_in_the_loop(
+    duration_s: float = 20.0, speed: float = 0.3, est_cfg: EstimatorConfig = EstimatorConfig()
+) -> dict:
     """The locomotion stack's closed-loop trot with the controllers on **this estimator's**
     go2/base_state instead of the sim's (what the robot does). Returns the loop's metrics plus
     the estimator's errors against truth."""
-    from shared_msgs.go2 import BaseState
     from services.wbc.closed_loop import ClosedLoop, LoopConfig
+    from shared_msgs.go2 import BaseState
 
     cl = ClosedLoop()
     est = LinearKalmanEstimator(est_cfg, LegKinematics())
@@ -339,23 +364,37 @@ def run_estimator_in_the_loop(duration_s: float = 20.0, speed: float = 0.3,
     def step(low_cmd=None, cmd_vel=None):
         o = orig(low_cmd, cmd_vel)
         e = feed(o.low_state)
-        o.base_state = BaseState(header=o.base_state.header, position=e.position, quat=e.quat, lin_vel=e.lin_vel,
-                                 ang_vel=e.ang_vel, source="estimator")
+        o.base_state = BaseState(
+            header=o.base_state.header,
+            position=e.position,
+            quat=e.quat,
+            lin_vel=e.lin_vel,
+            ang_vel=e.ang_vel,
+            source="estimator",
+        )
         errs.append((o.t_ns * 1e-9, *(e.lin_vel - o.truth.lin_vel), e.position[2] - o.truth.position[2]))
         return o
 
     cl.core.step = step
     e0 = feed(cl.out.low_state)
-    cl.out.base_state = BaseState(header=cl.out.base_state.header, position=e0.position, quat=e0.quat,
-                                  lin_vel=e0.lin_vel, ang_vel=e0.ang_vel, source="estimator")
+    cl.out.base_state = BaseState(
+        header=cl.out.base_state.header,
+        position=e0.position,
+        quat=e0.quat,
+        lin_vel=e0.lin_vel,
+        ang_vel=e0.ang_vel,
+        source="estimator",
+    )
     res = cl.run(LoopConfig(duration=duration_s, v=speed))
     m = res.metrics()
     a = np.array(errs)
     a = a[a[:, 0] >= 3.0]
-    m.update({
-        "motion": "estimator_in_loop",
-        "est_vel_rms_mps": float(np.sqrt(np.mean(np.sum(a[:, 1:4] ** 2, axis=1)))) if len(a) else float("nan"),
-        "est_height_err_max_m": float(np.abs(a[:, 4]).max()) if len(a) else float("nan"),
-    })
+    m.update(
+        {
+            "motion": "estimator_in_loop",
+            "est_vel_rms_mps": float(np.sqrt(np.mean(np.sum(a[:, 1:4] ** 2, axis=1)))) if len(a) else float("nan"),
+            "est_height_err_max_m": float(np.abs(a[:, 4]).max()) if len(a) else float("nan"),
+        }
+    )
     m.pop("segments", None)
     return m

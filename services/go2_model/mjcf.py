@@ -56,13 +56,22 @@ class LidarMount:
     def quat(self) -> np.ndarray:
         """(w, x, y, z) of the mount rotation R = Rz(yaw) Ry(pitch) Rx(roll)."""
         r, p, y = self.rpy
-        cr, sr, cp, sp, cy, sy = math.cos(r / 2), math.sin(r / 2), math.cos(p / 2), math.sin(p / 2), math.cos(y / 2), math.sin(y / 2)
-        return np.array([
-            cr * cp * cy + sr * sp * sy,
-            sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy,
-        ])
+        cr, sr, cp, sp, cy, sy = (
+            math.cos(r / 2),
+            math.sin(r / 2),
+            math.cos(p / 2),
+            math.sin(p / 2),
+            math.cos(y / 2),
+            math.sin(y / 2),
+        )
+        return np.array(
+            [
+                cr * cp * cy + sr * sp * sy,
+                sr * cp * cy - cr * sp * sy,
+                cr * sp * cy + sr * cp * sy,
+                cr * cp * sy - sr * sp * cy,
+            ]
+        )
 
 
 @dataclass(frozen=True)
@@ -77,7 +86,9 @@ class PhysicsOptions:
         if not 0.0 < self.timestep <= 0.001:
             raise Go2ModelError(f"PhysicsOptions.timestep: must lie in (0, 0.001] s, got {self.timestep}")
         if self.integrator not in ("Euler", "implicit", "implicitfast", "RK4"):
-            raise Go2ModelError(f"PhysicsOptions.integrator: {self.integrator!r} is not one of Euler, implicit, implicitfast, RK4")
+            raise Go2ModelError(
+                f"PhysicsOptions.integrator: {self.integrator!r} is not one of Euler, implicit, implicitfast, RK4"
+            )
 
 
 def _f(v) -> str:
@@ -110,15 +121,19 @@ def _body_xml(p: Go2Params, leg_i: int, indent: str) -> str:
             f' actuatorfrcrange="{-b.torque_limit!r} {b.torque_limit!r}"/>'
         )
         if b is hip:
-            out.append(f'{pad}  <geom name="{b.name}_col" class="robot" type="cylinder" size="0.046 0.02" pos="0 {0.08 * sy!r} 0" quat="0.70710678 0.70710678 0 0"/>')
+            out.append(
+                f'{pad}  <geom name="{b.name}_col" class="robot" type="cylinder" size="0.046 0.02" pos="0 {0.08 * sy!r} 0" quat="0.70710678 0.70710678 0 0"/>'
+            )
         elif b is thigh:
-            out.append(f'{pad}  <geom name="{b.name}_col" class="robot" type="capsule" size="0.02" fromto="0 0 -0.03 0 0 -0.17"/>')
+            out.append(
+                f'{pad}  <geom name="{b.name}_col" class="robot" type="capsule" size="0.02" fromto="0 0 -0.03 0 0 -0.17"/>'
+            )
         else:
             fp = leg.foot_pos
-            out.append(f'{pad}  <geom name="{b.name}_col" class="robot" type="capsule" size="0.012" fromto="0.008 0 -0.03 {fp[0]!r} 0 {fp[2] + 0.035!r}"/>')
             out.append(
-                f'{pad}  <geom name="{leg.name}_foot" class="foot" type="sphere" size="{r!r}" pos="{_f(fp)}"/>'
+                f'{pad}  <geom name="{b.name}_col" class="robot" type="capsule" size="0.012" fromto="0.008 0 -0.03 {fp[0]!r} 0 {fp[2] + 0.035!r}"/>'
             )
+            out.append(f'{pad}  <geom name="{leg.name}_foot" class="foot" type="sphere" size="{r!r}" pos="{_f(fp)}"/>')
             out.append(f'{pad}  <site name="{leg.name}_foot" pos="{_f(fp)}" size="{r + 0.003!r}" group="3"/>')
     for depth in reversed(range(3)):
         out.append(i + "  " * depth + "</body>")
@@ -236,7 +251,9 @@ def lab_mjcf(
     w = scenario.world
     sx, sy = w.size
     h = p.home_base_height if base_height is None else float(base_height)
-    g = [f'    <geom name="floor" class="lab" type="plane" pos="{sx / 2!r} {sy / 2!r} 0" size="{sx / 2 + 5!r} {sy / 2 + 5!r} 0.05" material="grid"/>']
+    g = [
+        f'    <geom name="floor" class="lab" type="plane" pos="{sx / 2!r} {sy / 2!r} 0" size="{sx / 2 + 5!r} {sy / 2 + 5!r} 0.05" material="grid"/>'
+    ]
     for i, o in enumerate(w.obstacles):
         g.append(
             f'    <geom name="{OBSTACLE_PREFIX}{i}" class="lab" type="cylinder" size="{o.r!r} {w.obstacle_height / 2!r}"'

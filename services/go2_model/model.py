@@ -206,11 +206,13 @@ def pin_to_mj_q(q: np.ndarray) -> np.ndarray:
 
 def _rot(qwxyz: np.ndarray) -> np.ndarray:
     w, x, y, z = qwxyz / np.linalg.norm(qwxyz)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def mj_to_pin_v(qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:

@@ -141,28 +141,42 @@ def _leg(raw: dict, leg: str) -> LegSpec:
 
     hc = _v(raw, "hip_link.com")
     hip = BodySpec(
-        name=f"{leg}_hip", joint=f"{leg}_hip_joint", pos=_v(raw, f"hips.{leg}"),
-        axis=_v(raw, "joints.axis_abduction"), range=_v(raw, "joints.range_abduction", 2),
-        mass=_v(raw, "hip_link.mass", 0), com=(sx * hc[0], sy * hc[1], hc[2]),
-        inertia_diag=_v(raw, "hip_link.inertia_diag"), inertia_quat=ident,
+        name=f"{leg}_hip",
+        joint=f"{leg}_hip_joint",
+        pos=_v(raw, f"hips.{leg}"),
+        axis=_v(raw, "joints.axis_abduction"),
+        range=_v(raw, "joints.range_abduction", 2),
+        mass=_v(raw, "hip_link.mass", 0),
+        com=(sx * hc[0], sy * hc[1], hc[2]),
+        inertia_diag=_v(raw, "hip_link.inertia_diag"),
+        inertia_quat=ident,
         torque_limit=float(a["torque_limit_hip_and_thigh"]),
     )
     to = _v(raw, "hip_link.thigh_offset")
     tc = _v(raw, "thigh_link.com")
     thigh = BodySpec(
-        name=f"{leg}_thigh", joint=f"{leg}_thigh_joint", pos=(to[0], sy * to[1], to[2]),
+        name=f"{leg}_thigh",
+        joint=f"{leg}_thigh_joint",
+        pos=(to[0], sy * to[1], to[2]),
         axis=_v(raw, "joints.axis_hip"),
         range=_v(raw, "joints.range_rear_hip" if rear else "joints.range_front_hip", 2),
-        mass=_v(raw, "thigh_link.mass", 0), com=(tc[0], sy * tc[1], tc[2]),
-        inertia_diag=_v(raw, "thigh_link.inertia_diag"), inertia_quat=ident,
+        mass=_v(raw, "thigh_link.mass", 0),
+        com=(tc[0], sy * tc[1], tc[2]),
+        inertia_diag=_v(raw, "thigh_link.inertia_diag"),
+        inertia_quat=ident,
         torque_limit=float(a["torque_limit_hip_and_thigh"]),
     )
     cc = _v(raw, "calf_link.com")
     calf = BodySpec(
-        name=f"{leg}_calf", joint=f"{leg}_calf_joint", pos=(0.0, 0.0, -_v(raw, "thigh_link.length", 0)),
-        axis=_v(raw, "joints.axis_knee"), range=_v(raw, "joints.range_knee", 2),
-        mass=_v(raw, "calf_link.mass", 0), com=(cc[0], sy * cc[1], cc[2]),
-        inertia_diag=_v(raw, "calf_link.inertia_diag"), inertia_quat=ident,
+        name=f"{leg}_calf",
+        joint=f"{leg}_calf_joint",
+        pos=(0.0, 0.0, -_v(raw, "thigh_link.length", 0)),
+        axis=_v(raw, "joints.axis_knee"),
+        range=_v(raw, "joints.range_knee", 2),
+        mass=_v(raw, "calf_link.mass", 0),
+        com=(cc[0], sy * cc[1], cc[2]),
+        inertia_diag=_v(raw, "calf_link.inertia_diag"),
+        inertia_quat=ident,
         torque_limit=float(a["torque_limit_knee"]),
     )
     del j

@@ -53,14 +53,24 @@ class PerceptionNodeCfg:
 
 
 def prior_from_base_state(bs) -> BasePrior:
-    return BasePrior(np.array(bs.position, dtype=float), np.array(bs.quat, dtype=float),
-                     np.array(bs.lin_vel, dtype=float), np.array(bs.ang_vel, dtype=float))
+    return BasePrior(
+        np.array(bs.position, dtype=float),
+        np.array(bs.quat, dtype=float),
+        np.array(bs.lin_vel, dtype=float),
+        np.array(bs.ang_vel, dtype=float),
+    )
 
 
 def odometry_message(res: FrameResult) -> Odometry:
     o = res.odometry
-    return Odometry(header=Header(), x=float(o.x), y=float(o.y), yaw=float(o.yaw),
-                    covariance=np.ascontiguousarray(o.covariance, dtype="<f8"), degraded=bool(o.degraded))
+    return Odometry(
+        header=Header(),
+        x=float(o.x),
+        y=float(o.y),
+        yaw=float(o.yaw),
+        covariance=np.ascontiguousarray(o.covariance, dtype="<f8"),
+        degraded=bool(o.degraded),
+    )
 
 
 def obstacles_message(res: FrameResult) -> Obstacles:
@@ -120,12 +130,17 @@ class PerceptionNode(Node):
                 # the runtime stamps a message with its publication time (the frame end),
                 # not the frame start that LidarScan's doc promises: take the stamp as the end
                 end_ns = scan.header.stamp_ns
-            res = self.core.process(scan.points, scan.time_offsets, scan.sensor_in_base, scan.frame_period,
-                                    self._prior_at(end_ns))
+            res = self.core.process(
+                scan.points, scan.time_offsets, scan.sensor_in_base, scan.frame_period, self._prior_at(end_ns)
+            )
             self._publish(res)
             self._last_frame_ns = t_ns
-        if not scans and self._last_frame_ns is not None and self._base and \
-                t_ns - self._last_frame_ns > 2.5e9 / self.cfg.rate_hz:
+        if (
+            not scans
+            and self._last_frame_ns is not None
+            and self._base
+            and t_ns - self._last_frame_ns > 2.5e9 / self.cfg.rate_hz
+        ):
             self.core._count("no_lidar")
             est = self.core.odometry.skip(self._base[-1][1], "no_lidar")
             res = FrameResult(est, self.core.map.published(), self.core.map.walls.segments(), None, "no_lidar")
@@ -142,13 +157,22 @@ class PerceptionNode(Node):
         self.pub_obst.put(obstacles_message(res))
 
     def health_state(self) -> str:
-        return "degraded" if self._last is not None and self._last.odometry.degraded and \
-            self._last.odometry.reason != "bootstrap" else "ok"
+        return (
+            "degraded"
+            if self._last is not None and self._last.odometry.degraded and self._last.odometry.reason != "bootstrap"
+            else "ok"
+        )
 
     def health_detail(self) -> dict:
-        return {"frames": self.frames, "degraded_frames": self.degraded, "odometry": dict(self.reasons), "bad_input": dict(self.core.bad_input),
-                "tracks": len(self.core.map.tracks), "walls": len(self.core.map.walls.walls),
-                "compute_ms": round(self.compute_ms, 2)}
+        return {
+            "frames": self.frames,
+            "degraded_frames": self.degraded,
+            "odometry": dict(self.reasons),
+            "bad_input": dict(self.core.bad_input),
+            "tracks": len(self.core.map.tracks),
+            "walls": len(self.core.map.walls.walls),
+            "compute_ms": round(self.compute_ms, 2),
+        }
 
     def on_stop(self) -> None:
         if self.cfg.summary:
@@ -162,8 +186,9 @@ class PerceptionNode(Node):
                 "bad_input": dict(self.core.bad_input),
                 "bad_messages": getattr(self, "bad_messages", {}),
                 "pose": None if r is None else [r.odometry.x, r.odometry.y, r.odometry.yaw],
-                "obstacles": [] if r is None else [[float(t.centre[0]), float(t.centre[1]), float(t.radius), int(t.id)]
-                                                   for t in r.obstacles],
+                "obstacles": []
+                if r is None
+                else [[float(t.centre[0]), float(t.centre[1]), float(t.radius), int(t.id)] for t in r.obstacles],
                 "walls": 0 if r is None else int(len(r.walls)),
             }
             with open(self.cfg.summary, "w") as f:

@@ -16,15 +16,36 @@ import numpy as np
 from .core.geometry import matrix_from_planar, rot_to_quat
 from .core.odometry import BasePrior
 
-__all__ = ["LabScene", "L1Pattern", "Trajectory", "unicycle_trajectory", "waypoint_follower",
-           "cast_rays", "simulate_frame", "SyntheticFrame", "DEFAULT_SENSOR_IN_BASE", "LAB_LOOP"]
+__all__ = [
+    "LabScene",
+    "L1Pattern",
+    "Trajectory",
+    "unicycle_trajectory",
+    "waypoint_follower",
+    "cast_rays",
+    "simulate_frame",
+    "SyntheticFrame",
+    "DEFAULT_SENSOR_IN_BASE",
+    "LAB_LOOP",
+]
 
 # x y z qw qx qy qz: 0.28 m ahead of and 0.08 m above the base origin, level.
 DEFAULT_SENSOR_IN_BASE = np.array([0.28, 0.0, 0.08, 1.0, 0.0, 0.0, 0.0])
 
 # A loop through the gaps of deploy/scenarios/lab_gA.toml, >= 0.55 m from every centre.
-LAB_LOOP = [(2.5, 2.0), (3.6, 2.1), (4.9, 2.1), (6.6, 2.6), (7.1, 3.3), (6.6, 3.6),
-            (5.0, 3.2), (3.8, 3.1), (3.0, 3.5), (1.5, 3.1), (1.0, 2.5)]
+LAB_LOOP = [
+    (2.5, 2.0),
+    (3.6, 2.1),
+    (4.9, 2.1),
+    (6.6, 2.6),
+    (7.1, 3.3),
+    (6.6, 3.6),
+    (5.0, 3.2),
+    (3.8, 3.1),
+    (3.0, 3.5),
+    (1.5, 3.1),
+    (1.0, 2.5),
+]
 
 
 @dataclass
@@ -38,9 +59,10 @@ class LabScene:
     cylinder_height: float = 1.0
 
     @classmethod
-    def from_scenario(cls, sc) -> "LabScene":
-        return cls(tuple(sc.world.size), sc.world.walls, sc.world.wall_height,
-                   sc.obstacles_array(), sc.world.obstacle_height)
+    def from_scenario(cls, sc) -> LabScene:
+        return cls(
+            tuple(sc.world.size), sc.world.walls, sc.world.wall_height, sc.obstacles_array(), sc.world.obstacle_height
+        )
 
 
 @dataclass
@@ -124,8 +146,12 @@ class Trajectory:
         """The exact BaseState at time tq (a perfect onboard estimate)."""
         x, y, yaw, v, w = (float(a) for a in self.state(tq))
         T = matrix_from_planar(x, y, yaw, self.height)
-        return BasePrior(np.array([x, y, self.height]), rot_to_quat(T[:3, :3]),
-                         np.array([v * math.cos(yaw), v * math.sin(yaw), 0.0]), np.array([0.0, 0.0, w]))
+        return BasePrior(
+            np.array([x, y, self.height]),
+            rot_to_quat(T[:3, :3]),
+            np.array([v * math.cos(yaw), v * math.sin(yaw), 0.0]),
+            np.array([0.0, 0.0, w]),
+        )
 
     @property
     def duration(self) -> float:
@@ -135,8 +161,9 @@ class Trajectory:
         return float(np.sum(np.hypot(np.diff(self.x), np.diff(self.y))))
 
 
-def unicycle_trajectory(command, duration: float, start=(0.0, 0.0, 0.0), dt: float = 0.002,
-                        height: float = 0.30) -> Trajectory:
+def unicycle_trajectory(
+    command, duration: float, start=(0.0, 0.0, 0.0), dt: float = 0.002, height: float = 0.30
+) -> Trajectory:
     """Integrate x' = v cos(yaw), y' = v sin(yaw), yaw' = omega with (v, omega) = command(t, state)."""
     n = int(round(duration / dt)) + 1
     out = np.zeros((n, 6))
@@ -155,8 +182,9 @@ def unicycle_trajectory(command, duration: float, start=(0.0, 0.0, 0.0), dt: flo
     return Trajectory(out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4], out[:, 5], height)
 
 
-def waypoint_follower(waypoints, speed: float = 0.35, max_omega: float = 0.8, gain: float = 2.0,
-                      reach: float = 0.25, loop: bool = True):
+def waypoint_follower(
+    waypoints, speed: float = 0.35, max_omega: float = 0.8, gain: float = 2.0, reach: float = 0.25, loop: bool = True
+):
     """A (v, omega) command function that drives through waypoints (slows down to turn)."""
     wps = list(waypoints)
     idx = [0]
@@ -189,9 +217,15 @@ class SyntheticFrame:
     truth: np.ndarray  # 4x4 true base pose at the frame end
 
 
-def simulate_frame(scene: LabScene, traj: Trajectory, frame: int, pattern: L1Pattern | None = None,
-                   sensor_in_base=DEFAULT_SENSOR_IN_BASE, noise: float = 0.01,
-                   rng: np.random.Generator | None = None) -> SyntheticFrame:
+def simulate_frame(
+    scene: LabScene,
+    traj: Trajectory,
+    frame: int,
+    pattern: L1Pattern | None = None,
+    sensor_in_base=DEFAULT_SENSOR_IN_BASE,
+    noise: float = 0.01,
+    rng: np.random.Generator | None = None,
+) -> SyntheticFrame:
     """One distorted L1 frame starting at frame * period, with Gaussian range noise [m]."""
     pattern = pattern or L1Pattern()
     rng = rng or np.random.default_rng(frame)
@@ -205,8 +239,9 @@ def simulate_frame(scene: LabScene, traj: Trajectory, frame: int, pattern: L1Pat
     # sensor pose in world per point: T_wb(t) T_bs
     R_bs, p_bs = T_bs[:3, :3], T_bs[:3, 3]
     d_b = d_s @ R_bs.T
-    org = np.stack([x + c * p_bs[0] - s * p_bs[1], y + s * p_bs[0] + c * p_bs[1],
-                    np.full_like(x, traj.height + p_bs[2])], axis=1)
+    org = np.stack(
+        [x + c * p_bs[0] - s * p_bs[1], y + s * p_bs[0] + c * p_bs[1], np.full_like(x, traj.height + p_bs[2])], axis=1
+    )
     d_w = np.stack([c * d_b[:, 0] - s * d_b[:, 1], s * d_b[:, 0] + c * d_b[:, 1], d_b[:, 2]], axis=1)
     rng_true = cast_rays(scene, org, d_w)
     hit = np.isfinite(rng_true)
@@ -214,5 +249,12 @@ def simulate_frame(scene: LabScene, traj: Trajectory, frame: int, pattern: L1Pat
     pts = (d_s[hit] * r[:, None]).astype(np.float32)
     t_end = t0 + pattern.period
     xe, ye, yawe, _, _ = (float(a) for a in traj.state(t_end))
-    return SyntheticFrame(pts, toff[hit].astype(np.float32), np.asarray(sensor_in_base, float), t0,
-                          pattern.period, traj.prior(t_end), matrix_from_planar(xe, ye, yawe, traj.height))
+    return SyntheticFrame(
+        pts,
+        toff[hit].astype(np.float32),
+        np.asarray(sensor_in_base, float),
+        t0,
+        pattern.period,
+        traj.prior(t_end),
+        matrix_from_planar(xe, ye, yawe, traj.height),
+    )

@@ -10,8 +10,12 @@ def main(argv: list[str] | None = None) -> int:
 
     from .node import PlannerNode, PlannerNodeConfig
 
-    return service_main(PlannerNode, PlannerNodeConfig, argv,
-                        description="Teleoperator-aware CBF-based adaptive NMPC planner (paper Sec. II-III)")
+    return service_main(
+        PlannerNode,
+        PlannerNodeConfig,
+        argv,
+        description="Teleoperator-aware CBF-based adaptive NMPC planner (paper Sec. II-III)",
+    )
 
 
 if __name__ == "__main__":

@@ -3,7 +3,6 @@ planner/status out at 10 Hz on the stack clock. The logic lives in core.supervis
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field, replace
 from typing import Literal
 
@@ -44,14 +43,25 @@ class PlannerNode(Node):
         self.default_walls = None  # the scenario room's walls (x1, y1, x2, y2)
         if cfg.scenario:
             from deploy.scenario import load_scenario
+
             sc = load_scenario(cfg.scenario)
             self.default_goal = tuple(sc.goal.pose)
             self.default_obstacles = sc.obstacles_array()
             if sc.world.walls:
                 self.default_walls = room_walls(*sc.world.size[:2])
             pl = sc.planner
-            cfg = replace(cfg, planner=replace(cfg.planner, lambda_=pl.lambda_, theta0=tuple(pl.theta0), w=pl.w,
-                                               d_th=pl.d_th, gamma=pl.gamma, horizon=pl.horizon))
+            cfg = replace(
+                cfg,
+                planner=replace(
+                    cfg.planner,
+                    lambda_=pl.lambda_,
+                    theta0=tuple(pl.theta0),
+                    w=pl.w,
+                    d_th=pl.d_th,
+                    gamma=pl.gamma,
+                    horizon=pl.horizon,
+                ),
+            )
         self.cfg = cfg
         self.log.info("planner config: %s", cfg)
         self.core = PlannerSupervisor(cfg.planner, cfg.supervisor)
@@ -67,11 +77,15 @@ class PlannerNode(Node):
         o, ob, tc, g = self.odom.get(), self.obstacles.get(), self.teleop.get(), self.goal_in.get()
         obs, obs_age = self._obstacles(ob)
         inp = Inputs(
-            pose=None if o is None else (o.x, o.y, o.yaw), pose_age_ms=self.odom.age_ms(),
-            obstacles=obs, obstacles_age_ms=obs_age,
+            pose=None if o is None else (o.x, o.y, o.yaw),
+            pose_age_ms=self.odom.age_ms(),
+            obstacles=obs,
+            obstacles_age_ms=obs_age,
             goal=(g.x, g.y, g.yaw) if g is not None else self.default_goal,
-            teleop=None if tc is None else (tc.v, tc.omega, tc.deadman, tc.estop), teleop_age_ms=self.teleop.age_ms(),
-            walls=self._walls(ob))
+            teleop=None if tc is None else (tc.v, tc.omega, tc.deadman, tc.estop),
+            teleop_age_ms=self.teleop.age_ms(),
+            walls=self._walls(ob),
+        )
         # compute + arbitrate
         d = self.core.release(inp)
         self.last_decision = d
@@ -79,18 +93,34 @@ class PlannerNode(Node):
         self.out.put(CmdVel(header=Header(), v=d.v, omega=d.omega, stop=d.stop, mode=d.mode))
         st = d.plan
         if st is not None:
-            self.status.put(PlannerStatus(
-                header=Header(), theta_hat=np.asarray(st.theta_hat, float), u_h_pred=np.asarray(st.u_h_pred, float),
-                u_h_meas=np.asarray(st.u_h_meas, float), u_r=np.asarray(st.u_r, float),
-                u=np.array([d.v, d.omega]), solve_ms=float(st.solve_ms), iterations=int(st.iterations),
-                solver_status=st.status, max_slack=float(st.max_slack),
-                min_barrier=float(st.min_barrier) if np.isfinite(st.min_barrier) else 1e9,
-                predicted_path=np.asarray(st.predicted_path, float), failed_solves=int(st.failed_solves),
-                adapting=bool(st.adapting), mode=d.mode))
+            self.status.put(
+                PlannerStatus(
+                    header=Header(),
+                    theta_hat=np.asarray(st.theta_hat, float),
+                    u_h_pred=np.asarray(st.u_h_pred, float),
+                    u_h_meas=np.asarray(st.u_h_meas, float),
+                    u_r=np.asarray(st.u_r, float),
+                    u=np.array([d.v, d.omega]),
+                    solve_ms=float(st.solve_ms),
+                    iterations=int(st.iterations),
+                    solver_status=st.status,
+                    max_slack=float(st.max_slack),
+                    min_barrier=float(st.min_barrier) if np.isfinite(st.min_barrier) else 1e9,
+                    predicted_path=np.asarray(st.predicted_path, float),
+                    failed_solves=int(st.failed_solves),
+                    adapting=bool(st.adapting),
+                    mode=d.mode,
+                )
+            )
 
     def _obstacles(self, ob):
-        seen = None if ob is None else np.column_stack([np.asarray(ob.centres, float).reshape(-1, 2),
-                                                        np.asarray(ob.radii, float).reshape(-1)])
+        seen = (
+            None
+            if ob is None
+            else np.column_stack(
+                [np.asarray(ob.centres, float).reshape(-1, 2), np.asarray(ob.radii, float).reshape(-1)]
+            )
+        )
         src, prior = self.cfg.obstacle_source, self.default_obstacles
         if src == "perception" or prior is None:
             return seen, self.obstacles.age_ms()

@@ -62,7 +62,7 @@ class RecorderNode(Node):
 
         def on_sample(smp):
             key = str(smp.key_expr)
-            if any(s in key[len(prefix) - 1:] for s in SKIP):
+            if any(s in key[len(prefix) - 1 :] for s in SKIP):
                 return
             payload = smp.payload.to_bytes()
             if not self.rec.add(key, payload):
@@ -86,13 +86,20 @@ class RecorderNode(Node):
             self._sub.undeclare()
             self._sub = None
         self.rec.close()
-        self.log.info("recorded %d messages on %d topics into %s", self.rec.count, len(self.rec.per_topic), self.rec.path)
+        self.log.info(
+            "recorded %d messages on %d topics into %s", self.rec.count, len(self.rec.per_topic), self.rec.path
+        )
         if self.scenario is None:
             return
         try:
             sc = self.scenario
-            summ = summarize(self.rec.path, sc.goal.pose, sc.goal.tolerance, obstacles=sc.obstacles_array(),
-                             room=tuple(sc.world.size[:2]) if sc.world.walls else None)
+            summ = summarize(
+                self.rec.path,
+                sc.goal.pose,
+                sc.goal.tolerance,
+                obstacles=sc.obstacles_array(),
+                room=tuple(sc.world.size[:2]) if sc.world.walls else None,
+            )
             summ["recorded_messages"] = self.rec.count
             summ["recorded_topics"] = {k.split("/", 2)[2]: n for k, n in sorted(self.rec.per_topic.items())}
             (self.run_dir / "summary.json").write_text(json.dumps(summ, indent=2))

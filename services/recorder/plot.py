@@ -108,7 +108,9 @@ def plot_run(run_dir: str | Path, compare: str | Path | None = None) -> list[Pat
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="tandem plot", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="tandem plot", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("run_dir", help="a run directory with run.mcap (and scenario.toml)")
     p.add_argument("--compare", default=None, help="a second run to overlay in the distance figure")
     a = p.parse_args(argv)

@@ -9,7 +9,19 @@ from .schedule import Schedule, ScheduleError
 from .stats import RollingStats
 
 __all__ = [
-    "ConfigError", "service_main", "setup_logging", "DEFAULT_ROUTER", "RuntimeConfig",
-    "RuntimeConfigError", "zenoh_config", "LatestInput", "Publisher", "QueueInput", "Node",
-    "NodeError", "Schedule", "ScheduleError", "RollingStats",
+    "ConfigError",
+    "service_main",
+    "setup_logging",
+    "DEFAULT_ROUTER",
+    "RuntimeConfig",
+    "RuntimeConfigError",
+    "zenoh_config",
+    "LatestInput",
+    "Publisher",
+    "QueueInput",
+    "Node",
+    "NodeError",
+    "Schedule",
+    "ScheduleError",
+    "RollingStats",
 ]

@@ -1,4 +1,5 @@
 """`python -m services.runtime` runs the toy service (see services/runtime/toy.py)."""
+
 import sys
 
 from .toy import main

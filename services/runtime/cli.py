@@ -16,8 +16,9 @@ import logging
 import signal
 import sys
 import typing
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable, Literal, get_args, get_origin
+from typing import Any, Literal, get_args, get_origin
 
 try:
     import tomllib
@@ -26,8 +27,16 @@ except ModuleNotFoundError:  # pragma: no cover
 
 from .config import RuntimeConfig, RuntimeConfigError
 
-__all__ = ["service_main", "add_runtime_args", "runtime_from_args", "setup_logging", "ConfigError",
-           "config_from_mapping", "add_config_args", "config_from_args"]
+__all__ = [
+    "service_main",
+    "add_runtime_args",
+    "runtime_from_args",
+    "setup_logging",
+    "ConfigError",
+    "config_from_mapping",
+    "add_config_args",
+    "config_from_args",
+]
 
 
 class ConfigError(ValueError):
@@ -46,21 +55,43 @@ def setup_logging(name: str, level: str = "INFO") -> None:
 def add_runtime_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("stack / Zenoh")
     g.add_argument("--robot", default="go2", help="robot name: keys live under tandem/<robot>/ (default go2)")
-    g.add_argument("--connect", action="append", metavar="ENDPOINT",
-                   help="Zenoh router endpoint, repeatable (default tcp/127.0.0.1:7447)")
-    g.add_argument("--zenoh-config", default="", metavar="FILE",
-                   help="Zenoh JSON5 config file (TLS, authentication, access control); overrides --connect")
-    g.add_argument("--zenoh-mode", default="client", choices=["peer", "client"],
-                   help="client (default): everything through the router, exact lockstep; peer: direct links")
-    g.add_argument("--clock", default="lockstep", choices=["lockstep", "follow", "wall"],
-                   help="lockstep: follow the sim clock with logical execution time (default); "
-                        "follow: follow the sim clock in real time; wall: pace on the wall clock (hardware)")
+    g.add_argument(
+        "--connect",
+        action="append",
+        metavar="ENDPOINT",
+        help="Zenoh router endpoint, repeatable (default tcp/127.0.0.1:7447)",
+    )
+    g.add_argument(
+        "--zenoh-config",
+        default="",
+        metavar="FILE",
+        help="Zenoh JSON5 config file (TLS, authentication, access control); overrides --connect",
+    )
+    g.add_argument(
+        "--zenoh-mode",
+        default="client",
+        choices=["peer", "client"],
+        help="client (default): everything through the router, exact lockstep; peer: direct links",
+    )
+    g.add_argument(
+        "--clock",
+        default="lockstep",
+        choices=["lockstep", "follow", "wall"],
+        help="lockstep: follow the sim clock with logical execution time (default); "
+        "follow: follow the sim clock in real time; wall: pace on the wall clock (hardware)",
+    )
     g.add_argument("--realtime", action="store_true", help="shorthand for --clock follow")
     g.add_argument("--log-level", default="INFO", help="DEBUG, INFO, WARNING, ERROR")
-    g.add_argument("--expect", default="", metavar="A,B",
-                   help="clock master only: services the lockstep barrier waits for")
-    g.add_argument("--duration", type=float, default=0.0, metavar="S",
-                   help="clock master only: stop after S seconds of stack time (0 = until stopped)")
+    g.add_argument(
+        "--expect", default="", metavar="A,B", help="clock master only: services the lockstep barrier waits for"
+    )
+    g.add_argument(
+        "--duration",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="clock master only: stop after S seconds of stack time (0 = until stopped)",
+    )
 
 
 def runtime_from_args(a: argparse.Namespace, **overrides: Any) -> RuntimeConfig:
@@ -126,7 +157,9 @@ def _parse_value(t: Any, raw: Any, key: str) -> Any:
             if origin is tuple and Ellipsis not in get_args(t) and len(get_args(t)) != len(raw):
                 raise ConfigError(f"{key}: expected {len(get_args(t))} values, got {len(raw)}")
             elem = args[0]
-            vals = [_parse_value(args[i] if origin is tuple and i < len(args) else elem, x, key) for i, x in enumerate(raw)]
+            vals = [
+                _parse_value(args[i] if origin is tuple and i < len(args) else elem, x, key) for i, x in enumerate(raw)
+            ]
             return tuple(vals) if origin is tuple else vals
     except (TypeError, ValueError) as exc:
         if isinstance(exc, ConfigError):
@@ -158,8 +191,11 @@ def add_config_args(p: argparse.ArgumentParser, cfg_cls: type) -> None:
     g = p.add_argument_group(f"{cfg_cls.__name__} (also settable in --config FILE.toml)")
     comments = _field_comments(cfg_cls)
     for name, f, t in _iter_fields(cfg_cls):
-        default = f.default if f.default is not dataclasses.MISSING else (
-            f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
+        default = (
+            f.default
+            if f.default is not dataclasses.MISSING
+            else (f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
+        )
         helptxt = (f.metadata.get("help", "") or comments.get(name, "")).replace("%", "%%")
         helptxt = (helptxt + f" (default {default!r})").strip()
         if get_origin(t) is Literal:
@@ -210,13 +246,19 @@ def config_from_args(cfg_cls: type, a: argparse.Namespace) -> Any:
         node, cls, rest = data, cfg_cls, name
         while True:
             hints = typing.get_type_hints(cls)
-            sub = next((g.name for g in dataclasses.fields(cls)
-                        if dataclasses.is_dataclass(hints[g.name]) and rest.startswith(g.name + "_")), None)
+            sub = next(
+                (
+                    g.name
+                    for g in dataclasses.fields(cls)
+                    if dataclasses.is_dataclass(hints[g.name]) and rest.startswith(g.name + "_")
+                ),
+                None,
+            )
             if sub is None:
                 node[rest] = v
                 break
             node = node.setdefault(sub, {})
-            cls, rest = hints[sub], rest[len(sub) + 1:]
+            cls, rest = hints[sub], rest[len(sub) + 1 :]
     return config_from_mapping(cfg_cls, data)
 
 
@@ -241,8 +283,9 @@ def service_main(
 ) -> int:
     """Parse flags, build config and node, run until SIGINT/SIGTERM. Returns the exit code."""
     svc = name or getattr(node_cls, "SERVICE", node_cls.__name__.lower())
-    p = argparse.ArgumentParser(prog=f"python -m services.{svc}", description=description,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog=f"python -m services.{svc}", description=description, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     if cfg_cls is not None:
         p.add_argument("--config", default="", metavar="FILE.toml", help="service config file (flags override it)")
         add_config_args(p, cfg_cls)

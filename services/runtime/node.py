@@ -25,8 +25,8 @@ from __future__ import annotations
 import gc
 import json
 import logging
-import sys
 import queue
+import sys
 import threading
 import time
 from typing import Any
@@ -107,7 +107,7 @@ class Node:
         self.exit_code = 0
         self.schedule: Schedule | None = None
         # lockstep bookkeeping
-        self._clockq: "queue.Queue[Clock]" = queue.Queue()
+        self._clockq: queue.Queue[Clock] = queue.Queue()
         self._done_seen: dict[str, int] = {}
         self._done_cv = threading.Condition()
         self._dead: set[str] = set()
@@ -191,7 +191,9 @@ class Node:
         try:
             for inp in self._inputs:
                 cb = inp.on_payload
-                decls.append(s.declare_subscriber(self.key(inp.topic), _direct(lambda smp, cb=cb: cb(smp.payload.to_bytes()))))
+                decls.append(
+                    s.declare_subscriber(self.key(inp.topic), _direct(lambda smp, cb=cb: cb(smp.payload.to_bytes())))
+                )
             for pub in self._pubs:
                 pub._zpub = s.declare_publisher(
                     self.key(pub.topic), congestion_control=self._congestion(), express=True
@@ -209,8 +211,12 @@ class Node:
             gc.collect()
             gc.freeze()
             sys.setswitchinterval(0.001)
-            self.log.info("running (rate %g Hz, clock %s%s)", self.rate_hz, self.rt.clock,
-                          ", clock master" if self.is_master else "")
+            self.log.info(
+                "running (rate %g Hz, clock %s%s)",
+                self.rate_hz,
+                self.rt.clock,
+                ", clock master" if self.is_master else "",
+            )
             if self.is_master:
                 self._run_master()
             elif self.rt.clock == "wall":
@@ -239,8 +245,12 @@ class Node:
             except Exception:
                 pass
             s.close()
-            self.log.info("stopped after %d releases (%d deadline misses, %d bad messages)",
-                          self.stats.releases, self.deadline_misses, self.bad_messages)
+            self.log.info(
+                "stopped after %d releases (%d deadline misses, %d bad messages)",
+                self.stats.releases,
+                self.deadline_misses,
+                self.bad_messages,
+            )
         return self.exit_code
 
     # ---- lockstep plumbing -----------------------------------------------------------------
@@ -255,8 +265,11 @@ class Node:
                 self._count_bad("clock", str(exc))
                 return
             if len(c.delivered_ticks) != len(c.delivered):
-                self._count_bad("clock", f"tick {c.tick}: {len(c.delivered)} delivered services but "
-                                         f"{len(c.delivered_ticks)} delivered ticks")
+                self._count_bad(
+                    "clock",
+                    f"tick {c.tick}: {len(c.delivered)} delivered services but "
+                    f"{len(c.delivered_ticks)} delivered ticks",
+                )
                 return
             self._got_clock.set()
             self._clockq.put(c)
@@ -285,9 +298,13 @@ class Node:
                     self._dead.discard(svc)
 
         if not self.is_master:
-            decls.append(s.declare_subscriber(self.key(topics.clock_for_rate(exact_rate(self.rate_hz))), _direct(on_clock)))
+            decls.append(
+                s.declare_subscriber(self.key(topics.clock_for_rate(exact_rate(self.rate_hz))), _direct(on_clock))
+            )
         decls.append(s.declare_subscriber(self.key(topics.LOCKSTEP_DONE), _direct(on_done)))
-        decls.append(s.liveliness().declare_subscriber(topics.liveliness_key(self.rt.robot, "*"), on_alive, history=True))
+        decls.append(
+            s.liveliness().declare_subscriber(topics.liveliness_key(self.rt.robot, "*"), on_alive, history=True)
+        )
         kw = dict(congestion_control=self._congestion(), express=True)
         self._done_pub = s.declare_publisher(self.key(topics.LOCKSTEP_DONE), **kw)
         self._join_pub = s.declare_publisher(self.key(topics.LOCKSTEP_JOIN), **kw)
@@ -317,23 +334,36 @@ class Node:
         return zenoh.CongestionControl.BLOCK if self.rt.clock == "lockstep" else zenoh.CongestionControl.DROP
 
     def _declare_clock_pub(self, t: Topic):
-        return self.session.declare_publisher(self.key(t), congestion_control=self._congestion(),
-                                              express=True)
+        return self.session.declare_publisher(self.key(t), congestion_control=self._congestion(), express=True)
 
-    def _publish_clock(self, k: int, period: int, lockstep: bool, delivered: list[str],
-                       groups: "dict[str, _RateGroup]", stop: bool) -> None:
+    def _publish_clock(
+        self, k: int, period: int, lockstep: bool, delivered: list[str], groups: dict[str, _RateGroup], stop: bool
+    ) -> None:
         """Tick k on ``clock`` and on the ``clock/hz/<rate>`` of every rate released at k."""
         hdr = Header(stamp_ns=k * period, source=self.name)
-        c = Clock(header=hdr, tick=k, period_ns=period, lockstep=lockstep, delivered=delivered,
-                  delivered_ticks=np.full(len(delivered), k, dtype=np.int64), stop=stop)
+        c = Clock(
+            header=hdr,
+            tick=k,
+            period_ns=period,
+            lockstep=lockstep,
+            delivered=delivered,
+            delivered_ticks=np.full(len(delivered), k, dtype=np.int64),
+            stop=stop,
+        )
         self._clock_pub.put(shared_msgs.encode(c))
         for g in groups.values():
             for m in delivered:
                 g.pending[m] = k
             if stop or g.next_tick == k:
-                gclock = Clock(header=hdr, tick=k, period_ns=period, lockstep=lockstep, delivered=list(g.pending),
-                               delivered_ticks=np.fromiter(g.pending.values(), dtype=np.int64, count=len(g.pending)),
-                               stop=stop)
+                gclock = Clock(
+                    header=hdr,
+                    tick=k,
+                    period_ns=period,
+                    lockstep=lockstep,
+                    delivered=list(g.pending),
+                    delivered_ticks=np.fromiter(g.pending.values(), dtype=np.int64, count=len(g.pending)),
+                    stop=stop,
+                )
                 g.pub.put(shared_msgs.encode(gclock))
                 g.pending.clear()
                 g.n += 1
@@ -375,8 +405,12 @@ class Node:
 
     def _join_loop(self) -> None:
         sched = self.schedule
-        msg = LockstepJoin(header=Header(), service=self.name, rate_hz=self.rate_hz,
-                           deadline_ticks=sched.deadline_ticks if sched else 0)
+        msg = LockstepJoin(
+            header=Header(),
+            service=self.name,
+            rate_hz=self.rate_hz,
+            deadline_ticks=sched.deadline_ticks if sched else 0,
+        )
         while not self._got_clock.is_set() and not self._stop.is_set():
             msg.header = Header(source=self.name)
             self._join_pub.put(shared_msgs.encode(msg))
@@ -420,8 +454,12 @@ class Node:
             deadline = sched.deadline_of(n)
             dt_ms = self._release(k, c.period_ns, c.lockstep, deadline)
             if c.lockstep:
-                done = LockstepDone(header=Header(stamp_ns=deadline * c.period_ns, source=self.name),
-                                    service=self.name, release_tick=k, deadline_tick=deadline)
+                done = LockstepDone(
+                    header=Header(stamp_ns=deadline * c.period_ns, source=self.name),
+                    service=self.name,
+                    release_tick=k,
+                    deadline_tick=deadline,
+                )
                 self._done_pub.put(shared_msgs.encode(done))
             elif dt_ms > (deadline - k) * c.period_ns / 1e6:
                 self.deadline_misses += 1
@@ -462,8 +500,11 @@ class Node:
                         return
                     if time.monotonic() > t_end:
                         missing = [e for e in expect if e not in self._joins]
-                        self.log.error("lockstep: services never joined within %.0f s: %s",
-                                       self.rt.join_timeout_s, ", ".join(missing))
+                        self.log.error(
+                            "lockstep: services never joined within %.0f s: %s",
+                            self.rt.join_timeout_s,
+                            ", ".join(missing),
+                        )
                         self.exit_code = 2
                         return
                     self._done_cv.wait(0.2)
@@ -472,11 +513,19 @@ class Node:
                     try:
                         members[e] = Schedule(Schedule.make(j.rate_hz, period).rate_hz, period, j.deadline_ticks)
                     except ScheduleError as exc:
-                        self.log.error("lockstep: %s joined with rate %r Hz, which the %g Hz clock cannot serve: %s",
-                                       e, j.rate_hz, 1e9 / period, exc)
+                        self.log.error(
+                            "lockstep: %s joined with rate %r Hz, which the %g Hz clock cannot serve: %s",
+                            e,
+                            j.rate_hz,
+                            1e9 / period,
+                            exc,
+                        )
                         self.exit_code = 2
                         return
-            self.log.info("lockstep with %s", ", ".join(f"{k} {float(v.rate_hz):g} Hz" for k, v in members.items()) or "no services")
+            self.log.info(
+                "lockstep with %s",
+                ", ".join(f"{k} {float(v.rate_hz):g} Hz" for k, v in members.items()) or "no services",
+            )
         next_n = {m: 0 for m in members}
         next_deadline = {m: members[m].deadline_of(0) for m in members}
         groups: dict[str, _RateGroup] = {}  # clock/hz/<rate> of every rate that joined
@@ -550,8 +599,12 @@ class Node:
             k += 1
         self.log.info("clock stopped at tick %d (%.3f s of stack time)", k, k * period / 1e9)
         if not lockstep:
-            self.log.info("real time: %d ticks more than a period late, in %d episodes; largest lag %.1f ms",
-                          self.deadline_misses, self.late_episodes, self.lag_max_ms)
+            self.log.info(
+                "real time: %d ticks more than a period late, in %d episodes; largest lag %.1f ms",
+                self.deadline_misses,
+                self.late_episodes,
+                self.lag_max_ms,
+            )
 
     # ---- health ------------------------------------------------------------------------------
 

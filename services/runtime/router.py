@@ -32,10 +32,15 @@ def router_config(listen: list[str], config_file: str = ""):
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m services.runtime.router",
-                                description="Run the Zenoh router of a Tandem stack.")
-    p.add_argument("--listen", action="append", metavar="ENDPOINT",
-                   help="endpoint to listen on, repeatable (default tcp/127.0.0.1:7447)")
+    p = argparse.ArgumentParser(
+        prog="python -m services.runtime.router", description="Run the Zenoh router of a Tandem stack."
+    )
+    p.add_argument(
+        "--listen",
+        action="append",
+        metavar="ENDPOINT",
+        help="endpoint to listen on, repeatable (default tcp/127.0.0.1:7447)",
+    )
     p.add_argument("--zenoh-config", default="", help="router JSON5 config file (TLS, auth, ACL)")
     p.add_argument("--log-level", default="INFO")
     a = p.parse_args(argv)

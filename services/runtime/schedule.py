@@ -48,7 +48,7 @@ class Schedule:
     deadline_ticks: int = 0  # 0: next release
 
     @classmethod
-    def make(cls, rate_hz: float | Fraction, period_ns: int, deadline_ms: float | None = None) -> "Schedule":
+    def make(cls, rate_hz: float | Fraction, period_ns: int, deadline_ms: float | None = None) -> Schedule:
         rate = exact_rate(rate_hz)
         if period_ns <= 0:
             raise ScheduleError(f"period_ns must be positive, got {period_ns}")

@@ -16,7 +16,7 @@ import sys
 import time
 from dataclasses import dataclass
 
-from shared_msgs import Header, topics
+from shared_msgs import Header
 from shared_msgs.codec import f64, i64, message, text
 from shared_msgs.topics import Topic
 
@@ -75,9 +75,16 @@ class ToyService(Node):
         if self.cfg.record:
             blob = json.dumps(self.log_rows, sort_keys=True)
             with open(self.cfg.record, "w") as f:
-                json.dump({"service": self.name, "rows": self.log_rows,
-                           "digest": hashlib.sha256(blob.encode()).hexdigest(),
-                           "deadline_misses": self.deadline_misses, "bad_messages": self.bad_messages}, f)
+                json.dump(
+                    {
+                        "service": self.name,
+                        "rows": self.log_rows,
+                        "digest": hashlib.sha256(blob.encode()).hexdigest(),
+                        "deadline_misses": self.deadline_misses,
+                        "bad_messages": self.bad_messages,
+                    },
+                    f,
+                )
 
 
 class ToyMaster(Node):
@@ -109,9 +116,15 @@ def main(argv: list[str] | None = None) -> int:
     def overrides(a):
         return {"clock_master": True} if master else {}
 
-    return service_main(ToyMaster if master else ToyService, ToyCfg, argv,
-                        description="Toy service for runtime tests.", name="runtime.toy",
-                        extra_args=extra, runtime_overrides=overrides)
+    return service_main(
+        ToyMaster if master else ToyService,
+        ToyCfg,
+        argv,
+        description="Toy service for runtime tests.",
+        name="runtime.toy",
+        extra_args=extra,
+        runtime_overrides=overrides,
+    )
 
 
 if __name__ == "__main__":

@@ -18,16 +18,28 @@ paces the clock to the wall clock. --expect lists the services the lockstep cloc
 
 def main(argv: list[str] | None = None) -> int:
     def extra(p):
-        p.add_argument("--kinematic", action="store_true",
-                       help="the base follows planner/cmd_vel as the unicycle of eq. (3), legs in the home pose")
+        p.add_argument(
+            "--kinematic",
+            action="store_true",
+            help="the base follows planner/cmd_vel as the unicycle of eq. (3), legs in the home pose",
+        )
         p.add_argument("--viewer", action="store_true", help="open MuJoCo's passive viewer (headless by default)")
-        p.add_argument("--join-timeout", type=float, default=60.0, help="give up if expected services have not joined [s]")
+        p.add_argument(
+            "--join-timeout", type=float, default=60.0, help="give up if expected services have not joined [s]"
+        )
 
     def overrides(a):
         return {"clock_master": True, "join_timeout_s": a.join_timeout}
 
-    return service_main(SimBridgeNode, SimBridgeCfg, argv, description=DESCRIPTION, name="sim_bridge",
-                        extra_args=extra, runtime_overrides=overrides)
+    return service_main(
+        SimBridgeNode,
+        SimBridgeCfg,
+        argv,
+        description=DESCRIPTION,
+        name="sim_bridge",
+        extra_args=extra,
+        runtime_overrides=overrides,
+    )
 
 
 if __name__ == "__main__":

@@ -72,8 +72,11 @@ class SimBridgeNode(Node):
         self._last_truth = None
 
     def on_start(self) -> None:
-        if self._want_viewer and sys.platform.startswith("linux") and not (
-                os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        if (
+            self._want_viewer
+            and sys.platform.startswith("linux")
+            and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+        ):
             self.log.error("--viewer: no display (DISPLAY / WAYLAND_DISPLAY unset); running headless")
         elif self._want_viewer:
             try:
@@ -82,9 +85,13 @@ class SimBridgeNode(Node):
                 self.viewer = mujoco.viewer.launch_passive(self.core.m, self.core.d)
             except Exception as exc:  # no display: keep running headless
                 self.log.error("--viewer: cannot open the MuJoCo viewer (%s); running headless", exc)
-        self.log.info("scenario %s, %s mode, physics dt %g s, %d substeps per tick",
-                      self.core.scenario.name, "kinematic" if self.core.kinematic else "dynamic",
-                      self.cfg.physics_dt, self.cfg.substeps)
+        self.log.info(
+            "scenario %s, %s mode, physics dt %g s, %d substeps per tick",
+            self.core.scenario.name,
+            "kinematic" if self.core.kinematic else "dynamic",
+            self.cfg.physics_dt,
+            self.cfg.substeps,
+        )
 
     def step(self, t_ns: int) -> None:
         self._cmd = self.low_cmd.get()
@@ -121,8 +128,13 @@ class SimBridgeNode(Node):
 
     def health_detail(self) -> dict:
         d = self.core.counters()
-        d.update({"physics_ms": round(self.physics_ms, 4), "lidar_frame_ms": round(self.lidar_ms, 3),
-                  "scenario": self.core.scenario.name})
+        d.update(
+            {
+                "physics_ms": round(self.physics_ms, 4),
+                "lidar_frame_ms": round(self.lidar_ms, 3),
+                "scenario": self.core.scenario.name,
+            }
+        )
         return d
 
     def on_stop(self) -> None:
@@ -138,9 +150,14 @@ class SimBridgeNode(Node):
                 "core_digest": self.core.truth_digest(),
                 "counters": self.core.counters(),
                 "bad_messages": self.bad_messages,
-                "final_truth": None if tr is None else {
-                    "tick": tr.tick, "position": tr.position.tolist(), "quat": tr.quat.tolist(),
-                    "fell": tr.fell, "fell_latched": tr.fell_latched,
+                "final_truth": None
+                if tr is None
+                else {
+                    "tick": tr.tick,
+                    "position": tr.position.tolist(),
+                    "quat": tr.quat.tolist(),
+                    "fell": tr.fell,
+                    "fell_latched": tr.fell_latched,
                     "obstacle_contacts_total": tr.obstacle_contacts_total,
                 },
             }

@@ -49,8 +49,11 @@ class SrbMpcConfig:
         parse_schedule(self.cmd_schedule)
 
     def planner_config(self) -> PlannerConfig:
-        gait = G.GaitConfig(period=self.period, swing_height=self.swing_height,
-                            stand_delay=0.0 if self.trot_in_place else self.stand_delay)
+        gait = G.GaitConfig(
+            period=self.period,
+            swing_height=self.swing_height,
+            stand_delay=0.0 if self.trot_in_place else self.stand_delay,
+        )
         mpc = replace(SRBMPCConfig(), horizon=self.horizon, dt=self.knot_dt, mu=self.mu, sqp_iters=self.sqp_iters)
         return PlannerConfig(height=self.height, mpc=mpc, gait=gait)
 
@@ -113,7 +116,7 @@ class SrbMpcNode(Node):
             return 0.0, 0.0
         if self.cmd_steps:
             v = w = 0.0
-            for (ti, vi, wi) in self.cmd_steps:
+            for ti, vi, wi in self.cmd_steps:
                 if t >= ti - 1e-9:
                     v, w = vi, wi
             return v, w
@@ -137,8 +140,12 @@ class SrbMpcNode(Node):
 
         q, _ = pin_state(low, base)
         feet = self._fk(self._model, self._data, q, self._foot_ids)
-        est = BaseEstimate(position=np.array(base.position), quat=np.array(base.quat), lin_vel=np.array(base.lin_vel),
-                           ang_vel=np.array(base.ang_vel))
+        est = BaseEstimate(
+            position=np.array(base.position),
+            quat=np.array(base.quat),
+            lin_vel=np.array(base.lin_vel),
+            ang_vel=np.array(base.ang_vel),
+        )
         dt = 0.0 if self._last_t is None else t - self._last_t
         self._last_t = t
         v, w = self._command(t)
@@ -150,5 +157,10 @@ class SrbMpcNode(Node):
         return "ok" if self.planner.failures == 0 else "degraded"
 
     def health_detail(self) -> dict:
-        return {"srb_failures": self.planner.failures, "solve_ms": round(self.solve_ms, 3),
-                "gait_mode": self.planner.gait.mode, "stale_cmd_releases": self.stale_cmd, "estop_releases": self.estops}
+        return {
+            "srb_failures": self.planner.failures,
+            "solve_ms": round(self.solve_ms, 3),
+            "gait_mode": self.planner.gait.mode,
+            "stale_cmd_releases": self.stale_cmd,
+            "estop_releases": self.estops,
+        }

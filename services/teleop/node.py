@@ -22,7 +22,7 @@ import numpy as np
 from services.runtime import Node, RuntimeConfig
 from shared_msgs import Header, TeleopCommand, topics
 
-from .core import JoystickMapping, JoystickState, KeyboardState, js_event, joystick_command, make_driver
+from .core import JoystickMapping, JoystickState, KeyboardState, joystick_command, js_event, make_driver
 
 __all__ = ["TeleopConfig", "TeleopNode", "TeleopError"]
 
@@ -69,8 +69,11 @@ class TeleopNode(Node):
         self.obstacles = np.zeros((0, 3))
         self._cmd = (0.0, 0.0, False, False)
         self._next_decision_ns = 0
-        self.device = cfg.operator if cfg.operator in ("joystick", "keyboard") else (
-            "sim" if cfg.operator in ("sim", "boltzmann") else f"scripted:{cfg.operator}")
+        self.device = (
+            cfg.operator
+            if cfg.operator in ("joystick", "keyboard")
+            else ("sim" if cfg.operator in ("sim", "boltzmann") else f"scripted:{cfg.operator}")
+        )
         if cfg.scenario:
             from deploy.scenario import load_scenario
 
@@ -80,14 +83,17 @@ class TeleopNode(Node):
             self.obstacles = sc.obstacles_array()
             model = sc.operator.model if cfg.operator == "sim" else cfg.operator
             if model not in ("joystick", "keyboard"):
-                self.driver = make_driver(model, sc.operator.theta, sc.operator.beta, sc.operator.seed,
-                                          cfg.v_max, cfg.omega_max)
+                self.driver = make_driver(
+                    model, sc.operator.theta, sc.operator.beta, sc.operator.seed, cfg.v_max, cfg.omega_max
+                )
         self._js = None
         self._kb = None
         if cfg.operator == "joystick":
             if not os.path.exists(cfg.device):
-                raise TeleopError(f"no joystick at {cfg.device}: plug in a DualShock 4 (or any joystick) or use "
-                                  f"--operator keyboard / sim")
+                raise TeleopError(
+                    f"no joystick at {cfg.device}: plug in a DualShock 4 (or any joystick) or use "
+                    f"--operator keyboard / sim"
+                )
             self._js_state, self._js_map = JoystickState(), JoystickMapping()
             self._js = open(cfg.device, "rb", buffering=0)
         if cfg.operator == "keyboard":
@@ -148,8 +154,16 @@ class TeleopNode(Node):
                     self._cmd = (c.v, c.omega, c.deadman, False)
                     self._check_goal(x, t_ns)
         v, w, deadman, estop = self._cmd
-        self.out.put(TeleopCommand(header=Header(), v=float(v), omega=float(w), deadman=bool(deadman),
-                                   estop=bool(estop), device=self.device))
+        self.out.put(
+            TeleopCommand(
+                header=Header(),
+                v=float(v),
+                omega=float(w),
+                deadman=bool(deadman),
+                estop=bool(estop),
+                device=self.device,
+            )
+        )
 
     def _check_goal(self, x, t_ns: int) -> None:
         if not self.cfg.end_at_goal or self._stop_sent:

@@ -118,10 +118,17 @@ class LoopResult:
             if not np.any(seg):
                 continue
             idx = np.arange(a, b)[seg]
-            segments.append({"t_start": float(self.t[a]), "cmd_v": float(self.cmd_v[a]), "cmd_omega": float(self.cmd_omega[a]),
-                             "mean_v": float(np.mean(self.v_body[idx])), "mean_omega": float(np.mean(self.omega[idx])),
-                             "v_rms_error": float(np.sqrt(np.mean((v_avg[idx] - self.cmd_v[idx]) ** 2))),
-                             "omega_rms_error": float(np.sqrt(np.mean((w_avg[idx] - self.cmd_omega[idx]) ** 2)))})
+            segments.append(
+                {
+                    "t_start": float(self.t[a]),
+                    "cmd_v": float(self.cmd_v[a]),
+                    "cmd_omega": float(self.cmd_omega[a]),
+                    "mean_v": float(np.mean(self.v_body[idx])),
+                    "mean_omega": float(np.mean(self.omega[idx])),
+                    "v_rms_error": float(np.sqrt(np.mean((v_avg[idx] - self.cmd_v[idx]) ** 2))),
+                    "omega_rms_error": float(np.sqrt(np.mean((w_avg[idx] - self.cmd_omega[idx]) ** 2))),
+                }
+            )
         ev = v_avg[m] - self.cmd_v[m]
         ew = w_avg[m] - self.cmd_omega[m]
         ev_raw = self.v_body[m] - self.cmd_v[m]
@@ -152,8 +159,14 @@ class ClosedLoop:
     Every plan and command goes through the wire codec (encode/decode), as between processes.
     """
 
-    def __init__(self, planner_cfg: PlannerConfig | None = None, wbc_cfg: WBCConfig | None = None,
-                 sim_cfg=None, scenario=None, start_after: float = 0.5):
+    def __init__(
+        self,
+        planner_cfg: PlannerConfig | None = None,
+        wbc_cfg: WBCConfig | None = None,
+        sim_cfg=None,
+        scenario=None,
+        start_after: float = 0.5,
+    ):
         """``start_after`` [s]: the stack sends nothing before this; the bridge holds its startup
         "stand" PD (kp 60, kd 5) and the robot sinks into the home crouch (~0.268 m)."""
         from services.sim_bridge.core import SimCfg, SimCore
@@ -193,8 +206,12 @@ class ClosedLoop:
             if self.plan_pending is not None:
                 self.plan_active = self.plan_pending  # the previous release's plan is visible now
             feet = foot_positions(self.wbc.dyn.model, self._fk_data, q, self.wbc.dyn.foot_ids)
-            est = BaseEstimate(position=np.array(base.position), quat=np.array(base.quat),
-                               lin_vel=np.array(base.lin_vel), ang_vel=np.array(base.ang_vel))
+            est = BaseEstimate(
+                position=np.array(base.position),
+                quat=np.array(base.quat),
+                lin_vel=np.array(base.lin_vel),
+                ang_vel=np.array(base.ang_vel),
+            )
             dt = t - self._last_srb_t if self.plan_active is not None else 0.0
             plan = self.planner.step(t, est, feet, v, omega, dt)
             self.last_srb_ms = plan.solution.solve_ms
@@ -208,7 +225,9 @@ class ClosedLoop:
         cmd = self.wbc.compute(t, q, vv, self.plan_active)
         self.last_cmd = cmd
         lc = to_low_cmd(cmd)
-        lc.header = Header(stamp_ns=int(round((t + TICK) * 1e9)), seq=self.tick, source="wbc")  # as the runtime stamps it
+        lc.header = Header(
+            stamp_ns=int(round((t + TICK) * 1e9)), seq=self.tick, source="wbc"
+        )  # as the runtime stamps it
         wire_cmd = decode(encode(lc), LowCmd)
         if push is not None:
             self.core.d.xfrc_applied[self.base_id, 0:3] = push
@@ -226,7 +245,7 @@ class ClosedLoop:
         for k in range(n):
             t = k * TICK
             last_change, cur = 0.0, (0.0, 0.0)
-            for (ti, vi, wi) in sched:
+            for ti, vi, wi in sched:
                 if t >= ti - 1e-9:
                     last_change, cur = ti, (vi, wi)
             push = None
@@ -257,16 +276,29 @@ class ClosedLoop:
                 break
             if progress is not None and k % 2500 == 0:
                 progress(t, float(tr.position[2]), v_fwd, w_z)
-        return LoopResult(fell=fell, fall_time=fall_t, t=np.array(ts), v_body=np.array(vb), omega=np.array(om),
-                          cmd_v=np.array(cv), cmd_omega=np.array(co), height=np.array(hh), steady=np.array(st),
-                          wbc_failures=self.wbc.failures, srb_failures=self.planner.failures,
-                          wbc_ms=wbc_ms, srb_ms=srb_ms)
+        return LoopResult(
+            fell=fell,
+            fall_time=fall_t,
+            t=np.array(ts),
+            v_body=np.array(vb),
+            omega=np.array(om),
+            cmd_v=np.array(cv),
+            cmd_omega=np.array(co),
+            height=np.array(hh),
+            steady=np.array(st),
+            wbc_failures=self.wbc.failures,
+            srb_failures=self.planner.failures,
+            wbc_ms=wbc_ms,
+            srb_ms=srb_ms,
+        )
 
 
 def _quat_rot(q: np.ndarray) -> np.ndarray:
     w, x, y, z = q / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )

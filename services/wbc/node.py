@@ -38,8 +38,14 @@ class WbcNodeConfig:
             raise ValueError(f"rate_hz={self.rate_hz} must be in [1, 1000]")
 
     def wbc_config(self) -> WBCConfig:
-        return replace(WBCConfig(), dt=1.0 / self.rate_hz, mu=self.mu, w_force=self.w_force,
-                       kp_swing_joint=self.kp_swing_joint, kd_stance=self.kd_stance)
+        return replace(
+            WBCConfig(),
+            dt=1.0 / self.rate_hz,
+            mu=self.mu,
+            w_force=self.w_force,
+            kp_swing_joint=self.kp_swing_joint,
+            kd_stance=self.kd_stance,
+        )
 
 
 class WbcNode(Node):
@@ -98,4 +104,8 @@ class WbcNode(Node):
         return "ok" if self.wbc.failures == 0 else "degraded"
 
     def health_detail(self) -> dict:
-        return {"wbc_failures": self.wbc.failures, "qp_ms": round(self.solve_ms, 4), "stale_plan_ticks": self.stale_plan}
+        return {
+            "wbc_failures": self.wbc.failures,
+            "qp_ms": round(self.solve_ms, 4),
+            "stale_plan_ticks": self.stale_plan,
+        }

@@ -5,12 +5,23 @@ import numpy as np
 import pytest
 
 from services.go2_bridge.core.crc import POLY, CrcError, crc32_core, crc32_core_reference, crc32_mpeg2, struct_crc
-from services.go2_bridge.core.layout import LayoutError, layout_of
+from services.go2_bridge.core.layout import layout_of
 from services.go2_bridge.core.lowlevel import (
-    HEAD, LEVEL_LOW, POS_STOP, VEL_STOP, JointCommand, MotorMap, SampleError, StateSample, damping_command,
-    decode_lowcmd, decode_lowstate, encode_lowcmd, encode_lowstate,
+    HEAD,
+    LEVEL_LOW,
+    POS_STOP,
+    VEL_STOP,
+    JointCommand,
+    MotorMap,
+    SampleError,
+    StateSample,
+    damping_command,
+    decode_lowcmd,
+    decode_lowstate,
+    encode_lowcmd,
+    encode_lowstate,
 )
-from services.go2_bridge.core.unitree_idl import LowCmd_, LowState_, MotorCmd_
+from services.go2_bridge.core.unitree_idl import LowCmd_, LowState_
 
 
 def words(*ws):
@@ -42,9 +53,18 @@ def test_crc_rejects_partial_words():
 def _ctypes_of(cls):
     """Independent C layout via ctypes (native alignment, little-endian machine)."""
     import typing
+
     import cyclonedds.idl.types as t
-    prim = {"uint8": ctypes.c_uint8, "int8": ctypes.c_int8, "uint16": ctypes.c_uint16, "int16": ctypes.c_int16,
-            "uint32": ctypes.c_uint32, "int32": ctypes.c_int32, "float32": ctypes.c_float}
+
+    prim = {
+        "uint8": ctypes.c_uint8,
+        "int8": ctypes.c_int8,
+        "uint16": ctypes.c_uint16,
+        "int16": ctypes.c_int16,
+        "uint32": ctypes.c_uint32,
+        "int32": ctypes.c_int32,
+        "float32": ctypes.c_float,
+    }
     fields = []
     for name, tp in typing.get_type_hints(cls, include_extras=True).items():
         n, elem = 1, tp

@@ -13,8 +13,14 @@ def kin():
 
 
 def _standing(kin, **kw):
-    base = dict(q=HOME_JOINT_ANGLES.copy(), dq=np.zeros(12), imu_quat=np.array([1.0, 0, 0, 0]), gyro=np.zeros(3),
-                accel=np.array([0, 0, 9.81]), foot_force=np.full(4, 40.0))
+    base = dict(
+        q=HOME_JOINT_ANGLES.copy(),
+        dq=np.zeros(12),
+        imu_quat=np.array([1.0, 0, 0, 0]),
+        gyro=np.zeros(3),
+        accel=np.array([0, 0, 9.81]),
+        foot_force=np.full(4, 40.0),
+    )
     base.update(kw)
     return EstimatorInput(**base)
 

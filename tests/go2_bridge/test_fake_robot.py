@@ -31,8 +31,23 @@ def _domain(offset: int) -> int:
 def _fake(tmp_path, domain, *extra):
     rep = tmp_path / f"fake_{domain}.json"
     env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    p = subprocess.Popen([sys.executable, "-m", "services.go2_bridge.fake_robot", "--domain-id", str(domain),
-                          "--loopback", "--duration-s", "120", "--report", str(rep), *extra], env=env, cwd=ROOT)
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "services.go2_bridge.fake_robot",
+            "--domain-id",
+            str(domain),
+            "--loopback",
+            "--duration-s",
+            "120",
+            "--report",
+            str(rep),
+            *extra,
+        ],
+        env=env,
+        cwd=ROOT,
+    )
     return p, rep
 
 
@@ -59,8 +74,14 @@ class Driver:
                 self.last_stamp = t
             cmd = age = None
             if self.last_stamp is not None:
-                cmd = LowCmd(header=Header(stamp_ns=self.last_stamp, seq=self.k), q=Q_TARGET, dq=np.zeros(12),
-                             kp=np.full(12, 20.0), kd=np.full(12, 1.0), tau=np.zeros(12))
+                cmd = LowCmd(
+                    header=Header(stamp_ns=self.last_stamp, seq=self.k),
+                    q=Q_TARGET,
+                    dq=np.zeros(12),
+                    kp=np.full(12, 20.0),
+                    kd=np.full(12, 1.0),
+                    tau=np.zeros(12),
+                )
                 age = (t - self.last_stamp) / 1e6
             r = self.b.tick(t, cmd, age)
             self.rec.append((phase, r.decision.mode, age, r))
@@ -80,8 +101,20 @@ def armed(r):
 
 def test_round_trip_sport_mode_malformed_stale_damping(tmp_path):
     dom = _domain(0)
-    p, rep = _fake(tmp_path, dom, "--sport-mode-until-s", "1.0", "--malformed-every", "40",
-                   "--remote-buttons", "L1", "--remote-ly", "0.6", "--foot-force", "40")
+    p, rep = _fake(
+        tmp_path,
+        dom,
+        "--sport-mode-until-s",
+        "1.0",
+        "--malformed-every",
+        "40",
+        "--remote-buttons",
+        "L1",
+        "--remote-ly",
+        "0.6",
+        "--foot-force",
+        "40",
+    )
     b = Go2Bridge(Go2BridgeConfig(domain_id=dom, loopback=True))
     d = Driver(b)
     try:
@@ -183,7 +216,9 @@ def test_silent_motion_switcher_refuses_unless_discovery_only(tmp_path):
         d1.run("wait", seconds=1.5)
     finally:
         b1.close()
-    b2 = Go2Bridge(Go2BridgeConfig(domain_id=dom, loopback=True, publish_base_state=False, sport_mode_check="discovery"))
+    b2 = Go2Bridge(
+        Go2BridgeConfig(domain_id=dom, loopback=True, publish_base_state=False, sport_mode_check="discovery")
+    )
     d2 = Driver(b2)
     try:
         assert d2.run("wait", until=armed)

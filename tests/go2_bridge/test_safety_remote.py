@@ -5,7 +5,12 @@ from services.go2_bridge.config import Go2BridgeConfig
 from services.go2_bridge.core.lowlevel import POS_STOP, JointCommand
 from services.go2_bridge.core.remote import RemoteConfig, RemoteError, decode_remote, encode_remote, remote_to_teleop
 from services.go2_bridge.core.safety import (
-    CommandRejected, Mode, Preconditions, SafetyConfig, SafetySupervisor, check_command,
+    CommandRejected,
+    Mode,
+    Preconditions,
+    SafetyConfig,
+    SafetySupervisor,
+    check_command,
 )
 
 OK = Preconditions(state_fresh=True, sport_mode_released=True, no_other_lowcmd_writer=True)

@@ -29,8 +29,9 @@ def _free_port() -> int:
 
 def _spawn(log, *args):
     env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    return subprocess.Popen([sys.executable, "-m", *args], env=env, cwd=ROOT, stdout=subprocess.DEVNULL,
-                            stderr=open(log, "w"))
+    return subprocess.Popen(
+        [sys.executable, "-m", *args], env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=open(log, "w")
+    )
 
 
 def test_bridge_round_trip_through_zenoh(tmp_path):
@@ -40,13 +41,34 @@ def test_bridge_round_trip_through_zenoh(tmp_path):
     robot = f"rt{os.getpid()}"
     rep = tmp_path / "fake.json"
     router = _spawn(tmp_path / "router.log", "services.runtime.router", "--listen", ep)
-    fake = _spawn(tmp_path / "fake.log", "services.go2_bridge.fake_robot", "--domain-id", str(dom), "--loopback", "--duration-s", "9",
-                  "--report", str(rep), "--foot-force", "40")
+    fake = _spawn(
+        tmp_path / "fake.log",
+        "services.go2_bridge.fake_robot",
+        "--domain-id",
+        str(dom),
+        "--loopback",
+        "--duration-s",
+        "9",
+        "--report",
+        str(rep),
+        "--foot-force",
+        "40",
+    )
     node = None
     try:
         time.sleep(0.5)
-        node = _spawn(tmp_path / "node.log", "services.go2_bridge", "--domain-id", str(dom), "--loopback", "true", "--connect", ep,
-                      "--robot", robot)
+        node = _spawn(
+            tmp_path / "node.log",
+            "services.go2_bridge",
+            "--domain-id",
+            str(dom),
+            "--loopback",
+            "true",
+            "--connect",
+            ep,
+            "--robot",
+            robot,
+        )
         conf = zenoh.Config()
         conf.insert_json5("mode", '"peer"')
         conf.insert_json5("connect/endpoints", json.dumps([ep]))
@@ -58,12 +80,15 @@ def test_bridge_round_trip_through_zenoh(tmp_path):
             def cb(s):
                 with lock:
                     got[kind].append(decode(bytes(s.payload.to_bytes()), cls))
+
             return cb
 
         with zenoh.open(conf) as z:
-            subs = [z.declare_subscriber(topics.key(robot, topics.LOW_STATE), on("low", LowState)),
-                    z.declare_subscriber(topics.key(robot, topics.BASE_STATE), on("base", BaseState)),
-                    z.declare_subscriber(topics.health_key(robot, "go2_bridge"), on("health", Health))]
+            subs = [
+                z.declare_subscriber(topics.key(robot, topics.LOW_STATE), on("low", LowState)),
+                z.declare_subscriber(topics.key(robot, topics.BASE_STATE), on("base", BaseState)),
+                z.declare_subscriber(topics.health_key(robot, "go2_bridge"), on("health", Health)),
+            ]
             pub = z.declare_publisher(topics.key(robot, topics.LOW_CMD))
             t_end = time.time() + 20
             while time.time() < t_end:  # wait for the node to come up and arm (state flowing)
@@ -72,6 +97,7 @@ def test_bridge_round_trip_through_zenoh(tmp_path):
                         break
                 time.sleep(0.05)
             assert got["low"], "no go2/low_state through Zenoh"
+
             def health_mode():
                 with lock:
                     return json.loads(got["health"][-1].detail_json).get("mode") if got["health"] else None
@@ -79,8 +105,18 @@ def test_bridge_round_trip_through_zenoh(tmp_path):
             t0 = time.time()
             seq = 0
             while time.time() - t0 < 20.0:  # go2/low_cmd for >= 1 s, until health reports "active"
-                pub.put(encode(LowCmd(header=Header(stamp_ns=time.time_ns(), seq=seq, source="test"), q=Q_TARGET,
-                                      dq=np.zeros(12), kp=np.full(12, 20.0), kd=np.full(12, 1.0), tau=np.zeros(12))))
+                pub.put(
+                    encode(
+                        LowCmd(
+                            header=Header(stamp_ns=time.time_ns(), seq=seq, source="test"),
+                            q=Q_TARGET,
+                            dq=np.zeros(12),
+                            kp=np.full(12, 20.0),
+                            kd=np.full(12, 1.0),
+                            tau=np.zeros(12),
+                        )
+                    )
+                )
                 seq += 1
                 with lock:
                     near = bool(got["low"]) and np.abs(np.array(got["low"][-1].q) - Q_TARGET).max() < 0.1

@@ -51,7 +51,9 @@ def test_mass_com_and_feet_agree_at_random_configurations(mj, pinm):
         np.testing.assert_allclose(com_pin, d.subtree_com[1], atol=1e-9, rtol=0)
         for f in feet:
             np.testing.assert_allclose(data.oMf[model.getFrameId(f)].translation, d.site(f).xpos, atol=1e-9, rtol=0)
-        np.testing.assert_allclose(data.oMf[model.getFrameId("lidar")].translation, d.site("lidar").xpos, atol=1e-9, rtol=0)
+        np.testing.assert_allclose(
+            data.oMf[model.getFrameId("lidar")].translation, d.site("lidar").xpos, atol=1e-9, rtol=0
+        )
 
 
 def test_joint_order_is_wire_order(mj, pinm):

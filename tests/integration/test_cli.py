@@ -9,20 +9,42 @@ import pytest
 
 from tests.conftest import REPO, env
 
-SERVICES = ["sim_bridge", "perception", "planner", "srb_mpc", "wbc", "teleop", "recorder", "go2_bridge", "runtime.router"]
+SERVICES = [
+    "sim_bridge",
+    "perception",
+    "planner",
+    "srb_mpc",
+    "wbc",
+    "teleop",
+    "recorder",
+    "go2_bridge",
+    "runtime.router",
+]
 
 
 @pytest.mark.parametrize("svc", SERVICES)
 def test_service_help(svc):
-    r = subprocess.run([sys.executable, "-m", f"services.{svc}", "--help"], cwd=REPO, env=env(),
-                       capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-m", f"services.{svc}", "--help"],
+        cwd=REPO,
+        env=env(),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     assert "usage:" in r.stdout
 
 
 def _tandem(*args, timeout=120):
-    return subprocess.run([sys.executable, "-m", "deploy.cli", *args], cwd=REPO, env=env(),
-                          capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "deploy.cli", *args],
+        cwd=REPO,
+        env=env(),
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 def test_tandem_help_and_dispatch():
@@ -35,12 +57,20 @@ def test_tandem_help_and_dispatch():
 
 def test_bad_scenario_is_rejected_with_the_key(tmp_path):
     bad = tmp_path / "bad.toml"
-    bad.write_text('[world]\nobstacles = [[1.0, 1.0, -0.1]]\n[robot]\nstart = [0.5, 0.5, 0]\n[goal]\npose = [2, 2, 0]\n')
+    bad.write_text(
+        "[world]\nobstacles = [[1.0, 1.0, -0.1]]\n[robot]\nstart = [0.5, 0.5, 0]\n[goal]\npose = [2, 2, 0]\n"
+    )
     r = _tandem("scenario", "check", str(bad))
     assert r.returncode == 2 and "world.obstacles[0]: radius must be positive" in r.stderr
 
 
 def test_bad_service_flag_is_rejected_cleanly():
-    r = subprocess.run([sys.executable, "-m", "services.teleop", "--operator", "drunk"], cwd=REPO, env=env(),
-                       capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-m", "services.teleop", "--operator", "drunk"],
+        cwd=REPO,
+        env=env(),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 2 and "operator: 'drunk' is not one of" in r.stderr and "Traceback" not in r.stderr

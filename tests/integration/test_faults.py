@@ -12,21 +12,53 @@ import time
 import zenoh
 
 import shared_msgs
-
 from services.runtime import RuntimeConfig, zenoh_config
 from tests.conftest import REPO, env, free_port, spawn
 
 
 def test_flood_of_malformed_payloads_is_counted_and_harmless(router, tmp_path):
-    b = spawn(["-m", "services.runtime.toy", "--name", "b", "--rate-hz", "60", "--listen", "a",
-               "--work-ms", "15", "--record", str(tmp_path / "b.json"), "--connect", router.endpoint], tmp_path / "b.log")
-    master = spawn(["-m", "services.runtime.toy", "--master", "--name", "m", "--expect", "b", "--duration", "6",
-                    "--connect", router.endpoint], tmp_path / "m.log")
+    b = spawn(
+        [
+            "-m",
+            "services.runtime.toy",
+            "--name",
+            "b",
+            "--rate-hz",
+            "60",
+            "--listen",
+            "a",
+            "--work-ms",
+            "15",
+            "--record",
+            str(tmp_path / "b.json"),
+            "--connect",
+            router.endpoint,
+        ],
+        tmp_path / "b.log",
+    )
+    master = spawn(
+        [
+            "-m",
+            "services.runtime.toy",
+            "--master",
+            "--name",
+            "m",
+            "--expect",
+            "b",
+            "--duration",
+            "6",
+            "--connect",
+            router.endpoint,
+        ],
+        tmp_path / "m.log",
+    )
     s = zenoh.open(zenoh_config(RuntimeConfig(connect=[router.endpoint])))
     pub = s.declare_publisher("tandem/go2/toy/a", congestion_control=zenoh.CongestionControl.BLOCK)
     releases = []
-    s.declare_subscriber("tandem/go2/health/b", lambda smp: releases.append(
-        shared_msgs.decode(smp.payload.to_bytes(), shared_msgs.Health).releases))
+    s.declare_subscriber(
+        "tandem/go2/health/b",
+        lambda smp: releases.append(shared_msgs.decode(smp.payload.to_bytes(), shared_msgs.Health).releases),
+    )
     t_end = time.monotonic() + 60
     while not (releases and releases[-1] > 0) and time.monotonic() < t_end:
         time.sleep(0.05)
@@ -46,9 +78,27 @@ def test_flood_of_malformed_payloads_is_counted_and_harmless(router, tmp_path):
 
 def test_kill_9_is_seen_and_reported_by_tandem_up(tmp_path):
     port = free_port()
-    up = subprocess.Popen([sys.executable, "-m", "deploy.cli", "up", "--stack", "toy", "--duration", "120",
-                           "--port", str(port), "--run-dir", str(tmp_path)], cwd=REPO, env=env(),
-                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    up = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "deploy.cli",
+            "up",
+            "--stack",
+            "toy",
+            "--duration",
+            "120",
+            "--port",
+            str(port),
+            "--run-dir",
+            str(tmp_path),
+        ],
+        cwd=REPO,
+        env=env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     # wait until the router listens, then until b is alive
     import socket
 
@@ -62,9 +112,13 @@ def test_kill_9_is_seen_and_reported_by_tandem_up(tmp_path):
     s = zenoh.open(zenoh_config(RuntimeConfig(connect=[f"tcp/127.0.0.1:{port}"])))
     gone = []
     seen = []
-    s.liveliness().declare_subscriber("tandem/go2/alive/*", lambda smp: (
-        gone.append(str(smp.key_expr)) if smp.kind == zenoh.SampleKind.DELETE else seen.append(str(smp.key_expr))),
-        history=True)
+    s.liveliness().declare_subscriber(
+        "tandem/go2/alive/*",
+        lambda smp: (
+            gone.append(str(smp.key_expr)) if smp.kind == zenoh.SampleKind.DELETE else seen.append(str(smp.key_expr))
+        ),
+        history=True,
+    )
     try:
         _kill_b_and_check(up, s, seen, gone, port, tmp_path)
     finally:
@@ -95,9 +149,28 @@ def _kill_b_and_check(up, s, seen, gone, port, tmp_path):
 
 def test_tandem_up_toy_stack_stops_cleanly(tmp_path):
     port = free_port()
-    r = subprocess.run([sys.executable, "-m", "deploy.cli", "up", "--stack", "toy", "--duration", "2",
-                        "--port", str(port), "--run-dir", str(tmp_path), "--json"], cwd=REPO, env=env(),
-                       capture_output=True, text=True, timeout=180)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "deploy.cli",
+            "up",
+            "--stack",
+            "toy",
+            "--duration",
+            "2",
+            "--port",
+            str(port),
+            "--run-dir",
+            str(tmp_path),
+            "--json",
+        ],
+        cwd=REPO,
+        env=env(),
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     summary = json.loads(r.stdout)
     assert summary["exit_codes"] == {"a": 0, "b": 0, "c": 0, "toy_master": 0}
@@ -107,8 +180,21 @@ def test_tandem_up_toy_stack_stops_cleanly(tmp_path):
 
 
 def test_sigterm_gives_exit_0_and_no_traceback(router, tmp_path):
-    p = spawn(["-m", "services.runtime.toy", "--name", "x", "--rate-hz", "10", "--connect", router.endpoint,
-               "--clock", "wall"], tmp_path / "x.log")
+    p = spawn(
+        [
+            "-m",
+            "services.runtime.toy",
+            "--name",
+            "x",
+            "--rate-hz",
+            "10",
+            "--connect",
+            router.endpoint,
+            "--clock",
+            "wall",
+        ],
+        tmp_path / "x.log",
+    )
     time.sleep(2.0)
     p.send_signal(signal.SIGTERM)
     assert p.wait(timeout=20) == 0

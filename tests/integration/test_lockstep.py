@@ -4,10 +4,7 @@ from __future__ import annotations
 
 import json
 import multiprocessing
-import os
 import time
-
-import pytest
 
 from services.runtime import Schedule
 from tests.conftest import spawn
@@ -26,10 +23,40 @@ def run_toys(router, tmp, duration=2.0, realtime=False, extra_master=()):
     procs = []
     flags = ["--connect", router.endpoint] + (["--realtime"] if realtime else [])
     for name, (rate, listen) in SERVICES.items():
-        procs.append(spawn(["-m", "services.runtime.toy", "--name", name, "--rate-hz", str(rate), "--listen", listen,
-                            "--record", str(tmp / f"{name}.json"), *flags], tmp / f"{name}.log"))
-    master = spawn(["-m", "services.runtime.toy", "--master", "--name", "m", "--expect", "a,b,c",
-                    "--duration", str(duration), *flags, *extra_master], tmp / "m.log")
+        procs.append(
+            spawn(
+                [
+                    "-m",
+                    "services.runtime.toy",
+                    "--name",
+                    name,
+                    "--rate-hz",
+                    str(rate),
+                    "--listen",
+                    listen,
+                    "--record",
+                    str(tmp / f"{name}.json"),
+                    *flags,
+                ],
+                tmp / f"{name}.log",
+            )
+        )
+    master = spawn(
+        [
+            "-m",
+            "services.runtime.toy",
+            "--master",
+            "--name",
+            "m",
+            "--expect",
+            "a,b,c",
+            "--duration",
+            str(duration),
+            *flags,
+            *extra_master,
+        ],
+        tmp / "m.log",
+    )
     assert master.wait(timeout=240) == 0, (tmp / "m.log").read_text()[-2000:]
     for p in procs:
         assert p.wait(timeout=60) == 0
@@ -95,8 +122,11 @@ def test_followers_get_clock_only_at_their_releases(router, tmp_path):
     subs = []
     for k in got:
         key = topics.key("go2", topics.CLOCK if k == "clock" else topics.clock_for_rate(exact_rate(float(k))))
-        subs.append(sess.declare_subscriber(
-            key, lambda smp, k=k: got[k].append(shared_msgs.decode(smp.payload.to_bytes(), shared_msgs.Clock))))
+        subs.append(
+            sess.declare_subscriber(
+                key, lambda smp, k=k: got[k].append(shared_msgs.decode(smp.payload.to_bytes(), shared_msgs.Clock))
+            )
+        )
     try:
         time.sleep(0.5)
         run_toys(router, tmp_path, duration=2.0)

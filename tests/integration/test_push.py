@@ -11,9 +11,29 @@ from tests.conftest import REPO, env
 
 
 def test_trot_recovers_from_a_30N_push_over_processes():
-    r = subprocess.run([sys.executable, "-m", "bench.eval_loco", "--v", "0.3", "--omega", "0", "--duration", "8",
-                        "--push", "30", "--push-time", "4", "--json"], cwd=REPO, env=env(),
-                       capture_output=True, text=True, timeout=900)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "bench.eval_loco",
+            "--v",
+            "0.3",
+            "--omega",
+            "0",
+            "--duration",
+            "8",
+            "--push",
+            "30",
+            "--push-time",
+            "4",
+            "--json",
+        ],
+        cwd=REPO,
+        env=env(),
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     m = json.loads(r.stdout)
     assert m["path"] == "processes" and m["push_applied"] and m["push_ticks"] == 50

@@ -23,17 +23,37 @@ def test_deadman_and_estop_through_teleop_and_planner(router, tmp_path):
     js = tmp_path / "js0"
     os.mkfifo(js)
     fd = os.open(js, os.O_RDWR | os.O_NONBLOCK)
-    teleop = spawn(["-m", "services.teleop", "--operator", "joystick", "--device", str(js), "--clock", "wall",
-                    "--connect", router.endpoint], tmp_path / "teleop.log")
-    planner = spawn(["-m", "services.planner", "--clock", "wall", "--connect", router.endpoint],
-                    tmp_path / "planner.log")
+    teleop = spawn(
+        [
+            "-m",
+            "services.teleop",
+            "--operator",
+            "joystick",
+            "--device",
+            str(js),
+            "--clock",
+            "wall",
+            "--connect",
+            router.endpoint,
+        ],
+        tmp_path / "teleop.log",
+    )
+    planner = spawn(
+        ["-m", "services.planner", "--clock", "wall", "--connect", router.endpoint], tmp_path / "planner.log"
+    )
     s = zenoh.open(zenoh_config(RuntimeConfig(connect=[router.endpoint])))
     cmds: list = []
     teleops: list = []
-    s.declare_subscriber("tandem/go2/planner/cmd_vel", lambda smp: cmds.append(m.decode(smp.payload.to_bytes(), m.CmdVel)))
-    s.declare_subscriber("tandem/go2/teleop/command",
-                         lambda smp: teleops.append(m.decode(smp.payload.to_bytes(), m.TeleopCommand)))
-    pubs = {k: s.declare_publisher(f"tandem/go2/{k}") for k in ("perception/odometry", "perception/obstacles", "mission/goal")}
+    s.declare_subscriber(
+        "tandem/go2/planner/cmd_vel", lambda smp: cmds.append(m.decode(smp.payload.to_bytes(), m.CmdVel))
+    )
+    s.declare_subscriber(
+        "tandem/go2/teleop/command", lambda smp: teleops.append(m.decode(smp.payload.to_bytes(), m.TeleopCommand))
+    )
+    pubs = {
+        k: s.declare_publisher(f"tandem/go2/{k}")
+        for k in ("perception/odometry", "perception/obstacles", "mission/goal")
+    }
     seq = [0]
 
     def feed(seconds: float) -> None:
@@ -41,9 +61,20 @@ def test_deadman_and_estop_through_teleop_and_planner(router, tmp_path):
         while time.monotonic() < t_end:
             h = m.Header(stamp_ns=time.time_ns(), seq=seq[0], source="test")
             seq[0] += 1
-            pubs["perception/odometry"].put(m.encode(m.Odometry(header=h, x=1.0, y=1.0, yaw=0.0, covariance=np.eye(3) * 1e-4)))
-            pubs["perception/obstacles"].put(m.encode(m.Obstacles(header=h, centres=np.array([[3.0, 2.5]]), radii=np.array([0.125]),
-                                                                  ids=np.array([1]), confidence=np.array([1.0]))))
+            pubs["perception/odometry"].put(
+                m.encode(m.Odometry(header=h, x=1.0, y=1.0, yaw=0.0, covariance=np.eye(3) * 1e-4))
+            )
+            pubs["perception/obstacles"].put(
+                m.encode(
+                    m.Obstacles(
+                        header=h,
+                        centres=np.array([[3.0, 2.5]]),
+                        radii=np.array([0.125]),
+                        ids=np.array([1]),
+                        confidence=np.array([1.0]),
+                    )
+                )
+            )
             pubs["mission/goal"].put(m.encode(m.MissionGoal(header=h, x=4.0, y=1.0, yaw=0.0)))
             time.sleep(0.05)
 
@@ -55,7 +86,7 @@ def test_deadman_and_estop_through_teleop_and_planner(router, tmp_path):
         feed(2.0)
         held = [t for t in teleops[-20:]]
         assert all(t.deadman and abs(t.v - 0.4) < 1e-9 and not t.estop for t in held[-10:])
-        moving = cmds[n0 + 5:]
+        moving = cmds[n0 + 5 :]
         assert moving and all(not c.stop for c in moving) and all(c.v > 0.05 for c in moving[-5:])
         os.write(fd, _ev(0, 1, 4))  # deadman released: the joystick sends nothing
         feed(1.0)
@@ -64,7 +95,7 @@ def test_deadman_and_estop_through_teleop_and_planner(router, tmp_path):
         os.write(fd, _ev(1, 1, 1))  # Circle: e-stop
         n1 = len(cmds)
         feed(1.5)
-        stopped = cmds[n1 + 3:]
+        stopped = cmds[n1 + 3 :]
         assert stopped and all(c.stop and c.v == 0.0 and c.omega == 0.0 for c in stopped)
         assert all(t.estop for t in teleops[-10:])
     finally:

@@ -8,20 +8,48 @@ import json
 import subprocess
 import sys
 
-import pytest
-
 from services.recorder.core import read_run
 from tests.conftest import REPO, env, free_port
 
-DESIGN_TOPICS = {"clock", "go2/low_state", "go2/base_state", "go2/low_cmd", "go2/lidar", "perception/odometry",
-                 "perception/obstacles", "teleop/command", "planner/cmd_vel", "planner/status", "loco/plan",
-                 "sim/truth"}
+DESIGN_TOPICS = {
+    "clock",
+    "go2/low_state",
+    "go2/base_state",
+    "go2/low_cmd",
+    "go2/lidar",
+    "perception/odometry",
+    "perception/obstacles",
+    "teleop/command",
+    "planner/cmd_vel",
+    "planner/status",
+    "loco/plan",
+    "sim/truth",
+}
 
 
 def _up(tmp_path, *flags):
-    r = subprocess.run([sys.executable, "-m", "deploy.cli", "up", "--scenario", "short_corridor", "--json", "--quiet",
-                        "--port", str(free_port()), "--run-dir", str(tmp_path), *flags],
-                       cwd=REPO, env=env(), capture_output=True, text=True, timeout=1500)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "deploy.cli",
+            "up",
+            "--scenario",
+            "short_corridor",
+            "--json",
+            "--quiet",
+            "--port",
+            str(free_port()),
+            "--run-dir",
+            str(tmp_path),
+            *flags,
+        ],
+        cwd=REPO,
+        env=env(),
+        capture_output=True,
+        text=True,
+        timeout=1500,
+    )
     assert r.returncode == 0, r.stderr[-4000:]
     return json.loads(r.stdout)
 

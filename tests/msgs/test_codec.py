@@ -42,7 +42,9 @@ def _value(spec, draw):
 def messages(draw):
     cls = draw(st.sampled_from(ALL_TYPES))
     kw = {s.name: _value(s, draw) for s in cls._wire_specs}
-    hdr = m.Header(stamp_ns=draw(st.integers(0, 2**62)), seq=draw(st.integers(0, 2**40)), source=draw(st.text(max_size=10)))
+    hdr = m.Header(
+        stamp_ns=draw(st.integers(0, 2**62)), seq=draw(st.integers(0, 2**40)), source=draw(st.text(max_size=10))
+    )
     return cls(header=hdr, **kw)
 
 

@@ -30,8 +30,15 @@ def _bad(kind, f):
     return p, t, s
 
 
-KINDS = {"empty": "empty", "nan": "nan", "shape": "shape", "time_shape": "shape", "time": "time",
-         "sparse": "sparse", "pose": "pose"}
+KINDS = {
+    "empty": "empty",
+    "nan": "nan",
+    "shape": "shape",
+    "time_shape": "shape",
+    "time": "time",
+    "sparse": "sparse",
+    "pose": "pose",
+}
 
 
 @pytest.mark.parametrize("kind", sorted(KINDS))
@@ -64,7 +71,7 @@ def test_bad_frames_counted_skipped_and_predicted(scene, straight):
         else:
             res = core.process(f.points, f.time_offsets, f.sensor_in_base, f.period, f.prior)
             assert not res.odometry.degraded
-            assert res.odometry.covariance[0, 0] < core.cfg.odometry.sigma_xy ** 2  # fused
+            assert res.odometry.covariance[0, 0] < core.cfg.odometry.sigma_xy**2  # fused
         assert np.isfinite(res.odometry.covariance).all()
         prev_cov = res.odometry.covariance
     expected = {}
@@ -83,7 +90,9 @@ def test_covariance_grows_over_a_run_of_bad_frames(scene, straight):
         if k < 10:
             res = core.process(f.points, f.time_offsets, f.sensor_in_base, f.period, f.prior)
         else:
-            res = core.process(np.zeros((0, 3), np.float32), np.zeros(0, np.float32), f.sensor_in_base, f.period, f.prior)
+            res = core.process(
+                np.zeros((0, 3), np.float32), np.zeros(0, np.float32), f.sensor_in_base, f.period, f.prior
+            )
             covs.append(res.odometry.covariance[2, 2])
     assert all(b > a for a, b in zip(covs, covs[1:]))
     assert core.bad_input == {"empty": 10}

@@ -3,7 +3,7 @@
 import numpy as np
 
 from services.perception.core import DetectionCfg, MapCfg, ObstacleMap, detect_obstacles, fit_circle
-from services.perception.synthetic import L1Pattern, LabScene, cast_rays, unicycle_trajectory, simulate_frame
+from services.perception.synthetic import LabScene, simulate_frame, unicycle_trajectory
 
 
 def test_circle_fit_recovers_a_known_arc():

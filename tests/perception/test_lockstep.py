@@ -32,8 +32,14 @@ def _env() -> dict:
 @pytest.fixture
 def router():
     ep = f"tcp/127.0.0.1:{_free_port()}"
-    p = subprocess.Popen([sys.executable, "-m", "services.runtime.router", "--listen", ep], cwd=ROOT, env=_env(),
-                         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    p = subprocess.Popen(
+        [sys.executable, "-m", "services.runtime.router", "--listen", ep],
+        cwd=ROOT,
+        env=_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
     t_end = time.time() + 20
     line = ""
     while time.time() < t_end:
@@ -57,11 +63,34 @@ def _clean_exit(rc: int, err: str) -> bool:
 def test_perception_node_in_lockstep_with_the_sim_bridge(router, tmp_path):
     common = ["--connect", router, "--zenoh-mode", "client", "--log-level", "WARNING"]
     sim_sum, per_sum = tmp_path / "sim.json", tmp_path / "perception.json"
-    per = subprocess.Popen([sys.executable, "-m", "services.perception", "--scenario", "lab_gA",
-                            "--summary", str(per_sum), *common], cwd=ROOT, env=_env(), stderr=subprocess.PIPE, text=True)
-    sim = subprocess.Popen([sys.executable, "-m", "services.sim_bridge", "--scenario", "lab_gA", "--kinematic",
-                            "--expect", "perception", "--duration", "2.0", "--summary", str(sim_sum), *common],
-                           cwd=ROOT, env=_env(), stderr=subprocess.PIPE, text=True)
+    per = subprocess.Popen(
+        [sys.executable, "-m", "services.perception", "--scenario", "lab_gA", "--summary", str(per_sum), *common],
+        cwd=ROOT,
+        env=_env(),
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    sim = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "services.sim_bridge",
+            "--scenario",
+            "lab_gA",
+            "--kinematic",
+            "--expect",
+            "perception",
+            "--duration",
+            "2.0",
+            "--summary",
+            str(sim_sum),
+            *common,
+        ],
+        cwd=ROOT,
+        env=_env(),
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         _, sim_err = sim.communicate(timeout=200)
         _, per_err = per.communicate(timeout=60)

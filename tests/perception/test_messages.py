@@ -27,7 +27,9 @@ def test_outputs_round_trip(scene, straight):
 
 def test_degraded_output_still_encodes(scene, straight):
     core = PerceptionCore(make_cfg((straight.x[0], straight.y[0], straight.yaw[0])))
-    res = core.process(np.zeros((0, 3), np.float32), np.zeros(0, np.float32), np.array([0, 0, 0, 1.0, 0, 0, 0]), 0.1, None)
+    res = core.process(
+        np.zeros((0, 3), np.float32), np.zeros(0, np.float32), np.array([0, 0, 0, 1.0, 0, 0, 0]), 0.1, None
+    )
     o = decode(encode(odometry_message(res)), Odometry)
     assert o.degraded and np.isfinite(o.covariance).all()
     assert len(decode(encode(obstacles_message(res)), Obstacles).centres) == 0

@@ -1,7 +1,7 @@
 import numpy as np
 
 from services.planner.core.adaptation import is_commanding, pgd_cost, pgd_gradient, pgd_update, project_theta
-from services.planner.core.models import BoltzmannOperator, predicted_human_action, unicycle_step
+from services.planner.core.models import BoltzmannOperator, predicted_human_action
 
 
 def test_implicit_gradient_matches_resolving_phi(rng, lab, random_case):

@@ -1,10 +1,18 @@
-import numpy as np
 import casadi as ca
+import numpy as np
 
 from services.planner.core.config import PlannerConfig
-from services.planner.core.models import (BoltzmannOperator, boltzmann_log_density, human_action_residual,
-                                          human_residual_jacobians, human_value, predicted_human_action,
-                                          unicycle_B, unicycle_step, wrap_angle)
+from services.planner.core.models import (
+    BoltzmannOperator,
+    boltzmann_log_density,
+    human_action_residual,
+    human_residual_jacobians,
+    human_value,
+    predicted_human_action,
+    unicycle_B,
+    unicycle_step,
+    wrap_angle,
+)
 from services.planner.core.nmpc import pack_obstacles, stage_expressions
 
 
@@ -27,7 +35,9 @@ def test_phi_is_half_gradient_of_q(rng, lab, theta, random_case):
         for i in range(2):
             e = np.zeros(2)
             e[i] = 1e-6
-            grad[i] = (human_value(x, u + e, theta, g, o, 0.1, 0.5) - human_value(x, u - e, theta, g, o, 0.1, 0.5)) / 2e-6
+            grad[i] = (
+                human_value(x, u + e, theta, g, o, 0.1, 0.5) - human_value(x, u - e, theta, g, o, 0.1, 0.5)
+            ) / 2e-6
         assert np.allclose(2 * human_action_residual(x, u, theta, g, o, 0.1), grad, rtol=1e-5, atol=1e-6)
 
 
@@ -38,12 +48,16 @@ def test_phi_jacobians_match_finite_differences(rng, lab, theta, random_case):
         for i in range(2):
             e = np.zeros(2)
             e[i] = 1e-6
-            fd = (human_action_residual(x, u + e, theta, g, o, 0.1) - human_action_residual(x, u - e, theta, g, o, 0.1)) / 2e-6
+            fd = (
+                human_action_residual(x, u + e, theta, g, o, 0.1) - human_action_residual(x, u - e, theta, g, o, 0.1)
+            ) / 2e-6
             assert np.allclose(j_u[:, i], fd, rtol=1e-5, atol=1e-7)
         for i in range(4):
             e = np.zeros(4)
             e[i] = 1e-6
-            fd = (human_action_residual(x, u, theta + e, g, o, 0.1) - human_action_residual(x, u, theta - e, g, o, 0.1)) / 2e-6
+            fd = (
+                human_action_residual(x, u, theta + e, g, o, 0.1) - human_action_residual(x, u, theta - e, g, o, 0.1)
+            ) / 2e-6
             assert np.allclose(j_th[:, i], fd, rtol=1e-5, atol=1e-8)
 
 

@@ -44,6 +44,7 @@ def test_initial_guess_satisfies_dynamics_and_phi(lab):
     w = initial_guess(cfg, prob.layout, x0, cfg.theta0, g, o, 0.35)
     p = prob.pack_params(x0, cfg.theta0, g, 0.35, o, reference_trajectory(x0, g, cfg))
     import casadi as ca
+
     gv = np.asarray(ca.Function("g", [prob.w, prob.p], [prob.g])(w, p)).ravel()
     for k in range(cfg.horizon):
         r = prob.layout.g_rows(k)
@@ -64,12 +65,14 @@ def test_rti_converges_to_ipopt_solution(lab):
     assert np.max(np.abs(res.w - ref.w)) < 1e-4
     # the native violation measure agrees with the CasADi NLP
     import casadi as ca
+
     gv = np.asarray(ca.Function("g", [pl.prob.w, pl.prob.p], [pl.prob.g])(res.w, p)).ravel()
     assert constraint_violation(gv, bd[2], bd[3]) < 1e-8
 
 
 def test_hpipm_rti_matches_native_step(lab):
     from services.planner.core.solvers import RtiSolver
+
     cfg = PlannerConfig(horizon=40)
     pl = SharedAutonomyPlanner(cfg)
     x0, g, o = np.array(lab.robot.start), np.array(lab.goal.pose), lab.obstacles_array()

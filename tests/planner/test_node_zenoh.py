@@ -25,16 +25,43 @@ def test_planner_node_runs_in_lockstep_and_stops_without_odometry(tmp_path):
     ep = f"tcp/127.0.0.1:{port}"
     env = dict(os.environ, PYTHONPATH=ROOT)
     py = sys.executable
-    router = subprocess.Popen([py, "-m", "services.runtime.router", "--listen", ep], cwd=ROOT, env=env,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    router = subprocess.Popen(
+        [py, "-m", "services.runtime.router", "--listen", ep],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         time.sleep(1.0)
-        planner = subprocess.Popen([py, "-m", "services.planner", "--connect", ep, "--scenario", "short_corridor",
-                                    "--planner-horizon", "20"], cwd=ROOT, env=env,
-                                   stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        master = subprocess.Popen([py, "-m", "services.runtime.toy", "--master", "--name", "toy_master",
-                                   "--connect", ep, "--expect", "planner", "--duration", "1.0"], cwd=ROOT, env=env,
-                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        planner = subprocess.Popen(
+            [py, "-m", "services.planner", "--connect", ep, "--scenario", "short_corridor", "--planner-horizon", "20"],
+            cwd=ROOT,
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        master = subprocess.Popen(
+            [
+                py,
+                "-m",
+                "services.runtime.toy",
+                "--master",
+                "--name",
+                "toy_master",
+                "--connect",
+                ep,
+                "--expect",
+                "planner",
+                "--duration",
+                "1.0",
+            ],
+            cwd=ROOT,
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         assert master.wait(timeout=120) == 0
         out, _ = planner.communicate(timeout=60)
         assert planner.returncode == 0, out[-2000:]

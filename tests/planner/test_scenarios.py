@@ -2,8 +2,11 @@ import pytest
 
 from deploy.scenario import ScenarioError, parse_scenario
 
-BASE = {"world": {"obstacles": [[2.0, 1.5, 0.125]]}, "robot": {"start": [0.6, 2.7, 0.0]},
-        "goal": {"pose": [7.5, 2.7, 0.0]}}
+BASE = {
+    "world": {"obstacles": [[2.0, 1.5, 0.125]]},
+    "robot": {"start": [0.6, 2.7, 0.0]},
+    "goal": {"pose": [7.5, 2.7, 0.0]},
+}
 
 
 def _with(**tables):
@@ -13,13 +16,16 @@ def _with(**tables):
     return raw
 
 
-@pytest.mark.parametrize("raw, key", [
-    (_with(world={"obstacles": [[2.0, 1.5, -0.1]]}), "world.obstacles[0]"),
-    (_with(robot={"start": [2.0, 1.5, 0.0]}), "robot.start"),
-    (_with(planner={"lambda": 2.0}), "planner.lambda"),
-    (_with(planner={"speed": 1.0}), "planner.speed"),
-    (_with(operator={"theta": [1.0, 1.0, -1.0, 1.0]}), "operator.theta[2]"),
-])
+@pytest.mark.parametrize(
+    "raw, key",
+    [
+        (_with(world={"obstacles": [[2.0, 1.5, -0.1]]}), "world.obstacles[0]"),
+        (_with(robot={"start": [2.0, 1.5, 0.0]}), "robot.start"),
+        (_with(planner={"lambda": 2.0}), "planner.lambda"),
+        (_with(planner={"speed": 1.0}), "planner.speed"),
+        (_with(operator={"theta": [1.0, 1.0, -1.0, 1.0]}), "operator.theta[2]"),
+    ],
+)
 def test_bad_scenarios_are_rejected_with_the_key(raw, key):
     with pytest.raises(ScenarioError, match=key.replace("[", r"\[").replace("]", r"\]")):
         parse_scenario(raw)

@@ -1,4 +1,3 @@
-import numpy as np
 import pytest
 
 from services.planner.core.config import PlannerConfig
@@ -11,8 +10,15 @@ def sup(lab):
 
 
 def _inp(lab, **kw):
-    base = dict(pose=tuple(lab.robot.start), pose_age_ms=50.0, obstacles=lab.obstacles_array(), obstacles_age_ms=50.0,
-                goal=tuple(lab.goal.pose), teleop=(0.3, 0.0, True, False), teleop_age_ms=10.0)
+    base = dict(
+        pose=tuple(lab.robot.start),
+        pose_age_ms=50.0,
+        obstacles=lab.obstacles_array(),
+        obstacles_age_ms=50.0,
+        goal=tuple(lab.goal.pose),
+        teleop=(0.3, 0.0, True, False),
+        teleop_age_ms=10.0,
+    )
     base.update(kw)
     return Inputs(**base)
 

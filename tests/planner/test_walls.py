@@ -30,9 +30,18 @@ def test_operator_driving_at_a_wall_is_stopped_short_of_it(lab):
     x = np.array([1.0, 4.6, np.pi / 2])  # facing the top wall (y = 5.4), no cylinder near
     ys = []
     for _ in range(150):
-        d = sup.release(Inputs(pose=tuple(x), pose_age_ms=50.0, obstacles=lab.obstacles_array(),
-                               obstacles_age_ms=50.0, goal=(1.0, 5.3, np.pi / 2), teleop=(0.4, 0.0, True, False),
-                               teleop_age_ms=10.0, walls=walls))
+        d = sup.release(
+            Inputs(
+                pose=tuple(x),
+                pose_age_ms=50.0,
+                obstacles=lab.obstacles_array(),
+                obstacles_age_ms=50.0,
+                goal=(1.0, 5.3, np.pi / 2),
+                teleop=(0.4, 0.0, True, False),
+                teleop_age_ms=10.0,
+                walls=walls,
+            )
+        )
         x = unicycle_step(x, np.array([d.v, d.omega]), cfg.ts)
         ys.append(x[1])
     gap = lab.world.size[1] - max(ys)
@@ -42,8 +51,16 @@ def test_operator_driving_at_a_wall_is_stopped_short_of_it(lab):
     sup2 = PlannerSupervisor(cfg, SupervisorConfig())
     x = np.array([1.0, 4.6, np.pi / 2])
     for _ in range(150):
-        d = sup2.release(Inputs(pose=tuple(x), pose_age_ms=50.0, obstacles=lab.obstacles_array(),
-                                obstacles_age_ms=50.0, goal=(1.0, 5.3, np.pi / 2), teleop=(0.4, 0.0, True, False),
-                                teleop_age_ms=10.0))
+        d = sup2.release(
+            Inputs(
+                pose=tuple(x),
+                pose_age_ms=50.0,
+                obstacles=lab.obstacles_array(),
+                obstacles_age_ms=50.0,
+                goal=(1.0, 5.3, np.pi / 2),
+                teleop=(0.4, 0.0, True, False),
+                teleop_age_ms=10.0,
+            )
+        )
         x = unicycle_step(x, np.array([d.v, d.omega]), cfg.ts)
     assert x[1] > lab.world.size[1] - cfg.robot_radius

@@ -11,9 +11,13 @@ from services.recorder.core import McapRecorder, read_run, summarize
 def test_mcap_round_trip_and_summary(tmp_path):
     rec = McapRecorder(tmp_path / "run.mcap")
     for k in range(50):
-        t = m.SimTruth(header=m.Header(stamp_ns=k * 2_000_000, seq=k, source="sim"),
-                       position=np.array([0.1 * k, 1.0, 0.3]), quat=np.array([1.0, 0, 0, 0]),
-                       min_obstacle_distance=2.0 - 0.01 * k, obstacle_contacts=1 if 20 <= k < 23 else 0)
+        t = m.SimTruth(
+            header=m.Header(stamp_ns=k * 2_000_000, seq=k, source="sim"),
+            position=np.array([0.1 * k, 1.0, 0.3]),
+            quat=np.array([1.0, 0, 0, 0]),
+            min_obstacle_distance=2.0 - 0.01 * k,
+            obstacle_contacts=1 if 20 <= k < 23 else 0,
+        )
         rec.add("tandem/go2/sim/truth", m.encode(t))
     rec.add("tandem/go2/sim/truth", b"\x00junk")
     st = m.PlannerStatus(header=m.Header(stamp_ns=1_000_000, source="planner"), solve_ms=1.5, theta_hat=np.ones(4))

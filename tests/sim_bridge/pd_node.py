@@ -62,17 +62,26 @@ class PdNode(Node):
         q = HOME_JOINT_ANGLES.copy()
         if self.cfg.wiggle:
             q[1::3] += self.cfg.wiggle * np.sin(2 * np.pi * 2.0 * t_ns * 1e-9)
-        self.out.put(LowCmd(header=Header(), q=q, dq=z, kp=np.full(12, self.cfg.kp),
-                            kd=np.full(12, self.cfg.kd), tau=z.copy()))
+        self.out.put(
+            LowCmd(header=Header(), q=q, dq=z, kp=np.full(12, self.cfg.kp), kd=np.full(12, self.cfg.kd), tau=z.copy())
+        )
         self.cmds += 1
 
     def on_stop(self) -> None:
         if self.cfg.summary:
             with open(self.cfg.summary, "w") as f:
-                json.dump({"truth_seen": self.seen, "fell": self.fell, "min_z": self.min_z, "cmds": self.cmds,
-                           "lidar_frames": self.lidar_frames,
-                           "last_tick": None if self.last is None else self.last.tick,
-                           "last_position": None if self.last is None else self.last.position.tolist()}, f)
+                json.dump(
+                    {
+                        "truth_seen": self.seen,
+                        "fell": self.fell,
+                        "min_z": self.min_z,
+                        "cmds": self.cmds,
+                        "lidar_frames": self.lidar_frames,
+                        "last_tick": None if self.last is None else self.last.tick,
+                        "last_position": None if self.last is None else self.last.position.tolist(),
+                    },
+                    f,
+                )
 
 
 def main(argv=None) -> int:

@@ -229,7 +229,9 @@ def test_lidar_scan_message_frames_are_consistent(one_cylinder):
 
 
 def test_kinematic_scripted_path(one_cylinder):
-    cfg = SimCfg(lidar=LidarCfg(enabled=False), kinematic=KinematicCfg(enabled=True, cmd_schedule="0.5:0.2:0,1.5:0:0.5"))
+    cfg = SimCfg(
+        lidar=LidarCfg(enabled=False), kinematic=KinematicCfg(enabled=True, cmd_schedule="0.5:0.2:0,1.5:0:0.5")
+    )
     core = SimCore(one_cylinder, cfg)
     for _ in range(1000):  # 2 s: still 0.5 s, 0.2 m/s for 1 s, then turning in place
         out = core.step(cmd_vel=(0.4, 0.0))  # ignored: the script wins

@@ -31,8 +31,14 @@ def _env() -> dict:
 def router():
     port = _free_port()
     ep = f"tcp/127.0.0.1:{port}"
-    p = subprocess.Popen([sys.executable, "-m", "services.runtime.router", "--listen", ep], cwd=ROOT, env=_env(),
-                         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    p = subprocess.Popen(
+        [sys.executable, "-m", "services.runtime.router", "--listen", ep],
+        cwd=ROOT,
+        env=_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
     t_end = time.time() + 20
     line = ""
     while time.time() < t_end:
@@ -52,8 +58,7 @@ def _clean_exit(rc: int, err: str) -> bool:
     """Exit 0; or the runtime's known abort at interpreter teardown after a complete run
     ("terminate called without an active exception", SIGABRT, under heavy machine load),
     reported to the lead: the summary files this test reads are written before it."""
-    return rc == 0 or (rc == -6 and "terminate called without an active exception" in err
-                       and "Traceback" not in err)
+    return rc == 0 or (rc == -6 and "terminate called without an active exception" in err and "Traceback" not in err)
 
 
 def _run_pair(ep: str, tmp: Path, tag: str, duration: float, pd_args: list[str] = (), sim_args: list[str] = ()):
@@ -62,12 +67,33 @@ def _run_pair(ep: str, tmp: Path, tag: str, duration: float, pd_args: list[str] 
     # client mode: with gossip and multicast off, peers do not reach each other through the router
     common = ["--connect", ep, "--zenoh-mode", "client", "--log-level", "WARNING"]
     sim = subprocess.Popen(
-        [sys.executable, "-m", "services.sim_bridge", "--scenario", "lab_gA", "--expect", "pd_test",
-         "--duration", str(duration), "--summary", str(sim_sum), *sim_args, *common],
-        cwd=ROOT, env=_env(), stderr=subprocess.PIPE, text=True)
+        [
+            sys.executable,
+            "-m",
+            "services.sim_bridge",
+            "--scenario",
+            "lab_gA",
+            "--expect",
+            "pd_test",
+            "--duration",
+            str(duration),
+            "--summary",
+            str(sim_sum),
+            *sim_args,
+            *common,
+        ],
+        cwd=ROOT,
+        env=_env(),
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     pd = subprocess.Popen(
         [sys.executable, "-m", "tests.sim_bridge.pd_node", "--summary", str(pd_sum), *pd_args, *common],
-        cwd=ROOT, env=_env(), stderr=subprocess.PIPE, text=True)
+        cwd=ROOT,
+        env=_env(),
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         _, sim_err = sim.communicate(timeout=150)
         _, pd_err = pd.communicate(timeout=30)

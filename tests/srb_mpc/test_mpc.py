@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from services.srb_mpc.core import gait as G
-from services.srb_mpc.core.mpc import IpoptSRB, SRBMPCConfig, SRBMPCError, SRBNMPC
+from services.srb_mpc.core.mpc import SRBNMPC, IpoptSRB, SRBMPCConfig, SRBMPCError
 from services.srb_mpc.core.reference import base_reference
 
 FEET = np.array([[0.19, -0.142, 0.022], [0.19, 0.142, 0.022], [-0.19, -0.142, 0.022], [-0.19, 0.142, 0.022]])

@@ -4,8 +4,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from services.srb_mpc.core.srb_model import (SRBParams, quat_to_rpy, rpy_to_matrix, srb_continuous,
-                                             srb_step_function)
+from services.srb_mpc.core.srb_model import SRBParams, quat_to_rpy, rpy_to_matrix, srb_continuous, srb_step_function
 
 
 @pytest.fixture
@@ -29,10 +28,18 @@ def test_step_jacobians_match_finite_differences(params):
         x0, u0, r0 = _random_point(rng)
         A, B = (np.asarray(m) for m in jac(x0, u0, r0))
         eps = 1e-6
-        A_fd = np.column_stack([(np.asarray(F(x0 + eps * e, u0, r0)) - np.asarray(F(x0 - eps * e, u0, r0))).ravel() / (2 * eps)
-                                for e in np.eye(12)])
-        B_fd = np.column_stack([(np.asarray(F(x0, u0 + eps * e, r0)) - np.asarray(F(x0, u0 - eps * e, r0))).ravel() / (2 * eps)
-                                for e in np.eye(12)])
+        A_fd = np.column_stack(
+            [
+                (np.asarray(F(x0 + eps * e, u0, r0)) - np.asarray(F(x0 - eps * e, u0, r0))).ravel() / (2 * eps)
+                for e in np.eye(12)
+            ]
+        )
+        B_fd = np.column_stack(
+            [
+                (np.asarray(F(x0, u0 + eps * e, r0)) - np.asarray(F(x0, u0 - eps * e, r0))).ravel() / (2 * eps)
+                for e in np.eye(12)
+            ]
+        )
         np.testing.assert_allclose(A, A_fd, atol=1e-6)
         np.testing.assert_allclose(B, B_fd, atol=1e-6)
 

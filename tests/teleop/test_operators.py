@@ -9,7 +9,12 @@ import numpy as np
 import pytest
 
 from services.teleop.core import (
-    JoystickMapping, JoystickState, KeyboardState, js_event, joystick_command, make_driver,
+    JoystickMapping,
+    JoystickState,
+    KeyboardState,
+    joystick_command,
+    js_event,
+    make_driver,
 )
 
 

@@ -23,7 +23,6 @@ def test_stands_up_then_trots_at_0p3_without_falling():
 
 @pytest.mark.slow
 def test_recovers_from_a_lateral_push_while_trotting_in_place():
-    from dataclasses import replace
 
     from services.srb_mpc.core import gait as G
     from services.srb_mpc.core.planner import PlannerConfig

@@ -29,11 +29,23 @@ def _stand_plan(q, n=16, dt=0.025, mass=15.2064):
     pos = np.tile(q[0:3], (n + 1, 1))
     z = np.zeros((n + 1, 3))
     grf = np.tile([0.0, 0.0, mass * 9.81 / 4], (n, 4))
-    return PlanData(t0=0.0, dt=dt, base_pos=pos, base_rpy=z.copy(), base_vel=z.copy(), base_omega=z.copy(),
-                    grf=grf, contact=np.ones((n, 4), np.uint8), footholds=np.zeros((4, 3)),
-                    gait=G.initial_gait_state(False), gait_cfg=G.GaitConfig(), cmd_v=0.0, cmd_omega=0.0,
-                    height_ref=float(q[2]), solution=SRBSolution(x=np.zeros((n + 1, 12)), u=grf, found=True,
-                                                                  status="", iterations=0, solve_ms=0.0))
+    return PlanData(
+        t0=0.0,
+        dt=dt,
+        base_pos=pos,
+        base_rpy=z.copy(),
+        base_vel=z.copy(),
+        base_omega=z.copy(),
+        grf=grf,
+        contact=np.ones((n, 4), np.uint8),
+        footholds=np.zeros((4, 3)),
+        gait=G.initial_gait_state(False),
+        gait_cfg=G.GaitConfig(),
+        cmd_v=0.0,
+        cmd_omega=0.0,
+        height_ref=float(q[2]),
+        solution=SRBSolution(x=np.zeros((n + 1, 12)), u=grf, found=True, status="", iterations=0, solve_ms=0.0),
+    )
 
 
 def test_static_stand_forces_sum_to_mg_and_lie_in_cones(wbc):

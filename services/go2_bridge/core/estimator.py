@@ -37,7 +37,14 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["EstimatorConfig", "EstimatorInput", "BaseEstimate", "LinearKalmanEstimator", "EstimatorError", "quat_to_rot"]
+__all__ = [
+    "EstimatorConfig",
+    "EstimatorInput",
+    "BaseEstimate",
+    "LinearKalmanEstimator",
+    "EstimatorError",
+    "quat_to_rot",
+]
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 
@@ -69,8 +76,14 @@ class EstimatorConfig:
             raise ValueError(f"foot_compliance must be >= 0, got {self.foot_compliance}")
         if self.dt <= 0 or not 0 <= self.force_low < self.force_high:
             raise ValueError("need dt > 0 and 0 <= force_low < force_high")
-        for k in ("process_noise_p", "process_noise_v", "process_noise_foot", "sensor_noise_p_foot",
-                  "sensor_noise_v_foot", "sensor_noise_z_foot"):
+        for k in (
+            "process_noise_p",
+            "process_noise_v",
+            "process_noise_foot",
+            "sensor_noise_p_foot",
+            "sensor_noise_v_foot",
+            "sensor_noise_z_foot",
+        ):
             if not getattr(self, k) > 0:
                 raise ValueError(f"{k} must be > 0, got {getattr(self, k)}")
 
@@ -99,11 +112,13 @@ class BaseEstimate(NamedTuple):
 
 def quat_to_rot(q: np.ndarray) -> np.ndarray:
     w, x, y, z = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def _skew(w: np.ndarray) -> np.ndarray:
@@ -129,9 +144,9 @@ class LinearKalmanEstimator:
         self.B[3:6] = dt * np.eye(3)
         C = np.zeros((28, n))
         for i in range(4):
-            C[3 * i:3 * i + 3, 0:3] = np.eye(3)
-            C[3 * i:3 * i + 3, 6 + 3 * i:9 + 3 * i] = -np.eye(3)
-            C[12 + 3 * i:15 + 3 * i, 3:6] = np.eye(3)
+            C[3 * i : 3 * i + 3, 0:3] = np.eye(3)
+            C[3 * i : 3 * i + 3, 6 + 3 * i : 9 + 3 * i] = -np.eye(3)
+            C[12 + 3 * i : 15 + 3 * i, 3:6] = np.eye(3)
             C[24 + i, 8 + 3 * i] = 1.0
         self.C = C
         q0 = np.zeros(n)
@@ -139,8 +154,13 @@ class LinearKalmanEstimator:
         q0[3:6] = dt * 9.81 / 20.0 * cfg.process_noise_v
         q0[6:] = dt * cfg.process_noise_foot
         self.Q0 = q0
-        self.R0 = np.concatenate([np.full(12, cfg.sensor_noise_p_foot), np.full(12, cfg.sensor_noise_v_foot),
-                                  np.full(4, cfg.sensor_noise_z_foot)])
+        self.R0 = np.concatenate(
+            [
+                np.full(12, cfg.sensor_noise_p_foot),
+                np.full(12, cfg.sensor_noise_v_foot),
+                np.full(4, cfg.sensor_noise_z_foot),
+            ]
+        )
         self.x = np.zeros(n)
         self.P = np.eye(n) * 100.0
         self.initialised = False
@@ -154,8 +174,14 @@ class LinearKalmanEstimator:
         self.initialised = False
 
     def _check(self, inp: EstimatorInput) -> None:
-        for name, shape in (("q", (12,)), ("dq", (12,)), ("imu_quat", (4,)), ("gyro", (3,)), ("accel", (3,)),
-                            ("foot_force", (4,))):
+        for name, shape in (
+            ("q", (12,)),
+            ("dq", (12,)),
+            ("imu_quat", (4,)),
+            ("gyro", (3,)),
+            ("accel", (3,)),
+            ("foot_force", (4,)),
+        ):
             a = np.asarray(getattr(inp, name), dtype=float)
             if a.shape != shape or not np.isfinite(a).all():
                 raise EstimatorError(f"estimator input {name}: expected {shape} finite values, got {a!r}")
@@ -200,7 +226,7 @@ class LinearKalmanEstimator:
             self.x[0:3] = [0.0, 0.0, cfg.ground_height - float(np.min(p_rel_w[:, 2])) if h is None else h]
             self.x[3:6] = 0.0
             for i in range(4):
-                self.x[6 + 3 * i:9 + 3 * i] = self.x[0:3] + p_rel_w[i]
+                self.x[6 + 3 * i : 9 + 3 * i] = self.x[0:3] + p_rel_w[i]
             self.P = np.eye(18) * 1e-3
             self.initialised = True
 
@@ -212,12 +238,12 @@ class LinearKalmanEstimator:
         v0 = x[3:6]
         for i in range(4):
             s = 1.0 - trust[i]
-            Qd[6 + 3 * i:9 + 3 * i] *= 1.0 + s * cfg.swing_noise_factor
-            Rd[3 * i:3 * i + 3] *= 1.0 + s * cfg.swing_noise_factor
-            Rd[12 + 3 * i:15 + 3 * i] *= 1.0 + s * cfg.swing_noise_factor
+            Qd[6 + 3 * i : 9 + 3 * i] *= 1.0 + s * cfg.swing_noise_factor
+            Rd[3 * i : 3 * i + 3] *= 1.0 + s * cfg.swing_noise_factor
+            Rd[12 + 3 * i : 15 + 3 * i] *= 1.0 + s * cfg.swing_noise_factor
             Rd[24 + i] *= 1.0 + s * cfg.swing_noise_factor
-            y[3 * i:3 * i + 3] = -p_rel_w[i]
-            y[12 + 3 * i:15 + 3 * i] = (1.0 - trust[i]) * v0 + trust[i] * dp_rel_w[i]
+            y[3 * i : 3 * i + 3] = -p_rel_w[i]
+            y[12 + 3 * i : 15 + 3 * i] = (1.0 - trust[i]) * v0 + trust[i] * dp_rel_w[i]
             z_ground = cfg.ground_height - cfg.foot_compliance * max(0.0, float(inp.foot_force[i]))
             y[24 + i] = (1.0 - trust[i]) * x[8 + 3 * i] + trust[i] * z_ground
         P = self.A @ self.P @ self.A.T + np.diag(Qd)
@@ -236,7 +262,12 @@ class LinearKalmanEstimator:
         else:
             leg_v, leg_h = np.full(3, np.nan), float("nan")
         return BaseEstimate(
-            position=x[0:3].copy(), quat=quat, lin_vel=x[3:6].copy(), ang_vel=omega.copy(),
-            contact_trust=trust, foot_positions=x[6:].reshape(4, 3).copy(),
-            leg_odometry_vel=leg_v, leg_odometry_height=leg_h,
+            position=x[0:3].copy(),
+            quat=quat,
+            lin_vel=x[3:6].copy(),
+            ang_vel=omega.copy(),
+            contact_trust=trust,
+            foot_positions=x[6:].reshape(4, 3).copy(),
+            leg_odometry_vel=leg_v,
+            leg_odometry_height=leg_h,
         )

@@ -21,16 +21,23 @@ from __future__ import annotations
 import struct
 import typing
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 import cyclonedds.idl.types as idl_types
 
 __all__ = ["Leaf", "Layout", "layout_of", "LayoutError"]
 
 _PRIMS = {  # idl name -> (struct code, size)
-    "uint8": ("B", 1), "int8": ("b", 1), "uint16": ("H", 2), "int16": ("h", 2),
-    "uint32": ("I", 4), "int32": ("i", 4), "uint64": ("Q", 8), "int64": ("q", 8),
-    "float32": ("f", 4), "float64": ("d", 8),
+    "uint8": ("B", 1),
+    "int8": ("b", 1),
+    "uint16": ("H", 2),
+    "int16": ("h", 2),
+    "uint32": ("I", 4),
+    "int32": ("i", 4),
+    "uint64": ("Q", 8),
+    "int64": ("q", 8),
+    "float32": ("f", 4),
+    "float64": ("d", 8),
 }
 CDR_HEADER_LE = b"\x00\x01\x00\x00"  # XCDR1, little endian, no options
 
@@ -110,7 +117,7 @@ def _members(cls):
         yield name, count, elem, is_array
 
 
-@lru_cache(maxsize=None)
+@cache
 def _c_align(cls) -> int:
     """Alignment of a struct in C: that of its most aligned member."""
     best = 1
@@ -146,7 +153,7 @@ def _fmt(code: str, count: int) -> str:
     return f"{count}{code}" if count > 1 else code
 
 
-@lru_cache(maxsize=None)
+@cache
 def layout_of(cls) -> Layout:
     """The C and XCDR1 layouts of one final IDL struct class."""
     leaves: list[Leaf] = []

@@ -22,9 +22,23 @@ from .layout import LayoutError, layout_of
 from .unitree_idl import NUM_MOTORS, LowCmd_, LowState_
 
 __all__ = [
-    "POS_STOP", "VEL_STOP", "HEAD", "LEVEL_LOW", "MODE_SERVO", "MotorMap", "JointCommand",
-    "EncodedLowCmd", "DecodedLowCmd", "DecodedLowState", "StateSample", "SampleError",
-    "encode_lowcmd", "decode_lowcmd", "encode_lowstate", "decode_lowstate", "damping_command",
+    "POS_STOP",
+    "VEL_STOP",
+    "HEAD",
+    "LEVEL_LOW",
+    "MODE_SERVO",
+    "MotorMap",
+    "JointCommand",
+    "EncodedLowCmd",
+    "DecodedLowCmd",
+    "DecodedLowState",
+    "StateSample",
+    "SampleError",
+    "encode_lowcmd",
+    "decode_lowcmd",
+    "encode_lowstate",
+    "decode_lowstate",
+    "damping_command",
 ]
 
 POS_STOP = 2.146e9  # Unitree PosStopF: "no position loop"
@@ -56,7 +70,9 @@ class MotorMap:
     def __post_init__(self) -> None:
         m = self.motor_of_joint
         if len(m) != NUM_JOINTS or len(set(m)) != NUM_JOINTS or not all(0 <= s < NUM_MOTORS for s in m):
-            raise ValueError(f"motor_of_joint must be {NUM_JOINTS} distinct motor slots in 0..{NUM_MOTORS - 1}, got {m}")
+            raise ValueError(
+                f"motor_of_joint must be {NUM_JOINTS} distinct motor slots in 0..{NUM_MOTORS - 1}, got {m}"
+            )
 
     @property
     def unused_slots(self) -> tuple[int, ...]:
@@ -133,9 +149,19 @@ def decode_lowcmd(payload: bytes) -> DecodedLowCmd:
         raise SampleError(f"LowCmd_: {exc}") from None
     crc = flat[-1]
     expected = struct_crc(_CMD.pack_c(flat))
-    m = np.array(flat[_CMD_MOTOR0:_CMD_MOTOR0 + NUM_MOTORS * _CMD_MOTOR_STRIDE], dtype=float).reshape(NUM_MOTORS, -1)
-    return DecodedLowCmd(head=flat[0], level_flag=flat[1], mode=m[:, 0].astype(int), q=m[:, 1], dq=m[:, 2],
-                         tau=m[:, 3], kp=m[:, 4], kd=m[:, 5], crc=crc, crc_expected=expected)
+    m = np.array(flat[_CMD_MOTOR0 : _CMD_MOTOR0 + NUM_MOTORS * _CMD_MOTOR_STRIDE], dtype=float).reshape(NUM_MOTORS, -1)
+    return DecodedLowCmd(
+        head=flat[0],
+        level_flag=flat[1],
+        mode=m[:, 0].astype(int),
+        q=m[:, 1],
+        dq=m[:, 2],
+        tau=m[:, 3],
+        kp=m[:, 4],
+        kd=m[:, 5],
+        crc=crc,
+        crc_expected=expected,
+    )
 
 
 @dataclass(frozen=True)
@@ -169,7 +195,7 @@ def decode_lowstate(payload: bytes, motor_map: MotorMap = MotorMap(), check_crc:
             raise SampleError(f"LowState_: crc {flat[-1]:#010x}, computed {expected:#010x}")
     ix = _STATE.index
     i = ix["imu_state.quaternion"]
-    imu = np.array(flat[i:i + 10], dtype=float)
+    imu = np.array(flat[i : i + 10], dtype=float)
     slots = np.array(motor_map.motor_of_joint)
     base = _ST_MOTOR0 + slots * _ST_MOTOR_STRIDE
     f = np.array(flat, dtype=object)
@@ -186,9 +212,17 @@ def decode_lowstate(payload: bytes, motor_map: MotorMap = MotorMap(), check_crc:
         raise SampleError(f"LowState_: IMU quaternion norm {n:.3f}")
     k = ix["foot_force"]
     return DecodedLowState(
-        q=q, dq=dq, tau_est=tau, imu_quat=quat / n, gyro=imu[4:7], accel=imu[7:10],
-        foot_force=np.array(flat[k:k + 4], dtype=float), tick=int(flat[ix["tick"]]),
-        wireless_remote=flat[ix["wireless_remote"]], level_flag=int(flat[ix["level_flag"]]), motor_mode=mode,
+        q=q,
+        dq=dq,
+        tau_est=tau,
+        imu_quat=quat / n,
+        gyro=imu[4:7],
+        accel=imu[7:10],
+        foot_force=np.array(flat[k : k + 4], dtype=float),
+        tick=int(flat[ix["tick"]]),
+        wireless_remote=flat[ix["wireless_remote"]],
+        level_flag=int(flat[ix["level_flag"]]),
+        motor_mode=mode,
     )
 
 
@@ -214,7 +248,7 @@ def encode_lowstate(s: StateSample, motor_map: MotorMap = MotorMap(), corrupt_cr
     ix = _STATE.index
     flat[ix["level_flag"]] = int(s.level_flag)
     i = ix["imu_state.quaternion"]
-    flat[i:i + 10] = [float(x) for x in (*s.imu_quat, *s.gyro, *s.accel)]
+    flat[i : i + 10] = [float(x) for x in (*s.imu_quat, *s.gyro, *s.accel)]
     for j, slot in enumerate(motor_map.motor_of_joint):
         b = _ST_MOTOR0 + slot * _ST_MOTOR_STRIDE
         flat[b + _MS["mode"]] = MODE_SERVO
@@ -222,7 +256,7 @@ def encode_lowstate(s: StateSample, motor_map: MotorMap = MotorMap(), corrupt_cr
         flat[b + _MS["dq"]] = float(s.dq[j])
         flat[b + _MS["tau_est"]] = float(s.tau_est[j])
     k = ix["foot_force"]
-    flat[k:k + 4] = [int(round(x)) for x in s.foot_force]
+    flat[k : k + 4] = [int(round(x)) for x in s.foot_force]
     flat[ix["tick"]] = int(s.tick) & 0xFFFFFFFF
     flat[ix["wireless_remote"]] = bytes(s.wireless_remote)
     crc = struct_crc(_STATE.pack_c(flat))

@@ -16,10 +16,17 @@ import math
 import struct
 from dataclasses import dataclass
 
-__all__ = ["BUTTONS", "RemoteState", "RemoteConfig", "RemoteError", "decode_remote", "remote_to_teleop", "encode_remote"]
+__all__ = [
+    "BUTTONS",
+    "RemoteState",
+    "RemoteConfig",
+    "RemoteError",
+    "decode_remote",
+    "remote_to_teleop",
+    "encode_remote",
+]
 
-BUTTONS = ("R1", "L1", "start", "select", "R2", "L2", "F1", "F2",
-           "A", "B", "X", "Y", "up", "right", "down", "left")
+BUTTONS = ("R1", "L1", "start", "select", "R2", "L2", "F1", "F2", "A", "B", "X", "Y", "up", "right", "down", "left")
 _FMT = struct.Struct("<2sH5f16s")
 
 
@@ -51,7 +58,7 @@ class RemoteConfig:
     estop_combo: tuple[str, ...] = ("L2", "B")
 
     def __post_init__(self) -> None:
-        for b in (*self.estop_combo, *( () if self.deadman_button == "none" else (self.deadman_button,))):
+        for b in (*self.estop_combo, *(() if self.deadman_button == "none" else (self.deadman_button,))):
             if b not in BUTTONS:
                 raise ValueError(f"unknown remote button {b!r}; valid: {', '.join(BUTTONS)}")
         if not self.estop_combo:

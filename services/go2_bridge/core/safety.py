@@ -86,8 +86,11 @@ class Decision:
 
 def check_command(cmd: JointCommand, cfg: SafetyConfig) -> None:
     """Raise :class:`CommandRejected` if a command breaks the gain or torque limits."""
-    for name, a, lo, hi in (("kp", cmd.kp, 0.0, cfg.kp_max), ("kd", cmd.kd, 0.0, cfg.kd_max),
-                            ("tau", cmd.tau, -cfg.tau_max, cfg.tau_max)):
+    for name, a, lo, hi in (
+        ("kp", cmd.kp, 0.0, cfg.kp_max),
+        ("kd", cmd.kd, 0.0, cfg.kd_max),
+        ("tau", cmd.tau, -cfg.tau_max, cfg.tau_max),
+    ):
         a = np.asarray(a)
         if a.shape != (12,) or not np.isfinite(a).all() or (a < lo).any() or (a > hi).any():
             raise CommandRejected(f"low_cmd.{name} outside [{lo}, {hi}]: {np.round(a, 3).tolist()}")
@@ -107,8 +110,14 @@ class SafetySupervisor:
     def __post_init__(self) -> None:
         self._damp = damping_command(self.cfg.damping_kd)
 
-    def decide(self, pre: Preconditions, cmd: JointCommand | None, cmd_age_ms: float | None,
-               cmd_asks_damping: bool, estop: bool) -> Decision:
+    def decide(
+        self,
+        pre: Preconditions,
+        cmd: JointCommand | None,
+        cmd_age_ms: float | None,
+        cmd_asks_damping: bool,
+        estop: bool,
+    ) -> Decision:
         """One tick. ``cmd`` is the latest *valid* low_cmd (None if none), ``cmd_age_ms`` its age."""
         d = self._decide(pre, cmd, cmd_age_ms, cmd_asks_damping, estop)
         self.counts[d.mode.value] += 1

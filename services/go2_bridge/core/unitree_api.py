@@ -14,9 +14,18 @@ from cyclonedds.idl import IdlStruct
 from cyclonedds.idl.annotations import autoid, final
 
 __all__ = [
-    "RequestIdentity_", "RequestLease_", "RequestPolicy_", "RequestHeader_", "Request_",
-    "ResponseStatus_", "ResponseHeader_", "Response_",
-    "API_CHECK_MODE", "API_SELECT_MODE", "API_RELEASE_MODE", "parse_check_mode",
+    "RequestIdentity_",
+    "RequestLease_",
+    "RequestPolicy_",
+    "RequestHeader_",
+    "Request_",
+    "ResponseStatus_",
+    "ResponseHeader_",
+    "Response_",
+    "API_CHECK_MODE",
+    "API_SELECT_MODE",
+    "API_RELEASE_MODE",
+    "parse_check_mode",
 ]
 
 API_CHECK_MODE = 1001  # reply data: {"form": "...", "name": "<mode>"}; name "" = released

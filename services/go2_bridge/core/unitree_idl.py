@@ -11,7 +11,6 @@ alignment (no 8-byte members), which is what the robot's CRC covers (see :mod:`.
 ``uint8`` travel as ``bytes`` in Python.
 """
 
-
 from dataclasses import dataclass, field
 
 import cyclonedds.idl.types as t
@@ -19,8 +18,17 @@ from cyclonedds.idl import IdlStruct
 from cyclonedds.idl.annotations import autoid, final
 
 __all__ = [
-    "MotorCmd_", "MotorState_", "IMUState_", "BmsCmd_", "BmsState_", "LowCmd_", "LowState_",
-    "NUM_MOTORS", "LOWCMD_SIZE", "LOWSTATE_SIZE", "TYPE_NAMES",
+    "MotorCmd_",
+    "MotorState_",
+    "IMUState_",
+    "BmsCmd_",
+    "BmsState_",
+    "LowCmd_",
+    "LowState_",
+    "NUM_MOTORS",
+    "LOWCMD_SIZE",
+    "LOWSTATE_SIZE",
+    "TYPE_NAMES",
 ]
 
 NUM_MOTORS = 20  # motor slots in the message; the Go2 uses the first 12

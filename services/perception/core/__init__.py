@@ -8,7 +8,29 @@ from .odometry import BasePrior, LidarOdometry, OdometryEstimate
 from .pipeline import FrameResult, PerceptionCore
 from .scan import BadScan, PreparedScan, deskew, prepare_scan
 
-__all__ = ["CircleFit", "fit_circle", "ConfigError", "DetectionCfg", "MapCfg", "OdometryCfg",
-           "PerceptionConfig", "CircleDetection", "FrameDetections", "band_points", "detect_in_band", "detect_obstacles", "remove_ground",
-           "ObstacleMap", "Track", "BasePrior", "LidarOdometry", "OdometryEstimate", "FrameResult",
-           "PerceptionCore", "BadScan", "PreparedScan", "deskew", "prepare_scan"]
+__all__ = [
+    "CircleFit",
+    "fit_circle",
+    "ConfigError",
+    "DetectionCfg",
+    "MapCfg",
+    "OdometryCfg",
+    "PerceptionConfig",
+    "CircleDetection",
+    "FrameDetections",
+    "band_points",
+    "detect_in_band",
+    "detect_obstacles",
+    "remove_ground",
+    "ObstacleMap",
+    "Track",
+    "BasePrior",
+    "LidarOdometry",
+    "OdometryEstimate",
+    "FrameResult",
+    "PerceptionCore",
+    "BadScan",
+    "PreparedScan",
+    "deskew",
+    "prepare_scan",
+]

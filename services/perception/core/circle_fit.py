@@ -32,9 +32,14 @@ def kasa_fit(p: np.ndarray) -> tuple[np.ndarray, float] | None:
     return c, float(np.sqrt(r2))
 
 
-def fit_circle(points: np.ndarray, viewpoint: np.ndarray | None = None, radius_prior: float = 0.15,
-               prior_weight: float = 1.0, iterations: int = 20,
-               init: tuple[np.ndarray, float] | None = None) -> CircleFit:
+def fit_circle(
+    points: np.ndarray,
+    viewpoint: np.ndarray | None = None,
+    radius_prior: float = 0.15,
+    prior_weight: float = 1.0,
+    iterations: int = 20,
+    init: tuple[np.ndarray, float] | None = None,
+) -> CircleFit:
     """Geometric circle fit with a weak radius prior (Gauss-Newton on (cx, cy, r)).
 
     Minimises sum_i (|p_i - c| - r)^2 + w (r - r0)^2. The prior (w in units of "points")

@@ -64,11 +64,28 @@ class OdometryCfg:
     start: tuple[float, float, float] = (0.0, 0.0, 0.0)  # odometry frame aligned here: x y [m], yaw [rad]
 
     def __post_init__(self) -> None:
-        _positive(self, "voxel_size", "max_range", "initial_threshold", "min_threshold",
-                  "max_num_iterations", "convergence_criterion", "min_points",
-                  "max_guess_deviation_m", "max_guess_deviation_rad", "sigma_xy", "sigma_yaw", "q_xy", "q_yaw",
-                  "q_cv_xy", "q_cv_yaw", "initial_sigma_xy", "initial_sigma_yaw",
-                  "base_height", "max_points_per_voxel")
+        _positive(
+            self,
+            "voxel_size",
+            "max_range",
+            "initial_threshold",
+            "min_threshold",
+            "max_num_iterations",
+            "convergence_criterion",
+            "min_points",
+            "max_guess_deviation_m",
+            "max_guess_deviation_rad",
+            "sigma_xy",
+            "sigma_yaw",
+            "q_xy",
+            "q_yaw",
+            "q_cv_xy",
+            "q_cv_yaw",
+            "initial_sigma_xy",
+            "initial_sigma_yaw",
+            "base_height",
+            "max_points_per_voxel",
+        )
         if not 0.0 <= self.min_range < self.max_range:
             raise ConfigError(f"OdometryCfg.min_range: must lie in [0, max_range), got {self.min_range!r}")
         if self.max_num_threads < 0:
@@ -115,10 +132,22 @@ class DetectionCfg:
     seed: int = 0  # RANSAC seed (runs are reproducible)
 
     def __post_init__(self) -> None:
-        _positive(self, "ground_distance", "ground_iterations", "voxel_size", "dbscan_eps",
-                  "dbscan_min_points", "min_radius", "max_fit_rms", "radius_prior",
-                  "max_cluster_extent", "wall_inlier_distance", "wall_min_inliers",
-                  "wall_min_length", "wall_iterations")
+        _positive(
+            self,
+            "ground_distance",
+            "ground_iterations",
+            "voxel_size",
+            "dbscan_eps",
+            "dbscan_min_points",
+            "min_radius",
+            "max_fit_rms",
+            "radius_prior",
+            "max_cluster_extent",
+            "wall_inlier_distance",
+            "wall_min_inliers",
+            "wall_min_length",
+            "wall_iterations",
+        )
         if not self.band_min < self.band_max <= self.wall_band_max:
             raise ConfigError("DetectionCfg.band_min < band_max <= wall_band_max is required")
         if not self.min_radius < self.max_radius:
@@ -144,8 +173,17 @@ class MapCfg:
     wall_merge_gap: float = 0.6  # [m]
 
     def __post_init__(self) -> None:
-        _positive(self, "gate", "merge_distance", "hit_gain", "publish_confidence",
-                  "drop_confidence", "forget_after_frames", "max_track_points", "detect_range")
+        _positive(
+            self,
+            "gate",
+            "merge_distance",
+            "hit_gain",
+            "publish_confidence",
+            "drop_confidence",
+            "forget_after_frames",
+            "max_track_points",
+            "detect_range",
+        )
         if not 0.0 <= self.miss_decay < 1.0:
             raise ConfigError(f"MapCfg.miss_decay: must lie in [0, 1), got {self.miss_decay!r}")
 
@@ -159,5 +197,7 @@ class PerceptionConfig:
     map: MapCfg = field(default_factory=MapCfg)
 
     def as_dict(self) -> dict:
-        return {f.name: {g.name: getattr(getattr(self, f.name), g.name) for g in fields(getattr(self, f.name))}
-                for f in fields(self)}
+        return {
+            f.name: {g.name: getattr(getattr(self, f.name), g.name) for g in fields(getattr(self, f.name))}
+            for f in fields(self)
+        }

@@ -72,9 +72,13 @@ def band_points(points: np.ndarray, cfg: DetectionCfg) -> tuple[np.ndarray, bool
     return np.column_stack([points[band, :2], h[band]]), found
 
 
-def detect_obstacles(points: np.ndarray, sensor_xy: np.ndarray, cfg: DetectionCfg,
-                     known_walls: np.ndarray | None = None,
-                     rng: np.random.Generator | None = None) -> FrameDetections:
+def detect_obstacles(
+    points: np.ndarray,
+    sensor_xy: np.ndarray,
+    cfg: DetectionCfg,
+    known_walls: np.ndarray | None = None,
+    rng: np.random.Generator | None = None,
+) -> FrameDetections:
     """Cylinders and wall segments in one deskewed frame given in the odometry frame (N, 3)."""
     band, found = band_points(points, cfg)
     out = detect_in_band(band, np.ones(len(band), dtype=bool), sensor_xy, cfg, known_walls, rng)
@@ -82,9 +86,14 @@ def detect_obstacles(points: np.ndarray, sensor_xy: np.ndarray, cfg: DetectionCf
     return out
 
 
-def detect_in_band(pts: np.ndarray, current: np.ndarray, sensor_xy: np.ndarray, cfg: DetectionCfg,
-                   known_walls: np.ndarray | None = None,
-                   rng: np.random.Generator | None = None) -> FrameDetections:
+def detect_in_band(
+    pts: np.ndarray,
+    current: np.ndarray,
+    sensor_xy: np.ndarray,
+    cfg: DetectionCfg,
+    known_walls: np.ndarray | None = None,
+    rng: np.random.Generator | None = None,
+) -> FrameDetections:
     """Walls and cylinders in band points (M, 3) of (x, y, height), e.g. several frames'.
 
     ``current`` marks the points of the newest frame: the see-through test of the map and
@@ -105,9 +114,16 @@ def detect_in_band(pts: np.ndarray, current: np.ndarray, sensor_xy: np.ndarray, 
     if known_walls is not None and len(known_walls):
         on_wall = point_segment_distance(p2, known_walls).min(axis=1) < cfg.wall_clearance
     free = np.flatnonzero(~on_wall)  # new walls are searched only among points off the known ones
-    segs, new_wall = extract_wall_runs(p2[free], cfg.wall_inlier_distance, cfg.wall_min_inliers,
-                                       cfg.wall_min_length, cfg.wall_max_gap, cfg.wall_max_lines,
-                                       cfg.wall_iterations, rng)
+    segs, new_wall = extract_wall_runs(
+        p2[free],
+        cfg.wall_inlier_distance,
+        cfg.wall_min_inliers,
+        cfg.wall_min_length,
+        cfg.wall_max_gap,
+        cfg.wall_max_lines,
+        cfg.wall_iterations,
+        rng,
+    )
     on_wall[free[new_wall]] = True
     if len(segs):
         on_wall |= point_segment_distance(p2, segs).min(axis=1) < cfg.wall_clearance

@@ -49,15 +49,17 @@ class ObstacleMap:
 
     # -- helpers -----------------------------------------------------------------------
     def _refit(self, t: Track) -> None:
-        fit = fit_circle(t.points, None, self.det.radius_prior, self.det.radius_prior_weight,
-                         init=(t.centre, t.radius))
+        fit = fit_circle(t.points, None, self.det.radius_prior, self.det.radius_prior_weight, init=(t.centre, t.radius))
         if fit.ok and self.det.min_radius <= fit.radius <= self.det.max_radius and fit.rms <= 2 * self.det.max_fit_rms:
             t.centre, t.radius, t.rms = fit.centre, fit.radius, fit.rms
 
     def _new(self, d: CircleDetection) -> None:
         c = self.cfg
-        self.tracks.append(Track(self._next_id, d.centre.copy(), d.radius, c.hit_gain, d.points.copy(),
-                                 1, self.frame, self.frame, d.rms))
+        self.tracks.append(
+            Track(
+                self._next_id, d.centre.copy(), d.radius, c.hit_gain, d.points.copy(), 1, self.frame, self.frame, d.rms
+            )
+        )
         self._next_id += 1
         self.stats["created"] += 1
 
@@ -77,8 +79,9 @@ class ObstacleMap:
         return int(np.sum((along > 0) & (perp < 0.7 * t.radius) & (rng > dc + t.radius)))
 
     # -- the update --------------------------------------------------------------------
-    def update(self, circles: list[CircleDetection], walls: np.ndarray, sensor_xy: np.ndarray,
-               band_points: np.ndarray) -> None:
+    def update(
+        self, circles: list[CircleDetection], walls: np.ndarray, sensor_xy: np.ndarray, band_points: np.ndarray
+    ) -> None:
         """Fold one frame's detections (odometry frame) into the map."""
         c = self.cfg
         self.frame += 1
@@ -97,7 +100,7 @@ class ObstacleMap:
             used_d.add(i)
             hit.add(j)
             t = self.tracks[j]
-            t.points = np.vstack([t.points, circles[i].points])[-c.max_track_points:]
+            t.points = np.vstack([t.points, circles[i].points])[-c.max_track_points :]
             t.hits += 1
             t.last_frame = self.frame
             t.confidence += c.hit_gain * (1.0 - t.confidence)
@@ -108,8 +111,10 @@ class ObstacleMap:
         for j, t in enumerate(self.tracks):
             if j in hit or t.first_frame == self.frame:
                 continue
-            if np.linalg.norm(t.centre - sensor_xy) <= c.detect_range and \
-                    self._see_through(t, sensor_xy, band_points) >= c.see_through_min_rays:
+            if (
+                np.linalg.norm(t.centre - sensor_xy) <= c.detect_range
+                and self._see_through(t, sensor_xy, band_points) >= c.see_through_min_rays
+            ):
                 t.confidence *= 1.0 - c.miss_decay
         self._merge()
         self._drop(sensor_xy)
@@ -123,7 +128,7 @@ class ObstacleMap:
                     ta, tb = self.tracks[a], self.tracks[b]
                     if np.linalg.norm(ta.centre - tb.centre) < self.cfg.merge_distance:
                         keep, gone = (ta, tb) if ta.hits >= tb.hits else (tb, ta)
-                        keep.points = np.vstack([keep.points, gone.points])[-self.cfg.max_track_points:]
+                        keep.points = np.vstack([keep.points, gone.points])[-self.cfg.max_track_points :]
                         keep.hits += gone.hits
                         keep.confidence = max(keep.confidence, gone.confidence)
                         keep.first_frame = min(keep.first_frame, gone.first_frame)

@@ -102,7 +102,9 @@ class LidarOdometry:
         self.frames = 0
         self._innov_mean = np.zeros(3)
         self._key_pose: np.ndarray | None = None
-        self._reg_prior: np.ndarray | None = None  # base_state at the last registration  # pose of the last frame added to the map
+        self._reg_prior: np.ndarray | None = (
+            None  # base_state at the last registration  # pose of the last frame added to the map
+        )
         self.P = np.diag([cfg.initial_sigma_xy**2, cfg.initial_sigma_xy**2, cfg.initial_sigma_yaw**2])
         self._align: np.ndarray | None = None  # odom <- base_state world, planar
 
@@ -219,8 +221,10 @@ class LidarOdometry:
         if self._key_pose is None or (self.cfg.keyframe_distance <= 0 and self.cfg.keyframe_angle <= 0):
             return True
         d = np.linalg.inv(self._key_pose) @ pose
-        return bool(np.linalg.norm(d[:3, 3]) >= self.cfg.keyframe_distance
-                    or _relative_rotation_angle(d) >= self.cfg.keyframe_angle)
+        return bool(
+            np.linalg.norm(d[:3, 3]) >= self.cfg.keyframe_distance
+            or _relative_rotation_angle(d) >= self.cfg.keyframe_angle
+        )
 
     def register(self, scan: PreparedScan, prior: BasePrior | None) -> OdometryEstimate:
         """Register a prepared (base-frame, deskewed) frame, fuse, update the local map."""
@@ -241,8 +245,10 @@ class LidarOdometry:
         sigma = max(float(self.threshold.get_threshold()), self.cfg.min_threshold)
         if prior is not None and self._reg_prior is not None:
             moved = np.linalg.inv(self._reg_prior) @ prior.matrix()
-            if (np.linalg.norm(moved[:2, 3]) < self.cfg.min_motion
-                    and _relative_rotation_angle(moved) < self.cfg.min_rotation):
+            if (
+                np.linalg.norm(moved[:2, 3]) < self.cfg.min_motion
+                and _relative_rotation_angle(moved) < self.cfg.min_rotation
+            ):
                 # standing: registering the L1's shifting pattern against the map would only
                 # add its small bias; keep the prediction (not degraded)
                 self._advance(initial, prior)
@@ -258,9 +264,11 @@ class LidarOdometry:
             kernel=sigma,
         )
         deviation = np.linalg.inv(initial) @ icp
-        if (not np.isfinite(icp).all()
-                or np.linalg.norm(deviation[:3, 3]) > self.cfg.max_guess_deviation_m
-                or _relative_rotation_angle(deviation) > self.cfg.max_guess_deviation_rad):
+        if (
+            not np.isfinite(icp).all()
+            or np.linalg.norm(deviation[:3, 3]) > self.cfg.max_guess_deviation_m
+            or _relative_rotation_angle(deviation) > self.cfg.max_guess_deviation_rad
+        ):
             self.n_degraded_run += 1
             self._advance(initial, prior)
             return self._estimate(initial, True, "icp_rejected", g, sigma, len(source))

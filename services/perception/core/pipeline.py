@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
 from .config import PerceptionConfig
-from collections import deque
-
 from .detection import FrameDetections, band_points, detect_in_band
 from .obstacle_map import ObstacleMap, Track
 from .odometry import BasePrior, LidarOdometry, OdometryEstimate
@@ -45,8 +44,9 @@ class PerceptionCore:
     def _count(self, reason: str) -> None:
         self.bad_input[reason] = self.bad_input.get(reason, 0) + 1
 
-    def odometry_step(self, points, time_offsets, sensor_in_base, frame_period: float,
-                      prior: BasePrior | None) -> tuple[OdometryEstimate, PreparedScan | None, str]:
+    def odometry_step(
+        self, points, time_offsets, sensor_in_base, frame_period: float, prior: BasePrior | None
+    ) -> tuple[OdometryEstimate, PreparedScan | None, str]:
         """Validate and register a frame; bad input is counted and skipped (degraded pose)."""
         self.frames += 1
         if prior is not None and not prior.valid():
@@ -54,8 +54,16 @@ class PerceptionCore:
             prior = None
         c = self.cfg.odometry
         try:
-            scan = prepare_scan(points, time_offsets, sensor_in_base, frame_period, c.min_range, c.max_range,
-                                c.min_points, self.odometry.deskew_twist(prior, float(frame_period)))
+            scan = prepare_scan(
+                points,
+                time_offsets,
+                sensor_in_base,
+                frame_period,
+                c.min_range,
+                c.max_range,
+                c.min_points,
+                self.odometry.deskew_twist(prior, float(frame_period)),
+            )
         except BadScan as e:
             self._count(e.reason)
             return self.odometry.skip(prior, f"bad_scan:{e.reason}"), None, e.reason
@@ -70,14 +78,15 @@ class PerceptionCore:
         self._window.append(band)
         stacked = np.vstack(list(self._window))
         current = np.zeros(len(stacked), dtype=bool)
-        current[len(stacked) - len(band):] = True
+        current[len(stacked) - len(band) :] = True
         det = detect_in_band(stacked, current, sensor_xy, self.cfg.detection, self.map.walls.segments(), self.rng)
         det.ground_found = found
         self.map.update(det.circles, det.walls, sensor_xy, det.band_points)
         return det
 
-    def process(self, points, time_offsets, sensor_in_base, frame_period: float,
-                prior: BasePrior | None = None) -> FrameResult:
+    def process(
+        self, points, time_offsets, sensor_in_base, frame_period: float, prior: BasePrior | None = None
+    ) -> FrameResult:
         """One LiDAR frame (LidarScan arrays) and the base_state at its end -> odometry and obstacles."""
         est, scan, bad = self.odometry_step(points, time_offsets, sensor_in_base, frame_period, prior)
         det = None

@@ -30,9 +30,16 @@ def _fit_line(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return m, vt[0]
 
 
-def extract_wall_runs(p2: np.ndarray, inlier_distance: float, min_inliers: int, min_length: float,
-                      max_gap: float, max_lines: int, iterations: int,
-                      rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def extract_wall_runs(
+    p2: np.ndarray,
+    inlier_distance: float,
+    min_inliers: int,
+    min_length: float,
+    max_gap: float,
+    max_lines: int,
+    iterations: int,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray]:
     """Find long straight runs of points (walls) by sequential RANSAC on 2D points.
 
     Returns segments (K, 4) and a boolean mask of the points that belong to them. A line's

@@ -3,17 +3,51 @@
 from .adaptation import is_commanding, pgd_cost, pgd_gradient, pgd_update, project_theta
 from .blending import blend, guard_command, saturate
 from .config import MODES, PlannerConfig, PlannerConfigError, blend_weight
-from .models import (BoltzmannOperator, boltzmann_log_density, human_action_residual, human_residual_jacobians,
-                     human_value, predicted_human_action, unicycle_step, wrap_angle)
+from .models import (
+    BoltzmannOperator,
+    boltzmann_log_density,
+    human_action_residual,
+    human_residual_jacobians,
+    human_value,
+    predicted_human_action,
+    unicycle_step,
+    wrap_angle,
+)
 from .nmpc import NlpLayout, NmpcProblem, build_nmpc, pack_obstacles, reference_trajectory
 from .planner import PlanStep, SharedAutonomyPlanner, shift_solution
 from .solvers import IpoptSolver, RtiSolver, SolveResult, constraint_violation
 
 __all__ = [
-    "BoltzmannOperator", "IpoptSolver", "MODES", "NlpLayout", "NmpcProblem", "PlanStep", "PlannerConfig",
-    "PlannerConfigError", "RtiSolver", "SharedAutonomyPlanner", "SolveResult", "blend", "blend_weight",
-    "boltzmann_log_density", "build_nmpc", "constraint_violation", "guard_command", "human_action_residual",
-    "human_residual_jacobians", "human_value", "is_commanding", "pack_obstacles", "pgd_cost", "pgd_gradient",
-    "pgd_update", "predicted_human_action", "project_theta", "reference_trajectory", "saturate",
-    "shift_solution", "unicycle_step", "wrap_angle",
+    "BoltzmannOperator",
+    "IpoptSolver",
+    "MODES",
+    "NlpLayout",
+    "NmpcProblem",
+    "PlanStep",
+    "PlannerConfig",
+    "PlannerConfigError",
+    "RtiSolver",
+    "SharedAutonomyPlanner",
+    "SolveResult",
+    "blend",
+    "blend_weight",
+    "boltzmann_log_density",
+    "build_nmpc",
+    "constraint_violation",
+    "guard_command",
+    "human_action_residual",
+    "human_residual_jacobians",
+    "human_value",
+    "is_commanding",
+    "pack_obstacles",
+    "pgd_cost",
+    "pgd_gradient",
+    "pgd_update",
+    "predicted_human_action",
+    "project_theta",
+    "reference_trajectory",
+    "saturate",
+    "shift_solution",
+    "unicycle_step",
+    "wrap_angle",
 ]

@@ -41,8 +41,9 @@ def project_theta(eta, theta_min, theta_max) -> np.ndarray:
     return np.clip(np.asarray(eta, float), theta_min, theta_max)
 
 
-def pgd_update(x, u_pred, u_meas, theta, goal, obstacles, ts: float, gain, mu: float,
-               theta_min, theta_max) -> AdaptationStep:
+def pgd_update(
+    x, u_pred, u_meas, theta, goal, obstacles, ts: float, gain, mu: float, theta_min, theta_max
+) -> AdaptationStep:
     """eta(t+1) = theta-hat - mu dJ/dtheta-hat; theta-hat(t+1) = Pi_Theta(eta), eq. (19)."""
     grad, du = pgd_gradient(x, u_pred, u_meas, theta, goal, obstacles, ts, gain)
     eta = np.asarray(theta, float) - mu * grad

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal
 
 __all__ = ["PlannerConfig", "PlannerConfigError", "MODES", "blend_weight"]
@@ -68,7 +68,9 @@ class PlannerConfig:
 
     def __post_init__(self) -> None:
         _check(self.ts > 0, "ts", "must be positive", self.ts)
-        _check(isinstance(self.horizon, int) and self.horizon >= 1, "horizon", "must be a positive integer", self.horizon)
+        _check(
+            isinstance(self.horizon, int) and self.horizon >= 1, "horizon", "must be a positive integer", self.horizon
+        )
         _check(self.mode in MODES, "mode", f"must be one of {', '.join(MODES)}", self.mode)
         _check(0.0 <= self.lambda_ <= 1.0, "lambda_", "must lie in [0, 1]", self.lambda_)
         for name in ("q_r", "p_r", "r_r", "r_h", "adapt_gain"):
@@ -80,18 +82,33 @@ class PlannerConfig:
         _check(self.d_th > 0, "d_th", "must be positive", self.d_th)
         _check(len(self.theta0) == 4, "theta0", "needs 4 entries", self.theta0)
         _check(all(lo > 0 for lo in self.theta_min), "theta_min", "lower bounds must be positive", self.theta_min)
-        _check(all(lo < hi for lo, hi in zip(self.theta_min, self.theta_max)), "theta_max", "must exceed theta_min", self.theta_max)
-        _check(all(lo <= t <= hi for t, lo, hi in zip(self.theta0, self.theta_min, self.theta_max)),
-               "theta0", "must lie inside [theta_min, theta_max]", self.theta0)
+        _check(
+            all(lo < hi for lo, hi in zip(self.theta_min, self.theta_max)),
+            "theta_max",
+            "must exceed theta_min",
+            self.theta_max,
+        )
+        _check(
+            all(lo <= t <= hi for t, lo, hi in zip(self.theta0, self.theta_min, self.theta_max)),
+            "theta0",
+            "must lie inside [theta_min, theta_max]",
+            self.theta0,
+        )
         _check(self.mu > 0, "mu", "must be positive", self.mu)
-        _check(self.v_max > 0 and self.omega_max > 0, "v_max/omega_max", "must be positive", (self.v_max, self.omega_max))
+        _check(
+            self.v_max > 0 and self.omega_max > 0, "v_max/omega_max", "must be positive", (self.v_max, self.omega_max)
+        )
         _check(self.solver in ("rti", "rti_hpipm", "ipopt"), "solver", "must be rti, rti_hpipm or ipopt", self.solver)
         _check(self.sqp_iters >= 1, "sqp_iters", "must be >= 1", self.sqp_iters)
         _check(self.max_obstacles >= 1, "max_obstacles", "must be >= 1", self.max_obstacles)
         _check(self.v_ref > 0, "v_ref", "must be positive", self.v_ref)
         _check(self.reference in ("path", "goal"), "reference", "must be path or goal", self.reference)
-        _check(self.robot_radius >= 0 and self.hard_margin >= 0 and self.plan_margin >= 0,
-               "robot_radius/hard_margin/plan_margin", "must be >= 0", (self.robot_radius, self.hard_margin, self.plan_margin))
+        _check(
+            self.robot_radius >= 0 and self.hard_margin >= 0 and self.plan_margin >= 0,
+            "robot_radius/hard_margin/plan_margin",
+            "must be >= 0",
+            (self.robot_radius, self.hard_margin, self.plan_margin),
+        )
 
     @property
     def blend(self) -> float:

@@ -67,8 +67,9 @@ def human_value(x, u, theta, goal, obstacles, ts: float, d_th: float) -> float:
     ex, ey, ea = xn[0] - goal[0], xn[1] - goal[1], float(wrap_angle(xn[2] - goal[2]))
     o = _centres(obstacles)
     d2 = np.sum((xn[:2] - o) ** 2, axis=1)
-    return float(t1xy * (ex * ex + ey * ey) + t1a * ea * ea + t2 * (u[0] ** 2 + u[1] ** 2)
-                 - t3 * np.sum(np.log(d2 / d_th**2)))
+    return float(
+        t1xy * (ex * ex + ey * ey) + t1a * ea * ea + t2 * (u[0] ** 2 + u[1] ** 2) - t3 * np.sum(np.log(d2 / d_th**2))
+    )
 
 
 def human_action_residual(x, u, theta, goal, obstacles, ts: float) -> np.ndarray:
@@ -99,10 +100,12 @@ def human_residual_jacobians(x, u, theta, goal, obstacles, ts: float) -> tuple[n
     dv = t1xy * ts**2 + t2 - t3 * ts**2 * np.sum(1.0 / d2 - 2.0 * ed**2 / d2**2)
     dw = t1a * ts**2 + t2
     j_u = np.array([[dv, 0.0], [0.0, dw]])
-    j_th = np.array([
-        [ts * (c * (xn[0] - goal[0]) + s * (xn[1] - goal[1])), 0.0, u[0], -np.sum(ts * ed / d2)],
-        [0.0, ts * float(wrap_angle(xn[2] - goal[2])), u[1], 0.0],
-    ])
+    j_th = np.array(
+        [
+            [ts * (c * (xn[0] - goal[0]) + s * (xn[1] - goal[1])), 0.0, u[0], -np.sum(ts * ed / d2)],
+            [0.0, ts * float(wrap_angle(xn[2] - goal[2])), u[1], 0.0],
+        ]
+    )
     return j_u, j_th
 
 
@@ -120,8 +123,19 @@ def predicted_human_action(x, theta, goal, obstacles, ts: float, u0=None, iters:
     return u
 
 
-def boltzmann_log_density(u, x, theta, goal, obstacles, beta: float, ts: float, d_th: float,
-                          v_max: float = 0.4, omega_max: float = 0.8, n_grid: int = 2001) -> float:
+def boltzmann_log_density(
+    u,
+    x,
+    theta,
+    goal,
+    obstacles,
+    beta: float,
+    ts: float,
+    d_th: float,
+    v_max: float = 0.4,
+    omega_max: float = 0.8,
+    n_grid: int = 2001,
+) -> float:
     """log P(u^H | x, theta) of eq. (4) on the action box [-v_max, v_max] x [-omega_max, omega_max].
 
     Z(x, theta) is the integral over the box; (5) is separable in (v, omega) for the
@@ -207,12 +221,14 @@ class BoltzmannOperator:
 
     def act(self, x, goal, obstacles) -> tuple[float, float]:
         """One sample (v [m/s], omega [rad/s]) of eq. (4) at state x."""
-        qv, qw, vg, wg = _separable_values(x, self.theta, goal, obstacles, self.ts, self.d_th,
-                                           self.v_max, self.omega_max, self.n_grid)
+        qv, qw, vg, wg = _separable_values(
+            x, self.theta, goal, obstacles, self.ts, self.d_th, self.v_max, self.omega_max, self.n_grid
+        )
         return _sample_1d(-self.beta * qv, vg, self.rng), _sample_1d(-self.beta * qw, wg, self.rng)
 
     def mode_action(self, x, goal, obstacles) -> tuple[float, float]:
         """arg max of (4) over the box grid, i.e. arg min Q (the noiseless operator)."""
-        qv, qw, vg, wg = _separable_values(x, self.theta, goal, obstacles, self.ts, self.d_th,
-                                           self.v_max, self.omega_max, self.n_grid)
+        qv, qw, vg, wg = _separable_values(
+            x, self.theta, goal, obstacles, self.ts, self.d_th, self.v_max, self.omega_max, self.n_grid
+        )
         return float(vg[np.argmin(qv)]), float(wg[np.argmin(qw)])

@@ -33,7 +33,16 @@ import numpy as np
 from .config import PlannerConfig
 from .models import wrap_angle
 
-__all__ = ["NX", "NU", "NlpLayout", "NmpcProblem", "build_nmpc", "stage_expressions", "reference_trajectory", "pack_obstacles"]
+__all__ = [
+    "NX",
+    "NU",
+    "NlpLayout",
+    "NmpcProblem",
+    "build_nmpc",
+    "stage_expressions",
+    "reference_trajectory",
+    "pack_obstacles",
+]
 
 NX = 3
 NU = 5  # u^R (2), u^H (2), delta (1)
@@ -93,8 +102,11 @@ class NlpLayout:
     def g_rows(self, k: int) -> dict[str, slice]:
         """Rows of stage k in g: gap, phi, cbf, hard."""
         s = k * (NX + self.n_lincon)
-        rows = {"gap": slice(s, s + NX), "phi": slice(s + NX, s + NX + 2),
-                "cbf": slice(s + NX + 2, s + NX + 2 + self.n_obs)}
+        rows = {
+            "gap": slice(s, s + NX),
+            "phi": slice(s + NX, s + NX + 2),
+            "cbf": slice(s + NX + 2, s + NX + 2 + self.n_obs),
+        }
         if self.hard:
             rows["hard"] = slice(s + NX + 2 + self.n_obs, s + NX + 2 + 2 * self.n_obs)
         return rows
@@ -114,8 +126,17 @@ class NmpcProblem:
 
     def pack_params(self, x0, theta, goal, lam: float, obstacles, xref) -> np.ndarray:
         obs, active = pack_obstacles(obstacles, self.layout.n_obs)
-        return np.concatenate([np.asarray(x0, float), np.asarray(theta, float), np.asarray(goal, float),
-                               [float(lam)], obs.ravel(), active, np.asarray(xref, float).ravel()])
+        return np.concatenate(
+            [
+                np.asarray(x0, float),
+                np.asarray(theta, float),
+                np.asarray(goal, float),
+                [float(lam)],
+                obs.ravel(),
+                active,
+                np.asarray(xref, float).ravel(),
+            ]
+        )
 
     def bounds(self, x0, active: np.ndarray, lam: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(lbw, ubw, lbg, ubg): x_0 = x(t), u^R in U^R, equalities, CBF rows of live obstacles.
@@ -129,8 +150,8 @@ class NmpcProblem:
         lo = np.array([-cfg.v_max, -cfg.omega_max])
         for k in range(L.N):
             s = L.u_index(k).start
-            lbw[s:s + 2] = lo
-            ubw[s:s + 2] = -lo
+            lbw[s : s + 2] = lo
+            ubw[s : s + 2] = -lo
         lbg = np.zeros(L.n_g)
         ubg = np.zeros(L.n_g)
         ineq_lb = np.where(np.asarray(active) > 0.5, 0.0, -np.inf)
@@ -171,8 +192,8 @@ def stage_expressions(cfg: PlannerConfig, xk, uk, pc, xref_k):
     """
     n_obs = cfg.max_obstacles
     theta, goal, lam = pc[0:4], pc[4:7], pc[7]
-    o = ca.reshape(pc[8:8 + 3 * n_obs], 3, n_obs).T
-    active = pc[8 + 3 * n_obs:8 + 4 * n_obs]
+    o = ca.reshape(pc[8 : 8 + 3 * n_obs], 3, n_obs).T
+    active = pc[8 + 3 * n_obs : 8 + 4 * n_obs]
     t1xy, t1a, t2, t3 = theta[0], theta[1], theta[2], theta[3]
     ts = cfg.ts
     ur, uh, dk = uk[0:2], uk[2:4], uk[4]
@@ -202,8 +223,8 @@ def build_nmpc(cfg: PlannerConfig) -> NmpcProblem:
     L = NlpLayout(N, n_obs, cfg.hard_barrier)
     w = ca.SX.sym("w", L.n_w)
     p = ca.SX.sym("p", L.n_p)
-    pc = p[3:11 + 4 * n_obs]
-    xref = ca.reshape(p[11 + 4 * n_obs:], NX, N + 1)
+    pc = p[3 : 11 + 4 * n_obs]
+    xref = ca.reshape(p[11 + 4 * n_obs :], NX, N + 1)
     sq = lambda v: [math.sqrt(q) for q in v]  # noqa: E731
     sq_q, sq_p, sq_r, sq_h = sq(cfg.q_r), sq(cfg.p_r), sq(cfg.r_r), sq(cfg.r_h)
     res, g = [], []

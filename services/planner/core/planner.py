@@ -5,15 +5,15 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from .adaptation import is_commanding, pgd_update
 from .blending import blend, guard_command
 from .config import PlannerConfig, blend_weight
-from .models import predicted_human_action, unicycle_step, wrap_angle
-from .nmpc import NX, build_nmpc, pack_obstacles, reference_trajectory
+from .models import predicted_human_action, unicycle_step
+from .nmpc import build_nmpc, pack_obstacles, reference_trajectory
 from .rti_native import NativeRtiSolver
 from .solvers import IpoptSolver, RtiSolver, SolveResult
 
@@ -118,8 +118,9 @@ class SharedAutonomyPlanner:
                 w[self.L.x_index(k).start + 2] += turns
         return w
 
-    def solve(self, x0, goal, obstacles, lam: float, w0=None, iters=None,
-              hard: bool = True) -> tuple[SolveResult, np.ndarray, tuple]:
+    def solve(
+        self, x0, goal, obstacles, lam: float, w0=None, iters=None, hard: bool = True
+    ) -> tuple[SolveResult, np.ndarray, tuple]:
         """One solve of (13) at x(t) with the current theta-hat; returns (result, p, bounds)."""
         x0 = np.asarray(x0, float)
         obs = np.asarray(obstacles, float).reshape(-1, 3) if np.size(obstacles) else np.zeros((0, 3))
@@ -170,8 +171,9 @@ class SharedAutonomyPlanner:
             w0 = self.w_iter if self.w_iter is not None else None
             if w0 is not None:
                 w0 = self._rewrap(shift_solution(self.L, w0), x)
-            res, p, bounds = self.solve(x, goal, obs, lam, w0=w0, iters=max(cfg.sqp_iters, 2) if w0 is not None else None,
-                                        hard=False)
+            res, p, bounds = self.solve(
+                x, goal, obs, lam, w0=w0, iters=max(cfg.sqp_iters, 2) if w0 is not None else None, hard=False
+            )
             self.hard_dropped = res.success
             self.hard_dropped_count += int(res.success)
         ok = res.success and np.isfinite(res.w).all() and res.violation <= cfg.max_violation
@@ -198,8 +200,19 @@ class SharedAutonomyPlanner:
         adapting = False
         cost = float("nan")
         if ok and is_commanding(u_h_meas, deadman, cfg.adapt_threshold):
-            st = pgd_update(x, u_h_pred, u_h_meas, self.theta, goal, obs[:, :2], cfg.ts, cfg.adapt_gain,
-                            cfg.mu, cfg.theta_min, cfg.theta_max)
+            st = pgd_update(
+                x,
+                u_h_pred,
+                u_h_meas,
+                self.theta,
+                goal,
+                obs[:, :2],
+                cfg.ts,
+                cfg.adapt_gain,
+                cfg.mu,
+                cfg.theta_min,
+                cfg.theta_max,
+            )
             if np.all(np.isfinite(st.theta)):
                 self.theta, adapting, cost = st.theta, True, st.cost
         u_h_used = u_h_meas if deadman else np.zeros(2)
@@ -214,9 +227,25 @@ class SharedAutonomyPlanner:
             if guarded and requested == "shared" and cfg.takeover_s > 0:
                 self.takeover_left = int(round(cfg.takeover_s / cfg.ts))
         dist = np.hypot(x[0] - obs[:, 0], x[1] - obs[:, 1]) if len(obs) else np.array([np.inf])
-        return PlanStep(u=u, u_r=u_r, u_h_pred=u_h_pred, u_h_meas=u_h_meas, theta_hat=self.theta.copy(),
-                        lam=lam, mode=mode, ok=ok, stop=stop, status=res.status, iterations=res.iterations,
-                        solve_ms=res.solve_ms, violation=res.violation, max_slack=max_slack,
-                        min_barrier=float(np.min(dist) - cfg.d_th) if len(obs) else float("inf"),
-                        predicted_path=path, adapting=adapting, guarded=guarded,
-                        failed_solves=self.failed_solves, pgd_cost=cost)
+        return PlanStep(
+            u=u,
+            u_r=u_r,
+            u_h_pred=u_h_pred,
+            u_h_meas=u_h_meas,
+            theta_hat=self.theta.copy(),
+            lam=lam,
+            mode=mode,
+            ok=ok,
+            stop=stop,
+            status=res.status,
+            iterations=res.iterations,
+            solve_ms=res.solve_ms,
+            violation=res.violation,
+            max_slack=max_slack,
+            min_barrier=float(np.min(dist) - cfg.d_th) if len(obs) else float("inf"),
+            predicted_path=path,
+            adapting=adapting,
+            guarded=guarded,
+            failed_solves=self.failed_solves,
+            pgd_cost=cost,
+        )

@@ -19,7 +19,7 @@ import casadi as ca
 import numpy as np
 
 from .config import PlannerConfig
-from .nmpc import NX, NU, NmpcProblem, pack_obstacles, stage_expressions
+from .nmpc import NU, NX, NmpcProblem, stage_expressions
 from .solvers import CACHE_DIR, SolveResult, constraint_violation
 
 __all__ = ["NativeRtiSolver"]
@@ -53,8 +53,7 @@ def _build_library(cfg: PlannerConfig) -> tuple[ctypes.CDLL, int, int]:
         f.unlink()
     tmpdir.rmdir()
     sz_iw, sz_w = fun.sz_iw(), fun.sz_w()
-    header = (f"#define STAGE_FUN planner_stage\n#define NIN {nin}\n#define STAGE_IW {sz_iw}\n"
-              f"#define STAGE_W {sz_w}\n")
+    header = f"#define STAGE_FUN planner_stage\n#define NIN {nin}\n#define STAGE_IW {sz_iw}\n#define STAGE_W {sz_w}\n"
     text = gen + "\n" + header + _KERNEL.read_text()
     digest = hashlib.sha1(text.encode()).hexdigest()[:16]
     so = CACHE_DIR / f"planner_rti_{digest}.so"
@@ -62,25 +61,72 @@ def _build_library(cfg: PlannerConfig) -> tuple[ctypes.CDLL, int, int]:
         c_path = CACHE_DIR / f"planner_rti_{digest}.c"
         c_path.write_text(text)
         tmp = CACHE_DIR / f"planner_rti_{digest}.{os.getpid()}.tmp"
-        subprocess.run(["gcc", "-O3", "-march=native", "-ffp-contract=fast", "-shared", "-fPIC", "-o", str(tmp), str(c_path), "-lm"], check=True)
+        subprocess.run(
+            [
+                "gcc",
+                "-O3",
+                "-march=native",
+                "-ffp-contract=fast",
+                "-shared",
+                "-fPIC",
+                "-o",
+                str(tmp),
+                str(c_path),
+                "-lm",
+            ],
+            check=True,
+        )
         os.replace(tmp, so)
     lib = ctypes.CDLL(str(so))
     lib.rti_iterate.restype = ctypes.c_int
-    lib.rti_iterate.argtypes = [ctypes.c_int, ctypes.c_int, _dp, _dp, _dp, _dp, _ip, _dp, ctypes.c_int,
-                                ctypes.c_int, ctypes.c_double, ctypes.c_double, _dp]
+    lib.rti_iterate.argtypes = [
+        ctypes.c_int,
+        ctypes.c_int,
+        _dp,
+        _dp,
+        _dp,
+        _dp,
+        _ip,
+        _dp,
+        ctypes.c_int,
+        ctypes.c_int,
+        ctypes.c_double,
+        ctypes.c_double,
+        _dp,
+    ]
     return lib, nin, npc
 
 
 class NativeRtiSolver:
     """Gauss-Newton SQP on the exact NLP (13), QPs by a structured interior point in C."""
 
-    def __init__(self, prob: NmpcProblem, qp_max_iter: int = 40, qp_tol: float = 1e-8, prox: float = 0.0, prox_u: float | None = None):
+    def __init__(
+        self,
+        prob: NmpcProblem,
+        qp_max_iter: int = 40,
+        qp_tol: float = 1e-8,
+        prox: float = 0.0,
+        prox_u: float | None = None,
+    ):
         self.prob = prob
         self.L = prob.layout
         cfg = prob.cfg
         self.cfg = cfg
         self.lib, self.nin, self.npc = _build_library(cfg)
-        self.weights = np.array([*cfg.q_r, *cfg.p_r, *cfg.r_r, *cfg.r_h, cfg.w, cfg.v_max, cfg.omega_max, prox, prox if prox_u is None else prox_u], float)
+        self.weights = np.array(
+            [
+                *cfg.q_r,
+                *cfg.p_r,
+                *cfg.r_r,
+                *cfg.r_h,
+                cfg.w,
+                cfg.v_max,
+                cfg.omega_max,
+                prox,
+                prox if prox_u is None else prox_u,
+            ],
+            float,
+        )
         self.qp_max_iter, self.qp_tol = qp_max_iter, qp_tol
         self.g_fun = ca.Function("g", [prob.w, prob.p], [prob.g])
         self.info = np.zeros(4)
@@ -88,8 +134,9 @@ class NativeRtiSolver:
         self.retries = 0
         self.last_violation = 0.0
 
-    def iterate(self, w, p, lbw, ubw, lbg, ubg, iters: int = 1, tol: float = 0.0, check: bool = False,
-                hard: bool = True) -> SolveResult:
+    def iterate(
+        self, w, p, lbw, ubw, lbg, ubg, iters: int = 1, tol: float = 0.0, check: bool = False, hard: bool = True
+    ) -> SolveResult:
         """``iters`` GN-SQP steps from ``w`` at parameters ``p`` (bounds as built by NmpcProblem.bounds).
 
         The bounds are implied by p (x_0 = x(t), U^R, live obstacle rows); ``check`` re-evaluates
@@ -99,10 +146,10 @@ class NativeRtiSolver:
         t0 = time.perf_counter()
         w = np.array(w, dtype=float)
         p = np.ascontiguousarray(p, dtype=float)
-        pc = np.ascontiguousarray(p[3:11 + 4 * n])
-        xref = np.ascontiguousarray(p[11 + 4 * n:])
+        pc = np.ascontiguousarray(p[3 : 11 + 4 * n])
+        xref = np.ascontiguousarray(p[11 + 4 * n :])
         x0 = np.ascontiguousarray(p[0:3])
-        active = pc[8 + 3 * n:8 + 4 * n] > 0.5
+        active = pc[8 + 3 * n : 8 + 4 * n] > 0.5
         rows = [active] + ([active & (p[10] > 0) & hard] if L.hard else [])
         rows = np.concatenate(rows).astype(np.int32)
         w_start = w.copy()
@@ -110,13 +157,24 @@ class NativeRtiSolver:
         for attempt in range(self.max_retries + 1):
             # Levenberg-Marquardt safeguard: a step that blows the violation up is redone with a
             # 10x stronger proximal term (fixed points, i.e. the KKT points of (13), are unchanged)
-            self.weights[13:15] = base * (10.0 ** attempt)
+            self.weights[13:15] = base * (10.0**attempt)
             if attempt:
                 w[:] = w_start
-            rc = self.lib.rti_iterate(L.N, self.npc, pc.ctypes.data_as(_dp), xref.ctypes.data_as(_dp),
-                                      x0.ctypes.data_as(_dp), self.weights.ctypes.data_as(_dp),
-                                      rows.ctypes.data_as(_ip), w.ctypes.data_as(_dp), int(iters),
-                                      self.qp_max_iter, self.qp_tol, float(tol), self.info.ctypes.data_as(_dp))
+            rc = self.lib.rti_iterate(
+                L.N,
+                self.npc,
+                pc.ctypes.data_as(_dp),
+                xref.ctypes.data_as(_dp),
+                x0.ctypes.data_as(_dp),
+                self.weights.ctypes.data_as(_dp),
+                rows.ctypes.data_as(_ip),
+                w.ctypes.data_as(_dp),
+                int(iters),
+                self.qp_max_iter,
+                self.qp_tol,
+                float(tol),
+                self.info.ctypes.data_as(_dp),
+            )
             if rc == 0 and self.info[1] <= max(4.0 * self.last_violation, 1e-2):
                 break
         self.weights[13:15] = base
@@ -128,5 +186,6 @@ class NativeRtiSolver:
         if check:
             viol = constraint_violation(np.asarray(self.g_fun(w, p)).ravel(), lbg, ubg)
         status = "ok" if ok else ("qp_failed" if rc == 1 else f"error_{rc}")
-        return SolveResult(w, np.zeros(0), status, ok, int(min(iters, max(1, iters))), solve_ms, viol,
-                           float(self.info[2]))
+        return SolveResult(
+            w, np.zeros(0), status, ok, int(min(iters, max(1, iters))), solve_ms, viol, float(self.info[2])
+        )

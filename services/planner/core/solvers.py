@@ -19,13 +19,13 @@ import hashlib
 import os
 import subprocess
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-from .nmpc import NX, NU, NmpcProblem
+from .nmpc import NU, NX, NmpcProblem
 
 __all__ = ["SolveResult", "RtiSolver", "IpoptSolver", "constraint_violation", "CACHE_DIR"]
 
@@ -94,9 +94,23 @@ class RtiSolver:
         nx = [NX] * (L.N + 1)
         nu = [NU] * L.N + [0]
         ng = [L.n_lincon] * L.N + [0]
-        opts = {"N": L.N, "nx": nx, "nu": nu, "ng": ng, "error_on_fail": False, "print_problem": False,
-                "hpipm": {"mode": "robust", "iter_max": 100, "res_g_max": 1e-7, "res_b_max": 1e-8,
-                          "res_d_max": 1e-8, "res_m_max": 1e-7, "warm_start": 0}}
+        opts = {
+            "N": L.N,
+            "nx": nx,
+            "nu": nu,
+            "ng": ng,
+            "error_on_fail": False,
+            "print_problem": False,
+            "hpipm": {
+                "mode": "robust",
+                "iter_max": 100,
+                "res_g_max": 1e-7,
+                "res_b_max": 1e-8,
+                "res_d_max": 1e-8,
+                "res_m_max": 1e-7,
+                "warm_start": 0,
+            },
+        }
         if hpipm_opts:
             opts["hpipm"].update(hpipm_opts)
         Hsp = ca.DM(self.H).sparsity()
@@ -104,8 +118,9 @@ class RtiSolver:
         self.H_dm = ca.DM(self.H)
         self.last_iterations = 0
 
-    def iterate(self, w: np.ndarray, p: np.ndarray, lbw, ubw, lbg, ubg, iters: int = 1,
-                tol: float = 0.0) -> SolveResult:
+    def iterate(
+        self, w: np.ndarray, p: np.ndarray, lbw, ubw, lbg, ubg, iters: int = 1, tol: float = 0.0
+    ) -> SolveResult:
         """``iters`` full Gauss-Newton SQP steps from ``w`` (stop early if the step < tol)."""
         t0 = time.perf_counter()
         w = np.array(w, dtype=float)
@@ -137,11 +152,23 @@ class IpoptSolver:
     def __init__(self, prob: NmpcProblem, max_iter: int = 10, tol: float = 1e-8, print_level: int = 0):
         self.prob = prob
         nlp = {"x": prob.w, "p": prob.p, "f": prob.f, "g": prob.g}
-        opts = {"ipopt.max_iter": max_iter, "ipopt.print_level": print_level, "print_time": False,
-                "ipopt.tol": tol, "ipopt.sb": "yes", "error_on_fail": False}
+        opts = {
+            "ipopt.max_iter": max_iter,
+            "ipopt.print_level": print_level,
+            "print_time": False,
+            "ipopt.tol": tol,
+            "ipopt.sb": "yes",
+            "error_on_fail": False,
+        }
         if max_iter <= 20:
-            opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-3,
-                         "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6})
+            opts.update(
+                {
+                    "ipopt.warm_start_init_point": "yes",
+                    "ipopt.mu_init": 1e-3,
+                    "ipopt.warm_start_bound_push": 1e-6,
+                    "ipopt.warm_start_mult_bound_push": 1e-6,
+                }
+            )
         self.solver = ca.nlpsol("planner_ipopt", "ipopt", nlp, opts)
         self.g_fun = ca.Function("g", [prob.w, prob.p], [prob.g])
 
@@ -155,5 +182,12 @@ class IpoptSolver:
         st = self.solver.stats()
         w = np.asarray(sol["x"]).ravel()
         g = np.asarray(self.g_fun(w, p)).ravel()
-        return SolveResult(w, np.asarray(sol["lam_g"]).ravel(), st["return_status"], bool(st["success"]),
-                           int(st["iter_count"]), solve_ms, constraint_violation(g, lbg, ubg))
+        return SolveResult(
+            w,
+            np.asarray(sol["lam_g"]).ravel(),
+            st["return_status"],
+            bool(st["success"]),
+            int(st["iter_count"]),
+            solve_ms,
+            constraint_violation(g, lbg, ubg),
+        )

@@ -65,8 +65,14 @@ class PlannerSupervisor:
 
     def __post_init__(self) -> None:
         self.planner = SharedAutonomyPlanner(self.planner_cfg)
-        self.counts = {"stale_odometry": 0, "no_goal": 0, "estop": 0, "teleop_fallback": 0,
-                       "stale_obstacles": 0, "odometry_jump": 0}
+        self.counts = {
+            "stale_odometry": 0,
+            "no_goal": 0,
+            "estop": 0,
+            "teleop_fallback": 0,
+            "stale_obstacles": 0,
+            "odometry_jump": 0,
+        }
         self._last_obstacles: np.ndarray | None = None
         self._pred: np.ndarray | None = None  # pose predicted for the next release
 
@@ -116,5 +122,11 @@ class PlannerSupervisor:
             u_h, deadman, mode = (0.0, 0.0), False, "autonomy"
         st = self.planner.step(pose, np.array(inp.goal, float), obs, u_h, deadman, mode=mode)
         self._pred = unicycle_step(pose, st.u, self.planner_cfg.ts)
-        return Decision(float(st.u[0]), float(st.u[1]), bool(st.stop), "fallback" if st.stop else st.mode,
-                        "failed_solves" if st.stop else ("" if teleop_ok else "teleop_fallback"), st)
+        return Decision(
+            float(st.u[0]),
+            float(st.u[1]),
+            bool(st.stop),
+            "fallback" if st.stop else st.mode,
+            "failed_solves" if st.stop else ("" if teleop_ok else "teleop_fallback"),
+            st,
+        )

@@ -42,8 +42,11 @@ def wall_circles(p, segments, radius: float = 50.0, max_range: float = 2.5, max_
     q = a + t[:, None] * ab  # nearest point of each segment
     dq = q - p
     dist = np.hypot(dq[:, 0], dq[:, 1])
-    n = np.where(dist[:, None] > 1e-9, dq / np.maximum(dist, 1e-9)[:, None],
-                 np.column_stack([ab[:, 1], -ab[:, 0]]) / np.sqrt(L2)[:, None])
+    n = np.where(
+        dist[:, None] > 1e-9,
+        dq / np.maximum(dist, 1e-9)[:, None],
+        np.column_stack([ab[:, 1], -ab[:, 0]]) / np.sqrt(L2)[:, None],
+    )
     order = [i for i in np.argsort(dist) if dist[i] <= max_range][:max_n]
     return np.array([[*(q[i] + radius * n[i]), radius] for i in order]).reshape(-1, 3)
 

@@ -12,8 +12,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import threading
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 import shared_msgs
 from shared_msgs.codec import DecodeError
@@ -35,8 +35,14 @@ def schema_of(cls: type) -> bytes:
             d["dtype"] = md["dtype"].str
             d["shape"] = list(md["shape"])
         fields.append(d)
-    return json.dumps({"type": cls._wire_name, "schema_version": shared_msgs.SCHEMA_VERSION,
-                       "header": ["type", "schema", "stamp_ns", "seq", "source"], "fields": fields}).encode()
+    return json.dumps(
+        {
+            "type": cls._wire_name,
+            "schema_version": shared_msgs.SCHEMA_VERSION,
+            "header": ["type", "schema", "stamp_ns", "seq", "source"],
+            "fields": fields,
+        }
+    ).encode()
 
 
 class McapRecorder:
@@ -77,8 +83,9 @@ class McapRecorder:
             cid = self._w.register_channel(topic=key, message_encoding="msgpack", schema_id=sid)
             self._channels[key] = cid
         stamp = max(0, msg.header.stamp_ns)
-        self._w.add_message(channel_id=cid, log_time=stamp, publish_time=stamp, data=payload,
-                            sequence=msg.header.seq & 0xFFFFFFFF)
+        self._w.add_message(
+            channel_id=cid, log_time=stamp, publish_time=stamp, data=payload, sequence=msg.header.seq & 0xFFFFFFFF
+        )
         self.count += 1
         self.per_topic[key] = self.per_topic.get(key, 0) + 1
         return True

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -53,22 +51,44 @@ def collect(mcap_path: str | Path) -> dict:
             health[m.service] = m
     arr = lambda x, n: np.asarray(x, float).reshape(-1, n)  # noqa: E731
     return {
-        "truth_t": np.asarray(truth_t), "pos": arr(pos, 2), "yaw": np.asarray(yaw), "dmin": np.asarray(dmin),
-        "contacts": np.asarray(contacts, int), "wall_contacts": np.asarray(wall_c, int), "fell": np.asarray(fell, bool),
-        "status_t": np.asarray(st_t), "theta": arr(theta, 4), "uh_pred": arr(uh_pred, 2), "uh_meas": arr(uh_meas, 2),
-        "u_r": arr(u_r, 2), "u": arr(u, 2), "solve_ms": np.asarray(solve), "slack": np.asarray(slack),
-        "failed_solves": failed, "health": health, "teleop_t": np.asarray(tele_t), "teleop": tele,
+        "truth_t": np.asarray(truth_t),
+        "pos": arr(pos, 2),
+        "yaw": np.asarray(yaw),
+        "dmin": np.asarray(dmin),
+        "contacts": np.asarray(contacts, int),
+        "wall_contacts": np.asarray(wall_c, int),
+        "fell": np.asarray(fell, bool),
+        "status_t": np.asarray(st_t),
+        "theta": arr(theta, 4),
+        "uh_pred": arr(uh_pred, 2),
+        "uh_meas": arr(uh_meas, 2),
+        "u_r": arr(u_r, 2),
+        "u": arr(u, 2),
+        "solve_ms": np.asarray(solve),
+        "slack": np.asarray(slack),
+        "failed_solves": failed,
+        "health": health,
+        "teleop_t": np.asarray(tele_t),
+        "teleop": tele,
         "ended_by": ended_by,
     }
 
 
-def summarize(mcap_path: str | Path, goal: tuple[float, float, float], tolerance: float = 0.25,
-              obstacle_radius_plus: float = 0.2, obstacles=None, room=None) -> dict:
+def summarize(
+    mcap_path: str | Path,
+    goal: tuple[float, float, float],
+    tolerance: float = 0.25,
+    obstacle_radius_plus: float = 0.2,
+    obstacles=None,
+    room=None,
+) -> dict:
     """reached, time_to_goal_s, min_obstacle_distance_m, collisions, fell, ... of one run."""
     d = collect(mcap_path)
-    out: dict = {"recorded_truth_samples": int(d["truth_t"].size),
-                 "ended_by": d["ended_by"] or {"reason": "time limit or stop"},
-                 "stack_time_s": float(d["truth_t"][-1]) if d["truth_t"].size else 0.0}
+    out: dict = {
+        "recorded_truth_samples": int(d["truth_t"].size),
+        "ended_by": d["ended_by"] or {"reason": "time limit or stop"},
+        "stack_time_s": float(d["truth_t"][-1]) if d["truth_t"].size else 0.0,
+    }
     if d["truth_t"].size:
         dist = np.hypot(d["pos"][:, 0] - goal[0], d["pos"][:, 1] - goal[1])
         hit = np.nonzero(dist <= tolerance)[0]
@@ -84,8 +104,9 @@ def summarize(mcap_path: str | Path, goal: tuple[float, float, float], tolerance
         out["wall_collisions"] = int(np.count_nonzero(w[1:] & ~w[:-1]) + (1 if w.size and w[0] else 0))
         if room is not None:  # (size_x, size_y) of a walled room: the base centre's closest approach to a wall
             p = d["pos"]
-            out["min_wall_distance_m"] = float(np.min(np.minimum.reduce(
-                [p[:, 0], p[:, 1], room[0] - p[:, 0], room[1] - p[:, 1]])))
+            out["min_wall_distance_m"] = float(
+                np.min(np.minimum.reduce([p[:, 0], p[:, 1], room[0] - p[:, 0], room[1] - p[:, 1]]))
+            )
         out["path_length_m"] = float(np.sum(np.hypot(*np.diff(d["pos"], axis=0).T))) if len(d["pos"]) > 1 else 0.0
         if obstacles is not None and len(obstacles):
             ob = np.asarray(obstacles, float)
@@ -95,8 +116,12 @@ def summarize(mcap_path: str | Path, goal: tuple[float, float, float], tolerance
         out.update(reached=False, time_to_goal_s=None, fell=None, collisions=None, min_obstacle_distance_m=None)
     if d["solve_ms"].size:
         s = d["solve_ms"]
-        out["planner_solve_ms"] = {"median": float(np.median(s)), "p95": float(np.percentile(s, 95)),
-                                   "p99": float(np.percentile(s, 99)), "max": float(np.max(s))}
+        out["planner_solve_ms"] = {
+            "median": float(np.median(s)),
+            "p95": float(np.percentile(s, 95)),
+            "p99": float(np.percentile(s, 99)),
+            "max": float(np.max(s)),
+        }
         out["theta_hat_final"] = [float(v) for v in d["theta"][-1]]
         out["max_slack"] = float(np.max(d["slack"]))
         out["failed_solves"] = int(d["failed_solves"])

@@ -1,8 +1,8 @@
 """Pure core of the sim bridge: MuJoCo physics, the Go2 low-level law, the L1 LiDAR, kinematic mode.
 
-    from services.sim_bridge.core import SimCore, SimCfg
-    core = SimCore("lab_gA", SimCfg())
-    out = core.step(low_cmd)          # one 2 ms tick -> TickOutputs(low_state, base_state, truth, lidar | None)
+from services.sim_bridge.core import SimCore, SimCfg
+core = SimCore("lab_gA", SimCfg())
+out = core.step(low_cmd)          # one 2 ms tick -> TickOutputs(low_state, base_state, truth, lidar | None)
 """
 
 from .config import EstimatorNoiseCfg, KinematicCfg, LidarCfg, LowLevelCfg, SimBridgeError, SimCfg
@@ -13,7 +13,21 @@ from .lowlevel import JointTargets, LowLevelController, validate_low_cmd
 from .sim import SOURCE, SimCore, TickOutputs
 
 __all__ = [
-    "EstimatorNoiseCfg", "KinematicCfg", "LidarCfg", "LowLevelCfg", "SimBridgeError", "SimCfg",
-    "EstimatorNoise", "Unicycle", "L1Lidar", "LidarFrame", "PoseTrack", "JointTargets",
-    "LowLevelController", "validate_low_cmd", "SOURCE", "SimCore", "TickOutputs",
+    "EstimatorNoiseCfg",
+    "KinematicCfg",
+    "LidarCfg",
+    "LowLevelCfg",
+    "SimBridgeError",
+    "SimCfg",
+    "EstimatorNoise",
+    "Unicycle",
+    "L1Lidar",
+    "LidarFrame",
+    "PoseTrack",
+    "JointTargets",
+    "LowLevelController",
+    "validate_low_cmd",
+    "SOURCE",
+    "SimCore",
+    "TickOutputs",
 ]

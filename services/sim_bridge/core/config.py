@@ -72,7 +72,11 @@ class LidarCfg:
         _pos("lidar.range_noise_std", self.range_noise_std, allow_zero=True)
         if not self.range_min < self.range_max:
             raise SimBridgeError(f"lidar.range_min ({self.range_min}) must be below lidar.range_max ({self.range_max})")
-        if isinstance(self.chunks_per_frame, bool) or not isinstance(self.chunks_per_frame, int) or self.chunks_per_frame < 1:
+        if (
+            isinstance(self.chunks_per_frame, bool)
+            or not isinstance(self.chunks_per_frame, int)
+            or self.chunks_per_frame < 1
+        ):
             raise SimBridgeError(f"lidar.chunks_per_frame: expected a positive integer, got {self.chunks_per_frame!r}")
         if not -90.0 <= self.elevation_min_deg < self.elevation_max_deg <= 90.0:
             raise SimBridgeError("lidar.elevation_min_deg / elevation_max_deg: need -90 <= min < max <= 90")
@@ -153,14 +157,20 @@ class SimCfg:
             raise SimBridgeError(f"physics_dt: must lie in (0, 0.001] s, got {self.physics_dt}")
         n = self.tick_s / self.physics_dt
         if self.tick_s <= 0 or abs(n - round(n)) > 1e-9:
-            raise SimBridgeError(f"tick_s ({self.tick_s}) must be a positive integer multiple of physics_dt ({self.physics_dt})")
+            raise SimBridgeError(
+                f"tick_s ({self.tick_s}) must be a positive integer multiple of physics_dt ({self.physics_dt})"
+            )
         if abs(round(1e9 * self.tick_s) - 1e9 * self.tick_s) > 1e-3:
             raise SimBridgeError(f"tick_s ({self.tick_s}) must be a whole number of nanoseconds")
         fr = self.lidar.frame_period / self.tick_s
         if abs(fr - round(fr)) > 1e-9:
-            raise SimBridgeError(f"lidar.frame_rate_hz: the frame period must be a whole number of ticks (tick_s = {self.tick_s})")
+            raise SimBridgeError(
+                f"lidar.frame_rate_hz: the frame period must be a whole number of ticks (tick_s = {self.tick_s})"
+            )
         if int(round(fr)) % self.lidar.chunks_per_frame:
-            raise SimBridgeError(f"lidar.chunks_per_frame ({self.lidar.chunks_per_frame}) must divide the {int(round(fr))} ticks of a frame")
+            raise SimBridgeError(
+                f"lidar.chunks_per_frame ({self.lidar.chunks_per_frame}) must divide the {int(round(fr))} ticks of a frame"
+            )
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise SimBridgeError(f"seed: expected a non-negative integer, got {self.seed!r}")
 

@@ -19,12 +19,14 @@ def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product of (w, x, y, z) quaternions."""
     w1, x1, y1, z1 = a
     w2, x2, y2, z2 = b
-    return np.array([
-        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-    ])
+    return np.array(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ]
+    )
 
 
 def small_angle_quat(rv: np.ndarray) -> np.ndarray:
@@ -74,5 +76,7 @@ class EstimatorNoise:
     def imu(self, gyro, accel):
         """Noisy gyro [rad/s] and accelerometer [m/s^2] readings."""
         n = self.rng.normal(0.0, 1.0, 6)
-        return (np.asarray(gyro, dtype=float) + self.cfg.gyro_noise_std * n[:3],
-                np.asarray(accel, dtype=float) + self.cfg.accel_noise_std * n[3:])
+        return (
+            np.asarray(gyro, dtype=float) + self.cfg.gyro_noise_std * n[:3],
+            np.asarray(accel, dtype=float) + self.cfg.accel_noise_std * n[3:],
+        )

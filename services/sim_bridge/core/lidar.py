@@ -59,7 +59,7 @@ class PoseTrack:
     quat: np.ndarray
 
     @staticmethod
-    def static(pos, quat, t0: float = 0.0, t1: float = 1e9) -> "PoseTrack":
+    def static(pos, quat, t0: float = 0.0, t1: float = 1e9) -> PoseTrack:
         """A sensor that does not move."""
         p = np.asarray(pos, dtype=float)
         q = np.asarray(quat, dtype=float)
@@ -214,8 +214,20 @@ class L1Lidar:
                 continue
             o = origins[j]
             origin[lo:hi] = o
-            mujoco.mj_multiRay(m, data, o, dw_flat[3 * lo:3 * hi], gg, 1, -1, gid[lo:hi], dist[lo:hi],
-                               normal_flat[3 * lo:3 * hi], hi - lo, cutoff)
+            mujoco.mj_multiRay(
+                m,
+                data,
+                o,
+                dw_flat[3 * lo : 3 * hi],
+                gg,
+                1,
+                -1,
+                gid[lo:hi],
+                dist[lo:hi],
+                normal_flat[3 * lo : 3 * hi],
+                hi - lo,
+                cutoff,
+            )
         normal = normal_flat.reshape(n, 3)
         hit_w = origin + dw * dist[:, None]
         # distance from each ray's own sensor position (the origin shift is within a bin)

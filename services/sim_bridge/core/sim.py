@@ -53,9 +53,13 @@ class TickOutputs:
     low_state: LowState
     base_state: BaseState
     truth: SimTruth
-    lidar: LidarScan | None = None  # at frame ends (header.stamp_ns = frame end = t_ns; the frame started frame_period earlier)
+    lidar: LidarScan | None = (
+        None  # at frame ends (header.stamp_ns = frame end = t_ns; the frame started frame_period earlier)
+    )
     lidar_frame: LidarFrame | None = None  # the same frame with evaluation extras
-    lidar_ms: float = 0.0  # LiDAR casting done in this tick [ms] (a chunk, or the last chunk + assembly; bookkeeping only)
+    lidar_ms: float = (
+        0.0  # LiDAR casting done in this tick [ms] (a chunk, or the last chunk + assembly; bookkeeping only)
+    )
 
 
 def _mat2quat(r: np.ndarray) -> np.ndarray:
@@ -156,7 +160,7 @@ class SimCore:
         self._digest = hashlib.sha256()
         self.uni = None
         if self.kinematic:
-            x, y, yaw = (scenario.robot.start if scenario is not None else (0.0, 0.0, 0.0))
+            x, y, yaw = scenario.robot.start if scenario is not None else (0.0, 0.0, 0.0)
             self.uni = Unicycle(x, y, yaw, cfg.kinematic.v_max, cfg.kinematic.omega_max)
         self._cmd_vel = (0.0, 0.0, False)
         self._schedule = parse_cmd_schedule(cfg.kinematic.cmd_schedule)
@@ -214,7 +218,7 @@ class SimCore:
             d, m = self.d, self.m
             if self._pushes:
                 f = np.zeros(2)
-                for (t0, fx, fy, dur) in self._pushes:
+                for t0, fx, fy, dur in self._pushes:
                     if t0 - 1e-9 <= t < t0 + dur - 1e-9:
                         f += (fx, fy)
                 d.xfrc_applied[self._base_body, :2] = f
@@ -242,8 +246,11 @@ class SimCore:
                     out.lidar_frame = fr
                     out.lidar = LidarScan(
                         header=Header(stamp_ns=self.t_ns, source=SOURCE),
-                        points=fr.points, time_offsets=fr.time_offsets, intensity=fr.intensity,
-                        frame_period=fr.period, sensor_in_base=self.sensor_in_base.copy(),
+                        points=fr.points,
+                        time_offsets=fr.time_offsets,
+                        intensity=fr.intensity,
+                        frame_period=fr.period,
+                        sensor_in_base=self.sensor_in_base.copy(),
                     )
                     self._digest.update(fr.points.tobytes())
                     self.lidar_frames += 1
@@ -330,17 +337,30 @@ class SimCore:
             tau = np.zeros(12)
         else:
             a, n = self._sens["imu_acc"]
-            acc = self._sdata[a:a + n].copy()
+            acc = self._sdata[a : a + n].copy()
             foot = self._sdata[self._touch_adr]
             tau = self._tau.copy()
         gyro, acc = self.noise.imu(ang_vel, acc)
         hdr = Header(stamp_ns=t_ns, source=SOURCE)
-        low = LowState(header=hdr, q=self._q_joint.copy(), dq=self._v_joint.copy(), tau_est=tau, imu_quat=quat.copy(),
-                       gyro=gyro, accel=acc, foot_force=foot, tick=self.tick)
+        low = LowState(
+            header=hdr,
+            q=self._q_joint.copy(),
+            dq=self._v_joint.copy(),
+            tau_est=tau,
+            imu_quat=quat.copy(),
+            gyro=gyro,
+            accel=acc,
+            foot_force=foot,
+            tick=self.tick,
+        )
         bp, bq, bv, bw = self.noise.base(pos, quat, lin_vel, ang_vel)
-        base = BaseState(header=Header(stamp_ns=t_ns, source=SOURCE), position=bp, quat=bq, lin_vel=bv, ang_vel=bw, source="sim")
+        base = BaseState(
+            header=Header(stamp_ns=t_ns, source=SOURCE), position=bp, quat=bq, lin_vel=bv, ang_vel=bw, source="sim"
+        )
         roll, pitch = _roll_pitch(quat)
-        fell = bool(pos[2] < self.cfg.fall_height or abs(roll) > self.cfg.fall_angle or abs(pitch) > self.cfg.fall_angle)
+        fell = bool(
+            pos[2] < self.cfg.fall_height or abs(roll) > self.cfg.fall_angle or abs(pitch) > self.cfg.fall_angle
+        )
         self.fell_latched |= fell
         if len(self.obstacles):
             dc = np.hypot(self.obstacles[:, 0] - pos[0], self.obstacles[:, 1] - pos[1])
@@ -352,10 +372,21 @@ class SimCore:
         if n_obs:
             self.obstacle_contact_ticks += 1
         truth = SimTruth(
-            header=Header(stamp_ns=t_ns, source=SOURCE), position=pos, quat=quat, lin_vel=lin_vel, ang_vel=ang_vel,
-            yaw=_yaw_of(quat), min_obstacle_distance=dmin, obstacle_contacts=n_obs,
-            obstacle_contacts_total=self.obstacle_contact_ticks, fell=fell, tick=self.tick,
-            min_obstacle_clearance=clr, wall_contacts=n_wall, fell_latched=self.fell_latched, kinematic=self.kinematic,
+            header=Header(stamp_ns=t_ns, source=SOURCE),
+            position=pos,
+            quat=quat,
+            lin_vel=lin_vel,
+            ang_vel=ang_vel,
+            yaw=_yaw_of(quat),
+            min_obstacle_distance=dmin,
+            obstacle_contacts=n_obs,
+            obstacle_contacts_total=self.obstacle_contact_ticks,
+            fell=fell,
+            tick=self.tick,
+            min_obstacle_clearance=clr,
+            wall_contacts=n_wall,
+            fell_latched=self.fell_latched,
+            kinematic=self.kinematic,
         )
         dg = self._digest
         dg.update(self.tick.to_bytes(8, "little"))
@@ -385,12 +416,14 @@ class SimCore:
     def counters(self) -> dict:
         """Health detail: low-level mode and counters, LiDAR frames, contacts, falls."""
         c = self.ll.counters()
-        c.update({
-            "tick": self.tick,
-            "lidar_frames": self.lidar_frames,
-            "obstacle_contact_ticks": self.obstacle_contact_ticks,
-            "fell": self.fell_latched,
-            "kinematic": self.kinematic,
-            "push_ticks": self.pushes_applied,
-        })
+        c.update(
+            {
+                "tick": self.tick,
+                "lidar_frames": self.lidar_frames,
+                "obstacle_contact_ticks": self.obstacle_contact_ticks,
+                "fell": self.fell_latched,
+                "kinematic": self.kinematic,
+                "push_ticks": self.pushes_applied,
+            }
+        )
         return c

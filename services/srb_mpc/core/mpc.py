@@ -125,8 +125,11 @@ def compiled(fn: ca.Function) -> ca.Function:
             if not os.path.exists(so):
                 logging.getLogger("srb_mpc").info("compiling %s to C (once, cached in %s) ...", fn.name(), cache)
                 part = so + f".{os.getpid()}.part"
-                subprocess.run([cc, "-O1", "-fPIC", "-shared", os.path.join(tmp, c_file), "-o", part, "-lm"],
-                               check=True, capture_output=True)
+                subprocess.run(
+                    [cc, "-O1", "-fPIC", "-shared", os.path.join(tmp, c_file), "-o", part, "-lm"],
+                    check=True,
+                    capture_output=True,
+                )
                 os.replace(part, so)
         return ca.external(fn.name(), so)
     except (OSError, subprocess.CalledProcessError, RuntimeError) as exc:
@@ -171,7 +174,12 @@ def _check_inputs(cfg: SRBMPCConfig, x0, x_ref, contact, feet) -> tuple[np.ndarr
     x_ref = np.asarray(x_ref, dtype=float)
     contact = np.asarray(contact)
     feet = np.asarray(feet, dtype=float)
-    for name, a, shape in (("x0", x0, (NX,)), ("x_ref", x_ref, (n, NX)), ("contact", contact, (n, 4)), ("feet", feet, (n, 12))):
+    for name, a, shape in (
+        ("x0", x0, (NX,)),
+        ("x_ref", x_ref, (n, NX)),
+        ("contact", contact, (n, 4)),
+        ("feet", feet, (n, 12)),
+    ):
         if a.shape != shape:
             raise SRBMPCError(f"{name} has shape {a.shape}, expected {shape}")
         if not np.all(np.isfinite(a)):
@@ -232,8 +240,16 @@ class SRBNMPC:
         u[mask] = ref[mask]
         return u
 
-    def build_qp(self, x0, x_ref, contact, feet, u_bar: np.ndarray | None = None,
-                 about_reference: bool = False, x_lin: np.ndarray | None = None) -> CondensedQP:
+    def build_qp(
+        self,
+        x0,
+        x_ref,
+        contact,
+        feet,
+        u_bar: np.ndarray | None = None,
+        about_reference: bool = False,
+        x_lin: np.ndarray | None = None,
+    ) -> CondensedQP:
         """Linearise the NLP along the rollout of u_bar (default: shifted warm start) and condense.
 
         Swing-foot forces are fixed at zero by eliminating them: the QP variables are the
@@ -288,8 +304,19 @@ class SRBNMPC:
         feet_active = active[2::3] // 3  # one pyramid per active foot-knot
         C = self._C[(4 * feet_active[:, None] + np.arange(4)).reshape(-1)][:, active]
         x_bar = np.vstack([x0[None, :], xs])
-        return CondensedQP(H=H, g=g, C=C, l=np.full(C.shape[0], -1e20), u=np.zeros(C.shape[0]),
-                           lb=lb[active], ub=ub[active], x_bar=x_bar, u_bar=u_bar, G=Ga, active=active)
+        return CondensedQP(
+            H=H,
+            g=g,
+            C=C,
+            l=np.full(C.shape[0], -1e20),
+            u=np.zeros(C.shape[0]),
+            lb=lb[active],
+            ub=ub[active],
+            x_bar=x_bar,
+            u_bar=u_bar,
+            G=Ga,
+            active=active,
+        )
 
     def _solve_qp(self, qp: CondensedQP) -> tuple[np.ndarray, bool, int]:
         nv = qp.H.shape[0]
@@ -325,8 +352,7 @@ class SRBNMPC:
             iters += it
             if not ok_i and it_sqp == 0 and not cold:
                 # retry once linearised about the reference (a bad warm start can spoil the linearisation)
-                qp = self.build_qp(x0, x_ref, contact, feet, gravity_share(self.params, contact),
-                                   about_reference=True)
+                qp = self.build_qp(x0, x_ref, contact, feet, gravity_share(self.params, contact), about_reference=True)
                 u, ok_i, it = self._solve_qp(qp)
                 iters += it
             ok = ok and ok_i and bool(np.all(np.isfinite(u)))
@@ -335,16 +361,29 @@ class SRBNMPC:
             u_bar = u.reshape(n, NU)
         if not ok:
             self._u_warm = None
-            return SRBSolution(x=qp.x_bar, u=qp.u_bar, found=False, status="qp_failed", iterations=iters,
-                               solve_ms=1e3 * (time.perf_counter() - t0))
+            return SRBSolution(
+                x=qp.x_bar,
+                u=qp.u_bar,
+                found=False,
+                status="qp_failed",
+                iterations=iters,
+                solve_ms=1e3 * (time.perf_counter() - t0),
+            )
         xs = np.asarray(self._roll(np.asarray(x0, dtype=float), u_bar.T, np.asarray(feet, dtype=float).T)).T
         x_traj = np.vstack([np.asarray(x0, dtype=float)[None, :], xs])
         self._u_warm = u_bar.copy()
         self._x_warm = np.vstack([x_traj[2:], x_traj[-1:]])  # states shifted by one knot, (N, 12)
         self._warm_contact = np.asarray(contact).copy()
         cost = self.cost(x_traj, u_bar, x_ref, contact)
-        return SRBSolution(x=x_traj, u=u_bar, found=True, status="solved", iterations=iters,
-                           solve_ms=1e3 * (time.perf_counter() - t0), cost=cost)
+        return SRBSolution(
+            x=x_traj,
+            u=u_bar,
+            found=True,
+            status="solved",
+            iterations=iters,
+            solve_ms=1e3 * (time.perf_counter() - t0),
+            cost=cost,
+        )
 
     def cost(self, x_traj, u, x_ref, contact) -> float:
         """NLP objective of a trajectory (for comparing solvers)."""
@@ -383,8 +422,14 @@ class IpoptSRB:
         self._n_dyn = NX * n
         self._n_fr = 16 * n
         w = ca.vertcat(ca.vec(X), ca.vec(U))
-        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.max_iter": max_iter, "ipopt.tol": 1e-6,
-                "ipopt.sb": "yes", "ipopt.warm_start_init_point": "yes"}
+        opts = {
+            "ipopt.print_level": 0,
+            "print_time": False,
+            "ipopt.max_iter": max_iter,
+            "ipopt.tol": 1e-6,
+            "ipopt.sb": "yes",
+            "ipopt.warm_start_init_point": "yes",
+        }
         self._solver = ca.nlpsol("srb_ipopt", "ipopt", {"x": w, "p": P, "f": J, "g": g}, opts)
         self._w_warm: np.ndarray | None = None
 
@@ -411,6 +456,12 @@ class IpoptSRB:
         self._w_warm = w
         X = w[: NX * n].reshape(n, NX)
         U = w[NX * n :].reshape(n, NU)
-        return SRBSolution(x=np.vstack([x0[None, :], X]), u=U, found=bool(stats["success"]),
-                           status=str(stats["return_status"]), iterations=int(stats["iter_count"]),
-                           solve_ms=1e3 * (time.perf_counter() - t0), cost=float(sol["f"]))
+        return SRBSolution(
+            x=np.vstack([x0[None, :], X]),
+            u=U,
+            found=bool(stats["success"]),
+            status=str(stats["return_status"]),
+            iterations=int(stats["iter_count"]),
+            solve_ms=1e3 * (time.perf_counter() - t0),
+            cost=float(sol["f"]),
+        )

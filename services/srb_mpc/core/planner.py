@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import gait as G
-from .mpc import SRBMPCConfig, SRBNMPC, SRBSolution
+from .mpc import SRBNMPC, SRBMPCConfig, SRBSolution
 from .reference import base_reference
 from .srb_model import SRBParams, quat_to_rpy, rpy_to_matrix
 
@@ -27,7 +27,12 @@ class PlannerConfig:
 
     height: float = 0.28  # base height reference [m] (paper: 0.28 m standing height)
     stand_up_rate: float = 0.1  # base-height reference ramp from the crouch [m/s]
-    hip_offsets: tuple[tuple[float, float], ...] = ((0.1934, -0.142), (0.1934, 0.142), (-0.1934, -0.142), (-0.1934, 0.142))
+    hip_offsets: tuple[tuple[float, float], ...] = (
+        (0.1934, -0.142),
+        (0.1934, 0.142),
+        (-0.1934, -0.142),
+        (-0.1934, 0.142),
+    )
     com_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)  # whole-body CoM in the base frame [m]
     ki_v: float = 1.5  # integral gain on the cycle-averaged forward-speed error [1/s]
     ki_omega: float = 1.5  # integral gain on the cycle-averaged yaw-rate error [1/s]
@@ -72,11 +77,13 @@ class PlanData:
 
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 class SRBPlanner:
@@ -136,11 +143,11 @@ class SRBPlanner:
         """Come to a stand now (e-stop / stop flag): skip the zero-command delay; swing legs still land."""
         gs = self.gait
         if gs.mode == "walk":
-            self.gait = G.GaitState(phase=gs.phase, mode=gs.mode, locked=gs.locked,
-                                    idle_time=max(gs.idle_time, self.cfg.gait.stand_delay))
+            self.gait = G.GaitState(
+                phase=gs.phase, mode=gs.mode, locked=gs.locked, idle_time=max(gs.idle_time, self.cfg.gait.stand_delay)
+            )
 
-    def step(self, t: float, est: BaseEstimate, feet_now: np.ndarray, v: float, omega: float,
-             dt: float) -> PlanData:
+    def step(self, t: float, est: BaseEstimate, feet_now: np.ndarray, v: float, omega: float, dt: float) -> PlanData:
         """One 60 Hz release: advance the gait by dt [s], solve the NMPC at the measured state."""
         cfg = self.cfg
         if not (np.isfinite(v) and np.isfinite(omega)):
@@ -151,8 +158,11 @@ class SRBPlanner:
         base_z = float(est.position[2])
         if self.height_ref is None:
             self.height_ref = base_z
-        self.height_ref = float(min(cfg.height, self.height_ref + cfg.stand_up_rate * dt)) if self.height_ref < cfg.height \
+        self.height_ref = (
+            float(min(cfg.height, self.height_ref + cfg.stand_up_rate * dt))
+            if self.height_ref < cfg.height
             else float(max(cfg.height, self.height_ref - cfg.stand_up_rate * dt))
+        )
         # hold off the trot until stood up
         standing_up = abs(self.height_ref - cfg.height) > 1e-6
         self.gait = G.advance_gait(cfg.gait, self.gait, dt, 0.0 if standing_up else v, 0.0 if standing_up else omega)
@@ -167,8 +177,9 @@ class SRBPlanner:
         else:
             err = np.array([v, omega]) - self._v_filt
             self._bias += dt * np.array([cfg.ki_v, cfg.ki_omega]) * err
-            self._bias = np.clip(self._bias, [-cfg.bias_limit_v, -cfg.bias_limit_omega],
-                                 [cfg.bias_limit_v, cfg.bias_limit_omega])
+            self._bias = np.clip(
+                self._bias, [-cfg.bias_limit_v, -cfg.bias_limit_omega], [cfg.bias_limit_v, cfg.bias_limit_omega]
+            )
             v_ref, w_ref = v + self._bias[0], omega + self._bias[1]
         n, kdt = cfg.mpc.horizon, cfg.mpc.dt
         z_com = self.height_ref + float((quat_to_matrix(est.quat) @ self._c)[2])
@@ -181,13 +192,32 @@ class SRBPlanner:
             # fallback: the reference itself with gravity-sharing forces
             from .mpc import gravity_share
 
-            sol = SRBSolution(x=np.vstack([x0[None, :], ref]), u=gravity_share(self.params, contact),
-                              found=False, status=sol.status, iterations=sol.iterations, solve_ms=sol.solve_ms)
+            sol = SRBSolution(
+                x=np.vstack([x0[None, :], ref]),
+                u=gravity_share(self.params, contact),
+                found=False,
+                status=sol.status,
+                iterations=sol.iterations,
+                solve_ms=sol.solve_ms,
+            )
         xs = sol.x
         base_pos = np.empty((n + 1, 3))
         for k in range(n + 1):
             base_pos[k] = xs[k, 0:3] - rpy_to_matrix(xs[k, 3:6]) @ self._c
-        return PlanData(t0=t, dt=kdt, base_pos=base_pos, base_rpy=xs[:, 3:6].copy(), base_vel=xs[:, 6:9].copy(),
-                        base_omega=xs[:, 9:12].copy(), grf=sol.u.copy(), contact=contact, footholds=footholds,
-                        gait=self.gait, gait_cfg=cfg.gait, cmd_v=v_ref, cmd_omega=w_ref,
-                        height_ref=self.height_ref, solution=sol)
+        return PlanData(
+            t0=t,
+            dt=kdt,
+            base_pos=base_pos,
+            base_rpy=xs[:, 3:6].copy(),
+            base_vel=xs[:, 6:9].copy(),
+            base_omega=xs[:, 9:12].copy(),
+            grf=sol.u.copy(),
+            contact=contact,
+            footholds=footholds,
+            gait=self.gait,
+            gait_cfg=cfg.gait,
+            cmd_v=v_ref,
+            cmd_omega=w_ref,
+            height_ref=self.height_ref,
+            solution=sol,
+        )

@@ -9,8 +9,9 @@ from .srb_model import NX
 __all__ = ["base_reference"]
 
 
-def base_reference(x0: np.ndarray, v: float, omega: float, n: int, dt: float, height: float,
-                   v_lat: float = 0.0) -> np.ndarray:
+def base_reference(
+    x0: np.ndarray, v: float, omega: float, n: int, dt: float, height: float, v_lat: float = 0.0
+) -> np.ndarray:
     """Reference states (n, 12) at knots 1..n: the unicycle (v, omega) integrated from the measured pose.
 
     Position xy and yaw start at the measured state ``x0`` (so position error does not wind

@@ -20,7 +20,16 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-__all__ = ["SRBParams", "srb_params_from_pinocchio", "srb_continuous", "srb_step_function", "rpy_to_matrix", "quat_to_rpy", "NX", "NU"]
+__all__ = [
+    "SRBParams",
+    "srb_params_from_pinocchio",
+    "srb_continuous",
+    "srb_step_function",
+    "rpy_to_matrix",
+    "quat_to_rpy",
+    "NX",
+    "NU",
+]
 
 NX = 12
 NU = 12
@@ -62,11 +71,13 @@ def rpy_to_matrix(rpy: np.ndarray) -> np.ndarray:
     """R = Rz(yaw) Ry(pitch) Rx(roll), world <- body."""
     r, p, y = rpy
     cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
 
 
 def quat_to_rpy(q: np.ndarray) -> np.ndarray:

@@ -1,6 +1,6 @@
 """Pure teleop logic: operator models and device decoding (no I/O, no clocks)."""
 
-from .devices import JoystickMapping, JoystickState, KeyboardState, js_event, joystick_command
+from .devices import JoystickMapping, JoystickState, KeyboardState, joystick_command, js_event
 from .operators import (
     OPERATORS,
     AdversarialDriver,
@@ -13,6 +13,17 @@ from .operators import (
 )
 
 __all__ = [
-    "JoystickMapping", "JoystickState", "KeyboardState", "js_event", "joystick_command", "OPERATORS",
-    "AdversarialDriver", "BoltzmannDriver", "CarLikeDriver", "Command", "Driver", "StraightDriver", "make_driver",
+    "JoystickMapping",
+    "JoystickState",
+    "KeyboardState",
+    "js_event",
+    "joystick_command",
+    "OPERATORS",
+    "AdversarialDriver",
+    "BoltzmannDriver",
+    "CarLikeDriver",
+    "Command",
+    "Driver",
+    "StraightDriver",
+    "make_driver",
 ]

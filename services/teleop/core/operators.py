@@ -14,8 +14,16 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
-__all__ = ["Command", "Driver", "BoltzmannDriver", "StraightDriver", "CarLikeDriver", "AdversarialDriver",
-           "make_driver", "OPERATORS"]
+__all__ = [
+    "Command",
+    "Driver",
+    "BoltzmannDriver",
+    "StraightDriver",
+    "CarLikeDriver",
+    "AdversarialDriver",
+    "make_driver",
+    "OPERATORS",
+]
 
 OPERATORS = ("boltzmann", "straight", "car_like", "adversarial", "none")
 
@@ -58,8 +66,9 @@ class BoltzmannDriver:
     def __post_init__(self) -> None:
         from services.planner.core.models import BoltzmannOperator
 
-        self._op = BoltzmannOperator(theta=tuple(self.theta), beta=self.beta, seed=self.seed,
-                                     v_max=self.v_max, omega_max=self.omega_max)
+        self._op = BoltzmannOperator(
+            theta=tuple(self.theta), beta=self.beta, seed=self.seed, v_max=self.v_max, omega_max=self.omega_max
+        )
 
     def act(self, x, goal, obstacles) -> Command:
         if math.hypot(goal[0] - x[0], goal[1] - x[1]) < self.goal_tolerance:
@@ -134,8 +143,14 @@ class _Idle:
         return Command(0.0, 0.0, False)
 
 
-def make_driver(model: str, theta=(4.0, 1.0, 0.5, 0.05), beta: float = 100.0, seed: int = 0,
-                v_max: float = 0.4, omega_max: float = 0.8) -> Driver:
+def make_driver(
+    model: str,
+    theta=(4.0, 1.0, 0.5, 0.05),
+    beta: float = 100.0,
+    seed: int = 0,
+    v_max: float = 0.4,
+    omega_max: float = 0.8,
+) -> Driver:
     """A driver by name: boltzmann | straight | car_like | adversarial | none."""
     if model == "boltzmann":
         return BoltzmannDriver(tuple(theta), beta, seed, v_max, omega_max)

@@ -112,9 +112,17 @@ def sample_plan(plan, t: float) -> PlanSample:
         contact = G.contact_at(gc, gs, tau)
         swing_s = G.swing_progress(gc, gs, tau)
     ttd = np.where(contact, 0.0, (1.0 - lp) * gc.period)
-    return PlanSample(base_pos=lerp(plan.base_pos), base_rpy=lerp(plan.base_rpy), base_vel=lerp(plan.base_vel),
-                      base_omega=lerp(plan.base_omega), grf=plan.grf[k].reshape(4, 3).copy(), contact=contact,
-                      swing_s=swing_s, time_to_td=ttd, gait=gs)
+    return PlanSample(
+        base_pos=lerp(plan.base_pos),
+        base_rpy=lerp(plan.base_rpy),
+        base_vel=lerp(plan.base_vel),
+        base_omega=lerp(plan.base_omega),
+        grf=plan.grf[k].reshape(4, 3).copy(),
+        contact=contact,
+        swing_s=swing_s,
+        time_to_td=ttd,
+        gait=gs,
+    )
 
 
 class WholeBodyController:
@@ -125,8 +133,12 @@ class WholeBodyController:
         self.dyn = Go2Dynamics(model, tuple(foot_frames))
         self.solver = ProxsuiteWBCSolver()
         self.mass = float(mass if mass is not None else sum(i.mass for i in model.inertias))
-        self.hips = np.array([[hx, hy, 0.0] for hx, hy in (hip_offsets or
-                             ((0.1934, -0.142), (0.1934, 0.142), (-0.1934, -0.142), (-0.1934, 0.142)))])
+        self.hips = np.array(
+            [
+                [hx, hy, 0.0]
+                for hx, hy in (hip_offsets or ((0.1934, -0.142), (0.1934, 0.142), (-0.1934, -0.142), (-0.1934, 0.142)))
+            ]
+        )
         self.stand_q = np.tile([0.0, 0.9, -1.8], 4)
         self.failures = 0  # failed QPs and bad states
         self.no_plan_ticks = 0  # ticks held without a (fresh) plan
@@ -156,11 +168,11 @@ class WholeBodyController:
             R_td = rpy_to_matrix(np.array([0.0, 0.0, yaw_td]))
             hip_td = terms.base_pos + np.concatenate([cmd_xy, [0.0]]) * ttd + R_td @ self.hips[i]
             if ps.swing_s[i] < 0.85:
-                self._touchdown[i] = G.raibert_foothold(gc, hip_td[:2], v_meas[:2], cmd_xy, plan.cmd_omega,
-                                                        plan.height_ref)
+                self._touchdown[i] = G.raibert_foothold(
+                    gc, hip_td[:2], v_meas[:2], cmd_xy, plan.cmd_omega, plan.height_ref
+                )
                 self._touchdown[i][2] = gc.ground_z - self.cfg.touchdown_depth
-            out[i] = G.swing_sample(self._liftoff[i], self._touchdown[i], gc.swing_height, ps.swing_s[i],
-                                    gc.swing_time)
+            out[i] = G.swing_sample(self._liftoff[i], self._touchdown[i], gc.swing_height, ps.swing_s[i], gc.swing_time)
         return out
 
     def compute(self, t: float, q: np.ndarray, v: np.ndarray, plan) -> JointCommand:
@@ -175,12 +187,19 @@ class WholeBodyController:
         R = terms.base_rot
         R_ref = rpy_to_matrix(ps.base_rpy)
         e_rot = pin.log3(R_ref @ R.T)
-        a_lin = (ps.grf.sum(axis=0) / self.mass + np.array([0.0, 0.0, -9.81])
-                 + np.asarray(cfg.kp_base_lin) * (ps.base_pos - terms.base_pos)
-                 + np.asarray(cfg.kd_base_lin) * (ps.base_vel - terms.base_vel[0:3]))
-        a_ang = np.asarray(cfg.kp_base_ang) * e_rot + np.asarray(cfg.kd_base_ang) * (ps.base_omega - terms.base_vel[3:6])
-        tasks = [Task(terms.J_base[0:3], a_lin - terms.drift_base[0:3], cfg.w_base_lin),
-                 Task(terms.J_base[3:6], a_ang - terms.drift_base[3:6], cfg.w_base_ang)]
+        a_lin = (
+            ps.grf.sum(axis=0) / self.mass
+            + np.array([0.0, 0.0, -9.81])
+            + np.asarray(cfg.kp_base_lin) * (ps.base_pos - terms.base_pos)
+            + np.asarray(cfg.kd_base_lin) * (ps.base_vel - terms.base_vel[0:3])
+        )
+        a_ang = np.asarray(cfg.kp_base_ang) * e_rot + np.asarray(cfg.kd_base_ang) * (
+            ps.base_omega - terms.base_vel[3:6]
+        )
+        tasks = [
+            Task(terms.J_base[0:3], a_lin - terms.drift_base[0:3], cfg.w_base_lin),
+            Task(terms.J_base[3:6], a_ang - terms.drift_base[3:6], cfg.w_base_ang),
+        ]
         swing = self._swing_targets(ps, terms, plan)
         for i, sw in swing.items():
             a_sw = sw.acc + cfg.kp_swing * (sw.pos - terms.foot_pos[i]) + cfg.kd_swing * (sw.vel - terms.foot_vel[i])
@@ -191,9 +210,24 @@ class WholeBodyController:
         for i in range(4):  # a stance foot the SRB plan had in swing at this knot: share the weight
             if contact[i] and f_ref[i, 2] <= 0.0:
                 f_ref[i] = np.array([0.0, 0.0, self.mass * 9.81 / max(nc, 1)])
-        prob = build_wbc_qp(terms.M, terms.h, terms.J_feet, terms.drift_feet, terms.foot_vel, contact, tasks,
-                            f_ref, self.dyn.tau_limit, mu=cfg.mu, f_min=cfg.f_min, f_max=cfg.f_max,
-                            w_force=cfg.w_force, w_qdd=cfg.w_qdd, w_tau=cfg.w_tau, k_slip=cfg.k_slip)
+        prob = build_wbc_qp(
+            terms.M,
+            terms.h,
+            terms.J_feet,
+            terms.drift_feet,
+            terms.foot_vel,
+            contact,
+            tasks,
+            f_ref,
+            self.dyn.tau_limit,
+            mu=cfg.mu,
+            f_min=cfg.f_min,
+            f_max=cfg.f_max,
+            w_force=cfg.w_force,
+            w_qdd=cfg.w_qdd,
+            w_tau=cfg.w_tau,
+            k_slip=cfg.k_slip,
+        )
         self.last_problem = prob
         res = self.solver.solve(prob)
         self._prev_contact = contact
@@ -216,8 +250,18 @@ class WholeBodyController:
                 pass
             kp[j] = cfg.kp_swing_joint
             kd[j] = cfg.kd_swing_joint
-        return JointCommand(q=q_des, dq=dq_des, kp=kp, kd=kd, tau=tau, found=True, status=res.status,
-                            solve_ms=res.solve_ms, contact=tuple(bool(c) for c in contact), forces=f)
+        return JointCommand(
+            q=q_des,
+            dq=dq_des,
+            kp=kp,
+            kd=kd,
+            tau=tau,
+            found=True,
+            status=res.status,
+            solve_ms=res.solve_ms,
+            contact=tuple(bool(c) for c in contact),
+            forces=f,
+        )
 
     def _fallback(self, q: np.ndarray, status: str) -> JointCommand:
         """Previous torques decayed, joints damped towards the stand pose; never NaN."""
@@ -229,5 +273,12 @@ class WholeBodyController:
         self._fail_streak += 1
         self._prev_tau = cfg.fail_decay * self._prev_tau
         q_des = self.stand_q.copy()
-        return JointCommand(q=q_des, dq=np.zeros(12), kp=np.full(12, cfg.fail_kp), kd=np.full(12, cfg.fail_kd),
-                            tau=self._prev_tau.copy(), found=False, status=status)
+        return JointCommand(
+            q=q_des,
+            dq=np.zeros(12),
+            kp=np.full(12, cfg.fail_kp),
+            kd=np.full(12, cfg.fail_kd),
+            tau=self._prev_tau.copy(),
+            found=False,
+            status=status,
+        )

@@ -63,7 +63,16 @@ class Go2Dynamics:
             fv[i] = pin.getFrameVelocity(m, d, fid, lwa).linear
         M = d.M.copy()  # computeAllTerms fills the whole (symmetric) matrix
         ob = d.oMf[self.base_id]
-        return RobotTerms(M=M, h=d.nle.copy(), base_pos=ob.translation.copy(), base_rot=ob.rotation.copy(),
-                          base_vel=np.concatenate([vb.linear, vb.angular]), J_base=Jb.copy(),
-                          drift_base=np.concatenate([ab.linear, ab.angular]), foot_pos=fp, foot_vel=fv,
-                          J_feet=Jf, drift_feet=df)
+        return RobotTerms(
+            M=M,
+            h=d.nle.copy(),
+            base_pos=ob.translation.copy(),
+            base_rot=ob.rotation.copy(),
+            base_vel=np.concatenate([vb.linear, vb.angular]),
+            J_base=Jb.copy(),
+            drift_base=np.concatenate([ab.linear, ab.angular]),
+            foot_pos=fp,
+            foot_vel=fv,
+            J_feet=Jf,
+            drift_feet=df,
+        )

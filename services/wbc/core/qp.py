@@ -184,8 +184,13 @@ class ProxsuiteWBCSolver:
             iters += it2
         if not ok:
             self._solvers.pop(p.contact, None)
-        return WBCResult(x=x, found=ok, status=str(qp.results.info.status).split(".")[-1], iterations=iters,
-                         solve_ms=1e3 * (time.perf_counter() - t0))
+        return WBCResult(
+            x=x,
+            found=ok,
+            status=str(qp.results.info.status).split(".")[-1],
+            iterations=iters,
+            solve_ms=1e3 * (time.perf_counter() - t0),
+        )
 
     @staticmethod
     def _read(qp) -> tuple[bool, np.ndarray, int]:
@@ -212,9 +217,24 @@ class OsqpWBCSolver:
         lo = np.concatenate([p.b, p.l, p.lb])
         hi = np.concatenate([p.b, p.u, p.ub])
         s = self._osqp.OSQP()
-        s.setup(sp.csc_matrix(np.triu(p.H)), p.g, Aall, lo, hi, eps_abs=self.eps_abs, eps_rel=0.0,
-                max_iter=self.max_iter, verbose=False, polishing=True)
+        s.setup(
+            sp.csc_matrix(np.triu(p.H)),
+            p.g,
+            Aall,
+            lo,
+            hi,
+            eps_abs=self.eps_abs,
+            eps_rel=0.0,
+            max_iter=self.max_iter,
+            verbose=False,
+            polishing=True,
+        )
         r = s.solve(raise_error=False)
         ok = str(r.info.status).lower().startswith("solved") and r.x is not None and np.all(np.isfinite(r.x))
-        return WBCResult(x=np.asarray(r.x), found=bool(ok), status=str(r.info.status), iterations=int(r.info.iter),
-                         solve_ms=1e3 * (time.perf_counter() - t0))
+        return WBCResult(
+            x=np.asarray(r.x),
+            found=bool(ok),
+            status=str(r.info.status),
+            iterations=int(r.info.iter),
+            solve_ms=1e3 * (time.perf_counter() - t0),
+        )

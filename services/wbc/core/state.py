@@ -11,11 +11,13 @@ __all__ = ["pin_state", "to_low_cmd", "foot_positions"]
 
 def _rot(q: np.ndarray) -> np.ndarray:
     w, x, y, z = q / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def pin_state(low, base) -> tuple[np.ndarray, np.ndarray]:
@@ -30,8 +32,7 @@ def pin_state(low, base) -> tuple[np.ndarray, np.ndarray]:
 def to_low_cmd(cmd) -> LowCmd:
     """JointCommand -> LowCmd (never NaN: the controller guarantees finite values; encode() re-checks)."""
     f = lambda a: np.ascontiguousarray(a, dtype="<f8")  # noqa: E731
-    return LowCmd(header=Header(), q=f(cmd.q), dq=f(cmd.dq), kp=f(cmd.kp), kd=f(cmd.kd), tau=f(cmd.tau),
-                  damping=False)
+    return LowCmd(header=Header(), q=f(cmd.q), dq=f(cmd.dq), kp=f(cmd.kp), kd=f(cmd.kd), tau=f(cmd.tau), damping=False)
 
 
 def foot_positions(model, data, q: np.ndarray, foot_ids) -> np.ndarray:
