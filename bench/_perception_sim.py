@@ -12,8 +12,8 @@ import math
 
 import numpy as np
 
+from services.common.geometry import matrix_from_xyz_quat
 from services.perception.core import BasePrior
-from services.perception.core.geometry import matrix_from_xyz_quat
 
 __all__ = ["sim_source", "prior_from_base_state"]
 

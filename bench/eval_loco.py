@@ -27,6 +27,8 @@ import time
 
 import numpy as np
 
+from services.common.geometry import yaw_of_quat
+
 TICK = 0.002
 
 _OPEN_FLOOR = """# Open floor for locomotion evaluation (written by bench/eval_loco.py)
@@ -264,7 +266,7 @@ def run_processes(args) -> dict:
     for stamp, pos, quat, lv, av, fl in rows:
         ti = stamp * 1e-9
         w_, x_, y_, z_ = quat / np.linalg.norm(quat)
-        yaw = math.atan2(2 * (w_ * z_ + x_ * y_), 1 - 2 * (y_ * y_ + z_ * z_))
+        yaw = yaw_of_quat((w_, x_, y_, z_))
         R2 = np.array([2 * (x_ * z_ - w_ * y_), 2 * (y_ * z_ + w_ * x_), 1 - 2 * (x_ * x_ + y_ * y_)])
         t.append(ti)
         vf.append(math.cos(yaw) * lv[0] + math.sin(yaw) * lv[1])

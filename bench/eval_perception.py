@@ -24,10 +24,10 @@ import time
 
 import numpy as np
 
-from deploy.scenario import load_scenario
+from services.common.geometry import planar_from_matrix, wrap_angle
+from services.common.scenario import load_scenario
 from services.perception.core import PerceptionConfig, PerceptionCore
 from services.perception.core.config import OdometryCfg
-from services.perception.core.geometry import planar_from_matrix, wrap_angle
 
 __all__ = ["main", "run_eval"]
 
@@ -115,7 +115,7 @@ def run_eval(
             travelled += math.hypot(x - prev[0], y - prev[1])
         prev = (x, y, yaw)
         # visibility from truth
-        from services.perception.core.geometry import pose_to_matrix
+        from services.common.geometry import pose_to_matrix
 
         T = truth @ pose_to_matrix(sib)
         pw = np.asarray(pts, float) @ T[:3, :3].T + T[:3, 3]

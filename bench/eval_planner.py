@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from deploy.scenario import Scenario, load_scenario
+from services.common.scenario import Scenario, load_scenario
 from services.planner.core.config import PlannerConfig
 from services.planner.core.models import BoltzmannOperator, unicycle_step
 from services.planner.core.planner import SharedAutonomyPlanner

@@ -32,7 +32,7 @@ CONFIGS = [  # name, mode, lambda, w
 
 
 def scenario_for(seed: int, time_limit: float):
-    from deploy.scenario import OperatorCfg, random_lab
+    from services.common.scenario import OperatorCfg, random_lab
 
     rng = np.random.default_rng(10_000 + seed)
     theta = (

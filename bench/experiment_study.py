@@ -84,8 +84,8 @@ def run_trial(
 ) -> dict:
     """One real `tandem up` of the stack with this operator and mode; returns its summary."""
     from deploy.launcher import Launcher, LaunchOptions
-    from deploy.scenario import OperatorCfg, load_scenario, scenario_to_toml
     from deploy.stack import load_stack
+    from services.common.scenario import OperatorCfg, load_scenario, scenario_to_toml
 
     sc = load_scenario(scenario_name)
     sc = replace(
@@ -259,8 +259,8 @@ def protocol(a: argparse.Namespace) -> int:
 
 def run_trial_joystick(scn: str, mode: str, run_dir: Path, port: int) -> dict:
     from deploy.launcher import Launcher, LaunchOptions
-    from deploy.scenario import load_scenario
     from deploy.stack import load_stack
+    from services.common.scenario import load_scenario
 
     sc = load_scenario(scn)
     opts = LaunchOptions(

@@ -1,7 +1,7 @@
 """``tandem bench perception [--json]``: per-frame cost of KISS-ICP odometry, detection, total.
 
 Frames: the sim bridge's L1 (2,160 rays per 10 Hz frame, mj_multiRay on the MuJoCo lab of
-deploy/scenarios/lab_gA.toml, kinematic base along the eval loop), generated before timing;
+services/common/scenarios/lab_gA.toml, kinematic base along the eval loop), generated before timing;
 ``--lidar synthetic``: our analytic ray caster with ~2,160 returns per frame. Ours: validation,
 per-point deskew and KISS-ICP registration with the base_state guess (``odometry_step``),
 then ground/band/voxel/walls/DBSCAN/circle fits and the map update (``detection_step``).
@@ -39,7 +39,7 @@ class _F:
 
 def _sim_frames(n: int):
     from bench._perception_sim import sim_source
-    from deploy.scenario import load_scenario
+    from services.common.scenario import load_scenario
 
     sc = load_scenario("lab_gA")
     ref, frames, _ = sim_source(sc, 1e9, 0.35)
@@ -52,7 +52,7 @@ def _sim_frames(n: int):
 
 
 def _frames(n: int, target_points: int):
-    from deploy.scenario import load_scenario
+    from services.common.scenario import load_scenario
     from services.perception.synthetic import (
         LAB_LOOP,
         L1Pattern,

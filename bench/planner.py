@@ -23,7 +23,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):  # one
 import numpy as np  # noqa: E402
 
 from bench.eval_planner import config_from_scenario
-from deploy.scenario import load_scenario
+from services.common.scenario import load_scenario
 from services.planner.core.blending import blend
 from services.planner.core.models import BoltzmannOperator, unicycle_step
 from services.planner.core.nmpc import pack_obstacles, reference_trajectory

@@ -46,7 +46,9 @@ def _up_parser(p: argparse.ArgumentParser) -> None:
         choices=["sim", "robot", "workstation"],
         help="sim: all on this machine (default); robot / workstation: the two sides of a LAN split",
     )
-    p.add_argument("--scenario", default="lab_gA", help="scenario file or name in deploy/scenarios (default lab_gA)")
+    p.add_argument(
+        "--scenario", default="lab_gA", help="scenario file or name in services/common/scenarios (default lab_gA)"
+    )
     p.add_argument(
         "--mode",
         default="",
@@ -101,8 +103,9 @@ def _up_parser(p: argparse.ArgumentParser) -> None:
 
 
 def cmd_up(a: argparse.Namespace) -> int:
+    from services.common.scenario import ScenarioError, load_scenario
+
     from .launcher import REPO_ROOT, Launcher, LaunchOptions
-    from .scenario import ScenarioError, load_scenario
     from .stack import StackError, load_stack
 
     try:
@@ -252,7 +255,7 @@ def cmd_status(a: argparse.Namespace) -> int:
 
 
 def cmd_scenario(a: argparse.Namespace) -> int:
-    from .scenario import ScenarioError, load_scenario, random_lab, scenario_to_toml
+    from services.common.scenario import ScenarioError, load_scenario, random_lab, scenario_to_toml
 
     if a.action == "check":
         try:

@@ -27,6 +27,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from shared_msgs.errors import TandemError
+
 try:
     import tomllib
 except ModuleNotFoundError:  # pragma: no cover
@@ -38,7 +40,7 @@ STACK_DIR = Path(__file__).resolve().parent / "stacks"
 PROFILES = ("sim", "robot", "workstation")
 
 
-class StackError(ValueError):
+class StackError(TandemError, ValueError):
     """A malformed stack file; the message names the key."""
 
 

@@ -11,6 +11,7 @@ from .codec import (
     encode,
     registry,
 )
+from .errors import TandemError
 from .go2 import JOINT_NAMES, LEG_NAMES, BaseState, LidarScan, LowCmd, LowState
 from .loco import LocoPlan
 from .perception import Obstacles, Odometry
@@ -48,4 +49,5 @@ __all__ = [
     "MissionStop",
     "TeleopCommand",
     "topics",
+    "TandemError",
 ]

@@ -25,6 +25,8 @@ from typing import Any, TypeVar
 import msgpack
 import numpy as np
 
+from .errors import TandemError
+
 __all__ = [
     "SCHEMA_VERSION",
     "Header",
@@ -48,11 +50,11 @@ SCHEMA_VERSION = 2  # 2: Clock.delivered_ticks, per-rate clock keys
 T = TypeVar("T")
 
 
-class DecodeError(ValueError):
+class DecodeError(TandemError, ValueError):
     """Bytes that are not a valid message of the expected type."""
 
 
-class EncodeError(ValueError):
+class EncodeError(TandemError, ValueError):
     """A message object that may not be put on the wire (NaN, wrong shape, wrong type)."""
 
 

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from services.common.geometry import yaw_quat
+
 from .params import LEGS, Go2ModelError, Go2Params, load_params
 
 __all__ = [
@@ -210,10 +212,6 @@ def _document(p: Go2Params, world: str, base_pos, base_quat, lidar: LidarMount, 
 """
 
 
-def _yaw_quat(yaw: float) -> np.ndarray:
-    return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
-
-
 def robot_mjcf(
     floor: bool = True,
     base_height: float | None = None,
@@ -229,7 +227,7 @@ def robot_mjcf(
     p = params or load_params()
     h = p.home_base_height if base_height is None else float(base_height)
     world = '    <geom name="floor" class="lab" type="plane" size="0 0 0.05" material="grid"/>' if floor else ""
-    return _document(p, world, np.array([0.0, 0.0, h]), _yaw_quat(0.0), lidar, physics, "go2")
+    return _document(p, world, np.array([0.0, 0.0, h]), yaw_quat(0.0), lidar, physics, "go2")
 
 
 def lab_mjcf(
@@ -240,7 +238,7 @@ def lab_mjcf(
     params: Go2Params | None = None,
     wall_thickness: float = 0.1,
 ) -> str:
-    """The Go2 in a scenario's lab (``deploy.scenario.Scenario``).
+    """The Go2 in a scenario's lab (``services.common.scenario.Scenario``).
 
     Floor; each obstacle a cylinder ``obstacle_<i>`` of ``world.obstacle_height``; unless
     ``world.walls`` is false, four walls ``wall_<i>`` of ``world.wall_height`` whose inner faces
@@ -273,4 +271,4 @@ def lab_mjcf(
                 f'    <geom name="{WALL_PREFIX}{i}" class="lab" type="box" size="{hx!r} {hy!r} {zh!r}" pos="{cx!r} {cy!r} {zh!r}" rgba="0.7 0.7 0.75 1"/>'
             )
     x, y, yaw = scenario.robot.start
-    return _document(p, "\n".join(g), np.array([x, y, h]), _yaw_quat(yaw), lidar, physics, f"go2-{scenario.name}")
+    return _document(p, "\n".join(g), np.array([x, y, h]), yaw_quat(yaw), lidar, physics, f"go2-{scenario.name}")

@@ -13,13 +13,14 @@ the base frame.) Use :func:`mj_to_pin_q`, :func:`mj_to_pin_v` and their inverses
 
 from __future__ import annotations
 
-import math
 import os
 import tempfile
 from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
+
+from services.common.geometry import quat_to_matrix, yaw_quat
 
 from .mjcf import FOOT_SITES, LidarMount, PhysicsOptions, lab_mjcf, robot_mjcf
 from .params import Go2ModelError, load_params
@@ -74,7 +75,7 @@ def write_mjcf(path: str | os.PathLike, scenario=None, **kw) -> str:
         xml = robot_mjcf(floor=True, **kw)
     else:
         if isinstance(scenario, (str, os.PathLike)):
-            from deploy.scenario import load_scenario
+            from services.common.scenario import load_scenario
 
             scenario = load_scenario(scenario)
         xml = lab_mjcf(scenario, **kw)
@@ -92,7 +93,7 @@ def load_mujoco_model(
 ):
     """``mujoco.MjModel`` of the Go2: alone on a floor (``scenario=None``) or in the lab.
 
-    ``scenario`` is a ``deploy.scenario.Scenario`` or a path/name ``load_scenario`` accepts.
+    ``scenario`` is a ``services.common.scenario.Scenario`` or a path/name ``load_scenario`` accepts.
     The keyframe ``"home"`` (key 0) holds the home pose at ``robot.start``.
     """
     import mujoco
@@ -101,7 +102,7 @@ def load_mujoco_model(
         xml = robot_mjcf(floor=True, base_height=base_height, lidar=lidar, physics=physics)
     else:
         if isinstance(scenario, (str, os.PathLike)):
-            from deploy.scenario import load_scenario
+            from services.common.scenario import load_scenario
 
             scenario = load_scenario(scenario)
         xml = lab_mjcf(scenario, base_height=base_height, lidar=lidar, physics=physics)
@@ -148,14 +149,10 @@ def load_pinocchio_model() -> PinocchioGo2:
     return PinocchioGo2(model, FOOT_FRAMES)
 
 
-def _yaw_quat(yaw: float) -> np.ndarray:
-    return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
-
-
 def home_qpos(x: float = 0.0, y: float = 0.0, yaw: float = 0.0, base_height: float | None = None) -> np.ndarray:
     """MuJoCo qpos (19,) of the home pose: base at ``base_height`` (default 0.27 m), legs (0, 0.9, -1.8)."""
     h = load_params().home_base_height if base_height is None else base_height
-    return np.concatenate([[x, y, h], _yaw_quat(yaw), HOME_JOINT_ANGLES])
+    return np.concatenate([[x, y, h], yaw_quat(yaw), HOME_JOINT_ANGLES])
 
 
 def home_q_pin(base_height: float | None = None) -> np.ndarray:
@@ -204,17 +201,6 @@ def pin_to_mj_q(q: np.ndarray) -> np.ndarray:
     return qpos
 
 
-def _rot(qwxyz: np.ndarray) -> np.ndarray:
-    w, x, y, z = qwxyz / np.linalg.norm(qwxyz)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
 def mj_to_pin_v(qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
     """MuJoCo qvel (18,) -> Pinocchio v (18,): the linear part rotated into the base frame."""
     qpos = np.asarray(qpos, dtype=float)
@@ -222,7 +208,7 @@ def mj_to_pin_v(qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
     if qpos.shape != (19,) or qvel.shape != (18,):
         raise Go2ModelError(f"mj_to_pin_v: expected qpos (19,) and qvel (18,), got {qpos.shape}, {qvel.shape}")
     v = qvel.copy()
-    v[0:3] = _rot(qpos[3:7]).T @ qvel[0:3]
+    v[0:3] = quat_to_matrix(qpos[3:7]).T @ qvel[0:3]
     return v
 
 
@@ -233,5 +219,5 @@ def pin_to_mj_v(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     if q.shape != (19,) or v.shape != (18,):
         raise Go2ModelError(f"pin_to_mj_v: expected q (19,) and v (18,), got {q.shape}, {v.shape}")
     qvel = v.copy()
-    qvel[0:3] = _rot(np.array([q[6], q[3], q[4], q[5]])) @ v[0:3]
+    qvel[0:3] = quat_to_matrix(np.array([q[6], q[3], q[4], q[5]])) @ v[0:3]
     return qvel

@@ -11,6 +11,8 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
+from shared_msgs.errors import TandemError
+
 try:  # Python >= 3.11
     import tomllib
 except ModuleNotFoundError:  # pragma: no cover
@@ -33,7 +35,7 @@ LEGS = ("FR", "FL", "RR", "RL")  # the model's leg order = Unitree's wire order
 JOINT_KINDS = ("hip", "thigh", "calf")  # abduction, hip pitch, knee
 
 
-class Go2ModelError(ValueError):
+class Go2ModelError(TandemError, ValueError):
     """A bad parameter file, configuration or argument for the Go2 model."""
 
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from deploy.scenario import load_scenario
+from services.common.scenario import load_scenario
 from services.runtime import Node, RuntimeConfig
 from shared_msgs import topics
 from shared_msgs.codec import Header

@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .core.geometry import matrix_from_planar, rot_to_quat
+from services.common.geometry import matrix_from_planar, matrix_to_quat, wrap_angle
+
 from .core.odometry import BasePrior
 
 __all__ = [
@@ -32,7 +33,7 @@ __all__ = [
 # x y z qw qx qy qz: 0.28 m ahead of and 0.08 m above the base origin, level.
 DEFAULT_SENSOR_IN_BASE = np.array([0.28, 0.0, 0.08, 1.0, 0.0, 0.0, 0.0])
 
-# A loop through the gaps of deploy/scenarios/lab_gA.toml, >= 0.55 m from every centre.
+# A loop through the gaps of services/common/scenarios/lab_gA.toml, >= 0.55 m from every centre.
 LAB_LOOP = [
     (2.5, 2.0),
     (3.6, 2.1),
@@ -148,7 +149,7 @@ class Trajectory:
         T = matrix_from_planar(x, y, yaw, self.height)
         return BasePrior(
             np.array([x, y, self.height]),
-            rot_to_quat(T[:3, :3]),
+            matrix_to_quat(T[:3, :3]),
             np.array([v * math.cos(yaw), v * math.sin(yaw), 0.0]),
             np.array([0.0, 0.0, w]),
         )
@@ -198,7 +199,7 @@ def waypoint_follower(
                 return 0.0, 0.0
             tx, ty = wps[idx[0] % len(wps)]
         err = math.atan2(ty - y, tx - x) - yaw
-        err = (err + math.pi) % (2 * math.pi) - math.pi
+        err = wrap_angle(err)
         w = max(-max_omega, min(max_omega, gain * err))
         v = speed * max(0.0, math.cos(err)) ** 2
         return max(v, 0.3 * speed) if abs(err) < 1.2 else 0.0, w
@@ -229,7 +230,7 @@ def simulate_frame(
     """One distorted L1 frame starting at frame * period, with Gaussian range noise [m]."""
     pattern = pattern or L1Pattern()
     rng = rng or np.random.default_rng(frame)
-    from .core.geometry import pose_to_matrix
+    from services.common.geometry import pose_to_matrix
 
     T_bs = pose_to_matrix(sensor_in_base)
     d_s, toff = pattern.directions(frame)

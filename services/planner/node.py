@@ -42,7 +42,7 @@ class PlannerNode(Node):
         self.default_obstacles = None
         self.default_walls = None  # the scenario room's walls (x1, y1, x2, y2)
         if cfg.scenario:
-            from deploy.scenario import load_scenario
+            from services.common.scenario import load_scenario
 
             sc = load_scenario(cfg.scenario)
             self.default_goal = tuple(sc.goal.pose)

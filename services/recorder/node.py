@@ -48,7 +48,7 @@ class RecorderNode(Node):
         self.rec = McapRecorder(self.run_dir / "run.mcap")
         self.scenario = None
         if cfg.scenario:
-            from deploy.scenario import load_scenario
+            from services.common.scenario import load_scenario
 
             self.scenario = load_scenario(cfg.scenario)
             if self.scenario.source:

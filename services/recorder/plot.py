@@ -19,7 +19,7 @@ __all__ = ["plot_run", "main"]
 
 
 def _load_scenario(run_dir: Path):
-    from deploy.scenario import load_scenario
+    from services.common.scenario import load_scenario
 
     p = run_dir / "scenario.toml"
     return load_scenario(p) if p.exists() else None

@@ -20,6 +20,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Literal, get_args, get_origin
 
+from shared_msgs.errors import TandemError
+
 try:
     import tomllib
 except ModuleNotFoundError:  # pragma: no cover
@@ -39,7 +41,7 @@ __all__ = [
 ]
 
 
-class ConfigError(ValueError):
+class ConfigError(TandemError, ValueError):
     """A bad value for a service config key; the message names the key."""
 
 

@@ -7,12 +7,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
+from shared_msgs.errors import TandemError
+
 __all__ = ["RuntimeConfig", "zenoh_config", "DEFAULT_ROUTER", "RuntimeConfigError"]
 
 DEFAULT_ROUTER = "tcp/127.0.0.1:7447"
 
 
-class RuntimeConfigError(ValueError):
+class RuntimeConfigError(TandemError, ValueError):
     """Bad runtime options (endpoint, mode, config file)."""
 
 

@@ -35,6 +35,7 @@ import numpy as np
 
 import shared_msgs
 from shared_msgs import Clock, Header, Health, LockstepDone, LockstepJoin, topics
+from shared_msgs.errors import TandemError
 from shared_msgs.topics import Topic
 
 from .config import RuntimeConfig, zenoh_config
@@ -69,7 +70,7 @@ class _RateGroup:
         self.pending: dict[str, int] = {}  # service -> deadline tick of its newest delivered outputs
 
 
-class NodeError(RuntimeError):
+class NodeError(TandemError, RuntimeError):
     """The node could not start or its lockstep partners are gone."""
 
 

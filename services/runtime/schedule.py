@@ -16,12 +16,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from fractions import Fraction
 
+from shared_msgs.errors import TandemError
+
 __all__ = ["Schedule", "ScheduleError", "exact_rate"]
 
 NS_PER_S = 1_000_000_000
 
 
-class ScheduleError(ValueError):
+class ScheduleError(TandemError, ValueError):
     """An impossible rate, period or deadline."""
 
 

@@ -1,4 +1,4 @@
-"""``python -m services.sim_bridge --scenario deploy/scenarios/lab_gA.toml [--kinematic] [--viewer]``."""
+"""``python -m services.sim_bridge --scenario services/common/scenarios/lab_gA.toml [--kinematic] [--viewer]``."""
 
 from __future__ import annotations
 

@@ -22,7 +22,7 @@ import sys
 import time
 from dataclasses import dataclass
 
-from deploy.scenario import load_scenario
+from services.common.scenario import load_scenario
 from services.runtime import Node, RuntimeConfig
 from shared_msgs import topics
 
@@ -37,7 +37,7 @@ log = logging.getLogger("sim_bridge")
 class SimBridgeCfg(SimCfg):
     """SimCfg plus the scenario and the node's own options."""
 
-    scenario: str = "lab_gA"  # scenario file or shipped name (deploy/scenarios)
+    scenario: str = "lab_gA"  # scenario file or shipped name (services/common/scenarios)
     viewer_every_ticks: int = 8  # --viewer: sync the passive viewer every this many ticks
     summary: str = ""  # write a JSON summary (digest, counters, final truth) here at stop
 

@@ -21,13 +21,14 @@ import numpy as np
 
 from services.runtime import Node, RuntimeConfig
 from shared_msgs import Header, TeleopCommand, topics
+from shared_msgs.errors import TandemError
 
 from .core import JoystickMapping, JoystickState, KeyboardState, joystick_command, js_event, make_driver
 
 __all__ = ["TeleopConfig", "TeleopNode", "TeleopError"]
 
 
-class TeleopError(ValueError):
+class TeleopError(TandemError, ValueError):
     """The operator device cannot be used."""
 
 
@@ -75,7 +76,7 @@ class TeleopNode(Node):
             else ("sim" if cfg.operator in ("sim", "boltzmann") else f"scripted:{cfg.operator}")
         )
         if cfg.scenario:
-            from deploy.scenario import load_scenario
+            from services.common.scenario import load_scenario
 
             sc = load_scenario(cfg.scenario)
             self.goal = tuple(sc.goal.pose)

@@ -21,10 +21,11 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from services.common.geometry import quat_to_matrix, quat_to_rpy
 from services.go2_model import home_q_pin, load_params, load_pinocchio_model
 from services.srb_mpc.core.plan_msg import plan_from_msg, plan_to_msg
 from services.srb_mpc.core.planner import BaseEstimate, PlannerConfig, SRBPlanner
-from services.srb_mpc.core.srb_model import quat_to_rpy, srb_params_from_pinocchio
+from services.srb_mpc.core.srb_model import srb_params_from_pinocchio
 from shared_msgs import Header, LocoPlan, LowCmd, decode, encode
 
 from .core.controller import JointCommand, WBCConfig, WholeBodyController
@@ -250,7 +251,7 @@ class ClosedLoop:
                     last_change, cur = ti, (vi, wi)
             push = None
             if cfg.push_force and cfg.push_time <= t < cfg.push_time + cfg.push_duration:
-                R = _quat_rot(self.core.d.qpos[3:7])
+                R = quat_to_matrix(self.core.d.qpos[3:7])
                 push = R @ np.array([0.0, cfg.push_force, 0.0])
                 push[2] = 0.0
             self.step(cur[0], cur[1], push)
@@ -262,7 +263,7 @@ class ClosedLoop:
             rpy = quat_to_rpy(np.asarray(tr.quat))
             yaw = rpy[2]
             v_fwd = math.cos(yaw) * tr.lin_vel[0] + math.sin(yaw) * tr.lin_vel[1]
-            w_z = float((_quat_rot(np.asarray(tr.quat)) @ np.asarray(tr.ang_vel))[2])
+            w_z = float((quat_to_matrix(np.asarray(tr.quat)) @ np.asarray(tr.ang_vel))[2])
             ts.append(t + TICK)
             vb.append(v_fwd)
             om.append(w_z)
@@ -291,14 +292,3 @@ class ClosedLoop:
             wbc_ms=wbc_ms,
             srb_ms=srb_ms,
         )
-
-
-def _quat_rot(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )

@@ -8,7 +8,7 @@ import pinocchio as pin
 import pytest
 
 import services.go2_model as g
-from deploy.scenario import load_scenario
+from services.common.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")

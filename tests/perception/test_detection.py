@@ -22,7 +22,7 @@ def _static_cloud(scene, xy=(1.0, 2.7), frames=20, noise=0.01):
     out = []
     for k in range(frames):
         f = simulate_frame(scene, traj, k, noise=noise)
-        from services.perception.core.geometry import pose_to_matrix
+        from services.common.geometry import pose_to_matrix
 
         T = f.truth @ pose_to_matrix(f.sensor_in_base)
         out.append(f.points.astype(float) @ T[:3, :3].T + T[:3, 3])

@@ -109,7 +109,7 @@ def test_perception_node_in_lockstep_with_the_sim_bridge(router, tmp_path):
     for ox, oy in near:
         assert min(math.hypot(ox - o[0], oy - o[1]) for o in s["obstacles"]) < 0.08
     for o in s["obstacles"]:  # nothing that is not one of the scenario's cylinders
-        from deploy.scenario import load_scenario
+        from services.common.scenario import load_scenario
 
         obs = load_scenario("lab_gA").obstacles_array()
         assert min(math.hypot(o[0] - a[0], o[1] - a[1]) for a in obs) < 0.15

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
+from services.common.geometry import planar_from_matrix, wrap_angle
 from services.perception.core import PerceptionCore
-from services.perception.core.geometry import planar_from_matrix, wrap_angle
 from services.perception.synthetic import simulate_frame
 
 from .conftest import make_cfg
@@ -41,17 +41,17 @@ def test_odometry_with_exact_base_state(scene, path, request):
 
 def _drifting(f, scale=1.05, yaw_bias=0.02):
     """A base_state that dead-reckons with a 5 % speed error and a yaw-rate bias [rad/s]."""
-    from services.perception.core.geometry import matrix_from_planar, quat_to_rot, rot_to_quat
+    from services.common.geometry import matrix_from_planar, matrix_to_quat, quat_to_matrix
     from services.perception.core.odometry import BasePrior
 
     t = f.t_start + f.period
     x0, y0 = 0.0, 0.0
     p = f.prior
-    yaw = math.atan2(quat_to_rot(p.quat)[1, 0], quat_to_rot(p.quat)[0, 0]) + yaw_bias * t
+    yaw = math.atan2(quat_to_matrix(p.quat)[1, 0], quat_to_matrix(p.quat)[0, 0]) + yaw_bias * t
     pos = np.array([x0 + scale * p.position[0], y0 + scale * p.position[1], p.position[2]])
     return BasePrior(
         pos,
-        rot_to_quat(matrix_from_planar(0, 0, yaw)[:3, :3]),
+        matrix_to_quat(matrix_from_planar(0, 0, yaw)[:3, :3]),
         p.lin_vel * scale,
         p.ang_vel + np.array([0, 0, yaw_bias]),
     )

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from deploy.scenario import load_scenario
+from services.common.scenario import load_scenario
 from services.planner.core.config import PlannerConfig
 
 

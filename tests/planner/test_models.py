@@ -11,7 +11,6 @@ from services.planner.core.models import (
     predicted_human_action,
     unicycle_B,
     unicycle_step,
-    wrap_angle,
 )
 from services.planner.core.nmpc import pack_obstacles, stage_expressions
 
@@ -19,13 +18,6 @@ from services.planner.core.nmpc import pack_obstacles, stage_expressions
 def test_unicycle_is_input_affine():
     x, u = np.array([1.0, 2.0, 0.7]), np.array([0.3, -0.5])
     assert np.allclose(unicycle_step(x, u, 0.1), x + unicycle_B(x, 0.1) @ u)
-
-
-def test_wrap_angle_range():
-    a = np.linspace(-20, 20, 1001)
-    w = wrap_angle(a)
-    assert np.all(w >= -np.pi) and np.all(w < np.pi)
-    assert np.allclose(np.cos(w), np.cos(a)) and np.allclose(np.sin(w), np.sin(a))
 
 
 def test_phi_is_half_gradient_of_q(rng, lab, theta, random_case):

@@ -1,7 +1,7 @@
 import numpy as np
 
 from bench.eval_planner import config_from_scenario, run_closed_loop
-from deploy.scenario import load_scenario
+from services.common.scenario import load_scenario
 from services.planner.core.blending import blend, guard_command, saturate
 from services.planner.core.config import blend_weight
 from services.planner.core.models import unicycle_step

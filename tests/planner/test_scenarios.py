@@ -1,6 +1,6 @@
 import pytest
 
-from deploy.scenario import ScenarioError, parse_scenario
+from services.common.scenario import ScenarioError, parse_scenario
 
 BASE = {
     "world": {"obstacles": [[2.0, 1.5, 0.125]]},

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import services.go2_model as g
-from deploy.scenario import parse_scenario
+from services.common.scenario import parse_scenario
 from shared_msgs.codec import Header
 from shared_msgs.go2 import LowCmd
 

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import services.go2_model as g
+from services.common.geometry import quats_to_matrices
 from services.sim_bridge.core import KinematicCfg, LidarCfg, LowLevelCfg, PoseTrack, SimBridgeError, SimCfg, SimCore
-from services.sim_bridge.core.lidar import mats_from_quats
 
 from .conftest import pd_cmd
 
@@ -151,7 +151,7 @@ def test_lidar_never_sees_the_robot_from_dynamic_stand():
     fr = out.lidar_frame
     lab = np.flatnonzero(core.m.geom_group == g.GEOM_GROUP_LAB)
     assert np.isin(fr.geom_ids, lab).all()
-    rb = mats_from_quats(core.d.qpos[3:7][None])[0]
+    rb = quats_to_matrices(core.d.qpos[3:7][None])[0]
     local = (fr.points_world - core.d.qpos[0:3]) @ rb
     inside = (np.abs(local[:, 0]) < hx + 0.1) & (np.abs(local[:, 1]) < hy + 0.15) & (local[:, 2] > -0.2)
     assert not inside.any()
@@ -215,8 +215,8 @@ def test_lidar_scan_message_frames_are_consistent(one_cylinder):
     scan, fr = out.lidar, out.lidar_frame
     assert scan is not None and scan.points.dtype == np.float32 and scan.points.shape == (len(fr.points), 3)
     sib = scan.sensor_in_base
-    r_bs = mats_from_quats(sib[3:][None])[0]
-    r_wb = mats_from_quats(out.truth.quat[None])[0]
+    r_bs = quats_to_matrices(sib[3:][None])[0]
+    r_wb = quats_to_matrices(out.truth.quat[None])[0]
     world = out.truth.position + (sib[:3] + scan.points.astype(float) @ r_bs.T) @ r_wb.T
     err = np.linalg.norm(world - fr.points_world, axis=1)
     assert err.max() < 5 * core.cfg.lidar.range_noise_std + 1e-4

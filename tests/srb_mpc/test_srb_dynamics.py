@@ -4,7 +4,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from services.srb_mpc.core.srb_model import SRBParams, quat_to_rpy, rpy_to_matrix, srb_continuous, srb_step_function
+from services.common.geometry import quat_to_rpy, rpy_to_matrix
+from services.srb_mpc.core.srb_model import SRBParams, srb_continuous, srb_step_function
 
 
 @pytest.fixture

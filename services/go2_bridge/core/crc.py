@@ -19,6 +19,8 @@ import binascii
 
 import numpy as np
 
+from shared_msgs.errors import TandemError
+
 __all__ = ["POLY", "INIT", "crc32_core", "crc32_core_reference", "crc32_mpeg2", "struct_crc", "CrcError"]
 
 POLY = 0x04C11DB7
@@ -26,7 +28,7 @@ INIT = 0xFFFFFFFF
 _BITREV8 = bytes(int(f"{i:08b}"[::-1], 2) for i in range(256))
 
 
-class CrcError(ValueError):
+class CrcError(TandemError, ValueError):
     """Input the CRC cannot be taken over (not whole 32-bit words)."""
 
 

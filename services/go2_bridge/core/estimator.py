@@ -37,19 +37,21 @@ from typing import NamedTuple
 
 import numpy as np
 
+from services.common.geometry import quat_to_matrix
+from shared_msgs.errors import TandemError
+
 __all__ = [
     "EstimatorConfig",
     "EstimatorInput",
     "BaseEstimate",
     "LinearKalmanEstimator",
     "EstimatorError",
-    "quat_to_rot",
 ]
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 
 
-class EstimatorError(ValueError):
+class EstimatorError(TandemError, ValueError):
     """Input the estimator cannot use (wrong shape, non-finite, not a rotation)."""
 
 
@@ -108,17 +110,6 @@ class BaseEstimate(NamedTuple):
     foot_positions: np.ndarray  # (4, 3) world [m]
     leg_odometry_vel: np.ndarray  # (3,) baseline: trust-weighted mean of the feet's implied base velocity [m/s]
     leg_odometry_height: float  # baseline: trust-weighted kinematic height above the ground [m]
-
-
-def quat_to_rot(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
 def _skew(w: np.ndarray) -> np.ndarray:
@@ -205,7 +196,7 @@ class LinearKalmanEstimator:
         cfg = self.cfg
         quat = np.asarray(inp.imu_quat, float)
         quat = quat / np.linalg.norm(quat)
-        R = quat_to_rot(quat)
+        R = quat_to_matrix(quat)
         omega = np.asarray(inp.gyro, float)
         kin = self.kin(inp.q, inp.dq)
         # contact point of each sphere (material point of the calf) in the base frame

@@ -25,6 +25,8 @@ from functools import cache
 
 import cyclonedds.idl.types as idl_types
 
+from shared_msgs.errors import TandemError
+
 __all__ = ["Leaf", "Layout", "layout_of", "LayoutError"]
 
 _PRIMS = {  # idl name -> (struct code, size)
@@ -42,7 +44,7 @@ _PRIMS = {  # idl name -> (struct code, size)
 CDR_HEADER_LE = b"\x00\x01\x00\x00"  # XCDR1, little endian, no options
 
 
-class LayoutError(ValueError):
+class LayoutError(TandemError, ValueError):
     """Bytes of the wrong size or shape for a Unitree type."""
 
 

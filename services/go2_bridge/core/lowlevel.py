@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from shared_msgs.errors import TandemError
+
 from .crc import struct_crc
 from .layout import LayoutError, layout_of
 from .unitree_idl import NUM_MOTORS, LowCmd_, LowState_
@@ -57,7 +59,7 @@ _ST_MOTOR_STRIDE = _STATE.index["motor_state[1].mode"] - _ST_MOTOR0
 _MS = {k: _STATE.index[f"motor_state[0].{k}"] - _ST_MOTOR0 for k in ("mode", "q", "dq", "tau_est", "temperature")}
 
 
-class SampleError(ValueError):
+class SampleError(TandemError, ValueError):
     """A DDS sample that is malformed (size, header, CRC, non-finite or out-of-range values)."""
 
 

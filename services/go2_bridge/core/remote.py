@@ -16,6 +16,8 @@ import math
 import struct
 from dataclasses import dataclass
 
+from shared_msgs.errors import TandemError
+
 __all__ = [
     "BUTTONS",
     "RemoteState",
@@ -30,7 +32,7 @@ BUTTONS = ("R1", "L1", "start", "select", "R2", "L2", "F1", "F2", "A", "B", "X",
 _FMT = struct.Struct("<2sH5f16s")
 
 
-class RemoteError(ValueError):
+class RemoteError(TandemError, ValueError):
     """wireless_remote bytes that are not a valid remote frame."""
 
 

@@ -25,6 +25,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from shared_msgs.errors import TandemError
+
 from .lowlevel import JointCommand, damping_command
 
 __all__ = ["Mode", "SafetyConfig", "Preconditions", "Decision", "SafetySupervisor", "CommandRejected", "check_command"]
@@ -37,7 +39,7 @@ class Mode(str, enum.Enum):
     ACTIVE = "active"
 
 
-class CommandRejected(ValueError):
+class CommandRejected(TandemError, ValueError):
     """A go2/low_cmd outside the safety limits."""
 
 

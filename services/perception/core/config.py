@@ -10,10 +10,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
 
+from shared_msgs.errors import TandemError
+
 __all__ = ["OdometryCfg", "DetectionCfg", "MapCfg", "PerceptionConfig", "ConfigError"]
 
 
-class ConfigError(ValueError):
+class ConfigError(TandemError, ValueError):
     """A perception config value is out of range; the message names the field."""
 
 

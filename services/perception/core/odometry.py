@@ -21,8 +21,15 @@ from kiss_icp.registration import get_registration
 from kiss_icp.threshold import get_threshold_estimator
 from kiss_icp.voxelization import voxel_down_sample
 
+from services.common.geometry import (
+    matrix_from_planar,
+    matrix_from_xyz_quat,
+    planar_from_matrix,
+    twist_from_velocities,
+    wrap_angle,
+)
+
 from .config import OdometryCfg
-from .geometry import matrix_from_planar, matrix_from_xyz_quat, planar_from_matrix, twist_from_velocities, wrap_angle
 from .scan import PreparedScan
 
 __all__ = ["BasePrior", "OdometryEstimate", "LidarOdometry", "kiss_config"]

@@ -6,12 +6,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import pose_to_matrix, se3_exp_points
+from services.common.geometry import pose_to_matrix, se3_exp_points
+from shared_msgs.errors import TandemError
 
 __all__ = ["BadScan", "PreparedScan", "prepare_scan", "deskew"]
 
 
-class BadScan(ValueError):
+class BadScan(TandemError, ValueError):
     """A frame that cannot be used; ``reason`` is a short key for counting (empty, nan, shape, ...)."""
 
     def __init__(self, reason: str, detail: str):

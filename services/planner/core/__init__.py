@@ -11,7 +11,6 @@ from .models import (
     human_value,
     predicted_human_action,
     unicycle_step,
-    wrap_angle,
 )
 from .nmpc import NlpLayout, NmpcProblem, build_nmpc, pack_obstacles, reference_trajectory
 from .planner import PlanStep, SharedAutonomyPlanner, shift_solution
@@ -49,5 +48,4 @@ __all__ = [
     "saturate",
     "shift_solution",
     "unicycle_step",
-    "wrap_angle",
 ]

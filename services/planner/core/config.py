@@ -5,12 +5,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+from shared_msgs.errors import TandemError
+
 __all__ = ["PlannerConfig", "PlannerConfigError", "MODES", "blend_weight"]
 
 MODES = ("shared", "baseline", "autonomy")
 
 
-class PlannerConfigError(ValueError):
+class PlannerConfigError(TandemError, ValueError):
     """An impossible planner configuration; the message names the field."""
 
 

@@ -15,8 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from services.common.geometry import wrap_angle
+
 __all__ = [
-    "wrap_angle",
     "unicycle_step",
     "unicycle_a",
     "unicycle_B",
@@ -27,11 +28,6 @@ __all__ = [
     "boltzmann_log_density",
     "BoltzmannOperator",
 ]
-
-
-def wrap_angle(a):
-    """Wrap an angle [rad] (scalar or array) to [-pi, pi)."""
-    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def unicycle_a(x: np.ndarray) -> np.ndarray:

@@ -30,8 +30,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from services.common.geometry import wrap_angle
+
 from .config import PlannerConfig
-from .models import wrap_angle
 
 __all__ = [
     "NX",

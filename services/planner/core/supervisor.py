@@ -16,8 +16,10 @@ from typing import Literal
 
 import numpy as np
 
+from services.common.geometry import wrap_angle
+
 from .config import PlannerConfig
-from .models import unicycle_step, wrap_angle
+from .models import unicycle_step
 from .planner import PlanStep, SharedAutonomyPlanner
 from .walls import with_walls
 

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from services.go2_model import LidarMount
+from shared_msgs.errors import TandemError
 
 __all__ = [
     "SimBridgeError",
@@ -18,7 +19,7 @@ __all__ = [
 ]
 
 
-class SimBridgeError(ValueError):
+class SimBridgeError(TandemError, ValueError):
     """Bad configuration or argument of the sim bridge; the message names the field."""
 
 

@@ -7,37 +7,14 @@ import math
 import mujoco
 import numpy as np
 
+from services.common.geometry import quat_from_rotvec
+
 from .config import EstimatorNoiseCfg
 
-__all__ = ["EstimatorNoise", "quat_mul", "small_angle_quat"]
+__all__ = ["EstimatorNoise"]
 
 
 _IDENT = np.array([1.0, 0.0, 0.0, 0.0])
-
-
-def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of (w, x, y, z) quaternions."""
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array(
-        [
-            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-        ]
-    )
-
-
-def small_angle_quat(rv: np.ndarray) -> np.ndarray:
-    """Quaternion of the rotation vector ``rv`` [rad]."""
-    x, y, z = float(rv[0]), float(rv[1]), float(rv[2])
-    a = math.sqrt(x * x + y * y + z * z)
-    if a < 1e-12:
-        k = 1.0 / math.sqrt(1.0 + 0.25 * a * a)
-        return np.array([k, 0.5 * x * k, 0.5 * y * k, 0.5 * z * k])
-    s = math.sin(a / 2) / a
-    return np.array([math.cos(a / 2), s * x, s * y, s * z])
 
 
 class EstimatorNoise:
@@ -60,7 +37,7 @@ class EstimatorNoise:
         p = np.array(pos, dtype=float)
         p[:2] += self.drift_xy
         p += c.position_noise_std * n[0:3]
-        dq = small_angle_quat(c.attitude_noise_std * n[3:6]) if c.attitude_noise_std > 0 else _IDENT
+        dq = quat_from_rotvec(c.attitude_noise_std * n[3:6]) if c.attitude_noise_std > 0 else _IDENT
         yq = np.array([math.cos(self.drift_yaw / 2), 0.0, 0.0, math.sin(self.drift_yaw / 2)])
         qa = np.empty(4)
         q = np.empty(4)

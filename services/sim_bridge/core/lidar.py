@@ -21,33 +21,12 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from services.common.geometry import quats_to_matrices
 from services.go2_model import GEOM_GROUP_LAB, OBSTACLE_PREFIX, WALL_PREFIX
 
 from .config import LidarCfg
 
-__all__ = ["PoseTrack", "LidarFrame", "L1Lidar", "quat_to_mat", "mats_from_quats"]
-
-
-def quat_to_mat(q: np.ndarray) -> np.ndarray:
-    """(w, x, y, z) -> 3x3 rotation matrix."""
-    return mats_from_quats(np.asarray(q, dtype=float)[None])[0]
-
-
-def mats_from_quats(q: np.ndarray) -> np.ndarray:
-    """(n, 4) unit quaternions (w, x, y, z) -> (n, 3, 3) rotation matrices."""
-    q = q / np.linalg.norm(q, axis=1, keepdims=True)
-    w, x, y, z = q.T
-    r = np.empty((q.shape[0], 3, 3))
-    r[:, 0, 0] = 1 - 2 * (y * y + z * z)
-    r[:, 0, 1] = 2 * (x * y - w * z)
-    r[:, 0, 2] = 2 * (x * z + w * y)
-    r[:, 1, 0] = 2 * (x * y + w * z)
-    r[:, 1, 1] = 1 - 2 * (x * x + z * z)
-    r[:, 1, 2] = 2 * (y * z - w * x)
-    r[:, 2, 0] = 2 * (x * z - w * y)
-    r[:, 2, 1] = 2 * (y * z + w * x)
-    r[:, 2, 2] = 1 - 2 * (x * x + y * y)
-    return r
+__all__ = ["PoseTrack", "LidarFrame", "L1Lidar"]
 
 
 @dataclass
@@ -85,7 +64,7 @@ class PoseTrack:
         q1 = self.quat[i + 1]
         q1 = np.where((np.sum(q0 * q1, axis=1) < 0)[:, None], -q1, q1)
         q = q0 * (1 - a) + q1 * a
-        return p, mats_from_quats(q)
+        return p, quats_to_matrices(q)
 
 
 @dataclass

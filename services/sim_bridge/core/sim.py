@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from services.common.geometry import quats_to_matrices, roll_pitch_of_quat, yaw_of_quat
 from services.go2_model import (
     HOME_JOINT_ANGLES,
     LIDAR_SITE,
@@ -35,7 +36,7 @@ from shared_msgs.sim import SimTruth
 from .config import SimBridgeError, SimCfg
 from .estimator import EstimatorNoise
 from .kinematic import Unicycle, parse_cmd_schedule, schedule_at
-from .lidar import L1Lidar, LidarFrame, PoseTrack, mats_from_quats
+from .lidar import L1Lidar, LidarFrame, PoseTrack
 from .lowlevel import LowLevelController
 
 __all__ = ["SimCore", "TickOutputs", "SOURCE"]
@@ -68,29 +69,17 @@ def _mat2quat(r: np.ndarray) -> np.ndarray:
     return q
 
 
-def _yaw_of(q: np.ndarray) -> float:
-    w, x, y, z = q
-    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-
-
-def _roll_pitch(q: np.ndarray) -> tuple[float, float]:
-    w, x, y, z = q
-    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-    return roll, pitch
-
-
 class SimCore:
     """The robot as the stack sees it, as a pure stepping object.
 
-    ``scenario``: a ``deploy.scenario.Scenario``, a path or name for ``load_scenario``, or
+    ``scenario``: a ``services.common.scenario.Scenario``, a path or name for ``load_scenario``, or
     None (the robot alone on a floor at the origin). Dynamic mode by default;
     ``cfg.kinematic.enabled`` makes the base the unicycle of eq. (3) driven by ``cmd_vel``.
     """
 
     def __init__(self, scenario=None, cfg: SimCfg = SimCfg()):
         if isinstance(scenario, (str, os.PathLike)):
-            from deploy.scenario import load_scenario
+            from services.common.scenario import load_scenario
 
             scenario = load_scenario(scenario)
         self.scenario = scenario
@@ -144,7 +133,7 @@ class SimCore:
         sid = m.site(LIDAR_SITE).id
         self._mount_pos = m.site_pos[sid].copy()
         self._mount_quat = m.site_quat[sid].copy()
-        self._mount_R = mats_from_quats(self._mount_quat[None])[0]
+        self._mount_R = quats_to_matrices(self._mount_quat[None])[0]
         self.sensor_in_base = np.concatenate([self._mount_pos, self._mount_quat])
         self.frame_ticks = int(round(cfg.lidar.frame_period / cfg.tick_s))
         n = self.frame_ticks + 1
@@ -357,7 +346,7 @@ class SimCore:
         base = BaseState(
             header=Header(stamp_ns=t_ns, source=SOURCE), position=bp, quat=bq, lin_vel=bv, ang_vel=bw, source="sim"
         )
-        roll, pitch = _roll_pitch(quat)
+        roll, pitch = roll_pitch_of_quat(quat)
         fell = bool(
             pos[2] < self.cfg.fall_height or abs(roll) > self.cfg.fall_angle or abs(pitch) > self.cfg.fall_angle
         )
@@ -377,7 +366,7 @@ class SimCore:
             quat=quat,
             lin_vel=lin_vel,
             ang_vel=ang_vel,
-            yaw=_yaw_of(quat),
+            yaw=yaw_of_quat(quat),
             min_obstacle_distance=dmin,
             obstacle_contacts=n_obs,
             obstacle_contacts_total=self.obstacle_contact_ticks,

@@ -21,6 +21,8 @@ from typing import Literal
 
 import numpy as np
 
+from shared_msgs.errors import TandemError
+
 __all__ = [
     "GaitConfig",
     "GaitState",
@@ -39,7 +41,7 @@ __all__ = [
 GaitMode = Literal["walk", "stopping", "stand"]
 
 
-class GaitError(ValueError):
+class GaitError(TandemError, ValueError):
     """Invalid gait configuration or input."""
 
 

@@ -23,12 +23,14 @@ import casadi as ca
 import numpy as np
 import proxsuite
 
+from shared_msgs.errors import TandemError
+
 from .srb_model import NU, NX, SRBParams, srb_step_function
 
 __all__ = ["SRBMPCConfig", "SRBSolution", "CondensedQP", "SRBNMPC", "IpoptSRB", "SRBMPCError"]
 
 
-class SRBMPCError(ValueError):
+class SRBMPCError(TandemError, ValueError):
     """Invalid SRB MPC configuration or input."""
 
 

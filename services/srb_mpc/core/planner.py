@@ -13,12 +13,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from services.common.geometry import quat_to_matrix, quat_to_rpy, rpy_to_matrix
+
 from . import gait as G
 from .mpc import SRBNMPC, SRBMPCConfig, SRBSolution
 from .reference import base_reference
-from .srb_model import SRBParams, quat_to_rpy, rpy_to_matrix
+from .srb_model import SRBParams
 
-__all__ = ["PlannerConfig", "BaseEstimate", "PlanData", "SRBPlanner", "quat_to_matrix"]
+__all__ = ["PlannerConfig", "BaseEstimate", "PlanData", "SRBPlanner"]
 
 
 @dataclass(frozen=True)
@@ -73,17 +75,6 @@ class PlanData:
     cmd_omega: float
     height_ref: float
     solution: SRBSolution
-
-
-def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
 class SRBPlanner:

@@ -25,8 +25,6 @@ __all__ = [
     "srb_params_from_pinocchio",
     "srb_continuous",
     "srb_step_function",
-    "rpy_to_matrix",
-    "quat_to_rpy",
     "NX",
     "NU",
 ]
@@ -65,28 +63,6 @@ def _rot_ca(rpy):
         ca.horzcat(sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr),
         ca.horzcat(-sp, cp * sr, cp * cr),
     )
-
-
-def rpy_to_matrix(rpy: np.ndarray) -> np.ndarray:
-    """R = Rz(yaw) Ry(pitch) Rx(roll), world <- body."""
-    r, p, y = rpy
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.array(
-        [
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
-        ]
-    )
-
-
-def quat_to_rpy(q: np.ndarray) -> np.ndarray:
-    """(w, x, y, z) -> ZYX roll, pitch, yaw [rad]."""
-    w, x, y, z = q
-    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return np.array([roll, pitch, yaw])
 
 
 def srb_continuous(params: SRBParams) -> ca.Function:

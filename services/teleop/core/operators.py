@@ -14,6 +14,8 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
+from services.common.geometry import wrap_angle
+
 __all__ = [
     "Command",
     "Driver",
@@ -38,10 +40,6 @@ class Driver(Protocol):
     def act(self, x, goal, obstacles) -> Command: ...
 
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
-
-
 def _clip(v: float, lim: float) -> float:
     return max(-lim, min(lim, v))
 
@@ -49,7 +47,7 @@ def _clip(v: float, lim: float) -> float:
 def _goal_bearing(x, goal) -> tuple[float, float]:
     """(distance to the goal [m], bearing of the goal relative to the heading [rad])."""
     dx, dy = goal[0] - x[0], goal[1] - x[1]
-    return math.hypot(dx, dy), _wrap(math.atan2(dy, dx) - x[2])
+    return math.hypot(dx, dy), wrap_angle(math.atan2(dy, dx) - x[2])
 
 
 @dataclass
@@ -134,7 +132,7 @@ class AdversarialDriver:
         bearing = np.arctan2(obs[:, 1] - x[1], obs[:, 0] - x[0]) - x[2]
         ahead = np.cos(bearing) > 0.0
         i = int(np.argmin(np.where(ahead, d, d + 100.0)))
-        err = _wrap(float(bearing[i]))
+        err = wrap_angle(float(bearing[i]))
         return Command(self.v_max, _clip(self.k_heading * err, self.omega_max), True)
 
 

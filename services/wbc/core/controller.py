@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from services.common.geometry import rpy_to_matrix
 from services.srb_mpc.core import gait as G
-from services.srb_mpc.core.srb_model import rpy_to_matrix
 
 from .dynamics import Go2Dynamics, RobotTerms
 from .qp import ProxsuiteWBCSolver, Task, WBCProblem, build_wbc_qp

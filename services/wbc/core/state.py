@@ -4,27 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from services.common.geometry import quat_to_matrix
 from shared_msgs import Header, LowCmd
 
 __all__ = ["pin_state", "to_low_cmd", "foot_positions"]
-
-
-def _rot(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
 def pin_state(low, base) -> tuple[np.ndarray, np.ndarray]:
     """(LowState, BaseState) -> Pinocchio q (19,) = (p, qx qy qz qw, joints), v (18,) = (v_base, omega_base, dq)."""
     quat = np.asarray(base.quat, dtype=float)
     q = np.concatenate([base.position, quat[1:4], quat[0:1], low.q])
-    R = _rot(quat)
+    R = quat_to_matrix(quat)
     v = np.concatenate([R.T @ np.asarray(base.lin_vel, dtype=float), base.ang_vel, low.dq])
     return q, v
 

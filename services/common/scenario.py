@@ -1,6 +1,6 @@
 """Scenario files: one task for the stack (lab, obstacles, start, goal, operator, planner).
 
-A scenario is a TOML file (see ``deploy/scenarios/``). Every key but ``world.obstacles``,
+A scenario is a TOML file (see ``services/common/scenarios/``). Every key but ``world.obstacles``,
 ``robot.start`` and ``goal.pose`` is optional; defaults are the paper's values (Sec. V-A of
 Sambhus et al.). Unknown keys and impossible values raise :class:`ScenarioError` whose
 message names the offending key.
@@ -13,6 +13,8 @@ import random
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
+
+from shared_msgs.errors import TandemError
 
 try:  # Python >= 3.11
     import tomllib
@@ -43,7 +45,7 @@ OPERATOR_MODELS = ("boltzmann", "straight", "car_like", "adversarial", "none")
 PLANNER_MODES = ("shared", "baseline", "autonomy")
 
 
-class ScenarioError(ValueError):
+class ScenarioError(TandemError, ValueError):
     """A scenario file is malformed; the message names the key."""
 
 
@@ -270,7 +272,7 @@ def _check_free(pose: tuple[float, ...], world: WorldCfg, key: str) -> None:
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario TOML file. A bare name is looked up in deploy/scenarios."""
+    """Read and validate a scenario TOML file. A bare name is looked up in services/common/scenarios."""
     p = Path(path)
     if not p.exists() and not p.suffix:
         p = SCENARIO_DIR / f"{p.name}.toml"

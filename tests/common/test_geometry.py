@@ -1,7 +1,7 @@
 import numpy as np
 from scipy.linalg import expm
 
-from services.perception.core.geometry import quat_to_rot, rot_to_quat, se3_exp_points
+from services.common.geometry import matrix_to_quat, quat_to_matrix, se3_exp_points
 
 
 def _hat(xi):
@@ -37,4 +37,4 @@ def test_quaternion_round_trip():
         q = rng.normal(size=4)
         q /= np.linalg.norm(q)
         q = q if q[0] >= 0 else -q
-        np.testing.assert_allclose(rot_to_quat(quat_to_rot(q)), q, atol=1e-10)
+        np.testing.assert_allclose(matrix_to_quat(quat_to_matrix(q)), q, atol=1e-10)
