@@ -20,10 +20,11 @@ import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import msgpack
 import numpy as np
+from numpy.typing import NDArray
 
 from .errors import TandemError
 
@@ -49,6 +50,14 @@ SCHEMA_VERSION = 2  # 2: Clock.delivered_ticks, per-rate clock keys
 
 T = TypeVar("T")
 
+if TYPE_CHECKING:
+    from typing_extensions import dataclass_transform
+else:
+
+    def dataclass_transform(**_kw: object) -> Callable[[T], T]:
+        """At run time a no-op: the marker only tells type checkers that messages are dataclasses."""
+        return lambda f: f
+
 
 class DecodeError(TandemError, ValueError):
     """Bytes that are not a valid message of the expected type."""
@@ -73,7 +82,7 @@ class Header:
 _FLOAT, _INT, _BOOL, _STR, _STRS, _ARRAY = range(6)
 
 
-def _meta(kind: int, unit: str, doc: str, **extra: Any) -> dict:
+def _meta(kind: int, unit: str, doc: str, **extra: Any) -> dict[str, Any]:
     return {"kind": kind, "unit": unit, "doc": doc, **extra}
 
 
@@ -117,6 +126,17 @@ def array(dtype: str, shape: tuple[int, ...], unit: str = "", doc: str = "", fin
 _REGISTRY: dict[str, type] = {}
 
 
+def _fields(cls: type) -> tuple[dataclasses.Field[Any], ...]:
+    """The dataclass fields of a message class."""
+    return dataclasses.fields(cls)
+
+
+def _specs(cls: type) -> tuple[_Spec, ...]:
+    """The wire specs :func:`message` attached to a message class."""
+    specs: tuple[_Spec, ...] = cls._wire_specs  # type: ignore[attr-defined]
+    return specs
+
+
 @dataclass(frozen=True)
 class _Spec:
     name: str
@@ -125,11 +145,12 @@ class _Spec:
     shape: tuple[int, ...] | None
     finite: bool
     dtype_str: str = ""
-    fixed_shape: list | None = None  # the shape as a list when no dimension is free
+    fixed_shape: list[int] | None = None  # the shape as a list when no dimension is free
     nbytes: int = 0  # for fixed shapes
     check_finite: bool = False  # a float array whose values must be finite
 
 
+@dataclass_transform()
 def message(name: str) -> Callable[[type[T]], type[T]]:
     """Class decorator: make a dataclass a wire message called ``name``."""
 
@@ -138,7 +159,7 @@ def message(name: str) -> Callable[[type[T]], type[T]]:
             raise TypeError(f"message name {name!r} registered twice")
         cls = dataclass(cls)
         specs = []
-        for f in dataclasses.fields(cls):
+        for f in _fields(cls):
             if f.name == "header":
                 continue
             md = f.metadata
@@ -146,7 +167,7 @@ def message(name: str) -> Callable[[type[T]], type[T]]:
                 raise TypeError(f"{cls.__name__}.{f.name}: declare it with f64/i64/flag/text/texts/array")
             dt, shape = md.get("dtype"), md.get("shape")
             fixed = list(shape) if shape is not None and all(d >= 0 for d in shape) else None
-            nbytes = int(np.prod(fixed)) * dt.itemsize if fixed is not None else 0
+            nbytes = int(np.prod(fixed)) * dt.itemsize if fixed is not None and dt is not None else 0
             specs.append(
                 _Spec(
                     f.name,
@@ -160,7 +181,7 @@ def message(name: str) -> Callable[[type[T]], type[T]]:
                     bool(dt is not None and dt.kind == "f" and md.get("finite", True)),
                 )
             )
-        names = [f.name for f in dataclasses.fields(cls)]
+        names = [f.name for f in _fields(cls)]
         if names[0] != "header":
             raise TypeError(f"{cls.__name__}: the first field must be `header: Header`")
         cls._wire_name = name  # type: ignore[attr-defined]
@@ -179,7 +200,7 @@ def registry() -> dict[str, type]:
 # --- encode ----------------------------------------------------------------------------------
 
 
-def _check_array(spec: _Spec, a: Any, err: type[ValueError], where: str) -> np.ndarray:
+def _check_array(spec: _Spec, a: Any, err: type[ValueError], where: str) -> NDArray[Any]:
     """Type, dtype and shape of one array field (finiteness is checked per message)."""
     if type(a) is not np.ndarray:
         if not isinstance(a, np.ndarray):
@@ -189,14 +210,18 @@ def _check_array(spec: _Spec, a: Any, err: type[ValueError], where: str) -> np.n
     if spec.fixed_shape is not None:
         if a.shape != spec.shape:
             raise err(f"{where}.{spec.name}: expected shape {spec.shape}, got {a.shape}")
-    elif a.ndim != len(spec.shape) or any(s >= 0 and s != d for s, d in zip(spec.shape, a.shape)):
+    elif (
+        spec.shape is None
+        or a.ndim != len(spec.shape)
+        or any(s >= 0 and s != d for s, d in zip(spec.shape, a.shape, strict=True))
+    ):
         raise err(f"{where}.{spec.name}: expected shape {spec.shape}, got {a.shape}")
     return a
 
 
-def _nonfinite(specs_raws: list, err: type[ValueError], where: str) -> None:
+def _nonfinite(specs_raws: list[tuple[_Spec, bytes]], err: type[ValueError], where: str) -> None:
     """One finiteness check over all float arrays of a message; on failure, name the field."""
-    by_dtype: dict[str, list] = {}
+    by_dtype: dict[str, list[bytes]] = {}
     for spec, raw in specs_raws:
         by_dtype.setdefault(spec.dtype_str, []).append(raw)
     for dts, raws in by_dtype.items():
@@ -216,7 +241,7 @@ def encode(msg: Any) -> bytes:
     h = msg.header
     out: list[Any] = [cls._wire_name, SCHEMA_VERSION, int(h.stamp_ns), int(h.seq), str(h.source)]
     where = cls.__name__
-    fl: list = []
+    fl: list[tuple[_Spec, bytes]] = []
     for s in specs:
         v = getattr(msg, s.name)
         k = s.kind
@@ -251,7 +276,8 @@ def encode(msg: Any) -> bytes:
             out.append(list(v))
     if fl:
         _nonfinite(fl, EncodeError, where)
-    return msgpack.packb(out, use_bin_type=True)
+    packed: bytes = msgpack.packb(out, use_bin_type=True)
+    return packed
 
 
 # --- decode ----------------------------------------------------------------------------------
@@ -259,8 +285,8 @@ def encode(msg: Any) -> bytes:
 _I64_MIN, _I64_MAX = -(2**63), 2**63 - 1
 
 
-def _decode_fields(cls: type, items: list, where: str) -> Any:
-    specs = cls._wire_specs
+def _decode_fields(cls: type, items: list[Any], where: str) -> Any:
+    specs = _specs(cls)
     if len(items) != 5 + len(specs):
         raise DecodeError(f"{where}: expected {5 + len(specs)} items, got {len(items)}")
     schema, stamp, seq, source = items[1], items[2], items[3], items[4]
@@ -272,8 +298,8 @@ def _decode_fields(cls: type, items: list, where: str) -> Any:
     if not isinstance(source, str):
         raise DecodeError(f"{where}.header.source: expected a string, got {source!r}")
     kwargs: dict[str, Any] = {"header": Header(SCHEMA_VERSION, stamp, seq, source)}
-    fl: list = []
-    for s, v in zip(specs, items[5:]):
+    fl: list[tuple[_Spec, bytes]] = []
+    for s, v in zip(specs, items[5:], strict=True):
         k = s.kind
         if k == _FLOAT:
             if type(v) is not float:
@@ -296,10 +322,12 @@ def _decode_fields(cls: type, items: list, where: str) -> Any:
                 n_bytes = s.nbytes
             else:
                 if (
-                    type(shape) is not list
+                    s.shape is None
+                    or s.dtype is None
+                    or type(shape) is not list
                     or len(shape) != len(s.shape)
                     or not all(type(d) is int and d >= 0 for d in shape)
-                    or any(e >= 0 and e != d for e, d in zip(s.shape, shape))
+                    or any(e >= 0 and e != d for e, d in zip(s.shape, shape, strict=True))
                 ):
                     raise DecodeError(f"{where}.{s.name}: expected shape {s.shape}, got {shape!r}")
                 n = 1
@@ -329,10 +357,13 @@ def _decode_fields(cls: type, items: list, where: str) -> Any:
     return cls(**kwargs)
 
 
-def _unpack(data: bytes | bytearray | memoryview) -> list:
+def _unpack(data: bytes | bytearray | memoryview) -> list[Any]:
     try:
         items = msgpack.unpackb(bytes(data), raw=False, use_list=True, strict_map_key=True)
-    except Exception as exc:  # msgpack raises a zoo of types; all mean "not our bytes"
+    except (ValueError, TypeError, msgpack.UnpackException) as exc:
+        # what msgpack raises for bytes that are not one msgpack object: ExtraData, FormatError,
+        # StackError (all ValueError), an incomplete input (ValueError), an unhashable or
+        # non-string map key (TypeError, ValueError)
         raise DecodeError(f"not a msgpack message: {type(exc).__name__}: {exc}") from None
     if not isinstance(items, list) or not items or not isinstance(items[0], str):
         raise DecodeError("not a Tandem message: expected [type_name, ...]")
@@ -342,9 +373,11 @@ def _unpack(data: bytes | bytearray | memoryview) -> list:
 def decode(data: bytes | bytearray | memoryview, cls: type[T]) -> T:
     """Bytes -> message of type ``cls``. Raises :class:`DecodeError` for anything wrong."""
     items = _unpack(data)
-    if items[0] != cls._wire_name:  # type: ignore[attr-defined]
-        raise DecodeError(f"expected message {cls._wire_name!r}, got {items[0]!r}")  # type: ignore[attr-defined]
-    return _decode_fields(cls, items, cls.__name__)
+    wire_name = getattr(cls, "_wire_name", None)
+    if items[0] != wire_name:
+        raise DecodeError(f"expected message {wire_name!r}, got {items[0]!r}")
+    msg: T = _decode_fields(cls, items, cls.__name__)
+    return msg
 
 
 def decode_any(data: bytes | bytearray | memoryview) -> Any:

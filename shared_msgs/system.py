@@ -23,7 +23,7 @@ class Clock:
     tick: int = i64(0, "", "tick index k; stack time = k * period_ns")
     period_ns: int = i64(2_000_000, "ns", "tick period")
     lockstep: bool = flag(True, "True: logical execution time with a barrier; False: paced to wall time")
-    delivered: list = texts(
+    delivered: list[str] = texts(
         "services whose outputs became visible since the receiver's previous release (their done reached the master)"
     )
     delivered_ticks: np.ndarray = array(
@@ -67,7 +67,7 @@ class Health:
     compute_ms_max: float = f64(0.0, "ms")
     deadline_misses: int = i64(0)
     bad_messages: int = i64(0, "", "inputs rejected by the codec or by the core's validation")
-    input_names: list = texts("subscribed topics, same order as input_ages_ms")
+    input_names: list[str] = texts("subscribed topics, same order as input_ages_ms")
     input_ages_ms: object = array("<f8", (-1,), "ms", "age of the latest input; -1 = never received", finite=True)
     stack_time_ns: int = i64(0, "ns")
     detail_json: str = text("{}", "service-specific counters as a JSON object")

@@ -7,6 +7,7 @@ Several robots and stacks share a LAN without crossing wires by choosing another
 from __future__ import annotations
 
 from dataclasses import dataclass
+from fractions import Fraction
 
 from . import go2, loco, perception, planner, sim, system, teleop
 
@@ -25,14 +26,12 @@ class Topic:
 CLOCK = Topic("clock", system.Clock, 500)
 
 
-def clock_for_rate(rate) -> Topic:
+def clock_for_rate(rate: Fraction) -> Topic:
     """``clock/hz/<rate>``: the ticks at which a service of this rate is released.
 
     ``rate`` is the exact rational the schedules use (``services.runtime.schedule.exact_rate``),
     written ``60`` or ``200_3`` for 66.666... Hz.
     """
-    from fractions import Fraction
-
     if not isinstance(rate, Fraction) or rate <= 0:
         raise ValueError(f"clock_for_rate: expected a positive Fraction (exact_rate), got {rate!r}")
     return Topic(
