@@ -11,24 +11,33 @@ from __future__ import annotations
 import threading
 from collections import deque
 from collections.abc import Callable
-from typing import Any, Generic, TypeVar
+from typing import Any, Generic, Protocol, TypeVar
 
 import shared_msgs
 from shared_msgs import DecodeError, Header
 from shared_msgs.topics import Topic
 
-__all__ = ["LatestInput", "QueueInput", "Publisher", "InputBase"]
+__all__ = ["LatestInput", "QueueInput", "Publisher", "InputBase", "Stamped"]
 
-M = TypeVar("M")
 NEVER = -1.0
+
+
+class Stamped(Protocol):
+    """Every message: its header says when it becomes visible."""
+
+    header: Header
+
+
+M = TypeVar("M", bound=Stamped)
+OnBad = Callable[[str, str], None]  # (topic, why) of a rejected message
 
 
 class InputBase(Generic[M]):
     """Common part: decoding, bad-message counting, the visibility cut."""
 
-    def __init__(self, topic: Topic, on_bad: Callable[[str, str], None]) -> None:
+    def __init__(self, topic: Topic, on_bad: OnBad) -> None:
         self.topic = topic
-        self.cls = topic.type
+        self.cls: type[M] = topic.type
         self._on_bad = on_bad
         self._lock = threading.Lock()
         self.received = 0
@@ -36,9 +45,17 @@ class InputBase(Generic[M]):
         self._cut_ns: int | None = None  # None: everything visible (real time)
         self._now_ns = 0
 
+    def on_payload(self, payload: bytes) -> None:
+        """Subscriber callback (Zenoh's receive thread): decode and buffer."""
+        raise NotImplementedError
+
+    def age_ms(self) -> float:
+        """Age of the newest message handed out at this release [ms]; -1 if none."""
+        raise NotImplementedError
+
     def _decode(self, payload: bytes) -> M | None:
         try:
-            msg = shared_msgs.decode(payload, self.cls)
+            msg: M = shared_msgs.decode(payload, self.cls)
         except DecodeError as exc:
             self.bad += 1
             self._on_bad(self.topic.name, str(exc))
@@ -58,10 +75,10 @@ class InputBase(Generic[M]):
 class LatestInput(InputBase[M]):
     """Latest value (a ring of size one as seen by the core), with lockstep visibility."""
 
-    def __init__(self, topic: Topic, on_bad, max_age_ms: float | None = None, depth: int = 64) -> None:
+    def __init__(self, topic: Topic, on_bad: OnBad, max_age_ms: float | None = None, depth: int = 64) -> None:
         super().__init__(topic, on_bad)
         self.max_age_ms = max_age_ms
-        self._buf: deque = deque(maxlen=depth)
+        self._buf: deque[M] = deque(maxlen=depth)
 
     def on_payload(self, payload: bytes) -> None:
         msg = self._decode(payload)
@@ -93,9 +110,9 @@ class LatestInput(InputBase[M]):
 class QueueInput(InputBase[M]):
     """Every message, in order, handed out once when it becomes visible."""
 
-    def __init__(self, topic: Topic, on_bad, maxlen: int = 10000) -> None:
+    def __init__(self, topic: Topic, on_bad: OnBad, maxlen: int = 10000) -> None:
         super().__init__(topic, on_bad)
-        self._q: deque = deque()
+        self._q: deque[M] = deque()
         self.maxlen = maxlen
         self.dropped = 0
         self._last: M | None = None
@@ -111,9 +128,9 @@ class QueueInput(InputBase[M]):
 
     def drain(self) -> list[M]:
         """Messages visible at this release that were not handed out yet, oldest first."""
-        out = []
+        out: list[M] = []
         with self._lock:
-            keep: deque = deque()
+            keep: deque[M] = deque()
             while self._q:
                 m = self._q.popleft()
                 (out if self._visible(m.header.stamp_ns) else keep).append(m)
@@ -139,6 +156,10 @@ class Publisher(Generic[M]):
         self._stamp = stamp
         self.seq = 0
         self.last_payload: bytes | None = None
+
+    def bind(self, zpub: Any) -> None:
+        """The Zenoh publisher to put on (the runtime declares it when the node runs)."""
+        self._zpub = zpub
 
     def put(self, msg: M) -> bytes:
         """Fill the header (stamp = when it becomes visible, seq, source), encode, put.

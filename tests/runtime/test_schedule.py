@@ -20,7 +20,7 @@ def test_release_counts_over_two_seconds(rate, count):
 def test_60hz_spacing_is_16_or_18_ms():
     s = Schedule.make(60, P)
     ticks = s.releases_in(0, 5000)
-    gaps = {b - a for a, b in zip(ticks, ticks[1:])}
+    gaps = {b - a for a, b in zip(ticks, ticks[1:], strict=False)}
     assert gaps == {8, 9}
     assert len(ticks) == 600  # 60 per second exactly over 10 s
 

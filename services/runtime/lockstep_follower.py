@@ -1,0 +1,146 @@
+"""A follower of the stack clock: releases at the master's ``clock/hz/<rate>`` ticks.
+
+The follower announces itself with ``lockstep/join`` (rate, deadline) until the first clock
+arrives; the master then publishes ``clock/hz/<its rate>`` at its release ticks.
+
+* **lockstep** (``Clock.lockstep``): before the release at tick k the follower waits for the
+  ``lockstep/done`` of every service in ``Clock.delivered`` (up to its ``delivered_ticks``):
+  a done travels the same FIFO path as the data it announces, so once it is here the data
+  are buffered, and the inputs read exactly what logical execution time makes visible at k.
+  After ``step`` it announces its own done with its deadline tick.
+* **real time** (``--realtime``, the master paced to the wall clock): no barrier; a follower
+  that fell behind skips to the newest clock in its queue and counts the skipped releases as
+  misses (:func:`catch_up`), and a release longer than its deadline is a miss too.
+
+A clock with ``stop`` ends the loop (after the wait: every delivery of the last tick is in).
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+from collections.abc import Callable
+
+import shared_msgs
+from shared_msgs import Clock, Header, LockstepDone, LockstepJoin
+
+from .barrier import LockstepBoard
+from .health import HealthCounters
+from .schedule import Schedule
+
+__all__ = ["ClockFollower", "catch_up"]
+
+JOIN_REPEAT_S = 0.2  # repeat the join this often until the first clock arrives [s]
+POLL_S = 0.2  # re-check stop this often while no clock comes [s]
+
+# one release: (tick, period [ns], LET cut?, deadline tick) -> compute time [ms]
+Release = Callable[[int, int, bool, int], float]
+Put = Callable[[bytes], object]
+
+
+def catch_up(first: Clock, clocks: queue.Queue[Clock]) -> Clock:
+    """The newest clock: ``first`` or the last one already waiting behind it in ``clocks``."""
+    newest = first
+    while True:
+        try:
+            newest = clocks.get_nowait()
+        except queue.Empty:
+            return newest
+
+
+class ClockFollower:
+    """The release loop of a node that follows the master's clock (lockstep or real time)."""
+
+    def __init__(
+        self,
+        name: str,
+        rate_hz: float,
+        deadline_ms: float | None,
+        tick_ns: int,
+        release: Release,
+        put_done: Put,
+        put_join: Put,
+        board: LockstepBoard,
+        counters: HealthCounters,
+        stop: threading.Event,
+        log: logging.Logger,
+    ) -> None:
+        """``put_done`` and ``put_join`` publish on ``lockstep/done`` and ``lockstep/join``."""
+        self.name = name
+        self.rate_hz = rate_hz
+        self.deadline_ms = deadline_ms
+        # the period comes with the master's first clock; until then the join states the
+        # deadline in ticks of the default period
+        self.schedule = Schedule.make(rate_hz, tick_ns, deadline_ms)
+        self._release = release
+        self._put_done = put_done
+        self._put_join = put_join
+        self._board = board
+        self._counters = counters
+        self._stop = stop
+        self._log = log
+        self.clocks: queue.Queue[Clock] = queue.Queue()
+        self.got_clock = threading.Event()
+
+    def on_clock(self, c: Clock) -> None:
+        """Subscriber of ``clock/hz/<rate>`` (Zenoh's receive thread): check and queue."""
+        if len(c.delivered_ticks) != len(c.delivered):
+            self._counters.count_bad(
+                "clock",
+                f"tick {c.tick}: {len(c.delivered)} delivered services but {len(c.delivered_ticks)} delivered ticks",
+            )
+            return
+        self.got_clock.set()
+        self.clocks.put(c)
+
+    def join_loop(self) -> None:
+        """Repeat the join until the first clock arrives (the master may start after us)."""
+        msg = LockstepJoin(
+            header=Header(),
+            service=self.name,
+            rate_hz=self.rate_hz,
+            deadline_ticks=self.schedule.deadline_ticks,
+        )
+        while not self.got_clock.is_set() and not self._stop.is_set():
+            msg.header = Header(source=self.name)
+            self._put_join(shared_msgs.encode(msg))
+            self.got_clock.wait(JOIN_REPEAT_S)
+
+    def run(self) -> None:
+        threading.Thread(target=self.join_loop, name=f"{self.name}-join", daemon=True).start()
+        sched = self.schedule
+        while not self._stop.is_set():
+            try:
+                c = self.clocks.get(timeout=POLL_S)
+            except queue.Empty:
+                continue
+            if c.period_ns != sched.period_ns:
+                sched = self.schedule = Schedule.make(self.rate_hz, c.period_ns, self.deadline_ms)
+            if not c.lockstep:
+                newest = catch_up(c, self.clocks)
+                if newest.tick != c.tick:
+                    self._counters.deadline_misses += len(sched.releases_in(c.tick, newest.tick))
+                c = newest
+            if c.lockstep:
+                for svc, dtick in zip(c.delivered, c.delivered_ticks.tolist(), strict=True):
+                    if svc != self.name:
+                        self._board.wait_done(svc, dtick)
+            if c.stop:
+                break
+            k = c.tick
+            if not sched.is_release(k):
+                continue
+            n = sched.index_at_or_after(k)
+            deadline = sched.deadline_of(n)
+            dt_ms = self._release(k, c.period_ns, c.lockstep, deadline)
+            if c.lockstep:
+                done = LockstepDone(
+                    header=Header(stamp_ns=deadline * c.period_ns, source=self.name),
+                    service=self.name,
+                    release_tick=k,
+                    deadline_tick=deadline,
+                )
+                self._put_done(shared_msgs.encode(done))
+            elif dt_ms > (deadline - k) * c.period_ns / 1e6:
+                self._counters.deadline_misses += 1

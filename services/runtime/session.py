@@ -1,0 +1,115 @@
+"""A node's Zenoh session: direct subscribers, publishers, the liveliness token, a clean close.
+
+Every subscriber of the runtime is *direct*: its callback runs on Zenoh's receive thread, in
+arrival order. zenoh-python's default ("indirect") callbacks run each subscriber on its own
+Python thread, which loses the order between subscribers; the lockstep barrier needs it (a
+service's data are buffered before its ``lockstep/done`` is seen, because both come down one
+FIFO path from that service through the router). The joins and the liveliness changes are
+direct too: they need no order, and direct costs no thread. A callback only decodes and
+records (under a short lock, never held while waiting); it never calls back into Zenoh.
+
+Congestion control is BLOCK in lockstep (every message must arrive: the run is a function of
+all of them) and DROP on the wall clock, where a subscriber that cannot keep up (a starved
+recorder, a workstation on Wi-Fi) must not stall the router and with it the 500 Hz loops: a
+dropped latest value is replaced 2 ms later, a blocked control loop is not.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import zenoh
+
+import shared_msgs
+
+from .config import RuntimeConfig, zenoh_config
+from .health import HealthCounters
+
+__all__ = ["StackSession", "direct", "congestion", "decoding"]
+
+M = TypeVar("M")
+Put = Callable[[bytes], object]
+
+
+def direct(fn: Callable[[zenoh.Sample], None]) -> zenoh.handlers.Callback[zenoh.Sample]:
+    """``fn`` as a callback run on Zenoh's receive thread, in arrival order."""
+    cb: zenoh.handlers.Callback[zenoh.Sample] = zenoh.handlers.Callback(fn, indirect=False)
+    return cb
+
+
+def congestion(clock: str) -> zenoh.CongestionControl:
+    """BLOCK in lockstep, DROP otherwise (see the module docstring)."""
+    return zenoh.CongestionControl.BLOCK if clock == "lockstep" else zenoh.CongestionControl.DROP
+
+
+def decoding(
+    cls: type[M], topic: str, handle: Callable[[M], None], counters: HealthCounters
+) -> Callable[[bytes], None]:
+    """A payload callback: decode as ``cls`` and hand on; a bad payload is counted on ``topic``."""
+
+    def on_payload(payload: bytes) -> None:
+        try:
+            msg = shared_msgs.decode(payload, cls)
+        except shared_msgs.DecodeError as exc:
+            counters.count_bad(topic, str(exc))
+            return
+        handle(msg)
+
+    return on_payload
+
+
+class StackSession:
+    """The node's Zenoh session and everything it declared on it."""
+
+    def __init__(self, rt: RuntimeConfig, counters: HealthCounters) -> None:
+        self.rt = rt
+        self.zenoh = zenoh.open(zenoh_config(rt))
+        self._counters = counters
+        self._subs: list[Any] = []
+        self._token: zenoh.LivelinessToken | None = None
+
+    def subscribe(self, key: str, on_payload: Callable[[bytes], None]) -> None:
+        """A direct subscriber handing each payload's bytes to ``on_payload``."""
+
+        def on_sample(smp: zenoh.Sample) -> None:
+            on_payload(smp.payload.to_bytes())
+
+        self._subs.append(self.zenoh.declare_subscriber(key, direct(on_sample)))
+
+    def publisher(self, key: str) -> zenoh.Publisher:
+        """A publisher with the clock mode's congestion control (see the module docstring)."""
+        return self.zenoh.declare_publisher(key, congestion_control=congestion(self.rt.clock), express=True)
+
+    def put_for(self, key: str) -> Put:
+        """The ``put`` of a new :meth:`publisher` on ``key``."""
+        return self.publisher(key).put
+
+    def health_publisher(self, key: str) -> zenoh.Publisher:
+        """The health publisher, with Zenoh's default congestion control (DROP) in every clock mode."""
+        return self.zenoh.declare_publisher(key, express=True)
+
+    def declare_token(self, key: str) -> None:
+        self._token = self.zenoh.liveliness().declare_token(key)
+
+    def watch_liveliness(self, key: str, on_change: Callable[[str, bool], None]) -> None:
+        """``on_change(service, alive)`` for every token under ``key`` (the present ones first)."""
+
+        def on_sample(smp: zenoh.Sample) -> None:
+            on_change(str(smp.key_expr).rsplit("/", 1)[-1], smp.kind != zenoh.SampleKind.DELETE)
+
+        self._subs.append(self.zenoh.liveliness().declare_subscriber(key, direct(on_sample), history=True))
+
+    def close(self) -> None:
+        """Undeclare the subscribers and the token, close the session; a failure is logged and counted."""
+        for sub in self._subs:
+            try:
+                sub.undeclare()
+            except zenoh.ZError as exc:
+                self._counters.count_error("undeclaring a subscriber failed", exc)
+        if self._token is not None:
+            try:
+                self._token.undeclare()  # type: ignore[no-untyped-call]
+            except zenoh.ZError as exc:
+                self._counters.count_error("undeclaring the liveliness token failed", exc)
+        self.zenoh.close()  # type: ignore[no-untyped-call]

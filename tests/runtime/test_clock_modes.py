@@ -1,0 +1,217 @@
+"""The clock master's and a follower's release loops, driven without Zenoh (fake publishers)."""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections import defaultdict
+from collections.abc import Callable
+
+import numpy as np
+
+import shared_msgs
+from services.runtime import RuntimeConfig, Schedule
+from services.runtime.barrier import LockstepBoard
+from services.runtime.health import HealthCounters
+from services.runtime.io import LatestInput
+from services.runtime.lockstep_follower import ClockFollower, catch_up
+from services.runtime.lockstep_master import ClockMaster, RunEnd
+from shared_msgs import Clock, Header, LockstepDone, LockstepJoin, MissionStop, topics
+
+P = 2_000_000
+LOG = logging.getLogger("test")
+EVER = 10**9  # a done "up to tick 10^9": every wait for it passes at once
+
+
+class Master:
+    """A ClockMaster with recording fakes around it."""
+
+    def __init__(self, rates: dict[str, float], duration_s: float = 1.0, **rt_kw: object) -> None:
+        self.rt = RuntimeConfig(expect=list(rates), duration_s=duration_s, **rt_kw)  # type: ignore[arg-type]
+        self.stop = threading.Event()
+        self.board = LockstepBoard(self.stop, LOG)
+        self.counters = HealthCounters(LOG)
+        self.clocks: dict[str, list[Clock]] = defaultdict(list)
+        self.released: list[tuple[int, bool]] = []
+        self.advanced: list[int] = []
+        self.mission = LatestInput(topics.MISSION_STOP, self.counters.count_bad)
+        for name, rate in rates.items():
+            self.board.on_join(LockstepJoin(header=Header(), service=name, rate_hz=rate, deadline_ticks=0))
+
+    def deliver_all(self, *names: str) -> None:
+        for n in names:
+            self.board.on_done(LockstepDone(header=Header(), service=n, release_tick=0, deadline_tick=EVER))
+
+    def put_on(self, t: topics.Topic) -> Callable[[bytes], None]:
+        return lambda payload: self.clocks[t.name].append(shared_msgs.decode(payload, Clock))
+
+    def release(self, tick: int, period_ns: int, cut: bool, deadline_tick: int) -> float:
+        assert period_ns == P and deadline_tick == tick
+        self.released.append((tick, cut))
+        return 0.0
+
+    def run(self, advance: Callable[[int], None] | None = None) -> RunEnd:
+        m = ClockMaster(
+            "m",
+            self.rt,
+            self.release,
+            advance or self.advanced.append,
+            self.mission,
+            put_clock=self.put_on(topics.CLOCK),
+            declare=self.put_on,
+            board=self.board,
+            counters=self.counters,
+            stop=self.stop,
+            log=LOG,
+        )
+        return m.run()
+
+
+def test_master_publishes_every_tick_and_each_rate_at_its_releases():
+    m = Master({"a": 10, "b": 60})
+    m.deliver_all("a", "b")
+    assert m.run() == RunEnd()
+    ticks = [c.tick for c in m.clocks["clock"]]
+    assert ticks == list(range(501)) and m.clocks["clock"][-1].stop
+    assert [k for k, _ in m.released] == list(range(500)) and all(cut for _, cut in m.released)
+    assert m.advanced == [k * P for k in range(500)]
+    sa, sb = Schedule.make(10, P), Schedule.make(60, P)
+    for c in m.clocks["clock"][:-1]:  # delivered at k: the members whose deadline is k
+        want = [n for n, s in (("a", sa), ("b", sb)) if s.is_release(c.tick) and c.tick > 0]
+        assert c.delivered == want and c.delivered_ticks.tolist() == [c.tick] * len(want)
+    assert [c.tick for c in m.clocks["clock/hz/10"]] == sa.releases_in(0, 500) + [500]
+    assert [c.tick for c in m.clocks["clock/hz/60"]] == sb.releases_in(0, 500) + [500]
+    c100 = next(c for c in m.clocks["clock/hz/10"] if c.tick == 100)
+    assert dict(zip(c100.delivered, c100.delivered_ticks.tolist(), strict=True)) == {"a": 100, "b": 100}
+
+
+def test_master_ends_at_the_tick_a_mission_stop_becomes_visible():
+    m = Master({"a": 10})
+    m.deliver_all("a")
+    stop = MissionStop(header=Header(stamp_ns=300 * P, source="teleop"), reason="goal reached")
+    m.mission.on_payload(shared_msgs.encode(stop))
+    assert m.run() == RunEnd(0, "goal reached")
+    assert m.clocks["clock"][-1].tick == 300 and m.clocks["clock"][-1].stop
+    assert len(m.released) == 300
+
+
+def test_master_drops_a_dead_member_and_goes_on():
+    m = Master({"a": 10, "b": 10})
+    m.deliver_all("a")
+    m.board.on_liveliness("b", False)
+    assert m.run() == RunEnd()
+    assert len(m.released) == 500
+    assert m.clocks["clock"][50].delivered == ["a"]
+
+
+def test_master_gives_up_on_services_that_never_join():
+    m = Master({"a": 10}, join_timeout_s=0.05)
+    m.rt.expect.append("late")
+    assert m.run() == RunEnd(exit_code=2) and not m.released
+
+
+def test_master_counts_a_join_no_schedule_can_serve_and_goes_on():
+    m = Master({"a": 10})
+    m.deliver_all("a")
+    m.board.on_join(LockstepJoin(header=Header(), service="stray", rate_hz=1e6, deadline_ticks=0))
+    assert m.run() == RunEnd()
+    assert m.counters.bad_messages == 1 and len(m.released) == 500
+
+
+def test_a_failing_advance_ends_the_run_with_exit_1():
+    m = Master({"a": 10})
+    m.deliver_all("a")
+
+    def advance(t_ns: int) -> None:
+        if t_ns == 7 * P:
+            raise RuntimeError("physics diverged")
+
+    assert m.run(advance) == RunEnd(exit_code=1)
+    assert m.counters.internal_errors == 1
+    assert m.clocks["clock"][-1].tick == 8 and m.clocks["clock"][-1].stop
+
+
+def clock(tick: int, lockstep: bool = True, stop: bool = False, delivered: dict[str, int] | None = None) -> Clock:
+    d = delivered or {}
+    return Clock(
+        header=Header(stamp_ns=tick * P),
+        tick=tick,
+        period_ns=P,
+        lockstep=lockstep,
+        delivered=list(d),
+        delivered_ticks=np.array(list(d.values()), dtype=np.int64),
+        stop=stop,
+    )
+
+
+class Follower:
+    def __init__(self, rate_hz: float) -> None:
+        self.stop = threading.Event()
+        self.board = LockstepBoard(self.stop, LOG)
+        self.counters = HealthCounters(LOG)
+        self.released: list[tuple[int, bool, int]] = []
+        self.dones: list[LockstepDone] = []
+        self.joins: list[LockstepJoin] = []
+        self.f = ClockFollower(
+            "f",
+            rate_hz,
+            None,
+            P,
+            self.release,
+            put_done=lambda b: self.dones.append(shared_msgs.decode(b, LockstepDone)),
+            put_join=lambda b: self.joins.append(shared_msgs.decode(b, LockstepJoin)),
+            board=self.board,
+            counters=self.counters,
+            stop=self.stop,
+            log=LOG,
+        )
+
+    def release(self, tick: int, period_ns: int, cut: bool, deadline_tick: int) -> float:
+        self.released.append((tick, cut, deadline_tick))
+        return 0.0
+
+
+def test_follower_releases_at_its_ticks_after_the_dones_and_announces_its_own():
+    f = Follower(10)
+    f.board.on_done(LockstepDone(header=Header(), service="x", release_tick=0, deadline_tick=100))
+    for k in (0, 50, 100):
+        f.f.on_clock(clock(k, delivered={"x": k, "f": k}))
+    f.f.on_clock(clock(120, delivered={"x": 100}))  # not a release tick of 10 Hz: waits, no release
+    f.f.on_clock(clock(150, stop=True))
+    f.f.run()
+    assert f.released == [(0, True, 50), (50, True, 100), (100, True, 150)]
+    assert [(d.release_tick, d.deadline_tick, d.header.stamp_ns) for d in f.dones] == [
+        (0, 50, 50 * P),
+        (50, 100, 100 * P),
+        (100, 150, 150 * P),
+    ]
+    assert f.counters.deadline_misses == 0
+
+
+def test_follower_in_real_time_skips_to_the_newest_clock_and_counts_the_skipped():
+    f = Follower(10)
+    for k in (0, 50, 100, 150):
+        f.f.on_clock(clock(k, lockstep=False))
+    f.f.on_clock(clock(200, lockstep=False, stop=True))
+    f.f.run()  # the whole queue is behind: straight to the stop clock
+    assert f.released == [] and f.counters.deadline_misses == 4
+    assert not f.dones
+
+
+def test_follower_rejects_a_clock_whose_lists_disagree():
+    f = Follower(10)
+    bad = clock(0)
+    bad.delivered = ["x"]
+    f.f.on_clock(bad)
+    assert f.counters.bad_messages == 1 and f.f.clocks.empty() and not f.f.got_clock.is_set()
+
+
+def test_catch_up_takes_the_last_queued_clock():
+    import queue
+
+    q: queue.Queue[Clock] = queue.Queue()
+    first = clock(0)
+    assert catch_up(first, q) is first
+    for k in (50, 100):
+        q.put(clock(k))
+    assert catch_up(first, q).tick == 100 and q.empty()
