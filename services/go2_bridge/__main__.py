@@ -10,7 +10,7 @@ from .node import Go2BridgeNode
 
 def main(argv: list[str] | None = None) -> int:
     return service_main(
-        Go2BridgeNode,
+        lambda cfg, rt, _args: Go2BridgeNode(cfg, rt),
         Go2BridgeConfig,
         argv,
         name="go2_bridge",

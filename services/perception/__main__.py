@@ -17,7 +17,13 @@ at the frame rate (10 Hz). --scenario aligns the odometry frame with its robot.s
 
 
 def main(argv: list[str] | None = None) -> int:
-    return service_main(PerceptionNode, PerceptionNodeCfg, argv, description=DESCRIPTION, name="perception")
+    return service_main(
+        lambda cfg, rt, _args: PerceptionNode(cfg, rt),
+        PerceptionNodeCfg,
+        argv,
+        name="perception",
+        description=DESCRIPTION,
+    )
 
 
 if __name__ == "__main__":

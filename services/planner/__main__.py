@@ -11,9 +11,10 @@ def main(argv: list[str] | None = None) -> int:
     from .node import PlannerNode, PlannerNodeConfig
 
     return service_main(
-        PlannerNode,
+        lambda cfg, rt, _args: PlannerNode(cfg, rt),
         PlannerNodeConfig,
         argv,
+        name="planner",
         description="Teleoperator-aware CBF-based adaptive NMPC planner (paper Sec. II-III)",
     )
 

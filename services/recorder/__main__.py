@@ -10,7 +10,9 @@ def main(argv: list[str] | None = None) -> int:
 
     from .node import RecorderConfig, RecorderNode
 
-    return service_main(RecorderNode, RecorderConfig, argv, description=__doc__)
+    return service_main(
+        lambda cfg, rt, _args: RecorderNode(cfg, rt), RecorderConfig, argv, name="recorder", description=__doc__
+    )
 
 
 if __name__ == "__main__":

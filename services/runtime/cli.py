@@ -18,6 +18,7 @@ import sys
 import typing
 from collections.abc import Callable
 from pathlib import Path
+from types import FrameType
 from typing import Any, Literal, get_args, get_origin
 
 from shared_msgs.errors import TandemError
@@ -28,9 +29,11 @@ except ModuleNotFoundError:  # pragma: no cover
     import tomli as tomllib  # type: ignore[no-redef]
 
 from .config import RuntimeConfig, RuntimeConfigError
+from .node import Node
 
 __all__ = [
     "service_main",
+    "NodeFactory",
     "add_runtime_args",
     "runtime_from_args",
     "setup_logging",
@@ -274,19 +277,28 @@ def _jsonable(x: Any) -> Any:
     return x if isinstance(x, (int, float, str, bool, type(None))) else repr(x)
 
 
+NodeFactory = Callable[[Any, RuntimeConfig, argparse.Namespace], Node]
+"""How a service builds its node: ``make_node(cfg, rt, args)`` with the service config (None
+without a config class), the runtime config and the parsed flags (for the service's
+``extra_args``). Each ``services/<name>/__main__.py`` says which of them its node takes."""
+
+
 def service_main(
-    node_cls: Callable[..., Any],
+    make_node: NodeFactory,
     cfg_cls: type | None,
     argv: list[str] | None = None,
+    *,
+    name: str,
     description: str = "",
-    name: str | None = None,
     extra_args: Callable[[argparse.ArgumentParser], None] | None = None,
-    runtime_overrides: Callable[[argparse.Namespace], dict] | None = None,
+    runtime_overrides: Callable[[argparse.Namespace], dict[str, Any]] | None = None,
 ) -> int:
-    """Parse flags, build config and node, run until SIGINT/SIGTERM. Returns the exit code."""
-    svc = name or getattr(node_cls, "SERVICE", node_cls.__name__.lower())
+    """Parse flags, build config and node (``make_node``), run until SIGINT/SIGTERM. Returns the exit code.
+
+    ``name`` is the service's name (``python -m services.<name>``, the log prefix).
+    """
     p = argparse.ArgumentParser(
-        prog=f"python -m services.{svc}", description=description, formatter_class=argparse.RawDescriptionHelpFormatter
+        prog=f"python -m services.{name}", description=description, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     if cfg_cls is not None:
         p.add_argument("--config", default="", metavar="FILE.toml", help="service config file (flags override it)")
@@ -295,8 +307,8 @@ def service_main(
         extra_args(p)
     add_runtime_args(p)
     a = p.parse_args(argv)
-    setup_logging(svc, a.log_level)
-    log = logging.getLogger(svc)
+    setup_logging(name, a.log_level)
+    log = logging.getLogger(name)
     try:
         cfg = config_from_args(cfg_cls, a) if cfg_cls is not None else None
         rt = runtime_from_args(a, **(runtime_overrides(a) if runtime_overrides else {}))
@@ -306,12 +318,12 @@ def service_main(
     log.info("config: %s", json.dumps(_jsonable(cfg)))
     log.info("runtime: %s", json.dumps(_jsonable(rt)))
     try:
-        node = node_cls(cfg, rt, a) if _wants_args(node_cls) else node_cls(cfg, rt)
+        node = make_node(cfg, rt, a)
     except (ConfigError, ValueError, OSError) as exc:
         log.error("cannot start: %s", exc)
         return 2
 
-    def _stop(signum, frame):
+    def _stop(signum: int, frame: FrameType | None) -> None:
         log.info("signal %d: stopping", signum)
         node.request_stop()
 
@@ -340,12 +352,3 @@ def _exit_if_program(code: int) -> None:
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(code)
-
-
-def _wants_args(cls: Any) -> bool:
-    import inspect
-
-    try:
-        return len(inspect.signature(cls).parameters) >= 3
-    except (TypeError, ValueError):
-        return False

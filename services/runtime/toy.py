@@ -116,12 +116,15 @@ def main(argv: list[str] | None = None) -> int:
     def overrides(a):
         return {"clock_master": True} if master else {}
 
+    def make_node(cfg: ToyCfg, rt: RuntimeConfig, _args: argparse.Namespace) -> Node:
+        return ToyMaster(cfg, rt) if master else ToyService(cfg, rt)
+
     return service_main(
-        ToyMaster if master else ToyService,
+        make_node,
         ToyCfg,
         argv,
-        description="Toy service for runtime tests.",
         name="runtime.toy",
+        description="Toy service for runtime tests.",
         extra_args=extra,
         runtime_overrides=overrides,
     )

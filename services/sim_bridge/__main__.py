@@ -32,11 +32,11 @@ def main(argv: list[str] | None = None) -> int:
         return {"clock_master": True, "join_timeout_s": a.join_timeout}
 
     return service_main(
-        SimBridgeNode,
+        lambda cfg, rt, args: SimBridgeNode(cfg, rt, args),  # --kinematic and --viewer come from args
         SimBridgeCfg,
         argv,
-        description=DESCRIPTION,
         name="sim_bridge",
+        description=DESCRIPTION,
         extra_args=extra,
         runtime_overrides=overrides,
     )

@@ -14,7 +14,9 @@ Reads go2/low_state, go2/base_state, planner/cmd_vel (or --cmd-schedule)."""
 
 
 def main(argv: list[str] | None = None) -> int:
-    return service_main(SrbMpcNode, SrbMpcConfig, argv, description=DESCRIPTION, name="srb_mpc")
+    return service_main(
+        lambda cfg, rt, _args: SrbMpcNode(cfg, rt), SrbMpcConfig, argv, name="srb_mpc", description=DESCRIPTION
+    )
 
 
 if __name__ == "__main__":

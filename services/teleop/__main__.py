@@ -10,7 +10,9 @@ def main(argv: list[str] | None = None) -> int:
 
     from .node import TeleopConfig, TeleopNode
 
-    return service_main(TeleopNode, TeleopConfig, argv, description=__doc__)
+    return service_main(
+        lambda cfg, rt, _args: TeleopNode(cfg, rt), TeleopConfig, argv, name="teleop", description=__doc__
+    )
 
 
 if __name__ == "__main__":

@@ -14,7 +14,9 @@ go2/low_cmd (tau_ff + joint PD targets) at 500 Hz. Reads go2/low_state, go2/base
 
 
 def main(argv: list[str] | None = None) -> int:
-    return service_main(WbcNode, WbcNodeConfig, argv, description=DESCRIPTION, name="wbc")
+    return service_main(
+        lambda cfg, rt, _args: WbcNode(cfg, rt), WbcNodeConfig, argv, name="wbc", description=DESCRIPTION
+    )
 
 
 if __name__ == "__main__":

@@ -85,7 +85,9 @@ class PdNode(Node):
 
 
 def main(argv=None) -> int:
-    return service_main(PdNode, PdCfg, argv, description="plain joint PD test service", name="pd_test")
+    return service_main(
+        lambda cfg, rt, _args: PdNode(cfg, rt), PdCfg, argv, name="pd_test", description="plain joint PD test service"
+    )
 
 
 if __name__ == "__main__":
