@@ -16,17 +16,17 @@ import logging
 import signal
 import sys
 import typing
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from types import FrameType
 from typing import Any, Literal, get_args, get_origin
 
 from shared_msgs.errors import TandemError
 
-try:
+if sys.version_info >= (3, 11):
     import tomllib
-except ModuleNotFoundError:  # pragma: no cover
-    import tomli as tomllib  # type: ignore[no-redef]
+else:  # pragma: no cover
+    import tomli as tomllib
 
 from .config import RuntimeConfig, RuntimeConfigError
 from .node import Node
@@ -120,11 +120,17 @@ def _flag(name: str) -> str:
     return "--" + name.replace("_", "-").rstrip("-")
 
 
-def _iter_fields(cls: type, prefix: str = ""):
+def _is_config_class(t: Any) -> bool:
+    """A nested config dataclass (its fields become ``--outer-inner`` flags)."""
+    return isinstance(t, type) and dataclasses.is_dataclass(t)
+
+
+def _iter_fields(cls: type, prefix: str = "") -> Iterator[tuple[str, dataclasses.Field[Any], Any]]:
+    """(flattened name, field, type) of every leaf field of a config dataclass."""
     hints = typing.get_type_hints(cls)
     for f in dataclasses.fields(cls):
         t = hints[f.name]
-        if dataclasses.is_dataclass(t):
+        if _is_config_class(t):
             yield from _iter_fields(t, prefix + f.name + "_")
         else:
             yield prefix + f.name, f, t
@@ -173,7 +179,7 @@ def _parse_value(t: Any, raw: Any, key: str) -> Any:
     return raw
 
 
-def _field_comments(cls: type, prefix: str = "", out: dict | None = None) -> dict:
+def _field_comments(cls: type, prefix: str = "", out: dict[str, str] | None = None) -> dict[str, str]:
     """Trailing ``# comments`` of a config dataclass's fields, used as their --help."""
     import inspect
     import re
@@ -187,7 +193,7 @@ def _field_comments(cls: type, prefix: str = "", out: dict | None = None) -> dic
         out.setdefault(prefix + m.group(1), m.group(2).strip())
     hints = typing.get_type_hints(cls)
     for f in dataclasses.fields(cls):
-        if dataclasses.is_dataclass(hints[f.name]):
+        if _is_config_class(hints[f.name]):
             _field_comments(hints[f.name], prefix + f.name + "_", out)
     return out
 
@@ -208,19 +214,19 @@ def add_config_args(p: argparse.ArgumentParser, cfg_cls: type) -> None:
         g.add_argument(_flag(name), dest="cfg__" + name, default=None, metavar="V", help=helptxt)
 
 
-def config_from_mapping(cfg_cls: type, data: dict, prefix: str = "") -> Any:
+def config_from_mapping(cfg_cls: type, data: dict[str, Any], prefix: str = "") -> Any:
     """Build a config dataclass from a (possibly nested) mapping; unknown keys are errors."""
     hints = typing.get_type_hints(cfg_cls)
     names = {f.name for f in dataclasses.fields(cfg_cls)}
     unknown = set(data) - names
     if unknown:
         raise ConfigError(f"{prefix}{sorted(unknown)[0]}: unknown key (valid: {', '.join(sorted(names))})")
-    kw = {}
+    kw: dict[str, Any] = {}
     for f in dataclasses.fields(cfg_cls):
         if f.name not in data:
             continue
         t = hints[f.name]
-        if dataclasses.is_dataclass(t):
+        if _is_config_class(t):
             if not isinstance(data[f.name], dict):
                 raise ConfigError(f"{prefix}{f.name}: expected a table")
             kw[f.name] = config_from_mapping(t, data[f.name], prefix + f.name + ".")
@@ -234,7 +240,7 @@ def config_from_mapping(cfg_cls: type, data: dict, prefix: str = "") -> Any:
 
 
 def config_from_args(cfg_cls: type, a: argparse.Namespace) -> Any:
-    data: dict = {}
+    data: dict[str, Any] = {}
     if getattr(a, "config", None):
         path = Path(a.config)
         if not path.is_file():
@@ -243,7 +249,7 @@ def config_from_args(cfg_cls: type, a: argparse.Namespace) -> Any:
             data = tomllib.loads(path.read_text())
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"--config {path}: not valid TOML: {exc}") from None
-    for name, f, t in _iter_fields(cfg_cls):
+    for name, _f, _t in _iter_fields(cfg_cls):
         v = getattr(a, "cfg__" + name, None)
         if v is None:
             continue
@@ -255,7 +261,7 @@ def config_from_args(cfg_cls: type, a: argparse.Namespace) -> Any:
                 (
                     g.name
                     for g in dataclasses.fields(cls)
-                    if dataclasses.is_dataclass(hints[g.name]) and rest.startswith(g.name + "_")
+                    if _is_config_class(hints[g.name]) and rest.startswith(g.name + "_")
                 ),
                 None,
             )
@@ -268,7 +274,7 @@ def config_from_args(cfg_cls: type, a: argparse.Namespace) -> Any:
 
 
 def _jsonable(x: Any) -> Any:
-    if dataclasses.is_dataclass(x):
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
         return {k: _jsonable(v) for k, v in dataclasses.asdict(x).items()}
     if isinstance(x, (list, tuple)):
         return [_jsonable(v) for v in x]

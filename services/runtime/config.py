@@ -5,9 +5,12 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from shared_msgs.errors import TandemError
+
+if TYPE_CHECKING:
+    import zenoh
 
 __all__ = ["RuntimeConfig", "zenoh_config", "DEFAULT_ROUTER", "RuntimeConfigError"]
 
@@ -56,21 +59,21 @@ class RuntimeConfig:
             raise RuntimeConfigError(f"zenoh_config: file {self.zenoh_config!r} not found")
 
 
-def zenoh_config(rt: RuntimeConfig):
+def zenoh_config(rt: RuntimeConfig) -> zenoh.Config:
     """A zenoh.Config connected to the router(s), multicast scouting off.
 
-    With ``zenoh_config`` set, that file is loaded as is (TLS, user/password authentication
-    and access control live there), and only missing connect endpoints are filled in.
+    With ``zenoh_config`` set, that file is loaded as is (TLS, user/password authentication,
+    access control and the endpoints live there); ``connect`` and ``zenoh_mode`` are not used.
     """
     import zenoh
 
     if rt.zenoh_config:
         try:
-            conf = zenoh.Config.from_file(rt.zenoh_config)
-        except Exception as exc:  # zenoh raises its own error type
+            loaded: zenoh.Config = zenoh.Config.from_file(rt.zenoh_config)
+        except zenoh.ZError as exc:
             raise RuntimeConfigError(f"zenoh_config {rt.zenoh_config!r}: {exc}") from None
-        return conf
-    conf = zenoh.Config()
+        return loaded
+    conf: zenoh.Config = zenoh.Config()
     conf.insert_json5("mode", json.dumps(rt.zenoh_mode))
     conf.insert_json5("connect/endpoints", json.dumps(list(rt.connect)))
     conf.insert_json5("scouting/multicast/enabled", "false")

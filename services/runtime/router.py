@@ -13,14 +13,17 @@ import signal
 import sys
 import threading
 
+import zenoh
+
 from .cli import setup_logging
 
 __all__ = ["main", "router_config"]
 
 
-def router_config(listen: list[str], config_file: str = ""):
-    import zenoh
+def router_config(listen: list[str], config_file: str = "") -> zenoh.Config:
+    """Router mode listening on ``listen``, multicast scouting off; or ``config_file`` as is."""
 
+    conf: zenoh.Config
     if config_file:
         conf = zenoh.Config.from_file(config_file)
     else:
@@ -46,12 +49,10 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     setup_logging("router", a.log_level)
     log = logging.getLogger("router")
-    import zenoh
-
     listen = a.listen or ["tcp/127.0.0.1:7447"]
     try:
         session = zenoh.open(router_config(listen, a.zenoh_config))
-    except Exception as exc:
+    except zenoh.ZError as exc:
         log.error("cannot start the router on %s: %s", ", ".join(listen), exc)
         return 2
     stop = threading.Event()
@@ -60,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
     log.info("router %s listening on %s", session.zid(), ", ".join(listen))
     print("ROUTER READY", flush=True)
     stop.wait()
-    session.close()
+    session.close()  # type: ignore[no-untyped-call]
     log.info("router stopped")
     return 0
 

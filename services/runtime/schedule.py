@@ -92,7 +92,7 @@ class Schedule:
 
     def releases_in(self, start_tick: int, end_tick: int) -> list[int]:
         """Release ticks k with start_tick <= k < end_tick."""
-        out = []
+        out: list[int] = []
         n = self.index_at_or_after(start_tick)
         while True:
             k = self.release_tick(n)

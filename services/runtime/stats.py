@@ -14,8 +14,8 @@ class RollingStats:
     """Thread-safe ring of the last ``n`` compute times [ms] and release stamps [ns]."""
 
     def __init__(self, n: int = 2000) -> None:
-        self._compute = deque(maxlen=n)
-        self._stamps = deque(maxlen=n)
+        self._compute: deque[float] = deque(maxlen=n)
+        self._stamps: deque[int] = deque(maxlen=n)
         self._lock = threading.Lock()
         self.releases = 0
         self.max_ms = 0.0

@@ -15,6 +15,7 @@ import json
 import sys
 import time
 from dataclasses import dataclass
+from typing import Any
 
 from shared_msgs import Header
 from shared_msgs.codec import f64, i64, message, text
@@ -49,22 +50,23 @@ class ToyCfg:
     record: str = ""  # write the consumption log here at stop
 
 
-class ToyService(Node):
-    SERVICE = "toy"
+class _Toy(Node):
+    """What both toys do: publish a counter per release and log what they consumed."""
 
-    def __init__(self, cfg: ToyCfg, rt: RuntimeConfig) -> None:
-        super().__init__(rt, name=cfg.name, rate_hz=cfg.rate_hz, deadline_ms=cfg.deadline_ms or None)
+    def __init__(self, cfg: ToyCfg, rt: RuntimeConfig, rate_hz: float, master: bool) -> None:
+        deadline_ms = None if master else (cfg.deadline_ms or None)
+        super().__init__(rt, name=cfg.name, rate_hz=rate_hz, deadline_ms=deadline_ms, clock_master=master)
         self.cfg = cfg
         self.out = self.publisher(toy_topic(cfg.name))
         self.ins = {n: self.latest(toy_topic(n)) for n in cfg.listen.split(",") if n}
-        self.log_rows: list = []
+        self.log_rows: list[list[Any]] = []  # [tick, {producer: [release tick, stamp ns, value] | None}]
 
     def step(self, t_ns: int) -> None:
         if self.cfg.work_ms > 0:
             t_end = time.perf_counter() + self.cfg.work_ms / 1e3
             while time.perf_counter() < t_end:
                 pass
-        seen = {}
+        seen: dict[str, list[Any] | None] = {}
         for n, inp in self.ins.items():
             m = inp.get()
             seen[n] = None if m is None else [m.release_tick, m.header.stamp_ns, m.value]
@@ -87,21 +89,19 @@ class ToyService(Node):
                 )
 
 
-class ToyMaster(Node):
-    """A 500 Hz clock master with no physics: publishes a tick counter on toy/master."""
+class ToyService(_Toy):
+    """A follower of rate ``cfg.rate_hz``."""
 
-    SERVICE = "toy_master"
+    def __init__(self, cfg: ToyCfg, rt: RuntimeConfig) -> None:
+        super().__init__(cfg, rt, cfg.rate_hz, master=False)
+
+
+class ToyMaster(_Toy):
+    """A 500 Hz clock master with no physics: publishes a tick counter on toy/<name>."""
 
     def __init__(self, cfg: ToyCfg, rt: RuntimeConfig) -> None:
         rt.clock_master = True
-        super().__init__(rt, name=cfg.name, rate_hz=1e9 / rt.tick_ns, clock_master=True)
-        self.cfg = cfg
-        self.out = self.publisher(toy_topic(cfg.name))
-        self.ins = {n: self.latest(toy_topic(n)) for n in cfg.listen.split(",") if n}
-        self.log_rows: list = []
-
-    step = ToyService.step
-    on_stop = ToyService.on_stop
+        super().__init__(cfg, rt, 1e9 / rt.tick_ns, master=True)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -113,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     def extra(p: argparse.ArgumentParser) -> None:
         p.add_argument("--master", action="store_true", help="run as the clock master")
 
-    def overrides(a):
+    def overrides(a: argparse.Namespace) -> dict[str, Any]:
         return {"clock_master": True} if master else {}
 
     def make_node(cfg: ToyCfg, rt: RuntimeConfig, _args: argparse.Namespace) -> Node:
