@@ -24,7 +24,7 @@ import logging
 import sys
 import threading
 import time
-from typing import Any, TypeVar
+from typing import Any
 
 import zenoh
 
@@ -45,11 +45,9 @@ from .wall_pacer import WallPacer
 
 __all__ = ["Node", "NodeError"]
 
-M = TypeVar("M")
-
 
 class NodeError(TandemError, RuntimeError):
-    """The node could not start or its lockstep partners are gone."""
+    """A node used against its life cycle (its Zenoh session before :meth:`Node.run`)."""
 
 
 class Node:
