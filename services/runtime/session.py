@@ -4,8 +4,9 @@ Every subscriber of the runtime is *direct*: its callback runs on Zenoh's receiv
 arrival order. zenoh-python's default ("indirect") callbacks run each subscriber on its own
 Python thread, which loses the order between subscribers; the lockstep barrier needs it (a
 service's data are buffered before its ``lockstep/done`` is seen, because both come down one
-FIFO path from that service through the router). The joins and the liveliness changes are
-direct too: they need no order, and direct costs no thread. A callback only decodes and
+FIFO path from that service through the router). The joins and the liveliness watch are
+direct too: a join needs no order, and a vanished token is seen after the ``done``s that
+arrived before it; a direct callback costs no thread either. A callback only decodes and
 records (under a short lock, never held while waiting); it never calls back into Zenoh.
 
 Congestion control is BLOCK in lockstep (every message must arrive: the run is a function of
