@@ -17,7 +17,7 @@ import shared_msgs
 from shared_msgs import DecodeError, Header
 from shared_msgs.topics import Topic
 
-__all__ = ["LatestInput", "QueueInput", "Publisher", "InputBase", "Stamped"]
+__all__ = ["LatestInput", "QueueInput", "Publisher", "InputBase", "Stamped", "Put"]
 
 NEVER = -1.0
 
@@ -30,6 +30,7 @@ class Stamped(Protocol):
 
 M = TypeVar("M", bound=Stamped)
 OnBad = Callable[[str, str], None]  # (topic, why) of a rejected message
+Put = Callable[[bytes], object]  # puts one encoded message on a Zenoh key
 
 
 class InputBase(Generic[M]):

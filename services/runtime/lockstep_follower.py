@@ -20,23 +20,19 @@ from __future__ import annotations
 import logging
 import queue
 import threading
-from collections.abc import Callable
 
 import shared_msgs
 from shared_msgs import Clock, Header, LockstepDone, LockstepJoin
 
 from .barrier import LockstepBoard
 from .health import HealthCounters
-from .schedule import Schedule
+from .io import Put
+from .schedule import Release, Schedule
 
 __all__ = ["ClockFollower", "catch_up"]
 
 JOIN_REPEAT_S = 0.2  # repeat the join this often until the first clock arrives [s]
 POLL_S = 0.2  # re-check stop this often while no clock comes [s]
-
-# one release: (tick, period [ns], LET cut?, deadline tick) -> compute time [ms]
-Release = Callable[[int, int, bool, int], float]
-Put = Callable[[bytes], object]
 
 
 def catch_up(first: Clock, clocks: queue.Queue[Clock]) -> Clock:

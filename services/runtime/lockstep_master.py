@@ -34,15 +34,11 @@ from .barrier import LockstepBoard, Members
 from .clock_groups import ClockGroups, clock_message
 from .config import RuntimeConfig
 from .health import HealthCounters
-from .io import LatestInput
-from .schedule import Schedule, ScheduleError
+from .io import LatestInput, Put
+from .schedule import Release, Schedule, ScheduleError
 from .wall_pacer import TickPacer
 
 __all__ = ["ClockMaster", "RunEnd"]
-
-# one release: (tick, period [ns], LET cut?, deadline tick) -> compute time [ms]
-Release = Callable[[int, int, bool, int], float]
-Put = Callable[[bytes], object]
 
 
 @dataclass(frozen=True)

@@ -13,14 +13,18 @@ shorter deadline is declared (never later than the next release).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from fractions import Fraction
 
 from shared_msgs.errors import TandemError
 
-__all__ = ["Schedule", "ScheduleError", "exact_rate"]
+__all__ = ["Schedule", "ScheduleError", "exact_rate", "Release"]
 
 NS_PER_S = 1_000_000_000
+
+# one release: (tick, period [ns], LET cut?, deadline tick) -> compute time [ms]
+Release = Callable[[int, int, bool, int], float]
 
 
 class ScheduleError(TandemError, ValueError):

@@ -26,11 +26,11 @@ import shared_msgs
 
 from .config import RuntimeConfig, zenoh_config
 from .health import HealthCounters
+from .io import Put
 
 __all__ = ["StackSession", "direct", "congestion", "decoding"]
 
 M = TypeVar("M")
-Put = Callable[[bytes], object]
 
 
 def direct(fn: Callable[[zenoh.Sample], None]) -> zenoh.handlers.Callback[zenoh.Sample]:

@@ -18,12 +18,9 @@ import time
 from collections.abc import Callable
 
 from .health import HealthCounters
-from .schedule import Schedule
+from .schedule import Release, Schedule
 
 __all__ = ["WallPacer", "TickPacer", "next_release", "overran"]
-
-# one release: (tick, period [ns], LET cut?, deadline tick) -> compute time [ms]
-Release = Callable[[int, int, bool, int], float]
 
 
 def overran(sched: Schedule, n: int, compute_ms: float) -> bool:
