@@ -24,6 +24,7 @@ from typing import Any, TypeVar
 
 import msgpack
 import numpy as np
+from typing_extensions import dataclass_transform
 
 from .errors import TandemError
 
@@ -130,6 +131,7 @@ class _Spec:
     check_finite: bool = False  # a float array whose values must be finite
 
 
+@dataclass_transform()
 def message(name: str) -> Callable[[type[T]], type[T]]:
     """Class decorator: make a dataclass a wire message called ``name``."""
 
@@ -189,7 +191,7 @@ def _check_array(spec: _Spec, a: Any, err: type[ValueError], where: str) -> np.n
     if spec.fixed_shape is not None:
         if a.shape != spec.shape:
             raise err(f"{where}.{spec.name}: expected shape {spec.shape}, got {a.shape}")
-    elif a.ndim != len(spec.shape) or any(s >= 0 and s != d for s, d in zip(spec.shape, a.shape)):
+    elif a.ndim != len(spec.shape) or any(s >= 0 and s != d for s, d in zip(spec.shape, a.shape, strict=False)):
         raise err(f"{where}.{spec.name}: expected shape {spec.shape}, got {a.shape}")
     return a
 
@@ -273,7 +275,7 @@ def _decode_fields(cls: type, items: list, where: str) -> Any:
         raise DecodeError(f"{where}.header.source: expected a string, got {source!r}")
     kwargs: dict[str, Any] = {"header": Header(SCHEMA_VERSION, stamp, seq, source)}
     fl: list = []
-    for s, v in zip(specs, items[5:]):
+    for s, v in zip(specs, items[5:], strict=False):
         k = s.kind
         if k == _FLOAT:
             if type(v) is not float:
@@ -299,7 +301,7 @@ def _decode_fields(cls: type, items: list, where: str) -> Any:
                     type(shape) is not list
                     or len(shape) != len(s.shape)
                     or not all(type(d) is int and d >= 0 for d in shape)
-                    or any(e >= 0 and e != d for e, d in zip(s.shape, shape))
+                    or any(e >= 0 and e != d for e, d in zip(s.shape, shape, strict=False))
                 ):
                     raise DecodeError(f"{where}.{s.name}: expected shape {s.shape}, got {shape!r}")
                 n = 1
