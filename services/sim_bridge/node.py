@@ -22,9 +22,11 @@ import sys
 import time
 from dataclasses import dataclass
 
+import numpy as np
+
 from services.common.scenario import load_scenario
 from services.runtime import Node, RuntimeConfig
-from shared_msgs import topics
+from shared_msgs import SimTruth, topics
 
 from .core import SimCfg, SimCore
 
@@ -60,7 +62,6 @@ class SimBridgeNode(Node):
         self.pub_base = self.publisher(topics.BASE_STATE)
         self.pub_truth = self.publisher(topics.SIM_TRUTH)
         self.pub_lidar = self.publisher(topics.LIDAR)
-        self._pending = None
         self._cmd = None
         self._vel = None
         self.physics_ms = 0.0
@@ -69,7 +70,7 @@ class SimBridgeNode(Node):
         self.viewer = None
         self._want_viewer = bool(getattr(args, "viewer", False))
         self._truth_hash = hashlib.sha256()
-        self._last_truth = None
+        self._last_truth: SimTruth | None = None
 
     def on_start(self) -> None:
         if (
@@ -96,16 +97,16 @@ class SimBridgeNode(Node):
     def step(self, t_ns: int) -> None:
         self._cmd = self.low_cmd.get()
         self._vel = self.cmd_vel.get()
-        out = self._pending
-        if out is None:  # tick 0: the initial state
-            out = self.core._outputs()
+        out = self.core.outputs()  # at tick 0 the initial state, then what advance() stepped to
         self.pub_low.put(out.low_state)
         self.pub_base.put(out.base_state)
         self.pub_truth.put(out.truth)
         if out.lidar is not None:
             self.pub_lidar.put(out.lidar)
         tr = out.truth
-        self._truth_hash.update(tr.position.tobytes() + tr.quat.tobytes() + tr.tick.to_bytes(8, "little"))
+        self._truth_hash.update(
+            np.asarray(tr.position).tobytes() + np.asarray(tr.quat).tobytes() + tr.tick.to_bytes(8, "little")
+        )
         self._last_truth = tr
 
     def advance(self, t_ns: int) -> None:
@@ -115,7 +116,6 @@ class SimBridgeNode(Node):
         self._lidar_acc += out.lidar_ms
         if out.lidar is not None:
             self.lidar_ms, self._lidar_acc = self._lidar_acc, 0.0
-        self._pending = out
         if self.viewer is not None and self.core.tick % self.cfg.viewer_every_ticks == 0:
             if self.viewer.is_running():
                 self.viewer.sync()
@@ -154,8 +154,8 @@ class SimBridgeNode(Node):
                 if tr is None
                 else {
                     "tick": tr.tick,
-                    "position": tr.position.tolist(),
-                    "quat": tr.quat.tolist(),
+                    "position": np.asarray(tr.position).tolist(),
+                    "quat": np.asarray(tr.quat).tolist(),
                     "fell": tr.fell,
                     "fell_latched": tr.fell_latched,
                     "obstacle_contacts_total": tr.obstacle_contacts_total,

@@ -3,6 +3,7 @@
 from services.sim_bridge.core import SimCore, SimCfg
 core = SimCore("lab_gA", SimCfg())
 out = core.step(low_cmd)          # one 2 ms tick -> TickOutputs(low_state, base_state, truth, lidar | None)
+out = core.outputs()              # the current tick's outputs (at tick 0: the initial state)
 """
 
 from .config import EstimatorNoiseCfg, KinematicCfg, LidarCfg, LowLevelCfg, SimBridgeError, SimCfg
@@ -10,7 +11,7 @@ from .estimator import EstimatorNoise
 from .kinematic import Unicycle
 from .lidar import L1Lidar, LidarFrame, PoseTrack
 from .lowlevel import JointTargets, LowLevelController, validate_low_cmd
-from .sim import SOURCE, SimCore, TickOutputs
+from .sim import SOURCE, SimCore, TickObserver, TickOutputs
 
 __all__ = [
     "EstimatorNoiseCfg",
@@ -29,5 +30,6 @@ __all__ = [
     "validate_low_cmd",
     "SOURCE",
     "SimCore",
+    "TickObserver",
     "TickOutputs",
 ]

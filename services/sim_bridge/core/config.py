@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -11,6 +12,9 @@ from shared_msgs.errors import TandemError
 
 __all__ = [
     "SimBridgeError",
+    "parse_cmd_schedule",
+    "schedule_at",
+    "parse_push_schedule",
     "LowLevelCfg",
     "LidarCfg",
     "EstimatorNoiseCfg",
@@ -26,6 +30,56 @@ class SimBridgeError(TandemError, ValueError):
 def _pos(name: str, v: float, allow_zero: bool = False) -> None:
     if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
         raise SimBridgeError(f"{name}: must be {'non-negative' if allow_zero else 'positive'} and finite, got {v!r}")
+
+
+def parse_cmd_schedule(text: str) -> tuple[tuple[float, float, float], ...]:
+    """``"t:v:w,t:v:w"`` -> ((t [s], v [m/s], omega [rad/s]), ...), times increasing.
+
+    The same format as srb_mpc's ``--cmd-schedule``. Raises SimBridgeError naming the entry.
+    """
+    out: list[tuple[float, float, float]] = []
+    if not text.strip():
+        return ()
+    for i, item in enumerate(text.split(",")):
+        parts = item.strip().split(":")
+        if len(parts) != 3:
+            raise SimBridgeError(f"kinematic.cmd_schedule entry {i} {item!r}: expected t:v:w")
+        try:
+            t, v, w = (float(x) for x in parts)
+        except ValueError:
+            raise SimBridgeError(f"kinematic.cmd_schedule entry {i} {item!r}: not numbers") from None
+        if not all(math.isfinite(x) for x in (t, v, w)):
+            raise SimBridgeError(f"kinematic.cmd_schedule entry {i} {item!r}: not finite")
+        if out and t <= out[-1][0]:
+            raise SimBridgeError(f"kinematic.cmd_schedule entry {i} {item!r}: times must increase")
+        out.append((t, v, w))
+    return tuple(out)
+
+
+def schedule_at(schedule: Sequence[tuple[float, float, float]], t: float) -> tuple[float, float]:
+    """(v, omega) of a parsed schedule at stack time ``t`` [s]: the last step at or before t, else 0."""
+    v = w = 0.0
+    for ti, vi, wi in schedule:
+        if ti <= t + 1e-12:
+            v, w = vi, wi
+        else:
+            break
+    return v, w
+
+
+def parse_push_schedule(text: str) -> tuple[tuple[float, float, float, float], ...]:
+    """``"t:fx:fy:duration,..."`` -> ((t [s], fx [N], fy [N], duration [s]), ...), for pushes on the base."""
+    out: list[tuple[float, float, float, float]] = []
+    for i, item in enumerate(x for x in text.replace(" ", "").split(",") if x):
+        parts = item.split(":")
+        try:
+            t, fx, fy, dur = (float(v) for v in parts)
+        except ValueError:
+            raise SimBridgeError(f"push[{i}]: {item!r} is not t:fx:fy:duration") from None
+        if not all(math.isfinite(v) for v in (t, fx, fy, dur)) or t < 0 or dur <= 0:
+            raise SimBridgeError(f"push[{i}]: {item!r} needs t >= 0, a positive duration and finite forces")
+        out.append((t, fx, fy, dur))
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -122,12 +176,7 @@ class KinematicCfg:
     cmd_schedule: str = ""  # "t:v:w,t:v:w": a scripted path [s, m/s, rad/s] instead of cmd_vel
 
     def __post_init__(self) -> None:
-        from .kinematic import parse_cmd_schedule
-
-        try:
-            parse_cmd_schedule(self.cmd_schedule)
-        except ValueError as exc:
-            raise SimBridgeError(str(exc)) from None
+        parse_cmd_schedule(self.cmd_schedule)  # raises SimBridgeError naming the bad entry
         _pos("kinematic.v_max", self.v_max)
         _pos("kinematic.omega_max", self.omega_max)
         _pos("kinematic.cmd_timeout_s", self.cmd_timeout_s)
@@ -151,8 +200,6 @@ class SimCfg:
     push: str = ""  # scripted pushes on the base "t:fx:fy:duration,..." [s, N, N, s] (world frame)
 
     def __post_init__(self) -> None:
-        from .kinematic import parse_push_schedule
-
         parse_push_schedule(self.push)  # raises SimBridgeError naming the bad entry
         if not 0.0 < self.physics_dt <= 0.001:
             raise SimBridgeError(f"physics_dt: must lie in (0, 0.001] s, got {self.physics_dt}")
@@ -170,7 +217,8 @@ class SimCfg:
             )
         if int(round(fr)) % self.lidar.chunks_per_frame:
             raise SimBridgeError(
-                f"lidar.chunks_per_frame ({self.lidar.chunks_per_frame}) must divide the {int(round(fr))} ticks of a frame"
+                f"lidar.chunks_per_frame: {self.lidar.chunks_per_frame} must divide the {int(round(fr))} ticks"
+                " of a frame"
             )
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise SimBridgeError(f"seed: expected a non-negative integer, got {self.seed!r}")

@@ -6,10 +6,13 @@ import math
 
 import mujoco
 import numpy as np
+import numpy.typing as npt
 
 from services.common.geometry import quat_from_rotvec
 
 from .config import EstimatorNoiseCfg
+
+FloatArray = npt.NDArray[np.float64]
 
 __all__ = ["EstimatorNoise"]
 
@@ -27,7 +30,9 @@ class EstimatorNoise:
         self.drift_xy = np.zeros(2)
         self.drift_yaw = 0.0
 
-    def base(self, pos, quat, lin_vel, ang_vel):
+    def base(
+        self, pos: npt.ArrayLike, quat: npt.ArrayLike, lin_vel: npt.ArrayLike, ang_vel: npt.ArrayLike
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """(position, quat, lin_vel, ang_vel) of the estimate, from the truth (same frames)."""
         c = self.cfg
         n = self.rng.standard_normal(15)
@@ -50,7 +55,7 @@ class EstimatorNoise:
         w = np.asarray(ang_vel, dtype=float) + c.ang_vel_noise_std * n[9:12]
         return p, q, v, w
 
-    def imu(self, gyro, accel):
+    def imu(self, gyro: npt.ArrayLike, accel: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Noisy gyro [rad/s] and accelerometer [m/s^2] readings."""
         n = self.rng.normal(0.0, 1.0, 6)
         return (

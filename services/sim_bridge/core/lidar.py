@@ -17,9 +17,11 @@ each ray's own pose. Only the lab's geoms (group 0) are hit: the robot never see
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
+import numpy.typing as npt
 
 from services.common.geometry import quats_to_matrices
 from services.go2_model import GEOM_GROUP_LAB, OBSTACLE_PREFIX, WALL_PREFIX
@@ -38,7 +40,7 @@ class PoseTrack:
     quat: np.ndarray
 
     @staticmethod
-    def static(pos, quat, t0: float = 0.0, t1: float = 1e9) -> PoseTrack:
+    def static(pos: npt.ArrayLike, quat: npt.ArrayLike, t0: float = 0.0, t1: float = 1e9) -> PoseTrack:
         """A sensor that does not move."""
         p = np.asarray(pos, dtype=float)
         q = np.asarray(quat, dtype=float)
@@ -84,7 +86,8 @@ class LidarFrame:
 class L1Lidar:
     """Casts L1 frames against a MuJoCo scene; deterministic given ``seed``."""
 
-    def __init__(self, model: mujoco.MjModel, cfg: LidarCfg = LidarCfg(), seed: int = 0):
+    def __init__(self, model: mujoco.MjModel, cfg: LidarCfg | None = None, seed: int = 0):
+        cfg = cfg or LidarCfg()
         self.m = model
         self.cfg = cfg
         self.rng = np.random.default_rng(np.random.SeedSequence([seed, 0x11DA7]))
@@ -133,7 +136,7 @@ class L1Lidar:
         self._edges = np.searchsorted(self._off, np.arange(nb + 1) * c.ray_bin_s - 1e-12)
         self._edges[-1] = n
         self._bin = 0  # next bin to cast
-        self._parts: list[tuple] = []
+        self._parts: list[tuple[Any, ...]] = []
 
     def cast_until(self, data: mujoco.MjData, track: PoseTrack, t: float) -> None:
         """Cast every bin of the current frame that ends at or before stack time ``t`` [s]."""

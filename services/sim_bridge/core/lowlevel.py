@@ -7,7 +7,7 @@ kd = ``damping_kd``, q_des = dq_des = tau_ff = 0.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -28,7 +28,7 @@ class JointTargets(NamedTuple):
     tau: np.ndarray
 
 
-def validate_low_cmd(cmd, cfg: LowLevelCfg) -> str | None:
+def validate_low_cmd(cmd: Any, cfg: LowLevelCfg) -> str | None:
     """None if ``cmd`` may be applied, else the reason it is rejected (names the field)."""
     arrs = []
     for name in _FIELDS:
@@ -69,7 +69,7 @@ class LowLevelController:
         self.home_q = np.asarray(home_q, dtype=float).copy()
         self._targets: JointTargets | None = None
         self._damping_req = False
-        self._last_key = None
+        self._last_key: tuple[Any, Any, Any] | None = None
         self._last_t = -np.inf
         self.accepted = 0
         self.rejected = 0
@@ -80,7 +80,7 @@ class LowLevelController:
         self._damp = JointTargets(z, z, z, np.full(12, cfg.damping_kd), z)
         self._stand = JointTargets(self.home_q, z, np.full(12, cfg.stand_kp), np.full(12, cfg.stand_kd), z)
 
-    def offer(self, cmd, t: float) -> bool:
+    def offer(self, cmd: Any, t: float) -> bool:
         """Consider a received command at stack time ``t`` [s]; True if newly accepted."""
         h = getattr(cmd, "header", None)
         key = (h.stamp_ns, h.seq, h.source) if h is not None else None
@@ -124,9 +124,10 @@ class LowLevelController:
         tau += tg.tau
         np.minimum(tau, self.limit, out=tau)
         np.maximum(tau, self._neg_limit, out=tau)
-        return tau
+        out: np.ndarray = tau
+        return out
 
-    def counters(self) -> dict:
+    def counters(self) -> dict[str, Any]:
         return {
             "mode": self.mode,
             "cmds_accepted": self.accepted,

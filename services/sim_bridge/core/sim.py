@@ -4,6 +4,8 @@
 stack clock by one tick (``cfg.substeps`` physics steps, the Go2 law applied at each) and
 returns the messages the bridge publishes at the new time: ``go2/low_state``,
 ``go2/base_state``, ``sim/truth`` and, at each frame boundary, ``go2/lidar``.
+``outputs()`` gives the current tick's messages (at tick 0: the initial state). An
+``observer(core, outputs)`` is called after every tick (an evaluation reading the physics).
 """
 
 from __future__ import annotations
@@ -12,7 +14,9 @@ import hashlib
 import math
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -30,16 +34,17 @@ from services.go2_model import (
     robot_mjcf,
 )
 from shared_msgs.codec import Header
-from shared_msgs.go2 import BaseState, LidarScan, LowState
+from shared_msgs.go2 import BaseState, LidarScan, LowCmd, LowState
+from shared_msgs.planner import CmdVel
 from shared_msgs.sim import SimTruth
 
-from .config import SimBridgeError, SimCfg
+from .config import SimBridgeError, SimCfg, parse_cmd_schedule, parse_push_schedule, schedule_at
 from .estimator import EstimatorNoise
-from .kinematic import Unicycle, parse_cmd_schedule, schedule_at
+from .kinematic import Unicycle
 from .lidar import L1Lidar, LidarFrame, PoseTrack
 from .lowlevel import LowLevelController
 
-__all__ = ["SimCore", "TickOutputs", "SOURCE"]
+__all__ = ["SimCore", "TickOutputs", "TickObserver", "SOURCE"]
 
 SOURCE = "sim_bridge"
 _G = 9.81
@@ -63,6 +68,10 @@ class TickOutputs:
     )
 
 
+TickObserver = Callable[["SimCore", TickOutputs], None]
+"""Called after every tick with the core and the tick's outputs; reads, never steps the physics."""
+
+
 def _mat2quat(r: np.ndarray) -> np.ndarray:
     q = np.empty(4)
     mujoco.mju_mat2Quat(q, np.ascontiguousarray(r).reshape(-1))
@@ -75,13 +84,15 @@ class SimCore:
     ``scenario``: a ``services.common.scenario.Scenario``, a path or name for ``load_scenario``, or
     None (the robot alone on a floor at the origin). Dynamic mode by default;
     ``cfg.kinematic.enabled`` makes the base the unicycle of eq. (3) driven by ``cmd_vel``.
+    ``observer``: see :data:`TickObserver` (also settable later as ``core.observer``).
     """
 
-    def __init__(self, scenario=None, cfg: SimCfg = SimCfg()):
+    def __init__(self, scenario: Any = None, cfg: SimCfg | None = None, observer: TickObserver | None = None):
+        cfg = cfg or SimCfg()
         if isinstance(scenario, (str, os.PathLike)):
             from services.common.scenario import load_scenario
 
-            scenario = load_scenario(scenario)
+            scenario = load_scenario(os.fspath(scenario))
         self.scenario = scenario
         self.cfg = cfg
         p = load_params()
@@ -147,20 +158,20 @@ class SimCore:
         self.obstacle_contact_ticks = 0
         self.fell_latched = False
         self._digest = hashlib.sha256()
-        self.uni = None
+        self.uni: Unicycle | None = None
         if self.kinematic:
             x, y, yaw = scenario.robot.start if scenario is not None else (0.0, 0.0, 0.0)
             self.uni = Unicycle(x, y, yaw, cfg.kinematic.v_max, cfg.kinematic.omega_max)
         self._cmd_vel = (0.0, 0.0, False)
         self._schedule = parse_cmd_schedule(cfg.kinematic.cmd_schedule)
         self._cmd_vel_t = -np.inf
-        self._cmd_vel_key = None
+        self._cmd_vel_key: tuple[int, int, str] | None = None
         self._tau = np.zeros(12)
-        from .kinematic import parse_push_schedule
-
         self._pushes = parse_push_schedule(cfg.push)
         self._base_body = mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_BODY, "base")
         self.pushes_applied = 0
+        self.observer = observer
+        self._out: TickOutputs | None = None  # the current tick's outputs, once computed
 
     # -- bookkeeping -------------------------------------------------------------------
     def _base_R(self) -> np.ndarray:
@@ -194,7 +205,7 @@ class SimCore:
         return self.tick * self.tick_ns
 
     # -- stepping ----------------------------------------------------------------------
-    def step(self, low_cmd=None, cmd_vel=None) -> TickOutputs:
+    def step(self, low_cmd: LowCmd | None = None, cmd_vel: CmdVel | tuple[float, float] | None = None) -> TickOutputs:
         """Advance one tick. ``low_cmd``: the latest ``LowCmd`` (or None: none new);
         ``cmd_vel``: the latest ``CmdVel`` or a (v, omega) pair (kinematic mode only)."""
         t = self.t
@@ -221,6 +232,7 @@ class SimCore:
         self.tick += 1
         self._record_pose(self.tick)
         out = self._outputs()
+        self._out = out
         if self.cfg.lidar.enabled:
             j = self.tick % self.frame_ticks
             if j == 0 or j % self._chunk_ticks == 0:
@@ -246,9 +258,18 @@ class SimCore:
                     self._tr_t[0], self._tr_p[0], self._tr_q[0] = self._tr_t[-1], self._tr_p[-1], self._tr_q[-1]
                     self.lidar.begin_frame(self.t)
                     out.lidar_ms = (time.perf_counter() - t0) * 1e3
+        if self.observer is not None:
+            self.observer(self, out)
         return out
 
-    def _step_kinematic(self, cmd_vel, t: float) -> None:
+    def outputs(self) -> TickOutputs:
+        """The messages of the current tick: what the last :meth:`step` returned, or at tick 0 the
+        initial state. Computed once per tick (a tick's estimator and IMU noise are drawn once)."""
+        if self._out is None:
+            self._out = self._outputs()
+        return self._out
+
+    def _step_kinematic(self, cmd_vel: CmdVel | tuple[float, float] | None, t: float) -> None:
         if cmd_vel is not None:
             if isinstance(cmd_vel, (tuple, list)):
                 self._cmd_vel = (float(cmd_vel[0]), float(cmd_vel[1]), False)
@@ -270,6 +291,7 @@ class SimCore:
         elif stop or t - self._cmd_vel_t > self.cfg.kinematic.cmd_timeout_s:
             v, w = 0.0, 0.0
         u = self.uni
+        assert u is not None  # made with the core in kinematic mode
         u.step(v, w, self.cfg.tick_s)
         self.set_base_pose(u.x, u.y, u.yaw, v=u.v, omega=u.omega)
         self.ll.mode = "kinematic"
@@ -277,7 +299,8 @@ class SimCore:
     def set_base_pose(self, x: float, y: float, yaw: float, v: float = 0.0, omega: float = 0.0) -> None:
         """Kinematic mode: put the base at (x, y, yaw) (a scripted path), legs in the home pose."""
         if not self.kinematic:
-            raise SimBridgeError("set_base_pose: only in kinematic mode (cfg.kinematic.enabled)")
+            raise SimBridgeError("set_base_pose: only in kinematic mode (cfg.kinematic.enabled = true), not dynamic")
+        self._out = None  # the state moved: the current outputs are computed anew
         if self.uni is not None:
             self.uni.x, self.uni.y, self.uni.yaw, self.uni.v, self.uni.omega = x, y, yaw, v, omega
         d = self.d
@@ -310,13 +333,12 @@ class SimCore:
         return n_obs, n_wall
 
     def _outputs(self) -> TickOutputs:
-        d = self.d
         t_ns = self.t_ns
         pos = self._q_base.copy()
         quat = self._q_quat.copy()
         lin_vel = self._v_lin.copy()
         ang_vel = self._v_ang.copy()
-        if self.kinematic:
+        if self.uni is not None:  # kinematic mode
             yaw = self.uni.yaw
             v, w = self.uni.v, self.uni.omega
             a_world = np.array([-v * w * math.sin(yaw), v * w * math.cos(yaw), _G])
@@ -402,7 +424,7 @@ class SimCore:
             self._still_lidar = L1Lidar(self.m, self.cfg.lidar, self.cfg.seed + 7919)
         return self._still_lidar.scan(self.d, PoseTrack.static(p, q), self.t)
 
-    def counters(self) -> dict:
+    def counters(self) -> dict[str, Any]:
         """Health detail: low-level mode and counters, LiDAR frames, contacts, falls."""
         c = self.ll.counters()
         c.update(
