@@ -6,6 +6,7 @@ Quick use::
     m = load_mujoco_model()                     # robot on a floor; load_mujoco_model(scenario) for the lab
     model, feet = load_pinocchio_model()        # pinocchio.Model (free-flyer), ("FR_foot", ...)
     q = mj_to_pin_q(d.qpos); v = mj_to_pin_v(d.qpos, d.qvel)
+    q, v = pin_state(low_state, base_state)     # Go2 messages -> the same Pinocchio state
 
 Joint order everywhere is the wire order (FR FL RR RL x hip, thigh, calf). See README.md.
 """
@@ -44,6 +45,7 @@ from .model import (
     write_mjcf,
 )
 from .params import JOINT_KINDS, LEGS, PARAMS_FILE, Go2ModelError, Go2Params, load_params
+from .state import foot_positions, hip_offsets, pin_state
 
 __all__ = [
     "FOOT_SITES",
@@ -81,4 +83,7 @@ __all__ = [
     "Go2ModelError",
     "Go2Params",
     "load_params",
+    "foot_positions",
+    "hip_offsets",
+    "pin_state",
 ]

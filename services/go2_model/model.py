@@ -16,7 +16,7 @@ from __future__ import annotations
 import os
 import tempfile
 from functools import lru_cache
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -77,7 +77,7 @@ def write_mjcf(path: str | os.PathLike, scenario=None, **kw) -> str:
         if isinstance(scenario, (str, os.PathLike)):
             from services.common.scenario import load_scenario
 
-            scenario = load_scenario(scenario)
+            scenario = load_scenario(os.fspath(scenario))
         xml = lab_mjcf(scenario, **kw)
     with open(path, "w") as f:
         f.write(xml)
@@ -88,15 +88,19 @@ def load_mujoco_model(
     scenario=None,
     *,
     base_height: float | None = None,
-    lidar: LidarMount = LidarMount(),
-    physics: PhysicsOptions = PhysicsOptions(),
-):
+    lidar: LidarMount | None = None,
+    physics: PhysicsOptions | None = None,
+) -> Any:
     """``mujoco.MjModel`` of the Go2: alone on a floor (``scenario=None``) or in the lab.
 
     ``scenario`` is a ``services.common.scenario.Scenario`` or a path/name ``load_scenario`` accepts.
-    The keyframe ``"home"`` (key 0) holds the home pose at ``robot.start``.
+    The keyframe ``"home"`` (key 0) holds the home pose at ``robot.start``. ``lidar``/``physics``
+    default to ``LidarMount()`` / ``PhysicsOptions()``.
     """
     import mujoco
+
+    lidar = lidar or LidarMount()
+    physics = physics or PhysicsOptions()
 
     if scenario is None:
         xml = robot_mjcf(floor=True, base_height=base_height, lidar=lidar, physics=physics)
@@ -104,7 +108,7 @@ def load_mujoco_model(
         if isinstance(scenario, (str, os.PathLike)):
             from services.common.scenario import load_scenario
 
-            scenario = load_scenario(scenario)
+            scenario = load_scenario(os.fspath(scenario))
         xml = lab_mjcf(scenario, base_height=base_height, lidar=lidar, physics=physics)
     return mujoco.MjModel.from_xml_string(xml)
 
@@ -112,7 +116,7 @@ def load_mujoco_model(
 class PinocchioGo2(NamedTuple):
     """``model, foot_frames = load_pinocchio_model()``."""
 
-    model: object  # pinocchio.Model with a free-flyer root (nq = 19, nv = 18)
+    model: Any  # pinocchio.Model with a free-flyer root (nq = 19, nv = 18); the library is untyped
     foot_frames: tuple[str, ...]  # frame names of the foot sphere centres, FR FL RR RL
 
 

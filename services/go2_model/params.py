@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 from shared_msgs.errors import TandemError
 
@@ -118,18 +119,42 @@ class Go2Params:
         return np.array([b.range[1] for leg in self.legs for b in leg.bodies])
 
 
-def _v(raw: dict, key: str, n: int = 3) -> tuple:
+def _get(raw: dict[str, Any], key: str) -> Any:
+    val: Any = raw
     try:
-        val = raw
         for k in key.split("."):
             val = val[k]
     except KeyError as exc:
         raise Go2ModelError(f"{PARAMS_FILE.name}: missing key {key!r}") from exc
-    if n == 0:
-        return float(val)
+    return val
+
+
+def _num(raw: dict[str, Any], key: str) -> float:
+    """The number at ``key`` (dotted path)."""
+    return float(_get(raw, key))
+
+
+def _vec(raw: dict[str, Any], key: str, n: int) -> list[float]:
+    """The list of ``n`` numbers at ``key`` (dotted path)."""
+    val = _get(raw, key)
     if not isinstance(val, list) or len(val) != n:
         raise Go2ModelError(f"{PARAMS_FILE.name}: {key} must be a list of {n} numbers, got {val!r}")
-    return tuple(float(x) for x in val)
+    return [float(x) for x in val]
+
+
+def _v(raw: dict[str, Any], key: str) -> Vec3:
+    x = _vec(raw, key, 3)
+    return (x[0], x[1], x[2])
+
+
+def _v2(raw: dict[str, Any], key: str) -> tuple[float, float]:
+    x = _vec(raw, key, 2)
+    return (x[0], x[1])
+
+
+def _v4(raw: dict[str, Any], key: str) -> tuple[float, float, float, float]:
+    x = _vec(raw, key, 4)
+    return (x[0], x[1], x[2], x[3])
 
 
 def _leg(raw: dict, leg: str) -> LegSpec:
@@ -147,8 +172,8 @@ def _leg(raw: dict, leg: str) -> LegSpec:
         joint=f"{leg}_hip_joint",
         pos=_v(raw, f"hips.{leg}"),
         axis=_v(raw, "joints.axis_abduction"),
-        range=_v(raw, "joints.range_abduction", 2),
-        mass=_v(raw, "hip_link.mass", 0),
+        range=_v2(raw, "joints.range_abduction"),
+        mass=_num(raw, "hip_link.mass"),
         com=(sx * hc[0], sy * hc[1], hc[2]),
         inertia_diag=_v(raw, "hip_link.inertia_diag"),
         inertia_quat=ident,
@@ -161,8 +186,8 @@ def _leg(raw: dict, leg: str) -> LegSpec:
         joint=f"{leg}_thigh_joint",
         pos=(to[0], sy * to[1], to[2]),
         axis=_v(raw, "joints.axis_hip"),
-        range=_v(raw, "joints.range_rear_hip" if rear else "joints.range_front_hip", 2),
-        mass=_v(raw, "thigh_link.mass", 0),
+        range=_v2(raw, "joints.range_rear_hip" if rear else "joints.range_front_hip"),
+        mass=_num(raw, "thigh_link.mass"),
         com=(tc[0], sy * tc[1], tc[2]),
         inertia_diag=_v(raw, "thigh_link.inertia_diag"),
         inertia_quat=ident,
@@ -172,10 +197,10 @@ def _leg(raw: dict, leg: str) -> LegSpec:
     calf = BodySpec(
         name=f"{leg}_calf",
         joint=f"{leg}_calf_joint",
-        pos=(0.0, 0.0, -_v(raw, "thigh_link.length", 0)),
+        pos=(0.0, 0.0, -_num(raw, "thigh_link.length")),
         axis=_v(raw, "joints.axis_knee"),
-        range=_v(raw, "joints.range_knee", 2),
-        mass=_v(raw, "calf_link.mass", 0),
+        range=_v2(raw, "joints.range_knee"),
+        mass=_num(raw, "calf_link.mass"),
         com=(cc[0], sy * cc[1], cc[2]),
         inertia_diag=_v(raw, "calf_link.inertia_diag"),
         inertia_quat=ident,
@@ -192,23 +217,23 @@ def load_params(path: str | None = None) -> Go2Params:
     if not p.exists():
         raise Go2ModelError(f"Go2 parameter file {str(p)!r} not found")
     raw = tomllib.loads(p.read_text())
-    iq = _v(raw, "base.inertia_quat", 4)
+    iq = _v4(raw, "base.inertia_quat")
     return Go2Params(
-        base_mass=_v(raw, "base.mass", 0),
+        base_mass=_num(raw, "base.mass"),
         base_com=_v(raw, "base.com"),
         base_inertia_diag=_v(raw, "base.inertia_diag"),
         base_inertia_quat=iq,
         base_box_half_extents=_v(raw, "base.collision_box_half_extents"),
         imu_site=_v(raw, "base.imu_site"),
         legs=tuple(_leg(raw, leg) for leg in LEGS),  # type: ignore[arg-type]
-        foot_radius=_v(raw, "foot.radius", 0),
-        foot_friction=_v(raw, "foot.friction", 0),
-        joint_damping=_v(raw, "joints.damping", 0),
-        joint_armature=_v(raw, "joints.armature", 0),
-        joint_frictionloss=_v(raw, "joints.frictionloss", 0),
-        total_mass_nominal=_v(raw, "total_mass", 0),
-        standing_height_nominal=_v(raw, "standing_height", 0),
-        home_base_height=_v(raw, "home_pose.base_height", 0),
+        foot_radius=_num(raw, "foot.radius"),
+        foot_friction=_num(raw, "foot.friction"),
+        joint_damping=_num(raw, "joints.damping"),
+        joint_armature=_num(raw, "joints.armature"),
+        joint_frictionloss=_num(raw, "joints.frictionloss"),
+        total_mass_nominal=_num(raw, "total_mass"),
+        standing_height_nominal=_num(raw, "standing_height"),
+        home_base_height=_num(raw, "home_pose.base_height"),
         home_leg_angles=_v(raw, "home_pose.joint_angles_per_leg"),
-        low_level_rate_hz=_v(raw, "actuators.low_level_rate_hz", 0),
+        low_level_rate_hz=_num(raw, "actuators.low_level_rate_hz"),
     )
