@@ -14,10 +14,14 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from services.go2_model import foot_positions, load_pinocchio_model, pin_state
 from services.runtime import Node, RuntimeConfig
+from services.runtime.threads import single_thread_blas
 from shared_msgs import topics
 
 from .core import gait as G
+from .core.errors import SRBMPCError
+from .core.factory import make_planner
 from .core.mpc import SRBMPCConfig
 from .core.plan_msg import plan_to_msg
 from .core.planner import BaseEstimate, PlannerConfig
@@ -45,7 +49,7 @@ class SrbMpcConfig:
 
     def validate(self) -> None:
         if not 1.0 <= self.rate_hz <= 500.0:
-            raise ValueError(f"rate_hz={self.rate_hz} must be in [1, 500]")
+            raise SRBMPCError.out_of_range("rate_hz", self.rate_hz, 1.0, 500.0, "Hz")
         parse_schedule(self.cmd_schedule)
 
     def planner_config(self) -> PlannerConfig:
@@ -59,18 +63,18 @@ class SrbMpcConfig:
 
 
 def parse_schedule(text: str) -> list[tuple[float, float, float]]:
-    """'t:v:w,...' -> sorted [(t, v, w)]; raises ValueError naming the bad item."""
+    """'t:v:w,...' [s, m/s, rad/s] -> sorted [(t, v, w)]; raises SRBMPCError naming the bad item."""
     out = []
     for item in filter(None, (s.strip() for s in text.split(","))):
         parts = item.split(":")
         if len(parts) != 3:
-            raise ValueError(f"cmd_schedule item {item!r}: expected t:v:omega")
+            raise SRBMPCError(f"cmd_schedule item {item!r}: expected t:v:omega (three numbers)")
         try:
             t, v, w = (float(x) for x in parts)
         except ValueError as exc:
-            raise ValueError(f"cmd_schedule item {item!r}: not numbers") from exc
+            raise SRBMPCError(f"cmd_schedule item {item!r}: not numbers (expected t:v:omega)") from exc
         if not all(np.isfinite([t, v, w])):
-            raise ValueError(f"cmd_schedule item {item!r}: not finite")
+            raise SRBMPCError(f"cmd_schedule item {item!r}: not finite (expected finite t:v:omega)")
         out.append((t, v, w))
     return sorted(out)
 
@@ -81,21 +85,14 @@ class SrbMpcNode(Node):
     def __init__(self, cfg: SrbMpcConfig, rt: RuntimeConfig):
         super().__init__(rt, name="srb_mpc", rate_hz=cfg.rate_hz)
         cfg.validate()
-        from services.wbc.closed_loop import make_planner
-        from services.wbc.core.state import foot_positions
-        from services.wbc.threads import single_thread_blas
-
         single_thread_blas()
         self.cfg = cfg
         self.planner = make_planner(cfg.planner_config())
         if cfg.trot_in_place:
             self.planner.gait = G.initial_gait_state(True)
-        from services.go2_model import load_pinocchio_model
-
         self._model, feet = load_pinocchio_model()
         self._data = self._model.createData()
         self._foot_ids = [self._model.getFrameId(f) for f in feet]
-        self._fk = foot_positions
         self.cmd_steps = parse_schedule(cfg.cmd_schedule)
         self.low = self.latest(topics.LOW_STATE, max_age_ms=50.0)
         self.base = self.latest(topics.BASE_STATE, max_age_ms=50.0)
@@ -136,10 +133,8 @@ class SrbMpcNode(Node):
         low, base = self.low.get(), self.base.get()
         if low is None or base is None or not (self.low.fresh() and self.base.fresh()):
             return
-        from services.wbc.core.state import pin_state
-
         q, _ = pin_state(low, base)
-        feet = self._fk(self._model, self._data, q, self._foot_ids)
+        feet = foot_positions(self._model, self._data, q, self._foot_ids)
         est = BaseEstimate(
             position=np.array(base.position),
             quat=np.array(base.quat),

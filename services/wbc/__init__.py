@@ -2,8 +2,7 @@
 
 Core (pure): ``core.dynamics`` (Pinocchio terms), ``core.qp`` (``build_wbc_qp``,
 ``ProxsuiteWBCSolver``, ``OsqpWBCSolver`` baseline), ``core.controller``
-(``WholeBodyController.compute`` -> ``JointCommand``), ``core.state`` (messages <-> Pinocchio
-state, ``LowCmd``). ``closed_loop.ClosedLoop``: SimCore + planner + WBC in one process on the
-stack's tick schedule. Node: ``node.WbcNode``; CLI: ``python -m services.wbc --help``.
-See docs/locomotion.md.
+(``WholeBodyController.compute`` -> ``JointCommand``), ``core.command`` (``JointCommand``,
+``LowCmd``), ``core.factory`` (``make_wbc`` on go2_model). Node: ``node.WbcNode``; CLI:
+``python -m services.wbc --help``. See README.md and docs/locomotion.md.
 """

@@ -12,10 +12,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+from services.go2_model import pin_state
 from services.runtime import Node, RuntimeConfig
+from services.runtime.threads import single_thread_blas
+from services.srb_mpc.core.gait import GaitConfig
+from services.srb_mpc.core.plan import PlanData
+from services.srb_mpc.core.plan_msg import plan_from_msg
 from shared_msgs import topics
 
+from .core.command import to_low_cmd
 from .core.controller import WBCConfig
+from .core.errors import WBCError
+from .core.factory import make_wbc
 
 __all__ = ["WbcNodeConfig", "WbcNode"]
 
@@ -35,7 +43,7 @@ class WbcNodeConfig:
 
     def validate(self) -> None:
         if not 1.0 <= self.rate_hz <= 1000.0:
-            raise ValueError(f"rate_hz={self.rate_hz} must be in [1, 1000]")
+            raise WBCError.out_of_range("rate_hz", self.rate_hz, 1.0, 1000.0, "Hz")
 
     def wbc_config(self) -> WBCConfig:
         return replace(
@@ -54,11 +62,6 @@ class WbcNode(Node):
     def __init__(self, cfg: WbcNodeConfig, rt: RuntimeConfig):
         super().__init__(rt, name="wbc", rate_hz=cfg.rate_hz, deadline_ms=cfg.deadline_ms)
         cfg.validate()
-        from services.srb_mpc.core.gait import GaitConfig
-
-        from .closed_loop import make_wbc
-        from .threads import single_thread_blas
-
         single_thread_blas()
         self.cfg = cfg
         self.wbc = make_wbc(cfg.wbc_config())
@@ -67,8 +70,8 @@ class WbcNode(Node):
         self.base = self.latest(topics.BASE_STATE, max_age_ms=10.0)
         self.plan_in = self.latest(topics.LOCO_PLAN, max_age_ms=cfg.plan_timeout_ms)
         self.out = self.publisher(topics.LOW_CMD)
-        self._plan_key = None
-        self._plan = None
+        self._plan_key: tuple[int, int] | None = None
+        self._plan: PlanData | None = None
         self.solve_ms = 0.0
         self.stale_plan = 0
 
@@ -79,10 +82,6 @@ class WbcNode(Node):
         low, base = self.low.get(), self.base.get()
         if low is None or base is None:
             return
-        from services.srb_mpc.core.plan_msg import plan_from_msg
-
-        from .core.state import pin_state, to_low_cmd
-
         m = self.plan_in.get()
         if m is not None and self.plan_in.fresh():
             key = (m.header.stamp_ns, m.header.seq)

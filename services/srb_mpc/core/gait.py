@@ -21,12 +21,14 @@ from typing import Literal
 
 import numpy as np
 
-from shared_msgs.errors import TandemError
+from .errors import SRBMPCError
 
 __all__ = [
     "GaitConfig",
     "GaitState",
     "GaitError",
+    "GaitMode",
+    "GAIT_MODES",
     "initial_gait_state",
     "advance_gait",
     "contact_at",
@@ -39,9 +41,10 @@ __all__ = [
 ]
 
 GaitMode = Literal["walk", "stopping", "stand"]
+GAIT_MODES: tuple[GaitMode, ...] = ("walk", "stopping", "stand")
 
 
-class GaitError(TandemError, ValueError):
+class GaitError(SRBMPCError):
     """Invalid gait configuration or input."""
 
 
@@ -51,7 +54,7 @@ class GaitConfig:
 
     period: float = 0.4  # gait cycle [s]
     duty: float = 0.5  # stance fraction of the cycle
-    offsets: tuple[float, float, float, float] = (0.0, 0.5, 0.5, 0.0)  # FR FL RR RL phase offsets (trot)
+    offsets: tuple[float, ...] = (0.0, 0.5, 0.5, 0.0)  # FR FL RR RL phase offsets (trot), 4 values
     swing_height: float = 0.08  # apex clearance of the foot above its lift-off/touch-down [m]
     stand_delay: float = 1.0  # zero command held this long -> stand [s]; <= 0: never stand
     zero_v: float = 0.02  # |v| below this counts as zero [m/s]
@@ -62,13 +65,13 @@ class GaitConfig:
 
     def __post_init__(self) -> None:
         if not 0.2 <= self.period <= 1.0:
-            raise GaitError(f"period={self.period} s must be in [0.2, 1.0]")
+            raise GaitError.out_of_range("period", self.period, 0.2, 1.0, "s")
         if not 0.3 <= self.duty < 1.0:
-            raise GaitError(f"duty={self.duty} must be in [0.3, 1)")
+            raise GaitError(f"duty: {self.duty!r} is outside [0.3, 1)")
         if len(self.offsets) != 4:
-            raise GaitError(f"offsets needs 4 values (FR FL RR RL), got {self.offsets}")
+            raise GaitError(f"offsets: needs 4 values (FR FL RR RL), got {self.offsets!r}")
         if self.swing_height <= 0.0:
-            raise GaitError(f"swing_height={self.swing_height} must be > 0")
+            raise GaitError(f"swing_height: {self.swing_height!r} m must be > 0")
 
     @property
     def stance_time(self) -> float:
@@ -85,7 +88,7 @@ class GaitState:
 
     phase: float = 0.0  # [0, 1)
     mode: GaitMode = "stand"
-    locked: tuple[bool, bool, bool, bool] = (True, True, True, True)  # legs held in stance
+    locked: tuple[bool, ...] = (True, True, True, True)  # legs held in stance, FR FL RR RL
     idle_time: float = 0.0  # how long the command has been zero [s]
 
 
@@ -110,7 +113,7 @@ def contact_at(cfg: GaitConfig, gs: GaitState, dt_ahead: float = 0.0) -> np.ndar
     The prediction assumes the mode does not change (no new command) over ``dt_ahead``.
     """
     if dt_ahead < 0.0:
-        raise GaitError(f"dt_ahead={dt_ahead} must be >= 0")
+        raise GaitError(f"dt_ahead: {dt_ahead!r} s must be >= 0")
     if gs.mode == "stand":
         return np.ones(4, dtype=bool)
     ph_future = gs.phase + dt_ahead / cfg.period
@@ -154,7 +157,7 @@ def time_to_touchdown(cfg: GaitConfig, gs: GaitState, leg: int) -> float:
 def advance_gait(cfg: GaitConfig, gs: GaitState, dt: float, v: float, omega: float) -> GaitState:
     """One step of the scheduler: update mode from the command, then advance the phase by dt [s]."""
     if dt < 0.0:
-        raise GaitError(f"dt={dt} must be >= 0")
+        raise GaitError(f"dt: {dt!r} s must be >= 0")
     zero = abs(v) < cfg.zero_v and abs(omega) < cfg.zero_omega
     idle = gs.idle_time + dt if zero else 0.0
     mode, phase, locked = gs.mode, gs.phase, gs.locked
@@ -179,7 +182,7 @@ def advance_gait(cfg: GaitConfig, gs: GaitState, dt: float, v: float, omega: flo
 def contact_schedule(cfg: GaitConfig, gs: GaitState, n: int, dt: float) -> np.ndarray:
     """Stance flags (n, 4) uint8 at knots k*dt, k = 0..n-1 (the MPC's contact schedule)."""
     if n <= 0 or dt <= 0.0:
-        raise GaitError(f"n={n} and dt={dt} must be positive")
+        raise GaitError(f"n, dt: both must be positive, got n={n!r}, dt={dt!r} s")
     return np.array([contact_at(cfg, gs, k * dt) for k in range(n)], dtype=np.uint8)
 
 
@@ -237,7 +240,7 @@ def swing_sample(
     max(z0, z1) + height at s = 0.5, then down to the touchdown height.
     """
     if swing_time <= 0.0:
-        raise GaitError(f"swing_time={swing_time} must be > 0")
+        raise GaitError(f"swing_time: {swing_time!r} s must be > 0")
     p0 = np.asarray(p_liftoff, dtype=float)
     p1 = np.asarray(p_touchdown, dtype=float)
     s = min(max(float(s), 0.0), 1.0)

@@ -18,20 +18,21 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
+import numpy.typing as npt
 import proxsuite
 
-from shared_msgs.errors import TandemError
-
+from .errors import SRBMPCError
+from .plan import SRBSolution
 from .srb_model import NU, NX, SRBParams, srb_step_function
 
 __all__ = ["SRBMPCConfig", "SRBSolution", "CondensedQP", "SRBNMPC", "IpoptSRB", "SRBMPCError"]
 
-
-class SRBMPCError(TandemError, ValueError):
-    """Invalid SRB MPC configuration or input."""
+FloatArray = npt.NDArray[np.float64]
+LINEARIZE = ("shifted", "rollout")
 
 
 @dataclass(frozen=True)
@@ -48,37 +49,28 @@ class SRBMPCConfig:
     r_weight: float = 1e-4  # force weight R [1/N^2]
     sqp_iters: int = 1  # SQP iterations per call (1 = real-time iteration)
     qp_eps: float = 1e-5  # proxsuite absolute tolerance
-    linearize: str = "shifted"  # "shifted": at the previous solution's states (multiple-shooting RTI); "rollout": along the rollout of the shifted forces
+    # RTI linearisation points: "shifted" at the previous solution's states (multiple-shooting RTI),
+    # "rollout" along the rollout of the shifted forces
+    linearize: str = "shifted"
     codegen: bool = True  # compile the rollout/Jacobian function to C once (cached); False: CasADi's VM
 
     def __post_init__(self) -> None:
         if self.horizon < 2:
-            raise SRBMPCError(f"horizon={self.horizon} must be >= 2")
+            raise SRBMPCError(f"horizon: {self.horizon!r} knots must be >= 2")
         if self.horizon * self.dt < 0.3 - 1e-9:
-            raise SRBMPCError(f"horizon*dt={self.horizon * self.dt:.3f} s must be >= 0.3 s")
+            raise SRBMPCError(
+                f"horizon*dt: {self.horizon} x {self.dt} = {self.horizon * self.dt:.3f} s must be >= 0.3 s"
+            )
         if not 0.0 < self.mu <= 2.0:
-            raise SRBMPCError(f"mu={self.mu} must be in (0, 2]")
+            raise SRBMPCError(f"mu: {self.mu!r} is outside (0, 2]")
         if not 0.0 <= self.f_min < self.f_max:
-            raise SRBMPCError(f"need 0 <= f_min ({self.f_min}) < f_max ({self.f_max})")
+            raise SRBMPCError(f"f_min, f_max: need 0 <= f_min < f_max [N], got {self.f_min!r}, {self.f_max!r}")
         if len(self.q_weights) != NX:
-            raise SRBMPCError(f"q_weights needs {NX} values, got {len(self.q_weights)}")
+            raise SRBMPCError(f"q_weights: needs {NX} values (p, rpy, v, w), got {len(self.q_weights)}")
         if self.linearize not in ("shifted", "rollout"):
-            raise SRBMPCError(f"linearize={self.linearize!r} is not one of shifted, rollout")
+            raise SRBMPCError.choice("linearize", self.linearize, LINEARIZE)
         if self.sqp_iters < 1:
-            raise SRBMPCError(f"sqp_iters={self.sqp_iters} must be >= 1")
-
-
-@dataclass
-class SRBSolution:
-    """One solve: state trajectory (N+1, 12), forces (N, 12), status and timings."""
-
-    x: np.ndarray
-    u: np.ndarray
-    found: bool
-    status: str
-    iterations: int
-    solve_ms: float
-    cost: float = float("nan")
+            raise SRBMPCError(f"sqp_iters: {self.sqp_iters!r} must be >= 1")
 
 
 @dataclass
@@ -88,7 +80,7 @@ class CondensedQP:
     H: np.ndarray
     g: np.ndarray
     C: np.ndarray
-    l: np.ndarray
+    l: np.ndarray  # noqa: E741 (lower bounds: the QP notation l <= C x <= u)
     u: np.ndarray
     lb: np.ndarray
     ub: np.ndarray
@@ -170,7 +162,10 @@ def gravity_share(params: SRBParams, contact: np.ndarray) -> np.ndarray:
     return u.reshape(contact.shape[0], 12)
 
 
-def _check_inputs(cfg: SRBMPCConfig, x0, x_ref, contact, feet) -> tuple[np.ndarray, ...]:
+def _check_inputs(
+    cfg: SRBMPCConfig, x0: npt.ArrayLike, x_ref: npt.ArrayLike, contact: npt.ArrayLike, feet: npt.ArrayLike
+) -> tuple[FloatArray, FloatArray, npt.NDArray[Any], FloatArray]:
+    """The inputs as arrays of the horizon's shapes; raises SRBMPCError naming a bad one."""
     n = cfg.horizon
     x0 = np.asarray(x0, dtype=float).reshape(-1)
     x_ref = np.asarray(x_ref, dtype=float)
@@ -183,9 +178,9 @@ def _check_inputs(cfg: SRBMPCConfig, x0, x_ref, contact, feet) -> tuple[np.ndarr
         ("feet", feet, (n, 12)),
     ):
         if a.shape != shape:
-            raise SRBMPCError(f"{name} has shape {a.shape}, expected {shape}")
+            raise SRBMPCError(f"{name}: shape {a.shape}, expected {shape}")
         if not np.all(np.isfinite(a)):
-            raise SRBMPCError(f"{name} is not finite")
+            raise SRBMPCError(f"{name}: not finite (NaN or inf at {np.argwhere(~np.isfinite(a))[0].tolist()})")
     return x0, x_ref, contact, feet
 
 
@@ -237,20 +232,22 @@ class SRBNMPC:
         u = np.vstack([self._u_warm[1:], self._u_warm[-1:]])
         # legs whose contact flag differs from the warm start's get the gravity share
         c = np.asarray(contact, dtype=bool)
-        prev = np.vstack([self._warm_contact[1:], self._warm_contact[-1:]]).astype(bool)
+        wc = self._warm_contact
+        assert wc is not None  # set with _u_warm
+        prev = np.vstack([wc[1:], wc[-1:]]).astype(bool)
         mask = np.repeat(c != prev, 3, axis=1)
         u[mask] = ref[mask]
         return u
 
     def build_qp(
         self,
-        x0,
-        x_ref,
-        contact,
-        feet,
-        u_bar: np.ndarray | None = None,
+        x0: npt.ArrayLike,
+        x_ref: npt.ArrayLike,
+        contact: npt.ArrayLike,
+        feet: npt.ArrayLike,
+        u_bar: npt.ArrayLike | None = None,
         about_reference: bool = False,
-        x_lin: np.ndarray | None = None,
+        x_lin: npt.ArrayLike | None = None,
     ) -> CondensedQP:
         """Linearise the NLP along the rollout of u_bar (default: shifted warm start) and condense.
 
@@ -336,8 +333,13 @@ class SRBNMPC:
         u[qp.active] = np.array(res.x)
         return u, bool(ok), int(res.info.iter)
 
-    def solve(self, x0, x_ref, contact, feet) -> SRBSolution:
-        """Run ``sqp_iters`` SQP iterations from the warm start; returns the rolled-out plan."""
+    def solve(
+        self, x0: npt.ArrayLike, x_ref: npt.ArrayLike, contact: npt.ArrayLike, feet: npt.ArrayLike
+    ) -> SRBSolution:
+        """Run ``sqp_iters`` SQP iterations from the warm start; returns the rolled-out plan.
+
+        x0 (12,) measured SRB state, x_ref (N, 12) reference at knots 1..N, contact (N, 4) stance
+        flags, feet (N, 12) lever-arm foot positions [m] (see srb_model for the layouts)."""
         t0 = time.perf_counter()
         n = self.cfg.horizon
         contact = np.asarray(contact)
@@ -361,7 +363,7 @@ class SRBNMPC:
             if not ok:
                 break
             u_bar = u.reshape(n, NU)
-        if not ok:
+        if not ok or u_bar is None:
             self._u_warm = None
             return SRBSolution(
                 x=qp.x_bar,
@@ -387,10 +389,10 @@ class SRBNMPC:
             cost=cost,
         )
 
-    def cost(self, x_traj, u, x_ref, contact) -> float:
+    def cost(self, x_traj: npt.ArrayLike, u: npt.ArrayLike, x_ref: npt.ArrayLike, contact: npt.ArrayLike) -> float:
         """NLP objective of a trajectory (for comparing solvers)."""
         e = (np.asarray(x_traj)[1:] - x_ref).reshape(-1)
-        du = (np.asarray(u) - gravity_share(self.params, contact)).reshape(-1)
+        du = (np.asarray(u) - gravity_share(self.params, np.asarray(contact))).reshape(-1)
         return float(e @ (self._q * e) + self.cfg.r_weight * du @ du)
 
 
@@ -424,7 +426,7 @@ class IpoptSRB:
         self._n_dyn = NX * n
         self._n_fr = 16 * n
         w = ca.vertcat(ca.vec(X), ca.vec(U))
-        opts = {
+        opts: dict[str, Any] = {
             "ipopt.print_level": 0,
             "print_time": False,
             "ipopt.max_iter": max_iter,
@@ -432,10 +434,14 @@ class IpoptSRB:
             "ipopt.sb": "yes",
             "ipopt.warm_start_init_point": "yes",
         }
-        self._solver = ca.nlpsol("srb_ipopt", "ipopt", {"x": w, "p": P, "f": J, "g": g}, opts)
+        nlp: dict[str, Any] = {"x": w, "p": P, "f": J, "g": g}
+        self._solver = ca.nlpsol("srb_ipopt", "ipopt", nlp, opts)
         self._w_warm: np.ndarray | None = None
 
-    def solve(self, x0, x_ref, contact, feet) -> SRBSolution:
+    def solve(
+        self, x0: npt.ArrayLike, x_ref: npt.ArrayLike, contact: npt.ArrayLike, feet: npt.ArrayLike
+    ) -> SRBSolution:
+        """The same NLP to IPOPT's convergence, warm-started from its own previous solution."""
         x0, x_ref, contact, feet = _check_inputs(self.cfg, x0, x_ref, contact, feet)
         n = self.cfg.horizon
         t0 = time.perf_counter()

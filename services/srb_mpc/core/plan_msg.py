@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from shared_msgs import Header, LocoPlan
 
 from . import gait as G
-from .mpc import SRBSolution
-from .planner import PlanData
+from .errors import SRBMPCError
+from .plan import PlanData, SRBSolution
 
 __all__ = ["plan_to_msg", "plan_from_msg"]
 
@@ -44,20 +46,22 @@ def plan_to_msg(p: PlanData, failures: int = 0) -> LocoPlan:
 
 def plan_from_msg(m: LocoPlan, gait_defaults: G.GaitConfig | None = None) -> PlanData:
     """Rebuild the plan; gait parameters not on the wire (Raibert gain, ...) come from ``gait_defaults``."""
-    from dataclasses import replace
-
-    if m.gait_mode not in ("walk", "stopping", "stand"):
-        raise ValueError(f"LocoPlan.gait_mode {m.gait_mode!r} is not one of walk, stopping, stand")
+    modes = {mode: mode for mode in G.GAIT_MODES}
+    if m.gait_mode not in modes:
+        raise SRBMPCError.choice("LocoPlan.gait_mode", m.gait_mode, G.GAIT_MODES)
+    locked = tuple(bool(x) for x in np.asarray(m.gait_locked))
+    if len(locked) != 4:
+        raise SRBMPCError(f"LocoPlan.gait_locked: needs 4 flags (FR FL RR RL), got {len(locked)}")
     base = gait_defaults or G.GaitConfig()
     gc = replace(
         base,
         period=float(m.gait_period),
         duty=float(m.gait_duty),
-        offsets=tuple(float(x) for x in m.gait_offsets),
+        offsets=tuple(float(x) for x in np.asarray(m.gait_offsets)),
         swing_height=float(m.swing_height),
     )
-    gs = G.GaitState(phase=float(m.gait_phase), mode=m.gait_mode, locked=tuple(bool(x) for x in m.gait_locked))
-    sol = SRBSolution(
+    gs = G.GaitState(phase=float(m.gait_phase), mode=modes[m.gait_mode], locked=locked)
+    sol = SRBSolution(  # what the wire carries of the solve: found and its time
         x=np.zeros((0, 12)),
         u=np.asarray(m.grf),
         found=bool(m.found),

@@ -12,15 +12,20 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 
 from services.common.geometry import quat_to_matrix, quat_to_rpy, rpy_to_matrix
 
 from . import gait as G
-from .mpc import SRBNMPC, SRBMPCConfig, SRBSolution
+from .errors import SRBMPCError
+from .mpc import SRBNMPC, SRBMPCConfig, gravity_share
+from .plan import PlanData, SRBSolution
 from .reference import base_reference
 from .srb_model import SRBParams
 
 __all__ = ["PlannerConfig", "BaseEstimate", "PlanData", "SRBPlanner"]
+
+FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -56,27 +61,6 @@ class BaseEstimate:
     ang_vel: np.ndarray  # base frame [rad/s]
 
 
-@dataclass
-class PlanData:
-    """Content of one LocoPlan (see shared_msgs.loco)."""
-
-    t0: float  # [s]
-    dt: float
-    base_pos: np.ndarray  # (N+1, 3)
-    base_rpy: np.ndarray
-    base_vel: np.ndarray
-    base_omega: np.ndarray
-    grf: np.ndarray  # (N, 12)
-    contact: np.ndarray  # (N, 4) uint8
-    footholds: np.ndarray  # (4, 3)
-    gait: G.GaitState
-    gait_cfg: G.GaitConfig
-    cmd_v: float
-    cmd_omega: float
-    height_ref: float
-    solution: SRBSolution
-
-
 class SRBPlanner:
     """Gait + reference + NMPC, with a height ramp for standing up and a stand fallback."""
 
@@ -100,9 +84,11 @@ class SRBPlanner:
         v = np.asarray(est.lin_vel, dtype=float) + np.cross(w, R @ self._c)
         return np.concatenate([p, quat_to_rpy(np.asarray(est.quat, dtype=float)), v, w])
 
-    def _feet_over_horizon(self, x0, ref, contact, feet_now) -> tuple[np.ndarray, np.ndarray]:
+    def _feet_over_horizon(
+        self, x0: FloatArray, ref: FloatArray, contact: npt.NDArray[np.uint8], feet_now: npt.ArrayLike
+    ) -> tuple[FloatArray, FloatArray]:
         """Lever-arm feet (N, 12): current stance feet, predicted Raibert footholds after touchdowns."""
-        n, dt = self.cfg.mpc.horizon, self.cfg.mpc.dt
+        n = self.cfg.mpc.horizon
         gc = self.cfg.gait
         feet = np.tile(np.asarray(feet_now, dtype=float).reshape(4, 3), (n, 1, 1))
         feet[..., 2] = np.minimum(feet[..., 2], gc.ground_z)
@@ -142,7 +128,7 @@ class SRBPlanner:
         """One 60 Hz release: advance the gait by dt [s], solve the NMPC at the measured state."""
         cfg = self.cfg
         if not (np.isfinite(v) and np.isfinite(omega)):
-            raise ValueError(f"command (v={v}, omega={omega}) is not finite")
+            raise SRBMPCError(f"command: (v={v!r}, omega={omega!r}) is not finite")
         v = float(np.clip(v, -cfg.v_max, cfg.v_max))
         omega = float(np.clip(omega, -cfg.omega_max, cfg.omega_max))
         x0 = self.srb_state(est)
@@ -181,8 +167,6 @@ class SRBPlanner:
         if not sol.found:
             self.failures += 1
             # fallback: the reference itself with gravity-sharing forces
-            from .mpc import gravity_share
-
             sol = SRBSolution(
                 x=np.vstack([x0[None, :], ref]),
                 u=gravity_share(self.params, contact),

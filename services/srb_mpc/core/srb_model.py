@@ -16,9 +16,13 @@ discretised with one explicit-midpoint (RK2) step of ``dt`` per knot (zero-order
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
+import numpy.typing as npt
+
+from .errors import SRBMPCError
 
 __all__ = [
     "SRBParams",
@@ -31,6 +35,7 @@ __all__ = [
 
 NX = 12
 NU = 12
+FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -43,19 +48,21 @@ class SRBParams:
 
     def __post_init__(self) -> None:
         if self.mass <= 0.0:
-            raise ValueError(f"mass={self.mass} must be > 0")
+            raise SRBMPCError(f"mass: {self.mass!r} kg must be > 0")
         i = np.asarray(self.inertia, dtype=float)
         if i.shape != (9,):
-            raise ValueError(f"inertia needs 9 row-major values, got {i.shape}")
+            raise SRBMPCError(f"inertia: needs 9 row-major values [kg m^2], got shape {i.shape}")
         if np.any(np.linalg.eigvalsh(0.5 * (i.reshape(3, 3) + i.reshape(3, 3).T)) <= 0.0):
-            raise ValueError("inertia must be positive definite")
+            raise SRBMPCError(f"inertia: {tuple(self.inertia)} is not positive definite")
 
     @property
-    def inertia_matrix(self) -> np.ndarray:
+    def inertia_matrix(self) -> FloatArray:
+        """(3, 3) body-frame inertia [kg m^2]."""
         return np.asarray(self.inertia, dtype=float).reshape(3, 3)
 
 
-def _rot_ca(rpy):
+def _rot_ca(rpy: ca.SX) -> ca.SX:
+    """ZYX rotation matrix (world <- body) of roll-pitch-yaw, symbolic."""
     r, p, y = rpy[0], rpy[1], rpy[2]
     cr, sr, cp, sp, cy, sy = ca.cos(r), ca.sin(r), ca.cos(p), ca.sin(p), ca.cos(y), ca.sin(y)
     return ca.vertcat(
@@ -74,7 +81,7 @@ def srb_continuous(params: SRBParams) -> ca.Function:
     R = _rot_ca(rpy)
     i_w = R @ ca.DM(params.inertia_matrix) @ R.T
     i_w_inv = R @ ca.DM(np.linalg.inv(params.inertia_matrix)) @ R.T
-    roll, pitch, yaw = rpy[0], rpy[1], rpy[2]
+    _roll, pitch, yaw = rpy[0], rpy[1], rpy[2]
     cy, sy, cp, sp = ca.cos(yaw), ca.sin(yaw), ca.cos(pitch), ca.sin(pitch)
     a = (cy * w[0] + sy * w[1]) / cp
     rpy_dot = ca.vertcat(a, -sy * w[0] + cy * w[1], w[2] + sp * a)
@@ -95,7 +102,7 @@ def srb_step_function(params: SRBParams, dt: float) -> ca.Function:
     RK2 is exact for a free fall (constant acceleration) and cheap to differentiate.
     """
     if dt <= 0.0:
-        raise ValueError(f"dt={dt} must be > 0")
+        raise SRBMPCError(f"dt: {dt!r} s must be > 0")
     f = srb_continuous(params)
     x = ca.SX.sym("x", NX)
     u = ca.SX.sym("u", NU)
@@ -106,7 +113,7 @@ def srb_step_function(params: SRBParams, dt: float) -> ca.Function:
     return ca.Function("srb_F", [x, u, r], [xn], ["x", "u", "r"], ["x_next"])
 
 
-def srb_params_from_pinocchio(model, q) -> tuple[SRBParams, np.ndarray]:
+def srb_params_from_pinocchio(model: Any, q: FloatArray) -> tuple[SRBParams, FloatArray]:
     """Lumped SRB of a Pinocchio model at configuration q: (params, CoM offset in the base frame [m]).
 
     Mass = total mass; inertia = the composite (centroidal) inertia at q, rotated into the base frame.

@@ -10,18 +10,25 @@ joints are held by a damped PD on the stand pose; every failure is counted.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import pinocchio as pin
 
 from services.common.geometry import rpy_to_matrix
 from services.srb_mpc.core import gait as G
+from services.srb_mpc.core.plan import PlanData
 
+from .command import BAD_STATE, NO_PLAN, JointCommand
 from .dynamics import Go2Dynamics, RobotTerms
 from .qp import ProxsuiteWBCSolver, Task, WBCProblem, build_wbc_qp
 
-__all__ = ["WBCConfig", "JointCommand", "PlanSample", "WholeBodyController", "sample_plan"]
+__all__ = ["WBCConfig", "PlanSample", "WholeBodyController", "sample_plan"]
+
+FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -58,49 +65,31 @@ class WBCConfig:
 
 
 @dataclass
-class JointCommand:
-    """LowCmd content, wire order (12,) each."""
-
-    q: np.ndarray
-    dq: np.ndarray
-    kp: np.ndarray
-    kd: np.ndarray
-    tau: np.ndarray
-    found: bool
-    status: str
-    solve_ms: float = 0.0
-    contact: tuple[bool, ...] = (True, True, True, True)
-    forces: np.ndarray | None = None  # (4, 3) QP contact forces [N]
-
-
-@dataclass
 class PlanSample:
     """The plan read at one instant."""
 
-    base_pos: np.ndarray
-    base_rpy: np.ndarray
-    base_vel: np.ndarray
-    base_omega: np.ndarray
-    grf: np.ndarray  # (4, 3)
-    contact: np.ndarray  # (4,) bool
-    swing_s: np.ndarray  # (4,) swing progress
-    time_to_td: np.ndarray  # (4,) [s]
+    base_pos: FloatArray  # (3,) [m]
+    base_rpy: FloatArray  # (3,) [rad]
+    base_vel: FloatArray  # (3,) [m/s]
+    base_omega: FloatArray  # (3,) [rad/s]
+    grf: FloatArray  # (4, 3) [N]
+    contact: npt.NDArray[np.bool_]  # (4,)
+    swing_s: FloatArray  # (4,) swing progress
+    time_to_td: FloatArray  # (4,) [s]
     gait: G.GaitState
 
 
-def sample_plan(plan, t: float) -> PlanSample:
-    """Linear interpolation of the base trajectory at t [s]; forces held per knot; the gait evaluated exactly.
-
-    ``plan`` is a ``services.srb_mpc.core.planner.PlanData``.
-    """
+def sample_plan(plan: PlanData, t: float) -> PlanSample:
+    """Linear interpolation of the base trajectory at t [s]; forces held per knot; the gait evaluated exactly."""
     tau = max(0.0, t - plan.t0)
     n = plan.grf.shape[0]
     s = min(tau / plan.dt, float(n))
     k = min(int(s), n - 1)
     a = min(s - k, 1.0)
 
-    def lerp(x):
-        return (1.0 - a) * x[k] + a * x[k + 1]
+    def lerp(x: FloatArray) -> FloatArray:
+        y: FloatArray = (1.0 - a) * x[k] + a * x[k + 1]
+        return y
 
     gc, gs = plan.gait_cfg, plan.gait
     ph = (gs.phase + tau / gc.period) % 1.0
@@ -128,7 +117,16 @@ def sample_plan(plan, t: float) -> PlanSample:
 class WholeBodyController:
     """Plan tracking by one QP per tick; keeps swing lift-off points and the fallback state."""
 
-    def __init__(self, model, foot_frames, cfg: WBCConfig | None = None, hip_offsets=None, mass: float | None = None):
+    def __init__(
+        self,
+        model: Any,
+        foot_frames: Sequence[str],
+        cfg: WBCConfig | None = None,
+        hip_offsets: Sequence[tuple[float, float]] | None = None,
+        mass: float | None = None,
+    ):
+        """``model``: a ``pinocchio.Model`` of the Go2 (free flyer); ``foot_frames`` FR FL RR RL;
+        ``hip_offsets``: hip (x, y) [m] in the base frame (default: the Go2's); ``mass`` [kg] (default: the model's)."""
         self.cfg = cfg or WBCConfig()
         self.dyn = Go2Dynamics(model, tuple(foot_frames))
         self.solver = ProxsuiteWBCSolver()
@@ -150,9 +148,9 @@ class WholeBodyController:
         self.last_problem: WBCProblem | None = None
         self.last_terms: RobotTerms | None = None
 
-    def _swing_targets(self, ps: PlanSample, terms: RobotTerms, plan) -> dict[int, G.SwingSample]:
+    def _swing_targets(self, ps: PlanSample, terms: RobotTerms, plan: PlanData) -> dict[int, G.SwingSample]:
         gc = plan.gait_cfg
-        out = {}
+        out: dict[int, G.SwingSample] = {}
         yaw = ps.base_rpy[2]
         Rz = rpy_to_matrix(np.array([0.0, 0.0, yaw]))
         v_meas = terms.base_vel[0:3]
@@ -175,11 +173,11 @@ class WholeBodyController:
             out[i] = G.swing_sample(self._liftoff[i], self._touchdown[i], gc.swing_height, ps.swing_s[i], gc.swing_time)
         return out
 
-    def compute(self, t: float, q: np.ndarray, v: np.ndarray, plan) -> JointCommand:
-        """One tick. q, v in Pinocchio convention (19,), (18,); ``plan`` a PlanData (or None: hold stand)."""
+    def compute(self, t: float, q: FloatArray, v: FloatArray, plan: PlanData | None) -> JointCommand:
+        """One tick at stack time t [s]. q, v in Pinocchio convention (19,), (18,); ``plan`` None: hold the stand."""
         cfg = self.cfg
         if plan is None or not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
-            return self._fallback(q, "no_plan" if plan is None else "bad_state")
+            return self._fallback(NO_PLAN if plan is None else BAD_STATE)
         terms = self.dyn.terms(q, v)
         self.last_terms = terms
         ps = sample_plan(plan, t)
@@ -232,7 +230,7 @@ class WholeBodyController:
         res = self.solver.solve(prob)
         self._prev_contact = contact
         if not res.found:
-            return self._fallback(q, res.status)
+            return self._fallback(res.status, res.iterations, res.solve_ms)
         qdd, f, tau = prob.split(res.x)
         self._prev_tau = tau.copy()
         self._fail_streak = 0
@@ -258,15 +256,16 @@ class WholeBodyController:
             tau=tau,
             found=True,
             status=res.status,
+            iterations=res.iterations,
             solve_ms=res.solve_ms,
             contact=tuple(bool(c) for c in contact),
             forces=f,
         )
 
-    def _fallback(self, q: np.ndarray, status: str) -> JointCommand:
+    def _fallback(self, status: str, iterations: int = 0, solve_ms: float = 0.0) -> JointCommand:
         """Previous torques decayed, joints damped towards the stand pose; never NaN."""
         cfg = self.cfg
-        if status == "no_plan":
+        if status == NO_PLAN:
             self.no_plan_ticks += 1
         else:
             self.failures += 1
@@ -281,4 +280,6 @@ class WholeBodyController:
             tau=self._prev_tau.copy(),
             found=False,
             status=status,
+            iterations=iterations,
+            solve_ms=solve_ms,
         )

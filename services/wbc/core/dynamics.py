@@ -8,34 +8,39 @@ calf). Task Jacobians are LOCAL_WORLD_ALIGNED (world axes at the frame origin).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import pinocchio as pin
 
 __all__ = ["RobotTerms", "Go2Dynamics"]
+
+FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass
 class RobotTerms:
     """M qdd + h = S^T tau + J_c^T f at one (q, v)."""
 
-    M: np.ndarray  # (18, 18) joint-space inertia
-    h: np.ndarray  # (18,) Coriolis, centrifugal and gravity
-    base_pos: np.ndarray  # (3,) base origin in world [m]
-    base_rot: np.ndarray  # (3, 3) world <- base
-    base_vel: np.ndarray  # (6,) [v; omega] of the base, world axes
-    J_base: np.ndarray  # (6, 18)
-    drift_base: np.ndarray  # (6,) Jdot v (classical)
-    foot_pos: np.ndarray  # (4, 3) foot-sphere centres in world [m]
-    foot_vel: np.ndarray  # (4, 3)
-    J_feet: np.ndarray  # (12, 18) foot linear Jacobians, FR FL RR RL
-    drift_feet: np.ndarray  # (12,)
+    M: FloatArray  # (18, 18) joint-space inertia
+    h: FloatArray  # (18,) Coriolis, centrifugal and gravity
+    base_pos: FloatArray  # (3,) base origin in world [m]
+    base_rot: FloatArray  # (3, 3) world <- base
+    base_vel: FloatArray  # (6,) [v; omega] of the base, world axes
+    J_base: FloatArray  # (6, 18)
+    drift_base: FloatArray  # (6,) Jdot v (classical)
+    foot_pos: FloatArray  # (4, 3) foot-sphere centres in world [m]
+    foot_vel: FloatArray  # (4, 3)
+    J_feet: FloatArray  # (12, 18) foot linear Jacobians, FR FL RR RL
+    drift_feet: FloatArray  # (12,)
 
 
 class Go2Dynamics:
     """Evaluates :class:`RobotTerms` with Pinocchio; one instance per controller (owns its Data)."""
 
-    def __init__(self, model, foot_frames: tuple[str, ...], base_frame: str = "base"):
+    def __init__(self, model: Any, foot_frames: tuple[str, ...], base_frame: str = "base"):
+        """``model``: a ``pinocchio.Model`` (untyped library); frames by name, feet FR FL RR RL."""
         self.model = model
         self.data = model.createData()
         self.foot_ids = [model.getFrameId(f) for f in foot_frames]
@@ -43,7 +48,7 @@ class Go2Dynamics:
         self._zero = np.zeros(model.nv)
         self.tau_limit = np.asarray(model.effortLimit[6:], dtype=float).copy()
 
-    def terms(self, q: np.ndarray, v: np.ndarray) -> RobotTerms:
+    def terms(self, q: FloatArray, v: FloatArray) -> RobotTerms:
         m, d = self.model, self.data
         pin.computeAllTerms(m, d, q, v)
         pin.forwardKinematics(m, d, q, v, self._zero)

@@ -16,13 +16,29 @@ Built by :func:`build_wbc_qp` into a :class:`WBCProblem` (inspectable), solved b
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import proxsuite
 import scipy.sparse as sp
 
-__all__ = ["Task", "WBCProblem", "WBCResult", "build_wbc_qp", "ProxsuiteWBCSolver", "OsqpWBCSolver", "NQ_DDOT", "NTAU"]
+from services.common.solution import Solution
+
+__all__ = [
+    "Task",
+    "WBCProblem",
+    "WBCSolution",
+    "build_wbc_qp",
+    "ProxsuiteWBCSolver",
+    "OsqpWBCSolver",
+    "NQ_DDOT",
+    "NTAU",
+]
+
+FloatArray = npt.NDArray[np.float64]
 
 NQ_DDOT = 18
 NTAU = 12
@@ -35,8 +51,8 @@ _DIAG_QDD = (np.arange(NQ_DDOT), np.arange(NQ_DDOT))
 class Task:
     """Weighted least-squares task w |A qdd - b|^2 on the accelerations."""
 
-    A: np.ndarray  # (k, 18)
-    b: np.ndarray  # (k,)
+    A: FloatArray  # (k, 18)
+    b: FloatArray  # (k,)
     weight: float
 
 
@@ -44,23 +60,24 @@ class Task:
 class WBCProblem:
     """min 0.5 x'Hx + g'x  s.t.  A x = b,  l <= C x <= u,  lb <= x <= ub."""
 
-    H: np.ndarray
-    g: np.ndarray
-    A: np.ndarray
-    b: np.ndarray
-    C: np.ndarray
-    l: np.ndarray
-    u: np.ndarray
-    lb: np.ndarray
-    ub: np.ndarray
-    contact: tuple[bool, bool, bool, bool]
+    H: FloatArray
+    g: FloatArray
+    A: FloatArray
+    b: FloatArray
+    C: FloatArray
+    l: FloatArray  # noqa: E741 (lower bounds: the QP notation l <= C x <= u)
+    u: FloatArray
+    lb: FloatArray
+    ub: FloatArray
+    contact: tuple[bool, ...]  # FR FL RR RL
     n_contacts: int
 
     @property
     def n(self) -> int:
-        return self.H.shape[0]
+        """Number of variables (18 + 3 n_contacts + 12)."""
+        return int(self.H.shape[0])
 
-    def split(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def split(self, x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """x -> (qdd (18,), f (4, 3) with zeros for swing feet, tau (12,))."""
         qdd = x[:NQ_DDOT]
         fc = x[NQ_DDOT : NQ_DDOT + 3 * self.n_contacts].reshape(-1, 3)
@@ -70,25 +87,23 @@ class WBCProblem:
         return qdd, f, tau
 
 
-@dataclass
-class WBCResult:
-    x: np.ndarray
-    found: bool
-    status: str
-    iterations: int
-    solve_ms: float
+@dataclass(kw_only=True)
+class WBCSolution(Solution):
+    """One QP solve: the primal solution x = (qdd, f, tau) (see :meth:`WBCProblem.split`)."""
+
+    x: FloatArray
 
 
 def build_wbc_qp(
-    M: np.ndarray,
-    h: np.ndarray,
-    J_feet: np.ndarray,
-    drift_feet: np.ndarray,
-    foot_vel: np.ndarray,
-    contact,
+    M: FloatArray,
+    h: FloatArray,
+    J_feet: FloatArray,
+    drift_feet: FloatArray,
+    foot_vel: FloatArray,
+    contact: Sequence[bool] | npt.NDArray[np.bool_],
     tasks: list[Task],
-    f_ref: np.ndarray,
-    tau_max: np.ndarray,
+    f_ref: FloatArray,
+    tau_max: FloatArray,
     mu: float = 0.6,
     f_min: float = 1.0,
     f_max: float = 250.0,
@@ -136,7 +151,7 @@ def build_wbc_qp(
     blk = np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu], [0.0, -1.0, -mu]])
     for j in range(nc):
         C[4 * j : 4 * j + 4, NQ_DDOT + 3 * j : NQ_DDOT + 3 * j + 3] = blk
-    l = np.full(4 * nc, -_BIG)
+    l = np.full(4 * nc, -_BIG)  # noqa: E741 (the QP notation l <= C x <= u)
     u = np.zeros(4 * nc)
     lb = np.full(n, -_BIG)
     ub = np.full(n, _BIG)
@@ -154,9 +169,9 @@ class ProxsuiteWBCSolver:
     def __init__(self, eps_abs: float = 1e-6, max_iter: int = 200):
         self.eps_abs = eps_abs
         self.max_iter = max_iter
-        self._solvers: dict[tuple[bool, ...], object] = {}
+        self._solvers: dict[tuple[bool, ...], Any] = {}  # proxsuite.proxqp.dense.QP (untyped)
 
-    def _fresh(self, p: WBCProblem):
+    def _fresh(self, p: WBCProblem) -> Any:
         qp = proxsuite.proxqp.dense.QP(p.n, p.A.shape[0], p.C.shape[0], True)
         qp.settings.eps_abs = self.eps_abs
         qp.settings.eps_rel = 0.0
@@ -166,9 +181,10 @@ class ProxsuiteWBCSolver:
         self._solvers[p.contact] = qp
         return qp
 
-    def solve(self, p: WBCProblem) -> WBCResult:
+    def solve(self, p: WBCProblem) -> WBCSolution:
+        """Solve ``p``, warm-started from the last solve of the same contact pattern (a cold retry on failure)."""
         t0 = time.perf_counter()
-        qp = self._solvers.get(p.contact)
+        qp: Any = self._solvers.get(p.contact)
         warm = qp is not None
         if not warm:
             qp = self._fresh(p)
@@ -184,7 +200,7 @@ class ProxsuiteWBCSolver:
             iters += it2
         if not ok:
             self._solvers.pop(p.contact, None)
-        return WBCResult(
+        return WBCSolution(
             x=x,
             found=ok,
             status=str(qp.results.info.status).split(".")[-1],
@@ -193,7 +209,7 @@ class ProxsuiteWBCSolver:
         )
 
     @staticmethod
-    def _read(qp) -> tuple[bool, np.ndarray, int]:
+    def _read(qp: Any) -> tuple[bool, FloatArray, int]:
         r = qp.results
         x = np.array(r.x)
         ok = r.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED and bool(np.all(np.isfinite(x)))
@@ -210,7 +226,8 @@ class OsqpWBCSolver:
         self.eps_abs = eps_abs
         self.max_iter = max_iter
 
-    def solve(self, p: WBCProblem) -> WBCResult:
+    def solve(self, p: WBCProblem) -> WBCSolution:
+        """Solve ``p`` from OSQP's defaults (a fresh solver per call)."""
         t0 = time.perf_counter()
         n = p.n
         Aall = sp.csc_matrix(np.vstack([p.A, p.C, np.eye(n)]))
@@ -231,7 +248,7 @@ class OsqpWBCSolver:
         )
         r = s.solve(raise_error=False)
         ok = str(r.info.status).lower().startswith("solved") and r.x is not None and np.all(np.isfinite(r.x))
-        return WBCResult(
+        return WBCSolution(
             x=np.asarray(r.x),
             found=bool(ok),
             status=str(r.info.status),
