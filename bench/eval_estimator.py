@@ -1,12 +1,12 @@
 """``tandem eval estimator [--json]``: the go2_bridge state estimator against MuJoCo truth.
 
-Three motions of the MuJoCo Go2 (``services/go2_bridge/scripted_sim.py``): the locomotion
+Three motions of the MuJoCo Go2 (``bench/scripted_sim.py``, ``bench/estimator_loop.py``): the locomotion
 stack's own closed-loop trot at 0.3 m/s (srb_mpc + wbc in process, default 30 s; the
 headline; with the foot compliance c calibrated on the sway, and with c = 0), a scripted
 supported diagonal trot at 0.3 m/s (default 60 s) and a scripted
 standing sway (default 20 s). The estimator reads go2/low_state exactly as the bridge would
 (joint q/dq, IMU quaternion/gyro/accelerometer, foot touch forces) and is compared with the
-truth after a 1 s warm-up. Targets (issue 8, item 3): velocity RMS <= 0.05 m/s, height
+truth after a 1 s warm-up. Targets: velocity RMS <= 0.05 m/s, height
 error <= 1 cm. The baseline, run on the same samples, is leg odometry alone (the
 trust-weighted stance-foot velocity and kinematic height, no filter, no IMU);
 ``ratio`` = baseline velocity RMS / ours.
@@ -18,14 +18,9 @@ import argparse
 import json
 import sys
 
+from bench.estimator_loop import run_closed_loop_trot, run_estimator_in_the_loop
+from bench.scripted_sim import MotionCfg, calibrate_foot_compliance, run_scripted
 from services.go2_bridge.core.estimator import EstimatorConfig
-from services.go2_bridge.scripted_sim import (
-    MotionCfg,
-    calibrate_foot_compliance,
-    run_closed_loop_trot,
-    run_estimator_in_the_loop,
-    run_scripted,
-)
 
 __all__ = ["main"]
 
@@ -64,7 +59,7 @@ def main(argv: list[str] | None = None) -> int:
         rs = run_closed_loop_trot(
             a.loco_s, a.speed, cfgs, progress=lambda t: print(f"  t = {t:.0f} s", file=sys.stderr)
         )
-        for name, r in rs.items():
+        for r in rs.values():
             runs[r.metrics["motion"]] = r.metrics
     in_loop = None
     if a.in_loop_s > 0:

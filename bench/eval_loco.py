@@ -4,7 +4,7 @@ Default (process path): a Zenoh router, the sim bridge (clock master, open floor
 srb_mpc and wbc run as separate processes in lockstep; srb_mpc gets the command through its
 ``--cmd-schedule`` (no planner); this process only listens to ``sim/truth`` and the services'
 health. ``--inprocess`` runs the same cores in one process on the same tick schedule
-(services/wbc/closed_loop.py: SimCore + planner + WBC, plans and commands through the codec);
+(bench/loco_loop.py: SimCore + planner + WBC, plans and commands through the codec);
 ``--push N`` pushes the base sideways (world y) through the sim bridge's ``--push`` schedule.
 
 Figures: steady state = from ``--settle`` s after each command change, outside the push
@@ -62,7 +62,7 @@ def _schedule(args) -> list[tuple[float, float, float]]:
 
 
 def _metrics_from_series(t, v_fwd, w_z, h, sched, args, fell, fall_time, wbc_f, srb_f) -> dict:
-    from services.wbc.closed_loop import LoopResult
+    from bench.loco_metrics import LoopResult
 
     t = np.asarray(t)
     cv = np.zeros_like(t)
@@ -95,9 +95,9 @@ def _metrics_from_series(t, v_fwd, w_z, h, sched, args, fell, fall_time, wbc_f, 
 
 
 def run_inprocess(args) -> dict:
+    from bench.loco_loop import ClosedLoop, LoopConfig
     from services.srb_mpc.core import gait as G
     from services.srb_mpc.core.planner import PlannerConfig
-    from services.wbc.closed_loop import ClosedLoop, LoopConfig
 
     pcfg = PlannerConfig(gait=G.GaitConfig(stand_delay=0.0 if args.trot_in_place else 1.0))
     loop = ClosedLoop(planner_cfg=pcfg, start_after=args.start_after)

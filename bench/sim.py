@@ -15,15 +15,20 @@ twice per tick (``baseline_median_ms``), i.e. the physics alone; ``ratio`` = bas
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
+from typing import Any
 
 import numpy as np
 
+from bench.harness import Timer, emit, machine, stats
 
-def _pd(k: int):
+__all__ = ["main", "run"]
+
+
+def _pd(k: int) -> Any:
+    """A plain joint PD to the home pose (kp 60, kd 5), the command of tick k."""
     from services.go2_model import HOME_JOINT_ANGLES
     from shared_msgs import Header, LowCmd
 
@@ -38,7 +43,8 @@ def _pd(k: int):
     )
 
 
-def _session():
+def _session() -> Any:
+    """A local Zenoh peer (no scouting, no listener), or None without zenoh."""
     try:
         import zenoh
 
@@ -52,7 +58,8 @@ def _session():
         return None
 
 
-def run(ticks: int, scenario: str, kinematic_ticks: int) -> dict:
+def run(ticks: int, scenario: str, kinematic_ticks: int) -> dict[str, Any]:
+    """Time ``ticks`` dynamic ticks and ``kinematic_ticks`` kinematic ones in ``scenario``; the JSON figures."""
     import mujoco
 
     from services.sim_bridge.core import KinematicCfg, SimCfg, SimCore
@@ -71,37 +78,39 @@ def run(ticks: int, scenario: str, kinematic_ticks: int) -> dict:
         if sess
         else None
     )
-    tick_ms, tick_all_ms, lidar_ms, lidar_pts, chunk_ms = [], [], [], [], []
+    tick_all = Timer("tick incl. LiDAR")  # step + publishing, LiDAR chunks included
+    tick = Timer("tick (ours)")  # the same without the LiDAR casting and encoding
+    frame, chunk = Timer("LiDAR frame"), Timer("LiDAR chunk")
+    lidar_pts = []
     frame_acc = 0.0
     print(f"bench sim: {ticks} dynamic ticks in {scenario} ...", file=sys.stderr)
     for k in range(500, 500 + ticks):
-        t0 = time.perf_counter()
-        out = core.step(cmds[k])
-        payloads = [
-            encode(out.low_state),
-            encode(out.base_state),
-            encode(out.truth),
-            encode(Clock(header=Header(stamp_ns=out.t_ns, source="sim_bridge"), tick=out.tick)),
-        ]
-        if pubs:
-            for p, b in zip(pubs, payloads):
-                p.put(b)
-        t_l = out.lidar_ms
-        chunk_ms.append(out.lidar_ms) if out.lidar_ms > 0 else None
-        frame_acc += out.lidar_ms
-        if out.lidar is not None:
-            tl0 = time.perf_counter()
-            b = encode(out.lidar)
+        with tick_all:
+            out = core.step(cmds[k])
+            payloads = [
+                encode(out.low_state),
+                encode(out.base_state),
+                encode(out.truth),
+                encode(Clock(header=Header(stamp_ns=out.t_ns, source="sim_bridge"), tick=out.tick)),
+            ]
             if pubs:
-                pubs[4].put(b)
-            t_enc = (time.perf_counter() - tl0) * 1e3
-            t_l += t_enc
-            lidar_ms.append(frame_acc + t_enc)
-            frame_acc = 0.0
-            lidar_pts.append(len(out.lidar.points))
-        dt = (time.perf_counter() - t0) * 1e3
-        tick_all_ms.append(dt)
-        tick_ms.append(dt - t_l)
+                for p, b in zip(pubs, payloads, strict=True):
+                    p.put(b)
+            t_l = out.lidar_ms
+            if out.lidar_ms > 0:
+                chunk.add(out.lidar_ms)
+            frame_acc += out.lidar_ms
+            if out.lidar is not None:
+                tl0 = time.perf_counter()
+                b = encode(out.lidar)
+                if pubs:
+                    pubs[4].put(b)
+                t_enc = (time.perf_counter() - tl0) * 1e3
+                t_l += t_enc
+                frame.add(frame_acc + t_enc)
+                frame_acc = 0.0
+                lidar_pts.append(len(np.asarray(out.lidar.points)))
+        tick.add(tick_all.wall_ms[-1] - t_l)
     fell = bool(core.fell_latched)
     # baseline: raw mj_step of the same model from the same state, fixed controls
     m = core.m
@@ -110,49 +119,46 @@ def run(ticks: int, scenario: str, kinematic_ticks: int) -> dict:
     d.qvel[:] = core.d.qvel
     d.ctrl[:] = core.d.ctrl
     mujoco.mj_forward(m, d)
-    step_us = []
+    mj_step = Timer("mj_step")
     for _ in range(2 * ticks):
-        t0 = time.perf_counter()
-        mujoco.mj_step(m, d)
-        step_us.append((time.perf_counter() - t0) * 1e6)
+        with mj_step:
+            mujoco.mj_step(m, d)
     # kinematic mode (the fast whole-stack profile)
     kin = SimCore(scenario, SimCfg(kinematic=KinematicCfg(enabled=True)))
-    kin_ms = []
+    kin_t = Timer("kinematic tick")
     for _ in range(kinematic_ticks):
-        t0 = time.perf_counter()
-        out = kin.step(cmd_vel=(0.3, 0.2))
-        kin_ms.append((time.perf_counter() - t0) * 1e3 - out.lidar_ms)
+        with kin_t:
+            out = kin.step(cmd_vel=(0.3, 0.2))
+        kin_t.wall_ms[-1] -= out.lidar_ms
     if sess:
         sess.close()
-    t = np.array(tick_ms)
-    s = np.array(step_us)
-    base = 2 * float(np.median(s)) / 1e3
-    med = float(np.median(t))
+    t, ta, fr, st = tick.wall, tick_all.wall, frame.wall, stats(1e3 * x for x in mj_step.wall_ms)  # st in [us]
+    base = 2 * st.median_ms / 1e3
     return {
-        "median_ms": med,
-        "p99_ms": float(np.percentile(t, 99)),
+        "median_ms": t.median_ms,
+        "p99_ms": t.p99_ms,
         "baseline_median_ms": base,
-        "ratio": base / med,
-        "tick_ms_median": med,
-        "tick_ms_p99": float(np.percentile(t, 99)),
-        "tick_ms_max": float(t.max()),
-        "tick_ms_min": float(t.min()),
-        "lidar_frame_ms_min": float(np.min(lidar_ms)),
-        "mj_step_us_min": float(s.min()),
-        "load_average_1min": _load(),
-        "tick_with_lidar_ms_median": float(np.median(tick_all_ms)),
-        "tick_with_lidar_ms_p99": float(np.percentile(tick_all_ms, 99)),
-        "tick_with_lidar_ms_max": float(np.max(tick_all_ms)),
-        "lidar_chunk_ms_median": float(np.median(chunk_ms)),
+        "ratio": base / t.median_ms,
+        "tick_ms_median": t.median_ms,
+        "tick_ms_p99": t.p99_ms,
+        "tick_ms_max": t.max_ms,
+        "tick_ms_min": t.min_ms,
+        "lidar_frame_ms_min": fr.min_ms,
+        "mj_step_us_min": st.min_ms,
+        "load_average_1min": machine()["load_average_1min"],
+        "tick_with_lidar_ms_median": ta.median_ms,
+        "tick_with_lidar_ms_p99": ta.p99_ms,
+        "tick_with_lidar_ms_max": ta.max_ms,
+        "lidar_chunk_ms_median": chunk.wall.median_ms,
         "lidar_chunks_per_frame": core.cfg.lidar.chunks_per_frame,
-        "lidar_frame_ms_median": float(np.median(lidar_ms)),
-        "lidar_frame_ms_p99": float(np.percentile(lidar_ms, 99)),
+        "lidar_frame_ms_median": fr.median_ms,
+        "lidar_frame_ms_p99": fr.p99_ms,
         "lidar_points_per_frame_median": float(np.median(lidar_pts)),
-        "lidar_frames": len(lidar_ms),
-        "mj_step_us": float(np.median(s)),
-        "mj_step_us_p99": float(np.percentile(s, 99)),
-        "mj_steps_per_s": 1e6 / float(np.median(s)),
-        "kinematic_tick_ms_median": float(np.median(kin_ms)),
+        "lidar_frames": fr.n,
+        "mj_step_us": st.median_ms,
+        "mj_step_us_p99": st.p99_ms,
+        "mj_steps_per_s": 1e6 / st.median_ms,
+        "kinematic_tick_ms_median": kin_t.wall.median_ms,
         "ticks": ticks,
         "scenario": scenario,
         "physics_dt_s": core.cfg.physics_dt,
@@ -161,15 +167,6 @@ def run(ticks: int, scenario: str, kinematic_ticks: int) -> dict:
         "fell": fell,
         "targets": {"tick_ms_median": 0.3, "lidar_frame_ms_median": 5.0},
     }
-
-
-def _load() -> float:
-    try:
-        import os
-
-        return float(os.getloadavg()[0])
-    except (OSError, AttributeError):
-        return -1.0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -183,29 +180,34 @@ def main(argv: list[str] | None = None) -> int:
         print("tandem bench sim: --ticks must be at least 100", file=sys.stderr)
         return 2
     r = run(a.ticks, a.scenario, a.kinematic_ticks)
-    if a.json:
-        print(json.dumps(r))
-        return 0
+    emit(r, as_json=a.json, table=lambda: _table(r))
+    return 0
+
+
+def _table(r: dict[str, Any]) -> None:
     print(
-        f"sim bridge tick ({r['scenario']}, {r['substeps_per_tick']} x {r['physics_dt_s'] * 1e3:g} ms physics, {r['publishing']})"
+        f"sim bridge tick ({r['scenario']}, {r['substeps_per_tick']} x {r['physics_dt_s'] * 1e3:g} ms physics, "
+        f"{r['publishing']})"
     )
     print(f"  (load average {r['load_average_1min']:.1f} on {os.cpu_count()} cores; min = least loaded sample)")
     print(f"  {'':28s} {'median':>9s} {'p99':>9s} {'min':>9s}   target")
     print(
-        f"  {'tick (ours) [ms]':28s} {r['tick_ms_median']:9.4f} {r['tick_ms_p99']:9.4f} {r['tick_ms_min']:9.4f}   <= 0.3 median"
+        f"  {'tick (ours) [ms]':28s} {r['tick_ms_median']:9.4f} {r['tick_ms_p99']:9.4f} {r['tick_ms_min']:9.4f}"
+        "   <= 0.3 median"
     )
     print(f"  {'2 x raw mj_step [ms]':28s} {r['baseline_median_ms']:9.4f} {'':9s}   (baseline; ratio {r['ratio']:.2f})")
     print(f"  {'mj_step [us]':28s} {r['mj_step_us']:9.2f} {r['mj_step_us_p99']:9.2f} {r['mj_step_us_min']:9.2f}")
     print(
-        f"  {'LiDAR frame [ms]':28s} {r['lidar_frame_ms_median']:9.3f} {r['lidar_frame_ms_p99']:9.3f} {r['lidar_frame_ms_min']:9.3f}   <= 5 median"
+        f"  {'LiDAR frame [ms]':28s} {r['lidar_frame_ms_median']:9.3f} {r['lidar_frame_ms_p99']:9.3f}"
+        f" {r['lidar_frame_ms_min']:9.3f}   <= 5 median"
         f"   ({r['lidar_points_per_frame_median']:.0f} points)"
     )
     print(
-        f"  {'tick incl. LiDAR chunks [ms]':28s} {r['tick_with_lidar_ms_median']:9.4f} {r['tick_with_lidar_ms_p99']:9.4f}"
+        f"  {'tick incl. LiDAR chunks [ms]':28s} {r['tick_with_lidar_ms_median']:9.4f}"
+        f" {r['tick_with_lidar_ms_p99']:9.4f}"
         f"   (max {r['tick_with_lidar_ms_max']:.3f}; chunk median {r['lidar_chunk_ms_median']:.3f})"
     )
     print(f"  {'kinematic tick [ms]':28s} {r['kinematic_tick_ms_median']:9.4f}")
-    return 0
 
 
 if __name__ == "__main__":

@@ -11,26 +11,37 @@ convergence; ``cost_gap`` says how far our one SQP iteration per call is from it
 from __future__ import annotations
 
 import argparse
-import json
 import sys
-import time
+from dataclasses import replace
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from bench.harness import Timer, emit, headline
+from services.runtime.threads import pin_to_core, single_thread_blas
 
-def _record(duration: float) -> tuple[list, object]:
-    from services.wbc.closed_loop import ClosedLoop, LoopConfig
+if TYPE_CHECKING:  # the solvers are imported once BLAS is set to one thread
+    from services.srb_mpc.core.planner import SRBPlanner
+
+__all__ = ["main"]
+
+Problem = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def _record(duration: float) -> tuple[list[Problem], SRBPlanner]:
+    """The NMPC problems (x0, x_ref, contact, feet) of an in-process closed loop, and its planner."""
+    from bench.loco_loop import ClosedLoop, LoopConfig
 
     loop = ClosedLoop()
-    problems = []
+    problems: list[Problem] = []
     mpc = loop.planner.mpc
     orig = mpc.solve
 
-    def rec(x0, x_ref, contact, feet):
+    def rec(x0: Any, x_ref: Any, contact: Any, feet: Any) -> Any:
         problems.append((np.array(x0), np.array(x_ref), np.array(contact), np.array(feet)))
         return orig(x0, x_ref, contact, feet)
 
-    mpc.solve = rec
+    mpc.solve = rec  # type: ignore[method-assign]
     loop.run(
         LoopConfig(
             duration=duration,
@@ -57,54 +68,45 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     args = ap.parse_args(argv)
 
-    from services.wbc.threads import pin_to_core, single_thread_blas
-
     single_thread_blas()
     core = pin_to_core()
     from services.srb_mpc.core.mpc import SRBNMPC, IpoptSRB
 
     print(f"recording {args.duration:.1f} s of closed-loop SRB problems ...", file=sys.stderr)
     problems, planner = _record(args.duration)
-    from dataclasses import replace
-
     cfg = replace(planner.cfg.mpc, linearize=args.linearize, sqp_iters=args.sqp_iters)
     params = planner.params
     ours = SRBNMPC(cfg, params)
     base = IpoptSRB(cfg, params)
-    t_ours, t_base, costs_o, costs_b, fails_o, fails_b, du = [], [], [], [], 0, 0, []
+    t_ours, t_base = Timer("ours (RTI-SQP+proxsuite)"), Timer("IPOPT (baseline)")
+    costs_o, costs_b, du = [], [], []
+    fails_o = fails_b = 0
     nb = min(args.baseline_calls, len(problems))
-    sols_o, c_ours, c_base = [], [], []
+    sols_o = []
     for p in problems:
-        c0 = time.thread_time()
-        t0 = time.perf_counter()
-        s = ours.solve(*p)
-        t_ours.append(1e3 * (time.perf_counter() - t0))
-        c_ours.append(1e3 * (time.thread_time() - c0))
+        with t_ours:
+            s = ours.solve(*p)
         fails_o += not s.found
         sols_o.append(s)
     for i, p in enumerate(problems[:nb]):
-        c0 = time.thread_time()
-        t0 = time.perf_counter()
-        s = base.solve(*p)
-        t_base.append(1e3 * (time.perf_counter() - t0))
-        c_base.append(1e3 * (time.thread_time() - c0))
+        with t_base:
+            s = base.solve(*p)
         fails_b += not s.found
         costs_b.append(s.cost)
         costs_o.append(sols_o[i].cost)
         du.append(float(np.max(np.abs(sols_o[i].u[0] - s.u[0]))))
-    t_ours = np.array(t_ours)
-    t_base = np.array(t_base)
     gap = (np.array(costs_o) - np.array(costs_b)) / np.maximum(np.abs(np.array(costs_b)), 1e-9)
+    head = headline(t_ours, t_base)
     out = {
-        "median_ms": float(np.median(t_ours)),
-        "p99_ms": float(np.percentile(t_ours, 99)),
-        "max_ms": float(np.max(t_ours)),
-        "baseline_median_ms": float(np.median(t_base)),
-        "baseline_p99_ms": float(np.percentile(t_base, 99)),
-        "ratio": float(np.median(t_base) / np.median(t_ours)),
-        "cpu_median_ms": float(np.median(c_ours)),
-        "cpu_p99_ms": float(np.percentile(c_ours, 99)),
-        "baseline_cpu_median_ms": float(np.median(c_base)),
+        "median_ms": head["median_ms"],
+        "p99_ms": head["p99_ms"],
+        "max_ms": head["max_ms"],
+        "baseline_median_ms": head["baseline_median_ms"],
+        "baseline_p99_ms": head["baseline_p99_ms"],
+        "ratio": head["ratio"],
+        "cpu_median_ms": head["cpu_median_ms"],
+        "cpu_p99_ms": head["cpu_p99_ms"],
+        "baseline_cpu_median_ms": head["baseline_cpu_median_ms"],
         "calls": int(len(problems)),
         "baseline_calls": int(nb),
         "failures": int(fails_o),
@@ -120,21 +122,24 @@ def main(argv: list[str] | None = None) -> int:
         "baseline": "IPOPT (CasADi nlpsol), same NLP, multiple shooting, warm-started",
         "core": core,
     }
-    if args.json:
-        print(json.dumps(out))
-    else:
+
+    def table() -> None:
         print(f"SRB NMPC, N={cfg.horizon} x {cfg.dt} s, {len(problems)} closed-loop problems, core {core}")
         print(f"{'':24}{'median ms':>10}{'p99 ms':>10}{'fails':>7}")
         print(f"{'ours (RTI-SQP+proxsuite)':24}{out['median_ms']:10.3f}{out['p99_ms']:10.3f}{fails_o:7d}")
         print(f"{'IPOPT (baseline)':24}{out['baseline_median_ms']:10.3f}{out['baseline_p99_ms']:10.3f}{fails_b:7d}")
         print(
-            f"thread CPU time (excludes preemption): ours median {out['cpu_median_ms']:.3f} / p99 {out['cpu_p99_ms']:.3f} ms, "
+            f"thread CPU time (excludes preemption): ours median {out['cpu_median_ms']:.3f} / "
+            f"p99 {out['cpu_p99_ms']:.3f} ms, "
             f"IPOPT median {out['baseline_cpu_median_ms']:.1f} ms"
         )
         print(
-            f"ratio baseline/ours: {out['ratio']:.1f}x; cost gap to IPOPT: median {100 * out['cost_gap_median']:.2f} %, "
+            f"ratio baseline/ours: {out['ratio']:.1f}x; "
+            f"cost gap to IPOPT: median {100 * out['cost_gap_median']:.2f} %, "
             f"p90 {100 * out['cost_gap_p90']:.2f} %"
         )
+
+    emit(out, as_json=args.json, table=table)
     return 0
 
 

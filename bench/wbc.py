@@ -12,25 +12,36 @@ tasks, QP build and solve, PD targets) in wall time; ``cpu_*`` the same in threa
 from __future__ import annotations
 
 import argparse
-import json
 import sys
-import time
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from bench.harness import Timer, emit, headline, stats
+from services.runtime.threads import pin_to_core, single_thread_blas
 
-def _record(duration: float) -> list:
-    from services.wbc.closed_loop import ClosedLoop, LoopConfig
+if TYPE_CHECKING:  # the controllers are imported once BLAS is set to one thread
+    from services.srb_mpc.core.plan import PlanData
+    from services.wbc.core.qp import OsqpWBCSolver, ProxsuiteWBCSolver
+
+__all__ = ["main"]
+
+Call = tuple[float, np.ndarray, np.ndarray, "PlanData | None"]
+
+
+def _record(duration: float) -> list[Call]:
+    """The (t, q, v, plan) of every WBC call in an in-process closed loop (stand-up, trot, steps)."""
+    from bench.loco_loop import ClosedLoop, LoopConfig
 
     loop = ClosedLoop()
-    calls = []
+    calls: list[Call] = []
     orig = loop.wbc.compute
 
-    def rec(t, q, v, plan):
+    def rec(t: float, q: np.ndarray, v: np.ndarray, plan: PlanData | None) -> Any:
         calls.append((t, np.array(q), np.array(v), plan))
         return orig(t, q, v, plan)
 
-    loop.wbc.compute = rec
+    loop.wbc.compute = rec  # type: ignore[method-assign]
     loop.run(
         LoopConfig(
             duration=duration,
@@ -43,29 +54,22 @@ def _record(duration: float) -> list:
     return calls
 
 
-def _replay(calls, solver) -> tuple[np.ndarray, np.ndarray, int, list]:
-    from services.wbc.closed_loop import make_wbc
+def _replay(calls: list[Call], solver: ProxsuiteWBCSolver | OsqpWBCSolver, name: str) -> tuple[Timer, Timer, int, list]:
+    """A fresh WBC with ``solver`` replays ``calls`` in order: (tick timer, QP timer, failures, torques)."""
+    from services.wbc.core.command import BAD_STATE, NO_PLAN
+    from services.wbc.core.factory import make_wbc
 
     wbc = make_wbc()
-    wbc.solver = solver
-    qp_ms = []
-    orig = solver.solve
-
-    def timed(p):
-        r = orig(p)
-        qp_ms.append(r.solve_ms)
-        return r
-
-    wbc.solver.solve = timed
-    tick_ms, cpu_ms, taus = [], [], []
+    wbc.solver = solver  # type: ignore[assignment]
+    tick, qp = Timer(name), Timer(f"{name} QP")
+    taus = []
     for t, q, v, plan in calls:
-        c0 = time.thread_time()
-        t0 = time.perf_counter()
-        cmd = wbc.compute(t, q, v, plan)
-        tick_ms.append(1e3 * (time.perf_counter() - t0))
-        cpu_ms.append(1e3 * (time.thread_time() - c0))
+        with tick:
+            cmd = wbc.compute(t, q, v, plan)
+        if cmd.status not in (NO_PLAN, BAD_STATE):  # a QP was solved (found or not)
+            qp.add(cmd.solve_ms)
         taus.append(cmd.tau)
-    return np.array(tick_ms), np.array(qp_ms), wbc.failures, taus, np.array(cpu_ms)
+    return tick, qp, wbc.failures, taus
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -74,33 +78,33 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     args = ap.parse_args(argv)
 
-    from services.wbc.threads import pin_to_core, single_thread_blas
-
     single_thread_blas()
     core = pin_to_core()
     from services.wbc.core.qp import OsqpWBCSolver, ProxsuiteWBCSolver
 
     print(f"recording {args.duration:.1f} s of closed-loop WBC ticks ...", file=sys.stderr)
     calls = _record(args.duration)
-    tick_o, qp_o, fail_o, tau_o, cpu_o = _replay(calls, ProxsuiteWBCSolver())
-    tick_b, qp_b, fail_b, tau_b, cpu_b = _replay(calls, OsqpWBCSolver())
+    tick_o, qp_o, fail_o, tau_o = _replay(calls, ProxsuiteWBCSolver(), "ours (proxsuite)")
+    tick_b, qp_b, fail_b, tau_b = _replay(calls, OsqpWBCSolver(), "OSQP (baseline)")
     dtau = np.max(np.abs(np.array(tau_o) - np.array(tau_b)), axis=1)
+    head = headline(tick_o, tick_b)
+    qo, qb = stats(qp_o.wall_ms), stats(qp_b.wall_ms)
     out = {
-        "median_ms": float(np.median(tick_o)),
-        "p99_ms": float(np.percentile(tick_o, 99)),
-        "max_ms": float(np.max(tick_o)),
-        "baseline_median_ms": float(np.median(tick_b)),
-        "baseline_p99_ms": float(np.percentile(tick_b, 99)),
-        "ratio": float(np.median(tick_b) / np.median(tick_o)),
-        "qp_median_ms": float(np.median(qp_o)),
-        "qp_p99_ms": float(np.percentile(qp_o, 99)),
-        "baseline_qp_median_ms": float(np.median(qp_b)),
-        "baseline_qp_p99_ms": float(np.percentile(qp_b, 99)),
-        "qp_ratio": float(np.median(qp_b) / np.median(qp_o)),
-        "cpu_median_ms": float(np.median(cpu_o)),
-        "cpu_p99_ms": float(np.percentile(cpu_o, 99)),
-        "baseline_cpu_median_ms": float(np.median(cpu_b)),
-        "baseline_cpu_p99_ms": float(np.percentile(cpu_b, 99)),
+        "median_ms": head["median_ms"],
+        "p99_ms": head["p99_ms"],
+        "max_ms": head["max_ms"],
+        "baseline_median_ms": head["baseline_median_ms"],
+        "baseline_p99_ms": head["baseline_p99_ms"],
+        "ratio": head["ratio"],
+        "qp_median_ms": qo.median_ms,
+        "qp_p99_ms": qo.p99_ms,
+        "baseline_qp_median_ms": qb.median_ms,
+        "baseline_qp_p99_ms": qb.p99_ms,
+        "qp_ratio": qb.median_ms / qo.median_ms,
+        "cpu_median_ms": head["cpu_median_ms"],
+        "cpu_p99_ms": head["cpu_p99_ms"],
+        "baseline_cpu_median_ms": head["baseline_cpu_median_ms"],
+        "baseline_cpu_p99_ms": head["baseline_cpu_p99_ms"],
         "ticks": int(len(calls)),
         "failures": int(fail_o),
         "baseline_failures": int(fail_b),
@@ -109,9 +113,8 @@ def main(argv: list[str] | None = None) -> int:
         "baseline": "OSQP (same QP, eps_abs 1e-6, polished)",
         "core": core,
     }
-    if args.json:
-        print(json.dumps(out))
-    else:
+
+    def table() -> None:
         print(f"WBC tick (Pinocchio + QP), {len(calls)} closed-loop ticks, core {core}")
         print(f"{'':22}{'tick med':>10}{'tick p99':>10}{'QP med':>9}{'QP p99':>9}{'fails':>7}   [ms]")
         print(
@@ -124,12 +127,15 @@ def main(argv: list[str] | None = None) -> int:
         )
         print(
             f"thread CPU time per tick (excludes preemption): ours median {out['cpu_median_ms']:.3f} / p99 "
-            f"{out['cpu_p99_ms']:.3f} ms, OSQP {out['baseline_cpu_median_ms']:.3f} / {out['baseline_cpu_p99_ms']:.3f} ms"
+            f"{out['cpu_p99_ms']:.3f} ms, "
+            f"OSQP {out['baseline_cpu_median_ms']:.3f} / {out['baseline_cpu_p99_ms']:.3f} ms"
         )
         print(
             f"ratio baseline/ours: tick {out['ratio']:.2f}x, QP {out['qp_ratio']:.2f}x; "
             f"median |tau_ours - tau_osqp|_max = {out['tau_diff_median_Nm']:.3g} N*m"
         )
+
+    emit(out, as_json=args.json, table=table)
     return 0
 
 

@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
+from bench.scripted_sim import MotionCfg, calibrate_foot_compliance, run_scripted
 from services.go2_bridge.core.estimator import EstimatorConfig, EstimatorError, EstimatorInput, LinearKalmanEstimator
 from services.go2_bridge.core.kinematics import LegKinematics
-from services.go2_bridge.scripted_sim import MotionCfg, run_scripted
 from services.go2_model import HOME_JOINT_ANGLES
 
 
@@ -78,23 +78,27 @@ def test_estimator_on_scripted_supported_trot_in_mujoco():
     assert m["height_err_max_m"] <= 0.01
 
 
-def test_estimator_on_the_locomotion_stacks_closed_loop_trot():
-    from services.go2_bridge.core.estimator import EstimatorConfig
-    from services.go2_bridge.scripted_sim import calibrate_foot_compliance, run_closed_loop_trot
-
-    c = calibrate_foot_compliance(duration_s=3.0)["foot_compliance"]  # from the sway, not the trot
+@pytest.fixture(scope="module")
+def foot_compliance():
+    """The simulated feet's sink per newton [m/N], calibrated on the scripted sway (not on the trot)."""
+    c = calibrate_foot_compliance(duration_s=3.0)["foot_compliance"]
     assert 1e-6 < c < 1e-3
-    runs = run_closed_loop_trot(6.0, 0.3, {"c": EstimatorConfig(foot_compliance=c)})
+    return c
+
+
+def test_estimator_on_the_locomotion_stacks_closed_loop_trot(foot_compliance):
+    from bench.estimator_loop import run_closed_loop_trot
+
+    runs = run_closed_loop_trot(6.0, 0.3, {"c": EstimatorConfig(foot_compliance=foot_compliance)})
     m = runs["c"].metrics
     assert m["true_speed_mean_mps"] > 0.2
     assert m["vel_rms_mps"] <= 0.05
     assert m["height_err_max_m"] <= 0.01
 
 
-def test_locomotion_stack_trots_on_the_estimator():
-    from services.go2_bridge.core.estimator import EstimatorConfig
-    from services.go2_bridge.scripted_sim import run_estimator_in_the_loop
+def test_locomotion_stack_trots_on_the_estimator(foot_compliance):
+    from bench.estimator_loop import run_estimator_in_the_loop
 
-    m = run_estimator_in_the_loop(5.0, 0.3, EstimatorConfig(foot_compliance=3.3e-5))
+    m = run_estimator_in_the_loop(5.0, 0.3, EstimatorConfig(foot_compliance=foot_compliance))
     assert not m["fell"] and m["mean_v"] > 0.2
     assert m["est_vel_rms_mps"] <= 0.05 and m["est_height_err_max_m"] <= 0.01

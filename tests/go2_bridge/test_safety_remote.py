@@ -22,8 +22,8 @@ def _cmd(**kw):
     return JointCommand(**base)
 
 
-def _armed(cfg=SafetyConfig(arm_samples=3)):
-    s = SafetySupervisor(cfg)
+def _armed(cfg=None):
+    s = SafetySupervisor(cfg or SafetyConfig(arm_samples=3))
     for _ in range(3):
         s.decide(OK, None, None, False, False)
     return s

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from services.wbc.closed_loop import ClosedLoop, LoopConfig
+from bench.loco_loop import ClosedLoop, LoopConfig
 
 
 @pytest.mark.slow

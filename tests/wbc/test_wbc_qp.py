@@ -5,8 +5,7 @@ import pytest
 
 from services.go2_model import home_q_pin, load_pinocchio_model
 from services.srb_mpc.core import gait as G
-from services.srb_mpc.core.mpc import SRBSolution
-from services.srb_mpc.core.planner import PlanData
+from services.srb_mpc.core.plan import PlanData, SRBSolution
 from services.wbc.core.controller import WBCConfig, WholeBodyController
 from services.wbc.core.qp import OsqpWBCSolver, ProxsuiteWBCSolver
 

@@ -1,6 +1,6 @@
-"""Scripted motions of the MuJoCo Go2 (services.sim_bridge SimCore) to test the estimator.
+"""Scripted motions of the MuJoCo Go2 (the sim bridge's SimCore) to test the go2_bridge estimator.
 
-Until the locomotion stack trots, two scripted motions give the estimator real contact
+Two scripted motions, independent of the locomotion stack, give the estimator real contact
 dynamics, IMU and foot-force signals with known truth:
 
 * ``sway``: all four feet planted, the base swayed (x, y, z sinusoids) by joint PD targets
@@ -13,24 +13,47 @@ dynamics, IMU and foot-force signals with known truth:
   The support carries no weight at the nominal pose (no gravity compensation).
 
 ``run_scripted`` steps SimCore, feeds each go2/low_state to the estimator and returns the
-per-tick estimate and truth.
+per-tick estimate and truth; ``calibrate_foot_compliance`` fits the simulated feet's sink per
+newton on the sway. The locomotion stack's own trot is in bench/estimator_loop.py.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
+import mujoco
 import numpy as np
+import numpy.typing as npt
 
+from services.go2_bridge.core.estimator import EstimatorConfig, EstimatorInput, LinearKalmanEstimator
+from services.go2_bridge.core.kinematics import LegKinematics
+from services.go2_model import FOOT_SITES, HOME_JOINT_ANGLES
+from services.sim_bridge.core import LidarCfg, SimCfg, SimCore, TickObserver, TickOutputs
 from shared_msgs.codec import Header
-from shared_msgs.go2 import LowCmd
+from shared_msgs.errors import TandemError
+from shared_msgs.go2 import LowCmd, LowState
 
-from .core.estimator import EstimatorConfig, EstimatorInput, LinearKalmanEstimator
-from .core.kinematics import LegKinematics
+__all__ = [
+    "MotionCfg",
+    "MotionError",
+    "ScriptedRun",
+    "run_scripted",
+    "leg_ik",
+    "calibrate_foot_compliance",
+    "estimator_input",
+    "metrics",
+]
 
-__all__ = ["MotionCfg", "ScriptedRun", "run_scripted", "leg_ik"]
+FloatArray = npt.NDArray[np.float64]
+MOTIONS = ("trot", "sway")
+
+
+class MotionError(TandemError, ValueError):
+    """Bad scripted-motion setting; the message names the value and the valid choices or range."""
 
 
 @dataclass(frozen=True)
@@ -53,29 +76,37 @@ class MotionCfg:
     warmup_s: float = 1.0  # excluded from the metrics [s]
 
     def __post_init__(self) -> None:
-        if self.motion not in ("trot", "sway"):
-            raise ValueError(f"motion must be 'trot' or 'sway', got {self.motion!r}")
+        if self.motion not in MOTIONS:
+            raise MotionError.choice("motion", self.motion, MOTIONS)
         if self.duration_s <= self.warmup_s:
-            raise ValueError("duration_s must exceed warmup_s")
+            raise MotionError(f"duration_s: {self.duration_s!r} s must exceed warmup_s ({self.warmup_s!r} s)")
 
 
 @dataclass
 class ScriptedRun:
+    """Per-tick estimate and truth of one run."""
+
     cfg: MotionCfg
-    t: np.ndarray
-    est_pos: np.ndarray
-    est_vel: np.ndarray
-    true_pos: np.ndarray
-    true_vel: np.ndarray
-    trust: np.ndarray
-    foot_force: np.ndarray
-    base_vel: np.ndarray  # baseline: leg odometry alone (no filter, no IMU)
-    base_height: np.ndarray
-    update_ms: np.ndarray  # estimator update compute time per tick [ms]
-    metrics: dict = field(default_factory=dict)
+    t: FloatArray  # [s]
+    est_pos: FloatArray  # (n, 3) [m]
+    est_vel: FloatArray  # (n, 3) [m/s]
+    true_pos: FloatArray
+    true_vel: FloatArray
+    trust: FloatArray  # (n, 4) contact trust
+    foot_force: FloatArray  # (n, 4) [N]
+    base_vel: FloatArray  # baseline: leg odometry alone (no filter, no IMU) [m/s]
+    base_height: FloatArray  # [m]
+    update_ms: FloatArray  # estimator update compute time per tick [ms]
+    metrics: dict[str, Any] = field(default_factory=dict)
 
 
-def leg_ik(kin: LegKinematics, targets: np.ndarray, q0: np.ndarray, iters: int = 20) -> np.ndarray:
+def estimator_input(ls: LowState) -> EstimatorInput:
+    """What the estimator reads of one go2/low_state."""
+    a = np.asarray
+    return EstimatorInput(a(ls.q), a(ls.dq), a(ls.imu_quat), a(ls.gyro), a(ls.accel), a(ls.foot_force))
+
+
+def leg_ik(kin: LegKinematics, targets: FloatArray, q0: FloatArray, iters: int = 20) -> FloatArray:
     """Joint angles (12,) putting each foot centre at ``targets`` (4, 3) in the base frame."""
     import pinocchio as pin
 
@@ -98,18 +129,14 @@ def leg_ik(kin: LegKinematics, targets: np.ndarray, q0: np.ndarray, iters: int =
     return q
 
 
-def _nominal_feet(kin: LegKinematics, height: float) -> np.ndarray:
-    from services.go2_model import HOME_JOINT_ANGLES
-
+def _nominal_feet(kin: LegKinematics, height: float) -> FloatArray:
     p = kin(HOME_JOINT_ANGLES, np.zeros(12)).p_foot.copy()
     p[:, 2] = -height + kin.foot_radius  # sphere centre one radius above the floor
     return p
 
 
-def _trot_table(kin: LegKinematics, cfg: MotionCfg, tick_s: float) -> tuple[np.ndarray, np.ndarray]:
+def _trot_table(kin: LegKinematics, cfg: MotionCfg, tick_s: float) -> tuple[FloatArray, FloatArray]:
     """Joint targets over one gait period (periodic in the base frame)."""
-    from services.go2_model import HOME_JOINT_ANGLES
-
     n = int(round(cfg.period_s / tick_s))
     nom = _nominal_feet(kin, cfg.height)
     step = cfg.speed * cfg.period_s / 2  # distance the base moves during one stance
@@ -134,7 +161,7 @@ def _trot_table(kin: LegKinematics, cfg: MotionCfg, tick_s: float) -> tuple[np.n
     return qs, dqs
 
 
-def _sway_targets(kin: LegKinematics, cfg: MotionCfg, t: float, q0: np.ndarray) -> np.ndarray:
+def _sway_targets(kin: LegKinematics, cfg: MotionCfg, t: float, q0: FloatArray) -> FloatArray:
     nom = _nominal_feet(kin, cfg.height)
     off = np.array(
         [
@@ -146,34 +173,23 @@ def _sway_targets(kin: LegKinematics, cfg: MotionCfg, t: float, q0: np.ndarray) 
     return leg_ik(kin, nom - off, q0, iters=4)
 
 
-def calibrate_foot_compliance(duration_s: float = 4.0) -> dict:
+def calibrate_foot_compliance(duration_s: float = 4.0) -> dict[str, Any]:
     """Foot sink per newton of the simulated contact, from the scripted *sway* (not the trot).
 
     Fits (foot sphere bottom height) = -c F + z0 over the stance samples of MuJoCo's touch
-    force and foot site height (both from the same forward pass). On the robot the same
+    force (``low_state.foot_force``) and foot site height after each tick. On the robot the same
     figure comes from the rubber feet: measure the base height standing on four and on
     three legs. Returns {"foot_compliance": c [m/N], "offset_m": z0, "samples": n}.
     """
-    import mujoco
+    captured: list[tuple[float, float]] = []
 
-    captured = []
-    from services.sim_bridge.core import SimCore
+    def feet(core: SimCore, out: TickOutputs) -> None:
+        force = np.asarray(out.low_state.foot_force)
+        for i, site in enumerate(FOOT_SITES):
+            sid = mujoco.mj_name2id(core.m, mujoco.mjtObj.mjOBJ_SITE, site)
+            captured.append((float(force[i]), float(core.d.site_xpos[sid][2] - core.params.foot_radius)))
 
-    orig = SimCore.step
-
-    def step(self, low_cmd=None, cmd_vel=None):
-        out = orig(self, low_cmd, cmd_vel)
-        m, d = self.m, self.d
-        for i, leg in enumerate(("FR", "FL", "RR", "RL")):
-            sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"{leg}_foot")
-            captured.append((d.sensordata[self._touch_adr[i]], d.site_xpos[sid][2] - self.params.foot_radius))
-        return out
-
-    SimCore.step = step
-    try:
-        run_scripted(MotionCfg(motion="sway", duration_s=duration_s))
-    finally:
-        SimCore.step = orig
+    run_scripted(MotionCfg(motion="sway", duration_s=duration_s), observer=feet)
     a = np.array(captured)
     a = a[a[:, 0] > 5.0]
     slope, z0 = np.polyfit(a[:, 0], a[:, 1], 1)
@@ -181,14 +197,18 @@ def calibrate_foot_compliance(duration_s: float = 4.0) -> dict:
 
 
 def run_scripted(
-    cfg: MotionCfg = MotionCfg(), est_cfg: EstimatorConfig = EstimatorConfig(), progress=None
+    cfg: MotionCfg | None = None,
+    est_cfg: EstimatorConfig | None = None,
+    progress: Callable[[float], None] | None = None,
+    observer: TickObserver | None = None,
 ) -> ScriptedRun:
-    """Run one scripted motion in MuJoCo with the estimator on go2/low_state; metrics vs truth."""
-    import mujoco
+    """Run one scripted motion in MuJoCo with the estimator on go2/low_state; metrics vs truth.
 
-    from services.sim_bridge.core import LidarCfg, SimCfg, SimCore
-
-    sim = SimCore(None, SimCfg(lidar=LidarCfg(enabled=False), seed=cfg.seed))
+    ``progress(t)`` every 5 s of stack time; ``observer`` is handed to the SimCore (called every tick).
+    """
+    cfg = cfg or MotionCfg()
+    est_cfg = est_cfg or EstimatorConfig()
+    sim = SimCore(None, SimCfg(lidar=LidarCfg(enabled=False), seed=cfg.seed), observer=observer)
     tick_s = sim.cfg.tick_s
     kin = LegKinematics()
     est = LinearKalmanEstimator(est_cfg, kin)
@@ -241,13 +261,13 @@ def run_scripted(
         o = sim.step(cmd)
         ls = o.low_state
         t_c = time.perf_counter()
-        e = est.update(EstimatorInput(ls.q, ls.dq, ls.imu_quat, ls.gyro, ls.accel, ls.foot_force))
+        e = est.update(estimator_input(ls))
         um[k] = (time.perf_counter() - t_c) * 1e3
         bv[k], bh[k] = e.leg_odometry_vel, e.leg_odometry_height
         out_t[k] = o.t_ns * 1e-9
         ep[k], ev[k] = e.position, e.lin_vel
-        tp[k], tv[k] = o.truth.position, o.truth.lin_vel
-        tr[k], ff[k] = e.contact_trust, ls.foot_force
+        tp[k], tv[k] = np.asarray(o.truth.position), np.asarray(o.truth.lin_vel)
+        tr[k], ff[k] = e.contact_trust, np.asarray(ls.foot_force)
         if progress is not None and k % 2500 == 0:
             progress(k * tick_s)
     run = ScriptedRun(cfg, out_t, ep, ev, tp, tv, tr, ff, bv, bh, um)
@@ -255,7 +275,8 @@ def run_scripted(
     return run
 
 
-def metrics(run: ScriptedRun) -> dict:
+def metrics(run: ScriptedRun) -> dict[str, Any]:
+    """Velocity and height errors of the estimate against truth after the warm-up."""
     m = run.t >= run.cfg.warmup_s
     dv = run.est_vel[m] - run.true_vel[m]
     dz = run.est_pos[m, 2] - run.true_pos[m, 2]
@@ -283,118 +304,6 @@ def metrics(run: ScriptedRun) -> dict:
     }
 
 
-def _nanrms(d: np.ndarray) -> float:
+def _nanrms(d: FloatArray) -> float:
     ok = np.isfinite(d).all(axis=1)
     return float(np.sqrt(np.mean(np.sum(d[ok] ** 2, axis=1))))
-
-
-def run_closed_loop_trot(
-    duration_s: float = 60.0, speed: float = 0.3, est_cfgs: dict | None = None, progress=None
-) -> dict:
-    """The locomotion stack's own trot (services.wbc.closed_loop: SimCore + SRB NMPC + WBC, in
-    process) at ``speed``; one estimator per entry of ``est_cfgs`` (name -> EstimatorConfig)
-    observes the same go2/low_state stream (the controllers use the sim's base_state, so this
-    measures the estimator, not the estimator in the loop). Returns name -> ScriptedRun."""
-    from services.wbc.closed_loop import ClosedLoop
-
-    est_cfgs = est_cfgs or {"default": EstimatorConfig()}
-    cl = ClosedLoop()
-    kin = LegKinematics()
-    ests = {name: LinearKalmanEstimator(c, kin) for name, c in est_cfgs.items()}
-    cfg = MotionCfg(motion="trot", duration_s=duration_s, speed=speed, warmup_s=3.0)
-    n = int(round(duration_s / 0.002))
-    keys = ("ep", "ev", "tr", "bv", "bh", "um")
-    cols = {name: {k: [] for k in keys} for name in ests}
-    common = {k: [] for k in ("t", "tp", "tv", "ff")}
-    for k in range(n):
-        t = k * 0.002
-        cl.step(speed if t >= 1.5 else 0.0, 0.0)
-        ls, tr = cl.out.low_state, cl.out.truth
-        if tr.fell:
-            raise RuntimeError(f"the closed-loop trot fell at t = {t:.2f} s")
-        inp = EstimatorInput(ls.q, ls.dq, ls.imu_quat, ls.gyro, ls.accel, ls.foot_force)
-        for name, est in ests.items():
-            t_c = time.perf_counter()
-            e = est.update(inp)
-            c = cols[name]
-            for key, v in (
-                ("ep", e.position),
-                ("ev", e.lin_vel),
-                ("tr", e.contact_trust),
-                ("bv", e.leg_odometry_vel),
-                ("bh", e.leg_odometry_height),
-                ("um", (time.perf_counter() - t_c) * 1e3),
-            ):
-                c[key].append(np.array(v))
-        for key, v in (("t", t + 0.002), ("tp", tr.position), ("tv", tr.lin_vel), ("ff", ls.foot_force)):
-            common[key].append(np.array(v))
-        if progress is not None and k % 2500 == 0:
-            progress(t)
-    cm = {k: np.array(v) for k, v in common.items()}
-    out = {}
-    for name in ests:
-        a = {k: np.array(v) for k, v in cols[name].items()}
-        run = ScriptedRun(
-            cfg, cm["t"], a["ep"], a["ev"], cm["tp"], cm["tv"], a["tr"], cm["ff"], a["bv"], a["bh"], a["um"]
-        )
-        run.metrics = metrics(run)
-        run.metrics["motion"] = f"loco_trot[{name}]"
-        run.metrics["height_err_mean_m"] = float(np.mean((run.est_pos - run.true_pos)[run.t >= cfg.warmup_s, 2]))
-        out[name] = run
-    return out
-
-
-def run_estimator_in_the_loop(
-    duration_s: float = 20.0, speed: float = 0.3, est_cfg: EstimatorConfig = EstimatorConfig()
-) -> dict:
-    """The locomotion stack's closed-loop trot with the controllers on **this estimator's**
-    go2/base_state instead of the sim's (what the robot does). Returns the loop's metrics plus
-    the estimator's errors against truth."""
-    from services.wbc.closed_loop import ClosedLoop, LoopConfig
-    from shared_msgs.go2 import BaseState
-
-    cl = ClosedLoop()
-    est = LinearKalmanEstimator(est_cfg, LegKinematics())
-    errs = []
-    orig = cl.core.step
-
-    def feed(ls):
-        return est.update(EstimatorInput(ls.q, ls.dq, ls.imu_quat, ls.gyro, ls.accel, ls.foot_force))
-
-    def step(low_cmd=None, cmd_vel=None):
-        o = orig(low_cmd, cmd_vel)
-        e = feed(o.low_state)
-        o.base_state = BaseState(
-            header=o.base_state.header,
-            position=e.position,
-            quat=e.quat,
-            lin_vel=e.lin_vel,
-            ang_vel=e.ang_vel,
-            source="estimator",
-        )
-        errs.append((o.t_ns * 1e-9, *(e.lin_vel - o.truth.lin_vel), e.position[2] - o.truth.position[2]))
-        return o
-
-    cl.core.step = step
-    e0 = feed(cl.out.low_state)
-    cl.out.base_state = BaseState(
-        header=cl.out.base_state.header,
-        position=e0.position,
-        quat=e0.quat,
-        lin_vel=e0.lin_vel,
-        ang_vel=e0.ang_vel,
-        source="estimator",
-    )
-    res = cl.run(LoopConfig(duration=duration_s, v=speed))
-    m = res.metrics()
-    a = np.array(errs)
-    a = a[a[:, 0] >= 3.0]
-    m.update(
-        {
-            "motion": "estimator_in_loop",
-            "est_vel_rms_mps": float(np.sqrt(np.mean(np.sum(a[:, 1:4] ** 2, axis=1)))) if len(a) else float("nan"),
-            "est_height_err_max_m": float(np.abs(a[:, 4]).max()) if len(a) else float("nan"),
-        }
-    )
-    m.pop("segments", None)
-    return m
