@@ -16,6 +16,7 @@ bit-reversed bytes, fast enough for 500 Hz.
 from __future__ import annotations
 
 import binascii
+from collections.abc import Iterable
 
 import numpy as np
 
@@ -36,7 +37,7 @@ def _bitrev32(x: int) -> int:
     return int(f"{x:032b}"[::-1], 2)
 
 
-def crc32_core_reference(words) -> int:
+def crc32_core_reference(words: Iterable[int]) -> int:
     """Bit-by-bit transcription of the SDK loop over ``uint32`` words."""
     crc = INIT
     for w in words:

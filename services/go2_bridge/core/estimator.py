@@ -33,12 +33,15 @@ in z.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from services.common.geometry import quat_to_matrix
 from shared_msgs.errors import TandemError
+
+if TYPE_CHECKING:
+    from .kinematics import LegKinematics
 
 __all__ = [
     "EstimatorConfig",
@@ -123,7 +126,7 @@ class LinearKalmanEstimator:
     velocities in the base frame (:class:`.kinematics.LegKinematics`).
     """
 
-    def __init__(self, cfg: EstimatorConfig, kinematics) -> None:
+    def __init__(self, cfg: EstimatorConfig, kinematics: LegKinematics) -> None:
         self.cfg = cfg
         self.kin = kinematics
         dt = cfg.dt

@@ -20,8 +20,10 @@ from __future__ import annotations
 
 import struct
 import typing
+from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import cache
+from typing import Any
 
 import cyclonedds.idl.types as idl_types
 
@@ -62,7 +64,7 @@ class Layout:
     leaves: tuple[Leaf, ...]
     c_struct: struct.Struct
     cdr_struct: struct.Struct
-    index: dict  # leaf path -> position in the flat tuple (arrays take `count` positions, bytes one)
+    index: dict[str, int]  # leaf path -> position in the flat tuple (arrays take `count` positions, bytes one)
 
     @property
     def c_size(self) -> int:
@@ -72,7 +74,7 @@ class Layout:
     def cdr_size(self) -> int:
         return self.cdr_struct.size
 
-    def unpack_cdr(self, payload: bytes) -> tuple:
+    def unpack_cdr(self, payload: bytes) -> tuple[Any, ...]:
         """Full DDS payload (header + XCDR1 LE body) -> flat tuple. Raises :class:`LayoutError`."""
         if len(payload) < 4 or payload[:2] != CDR_HEADER_LE[:2]:
             raise LayoutError(f"{self.type_name}: not an XCDR1 little-endian payload (header {payload[:4].hex()})")
@@ -82,22 +84,22 @@ class Layout:
             raise LayoutError(f"{self.type_name}: body of {body} bytes, expected {self.cdr_size}")
         return self.cdr_struct.unpack_from(payload, 4)
 
-    def pack_cdr(self, flat: typing.Sequence) -> bytes:
+    def pack_cdr(self, flat: typing.Sequence[Any]) -> bytes:
         """Flat tuple -> full DDS payload (header + body, padded to 4 bytes)."""
         body = self.cdr_struct.pack(*flat)
         return CDR_HEADER_LE + body + bytes(-len(body) % 4)
 
-    def pack_c(self, flat: typing.Sequence) -> bytes:
+    def pack_c(self, flat: typing.Sequence[Any]) -> bytes:
         """Flat tuple -> the packed little-endian C struct."""
         return self.c_struct.pack(*flat)
 
-    def unpack_c(self, raw: bytes) -> tuple:
+    def unpack_c(self, raw: bytes) -> tuple[Any, ...]:
         if len(raw) != self.c_size:
             raise LayoutError(f"{self.type_name}: {len(raw)} bytes, expected {self.c_size}")
         return self.c_struct.unpack(raw)
 
 
-def _prim_name(tp) -> str | None:
+def _prim_name(tp: Any) -> str | None:
     if typing.get_origin(tp) is typing.Annotated:
         args = typing.get_args(tp)
         if isinstance(args[1], str) and args[1] in _PRIMS:
@@ -105,7 +107,7 @@ def _prim_name(tp) -> str | None:
     return None
 
 
-def _members(cls):
+def _members(cls: type) -> Iterator[tuple[str, int, Any, bool]]:
     """(name, count, element type) of each member of an IDL struct, in declaration order."""
     for name, tp in typing.get_type_hints(cls, include_extras=True).items():
         if name.startswith("_"):
@@ -120,7 +122,7 @@ def _members(cls):
 
 
 @cache
-def _c_align(cls) -> int:
+def _c_align(cls: type) -> int:
     """Alignment of a struct in C: that of its most aligned member."""
     best = 1
     for _, _, elem, _ in _members(cls):
@@ -129,7 +131,7 @@ def _c_align(cls) -> int:
     return best
 
 
-def _walk(cls, prefix: str, c_off: int, leaves: list, cdr: list) -> int:
+def _walk(cls: type, prefix: str, c_off: int, leaves: list[Leaf], cdr: list[tuple[str, int, int]]) -> int:
     """Append the leaves of struct ``cls`` placed at C offset ``c_off``; return its C size."""
     start = c_off
     for name, count, elem, is_array in _members(cls):
@@ -156,10 +158,10 @@ def _fmt(code: str, count: int) -> str:
 
 
 @cache
-def layout_of(cls) -> Layout:
+def layout_of(cls: type) -> Layout:
     """The C and XCDR1 layouts of one final IDL struct class."""
     leaves: list[Leaf] = []
-    cdr: list = []
+    cdr: list[tuple[str, int, int]] = []
     c_size = _walk(cls, "", 0, leaves, cdr)
     c_fmt, pos = ["<"], 0
     for leaf in leaves:

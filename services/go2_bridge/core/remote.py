@@ -14,7 +14,9 @@ from __future__ import annotations
 
 import math
 import struct
+from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Any
 
 from shared_msgs.errors import TandemError
 
@@ -38,7 +40,7 @@ class RemoteError(TandemError, ValueError):
 
 @dataclass(frozen=True)
 class RemoteState:
-    buttons: frozenset  # names of the pressed buttons
+    buttons: frozenset[str]  # names of the pressed buttons
     lx: float
     rx: float
     ry: float
@@ -83,7 +85,9 @@ def decode_remote(raw: bytes) -> RemoteState:
     return RemoteState(pressed, lx, rx, ry, l2, ly)
 
 
-def encode_remote(buttons=(), lx=0.0, rx=0.0, ry=0.0, l2=0.0, ly=0.0) -> bytes:
+def encode_remote(
+    buttons: Iterable[str] = (), lx: float = 0.0, rx: float = 0.0, ry: float = 0.0, l2: float = 0.0, ly: float = 0.0
+) -> bytes:
     """The inverse of :func:`decode_remote` (for the fake robot and tests)."""
     word = 0
     for b in buttons:
@@ -97,7 +101,7 @@ def _band(x: float, db: float) -> float:
     return math.copysign((abs(x) - db) / (1.0 - db), x)
 
 
-def remote_to_teleop(r: RemoteState, cfg: RemoteConfig) -> dict:
+def remote_to_teleop(r: RemoteState, cfg: RemoteConfig) -> dict[str, Any]:
     """Fields of a TeleopCommand (v, omega, deadman, estop, device) from the remote."""
     deadman = cfg.deadman_button == "none" or cfg.deadman_button in r.buttons
     estop = all(b in r.buttons for b in cfg.estop_combo)

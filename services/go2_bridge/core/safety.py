@@ -107,7 +107,7 @@ class SafetySupervisor:
     fresh_run: int = 0
     armed: bool = False
     estop_latched: bool = False
-    counts: dict = field(default_factory=lambda: {m.value: 0 for m in Mode})
+    counts: dict[str, int] = field(default_factory=lambda: {m.value: 0 for m in Mode})
 
     def __post_init__(self) -> None:
         self._damp = damping_command(self.cfg.damping_kd)
@@ -125,7 +125,14 @@ class SafetySupervisor:
         self.counts[d.mode.value] += 1
         return d
 
-    def _decide(self, pre, cmd, cmd_age_ms, cmd_asks_damping, estop) -> Decision:
+    def _decide(
+        self,
+        pre: Preconditions,
+        cmd: JointCommand | None,
+        cmd_age_ms: float | None,
+        cmd_asks_damping: bool,
+        estop: bool,
+    ) -> Decision:
         if estop:
             self.estop_latched = True
         elif not self.cfg.estop_latch:

@@ -1,3 +1,6 @@
+# cyclonedds annotates IDL members in its own type language (t.array[t.uint8, 3], t.sequence[...]),
+# which is not Python typing: mypy cannot check those annotations.
+# mypy: disable-error-code="type-arg, valid-type, assignment"
 """The Unitree request/response DDS types ``unitree_api::msg::dds_::*`` (Go2 RPC services).
 
 Written from their published field layout; used here for the ``motion_switcher`` service
@@ -109,4 +112,5 @@ def parse_check_mode(data: str) -> str:
         raise ValueError(f"motion_switcher CheckMode reply is not JSON: {data[:80]!r}") from exc
     if not isinstance(obj, dict) or not isinstance(obj.get("name"), str):
         raise ValueError(f"motion_switcher CheckMode reply lacks a string 'name': {data[:80]!r}")
-    return obj["name"]
+    name: str = obj["name"]
+    return name

@@ -1,3 +1,6 @@
+# cyclonedds annotates IDL members in its own type language (t.array[t.uint8, 3], t.sequence[...]),
+# which is not Python typing: mypy cannot check those annotations.
+# mypy: disable-error-code="type-arg, valid-type, assignment"
 """The Go2's DDS types ``unitree_go::msg::dds_::*``, written from their published field layout.
 
 These are the types of the robot's ``rt/lowcmd`` (LowCmd_) and ``rt/lowstate`` (LowState_)
