@@ -78,7 +78,7 @@ class LidarMount:
 
 @dataclass(frozen=True)
 class PhysicsOptions:
-    """MuJoCo ``<option>``: the issue asks for dt <= 1 ms and elliptic cones."""
+    """MuJoCo ``<option>``: dt <= 1 ms (the Go2's 1 kHz joint law) and elliptic cones."""
 
     timestep: float = 0.001  # [s]
     impratio: float = 100.0  # as the MuJoCo Menagerie Go2 (sticky elliptic friction)

@@ -1,4 +1,4 @@
-"""The MuJoCo and Pinocchio models of the Go2 are the same tree (issue 4, item 1)."""
+"""The MuJoCo and Pinocchio models of the Go2 are the same tree."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Integration through Zenoh in lockstep: router + sim_bridge + srb_mpc + wbc as processes (issue 5, item 7).
+"""Integration through Zenoh in lockstep: router + sim_bridge + srb_mpc + wbc as processes.
 
 Trot at 0.3 m/s for 10 s of stack time: no fall, steady mean velocity within 0.05 m/s.
 """

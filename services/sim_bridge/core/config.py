@@ -84,7 +84,7 @@ def parse_push_schedule(text: str) -> tuple[tuple[float, float, float, float], .
 
 @dataclass(frozen=True)
 class LowLevelCfg:
-    """The Go2 low-level law and its safety net (issue 4, items 3 and 7)."""
+    """The Go2 low-level law and its safety net (watchdog, gain limits, startup mode)."""
 
     watchdog_ms: float = 50.0  # no valid low_cmd for this long [ms of stack time] -> damping
     damping_kd: float = 2.0  # kd of the damping mode [N*m*s/rad] (kp = 0)
@@ -105,7 +105,7 @@ class LowLevelCfg:
 
 @dataclass(frozen=True)
 class LidarCfg:
-    """Simulated Unitree L1 (issue 4, item 5): 360 x 90 deg dome, non-repetitive scan."""
+    """Simulated Unitree L1: 360 x 90 deg dome, non-repetitive scan."""
 
     enabled: bool = True
     points_per_second: float = 21600.0  # [1/s]

@@ -1,4 +1,4 @@
-"""Simulated Unitree L1 LiDAR (issue 4, item 5).
+"""Simulated Unitree L1 LiDAR.
 
 Scan pattern: the azimuth turns at ``horizontal_hz`` while the elevation sweeps the dome
 (a triangle wave between ``elevation_min_deg`` and ``elevation_max_deg``) at

@@ -1,4 +1,4 @@
-"""The Go2 low-level joint law with its watchdog and command validation (issue 4, items 3, 7).
+"""The Go2 low-level joint law with its watchdog and command validation.
 
 tau = kp (q_des - q) + kd (dq_des - dq) + tau_ff, clipped to the torque limits, evaluated
 at every physics step from the latest accepted ``LowCmd``. Damping mode is kp = 0,
