@@ -94,7 +94,7 @@ def run(ticks: int, scenario: str, kinematic_ticks: int) -> dict[str, Any]:
                 encode(Clock(header=Header(stamp_ns=out.t_ns, source="sim_bridge"), tick=out.tick)),
             ]
             if pubs:
-                for p, b in zip(pubs, payloads, strict=True):
+                for p, b in zip(pubs[:4], payloads, strict=True):  # pubs[4] is the LiDAR
                     p.put(b)
             t_l = out.lidar_ms
             if out.lidar_ms > 0:
