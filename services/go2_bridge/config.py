@@ -5,13 +5,21 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+from shared_msgs.errors import TandemError
+
 from .core.estimator import EstimatorConfig
 from .core.lowlevel import MotorMap
 from .core.remote import RemoteConfig
 from .core.safety import SafetyConfig
 from .dds import DdsConfig
 
-__all__ = ["Go2BridgeConfig"]
+__all__ = ["Go2BridgeConfig", "Go2BridgeConfigError"]
+
+SPORT_MODE_CHECKS = ("both", "motion_switcher", "discovery", "none")
+
+
+class Go2BridgeConfigError(TandemError, ValueError):
+    """A bad bridge setting; the message names the value and the valid choices or range."""
 
 
 @dataclass(frozen=True)
@@ -87,14 +95,14 @@ class Go2BridgeConfig:
         try:
             slots = tuple(int(s) for s in self.motor_map.split(","))
         except ValueError:
-            raise ValueError(f"motor_map: expected 12 comma-separated integers, got {self.motor_map!r}") from None
+            raise Go2BridgeConfigError(
+                f"motor_map: expected 12 comma-separated integers, got {self.motor_map!r}"
+            ) from None
         return MotorMap(slots)
 
     def validate(self) -> None:
         self.dds(), self.safety(), self.remote(), self.estimator(), self.motors()
-        if self.sport_mode_check not in ("both", "motion_switcher", "discovery", "none"):
-            raise ValueError(
-                f"sport_mode_check: {self.sport_mode_check!r} is not one of both, motion_switcher, discovery, none"
-            )
+        if self.sport_mode_check not in SPORT_MODE_CHECKS:
+            raise Go2BridgeConfigError.choice("sport_mode_check", self.sport_mode_check, SPORT_MODE_CHECKS)
         if self.discovery_period_ms <= 0:
-            raise ValueError("discovery_period_ms must be > 0")
+            raise Go2BridgeConfigError(f"discovery_period_ms: {self.discovery_period_ms!r} ms must be > 0")

@@ -78,9 +78,14 @@ class EstimatorConfig:
 
     def __post_init__(self) -> None:
         if self.foot_compliance < 0:
-            raise ValueError(f"foot_compliance must be >= 0, got {self.foot_compliance}")
-        if self.dt <= 0 or not 0 <= self.force_low < self.force_high:
-            raise ValueError("need dt > 0 and 0 <= force_low < force_high")
+            raise EstimatorError(f"foot_compliance: {self.foot_compliance!r} m/N must be >= 0")
+        if self.dt <= 0:
+            raise EstimatorError(f"dt: {self.dt!r} s must be > 0")
+        if not 0 <= self.force_low < self.force_high:
+            raise EstimatorError(
+                "force_low, force_high: need 0 <= force_low < force_high [N], "
+                f"got {self.force_low!r}, {self.force_high!r}"
+            )
         for k in (
             "process_noise_p",
             "process_noise_v",
@@ -90,7 +95,7 @@ class EstimatorConfig:
             "sensor_noise_z_foot",
         ):
             if not getattr(self, k) > 0:
-                raise ValueError(f"{k} must be > 0, got {getattr(self, k)}")
+                raise EstimatorError(f"{k}: {getattr(self, k)!r} must be > 0")
 
 
 class EstimatorInput(NamedTuple):

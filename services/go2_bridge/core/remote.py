@@ -64,11 +64,14 @@ class RemoteConfig:
     def __post_init__(self) -> None:
         for b in (*self.estop_combo, *(() if self.deadman_button == "none" else (self.deadman_button,))):
             if b not in BUTTONS:
-                raise ValueError(f"unknown remote button {b!r}; valid: {', '.join(BUTTONS)}")
+                raise RemoteError(f"unknown remote button {b!r}; valid: {', '.join(BUTTONS)}")
         if not self.estop_combo:
-            raise ValueError("estop_combo must name at least one button")
-        if self.v_max < 0 or self.omega_max < 0 or not 0 <= self.dead_band < 1:
-            raise ValueError("v_max, omega_max must be >= 0 and dead_band in [0, 1)")
+            raise RemoteError(f"estop_combo: must name at least one of {', '.join(BUTTONS)}")
+        for name in ("v_max", "omega_max"):
+            if getattr(self, name) < 0:
+                raise RemoteError(f"{name}: {getattr(self, name)!r} must be >= 0")
+        if not 0 <= self.dead_band < 1:
+            raise RemoteError(f"dead_band: {self.dead_band!r} is outside [0, 1)")
 
 
 def decode_remote(raw: bytes) -> RemoteState:

@@ -29,7 +29,16 @@ from shared_msgs.errors import TandemError
 
 from .lowlevel import JointCommand, damping_command
 
-__all__ = ["Mode", "SafetyConfig", "Preconditions", "Decision", "SafetySupervisor", "CommandRejected", "check_command"]
+__all__ = [
+    "Mode",
+    "SafetyConfig",
+    "SafetyConfigError",
+    "Preconditions",
+    "Decision",
+    "SafetySupervisor",
+    "CommandRejected",
+    "check_command",
+]
 
 
 class Mode(str, enum.Enum):
@@ -41,6 +50,10 @@ class Mode(str, enum.Enum):
 
 class CommandRejected(TandemError, ValueError):
     """A go2/low_cmd outside the safety limits."""
+
+
+class SafetyConfigError(TandemError, ValueError):
+    """A bad safety setting; the message names the value and its valid range."""
 
 
 @dataclass(frozen=True)
@@ -55,10 +68,13 @@ class SafetyConfig:
     estop_latch: bool = True  # e-stop holds until restart
 
     def __post_init__(self) -> None:
-        if self.cmd_timeout_ms <= 0 or self.state_timeout_ms <= 0 or self.arm_samples < 1:
-            raise ValueError("cmd_timeout_ms, state_timeout_ms must be > 0 and arm_samples >= 1")
+        for name in ("cmd_timeout_ms", "state_timeout_ms"):
+            if getattr(self, name) <= 0:
+                raise SafetyConfigError(f"{name}: {getattr(self, name)!r} ms must be > 0")
+        if self.arm_samples < 1:
+            raise SafetyConfigError(f"arm_samples: {self.arm_samples!r} must be >= 1")
         if not self.damping_kd > 0:
-            raise ValueError(f"damping_kd must be > 0 (damping is kp = 0, kd > 0), got {self.damping_kd}")
+            raise SafetyConfigError(f"damping_kd: {self.damping_kd!r} must be > 0 (damping is kp = 0, kd > 0)")
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,8 @@ import cyclonedds.idl.types as t
 from cyclonedds.idl import IdlStruct
 from cyclonedds.idl.annotations import autoid, final
 
+from shared_msgs.errors import TandemError
+
 __all__ = [
     "RequestIdentity_",
     "RequestLease_",
@@ -29,6 +31,7 @@ __all__ = [
     "API_SELECT_MODE",
     "API_RELEASE_MODE",
     "parse_check_mode",
+    "MotionSwitcherError",
 ]
 
 API_CHECK_MODE = 1001  # reply data: {"form": "...", "name": "<mode>"}; name "" = released
@@ -101,16 +104,22 @@ class Response_(IdlStruct, typename="unitree_api.msg.dds_.Response_"):
     binary: t.sequence[t.uint8] = b""
 
 
+class MotionSwitcherError(TandemError, ValueError):
+    """A motion_switcher reply that is not what the Go2 sends."""
+
+
 def parse_check_mode(data: str) -> str:
     """The mode name of a CheckMode reply ("" = no high-level mode: low-level control allowed).
 
-    Raises ValueError if the reply is not the expected JSON object with a string ``name``.
+    Raises MotionSwitcherError (a ValueError) if the reply is not the expected JSON object with a string ``name``.
     """
     try:
         obj = json.loads(data)
     except json.JSONDecodeError as exc:
-        raise ValueError(f"motion_switcher CheckMode reply is not JSON: {data[:80]!r}") from exc
+        raise MotionSwitcherError(f"motion_switcher CheckMode reply is not JSON: {data[:80]!r}") from exc
     if not isinstance(obj, dict) or not isinstance(obj.get("name"), str):
-        raise ValueError(f"motion_switcher CheckMode reply lacks a string 'name': {data[:80]!r}")
+        raise MotionSwitcherError(
+            f"motion_switcher CheckMode reply lacks a string 'name' (expected {{\"name\": ...}}): {data[:80]!r}"
+        )
     name: str = obj["name"]
     return name
