@@ -33,12 +33,15 @@ in z.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from services.common.geometry import quat_to_matrix
 from shared_msgs.errors import TandemError
+
+if TYPE_CHECKING:
+    from .kinematics import LegKinematics
 
 __all__ = [
     "EstimatorConfig",
@@ -75,9 +78,14 @@ class EstimatorConfig:
 
     def __post_init__(self) -> None:
         if self.foot_compliance < 0:
-            raise ValueError(f"foot_compliance must be >= 0, got {self.foot_compliance}")
-        if self.dt <= 0 or not 0 <= self.force_low < self.force_high:
-            raise ValueError("need dt > 0 and 0 <= force_low < force_high")
+            raise EstimatorError(f"foot_compliance: {self.foot_compliance!r} m/N must be >= 0")
+        if self.dt <= 0:
+            raise EstimatorError(f"dt: {self.dt!r} s must be > 0")
+        if not 0 <= self.force_low < self.force_high:
+            raise EstimatorError(
+                "force_low, force_high: need 0 <= force_low < force_high [N], "
+                f"got {self.force_low!r}, {self.force_high!r}"
+            )
         for k in (
             "process_noise_p",
             "process_noise_v",
@@ -87,7 +95,7 @@ class EstimatorConfig:
             "sensor_noise_z_foot",
         ):
             if not getattr(self, k) > 0:
-                raise ValueError(f"{k} must be > 0, got {getattr(self, k)}")
+                raise EstimatorError(f"{k}: {getattr(self, k)!r} must be > 0")
 
 
 class EstimatorInput(NamedTuple):
@@ -123,7 +131,7 @@ class LinearKalmanEstimator:
     velocities in the base frame (:class:`.kinematics.LegKinematics`).
     """
 
-    def __init__(self, cfg: EstimatorConfig, kinematics) -> None:
+    def __init__(self, cfg: EstimatorConfig, kinematics: LegKinematics) -> None:
         self.cfg = cfg
         self.kin = kinematics
         dt = cfg.dt

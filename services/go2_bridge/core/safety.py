@@ -29,7 +29,16 @@ from shared_msgs.errors import TandemError
 
 from .lowlevel import JointCommand, damping_command
 
-__all__ = ["Mode", "SafetyConfig", "Preconditions", "Decision", "SafetySupervisor", "CommandRejected", "check_command"]
+__all__ = [
+    "Mode",
+    "SafetyConfig",
+    "SafetyConfigError",
+    "Preconditions",
+    "Decision",
+    "SafetySupervisor",
+    "CommandRejected",
+    "check_command",
+]
 
 
 class Mode(str, enum.Enum):
@@ -41,6 +50,10 @@ class Mode(str, enum.Enum):
 
 class CommandRejected(TandemError, ValueError):
     """A go2/low_cmd outside the safety limits."""
+
+
+class SafetyConfigError(TandemError, ValueError):
+    """A bad safety setting; the message names the value and its valid range."""
 
 
 @dataclass(frozen=True)
@@ -55,10 +68,13 @@ class SafetyConfig:
     estop_latch: bool = True  # e-stop holds until restart
 
     def __post_init__(self) -> None:
-        if self.cmd_timeout_ms <= 0 or self.state_timeout_ms <= 0 or self.arm_samples < 1:
-            raise ValueError("cmd_timeout_ms, state_timeout_ms must be > 0 and arm_samples >= 1")
+        for name in ("cmd_timeout_ms", "state_timeout_ms"):
+            if getattr(self, name) <= 0:
+                raise SafetyConfigError(f"{name}: {getattr(self, name)!r} ms must be > 0")
+        if self.arm_samples < 1:
+            raise SafetyConfigError(f"arm_samples: {self.arm_samples!r} must be >= 1")
         if not self.damping_kd > 0:
-            raise ValueError(f"damping_kd must be > 0 (damping is kp = 0, kd > 0), got {self.damping_kd}")
+            raise SafetyConfigError(f"damping_kd: {self.damping_kd!r} must be > 0 (damping is kp = 0, kd > 0)")
 
 
 @dataclass(frozen=True)
@@ -107,7 +123,7 @@ class SafetySupervisor:
     fresh_run: int = 0
     armed: bool = False
     estop_latched: bool = False
-    counts: dict = field(default_factory=lambda: {m.value: 0 for m in Mode})
+    counts: dict[str, int] = field(default_factory=lambda: {m.value: 0 for m in Mode})
 
     def __post_init__(self) -> None:
         self._damp = damping_command(self.cfg.damping_kd)
@@ -125,7 +141,14 @@ class SafetySupervisor:
         self.counts[d.mode.value] += 1
         return d
 
-    def _decide(self, pre, cmd, cmd_age_ms, cmd_asks_damping, estop) -> Decision:
+    def _decide(
+        self,
+        pre: Preconditions,
+        cmd: JointCommand | None,
+        cmd_age_ms: float | None,
+        cmd_asks_damping: bool,
+        estop: bool,
+    ) -> Decision:
         if estop:
             self.estop_latched = True
         elif not self.cfg.estop_latch:
