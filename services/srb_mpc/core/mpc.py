@@ -23,7 +23,9 @@ from typing import Any
 import casadi as ca
 import numpy as np
 import numpy.typing as npt
-import proxsuite
+
+from services.common.aligned import aligned
+from services.common.proxqp import proxqp
 
 from .errors import SRBMPCError
 from .plan import SRBSolution
@@ -319,16 +321,16 @@ class SRBNMPC:
 
     def _solve_qp(self, qp: CondensedQP) -> tuple[np.ndarray, bool, int]:
         nv = qp.H.shape[0]
-        solver = proxsuite.proxqp.dense.QP(nv, 0, qp.C.shape[0], True)
+        solver = proxqp.dense.QP(nv, 0, qp.C.shape[0], True)
         solver.settings.eps_abs = self.cfg.qp_eps
         solver.settings.eps_rel = 0.0
         solver.settings.max_iter = 1000
         solver.settings.verbose = False
-        solver.init(qp.H, qp.g, None, None, qp.C, qp.l, qp.u, qp.lb, qp.ub)
-        solver.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START
-        solver.solve(np.clip(qp.u_bar.reshape(-1)[qp.active], qp.lb, qp.ub), None, None)
+        solver.init(aligned(qp.H), aligned(qp.g), None, None, *(aligned(a) for a in (qp.C, qp.l, qp.u, qp.lb, qp.ub)))
+        solver.settings.initial_guess = proxqp.InitialGuess.WARM_START
+        solver.solve(aligned(np.clip(qp.u_bar.reshape(-1)[qp.active], qp.lb, qp.ub)), None, None)
         res = solver.results
-        ok = res.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+        ok = res.info.status == proxqp.QPSolverOutput.PROXQP_SOLVED
         u = np.zeros(qp.u_bar.size)
         u[qp.active] = np.array(res.x)
         return u, bool(ok), int(res.info.iter)

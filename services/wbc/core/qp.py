@@ -22,9 +22,10 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-import proxsuite
 import scipy.sparse as sp
 
+from services.common.aligned import aligned
+from services.common.proxqp import proxqp
 from services.common.solution import Solution
 
 __all__ = [
@@ -163,21 +164,26 @@ def build_wbc_qp(
     return WBCProblem(H=H, g=g, A=A, b=b, C=C, l=l, u=u, lb=lb, ub=ub, contact=contact, n_contacts=nc)
 
 
+def _aligned_data(p: WBCProblem) -> tuple[FloatArray, ...]:
+    """The QP's arrays on 64-byte boundaries: proxsuite's answer then depends on the data alone."""
+    return tuple(aligned(a) for a in (p.H, p.g, p.A, p.b, p.C, p.l, p.u, p.lb, p.ub))
+
+
 class ProxsuiteWBCSolver:
     """proxsuite dense QP, one solver object per contact pattern, warm-started from its last result."""
 
     def __init__(self, eps_abs: float = 1e-6, max_iter: int = 200):
         self.eps_abs = eps_abs
         self.max_iter = max_iter
-        self._solvers: dict[tuple[bool, ...], Any] = {}  # proxsuite.proxqp.dense.QP (untyped)
+        self._solvers: dict[tuple[bool, ...], Any] = {}  # proxqp.dense.QP (untyped)
 
     def _fresh(self, p: WBCProblem) -> Any:
-        qp = proxsuite.proxqp.dense.QP(p.n, p.A.shape[0], p.C.shape[0], True)
+        qp = proxqp.dense.QP(p.n, p.A.shape[0], p.C.shape[0], True)
         qp.settings.eps_abs = self.eps_abs
         qp.settings.eps_rel = 0.0
         qp.settings.max_iter = self.max_iter
         qp.settings.verbose = False
-        qp.init(p.H, p.g, p.A, p.b, p.C, p.l, p.u, p.lb, p.ub)
+        qp.init(*_aligned_data(p))
         self._solvers[p.contact] = qp
         return qp
 
@@ -189,8 +195,8 @@ class ProxsuiteWBCSolver:
         if not warm:
             qp = self._fresh(p)
         else:
-            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
-            qp.update(p.H, p.g, p.A, p.b, p.C, p.l, p.u, p.lb, p.ub)
+            qp.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            qp.update(*_aligned_data(p))
         qp.solve()
         ok, x, iters = self._read(qp)
         if not ok and warm:  # a stale warm start can stall: retry once cold
@@ -212,7 +218,7 @@ class ProxsuiteWBCSolver:
     def _read(qp: Any) -> tuple[bool, FloatArray, int]:
         r = qp.results
         x = np.array(r.x)
-        ok = r.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED and bool(np.all(np.isfinite(x)))
+        ok = r.info.status == proxqp.QPSolverOutput.PROXQP_SOLVED and bool(np.all(np.isfinite(x)))
         return bool(ok), x, int(r.info.iter)
 
 
