@@ -11,10 +11,11 @@ Tested once (tests/common/test_geometry.py) against finite differences and round
 from __future__ import annotations
 
 import math
-from typing import Any
+from collections.abc import Sequence
+from typing import Any, cast, overload
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "wrap_angle",
@@ -38,6 +39,12 @@ __all__ = [
 ]
 
 
+@overload
+def wrap_angle(a: float) -> float: ...
+@overload
+def wrap_angle(a: NDArray[np.float64]) -> NDArray[np.float64]: ...
+@overload
+def wrap_angle(a: Any) -> Any: ...
 def wrap_angle(a: Any) -> Any:
     """Angle wrapped to [-pi, pi) [rad]: a float for a number, an array for an array."""
     if isinstance(a, (float, int)):
@@ -45,7 +52,7 @@ def wrap_angle(a: Any) -> Any:
     return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
 
 
-def quat_to_matrix(q: ArrayLike) -> np.ndarray:
+def quat_to_matrix(q: ArrayLike) -> NDArray[np.float64]:
     """Rotation matrix of a unit quaternion (w, x, y, z); the quaternion is normalised first."""
     w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
     return np.array(
@@ -57,7 +64,7 @@ def quat_to_matrix(q: ArrayLike) -> np.ndarray:
     )
 
 
-def matrix_to_quat(R: np.ndarray) -> np.ndarray:
+def matrix_to_quat(R: NDArray[np.float64]) -> NDArray[np.float64]:
     """Unit quaternion (w, x, y, z) of a rotation matrix, w >= 0."""
     t = np.trace(R)
     if t > 0:
@@ -72,11 +79,11 @@ def matrix_to_quat(R: np.ndarray) -> np.ndarray:
         q[1 + i] = 0.25 * s
         q[1 + j] = (R[j, i] + R[i, j]) / s
         q[1 + k] = (R[k, i] + R[i, k]) / s
-    q = np.array(q)
-    return q if q[0] >= 0 else -q
+    out = np.array(q)
+    return out if out[0] >= 0 else -out
 
 
-def quats_to_matrices(q: np.ndarray) -> np.ndarray:
+def quats_to_matrices(q: NDArray[np.float64]) -> NDArray[np.float64]:
     """(n, 4) quaternions (w, x, y, z) -> (n, 3, 3) rotation matrices; each is normalised first."""
     q = q / np.linalg.norm(q, axis=1, keepdims=True)
     w, x, y, z = q.T
@@ -93,7 +100,7 @@ def quats_to_matrices(q: np.ndarray) -> np.ndarray:
     return r
 
 
-def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def quat_multiply(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
     """Hamilton product a b of (w, x, y, z) quaternions (rotate by b, then by a)."""
     w1, x1, y1, z1 = a
     w2, x2, y2, z2 = b
@@ -107,7 +114,7 @@ def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
-def quat_from_rotvec(rv: ArrayLike) -> np.ndarray:
+def quat_from_rotvec(rv: ArrayLike) -> NDArray[np.float64]:
     """Unit quaternion of the rotation vector ``rv`` (axis times angle [rad])."""
     x, y, z = (float(v) for v in np.asarray(rv, dtype=float).reshape(3))
     a = math.sqrt(x * x + y * y + z * z)
@@ -118,37 +125,37 @@ def quat_from_rotvec(rv: ArrayLike) -> np.ndarray:
     return np.array([math.cos(a / 2), s * x, s * y, s * z])
 
 
-def yaw_quat(yaw: float) -> np.ndarray:
+def yaw_quat(yaw: float) -> NDArray[np.float64]:
     """Quaternion of a rotation by ``yaw`` [rad] about the world z axis."""
     return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
 
 
 def yaw_of_quat(q: ArrayLike) -> float:
     """Heading [rad] of a unit quaternion: the yaw of its ZYX Euler angles."""
-    w, x, y, z = q  # type: ignore[misc]
+    w, x, y, z = cast("Sequence[float]", q)
     return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
 def roll_pitch_of_quat(q: ArrayLike) -> tuple[float, float]:
     """Roll and pitch [rad] of a unit quaternion (ZYX Euler angles)."""
-    w, x, y, z = q  # type: ignore[misc]
+    w, x, y, z = cast("Sequence[float]", q)
     roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
     pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
     return roll, pitch
 
 
-def quat_to_rpy(q: ArrayLike) -> np.ndarray:
+def quat_to_rpy(q: ArrayLike) -> NDArray[np.float64]:
     """(w, x, y, z) -> ZYX roll, pitch, yaw [rad] as an array (vectorisable over numpy scalars)."""
-    w, x, y, z = q  # type: ignore[misc]
+    w, x, y, z = cast("Sequence[Any]", q)
     roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
     pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
     yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     return np.array([roll, pitch, yaw])
 
 
-def rpy_to_matrix(rpy: ArrayLike) -> np.ndarray:
+def rpy_to_matrix(rpy: ArrayLike) -> NDArray[np.float64]:
     """R = Rz(yaw) Ry(pitch) Rx(roll), world <- body."""
-    r, p, y = rpy  # type: ignore[misc]
+    r, p, y = cast("Sequence[Any]", rpy)
     cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
     return np.array(
         [
@@ -159,7 +166,7 @@ def rpy_to_matrix(rpy: ArrayLike) -> np.ndarray:
     )
 
 
-def matrix_from_xyz_quat(p, q) -> np.ndarray:
+def matrix_from_xyz_quat(p: ArrayLike, q: ArrayLike) -> NDArray[np.float64]:
     """4x4 transform from a translation [m] and a quaternion (w, x, y, z)."""
     T = np.eye(4)
     T[:3, :3] = quat_to_matrix(q)
@@ -167,23 +174,23 @@ def matrix_from_xyz_quat(p, q) -> np.ndarray:
     return T
 
 
-def pose_to_matrix(pose7) -> np.ndarray:
+def pose_to_matrix(pose7: ArrayLike) -> NDArray[np.float64]:
     """4x4 transform from ``x y z qw qx qy qz`` (the LidarScan.sensor_in_base layout)."""
-    pose7 = np.asarray(pose7, dtype=float).reshape(7)
-    return matrix_from_xyz_quat(pose7[:3], pose7[3:])
+    pose = np.asarray(pose7, dtype=float).reshape(7)
+    return matrix_from_xyz_quat(pose[:3], pose[3:])
 
 
-def yaw_of_matrix(R: np.ndarray) -> float:
+def yaw_of_matrix(R: NDArray[np.float64]) -> float:
     """Heading of a rotation matrix: the angle of its x axis in the world xy plane [rad]."""
     return math.atan2(R[1, 0], R[0, 0])
 
 
-def planar_from_matrix(T: np.ndarray) -> tuple[float, float, float]:
+def planar_from_matrix(T: NDArray[np.float64]) -> tuple[float, float, float]:
     """(x [m], y [m], yaw [rad]) of a 4x4 transform."""
     return float(T[0, 3]), float(T[1, 3]), yaw_of_matrix(T[:3, :3])
 
 
-def matrix_from_planar(x: float, y: float, yaw: float, z: float = 0.0) -> np.ndarray:
+def matrix_from_planar(x: float, y: float, yaw: float, z: float = 0.0) -> NDArray[np.float64]:
     """4x4 transform of a planar pose at height z [m]."""
     c, s = math.cos(yaw), math.sin(yaw)
     T = np.eye(4)
@@ -192,13 +199,15 @@ def matrix_from_planar(x: float, y: float, yaw: float, z: float = 0.0) -> np.nda
     return T
 
 
-def twist_from_velocities(R_wb: np.ndarray, lin_vel_world, ang_vel_base) -> np.ndarray:
+def twist_from_velocities(
+    R_wb: NDArray[np.float64], lin_vel_world: ArrayLike, ang_vel_base: ArrayLike
+) -> NDArray[np.float64]:
     """Body twist (v_body [m/s], omega_body [rad/s]) as a 6-vector from BaseState velocities."""
     v_b = R_wb.T @ np.asarray(lin_vel_world, dtype=float)
     return np.concatenate([v_b, np.asarray(ang_vel_base, dtype=float)])
 
 
-def se3_exp_points(xi: np.ndarray, dt: np.ndarray, points: np.ndarray) -> np.ndarray:
+def se3_exp_points(xi: NDArray[np.float64], dt: ArrayLike, points: ArrayLike) -> NDArray[np.float64]:
     """Apply exp(dt_i * xi^) to each point p_i (constant body twist xi, per-point time dt_i [s]).
 
     ``xi`` = (v, omega) in the body frame; exact SE(3) exponential (Rodrigues + V matrix),
@@ -206,8 +215,8 @@ def se3_exp_points(xi: np.ndarray, dt: np.ndarray, points: np.ndarray) -> np.nda
     """
     v = xi[:3]
     w = xi[3:]
-    dt = np.asarray(dt, dtype=float).reshape(-1, 1)
-    phi = dt * w  # (N, 3) rotation vectors
+    dts = np.asarray(dt, dtype=float).reshape(-1, 1)
+    phi = dts * w  # (N, 3) rotation vectors
     th = np.linalg.norm(phi, axis=1, keepdims=True)
     small = th < 1e-9
     ths = np.where(small, 1.0, th)
@@ -219,7 +228,7 @@ def se3_exp_points(xi: np.ndarray, dt: np.ndarray, points: np.ndarray) -> np.nda
     kdp = np.sum(k * p, axis=1, keepdims=True)
     Rp = np.where(small, p + np.cross(phi, p), p * cos_t + kxp * sin_t + k * kdp * (1 - cos_t))
     # V (dt v): V = I + (1 - cos)/th^2 [phi]x + (th - sin)/th^3 [phi]x^2
-    u = dt * v
+    u = dts * v
     a = np.where(small, 0.5, (1 - cos_t) / ths**2)
     b = np.where(small, 1.0 / 6.0, (th - sin_t) / ths**3)
     pxu = np.cross(phi, u)

@@ -10,16 +10,23 @@ from __future__ import annotations
 
 import math
 import random
+import sys
+from collections.abc import Collection
+from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from shared_msgs.errors import TandemError
 
-try:  # Python >= 3.11
+if sys.version_info >= (3, 11):
     import tomllib
-except ModuleNotFoundError:  # pragma: no cover
-    import tomli as tomllib  # type: ignore[no-redef]
+else:  # pragma: no cover
+    import tomli as tomllib
+
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
 
 __all__ = [
     "Obstacle",
@@ -115,7 +122,7 @@ class Scenario:
     run: RunCfg = field(default_factory=RunCfg)
     source: str = ""  # path it was read from, if any
 
-    def obstacles_array(self):
+    def obstacles_array(self) -> NDArray[np.float64]:
         """Obstacles as an (n, 3) float array of (x, y, r)."""
         import numpy as np
 
@@ -141,7 +148,24 @@ def _vec(value: Any, key: str, n: int) -> tuple[float, ...]:
     return tuple(_num(v, f"{key}[{i}]") for i, v in enumerate(value))
 
 
-def _table(raw: dict, key: str, allowed: set[str], required: set[str] = frozenset()) -> dict:
+def _vec2(value: Any, key: str) -> tuple[float, float]:
+    a, b = _vec(value, key, 2)
+    return a, b
+
+
+def _vec3(value: Any, key: str) -> tuple[float, float, float]:
+    a, b, c = _vec(value, key, 3)
+    return a, b, c
+
+
+def _vec4(value: Any, key: str) -> tuple[float, float, float, float]:
+    a, b, c, d = _vec(value, key, 4)
+    return a, b, c, d
+
+
+def _table(
+    raw: dict[str, Any], key: str, allowed: AbstractSet[str], required: Collection[str] = frozenset()
+) -> dict[str, Any]:
     sub = raw.get(key, {})
     if not isinstance(sub, dict):
         raise ScenarioError(f"{key}: expected a table, got {sub!r}")
@@ -154,7 +178,7 @@ def _table(raw: dict, key: str, allowed: set[str], required: set[str] = frozense
     return sub
 
 
-def parse_scenario(raw: dict, source: str = "") -> Scenario:
+def parse_scenario(raw: dict[str, Any], source: str = "") -> Scenario:
     """Build a validated :class:`Scenario` from a parsed TOML mapping."""
     top = {"name", "world", "robot", "goal", "operator", "planner", "run"}
     unknown = set(raw) - top
@@ -168,7 +192,7 @@ def parse_scenario(raw: dict, source: str = "") -> Scenario:
         raise ScenarioError(f"name: expected a non-empty string, got {name!r}")
 
     w = _table(raw, "world", {"size", "walls", "obstacles", "obstacle_height", "wall_height"}, {"obstacles"})
-    size = _vec(w.get("size", list(WorldCfg.size)), "world.size", 2)
+    size = _vec2(w.get("size", list(WorldCfg.size)), "world.size")
     if min(size) <= 0:
         raise ScenarioError(f"world.size: both sides must be positive, got {list(size)}")
     walls = w.get("walls", True)
@@ -192,11 +216,11 @@ def parse_scenario(raw: dict, source: str = "") -> Scenario:
     world = WorldCfg(size=size, walls=walls, obstacles=tuple(obstacles), obstacle_height=oh, wall_height=wh)
 
     rb = _table(raw, "robot", {"start"}, {"start"})
-    start = _vec(rb["start"], "robot.start", 3)
+    start = _vec3(rb["start"], "robot.start")
     _check_free(start, world, "robot.start")
 
     gl = _table(raw, "goal", {"pose", "tolerance"}, {"pose"})
-    pose = _vec(gl["pose"], "goal.pose", 3)
+    pose = _vec3(gl["pose"], "goal.pose")
     _check_free(pose, world, "goal.pose")
     tol = _num(gl.get("tolerance", 0.25), "goal.tolerance")
     if tol <= 0:
@@ -206,7 +230,7 @@ def parse_scenario(raw: dict, source: str = "") -> Scenario:
     model = op.get("model", "boltzmann")
     if model not in OPERATOR_MODELS:
         raise ScenarioError(f"operator.model: {model!r} is not one of {', '.join(OPERATOR_MODELS)}")
-    theta = _vec(op.get("theta", list(OperatorCfg.theta)), "operator.theta", 4)
+    theta = _vec4(op.get("theta", list(OperatorCfg.theta)), "operator.theta")
     _check_theta(theta, "operator.theta")
     beta = _num(op.get("beta", 100.0), "operator.beta")
     if beta <= 0:
@@ -223,7 +247,7 @@ def parse_scenario(raw: dict, source: str = "") -> Scenario:
     lam = _num(pl.get("lambda", 0.35), "planner.lambda")
     if not 0.0 <= lam <= 1.0:
         raise ScenarioError(f"planner.lambda: must lie in [0, 1], got {lam}")
-    theta0 = _vec(pl.get("theta0", list(PlannerScenarioCfg.theta0)), "planner.theta0", 4)
+    theta0 = _vec4(pl.get("theta0", list(PlannerScenarioCfg.theta0)), "planner.theta0")
     _check_theta(theta0, "planner.theta0")
     wgt = _num(pl.get("w", 1e3), "planner.w")
     d_th = _num(pl.get("d_th", 0.5), "planner.d_th")
