@@ -48,7 +48,8 @@ class PerceptionNodeCfg:
     def core_config(self) -> PerceptionConfig:
         od = self.odometry
         if self.scenario:
-            od.start = tuple(float(v) for v in load_scenario(self.scenario).robot.start)
+            x, y, yaw = load_scenario(self.scenario).robot.start
+            od.start = (float(x), float(y), float(yaw))
         return PerceptionConfig(odometry=od, detection=self.detection, map=self.map)
 
 

@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import NDArray
 
 from services.common.geometry import matrix_from_planar, matrix_to_quat, wrap_angle
 
@@ -56,7 +57,7 @@ class LabScene:
     size: tuple[float, float] = (8.1, 5.4)
     walls: bool = True
     wall_height: float = 2.0
-    cylinders: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (n, 3) x y r [m]
+    cylinders: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))  # (n, 3) x y r [m]
     cylinder_height: float = 1.0
 
     @classmethod
@@ -76,7 +77,7 @@ class L1Pattern:
     el_max_deg: float = 55.0
     seed: int = 0
 
-    def directions(self, frame: int) -> tuple[np.ndarray, np.ndarray]:
+    def directions(self, frame: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Unit directions (N, 3) and time offsets (N,) [s] of frame number ``frame``.
 
         Directions are a fresh uniform draw (in solid angle) per frame: a low-discrepancy
@@ -90,11 +91,11 @@ class L1Pattern:
         sz = rng.uniform(s_lo, s_hi, n)
         cz = np.sqrt(1 - sz**2)
         d = np.stack([cz * np.cos(az), cz * np.sin(az), sz], axis=1)
-        t = np.arange(n) * (self.period / n)
+        t = np.arange(n, dtype=np.float64) * (self.period / n)
         return d, t
 
 
-def cast_rays(scene: LabScene, origins: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+def cast_rays(scene: LabScene, origins: NDArray[np.float64], dirs: NDArray[np.float64]) -> NDArray[np.float64]:
     """Ranges [m] of rays against floor, walls and cylinders; inf where nothing is hit."""
     n = len(dirs)
     best = np.full(n, np.inf)
@@ -127,12 +128,12 @@ def cast_rays(scene: LabScene, origins: np.ndarray, dirs: np.ndarray) -> np.ndar
 class Trajectory:
     """A planar base trajectory sampled at dt; base height constant."""
 
-    t: np.ndarray
-    x: np.ndarray
-    y: np.ndarray
-    yaw: np.ndarray
-    v: np.ndarray
-    w: np.ndarray
+    t: NDArray[np.float64]
+    x: NDArray[np.float64]
+    y: NDArray[np.float64]
+    yaw: NDArray[np.float64]
+    v: NDArray[np.float64]
+    w: NDArray[np.float64]
     height: float = 0.30
 
     def state(self, tq):
@@ -209,13 +210,13 @@ def waypoint_follower(
 
 @dataclass
 class SyntheticFrame:
-    points: np.ndarray  # (N, 3) float32, sensor frame at each point's time
-    time_offsets: np.ndarray  # (N,) float32 [s]
-    sensor_in_base: np.ndarray  # (7,)
+    points: NDArray[np.float32]  # (N, 3) sensor frame at each point's time [m]
+    time_offsets: NDArray[np.float32]  # (N,) [s]
+    sensor_in_base: NDArray[np.float64]  # (7,)
     t_start: float  # [s]
     period: float  # [s]
     prior: BasePrior  # exact base state at the frame end
-    truth: np.ndarray  # 4x4 true base pose at the frame end
+    truth: NDArray[np.float64]  # 4x4 true base pose at the frame end
 
 
 def simulate_frame(

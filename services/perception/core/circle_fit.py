@@ -5,19 +5,20 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from numpy.typing import NDArray
 
 __all__ = ["CircleFit", "fit_circle", "kasa_fit"]
 
 
 class CircleFit(NamedTuple):
-    centre: np.ndarray  # (2,) [m]
+    centre: NDArray[np.float64]  # (2,) [m]
     radius: float  # [m]
     rms: float  # RMS of |p - c| - r [m]
     iterations: int
     ok: bool  # converged to a finite circle
 
 
-def kasa_fit(p: np.ndarray) -> tuple[np.ndarray, float] | None:
+def kasa_fit(p: NDArray[np.float64]) -> tuple[NDArray[np.float64], float] | None:
     """Algebraic (Kasa) fit: least squares of x^2 + y^2 + D x + E y + F = 0; None if degenerate."""
     A = np.column_stack([p[:, 0], p[:, 1], np.ones(len(p))])
     b = -(p[:, 0] ** 2 + p[:, 1] ** 2)
@@ -33,12 +34,12 @@ def kasa_fit(p: np.ndarray) -> tuple[np.ndarray, float] | None:
 
 
 def fit_circle(
-    points: np.ndarray,
-    viewpoint: np.ndarray | None = None,
+    points: NDArray[np.float64],
+    viewpoint: NDArray[np.float64] | None = None,
     radius_prior: float = 0.15,
     prior_weight: float = 1.0,
     iterations: int = 20,
-    init: tuple[np.ndarray, float] | None = None,
+    init: tuple[NDArray[np.float64], float] | None = None,
 ) -> CircleFit:
     """Geometric circle fit with a weak radius prior (Gauss-Newton on (cx, cy, r)).
 
@@ -67,7 +68,8 @@ def fit_circle(
     n = float(len(p))
     w = float(prior_weight)
     it = 0
-    for it in range(1, iterations + 1):
+    while it < iterations:
+        it += 1
         dx, dy = px - cx, py - cy
         rho = np.sqrt(np.maximum(dx * dx + dy * dy, 1e-18))
         a, b = -dx / rho, -dy / rho  # d rho / d (cx, cy)

@@ -9,6 +9,7 @@ see docs/perception.md.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
+from typing import Any
 
 from shared_msgs.errors import TandemError
 
@@ -19,7 +20,7 @@ class ConfigError(TandemError, ValueError):
     """A perception config value is out of range; the message names the field."""
 
 
-def _positive(obj, *names: str) -> None:
+def _positive(obj: object, *names: str) -> None:
     for n in names:
         v = getattr(obj, n)
         if not v > 0:
@@ -91,7 +92,9 @@ class OdometryCfg:
         if not 0.0 <= self.min_range < self.max_range:
             raise ConfigError(f"OdometryCfg.min_range: must lie in [0, max_range), got {self.min_range!r}")
         if self.max_num_threads < 0:
-            raise ConfigError("OdometryCfg.max_num_threads: must be >= 0 (0 = all cores)")
+            raise ConfigError(
+                f"OdometryCfg.max_num_threads: must be >= 0 (0 = all cores), got {self.max_num_threads!r}"
+            )
         if len(self.start) != 3:
             raise ConfigError(f"OdometryCfg.start: expected (x, y, yaw), got {self.start!r}")
 
@@ -151,9 +154,14 @@ class DetectionCfg:
             "wall_iterations",
         )
         if not self.band_min < self.band_max <= self.wall_band_max:
-            raise ConfigError("DetectionCfg.band_min < band_max <= wall_band_max is required")
+            raise ConfigError(
+                "DetectionCfg.band_min < band_max <= wall_band_max is required, got "
+                f"{self.band_min!r}, {self.band_max!r}, {self.wall_band_max!r}"
+            )
         if not self.min_radius < self.max_radius:
-            raise ConfigError("DetectionCfg.min_radius must be < max_radius")
+            raise ConfigError(
+                f"DetectionCfg.min_radius: must be < max_radius ({self.max_radius!r}), got {self.min_radius!r}"
+            )
 
 
 @dataclass
@@ -198,7 +206,7 @@ class PerceptionConfig:
     detection: DetectionCfg = field(default_factory=DetectionCfg)
     map: MapCfg = field(default_factory=MapCfg)
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, dict[str, Any]]:
         return {
             f.name: {g.name: getattr(getattr(self, f.name), g.name) for g in fields(getattr(self, f.name))}
             for f in fields(self)

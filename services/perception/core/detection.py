@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import open3d as o3d
+from numpy.typing import NDArray
 
 from .circle_fit import fit_circle
 from .config import DetectionCfg
@@ -22,22 +23,22 @@ __all__ = ["CircleDetection", "FrameDetections", "remove_ground", "band_points",
 
 @dataclass
 class CircleDetection:
-    centre: np.ndarray  # (2,) odometry frame [m]
+    centre: NDArray[np.float64]  # (2,) odometry frame [m]
     radius: float  # [m]
     rms: float  # [m]
-    points: np.ndarray  # (M, 2) the cluster [m]
+    points: NDArray[np.float64]  # (M, 2) the cluster [m]
 
 
 @dataclass
 class FrameDetections:
     circles: list[CircleDetection] = field(default_factory=list)
-    walls: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))  # segments found this frame
-    band_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # obstacle band, 2D
+    walls: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 4)))  # segments found this frame
+    band_points: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))  # obstacle band, 2D
     ground_found: bool = False
-    rejected: dict = field(default_factory=dict)  # reason -> count (clusters not made cylinders)
+    rejected: dict[str, int] = field(default_factory=dict)  # reason -> count (clusters not made cylinders)
 
 
-def remove_ground(points: np.ndarray, cfg: DetectionCfg) -> tuple[np.ndarray, bool]:
+def remove_ground(points: NDArray[np.float64], cfg: DetectionCfg) -> tuple[NDArray[np.float64], bool]:
     """Height of each point above the fitted floor plane [m], and whether a plane was found.
 
     The plane is fitted by open3d's RANSAC (``segment_plane``) to the points lower than
@@ -58,12 +59,12 @@ def remove_ground(points: np.ndarray, cfg: DetectionCfg) -> tuple[np.ndarray, bo
     return (points @ np.array([a, b, c]) + d) * s, True
 
 
-def _voxel(points: np.ndarray, size: float) -> np.ndarray:
+def _voxel(points: NDArray[np.float64], size: float) -> NDArray[np.float64]:
     pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
     return np.asarray(pc.voxel_down_sample(size).points)
 
 
-def band_points(points: np.ndarray, cfg: DetectionCfg) -> tuple[np.ndarray, bool]:
+def band_points(points: NDArray[np.float64], cfg: DetectionCfg) -> tuple[NDArray[np.float64], bool]:
     """Ground removed, height band kept: (M, 3) of (x, y, height above the floor), ground found."""
     if len(points) == 0:
         return np.zeros((0, 3)), False
@@ -73,10 +74,10 @@ def band_points(points: np.ndarray, cfg: DetectionCfg) -> tuple[np.ndarray, bool
 
 
 def detect_obstacles(
-    points: np.ndarray,
-    sensor_xy: np.ndarray,
+    points: NDArray[np.float64],
+    sensor_xy: NDArray[np.float64],
     cfg: DetectionCfg,
-    known_walls: np.ndarray | None = None,
+    known_walls: NDArray[np.float64] | None = None,
     rng: np.random.Generator | None = None,
 ) -> FrameDetections:
     """Cylinders and wall segments in one deskewed frame given in the odometry frame (N, 3)."""
@@ -87,11 +88,11 @@ def detect_obstacles(
 
 
 def detect_in_band(
-    pts: np.ndarray,
-    current: np.ndarray,
-    sensor_xy: np.ndarray,
+    pts: NDArray[np.float64],
+    current: NDArray[np.bool_],
+    sensor_xy: NDArray[np.float64],
     cfg: DetectionCfg,
-    known_walls: np.ndarray | None = None,
+    known_walls: NDArray[np.float64] | None = None,
     rng: np.random.Generator | None = None,
 ) -> FrameDetections:
     """Walls and cylinders in band points (M, 3) of (x, y, height), e.g. several frames'.

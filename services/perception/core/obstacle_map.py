@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .circle_fit import fit_circle
 from .config import DetectionCfg, MapCfg
@@ -25,10 +26,10 @@ __all__ = ["Track", "ObstacleMap"]
 @dataclass
 class Track:
     id: int
-    centre: np.ndarray  # (2,) [m]
+    centre: NDArray[np.float64]  # (2,) [m]
     radius: float  # [m]
     confidence: float  # [0, 1]
-    points: np.ndarray  # (M, 2) accumulated [m]
+    points: NDArray[np.float64]  # (M, 2) accumulated [m]
     hits: int
     first_frame: int
     last_frame: int
@@ -63,7 +64,7 @@ class ObstacleMap:
         self._next_id += 1
         self.stats["created"] += 1
 
-    def _see_through(self, t: Track, sensor_xy: np.ndarray, band: np.ndarray) -> int:
+    def _see_through(self, t: Track, sensor_xy: NDArray[np.float64], band: NDArray[np.float64]) -> int:
         """Rays that cross the inner disc (0.7 r) of a track and return beyond it."""
         if len(band) == 0:
             return 0
@@ -80,21 +81,25 @@ class ObstacleMap:
 
     # -- the update --------------------------------------------------------------------
     def update(
-        self, circles: list[CircleDetection], walls: np.ndarray, sensor_xy: np.ndarray, band_points: np.ndarray
+        self,
+        circles: list[CircleDetection],
+        walls: NDArray[np.float64],
+        sensor_xy: NDArray[np.float64],
+        band_points: NDArray[np.float64],
     ) -> None:
         """Fold one frame's detections (odometry frame) into the map."""
         c = self.cfg
         self.frame += 1
         self.walls.add(walls)
-        hit = set()
-        pairs = []
+        hit: set[int] = set()
+        pairs: list[tuple[float, int, int]] = []
         for i, d in enumerate(circles):
             for j, t in enumerate(self.tracks):
                 dist = float(np.linalg.norm(d.centre - t.centre))
                 if dist <= c.gate:
                     pairs.append((dist, i, j))
-        used_d = set()
-        for dist, i, j in sorted(pairs):
+        used_d: set[int] = set()
+        for _dist, i, j in sorted(pairs):
             if i in used_d or j in hit or len(circles[i].points) == 0:
                 continue
             used_d.add(i)
@@ -141,7 +146,7 @@ class ObstacleMap:
                 if merged:
                     break
 
-    def _behind_wall(self, t: Track, sensor_xy: np.ndarray, segs: np.ndarray) -> bool:
+    def _behind_wall(self, t: Track, sensor_xy: NDArray[np.float64], segs: NDArray[np.float64]) -> bool:
         """The track's centre lies on the far side of a known wall (line extended 0.5 m) from
         the sensor, or within radius + clearance of its line."""
         a, b = segs[:, :2], segs[:, 2:]
@@ -159,10 +164,10 @@ class ObstacleMap:
         hit = within & ((s_sensor * s_track < 0) | (np.abs(s_track) < t.radius + self.det.wall_clearance))
         return bool(hit.any())
 
-    def _drop(self, sensor_xy: np.ndarray) -> None:
+    def _drop(self, sensor_xy: NDArray[np.float64]) -> None:
         c = self.cfg
         segs = self.walls.segments()
-        keep = []
+        keep: list[Track] = []
         for t in self.tracks:
             if t.confidence < c.drop_confidence or self.frame - t.last_frame > c.forget_after_frames:
                 self.stats["forgotten"] += 1

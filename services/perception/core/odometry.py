@@ -20,6 +20,7 @@ from kiss_icp.mapping import get_voxel_hash_map
 from kiss_icp.registration import get_registration
 from kiss_icp.threshold import get_threshold_estimator
 from kiss_icp.voxelization import voxel_down_sample
+from numpy.typing import NDArray
 
 from services.common.geometry import (
     matrix_from_planar,
@@ -39,15 +40,15 @@ __all__ = ["BasePrior", "OdometryEstimate", "LidarOdometry", "kiss_config"]
 class BasePrior:
     """The robot's own base estimate (BaseState) at the frame's reference time."""
 
-    position: np.ndarray  # (3,) world [m]
-    quat: np.ndarray  # (4,) (w, x, y, z), world <- base
-    lin_vel: np.ndarray  # (3,) world [m/s]
-    ang_vel: np.ndarray  # (3,) base frame [rad/s]
+    position: NDArray[np.float64]  # (3,) world [m]
+    quat: NDArray[np.float64]  # (4,) (w, x, y, z), world <- base
+    lin_vel: NDArray[np.float64]  # (3,) world [m/s]
+    ang_vel: NDArray[np.float64]  # (3,) base frame [rad/s]
 
-    def matrix(self) -> np.ndarray:
+    def matrix(self) -> NDArray[np.float64]:
         return matrix_from_xyz_quat(self.position, self.quat)
 
-    def twist(self) -> np.ndarray:
+    def twist(self) -> NDArray[np.float64]:
         """Body twist (v_b, omega_b) [m/s, rad/s]."""
         return twist_from_velocities(self.matrix()[:3, :3], self.lin_vel, self.ang_vel)
 
@@ -60,11 +61,11 @@ class BasePrior:
 class OdometryEstimate:
     """One frame's odometry output."""
 
-    pose: np.ndarray  # 4x4 base in the odometry frame
+    pose: NDArray[np.float64]  # 4x4 base in the odometry frame
     x: float  # [m]
     y: float  # [m]
     yaw: float  # [rad]
-    covariance: np.ndarray  # (3, 3) of (x, y, yaw) [m^2, rad^2]: the fusion's posterior
+    covariance: NDArray[np.float64]  # (3, 3) of (x, y, yaw) [m^2, rad^2]: the fusion's posterior
     degraded: bool  # True: not registered; the pose is the base_state (or constant-velocity) prediction
     reason: str  # "" | "bootstrap" | "standing" | "bad_scan:<reason>" | "icp_rejected" | "no_lidar"
     guess: str  # "base_state" | "constant_velocity" | "start"
@@ -88,7 +89,7 @@ def kiss_config(cfg: OdometryCfg) -> KISSConfig:
     return k
 
 
-def _relative_rotation_angle(T: np.ndarray) -> float:
+def _relative_rotation_angle(T: NDArray[np.float64]) -> float:
     c = (np.trace(T[:3, :3]) - 1.0) / 2.0
     return math.acos(max(-1.0, min(1.0, c)))
 
@@ -102,18 +103,16 @@ class LidarOdometry:
         self.registration = get_registration(k)
         self.local_map = get_voxel_hash_map(k)
         self.threshold = get_threshold_estimator(k)
-        self.pose: np.ndarray | None = None  # last estimate (odom <- base)
+        self.pose: NDArray[np.float64] | None = None  # last estimate (odom <- base)
         self.last_delta = np.eye(4)  # last frame-to-frame motion (base frame)
-        self._prior_prev: np.ndarray | None = None  # base_state matrix at the last frame
+        self._prior_prev: NDArray[np.float64] | None = None  # base_state matrix at the last frame
         self.n_degraded_run = 0
         self.frames = 0
         self._innov_mean = np.zeros(3)
-        self._key_pose: np.ndarray | None = None
-        self._reg_prior: np.ndarray | None = (
-            None  # base_state at the last registration  # pose of the last frame added to the map
-        )
+        self._key_pose: NDArray[np.float64] | None = None  # pose of the last frame added to the map
+        self._reg_prior: NDArray[np.float64] | None = None  # base_state at the last registration
         self.P = np.diag([cfg.initial_sigma_xy**2, cfg.initial_sigma_xy**2, cfg.initial_sigma_yaw**2])
-        self._align: np.ndarray | None = None  # odom <- base_state world, planar
+        self._align: NDArray[np.float64] | None = None  # odom <- base_state world, planar
 
     def set_reference(self, prior: BasePrior) -> None:
         """Align the odometry frame: the base_state pose ``prior`` (the robot at the scenario
@@ -124,15 +123,16 @@ class LidarOdometry:
         self._align = matrix_from_planar(*self.cfg.start) @ np.linalg.inv(matrix_from_planar(x, y, yaw))
 
     # -- guesses -----------------------------------------------------------------------
-    def _start_pose(self, prior: BasePrior | None) -> np.ndarray:
+    def _start_pose(self, prior: BasePrior | None) -> NDArray[np.float64]:
         x, y, yaw = self.cfg.start
         if prior is None:
             return matrix_from_planar(x, y, yaw, self.cfg.base_height)
         if self._align is None:
             self.set_reference(prior)
+        assert self._align is not None
         return self._align @ prior.matrix()
 
-    def guess(self, prior: BasePrior | None) -> tuple[np.ndarray, str]:
+    def guess(self, prior: BasePrior | None) -> tuple[NDArray[np.float64], str]:
         """Predicted pose of this frame: last pose times the base_state motion (or the last delta)."""
         assert self.pose is not None
         if prior is not None and self._prior_prev is not None:
@@ -140,7 +140,7 @@ class LidarOdometry:
             return self.pose @ delta, "base_state"
         return self.pose @ self.last_delta, "constant_velocity"
 
-    def deskew_twist(self, prior: BasePrior | None, frame_period: float) -> np.ndarray | None:
+    def deskew_twist(self, prior: BasePrior | None, frame_period: float) -> NDArray[np.float64] | None:
         """Body twist for deskewing: base_state velocities, else the last delta over one period."""
         if not self.cfg.deskew:
             return None
@@ -164,7 +164,7 @@ class LidarOdometry:
         # base_state); its running mean inflates the process noise so ICP takes over
         self.P = self.P + q + np.diag(self._innov_mean**2)
 
-    def _fuse(self, initial: np.ndarray, icp: np.ndarray) -> np.ndarray:
+    def _fuse(self, initial: NDArray[np.float64], icp: NDArray[np.float64]) -> NDArray[np.float64]:
         """Kalman update of the planar pose: prediction ``initial`` (covariance self.P), measurement
         ``icp`` (covariance diag(sigma_xy^2, sigma_xy^2, sigma_yaw^2)). Height, roll and pitch are
         ICP's (the floor fixes them)."""
@@ -185,11 +185,19 @@ class LidarOdometry:
         T[:3, :3] = T[:3, :3] @ R_tilt
         return T
 
-    def _estimate(self, pose, degraded, reason, guess, sigma=0.0, n_source=0) -> OdometryEstimate:
+    def _estimate(
+        self,
+        pose: NDArray[np.float64],
+        degraded: bool,
+        reason: str,
+        guess: str,
+        sigma: float = 0.0,
+        n_source: int = 0,
+    ) -> OdometryEstimate:
         x, y, yaw = planar_from_matrix(pose)
         return OdometryEstimate(pose.copy(), x, y, yaw, self.P.copy(), degraded, reason, guess, sigma, n_source)
 
-    def _advance(self, new_pose: np.ndarray, prior: BasePrior | None) -> None:
+    def _advance(self, new_pose: NDArray[np.float64], prior: BasePrior | None) -> None:
         if self.pose is not None:
             self.last_delta = np.linalg.inv(self.pose) @ new_pose
         self.pose = new_pose
@@ -208,7 +216,7 @@ class LidarOdometry:
         self._advance(new, prior)
         return self._estimate(new, True, reason, g)
 
-    def _thin_floor(self, points: np.ndarray, guess: np.ndarray) -> np.ndarray:
+    def _thin_floor(self, points: NDArray[np.float64], guess: NDArray[np.float64]) -> NDArray[np.float64]:
         """Floor points thinned to one per ``ground_voxel``.
 
         The L1 looks down: ~90 % of its returns are floor within a metre of the robot.
@@ -222,7 +230,7 @@ class LidarOdometry:
         thin = voxel_down_sample(points[floor], self.cfg.ground_voxel)
         return np.vstack([points[~floor], thin])
 
-    def _is_keyframe(self, pose: np.ndarray) -> bool:
+    def _is_keyframe(self, pose: NDArray[np.float64]) -> bool:
         """Keyframes only: a standing robot adding every frame to the map would ratchet
         the L1 pattern's small registration bias into drift (we measured ~0.7 deg/3 s)."""
         if self._key_pose is None or (self.cfg.keyframe_distance <= 0 and self.cfg.keyframe_angle <= 0):

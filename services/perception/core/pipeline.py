@@ -6,6 +6,7 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .config import PerceptionConfig
 from .detection import FrameDetections, band_points, detect_in_band
@@ -20,7 +21,7 @@ __all__ = ["FrameResult", "PerceptionCore"]
 class FrameResult:
     odometry: OdometryEstimate
     obstacles: list[Track]  # published tracks (confidence >= publish_confidence)
-    walls: np.ndarray  # (K, 4) wall segments x0 y0 x1 y1, odometry frame [m]
+    walls: NDArray[np.float64]  # (K, 4) wall segments x0 y0 x1 y1, odometry frame [m]
     detections: FrameDetections | None  # this frame's raw detections (None if skipped)
     bad_input: str  # "" or the reason the scan was skipped
 
@@ -35,7 +36,7 @@ class PerceptionCore:
         self.rng = np.random.default_rng(self.cfg.detection.seed)
         self.bad_input: dict[str, int] = {}
         self.frames = 0
-        self._window: deque = deque(maxlen=self.cfg.detection.accumulate_frames)
+        self._window: deque[NDArray[np.float64]] = deque(maxlen=self.cfg.detection.accumulate_frames)
 
     def set_reference(self, prior: BasePrior) -> None:
         """The base_state at the scenario start (see :meth:`LidarOdometry.set_reference`)."""
@@ -45,7 +46,12 @@ class PerceptionCore:
         self.bad_input[reason] = self.bad_input.get(reason, 0) + 1
 
     def odometry_step(
-        self, points, time_offsets, sensor_in_base, frame_period: float, prior: BasePrior | None
+        self,
+        points: ArrayLike,
+        time_offsets: ArrayLike,
+        sensor_in_base: ArrayLike,
+        frame_period: float,
+        prior: BasePrior | None,
     ) -> tuple[OdometryEstimate, PreparedScan | None, str]:
         """Validate and register a frame; bad input is counted and skipped (degraded pose)."""
         self.frames += 1
@@ -85,7 +91,12 @@ class PerceptionCore:
         return det
 
     def process(
-        self, points, time_offsets, sensor_in_base, frame_period: float, prior: BasePrior | None = None
+        self,
+        points: ArrayLike,
+        time_offsets: ArrayLike,
+        sensor_in_base: ArrayLike,
+        frame_period: float,
+        prior: BasePrior | None = None,
     ) -> FrameResult:
         """One LiDAR frame (LidarScan arrays) and the base_state at its end -> odometry and obstacles."""
         est, scan, bad = self.odometry_step(points, time_offsets, sensor_in_base, frame_period, prior)

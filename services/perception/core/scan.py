@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from services.common.geometry import pose_to_matrix, se3_exp_points
 from shared_msgs.errors import TandemError
@@ -24,14 +25,16 @@ class BadScan(TandemError, ValueError):
 class PreparedScan:
     """A validated frame in the base frame at the time of the frame's end."""
 
-    points: np.ndarray  # (N, 3) float64, base frame at t_ref (deskewed if asked) [m]
-    times: np.ndarray  # (N,) float64, measurement time minus t_ref (<= 0) [s]
-    sensor_in_base: np.ndarray  # 4x4
+    points: NDArray[np.float64]  # (N, 3) float64, base frame at t_ref (deskewed if asked) [m]
+    times: NDArray[np.float64]  # (N,) float64, measurement time minus t_ref (<= 0) [s]
+    sensor_in_base: NDArray[np.float64]  # 4x4
     n_raw: int  # points received
     n_dropped_range: int  # points outside [min_range, max_range]
 
 
-def deskew(points: np.ndarray, times: np.ndarray, twist: np.ndarray | None) -> np.ndarray:
+def deskew(
+    points: NDArray[np.float64], times: NDArray[np.float64], twist: NDArray[np.float64] | None
+) -> NDArray[np.float64]:
     """Move every point to the base frame at the reference time t_ref.
 
     With a constant body twist xi over the frame, the base pose at t_i is
@@ -44,14 +47,14 @@ def deskew(points: np.ndarray, times: np.ndarray, twist: np.ndarray | None) -> n
 
 
 def prepare_scan(
-    points,
-    time_offsets,
-    sensor_in_base,
+    points: ArrayLike,
+    time_offsets: ArrayLike,
+    sensor_in_base: ArrayLike,
     frame_period: float,
     min_range: float,
     max_range: float,
     min_points: int,
-    twist: np.ndarray | None,
+    twist: NDArray[np.float64] | None,
 ) -> PreparedScan:
     """Validate a LidarScan's arrays and return its points in the base frame at frame end.
 

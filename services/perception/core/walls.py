@@ -6,11 +6,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 __all__ = ["extract_wall_runs", "point_segment_distance", "WallMap"]
 
 
-def point_segment_distance(p: np.ndarray, segs: np.ndarray) -> np.ndarray:
+def point_segment_distance(p: NDArray[np.float64], segs: NDArray[np.float64]) -> NDArray[np.float64]:
     """Distances (N, K) of points (N, 2) to segments (K, 4) x0 y0 x1 y1 [m]."""
     if len(segs) == 0:
         return np.full((len(p), 0), np.inf)
@@ -20,10 +21,11 @@ def point_segment_distance(p: np.ndarray, segs: np.ndarray) -> np.ndarray:
     L2 = np.maximum(np.sum(ab**2, axis=2), 1e-12)
     t = np.clip(np.sum((p[:, None] - a) * ab, axis=2) / L2, 0.0, 1.0)
     q = a + t[..., None] * ab
-    return np.linalg.norm(p[:, None] - q, axis=2)
+    dist: NDArray[np.float64] = np.linalg.norm(p[:, None] - q, axis=2)
+    return dist
 
 
-def _fit_line(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _fit_line(p: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(centroid, unit direction) by PCA."""
     m = p.mean(axis=0)
     _, _, vt = np.linalg.svd(p - m, full_matrices=False)
@@ -31,7 +33,7 @@ def _fit_line(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def extract_wall_runs(
-    p2: np.ndarray,
+    p2: NDArray[np.float64],
     inlier_distance: float,
     min_inliers: int,
     min_length: float,
@@ -39,7 +41,7 @@ def extract_wall_runs(
     max_lines: int,
     iterations: int,
     rng: np.random.Generator,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """Find long straight runs of points (walls) by sequential RANSAC on 2D points.
 
     Returns segments (K, 4) and a boolean mask of the points that belong to them. A line's
@@ -49,7 +51,7 @@ def extract_wall_runs(
     n = len(p2)
     used = np.zeros(n, dtype=bool)
     tried = np.zeros(n, dtype=bool)
-    segs: list[np.ndarray] = []
+    segs: list[NDArray[np.float64]] = []
     fails = 0
     for _ in range(max_lines):
         free = np.flatnonzero(~used & ~tried)
@@ -81,7 +83,7 @@ def extract_wall_runs(
         starts = np.concatenate([[0], breaks + 1])
         ends = np.concatenate([breaks + 1, [len(t)]])
         accepted = False
-        for s, e in zip(starts, ends):
+        for s, e in zip(starts, ends, strict=True):
             if e - s >= min_inliers and t[e - 1] - t[s] >= min_length:
                 segs.append(np.concatenate([m + t[s] * u, m + t[e - 1] * u]))
                 used[idx[s:e]] = True
@@ -93,16 +95,16 @@ def extract_wall_runs(
 
 @dataclass
 class _Wall:
-    normal: np.ndarray  # unit normal (2,)
+    normal: NDArray[np.float64]  # unit normal (2,)
     offset: float  # n . p = offset
     t0: float  # extent along the direction
     t1: float
     weight: float
 
-    def direction(self) -> np.ndarray:
+    def direction(self) -> NDArray[np.float64]:
         return np.array([self.normal[1], -self.normal[0]])
 
-    def segment(self) -> np.ndarray:
+    def segment(self) -> NDArray[np.float64]:
         u = self.direction()
         base = self.normal * self.offset
         return np.concatenate([base + self.t0 * u, base + self.t1 * u])
@@ -117,10 +119,10 @@ class WallMap:
         self.merge_gap = merge_gap
         self.walls: list[_Wall] = []
 
-    def segments(self) -> np.ndarray:
+    def segments(self) -> NDArray[np.float64]:
         return np.array([w.segment() for w in self.walls]).reshape(-1, 4)
 
-    def add(self, segs: np.ndarray) -> None:
+    def add(self, segs: NDArray[np.float64]) -> None:
         for s in segs:
             a, b = s[:2], s[2:]
             L = float(np.linalg.norm(b - a))
