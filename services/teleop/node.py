@@ -15,21 +15,25 @@ import sys
 import threading
 import time
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, BinaryIO, Literal
 
 import numpy as np
 
 from services.runtime import Node, RuntimeConfig
 from shared_msgs import Header, TeleopCommand, topics
-from shared_msgs.errors import TandemError
 
-from .core import JoystickMapping, JoystickState, KeyboardState, joystick_command, js_event, make_driver
+from .core import (
+    Driver,
+    JoystickMapping,
+    JoystickState,
+    KeyboardState,
+    TeleopError,
+    joystick_command,
+    js_event,
+    make_driver,
+)
 
 __all__ = ["TeleopConfig", "TeleopNode", "TeleopError"]
-
-
-class TeleopError(TandemError, ValueError):
-    """The operator device cannot be used."""
 
 
 @dataclass
@@ -46,16 +50,22 @@ class TeleopConfig:
     goal_hold_s: float = 1.0  # ... after the robot stayed within the goal tolerance this long [s]
 
     def validate(self) -> None:
-        if self.rate_hz <= 0 or self.decision_period_s <= 0:
-            raise TeleopError("rate_hz and decision_period_s must be positive")
+        """Raise :class:`TeleopError` naming the first bad value."""
+        for key in ("rate_hz", "decision_period_s"):
+            if not getattr(self, key) > 0:
+                raise TeleopError(f"{key}: must be positive, got {getattr(self, key)!r}")
         if self.operator not in ("joystick", "keyboard") and not self.scenario:
-            raise TeleopError(f"operator {self.operator!r} needs --scenario (goal and obstacles)")
+            raise TeleopError(
+                f"operator: {self.operator!r} needs --scenario (goal and obstacles); "
+                "joystick and keyboard run without one"
+            )
 
 
 class TeleopNode(Node):
     SERVICE = "teleop"
 
     def __init__(self, cfg: TeleopConfig, rt: RuntimeConfig):
+        cfg.validate()
         super().__init__(rt, name="teleop", rate_hz=cfg.rate_hz)
         self.cfg = cfg
         self.out = self.publisher(topics.TELEOP_COMMAND)
@@ -65,8 +75,8 @@ class TeleopNode(Node):
         self._stop_sent = False
         self.truth = self.latest(topics.SIM_TRUTH, max_age_ms=cfg.truth_max_age_ms)
         self.goal_in = self.latest(topics.MISSION_GOAL)
-        self.driver = None
-        self.goal = None
+        self.driver: Driver | None = None
+        self.goal: tuple[float, float, float] | None = None
         self.obstacles = np.zeros((0, 3))
         self._cmd = (0.0, 0.0, False, False)
         self._next_decision_ns = 0
@@ -79,7 +89,7 @@ class TeleopNode(Node):
             from services.common.scenario import load_scenario
 
             sc = load_scenario(cfg.scenario)
-            self.goal = tuple(sc.goal.pose)
+            self.goal = sc.goal.pose
             self.goal_tolerance = sc.goal.tolerance
             self.obstacles = sc.obstacles_array()
             model = sc.operator.model if cfg.operator == "sim" else cfg.operator
@@ -87,8 +97,8 @@ class TeleopNode(Node):
                 self.driver = make_driver(
                     model, sc.operator.theta, sc.operator.beta, sc.operator.seed, cfg.v_max, cfg.omega_max
                 )
-        self._js = None
-        self._kb = None
+        self._js: BinaryIO | None = None
+        self._kb: KeyboardState | None = None
         if cfg.operator == "joystick":
             if not os.path.exists(cfg.device):
                 raise TeleopError(
@@ -110,11 +120,13 @@ class TeleopNode(Node):
             print("keyboard teleop: w/s speed, a/d yaw, x zero, space e-stop, r reset", file=sys.stderr)
 
     def _read_joystick(self) -> None:
+        js = self._js
+        assert js is not None
         while not self.stopping:
-            r, _, _ = select.select([self._js], [], [], 0.2)
+            r, _, _ = select.select([js], [], [], 0.2)
             if not r:
                 continue
-            raw = self._js.read(8)
+            raw = js.read(8)
             if not raw or len(raw) != 8:
                 self.log.error("joystick %s disconnected", self.cfg.device)
                 self._cmd = (0.0, 0.0, False, True)
@@ -127,6 +139,8 @@ class TeleopNode(Node):
         import termios
         import tty
 
+        kb = self._kb
+        assert kb is not None
         fd = sys.stdin.fileno()
         old = termios.tcgetattr(fd)
         try:
@@ -134,8 +148,8 @@ class TeleopNode(Node):
             while not self.stopping:
                 r, _, _ = select.select([sys.stdin], [], [], 0.1)
                 if r:
-                    self._kb.key(sys.stdin.read(1), time.monotonic())
-                self._cmd = self._kb.command(time.monotonic())
+                    kb.key(sys.stdin.read(1), time.monotonic())
+                self._cmd = kb.command(time.monotonic())
         finally:
             termios.tcsetattr(fd, termios.TCSADRAIN, old)
 
@@ -166,10 +180,11 @@ class TeleopNode(Node):
             )
         )
 
-    def _check_goal(self, x, t_ns: int) -> None:
-        if not self.cfg.end_at_goal or self._stop_sent:
+    def _check_goal(self, x: tuple[float, float, float], t_ns: int) -> None:
+        goal = self.goal
+        if not self.cfg.end_at_goal or self._stop_sent or goal is None:
             return
-        if math.hypot(x[0] - self.goal[0], x[1] - self.goal[1]) > self.goal_tolerance:
+        if math.hypot(x[0] - goal[0], x[1] - goal[1]) > self.goal_tolerance:
             self._at_goal_since_ns = None
             return
         if self._at_goal_since_ns is None:
@@ -181,6 +196,6 @@ class TeleopNode(Node):
             self._stop_sent = True
             self.log.info("goal reached: ending the trial")
 
-    def health_detail(self) -> dict:
+    def health_detail(self) -> dict[str, Any]:
         v, w, deadman, estop = self._cmd
         return {"operator": self.cfg.operator, "v": v, "omega": w, "deadman": deadman, "estop": estop}

@@ -12,6 +12,7 @@ from services.teleop.core import (
     JoystickMapping,
     JoystickState,
     KeyboardState,
+    TeleopError,
     joystick_command,
     js_event,
     make_driver,
@@ -68,8 +69,20 @@ def test_boltzmann_driver_is_seeded():
 
 
 def test_unknown_operator_is_named():
-    with pytest.raises(ValueError, match="'drunk' is not one of"):
+    with pytest.raises(TeleopError, match="operator model: 'drunk' is not one of boltzmann, straight, car_like"):
         make_driver("drunk")
+    with pytest.raises(TeleopError, match="expected 8 bytes, got 7"):
+        js_event(b"\x00" * 7)
+
+
+def test_config_names_the_bad_value():
+    from services.teleop.node import TeleopConfig
+
+    with pytest.raises(TeleopError, match="rate_hz: must be positive, got 0.0"):
+        TeleopConfig(rate_hz=0.0, scenario="short_corridor").validate()
+    with pytest.raises(TeleopError, match="operator: 'straight' needs --scenario"):
+        TeleopConfig(operator="straight").validate()
+    TeleopConfig(operator="keyboard").validate()
 
 
 def _ev(value, typ, num, t=0):

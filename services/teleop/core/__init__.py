@@ -1,6 +1,7 @@
 """Pure teleop logic: operator models and device decoding (no I/O, no clocks)."""
 
 from .devices import JoystickMapping, JoystickState, KeyboardState, joystick_command, js_event
+from .errors import TeleopError
 from .operators import (
     OPERATORS,
     AdversarialDriver,
@@ -13,6 +14,7 @@ from .operators import (
 )
 
 __all__ = [
+    "TeleopError",
     "JoystickMapping",
     "JoystickState",
     "KeyboardState",

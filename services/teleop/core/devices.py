@@ -12,6 +12,8 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass, field
 
+from .errors import TeleopError
+
 __all__ = ["js_event", "JoystickMapping", "JoystickState", "joystick_command", "KeyboardState", "JS_EVENT_SIZE"]
 
 JS_EVENT_SIZE = 8
@@ -21,7 +23,7 @@ JS_BUTTON, JS_AXIS, JS_INIT = 0x01, 0x02, 0x80
 def js_event(raw: bytes) -> tuple[int, int, int, int]:
     """Decode one event: (time [ms], value, type (without the init flag), number)."""
     if len(raw) != JS_EVENT_SIZE:
-        raise ValueError(f"js_event: expected {JS_EVENT_SIZE} bytes, got {len(raw)}")
+        raise TeleopError(f"js_event: expected {JS_EVENT_SIZE} bytes, got {len(raw)}")
     t, value, typ, num = struct.unpack("<IhBB", raw)
     return t, value, typ & ~JS_INIT, num
 
@@ -40,8 +42,8 @@ class JoystickMapping:
 
 @dataclass
 class JoystickState:
-    axes: dict = field(default_factory=dict)
-    buttons: dict = field(default_factory=dict)
+    axes: dict[int, float] = field(default_factory=dict)  # axis number -> position in [-1, 1]
+    buttons: dict[int, bool] = field(default_factory=dict)  # button number -> pressed
     estop_latched: bool = False
 
     def apply(self, value: int, typ: int, num: int, mapping: JoystickMapping) -> None:
@@ -61,7 +63,9 @@ def _shape(x: float, deadzone: float) -> float:
     return (abs(x) - deadzone) / (1.0 - deadzone) * (1 if x > 0 else -1)
 
 
-def joystick_command(st: JoystickState, mapping: JoystickMapping, v_max: float, omega_max: float):
+def joystick_command(
+    st: JoystickState, mapping: JoystickMapping, v_max: float, omega_max: float
+) -> tuple[float, float, bool, bool]:
     """(v [m/s], omega [rad/s], deadman, estop) scaled to the planner's box."""
     v = _shape(st.axes.get(mapping.axis_v, 0.0), mapping.deadzone) * (-1 if mapping.invert_v else 1)
     w = _shape(st.axes.get(mapping.axis_omega, 0.0), mapping.deadzone) * (-1 if mapping.invert_omega else 1)
@@ -88,6 +92,7 @@ class KeyboardState:
     last_key_t: float = -1e9
 
     def key(self, ch: str, t: float) -> None:
+        """One key press ``ch`` at time t [s]."""
         self.last_key_t = t
         if ch == "w":
             self.v_level = min(4, self.v_level + 1)
@@ -105,7 +110,8 @@ class KeyboardState:
         elif ch == "r":
             self.estop = False
 
-    def command(self, t: float):
+    def command(self, t: float) -> tuple[float, float, bool, bool]:
+        """(v [m/s], omega [rad/s], deadman, estop) at time t [s]."""
         deadman = (t - self.last_key_t) <= self.hold_s and not self.estop
         if not deadman:
             return 0.0, 0.0, False, self.estop

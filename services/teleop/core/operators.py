@@ -9,12 +9,16 @@ box (|v| <= v_max, |omega| <= omega_max).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple, Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from services.common.geometry import wrap_angle
+
+from .errors import TeleopError
 
 __all__ = [
     "Command",
@@ -37,14 +41,16 @@ class Command(NamedTuple):
 
 
 class Driver(Protocol):
-    def act(self, x, goal, obstacles) -> Command: ...
+    """A simulated operator: the command for pose x (p_x [m], p_y [m], alpha [rad]), goal and obstacles."""
+
+    def act(self, x: Sequence[float], goal: Sequence[float], obstacles: ArrayLike) -> Command: ...
 
 
 def _clip(v: float, lim: float) -> float:
     return max(-lim, min(lim, v))
 
 
-def _goal_bearing(x, goal) -> tuple[float, float]:
+def _goal_bearing(x: Sequence[float], goal: Sequence[float]) -> tuple[float, float]:
     """(distance to the goal [m], bearing of the goal relative to the heading [rad])."""
     dx, dy = goal[0] - x[0], goal[1] - x[1]
     return math.hypot(dx, dy), wrap_angle(math.atan2(dy, dx) - x[2])
@@ -64,11 +70,12 @@ class BoltzmannDriver:
     def __post_init__(self) -> None:
         from services.planner.core.models import BoltzmannOperator
 
+        t1_xy, t1_yaw, t2, t3 = self.theta
         self._op = BoltzmannOperator(
-            theta=tuple(self.theta), beta=self.beta, seed=self.seed, v_max=self.v_max, omega_max=self.omega_max
+            theta=(t1_xy, t1_yaw, t2, t3), beta=self.beta, seed=self.seed, v_max=self.v_max, omega_max=self.omega_max
         )
 
-    def act(self, x, goal, obstacles) -> Command:
+    def act(self, x: Sequence[float], goal: Sequence[float], obstacles: ArrayLike) -> Command:
         if math.hypot(goal[0] - x[0], goal[1] - x[1]) < self.goal_tolerance:
             return Command(0.0, 0.0, False)
         v, w = self._op.act(np.asarray(x, float), np.asarray(goal, float), np.asarray(obstacles, float).reshape(-1, 3))
@@ -84,7 +91,7 @@ class StraightDriver:
     k_heading: float = 1.5  # yaw-rate gain [1/s]
     goal_tolerance: float = 0.25
 
-    def act(self, x, goal, obstacles) -> Command:
+    def act(self, x: Sequence[float], goal: Sequence[float], obstacles: ArrayLike) -> Command:
         dist, err = _goal_bearing(x, goal)
         if dist < self.goal_tolerance:
             return Command(0.0, 0.0, False)
@@ -107,7 +114,7 @@ class CarLikeDriver:
     k_heading: float = 1.5
     goal_tolerance: float = 0.25
 
-    def act(self, x, goal, obstacles) -> Command:
+    def act(self, x: Sequence[float], goal: Sequence[float], obstacles: ArrayLike) -> Command:
         dist, err = _goal_bearing(x, goal)
         if dist < self.goal_tolerance:
             return Command(0.0, 0.0, False)
@@ -124,7 +131,7 @@ class AdversarialDriver:
     omega_max: float = 0.8
     k_heading: float = 2.0
 
-    def act(self, x, goal, obstacles) -> Command:
+    def act(self, x: Sequence[float], goal: Sequence[float], obstacles: ArrayLike) -> Command:
         obs = np.asarray(obstacles, float).reshape(-1, 3)
         if obs.shape[0] == 0:
             return Command(self.v_max, 0.0, True)
@@ -137,13 +144,13 @@ class AdversarialDriver:
 
 
 class _Idle:
-    def act(self, x, goal, obstacles) -> Command:
+    def act(self, x: Sequence[float], goal: Sequence[float], obstacles: ArrayLike) -> Command:
         return Command(0.0, 0.0, False)
 
 
 def make_driver(
     model: str,
-    theta=(4.0, 1.0, 0.5, 0.05),
+    theta: Sequence[float] = (4.0, 1.0, 0.5, 0.05),
     beta: float = 100.0,
     seed: int = 0,
     v_max: float = 0.4,
@@ -151,7 +158,8 @@ def make_driver(
 ) -> Driver:
     """A driver by name: boltzmann | straight | car_like | adversarial | none."""
     if model == "boltzmann":
-        return BoltzmannDriver(tuple(theta), beta, seed, v_max, omega_max)
+        t1_xy, t1_yaw, t2, t3 = theta
+        return BoltzmannDriver((t1_xy, t1_yaw, t2, t3), beta, seed, v_max, omega_max)
     if model == "straight":
         return StraightDriver(v_max, omega_max)
     if model == "car_like":
@@ -160,4 +168,4 @@ def make_driver(
         return AdversarialDriver(v_max, omega_max)
     if model == "none":
         return _Idle()
-    raise ValueError(f"operator model {model!r} is not one of {', '.join(OPERATORS)}")
+    raise TeleopError.choice("operator model", model, OPERATORS)
