@@ -14,10 +14,12 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import zenoh
 
 import shared_msgs
+from services.common.scenario import Scenario
 from services.runtime import Node, RuntimeConfig
 from shared_msgs import topics
 
@@ -46,21 +48,21 @@ class RecorderNode(Node):
         self.run_dir = Path(cfg.run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.rec = McapRecorder(self.run_dir / "run.mcap")
-        self.scenario = None
+        self.scenario: Scenario | None = None
         if cfg.scenario:
             from services.common.scenario import load_scenario
 
             self.scenario = load_scenario(cfg.scenario)
             if self.scenario.source:
                 shutil.copy(self.scenario.source, self.run_dir / "scenario.toml")
-        self._sub = None
+        self._sub: Any = None  # the zenoh subscriber while recording
         self._clock_key = self.key(topics.CLOCK)
         self._saw_stop = threading.Event()
 
     def on_start(self) -> None:
         prefix = f"{topics.PREFIX}/{self.rt.robot}/"
 
-        def on_sample(smp):
+        def on_sample(smp: zenoh.Sample) -> None:
             key = str(smp.key_expr)
             if any(s in key[len(prefix) - 1 :] for s in SKIP):
                 return
@@ -98,7 +100,7 @@ class RecorderNode(Node):
                 sc.goal.pose,
                 sc.goal.tolerance,
                 obstacles=sc.obstacles_array(),
-                room=tuple(sc.world.size[:2]) if sc.world.walls else None,
+                room=sc.world.size if sc.world.walls else None,
             )
             summ["recorded_messages"] = self.rec.count
             summ["recorded_topics"] = {k.split("/", 2)[2]: n for k, n in sorted(self.rec.per_topic.items())}
@@ -110,5 +112,5 @@ class RecorderNode(Node):
         except Exception:
             self.log.exception("summary/plots failed (the recording is intact)")
 
-    def health_detail(self) -> dict:
+    def health_detail(self) -> dict[str, Any]:
         return {"recorded": self.rec.count, "topics": len(self.rec.per_topic), "rejected": self.rec.bad}

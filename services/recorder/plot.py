@@ -15,10 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
+from services.common.scenario import Scenario
+
 __all__ = ["plot_run", "main"]
 
 
-def _load_scenario(run_dir: Path):
+def _load_scenario(run_dir: Path) -> Scenario | None:
     from services.common.scenario import load_scenario
 
     p = run_dir / "scenario.toml"

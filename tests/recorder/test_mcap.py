@@ -38,3 +38,61 @@ def test_mcap_round_trip_and_summary(tmp_path):
         summary = make_reader(f).get_summary()
     assert {s.name for s in summary.schemas.values()} == {"SimTruth", "PlannerStatus"}
     assert all(s.encoding == "tandem-msgpack/1" for s in summary.schemas.values())
+
+
+def _truth(k, x, y, contacts=0, walls=0):
+    return m.SimTruth(
+        header=m.Header(stamp_ns=k * 2_000_000, seq=k, source="sim"),
+        position=np.array([x, y, 0.3]),
+        quat=np.array([1.0, 0, 0, 0]),
+        obstacle_contacts=contacts,
+        wall_contacts=walls,
+    )
+
+
+def test_summary_walls_close_calls_health_and_stop(tmp_path):
+    rec = McapRecorder(tmp_path / "run.mcap")
+    path = [(0.5, 1.0), (1.0, 1.0), (1.5, 0.2), (2.0, 0.2), (2.5, 1.0)]  # dips to 0.2 m from the wall y = 0
+    for k, (x, y) in enumerate(path):
+        rec.add("tandem/go2/sim/truth", m.encode(_truth(k, x, y, walls=int(k in (2, 3)))))
+    h = m.Health(header=m.Header(stamp_ns=0, source="wbc"), service="wbc", deadline_misses=3, compute_ms_p99=0.9)
+    rec.add("tandem/go2/health/wbc", m.encode(h))
+    rec.add("tandem/go2/mission/stop", m.encode(m.MissionStop(header=m.Header(stamp_ns=6_000_000, source="teleop"))))
+    rec.close()
+    s = summarize(tmp_path / "run.mcap", goal=(9.0, 9.0, 0.0), obstacles=np.array([[1.0, 1.25, 0.1]]), room=(5.0, 3.0))
+    assert not s["reached"] and s["time_to_goal_s"] is None
+    assert s["min_wall_distance_m"] == 0.2 and s["wall_collisions"] == 1
+    assert s["close_calls"] == 1  # (1.0, 1.0): 0.15 m from the obstacle surface, within 0.2 m
+    assert s["path_length_m"] > 2.0
+    assert s["deadline_misses"] == {"wbc": 3} and s["compute_ms_p99"] == {"wbc": 0.9}
+    assert s["ended_by"]["by"] == "teleop" and s["ended_by"]["t_s"] == 0.006
+    assert "planner_solve_ms" not in s
+
+
+def test_empty_recording_summarises_to_nothing_reached(tmp_path):
+    McapRecorder(tmp_path / "run.mcap").close()
+    s = summarize(tmp_path / "run.mcap", goal=(1.0, 1.0, 0.0))
+    assert s["reached"] is False and s["collisions"] is None and s["recorded_truth_samples"] == 0
+
+
+def test_schema_and_topic_filter(tmp_path):
+    import json
+
+    from services.recorder.core.mcap_io import schema_of
+
+    sch = json.loads(schema_of(m.SimTruth))
+    pos = next(f for f in sch["fields"] if f["name"] == "position")
+    assert sch["type"] == "SimTruth" and pos == {
+        "name": "position",
+        "kind": "array",
+        "unit": "m",
+        "doc": "",
+        "dtype": "<f8",
+        "shape": [3],
+    }
+    rec = McapRecorder(tmp_path / "run.mcap")
+    rec.add("tandem/go2/sim/truth", m.encode(_truth(0, 0.0, 0.0)))
+    rec.add("tandem/go2/health/wbc", m.encode(m.Health(header=m.Header(source="wbc"), service="wbc")))
+    rec.close()
+    assert [n for n, _ in read_run(tmp_path / "run.mcap", {"health"})] == ["health/wbc"]
+    assert rec.per_topic == {"tandem/go2/sim/truth": 1, "tandem/go2/health/wbc": 1}

@@ -14,6 +14,7 @@ import json
 import threading
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import shared_msgs
 from shared_msgs.codec import DecodeError
@@ -24,13 +25,19 @@ SCHEMA_ENCODING = "tandem-msgpack/1"
 _KINDS = {0: "float64", 1: "int64", 2: "bool", 3: "string", 4: "string[]", 5: "array"}
 
 
-def schema_of(cls: type) -> bytes:
-    fields = []
+def schema_of(cls: type[Any]) -> bytes:
+    """The JSON schema record of a message class (SCHEMA_ENCODING)."""
+    fields: list[dict[str, Any]] = []
     for f in dataclasses.fields(cls):
         if f.name == "header":
             continue
         md = f.metadata
-        d = {"name": f.name, "kind": _KINDS[md["kind"]], "unit": md.get("unit", ""), "doc": md.get("doc", "")}
+        d: dict[str, Any] = {
+            "name": f.name,
+            "kind": _KINDS[md["kind"]],
+            "unit": md.get("unit", ""),
+            "doc": md.get("doc", ""),
+        }
         if md["kind"] == 5:
             d["dtype"] = md["dtype"].str
             d["shape"] = list(md["shape"])
@@ -64,16 +71,17 @@ class McapRecorder:
         self._lock = threading.Lock()  # Zenoh may call back from more than one thread
 
     def add(self, key: str, payload: bytes, recv_ns: int = 0) -> bool:
+        """Record one payload on ``key``; False (and counted) when it is not a valid message."""
         with self._lock:
             return self._add(key, payload)
 
     def _add(self, key: str, payload: bytes) -> bool:
         try:
-            msg = shared_msgs.decode_any(payload)
+            msg: Any = shared_msgs.decode_any(payload)
         except DecodeError:
             self.bad += 1
             return False
-        cls = type(msg)
+        cls: type[Any] = type(msg)
         sid = self._schemas.get(cls._wire_name)
         if sid is None:
             sid = self._w.register_schema(name=cls._wire_name, encoding=SCHEMA_ENCODING, data=schema_of(cls))
@@ -94,17 +102,17 @@ class McapRecorder:
         with self._lock:
             if self._f.closed:
                 return
-            self._w.finish()
+            self._w.finish()  # type: ignore[no-untyped-call]
             self._f.close()
 
 
-def read_run(path: str | Path, topics: set[str] | None = None) -> Iterator[tuple[str, object]]:
+def read_run(path: str | Path, topics: set[str] | None = None) -> Iterator[tuple[str, Any]]:
     """(relative topic name, decoded message) in log-time order; ``topics`` filters by name."""
     from mcap.reader import make_reader
 
     with open(path, "rb") as f:
         reader = make_reader(f)
-        for schema, channel, message in reader.iter_messages(log_time_order=True):
+        for _schema, channel, message in reader.iter_messages(log_time_order=True):
             parts = channel.topic.split("/", 2)
             name = parts[2] if len(parts) == 3 else channel.topic
             if topics is not None and name not in topics and not any(name.startswith(t + "/") for t in topics):

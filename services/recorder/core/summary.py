@@ -3,22 +3,43 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .mcap_io import read_run
 
 __all__ = ["summarize", "collect"]
 
 
-def collect(mcap_path: str | Path) -> dict:
+def _rows(x: list[NDArray[np.float64]], n: int) -> NDArray[np.float64]:
+    """A list of n-vectors as an (len, n) float array, (0, n) when empty."""
+    return np.asarray(x, float).reshape(-1, n)
+
+
+def collect(mcap_path: str | Path) -> dict[str, Any]:
     """Time series of truth, planner status, teleop and health from a recording."""
-    truth_t, pos, yaw, dmin, contacts, fell = [], [], [], [], [], []
-    st_t, theta, uh_pred, uh_meas, u_r, u, solve, slack, failed = [], [], [], [], [], [], [], [], 0
-    health: dict = {}
-    tele_t, tele = [], []
-    wall_c: list = []
-    ended_by = None
+    truth_t: list[float] = []
+    pos: list[NDArray[np.float64]] = []
+    yaw: list[float] = []
+    dmin: list[float] = []
+    contacts: list[int] = []
+    wall_c: list[int] = []
+    fell: list[bool] = []
+    st_t: list[float] = []
+    theta: list[NDArray[np.float64]] = []
+    uh_pred: list[NDArray[np.float64]] = []
+    uh_meas: list[NDArray[np.float64]] = []
+    u_r: list[NDArray[np.float64]] = []
+    u: list[NDArray[np.float64]] = []
+    solve: list[float] = []
+    slack: list[float] = []
+    failed = 0
+    health: dict[str, Any] = {}
+    tele_t: list[float] = []
+    tele: list[tuple[float, float, bool, bool]] = []
+    ended_by: dict[str, Any] | None = None
     for name, m in read_run(mcap_path, {"sim/truth", "planner/status", "teleop/command", "health", "mission/stop"}):
         t = m.header.stamp_ns / 1e9
         if name == "mission/stop":
@@ -49,21 +70,20 @@ def collect(mcap_path: str | Path) -> dict:
             tele.append((m.v, m.omega, m.deadman, m.estop))
         elif name.startswith("health/"):
             health[m.service] = m
-    arr = lambda x, n: np.asarray(x, float).reshape(-1, n)  # noqa: E731
     return {
         "truth_t": np.asarray(truth_t),
-        "pos": arr(pos, 2),
+        "pos": _rows(pos, 2),
         "yaw": np.asarray(yaw),
         "dmin": np.asarray(dmin),
         "contacts": np.asarray(contacts, int),
         "wall_contacts": np.asarray(wall_c, int),
         "fell": np.asarray(fell, bool),
         "status_t": np.asarray(st_t),
-        "theta": arr(theta, 4),
-        "uh_pred": arr(uh_pred, 2),
-        "uh_meas": arr(uh_meas, 2),
-        "u_r": arr(u_r, 2),
-        "u": arr(u, 2),
+        "theta": _rows(theta, 4),
+        "uh_pred": _rows(uh_pred, 2),
+        "uh_meas": _rows(uh_meas, 2),
+        "u_r": _rows(u_r, 2),
+        "u": _rows(u, 2),
         "solve_ms": np.asarray(solve),
         "slack": np.asarray(slack),
         "failed_solves": failed,
@@ -79,12 +99,12 @@ def summarize(
     goal: tuple[float, float, float],
     tolerance: float = 0.25,
     obstacle_radius_plus: float = 0.2,
-    obstacles=None,
-    room=None,
-) -> dict:
+    obstacles: NDArray[np.float64] | None = None,
+    room: tuple[float, float] | None = None,
+) -> dict[str, Any]:
     """reached, time_to_goal_s, min_obstacle_distance_m, collisions, fell, ... of one run."""
     d = collect(mcap_path)
-    out: dict = {
+    out: dict[str, Any] = {
         "recorded_truth_samples": int(d["truth_t"].size),
         "ended_by": d["ended_by"] or {"reason": "time limit or stop"},
         "stack_time_s": float(d["truth_t"][-1]) if d["truth_t"].size else 0.0,
