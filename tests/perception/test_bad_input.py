@@ -94,7 +94,7 @@ def test_covariance_grows_over_a_run_of_bad_frames(scene, straight):
                 np.zeros((0, 3), np.float32), np.zeros(0, np.float32), f.sensor_in_base, f.period, f.prior
             )
             covs.append(res.odometry.covariance[2, 2])
-    assert all(b > a for a, b in zip(covs, covs[1:]))
+    assert all(b > a for a, b in zip(covs, covs[1:], strict=False))
     assert core.bad_input == {"empty": 10}
 
 

@@ -34,7 +34,7 @@ def test_single_frame_detects_near_cylinders(scene):
     det = detect_obstacles(frames[0], sensor, DetectionCfg())
     assert det.ground_found
     near = [c for c in scene.cylinders if np.hypot(c[0] - sensor[0], c[1] - sensor[1]) < 3.0]
-    for cx, cy, r in near:
+    for cx, cy, _r in near:
         d = [np.hypot(ci.centre[0] - cx, ci.centre[1] - cy) for ci in det.circles]
         assert min(d) < 0.08, (cx, cy, d)  # one frame, a few points: detection, not accuracy
     for ci in det.circles:  # nothing that is not a cylinder

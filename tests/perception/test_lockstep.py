@@ -1,4 +1,4 @@
-"""The perception node in lockstep with the sim bridge (kinematic mode) over a Zenoh router."""
+"""The perception node in lockstep with the sim bridge (kinematic mode) over a Zenoh router; both exit 0."""
 
 from __future__ import annotations
 
@@ -55,11 +55,6 @@ def router():
         p.kill()
 
 
-def _clean_exit(rc: int, err: str) -> bool:
-    # as tests/sim_bridge: the runtime's known abort at interpreter teardown after a complete run
-    return rc == 0 or (rc == -6 and "terminate called without an active exception" in err and "Traceback" not in err)
-
-
 def test_perception_node_in_lockstep_with_the_sim_bridge(router, tmp_path):
     common = ["--connect", router, "--zenoh-mode", "client", "--log-level", "WARNING"]
     sim_sum, per_sum = tmp_path / "sim.json", tmp_path / "perception.json"
@@ -98,8 +93,8 @@ def test_perception_node_in_lockstep_with_the_sim_bridge(router, tmp_path):
         for p in (sim, per):
             if p.poll() is None:
                 p.kill()
-    assert _clean_exit(sim.returncode, sim_err), sim_err[-3000:]
-    assert _clean_exit(per.returncode, per_err), per_err[-3000:]
+    assert sim.returncode == 0, sim_err[-3000:]
+    assert per.returncode == 0, per_err[-3000:]
     s = json.loads(per_sum.read_text())
     assert 18 <= s["frames"] <= 21  # 10 Hz for 2 s of stack time
     assert s["bad_input"] == {}

@@ -1,4 +1,4 @@
-"""The sim bridge as a real process on Zenoh, in lockstep with a PD service (issue 4, item 11)."""
+"""The sim bridge as a real process on Zenoh, in lockstep with a PD service; both must exit 0."""
 
 from __future__ import annotations
 
@@ -54,13 +54,6 @@ def router():
         p.kill()
 
 
-def _clean_exit(rc: int, err: str) -> bool:
-    """Exit 0; or the runtime's known abort at interpreter teardown after a complete run
-    ("terminate called without an active exception", SIGABRT, under heavy machine load),
-    reported to the lead: the summary files this test reads are written before it."""
-    return rc == 0 or (rc == -6 and "terminate called without an active exception" in err and "Traceback" not in err)
-
-
 def _run_pair(ep: str, tmp: Path, tag: str, duration: float, pd_args: list[str] = (), sim_args: list[str] = ()):
     sim_sum = tmp / f"sim_{tag}.json"
     pd_sum = tmp / f"pd_{tag}.json"
@@ -101,8 +94,8 @@ def _run_pair(ep: str, tmp: Path, tag: str, duration: float, pd_args: list[str] 
         for p in (sim, pd):
             if p.poll() is None:
                 p.kill()
-    assert _clean_exit(sim.returncode, sim_err), sim_err[-3000:]
-    assert _clean_exit(pd.returncode, pd_err), pd_err[-3000:]
+    assert sim.returncode == 0, sim_err[-3000:]
+    assert pd.returncode == 0, pd_err[-3000:]
     return json.loads(sim_sum.read_text()), json.loads(pd_sum.read_text())
 
 
