@@ -9,16 +9,23 @@ unicycle of eq. (3) following our waypoint follower's (v, omega) each 2 ms tick;
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator, Sequence
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from services.common.geometry import matrix_from_xyz_quat
+from services.common.scenario import Scenario
 from services.perception.core import BasePrior
+
+Frame = tuple[Any, Any, Any, float, BasePrior, NDArray[np.float64]]  # points, times, sensor pose, period, prior, truth
 
 __all__ = ["sim_source", "prior_from_base_state"]
 
 
-def prior_from_base_state(bs) -> BasePrior:
+def prior_from_base_state(bs: Any) -> BasePrior:
+    """The perception prior of a ``BaseState`` message."""
     return BasePrior(
         np.asarray(bs.position, float),
         np.asarray(bs.quat, float),
@@ -27,7 +34,14 @@ def prior_from_base_state(bs) -> BasePrior:
     )
 
 
-def sim_source(sc, distance: float, speed: float, seed: int = 0, waypoints=None):
+def sim_source(
+    sc: Scenario,
+    distance: float,
+    speed: float,
+    seed: int = 0,
+    waypoints: Sequence[tuple[float, float]] | None = None,
+) -> tuple[BasePrior, Iterator[Frame], str]:
+    """(prior at the start, the frames until ``distance`` [m] is driven at ``speed`` [m/s], a description)."""
     from services.perception.synthetic import LAB_LOOP, waypoint_follower
     from services.sim_bridge.core import KinematicCfg, SimCfg, SimCore
 
@@ -36,21 +50,22 @@ def sim_source(sc, distance: float, speed: float, seed: int = 0, waypoints=None)
     first = core.step(cmd_vel=(0.0, 0.0))  # the robot at the start, before it moves
     ref = prior_from_base_state(first.base_state)
 
-    def frames():
+    def frames() -> Iterator[Frame]:
         travelled = 0.0
         prev = None
         out = first
         while travelled < distance:
-            tr = out.truth
+            tr: Any = out.truth
             yaw = float(tr.yaw)
             out = core.step(cmd_vel=cmd(core.t, (float(tr.position[0]), float(tr.position[1]), yaw)))
-            p = out.truth.position
+            now: Any = out.truth
+            p = now.position
             if prev is not None:
                 travelled += math.hypot(p[0] - prev[0], p[1] - prev[1])
             prev = (float(p[0]), float(p[1]))
             if out.lidar is not None:
                 s = out.lidar
-                truth = matrix_from_xyz_quat(out.truth.position, out.truth.quat)
+                truth = matrix_from_xyz_quat(now.position, now.quat)
                 yield (
                     s.points,
                     s.time_offsets,
@@ -60,4 +75,4 @@ def sim_source(sc, distance: float, speed: float, seed: int = 0, waypoints=None)
                     truth,
                 )
 
-    return ref, frames(), "sim_bridge SimCore L1 (mj_multiRay on the MuJoCo lab), kinematic mode, seed %d" % seed
+    return ref, frames(), f"sim_bridge SimCore L1 (mj_multiRay on the MuJoCo lab), kinematic mode, seed {seed}"

@@ -2,7 +2,7 @@
 
 The robot drives a ~20 m loop through the lab's gaps at 0.35 m/s (a waypoint follower
 giving unicycle commands); every 0.1 s the LiDAR frame goes through the perception core,
-with the base_state at the frame end as its prior. Figures (issue 6, item 3):
+with the base_state at the frame end as its prior. Figures:
 
 * drift_percent: final planar position error / distance travelled x 100
 * yaw_drift_deg: |final yaw error|
@@ -17,16 +17,19 @@ with the base_state at the frame end as its prior. Figures (issue 6, item 3):
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
-import time
+from collections.abc import Callable, Iterator
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
-from services.common.geometry import planar_from_matrix, wrap_angle
-from services.common.scenario import load_scenario
-from services.perception.core import PerceptionConfig, PerceptionCore
+from bench._perception_sim import Frame
+from bench.harness import Timer, emit
+from services.common.geometry import planar_from_matrix, pose_to_matrix, wrap_angle
+from services.common.scenario import Scenario, load_scenario
+from services.perception.core import BasePrior, PerceptionConfig, PerceptionCore
 from services.perception.core.config import OdometryCfg
 
 __all__ = ["main", "run_eval"]
@@ -36,7 +39,7 @@ MATCH = 0.30  # [m] a track within this of a true centre is that obstacle
 MAX_LATENCY = 2  # [frames] "detected within 2 frames"
 
 
-def _visible_counts(points_w: np.ndarray, obstacles: np.ndarray, height: float) -> np.ndarray:
+def _visible_counts(points_w: NDArray[np.float64], obstacles: NDArray[np.float64], height: float) -> NDArray[np.int64]:
     """Returns per obstacle: points within 4 cm of its surface (truth-pose world points)."""
     if len(points_w) == 0:
         return np.zeros(len(obstacles), dtype=int)
@@ -46,7 +49,9 @@ def _visible_counts(points_w: np.ndarray, obstacles: np.ndarray, height: float) 
     return (np.abs(d) < 0.04).sum(axis=0)
 
 
-def synthetic_source(sc, distance: float, speed: float, noise: float):
+def synthetic_source(
+    sc: Scenario, distance: float, speed: float, noise: float
+) -> tuple[BasePrior, Iterator[Frame], str]:
     """Frames from the analytic L1-like ray caster (services/perception/synthetic.py)."""
     from services.perception.synthetic import (
         LAB_LOOP,
@@ -67,7 +72,7 @@ def synthetic_source(sc, distance: float, speed: float, noise: float):
     n = int(t_end / pat.period)
     rng = np.random.default_rng(0)
 
-    def frames():
+    def frames() -> Iterator[Frame]:
         for k in range(n):
             f = simulate_frame(scene, traj, k, pat, noise=noise, rng=rng)
             yield f.points, f.time_offsets, f.sensor_in_base, f.period, f.prior, f.truth
@@ -82,17 +87,18 @@ def run_eval(
     noise: float = 0.01,
     source: str = "sim",
     cfg: PerceptionConfig | None = None,
-    log=None,
+    log: Callable[[str], None] | None = None,
     seed: int = 0,
-) -> dict:
+) -> dict[str, Any]:
+    """Drive the loop, run every frame through the perception core, return the figures."""
     sc = load_scenario(scenario)
-    cfg = cfg or PerceptionConfig(odometry=OdometryCfg(start=tuple(sc.robot.start)))
-    cfg.odometry.start = tuple(sc.robot.start)
+    cfg = cfg or PerceptionConfig(odometry=OdometryCfg(start=sc.robot.start))
+    cfg.odometry.start = sc.robot.start
     core = PerceptionCore(cfg)
     if source == "synthetic":
         ref, frames, desc = synthetic_source(sc, distance, speed, noise)
     else:
-        from bench._perception_sim import sim_source  # noqa: PLC0415
+        from bench._perception_sim import sim_source
 
         ref, frames, desc = sim_source(sc, distance, speed, seed=seed)
     core.set_reference(ref)
@@ -101,22 +107,19 @@ def run_eval(
     first_detected = np.full(len(obs), -1)
     false_ids: set[int] = set()
     travelled = 0.0
-    prev = None
+    prev: tuple[float, float, float] | None = None
     degraded = 0
-    times = []
+    timer = Timer("process")
     k = -1
     for k, (pts, toff, sib, period, prior, truth) in enumerate(frames):
-        t0 = time.perf_counter()
-        res = core.process(pts, toff, sib, period, prior)
-        times.append(time.perf_counter() - t0)
+        with timer:
+            res = core.process(pts, toff, sib, period, prior)
         degraded += int(res.odometry.degraded and res.odometry.reason not in ("bootstrap",))
         x, y, yaw = planar_from_matrix(truth)
         if prev is not None:
             travelled += math.hypot(x - prev[0], y - prev[1])
         prev = (x, y, yaw)
         # visibility from truth
-        from services.common.geometry import pose_to_matrix
-
         T = truth @ pose_to_matrix(sib)
         pw = np.asarray(pts, float) @ T[:3, :3].T + T[:3, 3]
         vis = _visible_counts(pw, obs, sc.world.obstacle_height)
@@ -137,6 +140,7 @@ def run_eval(
                 f"{len(res.obstacles)} obstacles, {len(res.walls)} walls"
             )
     frames_n = k + 1
+    assert prev is not None, f"{scenario}: the drive gave no LiDAR frame (distance {distance} m)"
     # the base_state alone (the robot's own estimate), aligned like the odometry frame
     bx, by, byaw = (
         planar_from_matrix(core.odometry._align @ prior.matrix())
@@ -151,9 +155,10 @@ def run_eval(
         int(j): (int(first_detected[j] - first_visible[j]) if first_detected[j] >= 0 else None) for j in relevant
     }
     missed = [j for j, lat in latency.items() if lat is None or lat > MAX_LATENCY]
-    centre_err, radius_err = {}, {}
+    centre_err: dict[int, float] = {}
+    radius_err: dict[int, float] = {}
     final = res.obstacles
-    for j in relevant:
+    for j in relevant.tolist():
         best = None
         for tr in final:
             d = math.hypot(obs[j, 0] - tr.centre[0], obs[j, 1] - tr.centre[1])
@@ -187,7 +192,7 @@ def run_eval(
         "bad_input": dict(core.bad_input),
         "walls_reported": int(len(res.walls)),
         "map_stats": dict(core.map.stats),
-        "process_median_ms": round(1e3 * float(np.median(times)), 2),
+        "process_median_ms": round(timer.wall.median_ms, 2),
     }
 
 
@@ -209,11 +214,12 @@ def main(argv: list[str] | None = None) -> int:
     r = run_eval(
         a.scenario, a.distance, a.speed, a.noise, a.lidar, log=lambda s: print(s, file=sys.stderr), seed=a.seed
     )
-    if a.json:
-        print(json.dumps(r))
-    else:
+
+    def table() -> None:
         for kk, v in r.items():
             print(f"{kk:28s} {v}")
+
+    emit(r, as_json=a.json, table=table)
     return 0
 
 

@@ -23,6 +23,7 @@ import sys
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import Any, Literal, cast
 
 import numpy as np
 
@@ -91,7 +92,7 @@ def run_trial(
     sc = replace(
         sc,
         operator=OperatorCfg(model="boltzmann", theta=tuple(op["theta"]), beta=op["beta"], seed=op["seed"]),
-        planner=replace(sc.planner, mode=mode),
+        planner=replace(sc.planner, mode=cast(Literal["shared", "baseline", "autonomy"], mode)),
         name=f"{sc.name}-{op['id']}-{mode}",
     )
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -179,8 +180,8 @@ def simulated(a: argparse.Namespace) -> int:
                 file=sys.stderr,
                 flush=True,
             )
-    res = {"profile": "kinematic" if a.kinematic else "legged", "operators": ops, "trials": rows}
-    agg = {}
+    res: dict[str, Any] = {"profile": "kinematic" if a.kinematic else "legged", "operators": ops, "trials": rows}
+    agg: dict[str, dict[str, Any]] = {}
     for mode in ("shared", "baseline"):
         r = [x for x in rows if x["mode"] == mode]
         d = [x["min_obstacle_distance_m"] for x in r if x["min_obstacle_distance_m"] is not None]
@@ -203,16 +204,17 @@ def simulated(a: argparse.Namespace) -> int:
     res["aggregate"] = agg
     (out / "results.json").write_text(json.dumps(res, indent=2))
     md = [
-        "| mode | trials | success rate | collisions | falls | min distance [m] min / median / max | median time to goal [s] "
-        "| wall contacts | min wall distance [m] |",
+        "| mode | trials | success rate | collisions | falls | min distance [m] min / median / max "
+        "| median time to goal [s] | wall contacts | min wall distance [m] |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for mode, g in agg.items():
         mdist = g["min_distance_m"]
+        t_goal = g["time_to_goal_s_median"]
         md.append(
             f"| {mode} | {g['trials']} | {g['success_rate']:.2f} | {g['collisions']} | {g['falls']} | "
             + (f"{mdist['min']:.2f} / {mdist['median']:.2f} / {mdist['max']:.2f}" if mdist else "-")
-            + f" | {g['time_to_goal_s_median'] if g['time_to_goal_s_median'] is None else round(g['time_to_goal_s_median'], 1)} "
+            + f" | {t_goal if t_goal is None else round(t_goal, 1)} "
             + f"| {g['wall_collisions']} | "
             + (f"{g['min_wall_distance_m']:.2f}" if g["min_wall_distance_m"] is not None else "-")
             + " |"

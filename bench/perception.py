@@ -17,27 +17,33 @@ import os
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import sys  # noqa: E402
-import time  # noqa: E402
+from typing import TYPE_CHECKING, Any, NamedTuple  # noqa: E402
 
 import numpy as np  # noqa: E402
+from numpy.typing import NDArray  # noqa: E402
+
+from bench.harness import Stats, Timer, emit  # noqa: E402
+
+if TYPE_CHECKING:
+    from services.common.scenario import Scenario
+    from services.perception.core import BasePrior
+    from services.perception.synthetic import Trajectory
 
 __all__ = ["main"]
 
 
-class _F:
-    def __init__(self, points, time_offsets, sensor_in_base, period, prior):
-        self.points, self.time_offsets, self.sensor_in_base, self.period, self.prior = (
-            points,
-            time_offsets,
-            sensor_in_base,
-            period,
-            prior,
-        )
+class _F(NamedTuple):
+    """One LiDAR frame as the perception core takes it."""
+
+    points: NDArray[Any]  # (N, 3) sensor frame [m]
+    time_offsets: NDArray[Any]  # (N,) [s]
+    sensor_in_base: NDArray[np.float64]  # (7,)
+    period: float  # [s]
+    prior: BasePrior
 
 
-def _sim_frames(n: int):
+def _sim_frames(n: int) -> tuple[Scenario, BasePrior, list[_F]]:
     from bench._perception_sim import sim_source
     from services.common.scenario import load_scenario
 
@@ -51,7 +57,7 @@ def _sim_frames(n: int):
     return sc, ref, out
 
 
-def _frames(n: int, target_points: int):
+def _frames(n: int, target_points: int) -> tuple[Scenario, Trajectory, list[_F]]:
     from services.common.scenario import load_scenario
     from services.perception.synthetic import (
         LAB_LOOP,
@@ -68,16 +74,12 @@ def _frames(n: int, target_points: int):
     probe = simulate_frame(scene, traj, 0, L1Pattern())
     pat = L1Pattern(points_per_frame=int(round(2160 * target_points / max(len(probe.points), 1))))
     rng = np.random.default_rng(0)
-    return sc, traj, [simulate_frame(scene, traj, k, pat, rng=rng) for k in range(n)]
+    frames = [simulate_frame(scene, traj, k, pat, rng=rng) for k in range(n)]
+    return sc, traj, [_F(f.points, f.time_offsets, f.sensor_in_base, f.period, f.prior) for f in frames]
 
 
-def _stats(a: list[float]) -> dict:
-    x = 1e3 * np.asarray(a)
-    return {
-        "median_ms": round(float(np.median(x)), 3),
-        "p99_ms": round(float(np.percentile(x, 99)), 3),
-        "mean_ms": round(float(np.mean(x)), 3),
-    }
+def _stats(s: Stats) -> dict[str, float]:
+    return {"median_ms": round(s.median_ms, 3), "p99_ms": round(s.p99_ms, 3), "mean_ms": round(s.mean_ms, 3)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -99,73 +101,58 @@ def main(argv: list[str] | None = None) -> int:
     else:
         sc, traj, frames = _frames(a.frames, a.points)
         ref = traj.prior(0.0)
-    cfg = PerceptionConfig(odometry=OdometryCfg(start=tuple(sc.robot.start), max_num_threads=1))
+    cfg = PerceptionConfig(odometry=OdometryCfg(start=sc.robot.start, max_num_threads=1))
     core = PerceptionCore(cfg)
     core.set_reference(ref)
-    t_odo, t_det, t_tot, t_base = [], [], [], []
-    c_tot, c_base = [], []  # thread CPU time: the shared machine preempts, wall time overstates
+    # the bootstrap frames go into the map unregistered: not timed; thread CPU time beside
+    # the wall time (the shared machine preempts, wall time overstates)
     skip = cfg.odometry.bootstrap_frames
-    for k, f in enumerate(frames):
-        c0 = time.thread_time()
-        t0 = time.perf_counter()
-        est, scan, _ = core.odometry_step(f.points, f.time_offsets, f.sensor_in_base, f.period, f.prior)
-        t1 = time.perf_counter()
-        if scan is not None:
-            core.detection_step(est, scan)
-        t2 = time.perf_counter()
-        c2 = time.thread_time()
-        if k >= skip:
-            c_tot.append(c2 - c0)
-            t_odo.append(t1 - t0)
-            t_det.append(t2 - t1)
-            t_tot.append(t2 - t0)
+    t_tot = Timer("ours: total", warmup=skip)
+    t_odo = Timer("ours: KISS-ICP step (odometry_step)", warmup=skip)
+    t_det = Timer("ours: detection + map", warmup=skip)
+    t_base = Timer("baseline: KissICP.register_frame", warmup=skip)
+    for f in frames:
+        with t_tot:
+            with t_odo:
+                est, scan, _ = core.odometry_step(f.points, f.time_offsets, f.sensor_in_base, f.period, f.prior)
+            with t_det:
+                if scan is not None:
+                    core.detection_step(est, scan)
     kiss = KissICP(kiss_config(cfg.odometry))
-    for k, f in enumerate(frames):
+    for f in frames:
         pts, ts = f.points.astype(np.float64), f.time_offsets.astype(np.float64)
-        c0 = time.thread_time()
-        t0 = time.perf_counter()
-        kiss.register_frame(pts, ts)
-        if k >= skip:
-            t_base.append(time.perf_counter() - t0)
-            c_base.append(time.thread_time() - c0)
-    tot, base = _stats(t_tot), _stats(t_base)
+        with t_base:
+            kiss.register_frame(pts, ts)
+    tot, base = _stats(t_tot.wall), _stats(t_base.wall)
     out = {
         "median_ms": tot["median_ms"],
         "p99_ms": tot["p99_ms"],
         "baseline_median_ms": base["median_ms"],
         "baseline_p99_ms": base["p99_ms"],
         "ratio": round(base["median_ms"] / max(tot["median_ms"], 1e-9), 3),
-        "kiss_icp_step": _stats(t_odo),
-        "detection_step": _stats(t_det),
+        "kiss_icp_step": _stats(t_odo.wall),
+        "detection_step": _stats(t_det.wall),
         "total": tot,
         "baseline_kiss_register_frame": base,
-        "cpu_total": _stats(c_tot),
-        "cpu_baseline": _stats(c_base),
+        "cpu_total": _stats(t_tot.cpu),
+        "cpu_baseline": _stats(t_base.cpu),
         "points_per_frame_mean": round(float(np.mean([len(f.points) for f in frames])), 1),
-        "frames_timed": len(t_tot),
+        "frames_timed": t_tot.wall.n,
         "target_total_median_ms": 25.0,
         "threads": 1,
         "lidar": a.lidar,
     }
-    if a.json:
-        print(json.dumps(out))
-    else:
-        print(f"perception per frame, {out['points_per_frame_mean']} points, {len(t_tot)} frames, 1 thread")
-        print(f"{'part':34s} {'median ms':>10s} {'p99 ms':>10s}")
-        for name, s in (
-            ("ours: KISS-ICP step (odometry_step)", out["kiss_icp_step"]),
-            ("ours: detection + map", out["detection_step"]),
-            ("ours: total", tot),
-            ("baseline: KissICP.register_frame", base),
-        ):
-            print(f"{name:34s} {s['median_ms']:10.2f} {s['p99_ms']:10.2f}")
-        print(
-            f"{'thread CPU: ours total':34s} {out['cpu_total']['median_ms']:10.2f} {out['cpu_total']['p99_ms']:10.2f}"
-        )
-        print(
-            f"{'thread CPU: baseline':34s} {out['cpu_baseline']['median_ms']:10.2f} {out['cpu_baseline']['p99_ms']:10.2f}"
-        )
+
+    def table() -> None:
+        print(f"perception per frame, {out['points_per_frame_mean']} points, {out['frames_timed']} frames, 1 thread")
+        print(f"{'part':36s} {'median ms':>10s} {'p99 ms':>10s}")
+        for t in (t_odo, t_det, t_tot, t_base):
+            print(f"{t.name:36s} {t.wall.median_ms:10.2f} {t.wall.p99_ms:10.2f}")
+        for name, t in (("thread CPU: ours total", t_tot), ("thread CPU: baseline", t_base)):
+            print(f"{name:36s} {t.cpu.median_ms:10.2f} {t.cpu.p99_ms:10.2f}")
         print(f"ratio baseline/ours (median wall) {out['ratio']:.3f}; target total <= 25 ms median")
+
+    emit(out, as_json=a.json, table=table)
     return 0
 
 

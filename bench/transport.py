@@ -16,13 +16,17 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import IO, Any
 
 import numpy as np
+
+from bench.harness import emit, stats
+from shared_msgs.topics import Topic
 
 __all__ = ["main"]
 
 
-def _payloads():
+def _payloads() -> dict[str, tuple[Topic, Any]]:
     import shared_msgs as m
 
     small = m.LowState(
@@ -47,29 +51,32 @@ def _payloads():
     return {"small": (m.topics.LOW_STATE, small), "cloud": (m.topics.LIDAR, big)}
 
 
-def _receiver(endpoint: str, out: str, counts: dict) -> int:
+def _receiver(endpoint: str, out: str, counts: dict[str, int]) -> int:
     import zenoh
 
     from services.runtime import LatestInput, RuntimeConfig, zenoh_config
 
     s = zenoh.open(zenoh_config(RuntimeConfig(connect=[endpoint])))
-    lat: dict[str, list] = {f"{k}_{p}": [] for k in counts for p in ("raw", "runtime", "arrive")}
+    lat: dict[str, list[int]] = {f"{k}_{p}": [] for k in counts for p in ("raw", "runtime", "arrive")}
     subs = []
     for kind, (topic, _) in _payloads().items():
-        inp = LatestInput(topic, lambda *_: None)
+        inp: LatestInput[Any] = LatestInput(topic, lambda *_: None)
 
-        def on_rt(smp, inp=inp, kind=kind):
+        def on_rt(smp: zenoh.Sample, inp: LatestInput[Any] = inp, kind: str = kind) -> None:
             t_in = time.monotonic_ns()
             inp.on_payload(smp.payload.to_bytes())
             msg = inp.get()
             t_out = time.monotonic_ns()
+            assert msg is not None, "a valid message was just given to the input"
             lat[f"{kind}_runtime"].append(t_out - msg.header.stamp_ns)
             lat[f"{kind}_arrive"].append(t_in - msg.header.stamp_ns)
 
-        def on_raw(smp, kind=kind):
+        def on_raw(smp: zenoh.Sample, kind: str = kind) -> None:
             now = time.monotonic_ns()
             _ = smp.payload.to_bytes()
-            lat[f"{kind}_raw"].append(now - int(smp.attachment.to_bytes().decode()))
+            att = smp.attachment
+            assert att is not None, "the raw path stamps every message in its attachment"
+            lat[f"{kind}_raw"].append(now - int(att.to_bytes().decode()))
 
         # both paths on Zenoh's receive thread, as the runtime's subscribers are
         subs.append(s.declare_subscriber(f"bench/rt/{kind}", zenoh.handlers.Callback(on_rt, indirect=False)))
@@ -82,8 +89,9 @@ def _receiver(endpoint: str, out: str, counts: dict) -> int:
     return 0
 
 
-def _pct(a: list, q: float) -> float:
-    return float(np.percentile(np.asarray(a) / 1e3, q)) if a else float("nan")
+def _pipe(stream: IO[str] | None) -> IO[str]:
+    assert stream is not None, "started with a pipe"
+    return stream
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -119,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
         stderr=subprocess.DEVNULL,
         text=True,
     )
-    assert "ROUTER READY" in router.stdout.readline()
+    assert "ROUTER READY" in _pipe(router.stdout).readline()
     recv = subprocess.Popen(
         [
             sys.executable,
@@ -140,16 +148,17 @@ def main(argv: list[str] | None = None) -> int:
         stdout=subprocess.PIPE,
         text=True,
     )
-    assert "RECEIVER READY" in recv.stdout.readline()
+    assert "RECEIVER READY" in _pipe(recv.stdout).readline()
     s = zenoh.open(zenoh_config(RuntimeConfig(connect=[ep])))
-    kw = dict(congestion_control=zenoh.CongestionControl.BLOCK, express=True)
+    block = zenoh.CongestionControl.BLOCK
     time.sleep(1.0)
     plan = [("small", a.small, 1 / 500), ("cloud", a.clouds, 1 / 10)]
     payloads = _payloads()
     for kind, count, period in plan:
         topic, msg = payloads[kind]
-        rt_pub = Publisher(topic, s.declare_publisher(f"bench/rt/{kind}", **kw), "bench", time.monotonic_ns)
-        raw_pub = s.declare_publisher(f"bench/raw/{kind}", **kw)
+        zpub = s.declare_publisher(f"bench/rt/{kind}", congestion_control=block, express=True)
+        rt_pub: Publisher[Any] = Publisher(topic, zpub, "bench", time.monotonic_ns)
+        raw_pub = s.declare_publisher(f"bench/raw/{kind}", congestion_control=block, express=True)
         raw_bytes = m.encode(msg)
         print(f"[bench transport] {kind}: {count} messages per path at {1 / period:g} Hz", file=sys.stderr)
         t_next = time.monotonic()
@@ -168,18 +177,19 @@ def main(argv: list[str] | None = None) -> int:
             d = t_next - time.monotonic()
             if d > 0:
                 time.sleep(d)
-    recv.stdin.close()
+    _pipe(recv.stdin).close()
     recv.wait(timeout=60)
     s.close()
     router.terminate()
     router.wait(timeout=10)
     lat = json.loads((tmp / "lat.json").read_text())
-    res = {}
+    res: dict[str, Any] = {}
     for kind in ("small", "cloud"):
         for path in ("runtime", "raw", "arrive"):
             v = lat[f"{kind}_{path}"]
-            res[f"{kind}_{path}_p50_us"] = _pct(v, 50)
-            res[f"{kind}_{path}_p99_us"] = _pct(v, 99)
+            st = stats(ns / 1e6 for ns in v)  # [ms]; NaN when nothing arrived
+            res[f"{kind}_{path}_p50_us"] = 1e3 * st.median_ms
+            res[f"{kind}_{path}_p99_us"] = 1e3 * st.p99_ms
             res[f"{kind}_{path}_received"] = len(v)
     overhead_p99 = res["small_runtime_p99_us"] - res["small_raw_p99_us"]
     out = {
@@ -193,9 +203,8 @@ def main(argv: list[str] | None = None) -> int:
         "goal_overhead_p99_us": 100.0,
         **res,
     }
-    if a.json:
-        print(json.dumps(out))
-    else:
+
+    def table() -> None:
         print(f"{'path':<18}{'p50 [us]':>10}{'p99 [us]':>10}{'received':>10}")
         for kind in ("small", "cloud"):
             for path in ("runtime", "raw"):
@@ -207,6 +216,8 @@ def main(argv: list[str] | None = None) -> int:
             f"runtime overhead, small message: p50 {out['runtime_overhead_p50_us']:.1f} us, "
             f"p99 {overhead_p99:.1f} us (goal < 100 us); ratio raw/runtime p50 {out['ratio']:.2f}"
         )
+
+    emit(out, as_json=a.json, table=table)
     return 0
 
 
