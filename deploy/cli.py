@@ -202,7 +202,7 @@ def summary_lines(s: dict) -> list[str]:
     if "reached" in s:
         ttg = s.get("time_to_goal_s")
         out.append(
-            f"goal: {'REACHED in %.1f s' % ttg if s['reached'] and ttg is not None else 'not reached'}"
+            f"goal: {f'REACHED in {ttg:.1f} s' if s['reached'] and ttg is not None else 'not reached'}"
             f" (ended by {s.get('ended_by', {}).get('reason', 'time limit')} at {s.get('stack_time_s', 0):.1f} s"
             f" of stack time)"
         )
@@ -281,13 +281,13 @@ def main(argv: list[str] | None = None) -> int:
     st.add_argument("--connect", default="tcp/127.0.0.1:7447")
     st.add_argument("--robot", default="go2")
     st.add_argument("--seconds", type=float, default=2.5, help="how long to listen for health [s]")
-    for name, parts, helptext in (
+    for name, choices, helptext in (
         ("bench", BENCH_PARTS, "speed benchmarks"),
         ("eval", EVAL_PARTS, "quality evaluations"),
         ("experiment", EXPERIMENTS, "experiments"),
     ):
-        sp = sub.add_parser(name, help=f"{helptext}: {', '.join(parts)}", add_help=False)
-        sp.add_argument("part", nargs="?", help=" | ".join(parts))
+        sp = sub.add_parser(name, help=f"{helptext}: {', '.join(choices)}", add_help=False)
+        sp.add_argument("part", nargs="?", help=" | ".join(choices))
     sc = sub.add_parser("scenario", help="check a scenario file, or print a random lab scenario")
     sc.add_argument("action", choices=["check", "random"])
     sc.add_argument("target", nargs="?", default="lab_gA")
@@ -301,7 +301,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     cmd, rest = argv[0], argv[1:]
     if cmd in ("bench", "eval", "experiment"):
-        parts = {"bench": BENCH_PARTS, "eval": EVAL_PARTS, "experiment": EXPERIMENTS}[cmd]
+        parts: tuple[str, ...] = {"bench": BENCH_PARTS, "eval": EVAL_PARTS, "experiment": EXPERIMENTS}[cmd]
         if not rest or rest[0] in ("-h", "--help"):
             print(f"usage: tandem {cmd} PART [args]   (PART: {', '.join(parts)}; tandem {cmd} PART --help)")
             return 0 if rest else 2

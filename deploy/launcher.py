@@ -20,8 +20,14 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from .stack import ServiceSpec, Stack
+
+if TYPE_CHECKING:
+    import zenoh
+
+    import shared_msgs
 
 __all__ = ["Launcher", "LaunchOptions", "HealthBoard", "port_free", "REPO_ROOT"]
 
@@ -71,17 +77,17 @@ class HealthBoard:
         self.latest: dict = {}
         self.alive: dict[str, bool] = {}
         self.vanished: list[str] = []
-        self.truth = None  # every 50th sim/truth (10 Hz), for the progress line
+        self.truth: shared_msgs.SimTruth | None = None  # every 50th sim/truth (10 Hz), for the progress line
         self._truth_n = 0
         self._lock = threading.Lock()
 
-    def attach(self, session, robot: str) -> list:
+    def attach(self, session: zenoh.Session, robot: str) -> list[zenoh.Subscriber[None]]:
         import zenoh
 
         import shared_msgs
         from shared_msgs import Health, topics
 
-        def on_health(smp):
+        def on_health(smp: zenoh.Sample) -> None:
             try:
                 h = shared_msgs.decode(smp.payload.to_bytes(), Health)
             except shared_msgs.DecodeError:
@@ -89,7 +95,7 @@ class HealthBoard:
             with self._lock:
                 self.latest[h.service] = h
 
-        def on_alive(smp):
+        def on_alive(smp: zenoh.Sample) -> None:
             svc = str(smp.key_expr).rsplit("/", 1)[-1]
             with self._lock:
                 if smp.kind == zenoh.SampleKind.DELETE:
@@ -99,7 +105,7 @@ class HealthBoard:
                 else:
                     self.alive[svc] = True
 
-        def on_truth(smp):
+        def on_truth(smp: zenoh.Sample) -> None:
             self._truth_n += 1
             if self._truth_n % 50 != 1:
                 return
@@ -135,14 +141,15 @@ class HealthBoard:
             )
         return out
 
-    def progress(self, goal=None, time_limit: float = 0.0) -> str:
+    def progress(self, goal: tuple[float, float, float] | None = None, time_limit: float = 0.0) -> str:
         t = self.truth
         if t is None:
             return ""
+        pos: Any = t.position  # (3,) [m]
         s = f"t = {t.header.stamp_ns / 1e9:6.1f} s" + (f" / {time_limit:g} s" if time_limit else "")
-        s += f"  pose ({t.position[0]:.2f}, {t.position[1]:.2f}, {t.yaw:+.2f})"
+        s += f"  pose ({pos[0]:.2f}, {pos[1]:.2f}, {t.yaw:+.2f})"
         if goal is not None:
-            s += f"  to goal {((t.position[0] - goal[0]) ** 2 + (t.position[1] - goal[1]) ** 2) ** 0.5:5.2f} m"
+            s += f"  to goal {((pos[0] - goal[0]) ** 2 + (pos[1] - goal[1]) ** 2) ** 0.5:5.2f} m"
         s += f"  nearest obstacle {t.min_obstacle_distance:4.2f} m"
         if t.obstacle_contacts_total:
             s += f"  CONTACT ticks {t.obstacle_contacts_total}"
@@ -292,7 +299,7 @@ class Launcher:
     def _sched_wanted(self, priority: int, nice: int) -> bool:
         return self.priorities_on() and (priority > 0 or nice != 0) and hasattr(os, "sched_setscheduler")
 
-    def _sched_fn(self, priority: int, nice: int):
+    def _sched_fn(self, priority: int, nice: int) -> Callable[[], None] | None:
         """A preexec_fn setting SCHED_FIFO (or nice) in the child, so every thread it starts inherits it."""
         if not self._sched_wanted(priority, nice):
             return None
@@ -389,7 +396,7 @@ class Launcher:
             session.close()
         return code
 
-    def _monitor_config(self):
+    def _monitor_config(self) -> zenoh.Config:
         from services.runtime import RuntimeConfig, zenoh_config
 
         return zenoh_config(RuntimeConfig(robot=self.opts.robot, connect=[self._endpoint()], zenoh_mode="client"))
@@ -454,20 +461,20 @@ class Launcher:
         return 0
 
     def _shutdown(self) -> None:
-        live = [p for p in self.procs if p.popen is not None and p.popen.poll() is None]
-        for p in live:
+        live = [(p, p.popen) for p in self.procs if p.popen is not None and p.popen.poll() is None]
+        for _, popen in live:
             try:
-                os.killpg(p.popen.pid, signal.SIGTERM)
+                os.killpg(popen.pid, signal.SIGTERM)
             except ProcessLookupError:
                 pass
         t_end = time.monotonic() + self.opts.stop_timeout_s
-        for p in live:
+        for p, popen in live:
             try:
-                rc = p.popen.wait(timeout=max(0.1, t_end - time.monotonic()))
+                rc = popen.wait(timeout=max(0.1, t_end - time.monotonic()))
             except subprocess.TimeoutExpired:
                 self.log(f"{p.spec.name} did not stop in {self.opts.stop_timeout_s:g} s: killed")
-                os.killpg(p.popen.pid, signal.SIGKILL)
-                rc = p.popen.wait()
+                os.killpg(popen.pid, signal.SIGKILL)
+                rc = popen.wait()
             p.exit_code = rc
             if rc not in (0, -signal.SIGTERM):
                 self.failures.append(f"{p.spec.name}: exit code {rc} at stop")

@@ -29,14 +29,17 @@ host = "workstation"
 def test_robot_and_workstation_profiles_talk_through_the_robots_router(tmp_path):
     (tmp_path / "split.toml").write_text(STACK)
     ep = f"tcp/127.0.0.1:{free_port()}"
-    up = lambda *a: subprocess.Popen(
-        [sys.executable, "-m", "deploy.cli", "up", "--stack", str(tmp_path / "split.toml"), *a],  # noqa: E731
-        cwd=REPO,
-        env=env(),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+
+    def up(*a: str) -> subprocess.Popen[str]:
+        return subprocess.Popen(
+            [sys.executable, "-m", "deploy.cli", "up", "--stack", str(tmp_path / "split.toml"), *a],
+            cwd=REPO,
+            env=env(),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+
     robot = up("--profile", "robot", "--listen", ep, "--run-dir", str(tmp_path / "robot"))
     time.sleep(4.0)
     ws = up("--profile", "workstation", "--connect", ep, "--run-dir", str(tmp_path / "ws"))

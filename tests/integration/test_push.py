@@ -1,5 +1,5 @@
 """Push recovery over processes: sim bridge, srb_mpc and wbc in lockstep; a 30 N lateral push
-of 0.1 s on the base while trotting at 0.3 m/s (issue 5, item 4)."""
+of 0.1 s on the base while trotting at 0.3 m/s."""
 
 from __future__ import annotations
 
