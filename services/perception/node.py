@@ -89,7 +89,7 @@ def obstacles_message(res: FrameResult) -> Obstacles:
 class PerceptionNode(Node):
     SERVICE = "perception"
 
-    def __init__(self, cfg: PerceptionNodeCfg, rt: RuntimeConfig, args=None):
+    def __init__(self, cfg: PerceptionNodeCfg, rt: RuntimeConfig, args: object = None):
         super().__init__(rt, name="perception", rate_hz=cfg.rate_hz)
         self.cfg = cfg
         self.core_cfg = cfg.core_config()

@@ -4,63 +4,24 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import socket
 import subprocess
 import sys
-import time
-from pathlib import Path
 
-import pytest
-
-ROOT = Path(__file__).resolve().parents[2]
+from tests.conftest import REPO, env
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _env() -> dict:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
-    env.setdefault("OMP_NUM_THREADS", "1")
-    return env
-
-
-@pytest.fixture
-def router():
-    ep = f"tcp/127.0.0.1:{_free_port()}"
-    p = subprocess.Popen(
-        [sys.executable, "-m", "services.runtime.router", "--listen", ep],
-        cwd=ROOT,
-        env=_env(),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.DEVNULL,
-        text=True,
-    )
-    t_end = time.time() + 20
-    line = ""
-    while time.time() < t_end:
-        line = p.stdout.readline()
-        if "ROUTER READY" in line:
-            break
-    assert "ROUTER READY" in line, "router did not start"
-    yield ep
-    p.terminate()
-    try:
-        p.wait(10)
-    except subprocess.TimeoutExpired:
-        p.kill()
+def _env() -> dict[str, str]:
+    e = env()
+    e.setdefault("OMP_NUM_THREADS", "1")
+    return e
 
 
 def test_perception_node_in_lockstep_with_the_sim_bridge(router, tmp_path):
-    common = ["--connect", router, "--zenoh-mode", "client", "--log-level", "WARNING"]
+    common = ["--connect", router.endpoint, "--zenoh-mode", "client", "--log-level", "WARNING"]
     sim_sum, per_sum = tmp_path / "sim.json", tmp_path / "perception.json"
     per = subprocess.Popen(
         [sys.executable, "-m", "services.perception", "--scenario", "lab_gA", "--summary", str(per_sum), *common],
-        cwd=ROOT,
+        cwd=REPO,
         env=_env(),
         stderr=subprocess.PIPE,
         text=True,
@@ -81,7 +42,7 @@ def test_perception_node_in_lockstep_with_the_sim_bridge(router, tmp_path):
             str(sim_sum),
             *common,
         ],
-        cwd=ROOT,
+        cwd=REPO,
         env=_env(),
         stderr=subprocess.PIPE,
         text=True,

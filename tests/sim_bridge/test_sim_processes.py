@@ -3,58 +3,18 @@
 from __future__ import annotations
 
 import json
-import os
-import socket
 import subprocess
 import sys
-import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
+from tests.conftest import REPO
+from tests.conftest import env as _env
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _env() -> dict:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
-    return env
-
-
-@pytest.fixture
-def router():
-    port = _free_port()
-    ep = f"tcp/127.0.0.1:{port}"
-    p = subprocess.Popen(
-        [sys.executable, "-m", "services.runtime.router", "--listen", ep],
-        cwd=ROOT,
-        env=_env(),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.DEVNULL,
-        text=True,
-    )
-    t_end = time.time() + 20
-    line = ""
-    while time.time() < t_end:
-        line = p.stdout.readline()
-        if "ROUTER READY" in line:
-            break
-    assert "ROUTER READY" in line, "router did not start"
-    yield ep
-    p.terminate()
-    try:
-        p.wait(10)
-    except subprocess.TimeoutExpired:
-        p.kill()
-
-
-def _run_pair(ep: str, tmp: Path, tag: str, duration: float, pd_args: list[str] = (), sim_args: list[str] = ()):
+def _run_pair(ep: str, tmp: Path, tag: str, duration: float, pd_args: Sequence[str] = (), sim_args: Sequence[str] = ()):
     sim_sum = tmp / f"sim_{tag}.json"
     pd_sum = tmp / f"pd_{tag}.json"
     # client mode: with gossip and multicast off, peers do not reach each other through the router
@@ -75,14 +35,14 @@ def _run_pair(ep: str, tmp: Path, tag: str, duration: float, pd_args: list[str] 
             *sim_args,
             *common,
         ],
-        cwd=ROOT,
+        cwd=REPO,
         env=_env(),
         stderr=subprocess.PIPE,
         text=True,
     )
     pd = subprocess.Popen(
         [sys.executable, "-m", "tests.sim_bridge.pd_node", "--summary", str(pd_sum), *pd_args, *common],
-        cwd=ROOT,
+        cwd=REPO,
         env=_env(),
         stderr=subprocess.PIPE,
         text=True,
@@ -100,7 +60,7 @@ def _run_pair(ep: str, tmp: Path, tag: str, duration: float, pd_args: list[str] 
 
 
 def test_plain_pd_over_zenoh_holds_home_pose_5s_and_is_deterministic(router, tmp_path):
-    sim, pd = _run_pair(router, tmp_path, "a", 5.0)
+    sim, pd = _run_pair(router.endpoint, tmp_path, "a", 5.0)
     assert sim["final_truth"]["tick"] == 2499  # the state published at the last release
     assert not sim["final_truth"]["fell_latched"] and not pd["fell"]
     assert pd["min_z"] > 0.24
@@ -109,20 +69,20 @@ def test_plain_pd_over_zenoh_holds_home_pose_5s_and_is_deterministic(router, tmp
     # every tick applies the command of the tick before (the bridge's direct, in-order subscription)
     assert c["cmds_rejected"] == 0 and c["watchdog_trips"] == 0 and c["cmds_accepted"] == 2499
     # a time-varying command: the same digest twice means every tick applied the same command
-    sim2, _ = _run_pair(router, tmp_path, "b", 1.0, pd_args=["--wiggle", "0.2"])
-    sim3, _ = _run_pair(router, tmp_path, "c", 1.0, pd_args=["--wiggle", "0.2"])
+    sim2, _ = _run_pair(router.endpoint, tmp_path, "b", 1.0, pd_args=["--wiggle", "0.2"])
+    sim3, _ = _run_pair(router.endpoint, tmp_path, "c", 1.0, pd_args=["--wiggle", "0.2"])
     assert sim2["core_digest"] == sim3["core_digest"] and sim2["truth_digest"] == sim3["truth_digest"]
     assert sim2["core_digest"] != sim["core_digest"]
 
 
 def test_watchdog_damps_when_the_controller_goes_silent(router, tmp_path):
-    sim, pd = _run_pair(router, tmp_path, "w", 1.0, pd_args=["--stop-after-s", "0.5"])
+    sim, pd = _run_pair(router.endpoint, tmp_path, "w", 1.0, pd_args=["--stop-after-s", "0.5"])
     c = sim["counters"]
     assert c["watchdog_trips"] == 1 and c["mode"] == "watchdog"
 
 
 def test_kinematic_mode_follows_cmd_vel_over_zenoh(router, tmp_path):
-    sim, pd = _run_pair(router, tmp_path, "k", 2.0, pd_args=["--cmd-v", "0.3"], sim_args=["--kinematic"])
+    sim, pd = _run_pair(router.endpoint, tmp_path, "k", 2.0, pd_args=["--cmd-v", "0.3"], sim_args=["--kinematic"])
     ft = sim["final_truth"]
     # cmd_vel of release 0 is visible from tick 1; the state of tick 999 is the last published
     assert ft["position"][0] == pytest.approx(0.6 + 0.3 * 998 * 0.002, abs=1e-6)
