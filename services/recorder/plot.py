@@ -16,8 +16,13 @@ from pathlib import Path
 import numpy as np
 
 from services.common.scenario import Scenario
+from shared_msgs.errors import TandemError
 
-__all__ = ["plot_run", "main"]
+__all__ = ["plot_run", "main", "NoRecording"]
+
+
+class NoRecording(TandemError, FileNotFoundError):
+    """The run directory holds no ``run.mcap``."""
 
 
 def _load_scenario(run_dir: Path) -> Scenario | None:
@@ -38,7 +43,7 @@ def plot_run(run_dir: str | Path, compare: str | Path | None = None) -> list[Pat
     run_dir = Path(run_dir)
     mcap = run_dir / "run.mcap"
     if not mcap.exists():
-        raise FileNotFoundError(f"{mcap}: no recording in {run_dir}")
+        raise NoRecording(f"{mcap}: no recording in {run_dir}")
     d = collect(mcap)
     sc = _load_scenario(run_dir)
     d_th = sc.planner.d_th if sc else 0.5

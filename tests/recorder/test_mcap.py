@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 import shared_msgs as m
 from services.recorder.core import McapRecorder, read_run, summarize
@@ -96,3 +97,19 @@ def test_schema_and_topic_filter(tmp_path):
     rec.close()
     assert [n for n, _ in read_run(tmp_path / "run.mcap", {"health"})] == ["health/wbc"]
     assert rec.per_topic == {"tandem/go2/sim/truth": 1, "tandem/go2/health/wbc": 1}
+
+
+def test_plot_run_writes_the_figures_and_names_a_missing_recording(tmp_path):
+    from services.recorder.plot import NoRecording, main, plot_run
+
+    rec = McapRecorder(tmp_path / "run" / "run.mcap")
+    for k in range(20):
+        rec.add("tandem/go2/sim/truth", m.encode(_truth(k, 0.1 * k, 1.0)))
+        st = m.PlannerStatus(header=m.Header(stamp_ns=k * 2_000_000, source="planner"), theta_hat=np.ones(4))
+        rec.add("tandem/go2/planner/status", m.encode(st))
+    rec.close()
+    files = plot_run(tmp_path / "run")
+    assert files and all(f.exists() and f.suffix == ".png" for f in files)
+    with pytest.raises(NoRecording, match="no recording"):
+        plot_run(tmp_path / "empty")
+    assert main([str(tmp_path / "empty")]) == 2
