@@ -48,7 +48,8 @@ class PerceptionNodeCfg:
     def core_config(self) -> PerceptionConfig:
         od = self.odometry
         if self.scenario:
-            od.start = tuple(float(v) for v in load_scenario(self.scenario).robot.start)
+            x, y, yaw = load_scenario(self.scenario).robot.start
+            od.start = (float(x), float(y), float(yaw))
         return PerceptionConfig(odometry=od, detection=self.detection, map=self.map)
 
 
@@ -88,7 +89,7 @@ def obstacles_message(res: FrameResult) -> Obstacles:
 class PerceptionNode(Node):
     SERVICE = "perception"
 
-    def __init__(self, cfg: PerceptionNodeCfg, rt: RuntimeConfig, args=None):
+    def __init__(self, cfg: PerceptionNodeCfg, rt: RuntimeConfig, args: object = None):
         super().__init__(rt, name="perception", rate_hz=cfg.rate_hz)
         self.cfg = cfg
         self.core_cfg = cfg.core_config()

@@ -15,10 +15,17 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_run", "main"]
+from services.common.scenario import Scenario
+from shared_msgs.errors import TandemError
+
+__all__ = ["plot_run", "main", "NoRecording"]
 
 
-def _load_scenario(run_dir: Path):
+class NoRecording(TandemError, FileNotFoundError):
+    """The run directory holds no ``run.mcap``."""
+
+
+def _load_scenario(run_dir: Path) -> Scenario | None:
     from services.common.scenario import load_scenario
 
     p = run_dir / "scenario.toml"
@@ -36,7 +43,7 @@ def plot_run(run_dir: str | Path, compare: str | Path | None = None) -> list[Pat
     run_dir = Path(run_dir)
     mcap = run_dir / "run.mcap"
     if not mcap.exists():
-        raise FileNotFoundError(f"{mcap}: no recording in {run_dir}")
+        raise NoRecording(f"{mcap}: no recording in {run_dir}")
     d = collect(mcap)
     sc = _load_scenario(run_dir)
     d_th = sc.planner.d_th if sc else 0.5
