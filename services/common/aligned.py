@@ -26,7 +26,7 @@ def aligned(a: npt.ArrayLike, alignment: int = ALIGNMENT, order: str = "F") -> n
     pad = alignment // src.itemsize
     buf = np.empty(src.size + pad, dtype=np.float64)
     off = (-buf.ctypes.data % alignment) // src.itemsize
-    out = buf[off : off + src.size].reshape(src.shape, order=order)  # type: ignore[call-overload]
+    out: npt.NDArray[np.float64] = buf[off : off + src.size].reshape(src.shape, order=order)  # type: ignore[call-overload]
     out[...] = src
     return out
 

@@ -55,8 +55,8 @@ TORQUE_LIMITS = np.tile([23.7, 23.7, 45.43], 4)  # [N*m]
 class CommandChecker:
     """Checks rt/lowcmd payloads; keeps counts, violations and arrival times."""
 
-    def __init__(self, motor_map: MotorMap = MotorMap()) -> None:
-        self.mm = motor_map
+    def __init__(self, motor_map: MotorMap | None = None) -> None:
+        self.mm = motor_map or MotorMap()
         self.n = 0
         self.ok = 0
         self.damping = 0

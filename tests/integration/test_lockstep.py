@@ -103,7 +103,7 @@ def test_realtime_keeps_rates(router, tmp_path):
     assert wall >= 2.9  # paced to the wall clock, not faster
     counts = [len(rec[n]["rows"]) for n in "abc"]
     # loose bounds: pacing, not speed (a loaded machine may skip a few releases, counted as misses)
-    for count, target, name in zip(counts, (30, 180, 1500), "abc"):
+    for count, target, name in zip(counts, (30, 180, 1500), "abc", strict=True):
         misses = rec[name]["deadline_misses"]
         assert count + misses >= 0.75 * target and count <= target + 1, (name, count, misses)
 
@@ -142,10 +142,10 @@ def test_followers_get_clock_only_at_their_releases(router, tmp_path):
     # what a 10 Hz follower waits for: every service that delivered since its previous release,
     # each with the deadline tick of its newest outputs
     sb, sc = Schedule.make(60, P), Schedule.make(500, P)
-    for prev, c in zip(got["10"], got["10"][1:]):
+    for prev, c in zip(got["10"], got["10"][1:], strict=False):
         if c.stop:
             break
-        seen = dict(zip(c.delivered, c.delivered_ticks.tolist()))
+        seen = dict(zip(c.delivered, c.delivered_ticks.tolist(), strict=True))
         want = {}
         for name, s in (("b", sb), ("c", sc)):
             dl = [s.deadline_of(i) for i in range(s.index_at_or_after(0), s.index_at_or_after(c.tick + 1) + 1)]

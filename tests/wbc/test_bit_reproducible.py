@@ -36,7 +36,8 @@ plan = None
 for k in range(50):
     t = 0.002 * k
     if k % 8 == 0:
-        est = BaseEstimate(position=q[0:3].copy(), quat=np.array([q[6], q[3], q[4], q[5]]), lin_vel=v[0:3].copy(), ang_vel=v[3:6].copy())
+        quat = np.array([q[6], q[3], q[4], q[5]])
+        est = BaseEstimate(position=q[0:3].copy(), quat=quat, lin_vel=v[0:3].copy(), ang_vel=v[3:6].copy())
         plan = planner.step(t, est, foot_positions(model, data, q, ids), 0.3, 0.0, 0.0 if k == 0 else 0.016)
         h.update(plan.solution.u.tobytes())
     cmd = wbc.compute(t, q, v, plan)

@@ -108,7 +108,7 @@ def encode_lowcmd(cmd: JointCommand, motor_map: MotorMap = MotorMap()) -> Encode
     """Stack-order command -> a LowCmd_ sample with level flag, head, stop values and CRC."""
     motors = [[MODE_SERVO, POS_STOP, VEL_STOP, 0.0, 0.0, 0.0, 0, 0, 0] for _ in range(NUM_MOTORS)]
     arrays = [np.asarray(a, dtype=float) for a in (cmd.q, cmd.dq, cmd.tau, cmd.kp, cmd.kd)]
-    for a, name in zip(arrays, ("q", "dq", "tau", "kp", "kd")):
+    for a, name in zip(arrays, ("q", "dq", "tau", "kp", "kd"), strict=True):
         if a.shape != (NUM_JOINTS,) or not np.isfinite(a).all():
             raise SampleError(f"JointCommand.{name}: expected {NUM_JOINTS} finite values, got {a}")
     q, dq, tau, kp, kd = (a.tolist() for a in arrays)
