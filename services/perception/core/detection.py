@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 
 from .circle_fit import fit_circle
 from .config import DetectionCfg
+from .plane import fit_plane
 from .walls import extract_wall_runs, point_segment_distance
 
 __all__ = ["CircleDetection", "FrameDetections", "remove_ground", "band_points", "detect_obstacles", "detect_in_band"]
@@ -41,22 +42,17 @@ class FrameDetections:
 def remove_ground(points: NDArray[np.float64], cfg: DetectionCfg) -> tuple[NDArray[np.float64], bool]:
     """Height of each point above the fitted floor plane [m], and whether a plane was found.
 
-    The plane is fitted by open3d's RANSAC (``segment_plane``) to the points lower than
+    The plane is fitted by RANSAC (:func:`~.plane.fit_plane`, seeded) to the points lower than
     ``ground_candidate_height`` in the odometry frame; it must be within
     ``ground_max_tilt_deg`` of level. Without one, the odometry-frame z is the height.
     """
     cand = np.flatnonzero(np.abs(points[:, 2]) < cfg.ground_candidate_height)
     if len(cand) < 30:
         return points[:, 2].copy(), False
-    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points[cand]))
-    o3d.utility.random.seed(cfg.seed)
-    model, inliers = pc.segment_plane(cfg.ground_distance, 3, cfg.ground_iterations)
-    a, b, c, d = model
-    nn = np.linalg.norm([a, b, c])
-    if len(inliers) < 30 or nn == 0 or abs(c) / nn < np.cos(np.radians(cfg.ground_max_tilt_deg)):
+    fit = fit_plane(points[cand], cfg.ground_distance, cfg.ground_iterations, cfg.seed)
+    if fit is None or len(fit.inliers) < 30 or fit.normal[2] < np.cos(np.radians(cfg.ground_max_tilt_deg)):
         return points[:, 2].copy(), False
-    s = np.sign(c) / nn
-    return (points @ np.array([a, b, c]) + d) * s, True
+    return fit.signed_distance(points), True
 
 
 def _voxel(points: NDArray[np.float64], size: float) -> NDArray[np.float64]:
