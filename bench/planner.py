@@ -101,7 +101,7 @@ def _run(a) -> int:
             r = ours.iterate(w0, p, *bd, iters=30, tol=1e-6)
             w_o = r.w
             rr = ref.solve(w0, p, *bd)
-            w_r, lam_r = rr.w, rr.lam_g
+            w_r, lam_r = rr.w, rr.lam
             continue
         ws_o = pl._rewrap(shift_solution(L, w_o), s["x"])
         best, best_cpu = np.inf, np.inf
@@ -112,7 +112,7 @@ def _run(a) -> int:
             best = min(best, r.solve_ms)
         t_ours.append(best)
         c_ours.append(best_cpu)
-        w_o = r.w if r.success else ws_o
+        w_o = r.w if r.found else ws_o
         v_ours.append(r.violation)
         ws_r = pl._rewrap(shift_solution(L, w_r), s["x"])
         best_r, best_rc = np.inf, np.inf
@@ -125,10 +125,10 @@ def _run(a) -> int:
         c_ref.append(best_rc)
         v_ref.append(rr.violation)
         it_ref.append(rr.iterations)
-        w_r, lam_r = rr.w, rr.lam_g
+        w_r, lam_r = rr.w, rr.lam
         if conv is not None:
             rc = conv.solve(w_o, p, *bd)
-            if rc.success:
+            if rc.found:
                 ur_c = rc.w[L.u_index(0)][:2]
                 ur_o = w_o[L.u_index(0)][:2]
                 e_ur.append(float(np.max(np.abs(ur_o - ur_c))))

@@ -59,9 +59,9 @@ def test_rti_converges_to_ipopt_solution(lab):
     x0, g, o = np.array(lab.robot.start), np.array(lab.goal.pose), lab.obstacles_array()
     w0 = initial_guess(cfg, pl.L, x0, cfg.theta0, g, o, 0.35)
     res, p, bd = pl.solve(x0, g, o, 0.35, w0=w0, iters=40)
-    assert res.success and res.violation < 1e-8
+    assert res.found and res.violation < 1e-8
     ref = IpoptSolver(pl.prob, max_iter=500, tol=1e-10).solve(w0, p, *bd)
-    assert ref.success
+    assert ref.found
     assert np.max(np.abs(res.w - ref.w)) < 1e-4
     # the native violation measure agrees with the CasADi NLP
     import casadi as ca
@@ -78,8 +78,8 @@ def test_hpipm_rti_matches_native_step(lab):
     x0, g, o = np.array(lab.robot.start), np.array(lab.goal.pose), lab.obstacles_array()
     w0 = initial_guess(cfg, pl.L, x0, cfg.theta0, g, o, 0.35)
     a, p, bd = pl.solve(x0, g, o, 0.35, w0=w0, iters=1)
-    pl.solver.weights[13] = 0.0  # hpipm variant has no proximal term
+    pl.solver.weights.prox = 0.0  # the HPIPM variant has no proximal term
     a, p, bd = pl.solve(x0, g, o, 0.35, w0=w0, iters=1)
     b = RtiSolver(pl.prob, codegen=False).iterate(w0, p, *bd, iters=1)
-    assert a.success and b.success
+    assert a.found and b.found
     assert np.max(np.abs(a.w - b.w)) < 1e-5

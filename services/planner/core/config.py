@@ -5,15 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from shared_msgs.errors import TandemError
+from .errors import PlannerConfigError
 
 __all__ = ["PlannerConfig", "PlannerConfigError", "MODES", "blend_weight"]
 
 MODES = ("shared", "baseline", "autonomy")
-
-
-class PlannerConfigError(TandemError, ValueError):
-    """An impossible planner configuration; the message names the field."""
 
 
 @dataclass(frozen=True)

@@ -164,7 +164,7 @@ class SharedAutonomyPlanner:
         else:
             res, p, bounds = self.solve(x, goal, obs, lam, iters=iters)
         self.hard_dropped = False
-        if not res.success and cfg.hard_barrier and lam > 0:
+        if not res.found and cfg.hard_barrier and lam > 0:
             # the inner barrier made the predicted problem infeasible (the predicted human cannot be
             # kept out with lambda authority): solve this tick with the paper's constraints only; the
             # command guard still keeps the *applied* command outside the inner radius
@@ -174,10 +174,10 @@ class SharedAutonomyPlanner:
             res, p, bounds = self.solve(
                 x, goal, obs, lam, w0=w0, iters=max(cfg.sqp_iters, 2) if w0 is not None else None, hard=False
             )
-            self.hard_dropped = res.success
-            self.hard_dropped_count += int(res.success)
-        ok = res.success and np.isfinite(res.w).all() and res.violation <= cfg.max_violation
-        if res.success and np.isfinite(res.w).all():
+            self.hard_dropped = res.found
+            self.hard_dropped_count += int(res.found)
+        ok = res.found and np.isfinite(res.w).all() and res.violation <= cfg.max_violation
+        if res.found and np.isfinite(res.w).all():
             self.w_iter = res.w  # the RTI iterate carries on even when not applied
         stop = False
         if ok:

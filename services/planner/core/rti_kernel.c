@@ -1,23 +1,25 @@
 /* Gauss-Newton SQP / real-time iteration for the NLP (13), with a structured primal-dual
  * interior-point QP solver (Mehrotra predictor-corrector, Riccati recursion, O(N)).
  *
- * Included after the CasADi-generated stage function STAGE_FUN(x_k, u_k, p_k) ->
- *   (f(x_k,u_k) [3], df/dz [3x8], phi [2], dphi/dz [2x8], ineq [NI], dineq/dz [NI x 8], e_k [3])
- * with z_k = (x_k, u^R_k, u^H_k, delta_k); CasADi matrices are column-major.
+ * Compiled after the CasADi-generated stage function STAGE_FUN(x_k, u_k, p_k) and the header
+ * rendered by rti_layout.py (StageOut: f, df/dz, phi, dphi/dz, ineq, dineq/dz, e; the z_k
+ * indices Z_*; RtiWeights; RtiInfo), with z_k = (x_k, u^R_k, u^H_k, delta_k); CasADi matrices
+ * are column-major: J(i, j) = J[j * ROWS + i].
  *
  * The linearised phi = 0 rows are used to eliminate du^H exactly,
  *   du^H = -(dphi/du^H)^-1 (phi + dphi/dx dx)   (dphi/du^H invertible, as (17) assumes),
  * leaving stage variables zt = (dx, du^R, d delta) (3 + 3) with dynamics and inequalities
  * only. Nothing is approximated: the QP solved is the Gauss-Newton QP of (13).
+ *
+ * All state lives in an RtiContext made by rti_create(N, npc): solvers do not share memory.
  */
 #include <math.h>
 #include <string.h>
 #include <stdlib.h>
 
-#define NZ 8
-#define NT 6
-#define MAXN 400
-#define MAXI 64
+#define NT (NZ - 2)     /* zt: dx (NX), du^R (2), d delta (1); du^H eliminated */
+#define MAXI (NIN + 4)  /* inequality rows of a stage: NIN and the |u^R| box */
+_Static_assert(NX == 3 && NT - NX == 3, "the Riccati recursion is written for 3 states and 3 inputs");
 
 typedef struct {
   double Q[NT * NT], q[NT], A[9], B[9], b[3], C[MAXI * NT], d[MAXI];
@@ -29,8 +31,41 @@ typedef struct {
   double Lu[9], K[9], kff[3], Rux[9], P[9], p[3];
 } Stage;
 
-static Stage ST[MAXN];
-static double XN[3], DXN[3], QN[9], qN[3], PN[9], pN[3];
+typedef struct {
+  int N, npc;                              /* horizon, common stage parameters */
+  Stage *st;                               /* [N] stage QPs */
+  StageOut *out;                           /* [N] stage function outputs */
+  double *rc;                              /* [N * MAXI] complementarity right-hand sides */
+  double *pk;                              /* [npc + 3] stage parameters (common, x^ref_k) */
+  double XN[3], DXN[3], QN[9], qN[3];                /* terminal stage */
+  casadi_int iw[STAGE_IW > 0 ? STAGE_IW : 1];        /* stage function work */
+  casadi_real wk[STAGE_W > 0 ? STAGE_W : 1];
+} RtiContext;
+
+void rti_free(RtiContext *c) {
+  if (!c) return;
+  free(c->st); free(c->out); free(c->rc); free(c->pk);
+  free(c);
+}
+
+/* A context for horizon N and npc common stage parameters; NULL if out of memory. */
+RtiContext *rti_create(int N, int npc) {
+  if (N < 1 || npc < 0) return NULL;
+  RtiContext *c = calloc(1, sizeof *c);
+  if (!c) return NULL;
+  c->N = N; c->npc = npc;
+  c->st = calloc((size_t)N, sizeof *c->st);
+  c->out = calloc((size_t)N, sizeof *c->out);
+  c->rc = calloc((size_t)N * MAXI, sizeof *c->rc);
+  c->pk = calloc((size_t)npc + 3, sizeof *c->pk);
+  if (!c->st || !c->out || !c->rc || !c->pk) { rti_free(c); return NULL; }
+  return c;
+}
+
+/* sizes of the shared structs, checked against the ctypes mirrors at load time */
+size_t rti_sizeof_weights(void) { return sizeof(RtiWeights); }
+size_t rti_sizeof_info(void) { return sizeof(RtiInfo); }
+size_t rti_sizeof_stage_out(void) { return sizeof(StageOut); }
 
 static int chol3(const double *M, double *L) { /* L lower, row-major */
   double a = M[0];
@@ -57,12 +92,12 @@ static void cholsolve3(const double *L, double *v) { /* solve L L^T y = v in pla
 }
 
 /* Riccati factorisation for the current Hh (all stages), terminal Hessian QN. */
-static int riccati_factor(int N) {
+static int riccati_factor(RtiContext *c) {
+  const int N = c->N;
   double P[9];
-  memcpy(P, QN, sizeof P);
-  memcpy(PN, QN, sizeof P);
+  memcpy(P, c->QN, sizeof P);
   for (int k = N - 1; k >= 0; --k) {
-    Stage *t = &ST[k];
+    Stage *t = &c->st[k];
     double PA[9], PB[9], Ruu[9];
     for (int i = 0; i < 3; ++i)
       for (int j = 0; j < 3; ++j) {
@@ -104,11 +139,11 @@ static int riccati_factor(int N) {
 }
 
 /* Gradient pass + forward rollout: dz of every stage and DXN, for gradients gh and gN. */
-static void riccati_solve(int N, const double *gN) {
+static void riccati_solve(RtiContext *c, const double *gN) {
+  const int N = c->N;
   double p[3] = {gN[0], gN[1], gN[2]};
-  const double *P = PN;
   for (int k = N - 1; k >= 0; --k) {
-    Stage *t = &ST[k];
+    Stage *t = &c->st[k];
     /* ru = gu + B^T (p), (no affine dynamics term: iterates stay dynamically feasible) */
     double ru[3];
     for (int i = 0; i < 3; ++i) {
@@ -126,11 +161,10 @@ static void riccati_solve(int N, const double *gN) {
       pn[i] = v;
     }
     memcpy(p, pn, sizeof p);
-    (void)P;
   }
   double dx[3] = {0, 0, 0};
   for (int k = 0; k < N; ++k) {
-    Stage *t = &ST[k];
+    Stage *t = &c->st[k];
     double du[3];
     for (int i = 0; i < 3; ++i) {
       double v = t->kff[i];
@@ -146,14 +180,15 @@ static void riccati_solve(int N, const double *gN) {
     }
     memcpy(dx, nx, sizeof dx);
   }
-  memcpy(DXN, dx, sizeof dx);
+  memcpy(c->DXN, dx, sizeof dx);
 }
 
 /* Build Hh = Q + C^T D C and gh = Q z + q - C^T lam + C^T ((rc + lam rp) / s). */
-static void newton_system(int N, const double *rc_all, int factor) {
+static void newton_system(RtiContext *c, const double *rc_all, int factor) {
+  const int N = c->N;
   int off = 0;
   for (int k = 0; k < N; ++k) {
-    Stage *t = &ST[k];
+    Stage *t = &c->st[k];
     if (factor) memcpy(t->Hh, t->Q, sizeof t->Q);
     for (int i = 0; i < NT; ++i) {
       double v = t->q[i];
@@ -180,10 +215,11 @@ static void newton_system(int N, const double *rc_all, int factor) {
   }
 }
 
-static void recover_duals(int N, const double *rc_all) {
+static void recover_duals(RtiContext *c, const double *rc_all) {
+  const int N = c->N;
   int off = 0;
   for (int k = 0; k < N; ++k) {
-    Stage *t = &ST[k];
+    Stage *t = &c->st[k];
     for (int r = 0; r < t->m; ++r) {
       const double *c = &t->C[r * NT];
       double cz = 0, cdz = 0;
@@ -196,10 +232,11 @@ static void recover_duals(int N, const double *rc_all) {
   }
 }
 
-static double max_step(int N) {
+static double max_step(const RtiContext *c) {
+  const int N = c->N;
   double a = 1.0;
   for (int k = 0; k < N; ++k) {
-    Stage *t = &ST[k];
+    Stage *t = &c->st[k];
     for (int r = 0; r < t->m; ++r) {
       if (t->ds[r] < 0) { double v = -t->s[r] / t->ds[r]; if (v < a) a = v; }
       if (t->dl[r] < 0) { double v = -t->lam[r] / t->dl[r]; if (v < a) a = v; }
@@ -208,15 +245,15 @@ static double max_step(int N) {
   return a;
 }
 
-static double RC[MAXN * MAXI];
-
 /* Solve the condensed QP; returns iterations (negative on failure). */
-static int qp_ip(int N, int max_iter, double tol) {
+static int qp_ip(RtiContext *c, int max_iter, double tol) {
+  const int N = c->N;
+  double *RC = c->rc;
   int mtot = 0;
   /* primal init: zt = 0, dx rolled out through the affine dynamics */
   double dx[3] = {0, 0, 0};
   for (int k = 0; k < N; ++k) {
-    Stage *t = &ST[k];
+    Stage *t = &c->st[k];
     for (int i = 0; i < 3; ++i) t->z[i] = dx[i];
     t->z[3] = t->z[4] = t->z[5] = 0;
     double nx[3];
@@ -236,14 +273,14 @@ static int qp_ip(int N, int max_iter, double tol) {
     }
     mtot += t->m;
   }
-  memcpy(XN, dx, sizeof dx);
+  memcpy(c->XN, dx, sizeof dx);
   if (mtot == 0) mtot = 1;
   int it;
   for (it = 1; it <= max_iter; ++it) {
     double mu = 0, rpmax = 0;
     int off = 0;
     for (int k = 0; k < N; ++k) {
-      Stage *t = &ST[k];
+      Stage *t = &c->st[k];
       for (int r = 0; r < t->m; ++r) {
         mu += t->s[r] * t->lam[r];
         RC[off + r] = t->s[r] * t->lam[r];
@@ -256,20 +293,20 @@ static int qp_ip(int N, int max_iter, double tol) {
     }
     mu /= mtot;
     /* predictor */
-    newton_system(N, RC, 1);
+    newton_system(c, RC, 1);
     double gN[3];
     for (int i = 0; i < 3; ++i) {
-      double v = qN[i];
-      for (int j = 0; j < 3; ++j) v += QN[i * 3 + j] * XN[j];
+      double v = c->qN[i];
+      for (int j = 0; j < 3; ++j) v += c->QN[i * 3 + j] * c->XN[j];
       gN[i] = v;
     }
-    if (riccati_factor(N)) return -it;
-    riccati_solve(N, gN);
-    recover_duals(N, RC);
-    double aff = max_step(N);
+    if (riccati_factor(c)) return -it;
+    riccati_solve(c, gN);
+    recover_duals(c, RC);
+    double aff = max_step(c);
     double mu_aff = 0;
     for (int k = 0; k < N; ++k) {
-      Stage *t = &ST[k];
+      Stage *t = &c->st[k];
       for (int r = 0; r < t->m; ++r) mu_aff += (t->s[r] + aff * t->ds[r]) * (t->lam[r] + aff * t->dl[r]);
     }
     mu_aff /= mtot;
@@ -277,22 +314,22 @@ static int qp_ip(int N, int max_iter, double tol) {
     if (sigma > 1) sigma = 1;
     off = 0;
     for (int k = 0; k < N; ++k) {
-      Stage *t = &ST[k];
+      Stage *t = &c->st[k];
       for (int r = 0; r < t->m; ++r) RC[off + r] = t->s[r] * t->lam[r] + t->ds[r] * t->dl[r] - sigma * mu;
       off += t->m;
     }
-    newton_system(N, RC, 0);
-    riccati_solve(N, gN);
-    recover_duals(N, RC);
-    double a = max_step(N);
+    newton_system(c, RC, 0);
+    riccati_solve(c, gN);
+    recover_duals(c, RC);
+    double a = max_step(c);
     a = a < 1.0 ? 0.995 * a : 1.0;
     double stepmax = 0;
     for (int k = 0; k < N; ++k) {
-      Stage *t = &ST[k];
+      Stage *t = &c->st[k];
       for (int i = 0; i < NT; ++i) { t->z[i] += a * t->dz[i]; if (fabs(a * t->dz[i]) > stepmax) stepmax = fabs(a * t->dz[i]); }
       for (int r = 0; r < t->m; ++r) { t->s[r] += a * t->ds[r]; t->lam[r] += a * t->dl[r]; }
     }
-    for (int i = 0; i < 3; ++i) XN[i] += a * DXN[i];
+    for (int i = 0; i < 3; ++i) c->XN[i] += a * c->DXN[i];
     if (mu < tol && rpmax < tol && stepmax < 1e3 * tol) break;
     if (it == max_iter) return -it;
   }
@@ -301,144 +338,158 @@ static int qp_ip(int N, int max_iter, double tol) {
 
 static double wrap(double a) { return a - 2.0 * M_PI * floor((a + M_PI) / (2.0 * M_PI)); }
 
-/* weights: q[3], p[3], r[2], rh[2], wslack, vmax, wmax */
-static int eval_stage(const double *x, const double *u, const double *pk, double *out) {
-  static casadi_int iw[STAGE_IW > 0 ? STAGE_IW : 1];
-  static casadi_real wk[STAGE_W > 0 ? STAGE_W : 1];
-  const casadi_real *arg[3] = {x, u, pk};
-  casadi_real *res[7] = {out, out + 3, out + 27, out + 29, out + 45, out + 45 + NIN, out + 45 + 9 * NIN};
-  return STAGE_FUN(arg, res, iw, wk, 0);
+/* The stage function at (x_k, u_k) with the parameters in c->pk. */
+static int eval_stage(RtiContext *c, const double *x, const double *u, StageOut *o) {
+  const casadi_real *arg[3] = {x, u, c->pk};
+  casadi_real *res[STAGE_N_OUT] = STAGE_RES(o);
+  return STAGE_FUN(arg, res, c->iw, c->wk, 0);
 }
-#define NOUT (48 + 9 * NIN)
 
-static double OUT[MAXN][NOUT > 1 ? NOUT : 1];
+/* The stage function at (x, u) with stage parameters p (npc + 3), into o (tests, diagnostics). */
+int rti_eval_stage(RtiContext *c, const double *x, const double *u, const double *p, StageOut *o) {
+  memcpy(c->pk, p, sizeof(double) * (c->npc + 3));
+  return eval_stage(c, x, u, o);
+}
+
+static int fail(RtiInfo *info, int sqp_run, int qp_total, double step, int status) {
+  info->sqp_iterations = sqp_run; info->qp_iterations = qp_total; info->status = status;
+  info->violation = INFINITY; info->step = step;
+  return status;
+}
 
 /* One or more GN-SQP iterations. w: stage-wise [x0 u0 ... xN] (in/out). pc: common stage
- * parameters (theta, goal, lam, obstacles, active) of length npc; xref: 3 (N+1).
- * active_rows: NIN mask (1 = live inequality). info: [qp_iters, violation, step, status]. */
-int rti_iterate(int N, int npc, const double *pc, const double *xref, const double *x0,
-                const double *weights, const int *active_rows, double *w, int sqp_iters,
-                int qp_max_iter, double qp_tol, double step_tol, double *info) {
-  if (N > MAXN || NIN + 4 > MAXI) return -100;
-  double pk[256];
-  if (npc + 3 > 256) return -101;
-  memcpy(pk, pc, sizeof(double) * npc);
-  const double *qw = weights, *pw = weights + 3, *rw = weights + 6, *hw = weights + 8;
-  double ws = weights[10], vmax = weights[11], wmax = weights[12], reg = weights[13], regu = weights[14];
-  int qp_total = 0, status = 0;
+ * parameters (theta, goal, lam, obstacles, active) of length c->npc; xref: 3 (N+1).
+ * active_rows: NIN mask (1 = live inequality). Returns info->status (RTI_OK, ...). */
+int rti_iterate(RtiContext *c, const double *pc, const double *xref, const double *x0,
+                const RtiWeights *wt, const int *active_rows, double *w, int sqp_iters,
+                int qp_max_iter, double qp_tol, double step_tol, RtiInfo *info) {
+  const int N = c->N;
+  double *pk = c->pk;
+  memcpy(pk, pc, sizeof(double) * c->npc);
+  const double *qw = wt->q, *pw = wt->p, *rw = wt->r, *hw = wt->rh;
+  double ws = wt->w_slack, vmax = wt->v_max, wmax = wt->omega_max, reg = wt->prox, regu = wt->prox_u;
+  int qp_total = 0, sqp_run = 0, status = RTI_OK;
   double step = 0;
-  memcpy(w, x0, 3 * sizeof(double));
+  memcpy(w, x0, NX * sizeof(double));
   for (int sq = 0; sq < sqp_iters; ++sq) {
     for (int k = 0; k < N; ++k) {
-      memcpy(pk + npc, xref + 3 * k, 3 * sizeof(double));
-      if (eval_stage(w + k * 8, w + k * 8 + 3, pk, OUT[k])) return -102;
+      memcpy(pk + c->npc, xref + NX * k, NX * sizeof(double));
+      if (eval_stage(c, w + k * NZ, w + k * NZ + NX, &c->out[k])) return fail(info, sqp_run, qp_total, step, RTI_STAGE_EVAL_FAILED);
     }
     for (int k = 0; k < N; ++k) {
-      Stage *t = &ST[k];
-      const double *o = OUT[k];
-      const double *fv = o, *Jf = o + 3, *ph = o + 27, *Jp = o + 29, *gi = o + 45, *Jg = o + 45 + NIN, *e = o + 45 + 9 * NIN;
-      const double *zk = w + k * 8, *xk1 = w + (k + 1) * 8;
-      /* column-major J(i, j) = J[j * rows + i] */
-      double a11 = Jp[5 * 2 + 0], a12 = Jp[6 * 2 + 0], a21 = Jp[5 * 2 + 1], a22 = Jp[6 * 2 + 1];
+      Stage *t = &c->st[k];
+      const StageOut *o = &c->out[k];
+      const double *fv = o->f, *Jf = o->df_dz, *ph = o->phi, *Jp = o->dphi_dz, *gi = o->ineq, *Jg = o->dineq_dz, *e = o->e;
+      const double *zk = w + k * NZ, *xk1 = w + (k + 1) * NZ;
+      /* dphi/du^H, column-major J(i, j) = J[j * PHI_ROWS + i] */
+      double a11 = Jp[Z_UH * PHI_ROWS + 0], a12 = Jp[(Z_UH + 1) * PHI_ROWS + 0];
+      double a21 = Jp[Z_UH * PHI_ROWS + 1], a22 = Jp[(Z_UH + 1) * PHI_ROWS + 1];
       double det = a11 * a22 - a12 * a21;
-      if (fabs(det) < 1e-12) return -103;
+      if (fabs(det) < 1e-12) return fail(info, sqp_run, qp_total, step, RTI_SINGULAR_DPHI_DUH);
       double inv[4] = {a22 / det, -a12 / det, -a21 / det, a11 / det};
-      static const int other[6] = {0, 1, 2, 3, 4, 7};
+      /* the z_k entries kept in zt, in zt order */
+      static const int other[NT] = {Z_X, Z_X + 1, Z_X + 2, Z_UR, Z_UR + 1, Z_DELTA};
       memset(t->S, 0, sizeof t->S);
       memset(t->s0, 0, sizeof t->s0);
-      for (int j = 0; j < 6; ++j) t->S[other[j] * NT + j] = 1.0;
-      for (int j = 0; j < 6; ++j) {
-        double c0 = Jp[other[j] * 2 + 0], c1 = Jp[other[j] * 2 + 1];
-        t->S[5 * NT + j] = -(inv[0] * c0 + inv[1] * c1);
-        t->S[6 * NT + j] = -(inv[2] * c0 + inv[3] * c1);
+      for (int j = 0; j < NT; ++j) t->S[other[j] * NT + j] = 1.0;
+      for (int j = 0; j < NT; ++j) {
+        double c0 = Jp[other[j] * PHI_ROWS + 0], c1 = Jp[other[j] * PHI_ROWS + 1];
+        t->S[Z_UH * NT + j] = -(inv[0] * c0 + inv[1] * c1);
+        t->S[(Z_UH + 1) * NT + j] = -(inv[2] * c0 + inv[3] * c1);
       }
-      t->s0[5] = -(inv[0] * ph[0] + inv[1] * ph[1]);
-      t->s0[6] = -(inv[2] * ph[0] + inv[3] * ph[1]);
-      double Hd[8] = {2 * qw[0] + reg, 2 * qw[1] + reg, 2 * qw[2] + reg, 2 * rw[0] + regu, 2 * rw[1] + regu, 2 * hw[0] + regu, 2 * hw[1] + regu, 2 * ws};
-      double gf[8] = {2 * qw[0] * e[0], 2 * qw[1] * e[1], 2 * qw[2] * e[2], 2 * rw[0] * zk[3], 2 * rw[1] * zk[4],
-                      2 * hw[0] * zk[5], 2 * hw[1] * zk[6], 2 * ws * zk[7]};
+      t->s0[Z_UH] = -(inv[0] * ph[0] + inv[1] * ph[1]);
+      t->s0[Z_UH + 1] = -(inv[2] * ph[0] + inv[3] * ph[1]);
+      /* Gauss-Newton Hessian diagonal of the cost (13) in z order (x, u^R, u^H, delta); its gradient
+       * at z_k is cf * zv (e_k for the states) */
+      double Hd[NZ] = {2 * qw[0] + reg, 2 * qw[1] + reg, 2 * qw[2] + reg, 2 * rw[0] + regu, 2 * rw[1] + regu, 2 * hw[0] + regu, 2 * hw[1] + regu, 2 * ws};
+      double cf[NZ] = {2 * qw[0], 2 * qw[1], 2 * qw[2], 2 * rw[0], 2 * rw[1], 2 * hw[0], 2 * hw[1], 2 * ws};
+      double zv[NZ] = {e[0], e[1], e[2], zk[Z_UR], zk[Z_UR + 1], zk[Z_UH], zk[Z_UH + 1], zk[Z_DELTA]};
       for (int i = 0; i < NT; ++i)
         for (int j = 0; j < NT; ++j) {
           double v = 0;
           for (int l = 0; l < NZ; ++l) v += t->S[l * NT + i] * Hd[l] * t->S[l * NT + j];
           t->Q[i * NT + j] = v;
         }
+      /* q = S^T (Hd s0 + cf zv). The sum of two products is contracted explicitly, one way: with
+       * -ffp-contract=fast gcc would pick which product to fuse from the shape of the code around it */
       for (int i = 0; i < NT; ++i) {
         double v = 0;
-        for (int l = 0; l < NZ; ++l) v += t->S[l * NT + i] * (Hd[l] * t->s0[l] + gf[l]);
+        for (int l = 0; l < NZ; ++l) v += t->S[l * NT + i] * fma(cf[l], zv[l], Hd[l] * t->s0[l]);
         t->q[i] = v;
       }
       /* dynamics: dx+ = Jf (S zt + s0) + f - x_{k+1} */
-      for (int i = 0; i < 3; ++i) {
+      for (int i = 0; i < NX; ++i) {
         double bv = fv[i] - xk1[i];
-        for (int l = 0; l < NZ; ++l) bv += Jf[l * 3 + i] * t->s0[l];
+        for (int l = 0; l < NZ; ++l) bv += Jf[l * F_ROWS + i] * t->s0[l];
         t->b[i] = bv;
         for (int j = 0; j < NT; ++j) {
           double v = 0;
-          for (int l = 0; l < NZ; ++l) v += Jf[l * 3 + i] * t->S[l * NT + j];
-          if (j < 3) t->A[i * 3 + j] = v; else t->B[i * 3 + j - 3] = v;
+          for (int l = 0; l < NZ; ++l) v += Jf[l * F_ROWS + i] * t->S[l * NT + j];
+          if (j < NX) t->A[i * NX + j] = v; else t->B[i * NX + j - NX] = v;
         }
       }
       int m = 0;
       for (int r = 0; r < NIN; ++r) {
         if (!active_rows[r]) continue;
         double dv = -gi[r];
-        for (int l = 0; l < NZ; ++l) dv -= Jg[l * NIN + r] * t->s0[l];
+        for (int l = 0; l < NZ; ++l) dv -= Jg[l * INEQ_ROWS + r] * t->s0[l];
         for (int j = 0; j < NT; ++j) {
           double v = 0;
-          for (int l = 0; l < NZ; ++l) v += Jg[l * NIN + r] * t->S[l * NT + j];
+          for (int l = 0; l < NZ; ++l) v += Jg[l * INEQ_ROWS + r] * t->S[l * NT + j];
           t->C[m * NT + j] = v;
         }
         t->d[m] = dv;
         ++m;
       }
-      /* |u^R| box: du_R >= -vmax - u_R, -du_R >= u_R - vmax */
+      /* |u^R| box (du^R is zt[NX..NX+1]): du_R >= -vmax - u_R, -du_R >= u_R - vmax */
       double lim[2] = {vmax, wmax};
       for (int i = 0; i < 2; ++i) {
         memset(&t->C[m * NT], 0, NT * sizeof(double));
-        t->C[m * NT + 3 + i] = 1.0; t->d[m] = -lim[i] - zk[3 + i]; ++m;
+        t->C[m * NT + NX + i] = 1.0; t->d[m] = -lim[i] - zk[Z_UR + i]; ++m;
         memset(&t->C[m * NT], 0, NT * sizeof(double));
-        t->C[m * NT + 3 + i] = -1.0; t->d[m] = zk[3 + i] - lim[i]; ++m;
+        t->C[m * NT + NX + i] = -1.0; t->d[m] = zk[Z_UR + i] - lim[i]; ++m;
       }
       t->m = m;
     }
     /* terminal */
-    const double *xN = w + N * 8;
-    const double *rN = xref + 3 * N;
+    const double *xN = w + N * NZ;
+    const double *rN = xref + NX * N;
     double eN[3] = {xN[0] - rN[0], xN[1] - rN[1], wrap(xN[2] - rN[2])};
-    memset(QN, 0, sizeof QN);
-    for (int i = 0; i < 3; ++i) { QN[i * 4] = 2 * pw[i] + reg; qN[i] = 2 * pw[i] * eN[i]; }
-    int its = qp_ip(N, qp_max_iter, qp_tol);
-    if (its < 0) { qp_total += -its; status = 1; break; }
+    memset(c->QN, 0, sizeof c->QN);
+    for (int i = 0; i < NX; ++i) { c->QN[i * 4] = 2 * pw[i] + reg; c->qN[i] = 2 * pw[i] * eN[i]; }
+    ++sqp_run;
+    int its = qp_ip(c, qp_max_iter, qp_tol);
+    if (its < 0) { qp_total += -its; status = RTI_QP_FAILED; break; }
     qp_total += its;
     step = 0;
     for (int k = 0; k < N; ++k) {
-      Stage *t = &ST[k];
-      double *zk = w + k * 8;
+      Stage *t = &c->st[k];
+      double *zk = w + k * NZ;
       for (int l = 0; l < NZ; ++l) {
         double v = t->s0[l];
         for (int j = 0; j < NT; ++j) v += t->S[l * NT + j] * t->z[j];
-        if (l < 3 && k == 0) v = 0.0;
+        if (l < NX && k == 0) v = 0.0;
         zk[l] += v;
         if (fabs(v) > step) step = fabs(v);
       }
     }
-    for (int i = 0; i < 3; ++i) { w[N * 8 + i] += XN[i]; if (fabs(XN[i]) > step) step = fabs(XN[i]); }
-    if (step < step_tol) { ++sq; break; }
+    for (int i = 0; i < NX; ++i) { w[N * NZ + i] += c->XN[i]; if (fabs(c->XN[i]) > step) step = fabs(c->XN[i]); }
+    if (step < step_tol) break;
   }
   /* constraint violation at the new iterate */
   double viol = 0;
   for (int k = 0; k < N; ++k) {
-    memcpy(pk + npc, xref + 3 * k, 3 * sizeof(double));
-    if (eval_stage(w + k * 8, w + k * 8 + 3, pk, OUT[k])) return -102;
-    const double *o = OUT[k];
-    for (int i = 0; i < 3; ++i) { double v = fabs(o[i] - w[(k + 1) * 8 + i]); if (v > viol) viol = v; }
-    for (int i = 0; i < 2; ++i) { double v = fabs(o[27 + i]); if (v > viol) viol = v; }
-    for (int r = 0; r < NIN; ++r) if (active_rows[r] && -o[45 + r] > viol) viol = -o[45 + r];
-    const double *zk = w + k * 8;
-    if (fabs(zk[3]) - vmax > viol) viol = fabs(zk[3]) - vmax;
-    if (fabs(zk[4]) - wmax > viol) viol = fabs(zk[4]) - wmax;
+    memcpy(pk + c->npc, xref + NX * k, NX * sizeof(double));
+    StageOut *o = &c->out[k];
+    if (eval_stage(c, w + k * NZ, w + k * NZ + NX, o)) return fail(info, sqp_run, qp_total, step, RTI_STAGE_EVAL_FAILED);
+    for (int i = 0; i < NX; ++i) { double v = fabs(o->f[i] - w[(k + 1) * NZ + i]); if (v > viol) viol = v; }
+    for (int i = 0; i < PHI_ROWS; ++i) { double v = fabs(o->phi[i]); if (v > viol) viol = v; }
+    for (int r = 0; r < NIN; ++r) if (active_rows[r] && -o->ineq[r] > viol) viol = -o->ineq[r];
+    const double *zk = w + k * NZ;
+    if (fabs(zk[Z_UR]) - vmax > viol) viol = fabs(zk[Z_UR]) - vmax;
+    if (fabs(zk[Z_UR + 1]) - wmax > viol) viol = fabs(zk[Z_UR + 1]) - wmax;
   }
-  info[0] = qp_total; info[1] = viol; info[2] = step; info[3] = status;
+  info->sqp_iterations = sqp_run; info->qp_iterations = qp_total; info->status = status;
+  info->violation = viol; info->step = step;
   return status;
 }

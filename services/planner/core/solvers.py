@@ -24,6 +24,9 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
+from numpy.typing import NDArray
+
+from services.common.solution import Solution
 
 from .nmpc import NU, NX, NmpcProblem
 
@@ -32,18 +35,15 @@ __all__ = ["SolveResult", "RtiSolver", "IpoptSolver", "constraint_violation", "C
 CACHE_DIR = Path(os.environ.get("TANDEM_CACHE", Path.home() / ".cache" / "tandem")) / "planner"
 
 
-@dataclass
-class SolveResult:
-    """Outcome of one solve of (13)."""
+@dataclass(kw_only=True)
+class SolveResult(Solution):
+    """Outcome of one solve of (13): the :class:`Solution` fields and the solver's point."""
 
-    w: np.ndarray  # primal solution (stage-wise layout)
-    lam_g: np.ndarray  # constraint multipliers
-    status: str
-    success: bool
-    iterations: int
-    solve_ms: float
+    w: NDArray[np.float64]  # primal solution (stage-wise layout of NlpLayout)
+    lam: NDArray[np.float64]  # constraint multipliers (empty where the solver has none)
     violation: float  # max constraint violation of the NLP at w [m, or residual units]
-    step_norm: float = float("nan")  # inf-norm of the last SQP step (RTI only)
+    step: float = float("nan")  # inf-norm of the last SQP step (SQP solvers)
+    qp_iterations: int = 0  # interior-point iterations over all QPs of the solve (SQP solvers)
 
 
 def constraint_violation(g: np.ndarray, lbg: np.ndarray, ubg: np.ndarray) -> float:
@@ -54,14 +54,14 @@ def constraint_violation(g: np.ndarray, lbg: np.ndarray, ubg: np.ndarray) -> flo
 
 
 def _compile(fun: ca.Function, tag: str, opt: str = "-O2") -> ca.Function:
-    """C-code-generate ``fun`` and compile it with gcc into CACHE_DIR (cached by content)."""
-    CACHE_DIR.mkdir(parents=True, exist_ok=True)
-    src = fun.generate(f"{tag}.c", {"with_header": False})  # writes into cwd
-    text = Path(src).read_text()
-    Path(src).unlink()
+    """C-code-generate ``fun`` (in memory) and compile it with gcc into CACHE_DIR (cached by content)."""
+    cg = ca.CodeGenerator(f"{tag}.c", {"with_header": False})
+    cg.add(fun)
+    text = str(cg.dump())
     digest = hashlib.sha1((text + opt).encode()).hexdigest()[:16]
     so = CACHE_DIR / f"{tag}_{digest}.so"
     if not so.exists():
+        CACHE_DIR.mkdir(parents=True, exist_ok=True)
         c_path = CACHE_DIR / f"{tag}_{digest}.c"
         c_path.write_text(text)
         tmp = so.with_suffix(f".{os.getpid()}.tmp.so")
@@ -143,7 +143,9 @@ class RtiSolver:
         solve_ms = (time.perf_counter() - t0) * 1e3
         g, _ = self.g_fun(w, p)
         viol = constraint_violation(np.asarray(g).ravel(), lbg, ubg)
-        return SolveResult(w, lam, status, ok, n, solve_ms, viol, step)
+        return SolveResult(
+            found=ok, status=status, iterations=n, solve_ms=solve_ms, w=w, lam=lam, violation=viol, step=step
+        )
 
 
 class IpoptSolver:
@@ -183,11 +185,11 @@ class IpoptSolver:
         w = np.asarray(sol["x"]).ravel()
         g = np.asarray(self.g_fun(w, p)).ravel()
         return SolveResult(
-            w,
-            np.asarray(sol["lam_g"]).ravel(),
-            st["return_status"],
-            bool(st["success"]),
-            int(st["iter_count"]),
-            solve_ms,
-            constraint_violation(g, lbg, ubg),
+            found=bool(st["success"]),
+            status=str(st["return_status"]),
+            iterations=int(st["iter_count"]),
+            solve_ms=solve_ms,
+            w=w,
+            lam=np.asarray(sol["lam_g"]).ravel(),
+            violation=constraint_violation(g, lbg, ubg),
         )
