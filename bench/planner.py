@@ -103,7 +103,7 @@ def _run(a) -> int:
             rr = ref.solve(w0, p, *bd)
             w_r, lam_r = rr.w, rr.lam
             continue
-        ws_o = pl._rewrap(shift_solution(L, w_o), s["x"])
+        ws_o = pl.rewrap(shift_solution(L, w_o), s["x"])
         best, best_cpu = np.inf, np.inf
         for _ in range(a.repeat):
             c0 = time.thread_time()
@@ -114,7 +114,7 @@ def _run(a) -> int:
         c_ours.append(best_cpu)
         w_o = r.w if r.found else ws_o
         v_ours.append(r.violation)
-        ws_r = pl._rewrap(shift_solution(L, w_r), s["x"])
+        ws_r = pl.rewrap(shift_solution(L, w_r), s["x"])
         best_r, best_rc = np.inf, np.inf
         for _ in range(a.repeat):
             c0 = time.thread_time()

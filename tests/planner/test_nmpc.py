@@ -4,6 +4,7 @@ import pytest
 from services.planner.core.config import PlannerConfig, PlannerConfigError
 from services.planner.core.nmpc import NlpLayout, build_nmpc, pack_obstacles, reference_trajectory
 from services.planner.core.planner import SharedAutonomyPlanner, initial_guess
+from services.planner.core.rti_native import NativeRtiSolver
 from services.planner.core.solvers import IpoptSolver, constraint_violation
 
 
@@ -58,8 +59,10 @@ def test_rti_converges_to_ipopt_solution(lab):
     pl = SharedAutonomyPlanner(cfg)
     x0, g, o = np.array(lab.robot.start), np.array(lab.goal.pose), lab.obstacles_array()
     w0 = initial_guess(cfg, pl.L, x0, cfg.theta0, g, o, 0.35)
-    res, p, bd = pl.solve(x0, g, o, 0.35, w0=w0, iters=40)
+    sol = pl.solve(x0, g, o, 0.35, w0=w0, iters=40)
+    res, p, bd = sol.result, sol.p, sol.bounds
     assert res.found and res.violation < 1e-8
+    assert 1 < res.iterations < 40  # stopped on the step tolerance
     ref = IpoptSolver(pl.prob, max_iter=500, tol=1e-10).solve(w0, p, *bd)
     assert ref.found
     assert np.max(np.abs(res.w - ref.w)) < 1e-4
@@ -77,9 +80,10 @@ def test_hpipm_rti_matches_native_step(lab):
     pl = SharedAutonomyPlanner(cfg)
     x0, g, o = np.array(lab.robot.start), np.array(lab.goal.pose), lab.obstacles_array()
     w0 = initial_guess(cfg, pl.L, x0, cfg.theta0, g, o, 0.35)
-    a, p, bd = pl.solve(x0, g, o, 0.35, w0=w0, iters=1)
+    assert isinstance(pl.solver, NativeRtiSolver)
     pl.solver.weights.prox = 0.0  # the HPIPM variant has no proximal term
-    a, p, bd = pl.solve(x0, g, o, 0.35, w0=w0, iters=1)
-    b = RtiSolver(pl.prob, codegen=False).iterate(w0, p, *bd, iters=1)
+    sol = pl.solve(x0, g, o, 0.35, w0=w0, iters=1)
+    a = sol.result
+    b = RtiSolver(pl.prob, codegen=False).iterate(w0, sol.p, *sol.bounds, iters=1)
     assert a.found and b.found
     assert np.max(np.abs(a.w - b.w)) < 1e-5

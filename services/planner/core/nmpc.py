@@ -26,17 +26,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from services.common.geometry import wrap_angle
 
 from .config import PlannerConfig
+from .errors import PlannerInputError
 
 __all__ = [
     "NX",
     "NU",
+    "NlpBounds",
     "NlpLayout",
     "NmpcProblem",
     "build_nmpc",
@@ -47,6 +51,17 @@ __all__ = [
 
 NX = 3
 NU = 5  # u^R (2), u^H (2), delta (1)
+
+FloatArray = NDArray[np.float64]
+
+
+class NlpBounds(NamedTuple):
+    """Bounds of (13) in the layout of :class:`NlpLayout`: lbw <= w <= ubw, lbg <= g <= ubg."""
+
+    lbw: FloatArray
+    ubw: FloatArray
+    lbg: FloatArray
+    ubg: FloatArray
 
 
 @dataclass(frozen=True)
@@ -81,18 +96,20 @@ class NlpLayout:
         s = k * (NX + NU) + NX
         return slice(s, s + NU)
 
-    def states(self, w: np.ndarray) -> np.ndarray:
+    def states(self, w: FloatArray) -> FloatArray:
         """(N+1, 3) predicted states from w."""
         x = np.empty((self.N + 1, NX))
         for k in range(self.N + 1):
             x[k] = w[self.x_index(k)]
         return x
 
-    def inputs(self, w: np.ndarray) -> np.ndarray:
+    def inputs(self, w: FloatArray) -> FloatArray:
         """(N, 5) stage inputs (u^R, u^H, delta) from w."""
         return np.stack([w[self.u_index(k)] for k in range(self.N)])
 
-    def stack(self, xs: np.ndarray, us: np.ndarray) -> np.ndarray:
+    def stack(self, xs: ArrayLike, us: ArrayLike) -> FloatArray:
+        """w from (N+1, 3) states and (N, 5) stage inputs."""
+        xs, us = np.asarray(xs, float), np.asarray(us, float)
         w = np.empty(self.n_w)
         for k in range(self.N):
             w[self.x_index(k)] = xs[k]
@@ -125,7 +142,10 @@ class NmpcProblem:
     g: ca.SX  # constraints
     residual: ca.SX  # least-squares residual r(w): f = ||r||^2 (weights folded in)
 
-    def pack_params(self, x0, theta, goal, lam: float, obstacles, xref) -> np.ndarray:
+    def pack_params(
+        self, x0: ArrayLike, theta: ArrayLike, goal: ArrayLike, lam: float, obstacles: ArrayLike, xref: ArrayLike
+    ) -> FloatArray:
+        """p of (13): x(t), theta-hat, goal, lambda, obstacle slots, active mask, x_ref."""
         obs, active = pack_obstacles(obstacles, self.layout.n_obs)
         return np.concatenate(
             [
@@ -139,7 +159,7 @@ class NmpcProblem:
             ]
         )
 
-    def bounds(self, x0, active: np.ndarray, lam: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def bounds(self, x0: ArrayLike, active: ArrayLike, lam: float = 1.0) -> NlpBounds:
         """(lbw, ubw, lbg, ubg): x_0 = x(t), u^R in U^R, equalities, CBF rows of live obstacles.
 
         With lambda = 0 (baseline: the robot has no authority) the inner-barrier rows are off."""
@@ -163,16 +183,19 @@ class NmpcProblem:
             if L.hard:
                 lbg[r["hard"]] = ineq_lb if lam > 0 else -np.inf
                 ubg[r["hard"]] = np.inf
-        return lbw, ubw, lbg, ubg
+        return NlpBounds(lbw, ubw, lbg, ubg)
 
 
-def pack_obstacles(obstacles, n_max: int) -> tuple[np.ndarray, np.ndarray]:
+def pack_obstacles(obstacles: ArrayLike, n_max: int) -> tuple[FloatArray, FloatArray]:
     """(n_max, 3) obstacle slots (x, y, r) and the active mask; raises if too many."""
     o = np.asarray(obstacles, dtype=float).reshape(-1, 3) if np.size(obstacles) else np.zeros((0, 3))
     if len(o) > n_max:
-        raise ValueError(f"obstacles: {len(o)} given but the NLP has max_obstacles = {n_max} slots")
-    if not np.all(np.isfinite(o)) or np.any(o[:, 2] < 0):
-        raise ValueError("obstacles: centres must be finite and radii non-negative")
+        raise PlannerInputError.out_of_range("number of obstacles", len(o), 0, n_max, "(max_obstacles)")
+    bad = [i for i in range(len(o)) if not np.all(np.isfinite(o[i])) or o[i, 2] < 0]
+    if bad:
+        raise PlannerInputError(
+            f"obstacles[{bad[0]}]: {o[bad[0]].tolist()!r} needs a finite centre (x, y) [m] and a radius >= 0 [m]"
+        )
     slots = np.zeros((n_max, 3))
     slots[:, :2] = 1.0e3 + 10.0 * np.arange(n_max)[:, None]  # far away (and masked off)
     slots[: len(o)] = o
@@ -181,11 +204,13 @@ def pack_obstacles(obstacles, n_max: int) -> tuple[np.ndarray, np.ndarray]:
     return slots, active
 
 
-def _wrap_sx(e):
+def _wrap_sx(e: ca.SX) -> ca.SX:
     return ca.atan2(ca.sin(e), ca.cos(e))
 
 
-def stage_expressions(cfg: PlannerConfig, xk, uk, pc, xref_k):
+def stage_expressions(
+    cfg: PlannerConfig, xk: ca.SX, uk: ca.SX, pc: ca.SX, xref_k: ca.SX
+) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
     """Stage k of (13): (f(x_k, u_k), phi (6), inequality rows [CBF (10)/(11), inner], wrapped e_k).
 
     ``pc`` = [theta-hat (4), g (3), lambda (1), obstacles (3 n_max), active (n_max)];
@@ -226,9 +251,13 @@ def build_nmpc(cfg: PlannerConfig) -> NmpcProblem:
     p = ca.SX.sym("p", L.n_p)
     pc = p[3 : 11 + 4 * n_obs]
     xref = ca.reshape(p[11 + 4 * n_obs :], NX, N + 1)
-    sq = lambda v: [math.sqrt(q) for q in v]  # noqa: E731
+
+    def sq(v: tuple[float, ...]) -> list[float]:
+        return [math.sqrt(q) for q in v]
+
     sq_q, sq_p, sq_r, sq_h = sq(cfg.q_r), sq(cfg.p_r), sq(cfg.r_r), sq(cfg.r_h)
-    res, g = [], []
+    res: list[ca.SX] = []
+    g: list[ca.SX] = []
     for k in range(N):
         xk, uk = w[L.x_index(k)], w[L.u_index(k)]
         fx, phi, ineq, e = stage_expressions(cfg, xk, uk, pc, xref[:, k])
@@ -243,7 +272,7 @@ def build_nmpc(cfg: PlannerConfig) -> NmpcProblem:
     return NmpcProblem(cfg, L, w, p, ca.sumsqr(residual), ca.vertcat(*g), residual)
 
 
-def reference_trajectory(x0, goal, cfg: PlannerConfig, obstacles=None) -> np.ndarray:
+def reference_trajectory(x0: ArrayLike, goal: ArrayLike, cfg: PlannerConfig) -> FloatArray:
     """x_ref over the horizon, (N+1, 3): the straight segment from p(t) to the goal walked
     at the nominal speed ``cfg.v_ref`` (reaching it and staying there), heading along the
     segment while travelling and the goal yaw once at the goal (or within 0.3 m of it).

@@ -8,45 +8,58 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from .adaptation import is_commanding, pgd_update
 from .blending import blend, guard_command
 from .config import PlannerConfig, blend_weight
 from .models import predicted_human_action, unicycle_step
-from .nmpc import build_nmpc, pack_obstacles, reference_trajectory
+from .nmpc import NlpBounds, NlpLayout, build_nmpc, pack_obstacles, reference_trajectory
 from .rti_native import NativeRtiSolver
 from .solvers import IpoptSolver, RtiSolver, SolveResult
 
-__all__ = ["PlanStep", "SharedAutonomyPlanner", "initial_guess", "shift_solution"]
+__all__ = ["NlpSolve", "PlanStep", "SharedAutonomyPlanner", "Solver", "initial_guess", "shift_solution"]
+
+FloatArray = NDArray[np.float64]
+Solver = NativeRtiSolver | RtiSolver | IpoptSolver
+
+
+@dataclass(frozen=True)
+class NlpSolve:
+    """One solve of (13) at a tick: the solver's answer and the problem it answered."""
+
+    result: SolveResult
+    p: FloatArray  # parameters of (13) (NmpcProblem.pack_params)
+    bounds: NlpBounds
 
 
 @dataclass
 class PlanStep:
     """What the planner decided at one tick."""
 
-    u: np.ndarray  # blended, saturated (and guarded) command (20) [m/s, rad/s]
-    u_r: np.ndarray  # robot action pi^R = u^R_{t|t}
-    u_h_pred: np.ndarray  # predicted human action u^H_{t|t}
-    u_h_meas: np.ndarray  # measured human action u^H(t)
-    theta_hat: np.ndarray  # theta-hat(t+1) after the PGD step
+    u: FloatArray  # blended, saturated (and guarded) command (20) [m/s, rad/s]
+    u_r: FloatArray  # robot action pi^R = u^R_{t|t} [m/s, rad/s]
+    u_h_pred: FloatArray  # predicted human action u^H_{t|t} [m/s, rad/s]
+    u_h_meas: FloatArray  # measured human action u^H(t) [m/s, rad/s]
+    theta_hat: FloatArray  # theta-hat(t+1) after the PGD step
     lam: float
     mode: str
     ok: bool  # this tick's solve succeeded
     stop: bool  # no usable plan: command is a stop
     status: str
-    iterations: int
-    solve_ms: float
+    iterations: int  # solver iterations actually run this tick
+    solve_ms: float  # [ms]
     violation: float
     max_slack: float
     min_barrier: float  # min_l h_l(x(t)) [m] (distance minus d_th)
-    predicted_path: np.ndarray  # (N+1, 3)
+    predicted_path: FloatArray  # (N+1, 3) [m, m, rad]
     adapting: bool
     guarded: bool  # the command guard changed v
     failed_solves: int
     pgd_cost: float = float("nan")
 
 
-def shift_solution(layout, w: np.ndarray) -> np.ndarray:
+def shift_solution(layout: NlpLayout, w: FloatArray) -> FloatArray:
     """Shift a stage-wise solution one stage ahead, repeating the last stage (warm start)."""
     xs, us = layout.states(w), layout.inputs(w)
     xs = np.vstack([xs[1:], xs[-1:]])
@@ -54,7 +67,15 @@ def shift_solution(layout, w: np.ndarray) -> np.ndarray:
     return layout.stack(xs, us)
 
 
-def initial_guess(cfg: PlannerConfig, layout, x0, theta, goal, obstacles, lam: float) -> np.ndarray:
+def initial_guess(
+    cfg: PlannerConfig,
+    layout: NlpLayout,
+    x0: ArrayLike,
+    theta: ArrayLike,
+    goal: ArrayLike,
+    obstacles: ArrayLike,
+    lam: float,
+) -> FloatArray:
     """Roll out the predicted human (phi = 0 by Newton) with u^R = 0 and delta = 0."""
     o = np.asarray(obstacles, float).reshape(-1, 3)
     xs, us = [np.asarray(x0, float)], []
@@ -71,10 +92,11 @@ def initial_guess(cfg: PlannerConfig, layout, x0, theta, goal, obstacles, lam: f
 class SharedAutonomyPlanner:
     """Inner loop (13) + outer loop (19) + blend (20), one call per 10 Hz tick."""
 
-    def __init__(self, cfg: PlannerConfig | None = None, solver=None):
+    def __init__(self, cfg: PlannerConfig | None = None, solver: Solver | None = None) -> None:
         self.cfg = cfg or PlannerConfig()
         self.prob = build_nmpc(self.cfg)
         self.L = self.prob.layout
+        self.solver: Solver
         if solver is not None:
             self.solver = solver
         elif self.cfg.solver == "rti":
@@ -85,10 +107,11 @@ class SharedAutonomyPlanner:
             self.solver = IpoptSolver(self.prob, max_iter=self.cfg.ipopt_max_iter)
         self.reset()
 
-    def reset(self, theta0=None) -> None:
-        self.theta = np.array(theta0 if theta0 is not None else self.cfg.theta0, float)
-        self.w_prev: np.ndarray | None = None  # last good solution
-        self.w_iter: np.ndarray | None = None  # last RTI iterate (warm start while not applied)
+    def reset(self, theta0: ArrayLike | None = None) -> None:
+        """Forget the plans and failures; theta-hat back to ``theta0`` (default: the config's)."""
+        self.theta: FloatArray = np.array(theta0 if theta0 is not None else self.cfg.theta0, float)
+        self.w_prev: FloatArray | None = None  # last good solution
+        self.w_iter: FloatArray | None = None  # last RTI iterate (warm start while not applied)
         self.fails_in_row = 0
         self.failed_solves = 0
         self.takeover_left = 0
@@ -100,16 +123,18 @@ class SharedAutonomyPlanner:
     def n_decision_variables(self) -> int:
         return self.L.n_w
 
-    def _warm_start(self, x0, goal, obstacles, lam) -> tuple[np.ndarray, int]:
+    def _warm_start(self, x0: FloatArray, goal: ArrayLike, obstacles: FloatArray, lam: float) -> tuple[FloatArray, int]:
         if self.w_iter is not None and self.fails_in_row > 0:
             w = shift_solution(self.L, self.w_iter)
-            return self._rewrap(w, x0), self.cfg.sqp_iters
+            return self.rewrap(w, x0), self.cfg.sqp_iters
         if self.w_prev is None:
             return initial_guess(self.cfg, self.L, x0, self.theta, goal, obstacles, lam), 30
         w = shift_solution(self.L, self.w_prev)
-        return self._rewrap(w, x0), self.cfg.sqp_iters
+        return self.rewrap(w, x0), self.cfg.sqp_iters
 
-    def _rewrap(self, w: np.ndarray, x0) -> np.ndarray:
+    def rewrap(self, w: FloatArray, x0: ArrayLike) -> FloatArray:
+        """``w`` with its predicted yaws on the branch of the measured yaw x0[2] (in place)."""
+        x0 = np.asarray(x0, float)
         # keep the predicted yaw on the branch of the measured yaw (odometry wraps at +-pi)
         yaw_shift = x0[2] - self.L.states(w)[0, 2]
         turns = np.round(yaw_shift / (2 * np.pi)) * 2 * np.pi
@@ -119,9 +144,16 @@ class SharedAutonomyPlanner:
         return w
 
     def solve(
-        self, x0, goal, obstacles, lam: float, w0=None, iters=None, hard: bool = True
-    ) -> tuple[SolveResult, np.ndarray, tuple]:
-        """One solve of (13) at x(t) with the current theta-hat; returns (result, p, bounds)."""
+        self,
+        x0: ArrayLike,
+        goal: ArrayLike,
+        obstacles: ArrayLike,
+        lam: float,
+        w0: FloatArray | None = None,
+        iters: int | None = None,
+        hard: bool = True,
+    ) -> NlpSolve:
+        """One solve of (13) at x(t) with the current theta-hat, from ``w0`` (default: the warm start)."""
         x0 = np.asarray(x0, float)
         obs = np.asarray(obstacles, float).reshape(-1, 3) if np.size(obstacles) else np.zeros((0, 3))
         xref = reference_trajectory(x0, goal, self.cfg)
@@ -140,9 +172,18 @@ class SharedAutonomyPlanner:
             res = self.solver.iterate(w0, p, *bounds, iters=n_it, tol=1e-6 if n_it > 1 else 0.0)
         else:
             res = self.solver.solve(w0, p, *bounds)
-        return res, p, bounds
+        return NlpSolve(res, p, bounds)
 
-    def step(self, x, goal, obstacles, u_h_meas=(0.0, 0.0), deadman: bool = True, mode: str | None = None) -> PlanStep:
+    def step(
+        self,
+        x: ArrayLike,
+        goal: ArrayLike,
+        obstacles: ArrayLike,
+        u_h_meas: ArrayLike = (0.0, 0.0),
+        deadman: bool = True,
+        mode: str | None = None,
+    ) -> PlanStep:
+        """One 10 Hz tick: solve (13), adapt theta-hat (19), blend (20) and guard the command."""
         cfg = self.cfg
         mode = requested = mode or cfg.mode
         if self.takeover_left > 0 and mode == "shared":
@@ -160,26 +201,25 @@ class SharedAutonomyPlanner:
             iters = None
         if self.fails_in_row >= 3:  # stuck: restart the iteration from a fresh rollout
             w0 = initial_guess(cfg, self.L, x, self.theta, goal, obs, lam)
-            res, p, bounds = self.solve(x, goal, obs, lam, w0=w0, iters=10)
+            res = self.solve(x, goal, obs, lam, w0=w0, iters=10).result
         else:
-            res, p, bounds = self.solve(x, goal, obs, lam, iters=iters)
+            res = self.solve(x, goal, obs, lam, iters=iters).result
         self.hard_dropped = False
         if not res.found and cfg.hard_barrier and lam > 0:
             # the inner barrier made the predicted problem infeasible (the predicted human cannot be
             # kept out with lambda authority): solve this tick with the paper's constraints only; the
             # command guard still keeps the *applied* command outside the inner radius
-            w0 = self.w_iter if self.w_iter is not None else None
-            if w0 is not None:
-                w0 = self._rewrap(shift_solution(self.L, w0), x)
-            res, p, bounds = self.solve(
-                x, goal, obs, lam, w0=w0, iters=max(cfg.sqp_iters, 2) if w0 is not None else None, hard=False
-            )
+            w_soft = None if self.w_iter is None else self.rewrap(shift_solution(self.L, self.w_iter), x)
+            res = self.solve(
+                x, goal, obs, lam, w0=w_soft, iters=max(cfg.sqp_iters, 2) if w_soft is not None else None, hard=False
+            ).result
             self.hard_dropped = res.found
             self.hard_dropped_count += int(res.found)
-        ok = res.found and np.isfinite(res.w).all() and res.violation <= cfg.max_violation
+        ok = bool(res.found and np.isfinite(res.w).all() and res.violation <= cfg.max_violation)
         if res.found and np.isfinite(res.w).all():
             self.w_iter = res.w  # the RTI iterate carries on even when not applied
         stop = False
+        w: FloatArray | None
         if ok:
             self.w_prev, self.fails_in_row = res.w, 0
             w = res.w
