@@ -13,11 +13,13 @@ import json
 import sys
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from services.common.scenario import Scenario, load_scenario
 from services.planner.core.config import PlannerConfig
+from services.planner.core.errors import PlannerConfigError
 from services.planner.core.models import BoltzmannOperator, unicycle_step
 from services.planner.core.planner import SharedAutonomyPlanner
 from services.planner.core.walls import room_walls, with_walls
@@ -25,10 +27,10 @@ from services.planner.core.walls import room_walls, with_walls
 __all__ = ["main", "run_closed_loop", "config_from_scenario"]
 
 
-def config_from_scenario(sc: Scenario, **overrides) -> PlannerConfig:
-    """PlannerConfig with the scenario's [planner] values (and explicit overrides)."""
+def config_from_scenario(sc: Scenario, **overrides: Any) -> PlannerConfig:
+    """PlannerConfig with the scenario's [planner] values (and explicit overrides; None: keep)."""
     pl = sc.planner
-    kw = dict(
+    kw: dict[str, Any] = dict(
         mode=pl.mode,
         lambda_=pl.lambda_,
         theta0=tuple(pl.theta0),
@@ -41,11 +43,11 @@ def config_from_scenario(sc: Scenario, **overrides) -> PlannerConfig:
     return PlannerConfig(**kw)
 
 
-def _operator(sc: Scenario, cfg: PlannerConfig):
+def _operator(sc: Scenario, cfg: PlannerConfig) -> BoltzmannOperator | None:
     op = sc.operator
     if op.model == "boltzmann":
         return BoltzmannOperator(
-            theta=tuple(op.theta),
+            theta=op.theta,
             beta=op.beta,
             seed=op.seed,
             ts=cfg.ts,
@@ -55,16 +57,18 @@ def _operator(sc: Scenario, cfg: PlannerConfig):
         )
     if op.model == "none":
         return None
-    raise SystemExit(f"operator.model {op.model!r}: the kinematic eval runs 'boltzmann' or 'none' operators")
+    raise SystemExit(
+        f"tandem eval planner: {PlannerConfigError.choice('operator.model', op.model, ('boltzmann', 'none'))}"
+    )
 
 
 def run_closed_loop(
     sc: Scenario, cfg: PlannerConfig, planner: SharedAutonomyPlanner | None = None, record: bool = False
-) -> dict:
+) -> dict[str, Any]:
     """Run one scenario to the goal or the time limit; returns the metrics (and traces)."""
     planner = planner or SharedAutonomyPlanner(cfg)
     if planner.cfg != cfg:
-        raise ValueError("planner was built for another config")
+        raise PlannerConfigError(f"planner: built for {planner.cfg!r}, the run asks for {cfg!r}")
     planner.reset()
     op = _operator(sc, cfg)
     obs = sc.obstacles_array()
@@ -74,8 +78,8 @@ def run_closed_loop(
     walls = room_walls(sx, sy) if sc.world.walls else None
     min_wall = np.inf
     n_steps = int(round(sc.run.time_limit / cfg.ts))
-    rin = obs[:, 2] + 0.2  # item 7's collision measure: closer than r + 0.2 m
-    tr = {
+    rin = obs[:, 2] + 0.2  # the collision measure: closer than r + 0.2 m
+    tr: dict[str, list[Any]] = {
         k: []
         for k in (
             "t",

@@ -4,9 +4,10 @@ Both solve the same NLP (13) (N = 100, 10 obstacles, 803 variables) on the same 
 closed-loop states (the shared-mode kinematic run of a lab scenario: state, theta-hat and
 lambda of every tick), each warm-started from its own shifted previous solution, in one
 process pinned to one core. Headline times are wall clock around the solver call from
-Python; the cpu_* keys are the thread CPU time of the same calls (robust to other load). Accuracy: the constraint violation of every solution, and the
-distance of the robot action u^R_{t|t} and of the applied blended action from a fully
-converged IPOPT solution (tol 1e-8) at the same state.
+Python; the cpu_* keys are the thread CPU time of the same calls (robust to other load).
+Accuracy: the constraint violation of every solution, and the distance of the robot action
+u^R_{t|t} and of the applied blended action from a fully converged IPOPT solution (tol 1e-8)
+at the same state.
 """
 
 from __future__ import annotations
@@ -16,19 +17,25 @@ import json
 import os
 import sys
 import time
+from typing import Any
 
 for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):  # one core for both solvers
     os.environ.setdefault(_v, "1")
 
 import numpy as np  # noqa: E402
 
-from bench.eval_planner import config_from_scenario
-from services.common.scenario import load_scenario
-from services.planner.core.blending import blend
-from services.planner.core.models import BoltzmannOperator, unicycle_step
-from services.planner.core.nmpc import pack_obstacles, reference_trajectory
-from services.planner.core.planner import SharedAutonomyPlanner, initial_guess, shift_solution
-from services.planner.core.solvers import IpoptSolver
+from bench.eval_planner import config_from_scenario  # noqa: E402
+from services.common.scenario import load_scenario  # noqa: E402
+from services.planner.core.blending import blend  # noqa: E402
+from services.planner.core.models import (  # noqa: E402
+    BoltzmannOperator,
+    FloatArray,  # noqa: E402
+    unicycle_step,
+)
+from services.planner.core.nmpc import NlpBounds, pack_obstacles, reference_trajectory  # noqa: E402
+from services.planner.core.planner import SharedAutonomyPlanner, initial_guess, shift_solution  # noqa: E402
+from services.planner.core.rti_native import NativeRtiSolver  # noqa: E402
+from services.planner.core.solvers import IpoptSolver  # noqa: E402
 
 __all__ = ["main", "record_states"]
 
@@ -48,14 +55,16 @@ def record_states(sc, cfg, n_max: int) -> list[dict]:
         if np.hypot(*(x[:2] - goal[:2])) <= sc.goal.tolerance:
             break
         u_h = np.array(op.act(x, goal, obs))
-        theta, lam = pl.theta.copy(), cfg.blend if pl.takeover_left == 0 else 1.0
+        theta = pl.theta.copy()
         st = pl.step(x, goal, obs, u_h)
         out.append({"x": x.copy(), "theta": theta, "lam": st.lam, "u_h": u_h})
         x = unicycle_step(x, st.u, cfg.ts)
     return out
 
 
-def _params(pl, s, goal, obs):
+def _params(
+    pl: SharedAutonomyPlanner, s: dict[str, Any], goal: FloatArray, obs: FloatArray
+) -> tuple[FloatArray, NlpBounds]:
     cfg = pl.cfg
     xref = reference_trajectory(s["x"], goal, cfg)
     p = pl.prob.pack_params(s["x"], s["theta"], goal, s["lam"], obs, xref)
@@ -88,6 +97,8 @@ def _run(a) -> int:
     states = record_states(sc, cfg, a.steps)
     pl = SharedAutonomyPlanner(cfg)
     ours = pl.solver
+    if not isinstance(ours, NativeRtiSolver):
+        raise SystemExit(f"tandem bench planner: measures the native RTI solver, the config has solver {cfg.solver!r}")
     ref = IpoptSolver(pl.prob, max_iter=10)
     conv = None if a.no_converged else IpoptSolver(pl.prob, max_iter=1000, tol=1e-8)
     obs, goal = sc.obstacles_array(), np.array(sc.goal.pose)
@@ -114,6 +125,7 @@ def _run(a) -> int:
         c_ours.append(best_cpu)
         w_o = r.w if r.found else ws_o
         v_ours.append(r.violation)
+        assert w_r is not None  # the first state set it
         ws_r = pl.rewrap(shift_solution(L, w_r), s["x"])
         best_r, best_rc = np.inf, np.inf
         for _ in range(a.repeat):

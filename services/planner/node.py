@@ -1,5 +1,6 @@
 """Planner node: odometry, obstacles, teleop command, goal in; planner/cmd_vel and
-planner/status out at 10 Hz on the stack clock. The logic lives in core.supervisor."""
+planner/status out at 10 Hz on the stack clock. The logic lives in core.supervisor
+(topics and rates: services/planner/README.md)."""
 
 from __future__ import annotations
 
@@ -11,10 +12,12 @@ import numpy as np
 from services.runtime import Node, RuntimeConfig
 from shared_msgs import topics
 from shared_msgs.codec import Header
+from shared_msgs.perception import Obstacles
 from shared_msgs.planner import CmdVel, PlannerStatus
 
 from .core.config import PlannerConfig
-from .core.supervisor import Inputs, PlannerSupervisor, SupervisorConfig
+from .core.models import FloatArray
+from .core.supervisor import Decision, Inputs, PlannerSupervisor, SupervisorConfig
 from .core.walls import room_walls
 
 __all__ = ["PlannerNodeConfig", "PlannerNode"]
@@ -36,16 +39,17 @@ class PlannerNodeConfig:
 class PlannerNode(Node):
     SERVICE = "planner"
 
-    def __init__(self, cfg: PlannerNodeConfig, rt: RuntimeConfig):
+    def __init__(self, cfg: PlannerNodeConfig, rt: RuntimeConfig) -> None:
+        self.last_decision: Decision | None = None
         super().__init__(rt, name="planner", rate_hz=cfg.rate_hz, deadline_ms=cfg.deadline_ms)
-        self.default_goal = None
-        self.default_obstacles = None
-        self.default_walls = None  # the scenario room's walls (x1, y1, x2, y2)
+        self.default_goal: tuple[float, float, float] | None = None
+        self.default_obstacles: FloatArray | None = None
+        self.default_walls: FloatArray | None = None  # the scenario room's walls (x1, y1, x2, y2) [m]
         if cfg.scenario:
             from services.common.scenario import load_scenario
 
             sc = load_scenario(cfg.scenario)
-            self.default_goal = tuple(sc.goal.pose)
+            self.default_goal = sc.goal.pose
             self.default_obstacles = sc.obstacles_array()
             if sc.world.walls:
                 self.default_walls = room_walls(*sc.world.size[:2])
@@ -55,7 +59,7 @@ class PlannerNode(Node):
                 planner=replace(
                     cfg.planner,
                     lambda_=pl.lambda_,
-                    theta0=tuple(pl.theta0),
+                    theta0=pl.theta0,
                     w=pl.w,
                     d_th=pl.d_th,
                     gamma=pl.gamma,
@@ -113,7 +117,8 @@ class PlannerNode(Node):
                 )
             )
 
-    def _obstacles(self, ob):
+    def _obstacles(self, ob: Obstacles | None) -> tuple[FloatArray | None, float]:
+        """(obstacles (n, 3) x, y, r [m] per obstacle_source, their age [ms])."""
         seen = (
             None
             if ob is None
@@ -129,19 +134,21 @@ class PlannerNode(Node):
         keep = [r for r in seen if np.min(np.hypot(prior[:, 0] - r[0], prior[:, 1] - r[1])) > 0.3]
         return (np.vstack([prior, np.array(keep)]) if keep else prior), 0.0
 
-    def _walls(self, ob):
+    def _walls(self, ob: Obstacles | None) -> FloatArray | None:
         """Wall segments for the barriers: the scenario's room (map), else perception's detected walls."""
         if self.cfg.obstacle_source != "perception" and self.default_walls is not None:
             return self.default_walls
-        if ob is not None and self.obstacles.fresh() and np.size(ob.walls):
-            return np.asarray(ob.walls, float).reshape(-1, 4)
+        if ob is not None and self.obstacles.fresh():
+            walls = np.asarray(ob.walls, float)
+            if walls.size:
+                return walls.reshape(-1, 4)
         return None
 
-    def health_detail(self) -> dict:
+    def health_detail(self) -> dict[str, int]:
         return {"failed_solves": self.core.planner.failed_solves, **self.core.counts}
 
     def health_state(self) -> str:
-        d = getattr(self, "last_decision", None)
+        d = self.last_decision
         if d is None:
             return "ok"
         if d.stop or d.mode == "fallback":

@@ -53,7 +53,7 @@ def test_long_run_drives_pgd_cost_down(lab):
     th = np.array([0.4, 5.0, 2.0, 2.0])
     rng = np.random.default_rng(5)
     costs = []
-    for t in range(1500):
+    for _ in range(1500):
         x = np.array([rng.uniform(0.5, 3.0), rng.uniform(1.0, 4.4), rng.uniform(-1.0, 1.0)])
         if np.min(np.hypot(x[0] - o[:, 0], x[1] - o[:, 1])) < 0.4:
             continue

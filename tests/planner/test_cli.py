@@ -4,7 +4,7 @@ from bench import eval_planner
 from bench import planner as bench_planner
 
 
-def test_eval_json_has_the_issue_keys(capsys):
+def test_eval_json_has_the_documented_keys(capsys):
     rc = eval_planner.main(["--scenario", "short_corridor", "--json"])
     out = json.loads(capsys.readouterr().out)
     for k in (

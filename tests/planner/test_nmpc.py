@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from services.planner.core.config import PlannerConfig, PlannerConfigError
+from services.planner.core.errors import PlannerInputError
 from services.planner.core.nmpc import NlpLayout, build_nmpc, pack_obstacles, reference_trajectory
 from services.planner.core.planner import SharedAutonomyPlanner, initial_guess
 from services.planner.core.rti_native import NativeRtiSolver
@@ -15,18 +16,24 @@ def test_paper_case_has_803_decision_variables(paper_cfg):
     assert prob.w.numel() == 803
 
 
-def test_config_rejects_bad_values():
-    with pytest.raises(PlannerConfigError, match="lambda_"):
+def test_config_rejects_bad_values_naming_value_and_range():
+    with pytest.raises(PlannerConfigError, match=r"lambda_: 1.5 is outside \[0.0, 1.0\]"):
         PlannerConfig(lambda_=1.5)
-    with pytest.raises(PlannerConfigError, match="theta_min"):
+    with pytest.raises(PlannerConfigError, match=r"theta_min\[0\]: 0.0 is outside \(0, inf\)"):
         PlannerConfig(theta_min=(0.0, 0.1, 0.1, 0.1))
-    with pytest.raises(PlannerConfigError, match="mode"):
+    with pytest.raises(PlannerConfigError, match="mode: 'fast' is not one of shared, baseline, autonomy"):
         PlannerConfig(mode="fast")
+    with pytest.raises(PlannerConfigError, match="solver: 'qp' is not one of rti, rti_hpipm, ipopt"):
+        PlannerConfig(solver="qp")  # type: ignore[arg-type]
+    with pytest.raises(PlannerConfigError, match=r"ts: 0.0 is outside \(0, inf\) s"):
+        PlannerConfig(ts=0.0)
 
 
 def test_too_many_obstacles_rejected():
-    with pytest.raises(ValueError, match="max_obstacles"):
+    with pytest.raises(PlannerInputError, match=r"number of obstacles: 11 is outside \[0, 10\] \(max_obstacles\)"):
         pack_obstacles(np.ones((11, 3)), 10)
+    with pytest.raises(PlannerInputError, match=r"obstacles\[1\]"):
+        pack_obstacles([[1.0, 1.0, 0.1], [2.0, 2.0, -0.1]], 10)
 
 
 def test_reference_walks_to_goal_at_nominal_speed(paper_cfg):

@@ -5,22 +5,27 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike
+
+from .models import FloatArray, Vector
 
 __all__ = ["blend", "saturate", "guard_command"]
 
 
-def saturate(u, v_max: float, omega_max: float) -> np.ndarray:
+def saturate(u: Vector, v_max: float, omega_max: float) -> FloatArray:
     """Clip (v, omega) to [-v_max, v_max] x [-omega_max, omega_max] (Sec. V-A)."""
     return np.array([min(max(u[0], -v_max), v_max), min(max(u[1], -omega_max), omega_max)])
 
 
-def blend(u_r, u_h, lam: float, v_max: float, omega_max: float) -> np.ndarray:
+def blend(u_r: ArrayLike, u_h: ArrayLike, lam: float, v_max: float, omega_max: float) -> FloatArray:
     """u(t) = lambda pi^R(x, theta-hat) + (1 - lambda) u^H(t), eq. (20), saturated."""
     u = lam * np.asarray(u_r, float) + (1.0 - lam) * np.asarray(u_h, float)
     return saturate(u, v_max, omega_max)
 
 
-def guard_command(x, u, obstacles, ts: float, inner_radius, gamma: float, v_max: float) -> tuple[np.ndarray, bool]:
+def guard_command(
+    x: Vector, u: Vector, obstacles: ArrayLike, ts: float, inner_radius: ArrayLike, gamma: float, v_max: float
+) -> tuple[FloatArray, bool]:
     """Smallest change of v keeping h_in(f(x, u)) >= (1 - gamma) h_in(x) for every obstacle.
 
     h_in(x) = ||p - o_l|| - inner_radius_l. Only v moves the next position of the unicycle

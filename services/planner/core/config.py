@@ -7,9 +7,11 @@ from typing import Literal
 
 from .errors import PlannerConfigError
 
-__all__ = ["PlannerConfig", "PlannerConfigError", "MODES", "blend_weight"]
+__all__ = ["PlannerConfig", "PlannerConfigError", "MODES", "SOLVERS", "REFERENCES", "blend_weight"]
 
 MODES = ("shared", "baseline", "autonomy")
+SOLVERS = ("rti", "rti_hpipm", "ipopt")  # native C RTI | CasADi-HPIPM RTI | IPOPT
+REFERENCES = ("path", "goal")
 
 
 @dataclass(frozen=True)
@@ -53,7 +55,8 @@ class PlannerConfig:
     reference: Literal["path", "goal"] = "path"  # x_ref: path walked at v_ref | the goal itself (constant)
     v_ref: float = 0.3  # nominal speed of the reference path x_ref toward the goal [m/s]
     hard_barrier: bool = True  # un-slackened inner DT-CBF at r_l + robot_radius + margin
-    robot_radius: float = 0.3  # robot footprint radius of the inner barrier [m]: the Go2 touched a cylinder at 0.368 m centre distance with 0.2
+    robot_radius: float = 0.3  # robot footprint radius of the inner barrier [m]
+    # (with 0.2 the Go2 touched a cylinder at 0.368 m centre distance)
     hard_margin: float = 0.05  # extra margin of the inner barrier [m]
     plan_margin: float = 0.03  # the NLP's inner barrier lies this much outside the command guard's [m], so that
     # RTI's small constraint violations and the command's transport delay stay clear of the guard (without it the
@@ -65,48 +68,39 @@ class PlannerConfig:
     codegen: bool = True  # compile the RTI functions with gcc (casadi codegen)
 
     def __post_init__(self) -> None:
-        _check(self.ts > 0, "ts", "must be positive", self.ts)
-        _check(
-            isinstance(self.horizon, int) and self.horizon >= 1, "horizon", "must be a positive integer", self.horizon
-        )
-        _check(self.mode in MODES, "mode", f"must be one of {', '.join(MODES)}", self.mode)
-        _check(0.0 <= self.lambda_ <= 1.0, "lambda_", "must lie in [0, 1]", self.lambda_)
+        _positive("ts", self.ts, "s")
+        if isinstance(self.horizon, bool) or not isinstance(self.horizon, int) or self.horizon < 1:
+            raise PlannerConfigError.out_of_range("horizon", self.horizon, 1, "inf", "stages (an integer)")
+        _one_of("mode", self.mode, MODES)
+        _within("lambda_", self.lambda_, 0.0, 1.0)
         for name in ("q_r", "p_r", "r_r", "r_h", "adapt_gain"):
-            vals = getattr(self, name)
-            _check(all(v > 0 for v in vals), name, "entries must be positive (positive definite)", vals)
-        _check(self.w > 0, "w", "must be positive", self.w)
-        _check(0.0 < self.gamma <= 1.0, "gamma", "must lie in (0, 1]", self.gamma)
-        _check(0.0 < self.gamma_hard <= 1.0, "gamma_hard", "must lie in (0, 1]", self.gamma_hard)
-        _check(self.d_th > 0, "d_th", "must be positive", self.d_th)
-        _check(len(self.theta0) == 4, "theta0", "needs 4 entries", self.theta0)
-        _check(all(lo > 0 for lo in self.theta_min), "theta_min", "lower bounds must be positive", self.theta_min)
-        _check(
-            all(lo < hi for lo, hi in zip(self.theta_min, self.theta_max)),
-            "theta_max",
-            "must exceed theta_min",
-            self.theta_max,
-        )
-        _check(
-            all(lo <= t <= hi for t, lo, hi in zip(self.theta0, self.theta_min, self.theta_max)),
-            "theta0",
-            "must lie inside [theta_min, theta_max]",
-            self.theta0,
-        )
-        _check(self.mu > 0, "mu", "must be positive", self.mu)
-        _check(
-            self.v_max > 0 and self.omega_max > 0, "v_max/omega_max", "must be positive", (self.v_max, self.omega_max)
-        )
-        _check(self.solver in ("rti", "rti_hpipm", "ipopt"), "solver", "must be rti, rti_hpipm or ipopt", self.solver)
-        _check(self.sqp_iters >= 1, "sqp_iters", "must be >= 1", self.sqp_iters)
-        _check(self.max_obstacles >= 1, "max_obstacles", "must be >= 1", self.max_obstacles)
-        _check(self.v_ref > 0, "v_ref", "must be positive", self.v_ref)
-        _check(self.reference in ("path", "goal"), "reference", "must be path or goal", self.reference)
-        _check(
-            self.robot_radius >= 0 and self.hard_margin >= 0 and self.plan_margin >= 0,
-            "robot_radius/hard_margin/plan_margin",
-            "must be >= 0",
-            (self.robot_radius, self.hard_margin, self.plan_margin),
-        )
+            for i, v in enumerate(getattr(self, name)):
+                _positive(f"{name}[{i}]", v)
+        _positive("w", self.w)
+        _require(0.0 < self.gamma <= 1.0, "gamma", self.gamma, "(0, 1]")
+        _require(0.0 < self.gamma_hard <= 1.0, "gamma_hard", self.gamma_hard, "(0, 1]")
+        _positive("d_th", self.d_th, "m")
+        if len(self.theta0) != 4:
+            raise PlannerConfigError(
+                f"theta0: {self.theta0!r} has {len(self.theta0)} entries, "
+                "needs 4 (theta1_xy, theta1_yaw, theta2, theta3)"
+            )
+        for i, lo in enumerate(self.theta_min):
+            _positive(f"theta_min[{i}]", lo)
+        for i, (lo, hi) in enumerate(zip(self.theta_min, self.theta_max, strict=False)):
+            _require(lo < hi, f"theta_max[{i}]", hi, f"({lo}, inf) (above theta_min[{i}])")
+        for i, (t, lo, hi) in enumerate(zip(self.theta0, self.theta_min, self.theta_max, strict=False)):
+            _within(f"theta0[{i}]", t, lo, hi)
+        _positive("mu", self.mu)
+        _positive("v_max", self.v_max, "m/s")
+        _positive("omega_max", self.omega_max, "rad/s")
+        _one_of("solver", self.solver, SOLVERS)
+        _within("sqp_iters", self.sqp_iters, 1, "inf")
+        _within("max_obstacles", self.max_obstacles, 1, "inf")
+        _positive("v_ref", self.v_ref, "m/s")
+        _one_of("reference", self.reference, REFERENCES)
+        for name in ("robot_radius", "hard_margin", "plan_margin"):
+            _within(name, getattr(self, name), 0.0, "inf", "m")
 
     @property
     def blend(self) -> float:
@@ -122,9 +116,24 @@ def blend_weight(mode: str, lambda_: float) -> float:
         return 0.0
     if mode == "autonomy":
         return 1.0
-    raise PlannerConfigError(f"mode: {mode!r} is not one of {', '.join(MODES)}")
+    raise PlannerConfigError.choice("mode", mode, MODES)
 
 
-def _check(ok: bool, name: str, what: str, value) -> None:
+def _require(ok: bool, key: str, value: object, valid: str) -> None:
+    """``key: value is outside valid`` unless ok (``valid`` names the range, e.g. ``(0, 1]``)."""
     if not ok:
-        raise PlannerConfigError(f"{name}: {what}, got {value!r}")
+        raise PlannerConfigError(f"{key}: {value!r} is outside {valid}")
+
+
+def _positive(key: str, value: float, unit: str = "") -> None:
+    _require(value > 0, key, value, "(0, inf)" + (f" {unit}" if unit else ""))
+
+
+def _within(key: str, value: float, lo: float, hi: float | str, unit: str = "") -> None:
+    if not lo <= value <= (float(hi) if isinstance(hi, str) else hi):
+        raise PlannerConfigError.out_of_range(key, value, lo, hi, unit)
+
+
+def _one_of(key: str, value: str, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise PlannerConfigError.choice(key, value, choices)

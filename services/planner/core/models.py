@@ -11,13 +11,19 @@ Every yaw error is wrapped to [-pi, pi) by :func:`wrap_angle` before it is squar
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from services.common.geometry import wrap_angle
 
+from .errors import PlannerConfigError, PlannerInputError
+
 __all__ = [
+    "FloatArray",
+    "Vector",
     "unicycle_step",
     "unicycle_a",
     "unicycle_B",
@@ -29,34 +35,40 @@ __all__ = [
     "BoltzmannOperator",
 ]
 
+FloatArray = NDArray[np.float64]
+Vector = NDArray[np.float64] | Sequence[float]  # a short vector (state, action, goal, theta)
 
-def unicycle_a(x: np.ndarray) -> np.ndarray:
+
+def unicycle_a(x: Vector) -> FloatArray:
     """Drift a(x) of the Euler-discretised unicycle (3): a(x) = x."""
-    return np.asarray(x, dtype=float).copy()
+    return np.array(x, dtype=float)
 
 
-def unicycle_B(x: np.ndarray, ts: float) -> np.ndarray:
+def unicycle_B(x: Vector, ts: float) -> FloatArray:
     """Input matrix B(x) of (1) for the Euler-discretised unicycle (3), (3, 2)."""
+    x = np.asarray(x, dtype=float)
     c, s = math.cos(x[2]), math.sin(x[2])
     return np.array([[ts * c, 0.0], [ts * s, 0.0], [0.0, ts]])
 
 
-def unicycle_step(x: np.ndarray, u: np.ndarray, ts: float) -> np.ndarray:
+def unicycle_step(x: Vector, u: Vector, ts: float) -> FloatArray:
     """x(t+1) = f(x, u) = a(x) + B(x) u, eq. (1) with Example 1 (3), Euler step ``ts`` [s]."""
     x = np.asarray(x, dtype=float)
     return np.array([x[0] + ts * u[0] * math.cos(x[2]), x[1] + ts * u[0] * math.sin(x[2]), x[2] + ts * u[1]])
 
 
-def _centres(obstacles) -> np.ndarray:
+def _centres(obstacles: ArrayLike) -> FloatArray:
     o = np.asarray(obstacles, dtype=float)
     if o.size == 0:
         return np.zeros((0, 2))
     if o.ndim != 2 or o.shape[1] not in (2, 3):
-        raise ValueError(f"obstacles: expected an (n, 2) or (n, 3) array, got shape {o.shape}")
+        raise PlannerInputError.choice("obstacles (shape)", o.shape, ("(n, 2)", "(n, 3)"))
     return o[:, :2]
 
 
-def human_value(x, u, theta, goal, obstacles, ts: float, d_th: float) -> float:
+def human_value(
+    x: Vector, u: Vector, theta: Vector, goal: Vector, obstacles: ArrayLike, ts: float, d_th: float
+) -> float:
     """Human state-action value Q(x, u^H, theta) of eq. (5) (lower is better)."""
     t1xy, t1a, t2, t3 = theta
     xn = unicycle_step(x, u, ts)
@@ -68,7 +80,9 @@ def human_value(x, u, theta, goal, obstacles, ts: float, d_th: float) -> float:
     )
 
 
-def human_action_residual(x, u, theta, goal, obstacles, ts: float) -> np.ndarray:
+def human_action_residual(
+    x: Vector, u: Vector, theta: Vector, goal: Vector, obstacles: ArrayLike, ts: float
+) -> FloatArray:
     """phi(x, u^H, theta) of eq. (6), exactly as written: phi = (1/2) grad_{u^H} Q.
 
     (6) drops the common factor 2 of the gradient of (5); its zeros (the stationary human
@@ -85,7 +99,9 @@ def human_action_residual(x, u, theta, goal, obstacles, ts: float) -> np.ndarray
     return np.array([phi_v, phi_w])
 
 
-def human_residual_jacobians(x, u, theta, goal, obstacles, ts: float) -> tuple[np.ndarray, np.ndarray]:
+def human_residual_jacobians(
+    x: Vector, u: Vector, theta: Vector, goal: Vector, obstacles: ArrayLike, ts: float
+) -> tuple[FloatArray, FloatArray]:
     """(dphi/du^H (2, 2), dphi/dtheta (2, 4)) of (6), as used by (17)-(18)."""
     t1xy, t1a, t2, t3 = theta
     c, s = math.cos(x[2]), math.sin(x[2])
@@ -105,7 +121,15 @@ def human_residual_jacobians(x, u, theta, goal, obstacles, ts: float) -> tuple[n
     return j_u, j_th
 
 
-def predicted_human_action(x, theta, goal, obstacles, ts: float, u0=None, iters: int = 30) -> np.ndarray:
+def predicted_human_action(
+    x: Vector,
+    theta: Vector,
+    goal: Vector,
+    obstacles: ArrayLike,
+    ts: float,
+    u0: ArrayLike | None = None,
+    iters: int = 30,
+) -> FloatArray:
     """Solve phi(x, u^H, theta) = 0 (6) by Newton's method from ``u0`` (the NMPC does this
     implicitly; this standalone version serves tests and diagnostics)."""
     u = np.zeros(2) if u0 is None else np.array(u0, dtype=float)
@@ -120,11 +144,11 @@ def predicted_human_action(x, theta, goal, obstacles, ts: float, u0=None, iters:
 
 
 def boltzmann_log_density(
-    u,
-    x,
-    theta,
-    goal,
-    obstacles,
+    u: Vector,
+    x: Vector,
+    theta: Vector,
+    goal: Vector,
+    obstacles: ArrayLike,
     beta: float,
     ts: float,
     d_th: float,
@@ -143,7 +167,17 @@ def boltzmann_log_density(
     return -beta * human_value(x, u, theta, goal, obstacles, ts, d_th) - log_zv - log_zw
 
 
-def _separable_values(x, theta, goal, obstacles, ts, d_th, v_max, omega_max, n_grid):
+def _separable_values(
+    x: Vector,
+    theta: Vector,
+    goal: Vector,
+    obstacles: ArrayLike,
+    ts: float,
+    d_th: float,
+    v_max: float,
+    omega_max: float,
+    n_grid: int,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """Q(x, (v, omega), theta) = Q_v(v) + Q_omega(omega) on grids of the box (Q_v holds the constants)."""
     t1xy, t1a, t2, t3 = theta
     c, s = math.cos(x[2]), math.sin(x[2])
@@ -160,12 +194,12 @@ def _separable_values(x, theta, goal, obstacles, ts, d_th, v_max, omega_max, n_g
     return qv, qw, vg, wg
 
 
-def _log_trapz(logf: np.ndarray, grid: np.ndarray) -> float:
+def _log_trapz(logf: FloatArray, grid: FloatArray) -> float:
     m = float(np.max(logf))
     return m + math.log(np.trapezoid(np.exp(logf - m), grid))
 
 
-def _sample_1d(logf: np.ndarray, grid: np.ndarray, rng: np.random.Generator) -> float:
+def _sample_1d(logf: FloatArray, grid: FloatArray, rng: np.random.Generator) -> float:
     """Inverse-CDF sample of the density exp(logf) (piecewise linear on ``grid``)."""
     f = np.exp(logf - np.max(logf))
     cells = 0.5 * (f[1:] + f[:-1]) * np.diff(grid)
@@ -210,19 +244,19 @@ class BoltzmannOperator:
 
     def __post_init__(self) -> None:
         if len(self.theta) != 4 or min(self.theta) <= 0:
-            raise ValueError(f"theta: expected 4 positive values, got {self.theta!r}")
+            raise PlannerConfigError(f"theta: {self.theta!r} needs 4 entries, each in (0, inf)")
         if not self.beta > 0:
-            raise ValueError(f"beta: must be positive, got {self.beta!r}")
+            raise PlannerConfigError(f"beta: {self.beta!r} is outside (0, inf)")
         self.rng = np.random.default_rng(self.seed)
 
-    def act(self, x, goal, obstacles) -> tuple[float, float]:
+    def act(self, x: Vector, goal: Vector, obstacles: ArrayLike) -> tuple[float, float]:
         """One sample (v [m/s], omega [rad/s]) of eq. (4) at state x."""
         qv, qw, vg, wg = _separable_values(
             x, self.theta, goal, obstacles, self.ts, self.d_th, self.v_max, self.omega_max, self.n_grid
         )
         return _sample_1d(-self.beta * qv, vg, self.rng), _sample_1d(-self.beta * qw, wg, self.rng)
 
-    def mode_action(self, x, goal, obstacles) -> tuple[float, float]:
+    def mode_action(self, x: Vector, goal: Vector, obstacles: ArrayLike) -> tuple[float, float]:
         """arg max of (4) over the box grid, i.e. arg min Q (the noiseless operator)."""
         qv, qw, vg, wg = _separable_values(
             x, self.theta, goal, obstacles, self.ts, self.d_th, self.v_max, self.omega_max, self.n_grid

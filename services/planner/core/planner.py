@@ -8,19 +8,18 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from .adaptation import is_commanding, pgd_update
 from .blending import blend, guard_command
 from .config import PlannerConfig, blend_weight
-from .models import predicted_human_action, unicycle_step
+from .models import FloatArray, Vector, predicted_human_action, unicycle_step
 from .nmpc import NlpBounds, NlpLayout, build_nmpc, pack_obstacles, reference_trajectory
 from .rti_native import NativeRtiSolver
 from .solvers import IpoptSolver, RtiSolver, SolveResult
 
 __all__ = ["NlpSolve", "PlanStep", "SharedAutonomyPlanner", "Solver", "initial_guess", "shift_solution"]
 
-FloatArray = NDArray[np.float64]
 Solver = NativeRtiSolver | RtiSolver | IpoptSolver
 
 
@@ -71,8 +70,8 @@ def initial_guess(
     cfg: PlannerConfig,
     layout: NlpLayout,
     x0: ArrayLike,
-    theta: ArrayLike,
-    goal: ArrayLike,
+    theta: Vector,
+    goal: Vector,
     obstacles: ArrayLike,
     lam: float,
 ) -> FloatArray:
@@ -123,7 +122,7 @@ class SharedAutonomyPlanner:
     def n_decision_variables(self) -> int:
         return self.L.n_w
 
-    def _warm_start(self, x0: FloatArray, goal: ArrayLike, obstacles: FloatArray, lam: float) -> tuple[FloatArray, int]:
+    def _warm_start(self, x0: FloatArray, goal: Vector, obstacles: FloatArray, lam: float) -> tuple[FloatArray, int]:
         if self.w_iter is not None and self.fails_in_row > 0:
             w = shift_solution(self.L, self.w_iter)
             return self.rewrap(w, x0), self.cfg.sqp_iters
@@ -146,7 +145,7 @@ class SharedAutonomyPlanner:
     def solve(
         self,
         x0: ArrayLike,
-        goal: ArrayLike,
+        goal: Vector,
         obstacles: ArrayLike,
         lam: float,
         w0: FloatArray | None = None,

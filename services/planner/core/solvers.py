@@ -21,6 +21,7 @@ import subprocess
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -46,7 +47,7 @@ class SolveResult(Solution):
     qp_iterations: int = 0  # interior-point iterations over all QPs of the solve (SQP solvers)
 
 
-def constraint_violation(g: np.ndarray, lbg: np.ndarray, ubg: np.ndarray) -> float:
+def constraint_violation(g: NDArray[np.float64], lbg: NDArray[np.float64], ubg: NDArray[np.float64]) -> float:
     """max over rows of the distance of g from [lbg, ubg]."""
     lo = np.where(np.isfinite(lbg), lbg - g, -np.inf)
     hi = np.where(np.isfinite(ubg), g - ubg, -np.inf)
@@ -73,7 +74,7 @@ def _compile(fun: ca.Function, tag: str, opt: str = "-O2") -> ca.Function:
 class RtiSolver:
     """Structured Gauss-Newton SQP / real-time iteration for (13), QPs solved by HPIPM."""
 
-    def __init__(self, prob: NmpcProblem, codegen: bool = True, hpipm_opts: dict | None = None):
+    def __init__(self, prob: NmpcProblem, codegen: bool = True, hpipm_opts: dict[str, Any] | None = None) -> None:
         self.prob = prob
         L = prob.layout
         self.L = L
@@ -94,41 +95,50 @@ class RtiSolver:
         nx = [NX] * (L.N + 1)
         nu = [NU] * L.N + [0]
         ng = [L.n_lincon] * L.N + [0]
-        opts = {
+        hpipm: dict[str, Any] = {
+            "mode": "robust",
+            "iter_max": 100,
+            "res_g_max": 1e-7,
+            "res_b_max": 1e-8,
+            "res_d_max": 1e-8,
+            "res_m_max": 1e-7,
+            "warm_start": 0,
+        }
+        if hpipm_opts:
+            hpipm.update(hpipm_opts)
+        opts: dict[str, Any] = {
             "N": L.N,
             "nx": nx,
             "nu": nu,
             "ng": ng,
             "error_on_fail": False,
             "print_problem": False,
-            "hpipm": {
-                "mode": "robust",
-                "iter_max": 100,
-                "res_g_max": 1e-7,
-                "res_b_max": 1e-8,
-                "res_d_max": 1e-8,
-                "res_m_max": 1e-7,
-                "warm_start": 0,
-            },
+            "hpipm": hpipm,
         }
-        if hpipm_opts:
-            opts["hpipm"].update(hpipm_opts)
         Hsp = ca.DM(self.H).sparsity()
         self.qp = ca.conic("planner_qp", "hpipm", {"h": Hsp, "a": self.jg_sp}, opts)
         self.H_dm = ca.DM(self.H)
-        self.last_iterations = 0
 
     def iterate(
-        self, w: np.ndarray, p: np.ndarray, lbw, ubw, lbg, ubg, iters: int = 1, tol: float = 0.0
+        self,
+        w: NDArray[np.float64],
+        p: NDArray[np.float64],
+        lbw: NDArray[np.float64],
+        ubw: NDArray[np.float64],
+        lbg: NDArray[np.float64],
+        ubg: NDArray[np.float64],
+        iters: int = 1,
+        tol: float = 0.0,
     ) -> SolveResult:
         """``iters`` full Gauss-Newton SQP steps from ``w`` (stop early if the step < tol)."""
         t0 = time.perf_counter()
         w = np.array(w, dtype=float)
         lam = np.zeros(self.L.n_g)
         ok, status, n, step = True, "ok", 0, float("inf")
-        for n in range(1, iters + 1):
-            grad, g, jg = self.eval(w, p)
-            g = np.asarray(g).ravel()
+        for _ in range(iters):
+            n += 1  # SQP iterations run (the failed one included)
+            grad, g_dm, jg = self.eval(w, p)
+            g = np.asarray(g_dm).ravel()
             sol = self.qp(h=self.H_dm, g=grad, a=jg, lba=lbg - g, uba=ubg - g, lbx=lbw - w, ubx=ubw - w)
             stats = self.qp.stats()
             dw = np.asarray(sol["x"]).ravel()
@@ -141,8 +151,8 @@ class RtiSolver:
             if step < tol:
                 break
         solve_ms = (time.perf_counter() - t0) * 1e3
-        g, _ = self.g_fun(w, p)
-        viol = constraint_violation(np.asarray(g).ravel(), lbg, ubg)
+        g_end, _ = self.g_fun(w, p)
+        viol = constraint_violation(np.asarray(g_end).ravel(), lbg, ubg)
         return SolveResult(
             found=ok, status=status, iterations=n, solve_ms=solve_ms, w=w, lam=lam, violation=viol, step=step
         )
@@ -151,10 +161,10 @@ class RtiSolver:
 class IpoptSolver:
     """The reference: the NLP (13) in CasADi + IPOPT, exact Hessian, warm-started."""
 
-    def __init__(self, prob: NmpcProblem, max_iter: int = 10, tol: float = 1e-8, print_level: int = 0):
+    def __init__(self, prob: NmpcProblem, max_iter: int = 10, tol: float = 1e-8, print_level: int = 0) -> None:
         self.prob = prob
         nlp = {"x": prob.w, "p": prob.p, "f": prob.f, "g": prob.g}
-        opts = {
+        opts: dict[str, Any] = {
             "ipopt.max_iter": max_iter,
             "ipopt.print_level": print_level,
             "print_time": False,
@@ -174,7 +184,17 @@ class IpoptSolver:
         self.solver = ca.nlpsol("planner_ipopt", "ipopt", nlp, opts)
         self.g_fun = ca.Function("g", [prob.w, prob.p], [prob.g])
 
-    def solve(self, w0, p, lbw, ubw, lbg, ubg, lam_g0=None) -> SolveResult:
+    def solve(
+        self,
+        w0: NDArray[np.float64],
+        p: NDArray[np.float64],
+        lbw: NDArray[np.float64],
+        ubw: NDArray[np.float64],
+        lbg: NDArray[np.float64],
+        ubg: NDArray[np.float64],
+        lam_g0: NDArray[np.float64] | None = None,
+    ) -> SolveResult:
+        """Solve (13) from ``w0`` (and multipliers ``lam_g0``) with IPOPT."""
         t0 = time.perf_counter()
         args = dict(x0=w0, p=p, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
         if lam_g0 is not None:

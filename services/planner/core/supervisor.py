@@ -113,10 +113,11 @@ class PlannerSupervisor:
         if len(obs) > pc.max_obstacles:  # keep the nearest surfaces (documented limitation)
             d = np.hypot(obs[:, 0] - inp.pose[0], obs[:, 1] - inp.pose[1]) - obs[:, 2]
             obs = obs[np.argsort(d)[: pc.max_obstacles]]
-        teleop_ok = inp.teleop is not None and 0 <= inp.teleop_age_ms <= c.teleop_max_age_ms
+        tel = inp.teleop
+        teleop_ok = tel is not None and 0 <= inp.teleop_age_ms <= c.teleop_max_age_ms
         mode = None
-        if teleop_ok:
-            u_h, deadman = (inp.teleop[0], inp.teleop[1]), bool(inp.teleop[2])
+        if tel is not None and teleop_ok:
+            u_h, deadman = (tel[0], tel[1]), bool(tel[2])
         else:
             self.counts["teleop_fallback"] += 1
             if c.no_teleop == "stop":

@@ -13,17 +13,24 @@ inner barrier and the guard see the wall. Recomputed at every release from the c
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
+
+from .config import PlannerConfig
+from .errors import PlannerInputError
+from .models import FloatArray
 
 __all__ = ["room_walls", "wall_circles", "with_walls"]
 
 
-def room_walls(size_x: float, size_y: float) -> np.ndarray:
+def room_walls(size_x: float, size_y: float) -> FloatArray:
     """(4, 4) segments (x1, y1, x2, y2) of the rectangular room [0, size_x] x [0, size_y]."""
     sx, sy = float(size_x), float(size_y)
     return np.array([[0, 0, sx, 0], [sx, 0, sx, sy], [sx, sy, 0, sy], [0, sy, 0, 0]], float)
 
 
-def wall_circles(p, segments, radius: float = 50.0, max_range: float = 2.5, max_n: int = 2) -> np.ndarray:
+def wall_circles(
+    p: ArrayLike, segments: ArrayLike, radius: float = 50.0, max_range: float = 2.5, max_n: int = 2
+) -> FloatArray:
     """(k, 3) circles (x, y, R) tangent to the ``max_n`` nearest segments within ``max_range`` of p.
 
     ``segments``: (m, 4) wall segments (x1, y1, x2, y2) [m]. The circle lies on the far side of
@@ -32,8 +39,9 @@ def wall_circles(p, segments, radius: float = 50.0, max_range: float = 2.5, max_
     seg = np.asarray(segments, float).reshape(-1, 4) if np.size(segments) else np.zeros((0, 4))
     if len(seg) == 0 or max_n <= 0:
         return np.zeros((0, 3))
-    if not np.all(np.isfinite(seg)):
-        raise ValueError("wall segments must be finite")
+    bad = np.flatnonzero(~np.all(np.isfinite(seg), axis=1))
+    if len(bad):
+        raise PlannerInputError(f"walls[{bad[0]}]: {seg[bad[0]].tolist()!r} needs finite ends (x1, y1, x2, y2) [m]")
     p = np.asarray(p, float)[:2]
     a, b = seg[:, :2], seg[:, 2:4]
     ab = b - a
@@ -51,7 +59,7 @@ def wall_circles(p, segments, radius: float = 50.0, max_range: float = 2.5, max_
     return np.array([[*(q[i] + radius * n[i]), radius] for i in order]).reshape(-1, 3)
 
 
-def with_walls(obstacles, p, segments, cfg) -> np.ndarray:
+def with_walls(obstacles: ArrayLike, p: ArrayLike, segments: ArrayLike | None, cfg: PlannerConfig) -> FloatArray:
     """``obstacles`` (n, 3) plus the wall circles of ``cfg`` (a PlannerConfig) at pose p."""
     obs = np.asarray(obstacles, float).reshape(-1, 3) if np.size(obstacles) else np.zeros((0, 3))
     if segments is None or not np.size(segments) or cfg.wall_slots <= 0:
