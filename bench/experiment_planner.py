@@ -119,7 +119,7 @@ def table(summary: list[dict]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="tandem experiment planner", description=__doc__.splitlines()[0])
-    ap.add_argument("--n", type=int, default=20, help="random lab scenarios (the issue's full set: 100)")
+    ap.add_argument("--n", type=int, default=20, help="random lab scenarios (the full study: 100)")
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--time-limit", type=float, default=60.0, help="[s] of simulated time per run")
     ap.add_argument("--configs", default=",".join(c[0] for c in CONFIGS), help="comma-separated subset")

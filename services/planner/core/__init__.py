@@ -1,8 +1,12 @@
-"""Pure core of the planner: models (3)-(6), NMPC (13), adaptation (15)-(19), blending (20)."""
+"""Pure core of the planner: models (3)-(6), CBF (7)-(11), NMPC (13), adaptation (14)-(19), blending (20).
+
+File by file: services/planner/README.md.
+"""
 
 from .adaptation import is_commanding, pgd_cost, pgd_gradient, pgd_update, project_theta
 from .blending import blend, guard_command, saturate
-from .config import MODES, PlannerConfig, PlannerConfigError, blend_weight
+from .config import MODES, PlannerConfig, blend_weight
+from .errors import PlannerBuildError, PlannerConfigError, PlannerError, PlannerInputError
 from .models import (
     BoltzmannOperator,
     boltzmann_log_density,
@@ -12,19 +16,26 @@ from .models import (
     predicted_human_action,
     unicycle_step,
 )
-from .nmpc import NlpLayout, NmpcProblem, build_nmpc, pack_obstacles, reference_trajectory
-from .planner import PlanStep, SharedAutonomyPlanner, shift_solution
+from .nmpc import NlpBounds, NlpLayout, NmpcProblem, build_nmpc, pack_obstacles, reference_trajectory
+from .planner import NlpSolve, PlanStep, SharedAutonomyPlanner, shift_solution
+from .rti_native import NativeRtiSolver
 from .solvers import IpoptSolver, RtiSolver, SolveResult, constraint_violation
 
 __all__ = [
     "BoltzmannOperator",
     "IpoptSolver",
     "MODES",
+    "NativeRtiSolver",
+    "NlpBounds",
     "NlpLayout",
+    "NlpSolve",
     "NmpcProblem",
     "PlanStep",
+    "PlannerBuildError",
     "PlannerConfig",
     "PlannerConfigError",
+    "PlannerError",
+    "PlannerInputError",
     "RtiSolver",
     "SharedAutonomyPlanner",
     "SolveResult",

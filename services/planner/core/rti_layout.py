@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
+from .errors import PlannerBuildError
 from .nmpc import NU, NX
 
 __all__ = [
@@ -129,13 +130,14 @@ class StageLayout:
     @property
     def nin(self) -> int:
         """Inequality rows of a stage (NIN)."""
-        return self["ineq"].rows
+        return self.output("ineq").rows
 
-    def __getitem__(self, name: str) -> StageOutput:
+    def output(self, name: str) -> StageOutput:
+        """The output called ``name``."""
         for o in self.outputs:
             if o.name == name:
                 return o
-        raise KeyError(name)
+        raise PlannerBuildError.choice("stage output", name, [o.name for o in self.outputs])
 
     def ctypes_struct(self) -> type[ctypes.Structure]:
         """A ``ctypes.Structure`` with the fields of the C ``StageOut``."""
@@ -146,7 +148,10 @@ class StageLayout:
 def stage_layout(fun: ca.Function) -> StageLayout:
     """The layout of ``fun``'s outputs, which must be :data:`STAGE_OUTPUTS` in that order."""
     if fun.n_out() != len(STAGE_OUTPUTS):
-        raise ValueError(f"stage function: {fun.n_out()} outputs, the kernel reads {len(STAGE_OUTPUTS)}")
+        raise PlannerBuildError(
+            f"stage function {fun.name()!r}: {fun.n_out()} outputs, the kernel reads {len(STAGE_OUTPUTS)} "
+            f"({', '.join(name for name, _ in STAGE_OUTPUTS)})"
+        )
     outs, off = [], 0
     for i, (name, doc) in enumerate(STAGE_OUTPUTS):
         rows, cols = fun.size_out(i)
