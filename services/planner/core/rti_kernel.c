@@ -255,7 +255,7 @@ static int qp_ip(RtiContext *c, int max_iter, double tol) {
   for (int k = 0; k < N; ++k) {
     Stage *t = &c->st[k];
     for (int i = 0; i < 3; ++i) t->z[i] = dx[i];
-    t->z[3] = t->z[4] = t->z[5] = 0;
+    for (int i = NX; i < NT; ++i) t->z[i] = 0; /* du^R, d delta */
     double nx[3];
     for (int i = 0; i < 3; ++i) {
       double v = t->b[i];
