@@ -2,8 +2,10 @@ import numpy as np
 import pytest
 
 from services.planner.core.config import PlannerConfig, PlannerConfigError
+from services.planner.core.errors import PlannerInputError
 from services.planner.core.nmpc import NlpLayout, build_nmpc, pack_obstacles, reference_trajectory
 from services.planner.core.planner import SharedAutonomyPlanner, initial_guess
+from services.planner.core.rti_native import NativeRtiSolver
 from services.planner.core.solvers import IpoptSolver, constraint_violation
 
 
@@ -14,18 +16,24 @@ def test_paper_case_has_803_decision_variables(paper_cfg):
     assert prob.w.numel() == 803
 
 
-def test_config_rejects_bad_values():
-    with pytest.raises(PlannerConfigError, match="lambda_"):
+def test_config_rejects_bad_values_naming_value_and_range():
+    with pytest.raises(PlannerConfigError, match=r"lambda_: 1.5 is outside \[0.0, 1.0\]"):
         PlannerConfig(lambda_=1.5)
-    with pytest.raises(PlannerConfigError, match="theta_min"):
+    with pytest.raises(PlannerConfigError, match=r"theta_min\[0\]: 0.0 is outside \(0, inf\)"):
         PlannerConfig(theta_min=(0.0, 0.1, 0.1, 0.1))
-    with pytest.raises(PlannerConfigError, match="mode"):
+    with pytest.raises(PlannerConfigError, match="mode: 'fast' is not one of shared, baseline, autonomy"):
         PlannerConfig(mode="fast")
+    with pytest.raises(PlannerConfigError, match="solver: 'qp' is not one of rti, rti_hpipm, ipopt"):
+        PlannerConfig(solver="qp")  # type: ignore[arg-type]
+    with pytest.raises(PlannerConfigError, match=r"ts: 0.0 is outside \(0, inf\) s"):
+        PlannerConfig(ts=0.0)
 
 
 def test_too_many_obstacles_rejected():
-    with pytest.raises(ValueError, match="max_obstacles"):
+    with pytest.raises(PlannerInputError, match=r"number of obstacles: 11 is outside \[0, 10\] \(max_obstacles\)"):
         pack_obstacles(np.ones((11, 3)), 10)
+    with pytest.raises(PlannerInputError, match=r"obstacles\[1\]"):
+        pack_obstacles([[1.0, 1.0, 0.1], [2.0, 2.0, -0.1]], 10)
 
 
 def test_reference_walks_to_goal_at_nominal_speed(paper_cfg):
@@ -58,10 +66,12 @@ def test_rti_converges_to_ipopt_solution(lab):
     pl = SharedAutonomyPlanner(cfg)
     x0, g, o = np.array(lab.robot.start), np.array(lab.goal.pose), lab.obstacles_array()
     w0 = initial_guess(cfg, pl.L, x0, cfg.theta0, g, o, 0.35)
-    res, p, bd = pl.solve(x0, g, o, 0.35, w0=w0, iters=40)
-    assert res.success and res.violation < 1e-8
+    sol = pl.solve(x0, g, o, 0.35, w0=w0, iters=40)
+    res, p, bd = sol.result, sol.p, sol.bounds
+    assert res.found and res.violation < 1e-8
+    assert 1 < res.iterations < 40  # stopped on the step tolerance
     ref = IpoptSolver(pl.prob, max_iter=500, tol=1e-10).solve(w0, p, *bd)
-    assert ref.success
+    assert ref.found
     assert np.max(np.abs(res.w - ref.w)) < 1e-4
     # the native violation measure agrees with the CasADi NLP
     import casadi as ca
@@ -77,9 +87,10 @@ def test_hpipm_rti_matches_native_step(lab):
     pl = SharedAutonomyPlanner(cfg)
     x0, g, o = np.array(lab.robot.start), np.array(lab.goal.pose), lab.obstacles_array()
     w0 = initial_guess(cfg, pl.L, x0, cfg.theta0, g, o, 0.35)
-    a, p, bd = pl.solve(x0, g, o, 0.35, w0=w0, iters=1)
-    pl.solver.weights[13] = 0.0  # hpipm variant has no proximal term
-    a, p, bd = pl.solve(x0, g, o, 0.35, w0=w0, iters=1)
-    b = RtiSolver(pl.prob, codegen=False).iterate(w0, p, *bd, iters=1)
-    assert a.success and b.success
+    assert isinstance(pl.solver, NativeRtiSolver)
+    pl.solver.weights.prox = 0.0  # the HPIPM variant has no proximal term
+    sol = pl.solve(x0, g, o, 0.35, w0=w0, iters=1)
+    a = sol.result
+    b = RtiSolver(pl.prob, codegen=False).iterate(w0, sol.p, *sol.bounds, iters=1)
+    assert a.found and b.found
     assert np.max(np.abs(a.w - b.w)) < 1e-5
