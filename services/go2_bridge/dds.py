@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import uuid
 from dataclasses import dataclass, field
+from typing import Any
 
 from cyclonedds._clayer import ddspy_take, ddspy_write
 from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsPublication
@@ -79,15 +80,16 @@ class DdsLink:
     def __post_init__(self) -> None:
         if self.role not in ("bridge", "robot"):
             raise ValueError(f"role must be 'bridge' or 'robot', got {self.role!r}")
-        self.domain = Domain(self.cfg.domain_id, cyclonedds_xml(self.cfg))
-        self.dp = DomainParticipant(self.cfg.domain_id)
+        # cyclonedds' entity classes are generic in ways mypy cannot infer: held as Any
+        self.domain: Any = Domain(self.cfg.domain_id, cyclonedds_xml(self.cfg))
+        self.dp: Any = DomainParticipant(self.cfg.domain_id)
         self.t_cmd = Topic(self.dp, LOWCMD_TOPIC, LowCmd_)
         self.t_state = Topic(self.dp, LOWSTATE_TOPIC, LowState_)
         rqos = Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(32))
         wqos = Qos(Policy.Reliability.Reliable(duration(milliseconds=10)), Policy.History.KeepLast(1))
         in_topic, out_topic = (self.t_state, self.t_cmd) if self.role == "bridge" else (self.t_cmd, self.t_state)
-        self.reader = DataReader(self.dp, in_topic, qos=rqos)
-        self.writer = None
+        self.reader: Any = DataReader(self.dp, in_topic, qos=rqos)
+        self.writer: Any = None
         if not (self.role == "bridge" and self.dry_run):
             self.writer = DataWriter(self.dp, out_topic, qos=wqos)
             self._own_writers.add(self.writer.get_guid())

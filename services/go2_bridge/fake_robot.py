@@ -38,6 +38,7 @@ from .core.lowlevel import (
     MODE_SERVO,
     POS_STOP,
     VEL_STOP,
+    DecodedLowCmd,
     MotorMap,
     SampleError,
     StateSample,
@@ -64,7 +65,7 @@ class CommandChecker:
         self.violations: dict[str, int] = {}
         self.examples: list[str] = []
         self.arrivals: list[float] = []
-        self.last = None
+        self.last: DecodedLowCmd | None = None
 
     def _bad(self, kind: str, why: str) -> None:
         self.violations[kind] = self.violations.get(kind, 0) + 1
