@@ -28,7 +28,7 @@ class LocoPlan:
     gait_period: float = f64(0.4, "s")
     cmd_v: float = f64(0.0, "m/s", "velocity command being tracked")
     cmd_omega: float = f64(0.0, "rad/s")
-    # gait state at t0 (added by srb_mpc, issue 5): the WBC evaluates the same schedule from it
+    # gait state at t0 (set by srb_mpc): the WBC evaluates the same schedule from it
     gait_mode: str = text("stand", "walk | stopping | stand")
     gait_duty: float = f64(0.5, "", "stance fraction of the cycle")
     gait_offsets: object = array("<f8", (4,), "", "per-leg phase offsets FR FL RR RL")

@@ -97,7 +97,7 @@ class SrbMpcNode(Node):
         self.low = self.latest(topics.LOW_STATE, max_age_ms=50.0)
         self.base = self.latest(topics.BASE_STATE, max_age_ms=50.0)
         self.cmd = self.latest(topics.CMD_VEL, max_age_ms=cfg.cmd_timeout_ms)
-        # DESIGN safety: the joystick's e-stop goes straight to a stand, whatever the planner says
+        # safety layers (docs/design.md): the joystick's e-stop goes straight to a stand, whatever the planner says
         self.teleop = self.latest(topics.TELEOP_COMMAND)
         self.estops = 0
         self.out = self.publisher(topics.LOCO_PLAN)

@@ -1,6 +1,6 @@
 """The planner node on the real runtime: router, a toy clock master and the planner as separate
 processes over Zenoh in lockstep; with no odometry published the planner must publish stops
-(DESIGN safety) and exit 0 when the master ends the run."""
+(the safety layers of docs/design.md) and exit 0 when the master ends the run."""
 
 import os
 import socket

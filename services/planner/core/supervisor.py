@@ -1,4 +1,4 @@
-"""Input supervision around the planner (DESIGN "Safety layers"), pure: no clocks, no I/O.
+"""Input supervision around the planner (docs/design.md, "Safety layers"), pure: no clocks, no I/O.
 
 Per release: stale or missing odometry, goal or obstacles -> stop; odometry that jumps away
 from the pose the unicycle (3) predicts from the last command -> stop for that release;
