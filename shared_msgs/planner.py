@@ -37,3 +37,5 @@ class PlannerStatus:
     failed_solves: int = i64(0)
     adapting: bool = flag(False, "PGD update applied this step")
     mode: str = text("shared")
+    lam: float = f64(0.35, "", "blend weight lambda of (20) applied this release")
+    idle: bool = flag(False, "the operator issued no command (lambda = 1, adaptation paused: Sec. V-B)")

@@ -114,6 +114,8 @@ class PlannerNode(Node):
                     failed_solves=int(st.failed_solves),
                     adapting=bool(st.adapting),
                     mode=d.mode,
+                    lam=float(st.lam),
+                    idle=bool(st.idle),
                 )
             )
 

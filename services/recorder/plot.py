@@ -1,10 +1,11 @@
 """``tandem plot RUN_DIR [--compare OTHER_RUN]``: the paper's figures from a recording alone.
 
 * ``trajectory.png``: the lab from above, obstacles with their d_th keep-out circles, path.
-* ``fig3_human_velocity.png``: measured vs predicted human velocities (Fig. 3).
+* ``fig3_human_velocity.png``: measured vs predicted human velocities (Fig. 3) and lambda,
+  with the spans where the operator issued no command shaded (lambda = 1, no adaptation).
 * ``fig4_min_distance.png``: minimum distance to the nearest obstacle over time, against
   d_th and the collision line, optionally beside a second run (shared vs baseline, Fig. 4).
-* ``fig5_theta_hat.png``: the estimated parameters theta-hat over time (Fig. 5).
+* ``fig5_theta_hat.png``: the estimated parameters theta-hat over time (Fig. 5), pauses shaded.
 """
 
 from __future__ import annotations
@@ -12,8 +13,10 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from services.common.scenario import Scenario
 from shared_msgs.errors import TandemError
@@ -30,6 +33,27 @@ def _load_scenario(run_dir: Path) -> Scenario | None:
 
     p = run_dir / "scenario.toml"
     return load_scenario(p) if p.exists() else None
+
+
+def _spans(t: NDArray[np.float64], mask: NDArray[np.bool_]) -> list[tuple[float, float]]:
+    """The [start, end) times of the runs of True in ``mask`` sampled at ``t``."""
+    spans: list[tuple[float, float]] = []
+    start: float | None = None
+    for i, on in enumerate(mask):
+        if on and start is None:
+            start = float(t[i])
+        elif not on and start is not None:
+            spans.append((start, float(t[i])))
+            start = None
+    if start is not None:
+        spans.append((start, float(t[-1])))
+    return spans
+
+
+def _shade(ax: Any, spans: list[tuple[float, float]]) -> None:
+    """Grey bands where the operator issued no command (lambda = 1, adaptation paused)."""
+    for k, (a, b) in enumerate(spans):
+        ax.axvspan(a, b, color="0.85", zorder=0, label="no command: lambda = 1, adaptation paused" if k == 0 else None)
 
 
 def plot_run(run_dir: str | Path, compare: str | Path | None = None) -> list[Path]:
@@ -71,13 +95,19 @@ def plot_run(run_dir: str | Path, compare: str | Path | None = None) -> list[Pat
     plt.close(fig)
 
     if d["status_t"].size:
-        fig, axs = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+        idle_spans = _spans(d["status_t"], d["idle"])
+        fig, axs = plt.subplots(3, 1, figsize=(8, 6.5), sharex=True, height_ratios=(2, 2, 1))
         for i, (lab, unit) in enumerate((("v^H", "m/s"), ("omega^H", "rad/s"))):
             axs[i].plot(d["status_t"], d["uh_meas"][:, i], label=f"measured {lab}")
             axs[i].plot(d["status_t"], d["uh_pred"][:, i], "--", label=f"predicted {lab} (Boltzmann model)")
             axs[i].set_ylabel(f"{lab} [{unit}]")
-            axs[i].legend(fontsize=8)
-        axs[1].set_xlabel("t [s]")
+        axs[2].plot(d["status_t"], d["lam"], color="k", label="lambda of (20)")
+        axs[2].set_ylim(-0.05, 1.05)
+        axs[2].set_ylabel("lambda")
+        for a in axs:
+            _shade(a, idle_spans)
+            a.legend(fontsize=8)
+        axs[2].set_xlabel("t [s]")
         fig.suptitle("Human-commanded vs predicted velocities (cf. Fig. 3)")
         out.append(run_dir / "fig3_human_velocity.png")
         fig.savefig(out[-1], dpi=110, bbox_inches="tight")
@@ -87,6 +117,7 @@ def plot_run(run_dir: str | Path, compare: str | Path | None = None) -> list[Pat
         labels = ("theta1_xy", "theta1_yaw", "theta2", "theta3")
         for i in range(4):
             ax.plot(d["status_t"], d["theta"][:, i], label=labels[i])
+        _shade(ax, idle_spans)
         ax.set_xlabel("t [s]")
         ax.set_ylabel("theta-hat")
         ax.legend(fontsize=8)

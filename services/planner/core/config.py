@@ -64,7 +64,11 @@ class PlannerConfig:
     gamma_hard: float = 0.3  # DT-CBF gain of the inner barrier
     command_guard: bool = True  # keep the applied command inside the inner barrier
     takeover_s: float = 1.0  # after the guard fired: lambda = 1 (autonomy) for this long [s] (0: off)
-    adapt_threshold: float = 0.02  # |u^H| (v [m/s] + omega [rad/s]) above which PGD adapts
+    # --- the operator idle (Sec. V-B): "the process pauses whenever no command is issued, with lambda set to 1"
+    idle_threshold: float = 0.02  # |v| + |omega| of u^H [m/s + rad/s] at or below which (or deadman released)
+    # the operator issues no command: PGD (19) pauses and, with idle_autonomy, lambda = 1
+    idle_autonomy: bool = True  # Sec. V-B; False: lambda stays at lambda_ while idle (adaptation still pauses)
+    idle_ramp_s: float = 0.3  # hand-over back from lambda = 1 to lambda_ once commands resume, linear [s] (0: a step)
     codegen: bool = True  # compile the RTI functions with gcc (casadi codegen)
 
     def __post_init__(self) -> None:
@@ -99,6 +103,8 @@ class PlannerConfig:
         _within("max_obstacles", self.max_obstacles, 1, "inf")
         _positive("v_ref", self.v_ref, "m/s")
         _one_of("reference", self.reference, REFERENCES)
+        _within("idle_threshold", self.idle_threshold, 0.0, "inf", "m/s + rad/s")
+        _within("idle_ramp_s", self.idle_ramp_s, 0.0, 60.0, "s")
         for name in ("robot_radius", "hard_margin", "plan_margin"):
             _within(name, getattr(self, name), 0.0, "inf", "m")
 

@@ -56,6 +56,7 @@ class PlanStep:
     guarded: bool  # the command guard changed v
     failed_solves: int
     pgd_cost: float = float("nan")
+    idle: bool = False  # the operator issued no command this tick (deadman released or stick at rest)
 
 
 def shift_solution(layout: NlpLayout, w: FloatArray) -> FloatArray:
@@ -115,6 +116,7 @@ class SharedAutonomyPlanner:
         self.failed_solves = 0
         self.takeover_left = 0
         self.lam_last: float | None = None
+        self.commanding_ticks = 0  # consecutive ticks with an operator command (0: idle)
         self.hard_dropped = False
         self.hard_dropped_count = 0
 
@@ -173,6 +175,25 @@ class SharedAutonomyPlanner:
             res = self.solver.solve(w0, p, *bounds)
         return NlpSolve(res, p, bounds)
 
+    def blend_lambda(self, mode: str, commanding: bool) -> float:
+        """lambda of (20) this tick; call once per tick (it counts the ticks since commands resumed).
+
+        Mode "shared" with ``idle_autonomy``: 1 while the operator issues no command (Sec. V-B),
+        then a linear ramp back to ``lambda_`` over ``idle_ramp_s`` once commands resume, so the
+        blended command does not jump. Other modes: their fixed weight.
+        """
+        cfg = self.cfg
+        self.commanding_ticks = self.commanding_ticks + 1 if commanding else 0
+        base = blend_weight(mode, cfg.lambda_)
+        if mode != "shared" or not cfg.idle_autonomy:
+            return base
+        if not commanding:
+            return 1.0
+        ramp = max(1, round(cfg.idle_ramp_s / cfg.ts))
+        if self.commanding_ticks >= ramp:
+            return base
+        return 1.0 - (1.0 - base) * self.commanding_ticks / ramp
+
     def step(
         self,
         x: ArrayLike,
@@ -188,10 +209,11 @@ class SharedAutonomyPlanner:
         if self.takeover_left > 0 and mode == "shared":
             self.takeover_left -= 1
             mode = "autonomy"  # guard takeover: the operator was driving into the inner barrier
-        lam = blend_weight(mode, cfg.lambda_)
         x = np.asarray(x, float)
         goal = np.asarray(goal, float)
         u_h_meas = np.asarray(u_h_meas, float)
+        commanding = is_commanding(u_h_meas, deadman, cfg.idle_threshold)
+        lam = self.blend_lambda(mode, commanding)
         obs = np.asarray(obstacles, float).reshape(-1, 3) if np.size(obstacles) else np.zeros((0, 3))
         # a change of lambda (takeover, mode switch) changes the NLP: iterate more on that tick
         iters = None if self.lam_last in (None, lam) else max(self.cfg.sqp_iters, 5)
@@ -238,7 +260,7 @@ class SharedAutonomyPlanner:
             u_r, u_h_pred, path, max_slack = np.zeros(2), np.zeros(2), np.tile(x, (self.L.N + 1, 1)), 0.0
         adapting = False
         cost = float("nan")
-        if ok and is_commanding(u_h_meas, deadman, cfg.adapt_threshold):
+        if ok and commanding:  # Sec. V-B: the adaptation pauses while no command is issued
             st = pgd_update(
                 x,
                 u_h_pred,
@@ -287,4 +309,5 @@ class SharedAutonomyPlanner:
             guarded=guarded,
             failed_solves=self.failed_solves,
             pgd_cost=cost,
+            idle=not commanding,
         )

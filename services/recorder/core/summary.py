@@ -35,6 +35,8 @@ def collect(mcap_path: str | Path) -> dict[str, Any]:
     u: list[NDArray[np.float64]] = []
     solve: list[float] = []
     slack: list[float] = []
+    lam: list[float] = []
+    idle: list[bool] = []
     failed = 0
     health: dict[str, Any] = {}
     tele_t: list[float] = []
@@ -64,6 +66,8 @@ def collect(mcap_path: str | Path) -> dict[str, Any]:
             u.append(np.asarray(m.u, float))
             solve.append(m.solve_ms)
             slack.append(m.max_slack)
+            lam.append(m.lam)
+            idle.append(m.idle)
             failed = max(failed, m.failed_solves)
         elif name == "teleop/command":
             tele_t.append(t)
@@ -86,6 +90,8 @@ def collect(mcap_path: str | Path) -> dict[str, Any]:
         "u": _rows(u, 2),
         "solve_ms": np.asarray(solve),
         "slack": np.asarray(slack),
+        "lam": np.asarray(lam),
+        "idle": np.asarray(idle, bool),
         "failed_solves": failed,
         "health": health,
         "teleop_t": np.asarray(tele_t),
