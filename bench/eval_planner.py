@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from services.common.scenario import Scenario, load_scenario
-from services.planner.core.config import PlannerConfig
+from services.planner.core.config import PlannerConfig, resolve_profile
 from services.planner.core.errors import PlannerConfigError
 from services.planner.core.models import BoltzmannOperator, unicycle_step
 from services.planner.core.planner import SharedAutonomyPlanner
@@ -38,6 +38,7 @@ def config_from_scenario(sc: Scenario, **overrides: Any) -> PlannerConfig:
         d_th=pl.d_th,
         gamma=pl.gamma,
         horizon=pl.horizon,
+        profile=pl.profile,
     )
     kw.update({k: v for k, v in overrides.items() if v is not None})
     return PlannerConfig(**kw)
@@ -66,6 +67,7 @@ def run_closed_loop(
     sc: Scenario, cfg: PlannerConfig, planner: SharedAutonomyPlanner | None = None, record: bool = False
 ) -> dict[str, Any]:
     """Run one scenario to the goal or the time limit; returns the metrics (and traces)."""
+    cfg = resolve_profile(cfg)
     planner = planner or SharedAutonomyPlanner(cfg)
     if planner.cfg != cfg:
         raise PlannerConfigError(f"planner: built for {planner.cfg!r}, the run asks for {cfg!r}")
@@ -230,6 +232,12 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="tandem eval planner", description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", required=True, help="scenario TOML file or shipped name (lab_gA, ...)")
     ap.add_argument("--mode", choices=("shared", "baseline", "autonomy"), help="override planner.mode")
+    ap.add_argument(
+        "--profile",
+        choices=("tandem", "paper"),
+        default=None,
+        help="planner profile (default: the scenario's): paper = the paper's formulation and IPOPT alone",
+    )
     ap.add_argument("--solver", choices=("rti", "rti_hpipm", "ipopt"), default="rti")
     ap.add_argument("--sqp-iters", type=int, default=None)
     ap.add_argument("--reference", choices=("path", "goal"), default=None, help="x_ref design (default: path)")
@@ -239,7 +247,9 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     sc = load_scenario(a.scenario)
     extra = {"hard_barrier": False, "command_guard": False} if a.no_guard else {}
-    cfg = config_from_scenario(sc, mode=a.mode, solver=a.solver, sqp_iters=a.sqp_iters, reference=a.reference, **extra)
+    cfg = config_from_scenario(
+        sc, mode=a.mode, profile=a.profile, solver=a.solver, sqp_iters=a.sqp_iters, reference=a.reference, **extra
+    )
     planner = SharedAutonomyPlanner(cfg)
     res = run_closed_loop(sc, cfg, planner, record=a.plot is not None)
     if a.plot is not None:

@@ -5,8 +5,10 @@ scenario with a simulated Boltzmann operator of varied goal-directed theta and n
 (beta). Reports success (goal within 0.25 m before the time limit), collisions (steps
 closer than r + 0.2 m), the minimum-distance distribution, time to goal and solve times,
 for: baseline (lambda = 0), shared (lambda = 0.35, w = 1e3), and the paper's ablation
-lambda in {0.1, 0.35, 0.5} (w = 1e3) and w in {10, 1e3, 1e4} (lambda = 0.35).
-Default 20 scenarios (--n 100 for the full set); --jobs parallel processes.
+lambda in {0.1, 0.35, 0.5} (w = 1e3) and w in {10, 1e3, 1e4} (lambda = 0.35); and beside
+shared, the same with the planner's ``paper`` profile (the paper's formulation and IPOPT alone,
+docs/planner.md, Profiles). Default 20 scenarios (--n 100 for the full set); --jobs parallel
+processes.
 """
 
 from __future__ import annotations
@@ -21,13 +23,14 @@ import numpy as np
 
 __all__ = ["main", "CONFIGS", "scenario_for"]
 
-CONFIGS = [  # name, mode, lambda, w
-    ("baseline", "baseline", 0.35, 1e3),
-    ("shared", "shared", 0.35, 1e3),
-    ("lambda=0.1", "shared", 0.1, 1e3),
-    ("lambda=0.5", "shared", 0.5, 1e3),
-    ("w=10", "shared", 0.35, 10.0),
-    ("w=1e4", "shared", 0.35, 1e4),
+CONFIGS = [  # name, mode, lambda, w, planner profile
+    ("baseline", "baseline", 0.35, 1e3, "tandem"),
+    ("shared", "shared", 0.35, 1e3, "tandem"),
+    ("shared-paper", "shared", 0.35, 1e3, "paper"),
+    ("lambda=0.1", "shared", 0.1, 1e3, "tandem"),
+    ("lambda=0.5", "shared", 0.5, 1e3, "tandem"),
+    ("w=10", "shared", 0.35, 10.0, "tandem"),
+    ("w=1e4", "shared", 0.35, 1e4, "tandem"),
 ]
 
 
@@ -49,12 +52,12 @@ _PLANNERS: dict = {}
 
 
 def _run(job):
-    seed, name, mode, lam, w, time_limit = job
+    seed, name, mode, lam, w, profile, time_limit = job
     from bench.eval_planner import config_from_scenario, run_closed_loop
     from services.planner.core.planner import SharedAutonomyPlanner
 
     sc = scenario_for(seed, time_limit)
-    cfg = config_from_scenario(sc, mode=mode, lambda_=lam, w=w)
+    cfg = config_from_scenario(sc, mode=mode, lambda_=lam, w=w, profile=profile)
     pl = _PLANNERS.get(cfg)
     if pl is None:
         pl = _PLANNERS[cfg] = SharedAutonomyPlanner(cfg)

@@ -56,6 +56,13 @@ def _up_parser(p: argparse.ArgumentParser) -> None:
         help="planner mode (default: the scenario's, shared)",
     )
     p.add_argument(
+        "--planner-profile",
+        default="",
+        choices=["", "tandem", "paper"],
+        help="tandem: the planner with this project's additions; paper: the paper's formulation and "
+        "IPOPT alone (docs/planner.md, Profiles; default: the scenario's, tandem)",
+    )
+    p.add_argument(
         "--operator",
         default="sim",
         help="sim (the scenario's simulated operator) | joystick | keyboard | straight | car_like | adversarial",
@@ -134,6 +141,7 @@ def cmd_up(a: argparse.Namespace) -> int:
     run_dir = Path(a.run_dir) if a.run_dir else REPO_ROOT / "runs" / time.strftime("%Y%m%d-%H%M%S")
     listen = a.listen or f"tcp/127.0.0.1:{a.port}"
     mode = a.mode or scenario.planner.mode
+    planner_profile = a.planner_profile or scenario.planner.profile
     duration = a.duration if a.duration > 0 else scenario.run.time_limit
     opts = LaunchOptions(
         profile=a.profile,
@@ -152,6 +160,7 @@ def cmd_up(a: argparse.Namespace) -> int:
         placeholders={
             "scenario": scenario.source,
             "mode": mode,
+            "planner_profile": planner_profile,
             "operator": a.operator,
             "duration": repr(duration),
             "viewer": "--viewer" if a.viewer else "",
@@ -160,7 +169,8 @@ def cmd_up(a: argparse.Namespace) -> int:
     )
     launcher = Launcher(stack, opts)
     print(
-        f"[tandem] stack {stack.name} ({a.profile}), scenario {scenario.name}, mode {mode}, "
+        f"[tandem] stack {stack.name} ({a.profile}), scenario {scenario.name}, mode {mode} "
+        f"(planner profile {planner_profile}), "
         f"{'real time' if a.realtime else 'lockstep'}, run dir {run_dir}",
         file=sys.stderr,
     )
@@ -170,6 +180,7 @@ def cmd_up(a: argparse.Namespace) -> int:
         "profile": a.profile,
         "scenario": scenario.name,
         "mode": mode,
+        "planner_profile": planner_profile,
         "duration_s": duration,
         "exit_codes": launcher.exit_codes(),
         "skipped": launcher.skipped,

@@ -255,7 +255,12 @@ class Launcher:
         return env
 
     def _argv(self, spec: ServiceSpec, lockstep_names: list[str]) -> list[str]:
-        ph = {"robot": self.opts.robot, "run_dir": str(self.opts.run_dir), **self.opts.placeholders}
+        ph = {
+            "robot": self.opts.robot,
+            "run_dir": str(self.opts.run_dir),
+            "planner_profile": "tandem",
+            **self.opts.placeholders,
+        }
         try:
             args = [x for x in (a.format(**ph) for a in spec.args) if x]
         except KeyError as exc:

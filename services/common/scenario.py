@@ -50,6 +50,7 @@ __all__ = [
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 OPERATOR_MODELS = ("boltzmann", "straight", "car_like", "adversarial", "none")
 PLANNER_MODES = ("shared", "baseline", "autonomy")
+PLANNER_PROFILES = ("tandem", "paper")  # the planner's additions on | the paper's formulation alone
 
 
 class ScenarioError(TandemError, ValueError):
@@ -104,6 +105,7 @@ class PlannerScenarioCfg:
     d_th: float = 0.5  # CBF keep-out distance [m], eq. (7)
     gamma: float = 0.1  # discrete-time CBF gain, eq. (10)
     horizon: int = 100  # N
+    profile: Literal["tandem", "paper"] = "tandem"  # docs/planner.md, "Profiles"
 
 
 @dataclass(frozen=True)
@@ -240,7 +242,7 @@ def parse_scenario(raw: dict[str, Any], source: str = "") -> Scenario:
         raise ScenarioError(f"operator.seed: expected a non-negative integer, got {seed!r}")
     operator = OperatorCfg(model=model, theta=theta, beta=beta, seed=seed)
 
-    pl = _table(raw, "planner", {"mode", "lambda", "theta0", "w", "d_th", "gamma", "horizon"})
+    pl = _table(raw, "planner", {"mode", "lambda", "theta0", "w", "d_th", "gamma", "horizon", "profile"})
     mode = pl.get("mode", "shared")
     if mode not in PLANNER_MODES:
         raise ScenarioError(f"planner.mode: {mode!r} is not one of {', '.join(PLANNER_MODES)}")
@@ -261,7 +263,12 @@ def parse_scenario(raw: dict[str, Any], source: str = "") -> Scenario:
         raise ScenarioError(f"planner.gamma: must lie in (0, 1], got {gamma}")
     if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
         raise ScenarioError(f"planner.horizon: expected a positive integer, got {horizon!r}")
-    planner = PlannerScenarioCfg(mode=mode, lambda_=lam, theta0=theta0, w=wgt, d_th=d_th, gamma=gamma, horizon=horizon)
+    profile = pl.get("profile", "tandem")
+    if profile not in PLANNER_PROFILES:
+        raise ScenarioError(f"planner.profile: {profile!r} is not one of {', '.join(PLANNER_PROFILES)}")
+    planner = PlannerScenarioCfg(
+        mode=mode, lambda_=lam, theta0=theta0, w=wgt, d_th=d_th, gamma=gamma, horizon=horizon, profile=profile
+    )
 
     rn = _table(raw, "run", {"time_limit"})
     tl = _num(rn.get("time_limit", 60.0), "run.time_limit")
@@ -351,6 +358,7 @@ def scenario_to_toml(s: Scenario) -> str:
         f"d_th = {pl.d_th!r}",
         f"gamma = {pl.gamma!r}",
         f"horizon = {pl.horizon}",
+        f"profile = {_fmt(pl.profile)}",
     ]
     lines += ["", "[run]", f"time_limit = {s.run.time_limit!r}", ""]
     return "\n".join(lines)

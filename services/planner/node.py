@@ -64,6 +64,7 @@ class PlannerNode(Node):
                     d_th=pl.d_th,
                     gamma=pl.gamma,
                     horizon=pl.horizon,
+                    profile=cfg.planner.profile if cfg.planner.profile != "tandem" else pl.profile,
                 ),
             )
         self.cfg = cfg

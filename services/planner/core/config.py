@@ -2,16 +2,41 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 from .errors import PlannerConfigError
 
-__all__ = ["PlannerConfig", "PlannerConfigError", "MODES", "SOLVERS", "REFERENCES", "blend_weight"]
+__all__ = [
+    "PlannerConfig",
+    "PlannerConfigError",
+    "MODES",
+    "SOLVERS",
+    "REFERENCES",
+    "PROFILES",
+    "PAPER_PROFILE",
+    "blend_weight",
+    "resolve_profile",
+]
 
 MODES = ("shared", "baseline", "autonomy")
 SOLVERS = ("rti", "rti_hpipm", "ipopt")  # native C RTI | CasADi-HPIPM RTI | IPOPT
 REFERENCES = ("path", "goal")
+PROFILES = ("tandem", "paper")  # this implementation's additions on | the paper's formulation alone
+# profile "paper": the NLP (13) as the paper states it, solved as the paper did (Sec. V-A): x_ref = the
+# goal, the slackened d_th CBF only (no inner barrier, no command guard, no guard takeover, no walls as
+# barriers), IPOPT with 10 iterations warm-started from the shifted previous primal and dual solution,
+# and its last iterate applied whether or not IPOPT converged
+PAPER_PROFILE: dict[str, object] = {
+    "reference": "goal",
+    "hard_barrier": False,
+    "command_guard": False,
+    "takeover_s": 0.0,
+    "wall_slots": 0,
+    "solver": "ipopt",
+    "ipopt_max_iter": 10,
+    "accept_iterate": True,
+}
 
 
 @dataclass(frozen=True)
@@ -25,6 +50,8 @@ class PlannerConfig:
     ts: float = 0.1  # sampling time T_s of the Euler-discretised unicycle (3) [s]
     horizon: int = 100  # prediction horizon N
     mode: Literal["shared", "baseline", "autonomy"] = "shared"
+    # "paper": the fields of PAPER_PROFILE take the paper's values (resolve_profile), whatever they say here
+    profile: Literal["tandem", "paper"] = "tandem"
     lambda_: float = 0.35  # blend weight lambda of (2)/(20) in mode "shared"
     q_r: tuple[float, float, float] = (4.0, 4.0, 4.0)  # Q^R diagonal (x, y, yaw)
     p_r: tuple[float, float, float] = (40.0, 40.0, 40.0)  # P^R diagonal (terminal)
@@ -47,6 +74,12 @@ class PlannerConfig:
     prox_u: float = 0.0  # the same on the input steps
     max_violation: float = 0.05  # an RTI iterate violating (13) by more is not applied (fallback)
     ipopt_max_iter: int = 10  # as the paper runs IPOPT
+    # apply the solver's last iterate even when it did not converge (IPOPT stopped at ipopt_max_iter),
+    # as the paper applies IPOPT's 10th iterate; only a non-finite iterate or one violating (13) by more
+    # than accept_max_violation (a gross infeasibility: 0.1 m of dynamics gap or 0.1 m^2 of barrier) is
+    # rejected (the fallback then applies)
+    accept_iterate: bool = False
+    accept_max_violation: float = 0.1
     max_obstacles: int = 12  # obstacle slots in the NLP: cylinders + wall circles (unused slots are switched off)
     wall_slots: int = 2  # walls within wall_range enter as circles tangent to them (core/walls.py); 0: off
     wall_radius: float = 50.0  # radius of a wall's tangent circle [m]
@@ -76,6 +109,7 @@ class PlannerConfig:
         if isinstance(self.horizon, bool) or not isinstance(self.horizon, int) or self.horizon < 1:
             raise PlannerConfigError.out_of_range("horizon", self.horizon, 1, "inf", "stages (an integer)")
         _one_of("mode", self.mode, MODES)
+        _one_of("profile", self.profile, PROFILES)
         _within("lambda_", self.lambda_, 0.0, 1.0)
         for name in ("q_r", "p_r", "r_r", "r_h", "adapt_gain"):
             for i, v in enumerate(getattr(self, name)):
@@ -103,6 +137,7 @@ class PlannerConfig:
         _within("max_obstacles", self.max_obstacles, 1, "inf")
         _positive("v_ref", self.v_ref, "m/s")
         _one_of("reference", self.reference, REFERENCES)
+        _positive("accept_max_violation", self.accept_max_violation)
         _within("idle_threshold", self.idle_threshold, 0.0, "inf", "m/s + rad/s")
         _within("idle_ramp_s", self.idle_ramp_s, 0.0, 60.0, "s")
         for name in ("robot_radius", "hard_margin", "plan_margin"):
@@ -112,6 +147,13 @@ class PlannerConfig:
     def blend(self) -> float:
         """The lambda actually used in this config's mode."""
         return blend_weight(self.mode, self.lambda_)
+
+
+def resolve_profile(cfg: PlannerConfig) -> PlannerConfig:
+    """The config the planner runs: ``cfg`` itself, or with PAPER_PROFILE's values for profile "paper"."""
+    if cfg.profile == "paper":
+        return replace(cfg, **PAPER_PROFILE)  # type: ignore[arg-type]
+    return cfg
 
 
 def blend_weight(mode: str, lambda_: float) -> float:

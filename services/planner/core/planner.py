@@ -12,13 +12,21 @@ from numpy.typing import ArrayLike
 
 from .adaptation import is_commanding, pgd_update
 from .blending import blend, guard_command
-from .config import PlannerConfig, blend_weight
+from .config import PlannerConfig, blend_weight, resolve_profile
 from .models import FloatArray, Vector, predicted_human_action, unicycle_step
 from .nmpc import NlpBounds, NlpLayout, build_nmpc, pack_obstacles, reference_trajectory
 from .rti_native import NativeRtiSolver
 from .solvers import IpoptSolver, RtiSolver, SolveResult
 
-__all__ = ["NlpSolve", "PlanStep", "SharedAutonomyPlanner", "Solver", "initial_guess", "shift_solution"]
+__all__ = [
+    "NlpSolve",
+    "PlanStep",
+    "SharedAutonomyPlanner",
+    "Solver",
+    "initial_guess",
+    "shift_multipliers",
+    "shift_solution",
+]
 
 Solver = NativeRtiSolver | RtiSolver | IpoptSolver
 
@@ -59,6 +67,12 @@ class PlanStep:
     idle: bool = False  # the operator issued no command this tick (deadman released or stick at rest)
 
 
+def shift_multipliers(layout: NlpLayout, lam: FloatArray) -> FloatArray:
+    """Shift stage-wise constraint multipliers one stage ahead, repeating the last stage (dual warm start)."""
+    blocks = np.asarray(lam, float).reshape(layout.N, -1)
+    return np.vstack([blocks[1:], blocks[-1:]]).ravel()
+
+
 def shift_solution(layout: NlpLayout, w: FloatArray) -> FloatArray:
     """Shift a stage-wise solution one stage ahead, repeating the last stage (warm start)."""
     xs, us = layout.states(w), layout.inputs(w)
@@ -93,7 +107,7 @@ class SharedAutonomyPlanner:
     """Inner loop (13) + outer loop (19) + blend (20), one call per 10 Hz tick."""
 
     def __init__(self, cfg: PlannerConfig | None = None, solver: Solver | None = None) -> None:
-        self.cfg = cfg or PlannerConfig()
+        self.cfg = resolve_profile(cfg or PlannerConfig())
         self.prob = build_nmpc(self.cfg)
         self.L = self.prob.layout
         self.solver: Solver
@@ -112,6 +126,7 @@ class SharedAutonomyPlanner:
         self.theta: FloatArray = np.array(theta0 if theta0 is not None else self.cfg.theta0, float)
         self.w_prev: FloatArray | None = None  # last good solution
         self.w_iter: FloatArray | None = None  # last RTI iterate (warm start while not applied)
+        self.lam_prev: FloatArray | None = None  # constraint multipliers of w_prev (IPOPT's dual warm start)
         self.fails_in_row = 0
         self.failed_solves = 0
         self.takeover_left = 0
@@ -161,6 +176,7 @@ class SharedAutonomyPlanner:
         p = self.prob.pack_params(x0, self.theta, goal, lam, obs, xref)
         _, active = pack_obstacles(obs, self.L.n_obs)
         bounds = self.prob.bounds(x0, active, lam if hard else 0.0)
+        warm = w0 is None and self.w_prev is not None and self.fails_in_row == 0  # shifted from the last solution
         if w0 is None:
             w0, n_it = self._warm_start(x0, goal, obs, lam)
         else:
@@ -172,7 +188,8 @@ class SharedAutonomyPlanner:
         elif isinstance(self.solver, RtiSolver):
             res = self.solver.iterate(w0, p, *bounds, iters=n_it, tol=1e-6 if n_it > 1 else 0.0)
         else:
-            res = self.solver.solve(w0, p, *bounds)
+            lam_g0 = shift_multipliers(self.L, self.lam_prev) if warm and self.lam_prev is not None else None
+            res = self.solver.solve(w0, p, *bounds, lam_g0=lam_g0)
         return NlpSolve(res, p, bounds)
 
     def blend_lambda(self, mode: str, commanding: bool) -> float:
@@ -236,13 +253,18 @@ class SharedAutonomyPlanner:
             ).result
             self.hard_dropped = res.found
             self.hard_dropped_count += int(res.found)
-        ok = bool(res.found and np.isfinite(res.w).all() and res.violation <= cfg.max_violation)
+        finite = bool(np.isfinite(res.w).all() and np.isfinite(res.violation))
+        if cfg.accept_iterate and not res.found:  # the paper's use of IPOPT: its last iterate, unless gross
+            ok = finite and res.violation <= cfg.accept_max_violation
+        else:
+            ok = bool(res.found and finite and res.violation <= cfg.max_violation)
         if res.found and np.isfinite(res.w).all():
             self.w_iter = res.w  # the RTI iterate carries on even when not applied
         stop = False
         w: FloatArray | None
         if ok:
             self.w_prev, self.fails_in_row = res.w, 0
+            self.lam_prev = res.lam if res.lam.size == self.L.n_g else None
             w = res.w
         else:
             self.failed_solves += 1
