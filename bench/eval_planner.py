@@ -3,7 +3,11 @@
 The Euler unicycle (3) driven by the blended command (20) of the planner, with the
 scenario's simulated Boltzmann operator (4) commanding at 10 Hz and PGD (19) adapting
 theta-hat. Prints a table (or one JSON object with --json); --plot writes PNGs in the
-manner of Figs. 3-5 (it also runs the baseline for Fig. 4).
+manner of Figs. 3-5 (it also runs the baseline for Fig. 4). Contacts and clearances are the
+Go2's footprint's (services/go2_model/footprint.py, 0.70 x 0.31 m) against every cylinder and
+wall at each 10 Hz step: ``contacts`` = steps with an overlap, ``collisions`` = contact
+episodes, ``min_clearance_m`` = the smallest signed footprint-to-cylinder distance (negative
+inside); ``min_obstacle_distance_m`` stays the base centre's distance to a cylinder centre.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from services.common.scenario import Scenario, load_scenario
+from services.go2_model.footprint import FOOTPRINT
 from services.planner.core.config import PlannerConfig, resolve_profile
 from services.planner.core.errors import PlannerConfigError
 from services.planner.core.models import BoltzmannOperator, unicycle_step
@@ -80,7 +85,7 @@ def run_closed_loop(
     walls = room_walls(sx, sy) if sc.world.walls else None
     min_wall = np.inf
     n_steps = int(round(sc.run.time_limit / cfg.ts))
-    rin = obs[:, 2] + 0.2  # the collision measure: closer than r + 0.2 m
+    room = (sx, sy) if sc.world.walls else None
     tr: dict[str, list[Any]] = {
         k: []
         for k in (
@@ -98,14 +103,20 @@ def run_closed_loop(
             "guarded",
         )
     }
-    min_d, collisions, reached, t_goal, guarded = np.inf, 0, False, None, 0
+    min_d, reached, t_goal, guarded = np.inf, False, None, 0
+    contacts, collisions, in_contact, min_clear, min_wall_clear = 0, 0, False, np.inf, np.inf
     max_viol, max_slack = 0.0, 0.0
     for i in range(n_steps + 1):
         d = np.hypot(x[0] - obs[:, 0], x[1] - obs[:, 1]) if len(obs) else np.array([np.inf])
         min_d = min(min_d, float(np.min(d)))
         if walls is not None:
             min_wall = min(min_wall, float(min(x[0], x[1], sx - x[0], sy - x[1])))
-        collisions += int(np.any(d < rin))
+        fp = FOOTPRINT.clearance(x[0], x[1], x[2], obs, room)  # the Go2's footprint: contacts and clearances
+        min_clear, min_wall_clear = min(min_clear, fp.obstacle), min(min_wall_clear, fp.wall)
+        touching = fp.obstacle_contact or fp.wall_contact
+        contacts += int(touching)
+        collisions += int(touching and not in_contact)
+        in_contact = touching
         if np.hypot(*(x[:2] - goal[:2])) <= sc.goal.tolerance:
             reached, t_goal = True, i * cfg.ts
             break
@@ -146,7 +157,10 @@ def run_closed_loop(
         "final_goal_distance_m": float(np.hypot(*(x[:2] - goal[:2]))),
         "min_obstacle_distance_m": min_d,
         "min_wall_distance_m": min_wall if np.isfinite(min_wall) else None,
+        "contacts": contacts,
         "collisions": collisions,
+        "min_clearance_m": float(min_clear) if np.isfinite(min_clear) else None,
+        "min_wall_clearance_m": float(min_wall_clear) if np.isfinite(min_wall_clear) else None,
         "solve_ms": {
             "median": float(np.median(sm)),
             "p95": float(np.percentile(sm, 95)),
@@ -194,7 +208,7 @@ def _plot(shared: dict, baseline: dict, out_dir: Path, name: str) -> list[str]:
     ax.plot(t, tr["dmin"], label="shared autonomy")
     ax.plot(bt["t"], bt["dmin"], label="baseline (human alone)")
     ax.axhline(0.5, ls=":", c="k", label="d_th")
-    ax.axhline(0.325, ls="--", c="r", label="collision (r + 0.2)")
+    ax.axhline(0.125 + FOOTPRINT.width / 2, ls="--", c="r", label="footprint contact, side-on (r + 0.155 m)")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("min distance [m]")
     ax.legend(fontsize=7)
@@ -266,7 +280,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         for k, v in res.items():
             print(f"{k:28s} {v}")
-    return 0 if res["reached"] and res["collisions"] == 0 else 1
+    return 0 if res["reached"] and res["contacts"] == 0 else 1
 
 
 if __name__ == "__main__":

@@ -2,8 +2,9 @@
 
 Each run is the kinematic closed loop of `tandem eval planner` on a `random_lab(seed)`
 scenario with a simulated Boltzmann operator of varied goal-directed theta and noise
-(beta). Reports success (goal within 0.25 m before the time limit), collisions (steps
-closer than r + 0.2 m), the minimum-distance distribution, time to goal and solve times,
+(beta). Reports success (goal within 0.25 m before the time limit), contacts (steps with the
+Go2's 0.70 x 0.31 m footprint overlapping a cylinder or a wall), the minimum footprint
+clearance and centre-distance distributions, time to goal and solve times,
 for: baseline (lambda = 0), shared (lambda = 0.35, w = 1e3), and the paper's ablation
 lambda in {0.1, 0.35, 0.5} (w = 1e3) and w in {10, 1e3, 1e4} (lambda = 0.35); and beside
 shared, the same with the planner's ``paper`` profile (the paper's formulation and IPOPT alone,
@@ -68,7 +69,8 @@ def _run(job):
         "reached": out["reached"],
         "time_to_goal_s": out["time_to_goal_s"],
         "min_d": out["min_obstacle_distance_m"],
-        "collisions": out["collisions"],
+        "min_clearance": out["min_clearance_m"] if out["min_clearance_m"] is not None else float("inf"),
+        "contacts": out["contacts"],
         "failed_solves": out["failed_solves"],
         "solve_median_ms": out["solve_ms"]["median"],
         "solve_p99_ms": out["solve_ms"]["p99"],
@@ -84,14 +86,17 @@ def summarise(rows: list[dict]) -> list[dict]:
         if not r:
             continue
         md = np.array([x["min_d"] for x in r])
+        mc = np.array([x["min_clearance"] for x in r])
         tg = [x["time_to_goal_s"] for x in r if x["reached"]]
         out.append(
             {
                 "config": name,
                 "runs": len(r),
                 "success_rate": float(np.mean([x["reached"] for x in r])),
-                "runs_with_collision": int(sum(x["collisions"] > 0 for x in r)),
-                "collision_steps": int(sum(x["collisions"] for x in r)),
+                "runs_with_contact": int(sum(x["contacts"] > 0 for x in r)),
+                "contact_steps": int(sum(x["contacts"] for x in r)),
+                "min_clearance_min": float(mc.min()),
+                "min_clearance_median": float(np.median(mc)),
                 "min_d_p5": float(np.percentile(md, 5)),
                 "min_d_median": float(np.median(md)),
                 "min_d_min": float(md.min()),
@@ -106,14 +111,16 @@ def summarise(rows: list[dict]) -> list[dict]:
 
 def table(summary: list[dict]) -> str:
     head = (
-        "| config | runs | success | runs w/ collision | min dist p5 / median / min [m] | "
-        "time to goal median [s] | failed solves | guard steps | solve median [ms] |"
+        "| config | runs | success | runs w/ contact (steps) | min footprint clearance median / min [m] | "
+        "min centre dist p5 / median / min [m] | time to goal median [s] | failed solves | guard steps | "
+        "solve median [ms] |"
     )
-    lines = [head, "|" + "---|" * 9]
+    lines = [head, "|" + "---|" * 10]
     for s in summary:
         tg = "-" if s["time_to_goal_median_s"] is None else f"{s['time_to_goal_median_s']:.1f}"
         lines.append(
-            f"| {s['config']} | {s['runs']} | {100 * s['success_rate']:.0f}% | {s['runs_with_collision']} | "
+            f"| {s['config']} | {s['runs']} | {100 * s['success_rate']:.0f}% | {s['runs_with_contact']} "
+            f"({s['contact_steps']}) | {s['min_clearance_median']:.3f} / {s['min_clearance_min']:.3f} | "
             f"{s['min_d_p5']:.3f} / {s['min_d_median']:.3f} / {s['min_d_min']:.3f} | {tg} | "
             f"{s['failed_solves']} | {s['guarded_steps']} | {s['solve_median_ms']:.2f} |"
         )

@@ -162,6 +162,9 @@ def simulated(a: argparse.Namespace) -> int:
                             "time_to_goal_s",
                             "min_obstacle_distance_m",
                             "collisions",
+                            "contacts",
+                            "min_clearance_m",
+                            "min_wall_clearance_m",
                             "fell",
                             "wall_collisions",
                             "min_wall_distance_m",
@@ -174,7 +177,8 @@ def simulated(a: argparse.Namespace) -> int:
                 }
             )
             print(
-                f"reached={s.get('reached')} dmin={s.get('min_obstacle_distance_m')} collisions={s.get('collisions')} "
+                f"reached={s.get('reached')} contacts={s.get('contacts')} clearance={s.get('min_clearance_m')} "
+                f"dmin={s.get('min_obstacle_distance_m')} collisions={s.get('collisions')} "
                 f"wall_dmin={s.get('min_wall_distance_m')} wall_collisions={s.get('wall_collisions')} "
                 f"({time.monotonic() - t0:.0f} s)",
                 file=sys.stderr,
@@ -189,6 +193,11 @@ def simulated(a: argparse.Namespace) -> int:
             "trials": len(r),
             "success_rate": float(np.mean([bool(x["reached"]) for x in r])) if r else None,
             "collisions": int(sum(x["collisions"] or 0 for x in r)),
+            "contacts": int(sum(x.get("contacts") or 0 for x in r)),
+            "trials_with_contact": int(sum(bool(x.get("contacts")) for x in r)),
+            "min_clearance_m": min(
+                (x["min_clearance_m"] for x in r if x.get("min_clearance_m") is not None), default=None
+            ),
             "falls": int(sum(bool(x["fell"]) for x in r)),
             "wall_collisions": int(sum(x.get("wall_collisions") or 0 for x in r)),
             "min_wall_distance_m": min(
@@ -204,15 +213,18 @@ def simulated(a: argparse.Namespace) -> int:
     res["aggregate"] = agg
     (out / "results.json").write_text(json.dumps(res, indent=2))
     md = [
-        "| mode | trials | success rate | collisions | falls | min distance [m] min / median / max "
+        "| mode | trials | success rate | footprint contact ticks (trials) | min footprint clearance [m] "
+        "| physics collisions | falls | min centre distance [m] min / median / max "
         "| median time to goal [s] | wall contacts | min wall distance [m] |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for mode, g in agg.items():
         mdist = g["min_distance_m"]
         t_goal = g["time_to_goal_s_median"]
         md.append(
-            f"| {mode} | {g['trials']} | {g['success_rate']:.2f} | {g['collisions']} | {g['falls']} | "
+            f"| {mode} | {g['trials']} | {g['success_rate']:.2f} | {g['contacts']} ({g['trials_with_contact']}) | "
+            + (f"{g['min_clearance_m']:.3f}" if g["min_clearance_m"] is not None else "-")
+            + f" | {g['collisions']} | {g['falls']} | "
             + (f"{mdist['min']:.2f} / {mdist['median']:.2f} / {mdist['max']:.2f}" if mdist else "-")
             + f" | {t_goal if t_goal is None else round(t_goal, 1)} "
             + f"| {g['wall_collisions']} | "

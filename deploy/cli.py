@@ -217,8 +217,12 @@ def summary_lines(s: dict) -> list[str]:
             f" (ended by {s.get('ended_by', {}).get('reason', 'time limit')} at {s.get('stack_time_s', 0):.1f} s"
             f" of stack time)"
         )
-        safety = (
-            f"safety: {s.get('collisions', 0)} obstacle and {s.get('wall_collisions', 0)} wall collisions, "
+        safety = f"safety: {s.get('contacts', 0)} footprint contact ticks"
+        if s.get("min_clearance_m") is not None:
+            safety += f" (min. footprint clearance {s['min_clearance_m']:.2f} m to an obstacle"
+            safety += f", {s.get('min_wall_clearance_m', float('inf')):.2f} m to a wall)"
+        safety += (
+            f", {s.get('collisions', 0)} obstacle and {s.get('wall_collisions', 0)} wall collisions in the physics, "
             f"{'FELL' if s.get('fell') else 'no fall'}"
         )
         if s.get("min_obstacle_distance_m") is not None:

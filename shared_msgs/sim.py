@@ -28,3 +28,9 @@ class SimTruth:
     wall_contacts: int = i64(0, "", "MuJoCo contacts between robot and the room's walls this tick")
     fell_latched: bool = flag(False, "the robot has fallen at some tick of this run")
     kinematic: bool = flag(False, "the base is the kinematic unicycle (--kinematic), not physics")
+    footprint_clearance: float = f64(
+        1e6, "m", "signed distance from the Go2's footprint (0.70 x 0.31 m) to the nearest obstacle, < 0: overlap"
+    )
+    footprint_wall_clearance: float = f64(
+        1e6, "m", "signed distance from the footprint to the nearest wall, < 0: overlap (1e6: no walls)"
+    )

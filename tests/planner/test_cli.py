@@ -13,6 +13,8 @@ def test_eval_json_has_the_documented_keys(capsys):
         "final_goal_distance_m",
         "min_obstacle_distance_m",
         "collisions",
+        "contacts",
+        "min_clearance_m",
         "solve_ms",
         "failed_solves",
         "theta_hat_final",
@@ -20,7 +22,7 @@ def test_eval_json_has_the_documented_keys(capsys):
     ):
         assert k in out
     assert set(out["solve_ms"]) == {"median", "p95", "p99", "max"}
-    assert rc == 0 and out["reached"] and out["collisions"] == 0
+    assert rc == 0 and out["reached"] and out["contacts"] == 0 and out["min_clearance_m"] > 0
 
 
 def test_bench_json_smoke(capsys):

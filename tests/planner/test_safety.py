@@ -57,7 +57,7 @@ def test_shared_mode_reaches_goal_without_collision_short_corridor():
     sc = load_scenario("short_corridor")
     cfg = config_from_scenario(sc)
     out = run_closed_loop(sc, cfg)
-    assert out["reached"] and out["collisions"] == 0
+    assert out["reached"] and out["contacts"] == 0 and out["min_clearance_m"] > 0
     assert out["n_decision_variables"] == 803
 
 

@@ -239,3 +239,20 @@ def test_kinematic_scripted_path(one_cylinder):
     assert out.truth.yaw == pytest.approx(0.5 * 0.5, abs=1e-9)
     with pytest.raises(SimBridgeError, match="cmd_schedule"):
         KinematicCfg(cmd_schedule="1:0.2:0,0.5:0:0")
+
+
+def test_kinematic_base_through_a_cylinder_counts_footprint_overlap(one_cylinder):
+    """The kinematic base passes through the cylinder; the footprint overlap is in the truth every tick."""
+    core = SimCore(one_cylinder, SimCfg(kinematic=KinematicCfg(enabled=True)))
+    first = core.step(cmd_vel=(0.0, 0.0)).truth
+    # 1.2 m to the cylinder centre: nose (0.35 m) + radius (0.2 m) leave 0.65 m of clearance ahead
+    assert first.footprint_clearance == pytest.approx(0.65, abs=1e-3)
+    assert first.footprint_wall_clearance == pytest.approx(1.0 - 0.35, abs=1e-3)  # the tail to the wall x = 0
+    overlap_ticks, clearances = 0, []
+    for _ in range(2500):  # 5 s at 0.4 m/s: 2 m, through the cylinder
+        tr = core.step(cmd_vel=(0.4, 0.0)).truth
+        clearances.append(tr.footprint_clearance)
+        overlap_ticks += int(tr.footprint_clearance < 0)
+    assert min(clearances) < -0.3  # the base centre went through the cylinder
+    # the footprint overlaps the disc while the centre is within r + half-length of it, along x: 1.1 m at 0.4 m/s
+    assert overlap_ticks == pytest.approx(1.1 / 0.4 * 500, abs=15)

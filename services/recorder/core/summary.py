@@ -26,6 +26,8 @@ def collect(mcap_path: str | Path) -> dict[str, Any]:
     dmin: list[float] = []
     contacts: list[int] = []
     wall_c: list[int] = []
+    fp_obs: list[float] = []
+    fp_wall: list[float] = []
     fell: list[bool] = []
     st_t: list[float] = []
     theta: list[NDArray[np.float64]] = []
@@ -56,6 +58,8 @@ def collect(mcap_path: str | Path) -> dict[str, Any]:
             dmin.append(m.min_obstacle_distance)
             contacts.append(m.obstacle_contacts)
             wall_c.append(m.wall_contacts)
+            fp_obs.append(m.footprint_clearance)
+            fp_wall.append(m.footprint_wall_clearance)
             fell.append(m.fell)
         elif name == "planner/status":
             st_t.append(t)
@@ -81,6 +85,8 @@ def collect(mcap_path: str | Path) -> dict[str, Any]:
         "dmin": np.asarray(dmin),
         "contacts": np.asarray(contacts, int),
         "wall_contacts": np.asarray(wall_c, int),
+        "footprint_clearance": np.asarray(fp_obs, float),
+        "footprint_wall_clearance": np.asarray(fp_wall, float),
         "fell": np.asarray(fell, bool),
         "status_t": np.asarray(st_t),
         "theta": _rows(theta, 4),
@@ -121,7 +127,13 @@ def summarize(
         out["reached"] = bool(hit.size)
         out["time_to_goal_s"] = float(d["truth_t"][hit[0]]) if hit.size else None
         out["final_goal_distance_m"] = float(dist[-1])
-        out["min_obstacle_distance_m"] = float(np.min(d["dmin"]))
+        out["min_obstacle_distance_m"] = float(np.min(d["dmin"]))  # base centre to obstacle centre
+        # the Go2's footprint (services/go2_model/footprint.py): contacts = ticks with an overlap of the
+        # footprint with a cylinder or a wall; clearances signed (negative inside)
+        fo, fw = d["footprint_clearance"], d["footprint_wall_clearance"]
+        out["contacts"] = int(np.count_nonzero((fo < 0) | (fw < 0)))
+        out["min_clearance_m"] = float(np.min(fo))
+        out["min_wall_clearance_m"] = float(np.min(fw))
         c = d["contacts"] > 0
         out["collisions"] = int(np.count_nonzero(c[1:] & ~c[:-1]) + (1 if c.size and c[0] else 0))
         out["contact_ticks"] = int(np.count_nonzero(c))
@@ -139,7 +151,15 @@ def summarize(
             cc = np.hypot(d["pos"][:, None, 0] - ob[None, :, 0], d["pos"][:, None, 1] - ob[None, :, 1]) - ob[None, :, 2]
             out["close_calls"] = int(np.count_nonzero(np.min(cc, axis=1) < obstacle_radius_plus))
     else:
-        out.update(reached=False, time_to_goal_s=None, fell=None, collisions=None, min_obstacle_distance_m=None)
+        out.update(
+            reached=False,
+            time_to_goal_s=None,
+            fell=None,
+            collisions=None,
+            min_obstacle_distance_m=None,
+            contacts=None,
+            min_clearance_m=None,
+        )
     if d["solve_ms"].size:
         s = d["solve_ms"]
         out["planner_solve_ms"] = {

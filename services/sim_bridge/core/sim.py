@@ -33,6 +33,7 @@ from services.go2_model import (
     load_params,
     robot_mjcf,
 )
+from services.go2_model.footprint import FOOTPRINT
 from shared_msgs.codec import Header
 from shared_msgs.go2 import BaseState, LidarScan, LowCmd, LowState
 from shared_msgs.planner import CmdVel
@@ -380,6 +381,8 @@ class SimCore:
         else:
             dmin = clr = 1e6
         n_obs, n_wall = self._contacts(clr, pos)
+        yaw = yaw_of_quat(quat)
+        fp = FOOTPRINT.clearance(pos[0], pos[1], yaw, self.obstacles, self._room if self._walls else None)
         if n_obs:
             self.obstacle_contact_ticks += 1
         truth = SimTruth(
@@ -388,7 +391,7 @@ class SimCore:
             quat=quat,
             lin_vel=lin_vel,
             ang_vel=ang_vel,
-            yaw=yaw_of_quat(quat),
+            yaw=yaw,
             min_obstacle_distance=dmin,
             obstacle_contacts=n_obs,
             obstacle_contacts_total=self.obstacle_contact_ticks,
@@ -398,6 +401,8 @@ class SimCore:
             wall_contacts=n_wall,
             fell_latched=self.fell_latched,
             kinematic=self.kinematic,
+            footprint_clearance=min(fp.obstacle, 1e6),
+            footprint_wall_clearance=min(fp.wall, 1e6),
         )
         dg = self._digest
         dg.update(self.tick.to_bytes(8, "little"))
