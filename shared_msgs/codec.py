@@ -285,8 +285,16 @@ def encode(msg: Any) -> bytes:
 _I64_MIN, _I64_MAX = -(2**63), 2**63 - 1
 
 
-def _decode_fields(cls: type, items: list[Any], where: str) -> Any:
+def _decode_fields(cls: type, items: list[Any], where: str, older: bool = False) -> Any:
     specs = _specs(cls)
+    missing = 5 + len(specs) - len(items)
+    if older and 0 < missing < len(specs):
+        # a message written by an earlier build, before fields were appended: those take their defaults
+        # (only for reading recordings; live input must match this build exactly)
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        tail = [fields[sp.name] for sp in specs[len(specs) - missing :]]
+        if all(f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING for f in tail):
+            items = list(items) + [_default_of(f) for f in tail]
     if len(items) != 5 + len(specs):
         raise DecodeError(f"{where}: expected {5 + len(specs)} items, got {len(items)}")
     schema, stamp, seq, source = items[1], items[2], items[3], items[4]
@@ -380,10 +388,22 @@ def decode(data: bytes | bytearray | memoryview, cls: type[T]) -> T:
     return msg
 
 
-def decode_any(data: bytes | bytearray | memoryview) -> Any:
-    """Bytes -> message of whatever registered type the bytes name."""
+def decode_any(data: bytes | bytearray | memoryview, older: bool = False) -> Any:
+    """Bytes -> message of whatever registered type the bytes name.
+
+    ``older``: also accept a message an earlier build wrote before fields were appended to its type
+    (the missing trailing fields take their defaults); for reading recordings, never for live input.
+    """
     items = _unpack(data)
     cls = _REGISTRY.get(items[0])
     if cls is None:
         raise DecodeError(f"unknown message type {items[0]!r}")
-    return _decode_fields(cls, items, cls.__name__)
+    return _decode_fields(cls, items, cls.__name__, older=older)
+
+
+def _default_of(f: dataclasses.Field[Any]) -> Any:
+    """The wire value of a field's default (arrays as their encoded form)."""
+    v = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
+    if isinstance(v, np.ndarray):
+        return [v.dtype.str, list(v.shape), v.tobytes()]
+    return v

@@ -3,8 +3,9 @@
 * ``trajectory.png``: the lab from above, obstacles with their d_th keep-out circles, path.
 * ``fig3_human_velocity.png``: measured vs predicted human velocities (Fig. 3) and lambda,
   with the spans where the operator issued no command shaded (lambda = 1, no adaptation).
-* ``fig4_min_distance.png``: minimum distance to the nearest obstacle over time, against
-  d_th and the collision line, optionally beside a second run (shared vs baseline, Fig. 4).
+* ``fig4_min_distance.png``: minimum centre distance to the nearest obstacle over time against
+  d_th, and below it the Go2's footprint clearance to cylinders and walls against the contact
+  line, optionally beside a second run (shared vs baseline, Fig. 4).
 * ``fig5_theta_hat.png``: the estimated parameters theta-hat over time (Fig. 5), pauses shaded.
 """
 
@@ -127,18 +128,23 @@ def plot_run(run_dir: str | Path, compare: str | Path | None = None) -> list[Pat
         plt.close(fig)
 
     if d["truth_t"].size:
-        fig, ax = plt.subplots(figsize=(8, 4))
+        fig, (ax, bx) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+        d2 = collect(Path(compare) / "run.mcap") if compare else None
+        other = Path(compare).name if compare else ""
         ax.plot(d["truth_t"], d["dmin"], label=run_dir.name)
-        if compare:
-            d2 = collect(Path(compare) / "run.mcap")
-            ax.plot(d2["truth_t"], d2["dmin"], label=Path(compare).name)
+        bx.plot(d["truth_t"], d["footprint_clearance"], label=f"{run_dir.name}: to a cylinder")
+        bx.plot(d["truth_t"], d["footprint_wall_clearance"], lw=0.8, label=f"{run_dir.name}: to a wall")
+        if d2 is not None:
+            ax.plot(d2["truth_t"], d2["dmin"], label=other)
+            bx.plot(d2["truth_t"], d2["footprint_clearance"], label=f"{other}: to a cylinder")
         ax.axhline(d_th, ls="--", color="tab:red", label="d_th")
-        r = sc.world.obstacles[0].r if sc and sc.world.obstacles else 0.125
-        ax.axhline(r + 0.2, ls=":", color="k", label="obstacle radius + 0.2 m (collision)")
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel("distance to nearest obstacle centre [m]")
+        ax.set_ylabel("base centre to nearest\nobstacle centre [m]")
         ax.legend(fontsize=8)
         ax.set_title("Minimum distance to obstacles (cf. Fig. 4)")
+        bx.axhline(0.0, ls=":", color="k", label="contact (footprint 0.70 x 0.31 m touches)")
+        bx.set_ylabel("footprint clearance [m]")
+        bx.set_xlabel("t [s]")
+        bx.legend(fontsize=8)
         out.append(run_dir / "fig4_min_distance.png")
         fig.savefig(out[-1], dpi=110, bbox_inches="tight")
         plt.close(fig)

@@ -118,7 +118,7 @@ def read_run(path: str | Path, topics: set[str] | None = None) -> Iterator[tuple
             if topics is not None and name not in topics and not any(name.startswith(t + "/") for t in topics):
                 continue
             try:
-                yield name, shared_msgs.decode_any(message.data)
+                yield name, shared_msgs.decode_any(message.data, older=True)
             except DecodeError as exc:  # a damaged record must not hide the rest of the run
                 import logging
 
