@@ -403,7 +403,12 @@ def decode_any(data: bytes | bytearray | memoryview, older: bool = False) -> Any
 
 def _default_of(f: dataclasses.Field[Any]) -> Any:
     """The wire value of a field's default (arrays as their encoded form)."""
-    v = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
+    if f.default is not dataclasses.MISSING:
+        v: Any = f.default
+    elif f.default_factory is not dataclasses.MISSING:
+        v = f.default_factory()
+    else:
+        raise DecodeError(f"{f.name}: has no default")
     if isinstance(v, np.ndarray):
         return [v.dtype.str, list(v.shape), v.tobytes()]
     return v
