@@ -24,7 +24,7 @@ __all__ = ["main"]
 
 BENCH_PARTS = ("transport", "planner", "sim", "wbc", "srb", "perception")
 EVAL_PARTS = ("planner", "loco", "perception", "estimator")
-EXPERIMENTS = ("planner", "study")
+EXPERIMENTS = ("planner", "study", "adaptation")
 
 
 def _dispatch(module: str, argv: list[str], what: str) -> int:
