@@ -183,10 +183,17 @@ def cmd_up(a: argparse.Namespace) -> int:
     if summary_path.exists():  # the recorder/evaluator wrote a richer one
         try:
             summary = {**summary, **json.loads(summary_path.read_text())}
-        except json.JSONDecodeError:
+        except (json.JSONDecodeError, OSError, UnicodeDecodeError):
             pass
-    run_dir.mkdir(parents=True, exist_ok=True)
-    summary_path.write_text(json.dumps(summary, indent=2))
+    summary = {**summary, **_recorder_state(launcher.board.latest, summary)}
+    if summary.get("recorder", {}).get("degraded") and code == 0:
+        code = 1  # the run's record is incomplete: not a success
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        summary_path.write_text(json.dumps(summary, indent=2))
+    except OSError as exc:  # a full disk: the summary still goes to stdout
+        summary["summary_write_error"] = f"{summary_path}: {exc}"
+        print(f"[tandem] could not write {summary_path}: {exc}", file=sys.stderr)
     if a.json:
         print(json.dumps(summary))
     elif not a.quiet:
@@ -194,6 +201,25 @@ def cmd_up(a: argparse.Namespace) -> int:
             print("[tandem] " + line, file=sys.stderr)
     print(f"[tandem] run finished with code {code}; summary in {summary_path}", file=sys.stderr)
     return code
+
+
+def _recorder_state(latest: dict, summary: dict) -> dict:
+    """``recorder`` (recorded, rejected, degraded, write error) from its last health when
+    the recorder could not write its own summary, e.g. on a full disk; a degraded recording
+    is named in ``failures``."""
+    rec = summary.get("recorder")
+    h = latest.get("recorder")
+    if rec is None and h is not None:
+        try:
+            rec = json.loads(h.detail_json)
+        except json.JSONDecodeError:
+            rec = None
+    if not isinstance(rec, dict):
+        return {}
+    out: dict = {"recorder": rec}
+    if rec.get("degraded"):
+        out["failures"] = [*summary.get("failures", []), f"recorder: recording stopped: {rec.get('write_error', '')}"]
+    return out
 
 
 def summary_lines(s: dict) -> list[str]:

@@ -28,6 +28,11 @@ from .core import McapRecorder, summarize
 __all__ = ["RecorderConfig", "RecorderNode"]
 
 SKIP = ("/lockstep/", "/alive/", "/clock/hz/")  # clock/hz/*: per-rate copies of clock
+REJECTED = {
+    "undecodable": "not a valid message",
+    "wrong_type": "a message of another type than the topic's",
+    "unknown_topic": "not a topic of the stack",
+}
 
 
 @dataclass
@@ -35,6 +40,7 @@ class RecorderConfig:
     run_dir: str = "runs/latest"
     scenario: str = ""  # copied into the run dir; goal and obstacles for the summary
     plots: bool = True  # write the figures at the end
+    flush_s: float = 1.0  # write the chunk in progress at least this often [s of wall time]
 
 
 class RecorderNode(Node):
@@ -58,6 +64,8 @@ class RecorderNode(Node):
         self._sub: Any = None  # the zenoh subscriber while recording
         self._clock_key = self.key(topics.CLOCK)
         self._saw_stop = threading.Event()
+        self._closing = threading.Event()
+        self._flusher: threading.Thread | None = None
 
     def on_start(self) -> None:
         prefix = f"{topics.PREFIX}/{self.rt.robot}/"
@@ -67,15 +75,29 @@ class RecorderNode(Node):
             if any(s in key[len(prefix) - 1 :] for s in SKIP):
                 return
             payload = smp.payload.to_bytes()
-            if not self.rec.add(key, payload):
-                self._count_bad(key, "not a valid message")
+            res = self.rec.add(key, payload)
+            if res in REJECTED:
+                self._count_bad(key, REJECTED[res])
             elif key == self._clock_key and shared_msgs.decode(payload, shared_msgs.Clock).stop:
                 self._saw_stop.set()
 
         self._sub = self.session.declare_subscriber(prefix + "**", zenoh.handlers.Callback(on_sample, indirect=False))
+        self._flusher = threading.Thread(target=self._flush_loop, name="recorder-flush", daemon=True)
+        self._flusher.start()
+
+    def _flush_loop(self) -> None:
+        """Write the chunk in progress every ``flush_s`` of wall time, whatever the clock does."""
+        while not self._closing.wait(self.cfg.flush_s):
+            self._flush()
+
+    def _flush(self) -> None:
+        was = self.rec.degraded
+        self.rec.flush()
+        if self.rec.degraded and not was:
+            self.log.error("recording degraded: %s; the service keeps running", self.rec.write_error)
 
     def step(self, t_ns: int) -> None:
-        pass
+        self._flush()  # once a second of stack time too (lockstep: the same points on every machine)
 
     def on_stop(self) -> None:
         # A stop (SIGTERM from tandem up, or the stop clock) may come while messages are
@@ -87,10 +109,15 @@ class RecorderNode(Node):
         if self._sub is not None:
             self._sub.undeclare()
             self._sub = None
+        self._closing.set()
         self.rec.close()
         self.log.info(
             "recorded %d messages on %d topics into %s", self.rec.count, len(self.rec.per_topic), self.rec.path
         )
+        if self.rec.degraded:
+            self.log.error(
+                "the recording ends early: %s; %d messages dropped after it", self.rec.write_error, self.rec.dropped
+            )
         if self.scenario is None:
             return
         try:
@@ -103,14 +130,32 @@ class RecorderNode(Node):
                 room=sc.world.size if sc.world.walls else None,
             )
             summ["recorded_messages"] = self.rec.count
+            summ["recorder"] = self.recording_status()
             summ["recorded_topics"] = {k.split("/", 2)[2]: n for k, n in sorted(self.rec.per_topic.items())}
             (self.run_dir / "summary.json").write_text(json.dumps(summ, indent=2))
-            if self.cfg.plots:
+            if self.cfg.plots and not self.rec.degraded:  # no figures onto a disk that refused the recording
                 from .plot import plot_run
 
                 plot_run(self.run_dir)
+        except OSError as exc:  # a full disk refuses the summary and figures as well
+            self.log.error("summary/plots not written: %s", exc)
         except Exception:
             self.log.exception("summary/plots failed (the recording is intact)")
 
+    def recording_status(self) -> dict[str, Any]:
+        """What was recorded, rejected (by reason) and dropped; why writing stopped, if it did."""
+        return {
+            "recorded": self.rec.count,
+            "topics": len(self.rec.per_topic),
+            "rejected": self.rec.bad,
+            "rejected_by_reason": dict(sorted(self.rec.rejected.items())),
+            "dropped": self.rec.dropped,
+            "degraded": self.rec.degraded,
+            "write_error": self.rec.write_error,
+        }
+
     def health_detail(self) -> dict[str, Any]:
-        return {"recorded": self.rec.count, "topics": len(self.rec.per_topic), "rejected": self.rec.bad}
+        return self.recording_status()
+
+    def health_state(self) -> str:
+        return "degraded" if self.rec.degraded else "ok"

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .mcap_io import read_run
+from .mcap_io import ReadReport, read_run
 
 __all__ = ["summarize", "collect"]
 
@@ -19,7 +19,11 @@ def _rows(x: list[NDArray[np.float64]], n: int) -> NDArray[np.float64]:
 
 
 def collect(mcap_path: str | Path) -> dict[str, Any]:
-    """Time series of truth, planner status, teleop and health from a recording."""
+    """Time series of truth, planner status, teleop and health from a recording.
+
+    ``recording``: what the reading recovered and skipped (:meth:`ReadReport.as_dict`).
+    """
+    report = ReadReport()
     truth_t: list[float] = []
     pos: list[NDArray[np.float64]] = []
     yaw: list[float] = []
@@ -40,7 +44,9 @@ def collect(mcap_path: str | Path) -> dict[str, Any]:
     tele_t: list[float] = []
     tele: list[tuple[float, float, bool, bool]] = []
     ended_by: dict[str, Any] | None = None
-    for name, m in read_run(mcap_path, {"sim/truth", "planner/status", "teleop/command", "health", "mission/stop"}):
+    for name, m in read_run(
+        mcap_path, {"sim/truth", "planner/status", "teleop/command", "health", "mission/stop"}, report=report
+    ):
         t = m.header.stamp_ns / 1e9
         if name == "mission/stop":
             ended_by = ended_by or {"reason": m.reason, "by": m.header.source, "t_s": t}
@@ -91,6 +97,7 @@ def collect(mcap_path: str | Path) -> dict[str, Any]:
         "teleop_t": np.asarray(tele_t),
         "teleop": tele,
         "ended_by": ended_by,
+        "recording": report.as_dict(),
     }
 
 
@@ -108,6 +115,7 @@ def summarize(
         "recorded_truth_samples": int(d["truth_t"].size),
         "ended_by": d["ended_by"] or {"reason": "time limit or stop"},
         "stack_time_s": float(d["truth_t"][-1]) if d["truth_t"].size else 0.0,
+        "recording": d["recording"],
     }
     if d["truth_t"].size:
         dist = np.hypot(d["pos"][:, 0] - goal[0], d["pos"][:, 1] - goal[1])
