@@ -45,6 +45,8 @@ __all__ = [
     "SCENARIO_DIR",
     "OPERATOR_MODELS",
     "PLANNER_MODES",
+    "RANGES",
+    "Range",
 ]
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
@@ -54,6 +56,52 @@ PLANNER_MODES = ("shared", "baseline", "autonomy")
 
 class ScenarioError(TandemError, ValueError):
     """A scenario file is malformed; the message names the key."""
+
+
+@dataclass(frozen=True)
+class Range:
+    """The values a scenario key may take: ``lo`` to ``hi`` (``lo`` excluded when ``lo_open``)."""
+
+    lo: float
+    hi: float
+    unit: str = ""
+    lo_open: bool = False
+
+    def __contains__(self, v: float) -> bool:
+        return (self.lo < v if self.lo_open else self.lo <= v) and v <= self.hi
+
+    def __str__(self) -> str:
+        u = f" {self.unit}" if self.unit else ""
+        return f"{'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}]{u}"
+
+
+# Every number a scenario holds, and the range it must lie in (``key[i]``: each element).
+# Wide enough for any lab the stack can run, narrow enough that a typo cannot ask for a
+# day-long run, a planner that never finishes a solve or a number that overflows a solver.
+RANGES: dict[str, Range] = {
+    "world.size": Range(1.0, 100.0, "m"),
+    "world.obstacles": Range(0, 200, "obstacles"),
+    "world.obstacles.r": Range(0.01, 5.0, "m"),
+    "world.obstacle_height": Range(0.05, 10.0, "m"),
+    "world.wall_height": Range(0.05, 10.0, "m"),
+    "pose.yaw": Range(-2 * math.pi, 2 * math.pi, "rad"),  # robot.start[2], goal.pose[2]
+    "goal.tolerance": Range(0.01, 5.0, "m"),
+    "theta": Range(0.0, 1.0e4, "", lo_open=True),  # operator.theta[i], planner.theta0[i]
+    "operator.beta": Range(0.0, 1.0e6, "", lo_open=True),
+    "operator.seed": Range(0, 2**32 - 1),
+    "planner.lambda": Range(0.0, 1.0),
+    "planner.w": Range(0.0, 1.0e9, "", lo_open=True),
+    "planner.d_th": Range(0.0, 5.0, "m", lo_open=True),
+    "planner.gamma": Range(0.0, 1.0, "", lo_open=True),
+    "planner.horizon": Range(1, 500, "stages"),
+    "run.time_limit": Range(0.0, 3600.0, "s", lo_open=True),
+}
+
+
+def _check_range(v: float, key: str, rng: str) -> None:
+    r = RANGES[rng]
+    if v not in r:
+        raise ScenarioError(f"{key}: {v!r} is out of range {r}")
 
 
 @dataclass(frozen=True)
@@ -142,6 +190,21 @@ def _num(value: Any, key: str) -> float:
     return f
 
 
+def _ranged(value: Any, key: str, rng: str | None = None) -> float:
+    """A finite number within ``RANGES[rng or key]``."""
+    f = _num(value, key)
+    _check_range(f, key, rng or key)
+    return f
+
+
+def _int(value: Any, key: str) -> int:
+    """An integer within ``RANGES[key]``."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ScenarioError(f"{key}: expected an integer, got {value!r}")
+    _check_range(value, key, key)
+    return value
+
+
 def _vec(value: Any, key: str, n: int) -> tuple[float, ...]:
     if not isinstance(value, (list, tuple)) or len(value) != n:
         raise ScenarioError(f"{key}: expected a list of {n} numbers, got {value!r}")
@@ -193,38 +256,37 @@ def parse_scenario(raw: dict[str, Any], source: str = "") -> Scenario:
 
     w = _table(raw, "world", {"size", "walls", "obstacles", "obstacle_height", "wall_height"}, {"obstacles"})
     size = _vec2(w.get("size", list(WorldCfg.size)), "world.size")
-    if min(size) <= 0:
-        raise ScenarioError(f"world.size: both sides must be positive, got {list(size)}")
+    for i, side in enumerate(size):
+        _check_range(side, f"world.size[{i}]", "world.size")
     walls = w.get("walls", True)
     if not isinstance(walls, bool):
         raise ScenarioError(f"world.walls: expected true or false, got {walls!r}")
     obs_raw = w["obstacles"]
     if not isinstance(obs_raw, list):
         raise ScenarioError(f"world.obstacles: expected a list of [x, y, r], got {obs_raw!r}")
+    if len(obs_raw) not in RANGES["world.obstacles"]:
+        raise ScenarioError(f"world.obstacles: {len(obs_raw)} obstacles, out of range {RANGES['world.obstacles']}")
     obstacles = []
     for i, o in enumerate(obs_raw):
         x, y, r = _vec(o, f"world.obstacles[{i}]", 3)
-        if r <= 0:
-            raise ScenarioError(f"world.obstacles[{i}]: radius must be positive, got {r}")
+        _check_range(r, f"world.obstacles[{i}] radius", "world.obstacles.r")
         if not (0.0 <= x <= size[0] and 0.0 <= y <= size[1]):
             raise ScenarioError(f"world.obstacles[{i}]: centre ({x}, {y}) lies outside world.size {list(size)}")
         obstacles.append(Obstacle(x, y, r))
-    oh = _num(w.get("obstacle_height", 1.0), "world.obstacle_height")
-    wh = _num(w.get("wall_height", 2.0), "world.wall_height")
-    if oh <= 0 or wh <= 0:
-        raise ScenarioError("world.obstacle_height / world.wall_height: must be positive")
+    oh = _ranged(w.get("obstacle_height", 1.0), "world.obstacle_height")
+    wh = _ranged(w.get("wall_height", 2.0), "world.wall_height")
     world = WorldCfg(size=size, walls=walls, obstacles=tuple(obstacles), obstacle_height=oh, wall_height=wh)
 
     rb = _table(raw, "robot", {"start"}, {"start"})
     start = _vec3(rb["start"], "robot.start")
+    _check_range(start[2], "robot.start[2] (yaw)", "pose.yaw")
     _check_free(start, world, "robot.start")
 
     gl = _table(raw, "goal", {"pose", "tolerance"}, {"pose"})
     pose = _vec3(gl["pose"], "goal.pose")
+    _check_range(pose[2], "goal.pose[2] (yaw)", "pose.yaw")
     _check_free(pose, world, "goal.pose")
-    tol = _num(gl.get("tolerance", 0.25), "goal.tolerance")
-    if tol <= 0:
-        raise ScenarioError(f"goal.tolerance: must be positive, got {tol}")
+    tol = _ranged(gl.get("tolerance", 0.25), "goal.tolerance")
 
     op = _table(raw, "operator", {"model", "theta", "beta", "seed"})
     model = op.get("model", "boltzmann")
@@ -232,41 +294,25 @@ def parse_scenario(raw: dict[str, Any], source: str = "") -> Scenario:
         raise ScenarioError(f"operator.model: {model!r} is not one of {', '.join(OPERATOR_MODELS)}")
     theta = _vec4(op.get("theta", list(OperatorCfg.theta)), "operator.theta")
     _check_theta(theta, "operator.theta")
-    beta = _num(op.get("beta", 100.0), "operator.beta")
-    if beta <= 0:
-        raise ScenarioError(f"operator.beta: must be positive, got {beta}")
-    seed = op.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ScenarioError(f"operator.seed: expected a non-negative integer, got {seed!r}")
+    beta = _ranged(op.get("beta", 100.0), "operator.beta")
+    seed = _int(op.get("seed", 0), "operator.seed")
     operator = OperatorCfg(model=model, theta=theta, beta=beta, seed=seed)
 
     pl = _table(raw, "planner", {"mode", "lambda", "theta0", "w", "d_th", "gamma", "horizon"})
     mode = pl.get("mode", "shared")
     if mode not in PLANNER_MODES:
         raise ScenarioError(f"planner.mode: {mode!r} is not one of {', '.join(PLANNER_MODES)}")
-    lam = _num(pl.get("lambda", 0.35), "planner.lambda")
-    if not 0.0 <= lam <= 1.0:
-        raise ScenarioError(f"planner.lambda: must lie in [0, 1], got {lam}")
+    lam = _ranged(pl.get("lambda", 0.35), "planner.lambda")
     theta0 = _vec4(pl.get("theta0", list(PlannerScenarioCfg.theta0)), "planner.theta0")
     _check_theta(theta0, "planner.theta0")
-    wgt = _num(pl.get("w", 1e3), "planner.w")
-    d_th = _num(pl.get("d_th", 0.5), "planner.d_th")
-    gamma = _num(pl.get("gamma", 0.1), "planner.gamma")
-    horizon = pl.get("horizon", 100)
-    if wgt <= 0:
-        raise ScenarioError(f"planner.w: must be positive, got {wgt}")
-    if d_th <= 0:
-        raise ScenarioError(f"planner.d_th: must be positive, got {d_th}")
-    if not 0.0 < gamma <= 1.0:
-        raise ScenarioError(f"planner.gamma: must lie in (0, 1], got {gamma}")
-    if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
-        raise ScenarioError(f"planner.horizon: expected a positive integer, got {horizon!r}")
+    wgt = _ranged(pl.get("w", 1e3), "planner.w")
+    d_th = _ranged(pl.get("d_th", 0.5), "planner.d_th")
+    gamma = _ranged(pl.get("gamma", 0.1), "planner.gamma")
+    horizon = _int(pl.get("horizon", 100), "planner.horizon")
     planner = PlannerScenarioCfg(mode=mode, lambda_=lam, theta0=theta0, w=wgt, d_th=d_th, gamma=gamma, horizon=horizon)
 
     rn = _table(raw, "run", {"time_limit"})
-    tl = _num(rn.get("time_limit", 60.0), "run.time_limit")
-    if tl <= 0:
-        raise ScenarioError(f"run.time_limit: must be positive, got {tl}")
+    tl = _ranged(rn.get("time_limit", 60.0), "run.time_limit")
 
     return Scenario(
         name=name,
@@ -282,8 +328,7 @@ def parse_scenario(raw: dict[str, Any], source: str = "") -> Scenario:
 
 def _check_theta(theta: tuple[float, ...], key: str) -> None:
     for i, t in enumerate(theta):
-        if t <= 0:
-            raise ScenarioError(f"{key}[{i}]: value-function parameters must be positive, got {t}")
+        _check_range(t, f"{key}[{i}]", "theta")
 
 
 def _check_free(pose: tuple[float, ...], world: WorldCfg, key: str) -> None:

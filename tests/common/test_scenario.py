@@ -5,6 +5,7 @@
 
 import dataclasses
 import math
+import re
 
 import numpy as np
 import pytest
@@ -110,3 +111,128 @@ def test_random_lab_is_a_valid_reproducible_task(seed):
 def test_random_lab_that_cannot_be_placed_says_so():
     with pytest.raises(ScenarioError, match="could not place 60 obstacles"):
         random_lab(0, n_obstacles=60)
+
+
+# ---- ranges: every number of a scenario, a value just inside and just outside its range --------
+
+_BASE = {  # a large empty-ish lab every range test starts from
+    "world": {"size": [100.0, 100.0], "obstacles": [[0.5, 0.9, 0.05]]},
+    "robot": {"start": [0.4, 0.4, 0.0]},
+    "goal": {"pose": [0.6, 0.6, 0.0]},
+}
+
+
+def _set(path: str, index: int | None = None):
+    def put(raw, v):
+        table, key = path.split(".")
+        if index is None:
+            raw[table][key] = v
+        else:
+            raw[table][key][index] = v
+
+    return put
+
+
+def _obstacle_count(raw, n):
+    raw["world"]["obstacles"] = [[10.0 + (i % 20) * 4.0, 10.0 + (i // 20) * 4.0, 0.01] for i in range(int(n))]
+
+
+def _radius(raw, r):
+    raw["world"]["obstacles"] = [[50.0, 50.0, r]]
+
+
+def _theta(table, key):
+    def put(raw, v):
+        raw.setdefault(table, {})[key] = [v, 1.0, 1.0, 1.0]
+
+    return put
+
+
+def _in(table, key):
+    def put(raw, v):
+        raw.setdefault(table, {})[key] = v
+
+    return put
+
+
+# range key -> (what to set, the key the message must name)
+_SETTERS = {
+    "world.size": [(_set("world.size", 0), "world.size[0]"), (_set("world.size", 1), "world.size[1]")],
+    "world.obstacles": [(_obstacle_count, "world.obstacles")],
+    "world.obstacles.r": [(_radius, "world.obstacles[0]")],
+    "world.obstacle_height": [(_set("world.obstacle_height"), "world.obstacle_height")],
+    "world.wall_height": [(_set("world.wall_height"), "world.wall_height")],
+    "pose.yaw": [(_set("robot.start", 2), "robot.start[2]"), (_set("goal.pose", 2), "goal.pose[2]")],
+    "goal.tolerance": [(_set("goal.tolerance"), "goal.tolerance")],
+    "theta": [
+        (_theta("operator", "theta"), "operator.theta[0]"),
+        (_theta("planner", "theta0"), "planner.theta0[0]"),
+    ],
+    "operator.beta": [(_in("operator", "beta"), "operator.beta")],
+    "operator.seed": [(_in("operator", "seed"), "operator.seed")],
+    "planner.lambda": [(_in("planner", "lambda"), "planner.lambda")],
+    "planner.w": [(_in("planner", "w"), "planner.w")],
+    "planner.d_th": [(_in("planner", "d_th"), "planner.d_th")],
+    "planner.gamma": [(_in("planner", "gamma"), "planner.gamma")],
+    "planner.horizon": [(_in("planner", "horizon"), "planner.horizon")],
+    "run.time_limit": [(_in("run", "time_limit"), "run.time_limit")],
+}
+_INTS = {"world.obstacles", "operator.seed", "planner.horizon"}
+
+
+def test_every_range_has_a_test():
+    from services.common.scenario import RANGES
+
+    assert set(_SETTERS) == set(RANGES)
+
+
+def _edges(name):
+    """(values just inside, values just outside) the range of ``name``."""
+    from services.common.scenario import RANGES
+
+    r = RANGES[name]
+    if name in _INTS:
+        return [int(r.lo), int(r.hi)], [int(r.lo) - 1, int(r.hi) + 1]
+    lo_in = math.nextafter(r.lo, math.inf) if r.lo_open else r.lo
+    lo_out = r.lo if r.lo_open else math.nextafter(r.lo, -math.inf)
+    return [lo_in, r.hi], [lo_out, math.nextafter(r.hi, math.inf)]
+
+
+@pytest.mark.parametrize("name", sorted(_SETTERS))
+def test_values_just_inside_the_range_pass_and_just_outside_are_rejected_with_the_range(name):
+    import copy
+
+    from services.common.scenario import RANGES
+
+    inside, outside = _edges(name)
+    for put, key in _SETTERS[name]:
+        for v in inside:
+            raw = copy.deepcopy(_BASE)
+            put(raw, v)
+            parse_scenario(raw)  # accepted
+        for v in outside + ([] if name in _INTS else [math.inf, -math.inf, math.nan]):
+            if name == "world.obstacles" and v < 0:
+                continue  # a list cannot have -1 entries
+            raw = copy.deepcopy(_BASE)
+            put(raw, v)
+            with pytest.raises(ScenarioError, match=re.escape(key)) as e:
+                parse_scenario(raw)
+            if math.isfinite(v):
+                assert str(RANGES[name]) in str(e.value), e.value
+            else:
+                assert "finite" in str(e.value)
+
+
+def test_the_far_out_values_of_the_field_report_are_rejected():
+    import copy
+
+    for put, key, v in [
+        (_in("planner", "horizon"), "planner.horizon", 100000),
+        (_in("run", "time_limit"), "run.time_limit", 1e12),
+        (_obstacle_count, "world.obstacles", 3000),
+        (_in("operator", "beta"), "operator.beta", 1e308),
+    ]:
+        raw = copy.deepcopy(_BASE)
+        put(raw, v)
+        with pytest.raises(ScenarioError, match=key + ".*out of range"):
+            parse_scenario(raw)
