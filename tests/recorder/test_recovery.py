@@ -126,9 +126,7 @@ def test_uncompressed_cut_chunk_gives_its_complete_messages(tmp_path):
         w.finish()
     data = path.read_bytes()
     # the chunk's records: 6 whole messages, then a cut one
-    msg_len = 9 + 22 + len(payloads[0])
-    first_msg = data.index(payloads[0]) - 9 - 22
-    path.write_bytes(data[: first_msg + 6 * msg_len + 10])
+    path.write_bytes(data[: data.index(payloads[6]) + 10])
     rep = ReadReport()
     got = [m.encode(x) for _, x in read_run(path, report=rep)]
     assert got == payloads[:6] and rep.cut_chunk_messages == 6 and not rep.complete
