@@ -320,6 +320,7 @@ def main(argv: list[str] | None = None) -> int:
     sc.add_argument("--seed", type=int, default=0)
     sc.add_argument("--obstacles", type=int, default=10)
     sub.add_parser("plot", help="make the figures of a run from its recording", add_help=False)
+    sub.add_parser("export", help="a recording (also a cut one) into a finished MCAP or JSON lines", add_help=False)
     sub.add_parser("router", help="run a Zenoh router", add_help=False)
 
     if not argv or argv[0] in ("-h", "--help"):
@@ -339,6 +340,8 @@ def main(argv: list[str] | None = None) -> int:
         return _dispatch(module, rest[1:], f"tandem {cmd} {part}")
     if cmd == "plot":
         return _dispatch("services.recorder.plot", rest, "tandem plot")
+    if cmd == "export":
+        return _dispatch("services.recorder.export", rest, "tandem export")
     if cmd == "router":
         from services.runtime.router import main as router_main
 

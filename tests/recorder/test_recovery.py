@@ -243,3 +243,36 @@ def test_full_device_enospc(tmp_path):
     assert rec.close() is False
     assert rec.degraded and "errno 28" in rec.write_error  # ENOSPC
     assert res[-1] == "dropped" and rec.dropped >= 1 and rec.count + rec.dropped == 201
+
+
+def test_export_of_a_cut_recording_is_a_finished_file_any_mcap_reader_reads(tmp_path, capsys):
+    import json
+
+    from mcap.reader import make_reader
+
+    from deploy.cli import main
+
+    full = tmp_path / "run" / "run.mcap"
+    full.parent.mkdir()
+    written = _write_small(full, n=200, chunk_size=2000)
+    data = full.read_bytes()
+    full.write_bytes(data[: len(data) * 2 // 3])  # cut inside the data
+    cut = [(n, m.encode(x)) for n, x in read_run(full)]
+    assert 0 < len(cut) < len(written) and cut == written[: len(cut)]
+    out = tmp_path / "fixed.mcap"
+    assert main(["export", str(full.parent), "--out", str(out), "--report", str(tmp_path / "rep.json")]) == 0
+    assert f"{len(cut)} messages" in capsys.readouterr().err
+    rep = json.loads((tmp_path / "rep.json").read_text())
+    assert rep["complete"] is False and rep["messages_read"] == len(cut) and rep["tail_bytes"] > 0
+    with open(out, "rb") as f:  # indexed reading: needs the summary and footer the export wrote
+        r = make_reader(f)
+        got = [(c.topic.split("/", 2)[2], bytes(msg.data)) for _, c, msg in r.iter_messages(log_time_order=True)]
+    assert got == cut
+    rep2 = ReadReport()
+    assert [(n, m.encode(x)) for n, x in read_run(out, report=rep2)] == cut and rep2.complete
+    jl = tmp_path / "t.jsonl"
+    assert main(["export", str(full), "--out", str(jl), "--topics", "teleop/command"]) == 0
+    lines = [json.loads(s) for s in jl.read_text().splitlines()]
+    assert lines and all(d["topic"] == "teleop/command" and d["type"] == "TeleopCommand" for d in lines)
+    assert len(lines) == sum(1 for n, _ in cut if n == "teleop/command") and lines[0]["header"]["source"] == "teleop"
+    assert main(["export", str(tmp_path / "nothing"), "--out", str(jl)]) == 2
