@@ -241,6 +241,11 @@ def summary_lines(s: dict) -> list[str]:
         if s.get("min_wall_distance_m") is not None:
             safety += f", to a wall {s['min_wall_distance_m']:.2f} m"
         out.append(safety)
+    rec = s.get("recorder") or {}
+    if rec.get("degraded"):
+        out.append(
+            f"recording: STOPPED EARLY ({rec.get('write_error', '')}), {rec.get('dropped', 0)} messages not recorded"
+        )
     miss = s.get("deadline_misses") or {}
     out.append("deadline misses: " + (", ".join(f"{k} {v}" for k, v in sorted(miss.items())) or "no health heard"))
     ps = s.get("planner_solve_ms")
