@@ -269,7 +269,8 @@ def parse_scenario(raw: dict[str, Any], source: str = "") -> Scenario:
     obstacles = []
     for i, o in enumerate(obs_raw):
         x, y, r = _vec(o, f"world.obstacles[{i}]", 3)
-        _check_range(r, f"world.obstacles[{i}] radius", "world.obstacles.r")
+        if r not in RANGES["world.obstacles.r"]:
+            raise ScenarioError(f"world.obstacles[{i}]: radius {r!r} is out of range {RANGES['world.obstacles.r']}")
         if not (0.0 <= x <= size[0] and 0.0 <= y <= size[1]):
             raise ScenarioError(f"world.obstacles[{i}]: centre ({x}, {y}) lies outside world.size {list(size)}")
         obstacles.append(Obstacle(x, y, r))

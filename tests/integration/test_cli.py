@@ -61,7 +61,7 @@ def test_bad_scenario_is_rejected_with_the_key(tmp_path):
         "[world]\nobstacles = [[1.0, 1.0, -0.1]]\n[robot]\nstart = [0.5, 0.5, 0]\n[goal]\npose = [2, 2, 0]\n"
     )
     r = _tandem("scenario", "check", str(bad))
-    assert r.returncode == 2 and "world.obstacles[0]: radius must be positive" in r.stderr
+    assert r.returncode == 2 and "world.obstacles[0]: radius -0.1 is out of range [0.01, 5] m" in r.stderr
 
 
 def test_bad_service_flag_is_rejected_cleanly():
