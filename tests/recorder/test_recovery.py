@@ -276,3 +276,13 @@ def test_export_of_a_cut_recording_is_a_finished_file_any_mcap_reader_reads(tmp_
     assert lines and all(d["topic"] == "teleop/command" and d["type"] == "TeleopCommand" for d in lines)
     assert len(lines) == sum(1 for n, _ in cut if n == "teleop/command") and lines[0]["header"]["source"] == "teleop"
     assert main(["export", str(tmp_path / "nothing"), "--out", str(jl)]) == 2
+
+
+def test_a_file_that_cannot_be_created_degrades_from_the_start(tmp_path):
+    (tmp_path / "ro").mkdir()
+    (tmp_path / "ro" / "run.mcap").mkdir()  # a directory where the file should be: open() fails (EISDIR)
+    rec = McapRecorder(tmp_path / "ro" / "run.mcap")
+    assert rec.degraded and "cannot create" in rec.write_error and "errno 21" in rec.write_error
+    assert rec.add(ROBOT + "sim/truth", m.encode(_truth(0))) == "dropped"
+    rec.flush()
+    assert rec.close() is False and rec.dropped == 1 and rec.count == 0

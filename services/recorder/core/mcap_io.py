@@ -26,6 +26,7 @@ defined, in a damaged chunk) are skipped and counted in a :class:`ReadReport`, n
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
 import logging
 import mmap
@@ -35,7 +36,7 @@ import zlib
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import IO, Any, Literal
 
 import shared_msgs
 from shared_msgs import topics as _topics
@@ -116,8 +117,15 @@ class McapRecorder:
         from mcap.writer import CompressionType, Writer
 
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._f = open(self.path, "wb")
+        self.write_error = ""  # why writing stopped ("" while it works)
+        self._f: IO[bytes]
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._f = open(self.path, "wb")
+        except OSError as exc:  # no file at all (a full disk, no inodes, no permission): degraded from the start
+            self.write_error = f"cannot create {self.path}: {exc.strerror or exc} (errno {exc.errno})"
+            log.error("recording stopped: %s; every message is dropped and counted", self.write_error)
+            self._f = io.BytesIO()  # never written: every write is refused while write_error is set
         self._w = Writer(self._f, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
@@ -126,7 +134,6 @@ class McapRecorder:
         self.rejected: dict[str, int] = {}  # reason (undecodable, wrong_type, unknown_topic) -> messages
         self.dropped = 0  # valid messages not recorded because writing had failed
         self.unflushed_at_error = 0  # messages in the chunk that was being written when writing failed
-        self.write_error = ""  # why writing stopped ("" while it works)
         self._since_flush = 0
         self._finished = False
         self._lock = threading.Lock()  # Zenoh may call back from more than one thread
