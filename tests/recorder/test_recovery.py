@@ -34,14 +34,20 @@ def _teleop(k: int) -> m.TeleopCommand:
     return m.TeleopCommand(header=m.Header(stamp_ns=k * 2_000_000 + 1, seq=k, source="teleop"), v=0.1, deadman=True)
 
 
-def _write_small(path, n: int = 60, chunk_size: int = 600) -> list[tuple[str, bytes]]:
-    """A small recording with several chunks and flushes; the (topic, payload) written, in log-time order."""
+def _cmd(k: int) -> m.CmdVel:
+    return m.CmdVel(header=m.Header(stamp_ns=k * 2_000_000, seq=k, source="planner"), v=0.01 * k)
+
+
+def _write_small(path, n: int = 60, chunk_size: int = 600, small: bool = False) -> list[tuple[str, bytes]]:
+    """A small recording with several chunks and flushes; the (topic, payload) written, in log-time order.
+
+    ``small``: cmd_vel instead of sim/truth (short messages and schemas: a file of a few kB)."""
     rec = McapRecorder(path, chunk_size=chunk_size)
     out: list[tuple[str, bytes]] = []
     for k in range(n):
-        p = m.encode(_truth(k))
-        assert rec.add(ROBOT + "sim/truth", p) == "recorded"
-        out.append(("sim/truth", p))
+        topic, p = ("planner/cmd_vel", m.encode(_cmd(k))) if small else ("sim/truth", m.encode(_truth(k)))
+        assert rec.add(ROBOT + topic, p) == "recorded"
+        out.append((topic, p))
         if k % 3 == 0:
             q = m.encode(_teleop(k))
             assert rec.add(ROBOT + "teleop/command", q) == "recorded"
@@ -85,7 +91,7 @@ def _top_level_ends(data: bytes) -> list[int]:
 def test_a_cut_at_every_byte_reads_every_complete_record(tmp_path, caplog):
     caplog.set_level(logging.ERROR, logger="recorder")
     full = tmp_path / "full.mcap"
-    written = _write_small(full, n=24, chunk_size=300)
+    written = _write_small(full, n=30, chunk_size=400, small=True)  # 11 chunks, 40 messages, 6.6 kB
     data = full.read_bytes()
     assert [(n, m.encode(x)) for n, x in read_run(full)] == written
     ends = _top_level_ends(data)
