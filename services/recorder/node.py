@@ -150,6 +150,7 @@ class RecorderNode(Node):
             "rejected": self.rec.bad,
             "rejected_by_reason": dict(sorted(self.rec.rejected.items())),
             "dropped": self.rec.dropped,
+            "unflushed_at_error": self.rec.unflushed_at_error,  # of "recorded": at most these are not in the file
             "degraded": self.rec.degraded,
             "write_error": self.rec.write_error,
         }

@@ -133,7 +133,7 @@ class McapRecorder:
         self.per_topic: dict[str, int] = {}
         self.rejected: dict[str, int] = {}  # reason (undecodable, wrong_type, unknown_topic) -> messages
         self.dropped = 0  # valid messages not recorded because writing had failed
-        self.unflushed_at_error = 0  # messages in the chunk that was being written when writing failed
+        self.unflushed_at_error = 0  # messages added since the last flush when writing failed: at most these are lost
         self._since_flush = 0
         self._finished = False
         self._lock = threading.Lock()  # Zenoh may call back from more than one thread
