@@ -194,10 +194,17 @@ def cmd_up(a: argparse.Namespace) -> int:
     if summary_path.exists():  # the recorder/evaluator wrote a richer one
         try:
             summary = {**summary, **json.loads(summary_path.read_text())}
-        except json.JSONDecodeError:
+        except (json.JSONDecodeError, OSError, UnicodeDecodeError):
             pass
-    run_dir.mkdir(parents=True, exist_ok=True)
-    summary_path.write_text(json.dumps(summary, indent=2))
+    summary = {**summary, **_recorder_state(launcher.board.latest, summary)}
+    if summary.get("recorder", {}).get("degraded") and code == 0:
+        code = 1  # the run's record is incomplete: not a success
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        summary_path.write_text(json.dumps(summary, indent=2))
+    except OSError as exc:  # a full disk: the summary still goes to stdout
+        summary["summary_write_error"] = f"{summary_path}: {exc}"
+        print(f"[tandem] could not write {summary_path}: {exc}", file=sys.stderr)
     if a.json:
         print(json.dumps(summary))
     elif not a.quiet:
@@ -205,6 +212,25 @@ def cmd_up(a: argparse.Namespace) -> int:
             print("[tandem] " + line, file=sys.stderr)
     print(f"[tandem] run finished with code {code}; summary in {summary_path}", file=sys.stderr)
     return code
+
+
+def _recorder_state(latest: dict, summary: dict) -> dict:
+    """``recorder`` (recorded, rejected, degraded, write error) from its last health when
+    the recorder could not write its own summary, e.g. on a full disk; a degraded recording
+    is named in ``failures``."""
+    rec = summary.get("recorder")
+    h = latest.get("recorder")
+    if rec is None and h is not None:
+        try:
+            rec = json.loads(h.detail_json)
+        except json.JSONDecodeError:
+            rec = None
+    if not isinstance(rec, dict):
+        return {}
+    out: dict = {"recorder": rec}
+    if rec.get("degraded"):
+        out["failures"] = [*summary.get("failures", []), f"recorder: recording stopped: {rec.get('write_error', '')}"]
+    return out
 
 
 def summary_lines(s: dict) -> list[str]:
@@ -230,6 +256,11 @@ def summary_lines(s: dict) -> list[str]:
         if s.get("min_wall_distance_m") is not None:
             safety += f", to a wall {s['min_wall_distance_m']:.2f} m"
         out.append(safety)
+    rec = s.get("recorder") or {}
+    if rec.get("degraded"):
+        out.append(
+            f"recording: STOPPED EARLY ({rec.get('write_error', '')}), {rec.get('dropped', 0)} messages not recorded"
+        )
     miss = s.get("deadline_misses") or {}
     out.append("deadline misses: " + (", ".join(f"{k} {v}" for k, v in sorted(miss.items())) or "no health heard"))
     ps = s.get("planner_solve_ms")
@@ -309,6 +340,7 @@ def main(argv: list[str] | None = None) -> int:
     sc.add_argument("--seed", type=int, default=0)
     sc.add_argument("--obstacles", type=int, default=10)
     sub.add_parser("plot", help="make the figures of a run from its recording", add_help=False)
+    sub.add_parser("export", help="a recording (also a cut one) into a finished MCAP or JSON lines", add_help=False)
     sub.add_parser("router", help="run a Zenoh router", add_help=False)
 
     if not argv or argv[0] in ("-h", "--help"):
@@ -328,6 +360,8 @@ def main(argv: list[str] | None = None) -> int:
         return _dispatch(module, rest[1:], f"tandem {cmd} {part}")
     if cmd == "plot":
         return _dispatch("services.recorder.plot", rest, "tandem plot")
+    if cmd == "export":
+        return _dispatch("services.recorder.export", rest, "tandem export")
     if cmd == "router":
         from services.runtime.router import main as router_main
 

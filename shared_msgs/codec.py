@@ -378,13 +378,16 @@ def _unpack(data: bytes | bytearray | memoryview) -> list[Any]:
     return items
 
 
-def decode(data: bytes | bytearray | memoryview, cls: type[T]) -> T:
-    """Bytes -> message of type ``cls``. Raises :class:`DecodeError` for anything wrong."""
+def decode(data: bytes | bytearray | memoryview, cls: type[T], older: bool = False) -> T:
+    """Bytes -> message of type ``cls``. Raises :class:`DecodeError` for anything wrong.
+
+    ``older``: as :func:`decode_any` (for reading recordings of an earlier build only).
+    """
     items = _unpack(data)
     wire_name = getattr(cls, "_wire_name", None)
     if items[0] != wire_name:
         raise DecodeError(f"expected message {wire_name!r}, got {items[0]!r}")
-    msg: T = _decode_fields(cls, items, cls.__name__)
+    msg: T = _decode_fields(cls, items, cls.__name__, older=older)
     return msg
 
 
