@@ -33,6 +33,7 @@ __all__ = ["Leaf", "Layout", "layout_of", "LayoutError"]
 
 _PRIMS = {  # idl name -> (struct code, size)
     "uint8": ("B", 1),
+    "byte": ("B", 1),  # IDL octet
     "int8": ("b", 1),
     "uint16": ("H", 2),
     "int16": ("h", 2),

@@ -77,7 +77,7 @@ class RequestHeader_(IdlStruct, typename="unitree_api.msg.dds_.RequestHeader_"):
 class Request_(IdlStruct, typename="unitree_api.msg.dds_.Request_"):
     header: RequestHeader_ = field(default_factory=RequestHeader_)
     parameter: str = ""
-    binary: t.sequence[t.uint8] = b""
+    binary: t.sequence[t.byte] = b""
 
 
 @dataclass
@@ -101,7 +101,7 @@ class ResponseHeader_(IdlStruct, typename="unitree_api.msg.dds_.ResponseHeader_"
 class Response_(IdlStruct, typename="unitree_api.msg.dds_.Response_"):
     header: ResponseHeader_ = field(default_factory=ResponseHeader_)
     data: str = ""
-    binary: t.sequence[t.uint8] = b""
+    binary: t.sequence[t.byte] = b""
 
 
 class MotionSwitcherError(TandemError, ValueError):

@@ -1,4 +1,4 @@
-# cyclonedds annotates IDL members in its own type language (t.array[t.uint8, 3], t.sequence[...]),
+# cyclonedds annotates IDL members in its own type language (t.array[t.byte, 3], t.sequence[...]),
 # which is not Python typing: mypy cannot check those annotations.
 # mypy: disable-error-code="type-arg, valid-type, assignment"
 """The Go2's DDS types ``unitree_go::msg::dds_::*``, written from their published field layout.
@@ -43,7 +43,7 @@ LOWSTATE_SIZE = 1180
 @final
 @autoid("sequential")
 class MotorCmd_(IdlStruct, typename="unitree_go.msg.dds_.MotorCmd_"):
-    mode: t.uint8 = 0  # 0x01 = servo (FOC) mode, 0x00 = off
+    mode: t.byte = 0  # 0x01 = servo (FOC) mode, 0x00 = off
     q: t.float32 = 0.0  # position target [rad]
     dq: t.float32 = 0.0  # velocity target [rad/s]
     tau: t.float32 = 0.0  # feed-forward torque [N*m]
@@ -56,7 +56,7 @@ class MotorCmd_(IdlStruct, typename="unitree_go.msg.dds_.MotorCmd_"):
 @final
 @autoid("sequential")
 class MotorState_(IdlStruct, typename="unitree_go.msg.dds_.MotorState_"):
-    mode: t.uint8 = 0
+    mode: t.byte = 0
     q: t.float32 = 0.0  # [rad]
     dq: t.float32 = 0.0  # [rad/s]
     ddq: t.float32 = 0.0  # [rad/s^2]
@@ -64,7 +64,7 @@ class MotorState_(IdlStruct, typename="unitree_go.msg.dds_.MotorState_"):
     q_raw: t.float32 = 0.0
     dq_raw: t.float32 = 0.0
     ddq_raw: t.float32 = 0.0
-    temperature: t.uint8 = 0  # [degC]
+    temperature: t.byte = 0  # [degC]
     lost: t.uint32 = 0
     reserve: t.array[t.uint32, 2] = field(default_factory=lambda: [0, 0])
 
@@ -77,29 +77,29 @@ class IMUState_(IdlStruct, typename="unitree_go.msg.dds_.IMUState_"):
     gyroscope: t.array[t.float32, 3] = field(default_factory=lambda: [0.0] * 3)  # [rad/s], body
     accelerometer: t.array[t.float32, 3] = field(default_factory=lambda: [0.0] * 3)  # [m/s^2], body
     rpy: t.array[t.float32, 3] = field(default_factory=lambda: [0.0] * 3)  # [rad]
-    temperature: t.uint8 = 0
+    temperature: t.byte = 0
 
 
 @dataclass
 @final
 @autoid("sequential")
 class BmsCmd_(IdlStruct, typename="unitree_go.msg.dds_.BmsCmd_"):
-    off: t.uint8 = 0
-    reserve: t.array[t.uint8, 3] = b"\x00\x00\x00"
+    off: t.byte = 0
+    reserve: t.array[t.byte, 3] = b"\x00\x00\x00"
 
 
 @dataclass
 @final
 @autoid("sequential")
 class BmsState_(IdlStruct, typename="unitree_go.msg.dds_.BmsState_"):
-    version_high: t.uint8 = 0
-    version_low: t.uint8 = 0
-    status: t.uint8 = 0
-    soc: t.uint8 = 0  # [%]
+    version_high: t.byte = 0
+    version_low: t.byte = 0
+    status: t.byte = 0
+    soc: t.byte = 0  # [%]
     current: t.int32 = 0  # [mA]
     cycle: t.uint16 = 0
-    bq_ntc: t.array[t.uint8, 2] = b"\x00\x00"
-    mcu_ntc: t.array[t.uint8, 2] = b"\x00\x00"
+    bq_ntc: t.array[t.byte, 2] = b"\x00\x00"
+    mcu_ntc: t.array[t.byte, 2] = b"\x00\x00"
     cell_vol: t.array[t.uint16, 15] = field(default_factory=lambda: [0] * 15)  # [mV]
 
 
@@ -107,18 +107,18 @@ class BmsState_(IdlStruct, typename="unitree_go.msg.dds_.BmsState_"):
 @final
 @autoid("sequential")
 class LowCmd_(IdlStruct, typename="unitree_go.msg.dds_.LowCmd_"):
-    head: t.array[t.uint8, 2] = b"\xfe\xef"
-    level_flag: t.uint8 = 0xFF  # 0xFF = low level
-    frame_reserve: t.uint8 = 0
+    head: t.array[t.byte, 2] = b"\xfe\xef"
+    level_flag: t.byte = 0xFF  # 0xFF = low level
+    frame_reserve: t.byte = 0
     sn: t.array[t.uint32, 2] = field(default_factory=lambda: [0, 0])
     version: t.array[t.uint32, 2] = field(default_factory=lambda: [0, 0])
     bandwidth: t.uint16 = 0
     motor_cmd: t.array[MotorCmd_, 20] = field(default_factory=lambda: [MotorCmd_() for _ in range(20)])
     bms_cmd: BmsCmd_ = field(default_factory=BmsCmd_)
-    wireless_remote: t.array[t.uint8, 40] = bytes(40)
-    led: t.array[t.uint8, 12] = bytes(12)
-    fan: t.array[t.uint8, 2] = bytes(2)
-    gpio: t.uint8 = 0
+    wireless_remote: t.array[t.byte, 40] = bytes(40)
+    led: t.array[t.byte, 12] = bytes(12)
+    fan: t.array[t.byte, 2] = bytes(2)
+    gpio: t.byte = 0
     reserve: t.uint32 = 0
     crc: t.uint32 = 0
 
@@ -127,9 +127,9 @@ class LowCmd_(IdlStruct, typename="unitree_go.msg.dds_.LowCmd_"):
 @final
 @autoid("sequential")
 class LowState_(IdlStruct, typename="unitree_go.msg.dds_.LowState_"):
-    head: t.array[t.uint8, 2] = b"\xfe\xef"
-    level_flag: t.uint8 = 0
-    frame_reserve: t.uint8 = 0
+    head: t.array[t.byte, 2] = b"\xfe\xef"
+    level_flag: t.byte = 0
+    frame_reserve: t.byte = 0
     sn: t.array[t.uint32, 2] = field(default_factory=lambda: [0, 0])
     version: t.array[t.uint32, 2] = field(default_factory=lambda: [0, 0])
     bandwidth: t.uint16 = 0
@@ -139,11 +139,11 @@ class LowState_(IdlStruct, typename="unitree_go.msg.dds_.LowState_"):
     foot_force: t.array[t.int16, 4] = field(default_factory=lambda: [0] * 4)  # raw sensor units
     foot_force_est: t.array[t.int16, 4] = field(default_factory=lambda: [0] * 4)
     tick: t.uint32 = 0  # [ms]
-    wireless_remote: t.array[t.uint8, 40] = bytes(40)
-    bit_flag: t.uint8 = 0
+    wireless_remote: t.array[t.byte, 40] = bytes(40)
+    bit_flag: t.byte = 0
     adc_reel: t.float32 = 0.0
-    temperature_ntc1: t.uint8 = 0
-    temperature_ntc2: t.uint8 = 0
+    temperature_ntc1: t.byte = 0
+    temperature_ntc2: t.byte = 0
     power_v: t.float32 = 0.0  # [V]
     power_a: t.float32 = 0.0  # [A]
     fan_frequency: t.array[t.uint16, 4] = field(default_factory=lambda: [0] * 4)
