@@ -10,6 +10,7 @@ it ``restart = "on-failure"``.
 from __future__ import annotations
 
 import importlib.util
+import json
 import os
 import signal
 import socket
@@ -137,7 +138,7 @@ class HealthBoard:
             st = h.state if alive.get(name, True) else "GONE"
             out.append(
                 f"{name:<12} {st:<9} t={h.stack_time_ns / 1e9:7.2f}s rate {h.rate_hz:6.1f}/{h.rate_hz_target:<5g}Hz "
-                f"p99 {h.compute_ms_p99:7.2f} ms  misses {h.deadline_misses:<4d} bad {h.bad_messages:<5d}"
+                f"p99 {h.compute_ms_p99:7.2f} ms  misses {h.deadline_misses:<4d} bad {h.bad_messages:<5d}" + _alert(h)
             )
         return out
 
@@ -160,6 +161,15 @@ class HealthBoard:
     def stack_time_s(self) -> float:
         with self._lock:
             return max((h.stack_time_ns for h in self.latest.values()), default=0) / 1e9
+
+
+def _alert(h: shared_msgs.Health) -> str:
+    """A service's ``alert`` (a string in its health detail, "" = none) as a status suffix."""
+    try:
+        a = json.loads(h.detail_json).get("alert", "")
+    except (ValueError, AttributeError):
+        return ""
+    return f"  ! {a}" if isinstance(a, str) and a else ""
 
 
 @dataclass

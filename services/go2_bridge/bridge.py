@@ -20,7 +20,14 @@ from shared_msgs.teleop import TeleopCommand
 
 from .config import Go2BridgeConfig
 from .core.estimator import EstimatorError, EstimatorInput, LinearKalmanEstimator
-from .core.lowlevel import DecodedLowState, JointCommand, SampleError, decode_lowstate, encode_lowcmd
+from .core.lowlevel import (
+    DecodedLowState,
+    JointCommand,
+    SampleError,
+    StateCrcError,
+    decode_lowstate,
+    encode_lowcmd,
+)
 from .core.remote import RemoteError, decode_remote, remote_to_teleop
 from .core.safety import CommandRejected, Decision, Preconditions, SafetySupervisor, check_command
 from .dds import LOWCMD_TOPIC, SPORTSTATE_TOPIC, DdsLink
@@ -43,6 +50,8 @@ class TickResult:
 class Counters:
     state_samples: int = 0
     state_malformed: int = 0
+    state_crc_failed: int = 0  # rt/lowstate samples whose CRC did not match (counted whether rejected or not)
+    state_crc_fail_run: int = 0  # consecutive CRC failures up to the newest sample
     remote_malformed: int = 0
     cmd_rejected: int = 0
     lowcmd_written: int = 0
@@ -89,16 +98,56 @@ class Go2Bridge:
         out = []
         for payload in self.link.take_raw():
             try:
-                out.append(decode_lowstate(payload, self.motor_map, self.cfg.check_state_crc))
+                s = decode_lowstate(payload, self.motor_map, self.cfg.check_state_crc)
+            except StateCrcError as exc:
+                self._crc_failed(str(exc))
+                self.n.state_malformed += 1
+                self.n.last_malformed = str(exc)
+                continue
             except SampleError as exc:
                 self.n.state_malformed += 1
                 self.n.last_malformed = str(exc)
                 if self.n.state_malformed <= 5 or self.n.state_malformed % 1000 == 0:
                     log.warning("malformed rt/lowstate skipped (%d so far): %s", self.n.state_malformed, exc)
+                continue
+            if s.crc_ok:
+                self.n.state_crc_fail_run = 0
+            else:  # --check-state-crc false: counted, used
+                self._crc_failed("CRC mismatch accepted (--check-state-crc false)")
+            out.append(s)
         if out:
             self.n.state_samples += len(out)
             self.latest, self.latest_t_ns = out[-1], t_ns
         return out
+
+    def _crc_failed(self, what: str) -> None:
+        self.n.state_crc_failed += 1
+        self.n.state_crc_fail_run += 1
+        k = self.n.state_crc_failed
+        if k == 1:
+            log.error(
+                "rt/lowstate CRC MISMATCH (%s). If every sample fails, the robot computes its state CRC "
+                "differently from this bridge: it will not arm while the failures persist "
+                "(%d in a row); check `tandem go2 check` and report it, or, having verified the samples, "
+                "run with --check-state-crc false",
+                what,
+                self.cfg.crc_fail_run,
+            )
+        elif k in (10, 100) or k % 1000 == 0:
+            log.error("rt/lowstate CRC failures: %d so far (%d in a row): %s", k, self.n.state_crc_fail_run, what)
+
+    def crc_persisting(self) -> bool:
+        """rt/lowstate has failed its CRC ``crc_fail_run`` times in a row (and failures are rejected)."""
+        return self.cfg.check_state_crc and self.n.state_crc_fail_run >= self.cfg.crc_fail_run
+
+    def alert(self) -> str:
+        """One line for ``tandem status`` when something needs the operator, else ""."""
+        n = self.n
+        if self.crc_persisting():
+            return f"rt/lowstate CRC failing ({n.state_crc_fail_run} in a row, {n.state_crc_failed} total): not arming"
+        if n.state_crc_failed:
+            return f"rt/lowstate CRC failures: {n.state_crc_failed}"
+        return ""
 
     def _discover(self, t_ns: int) -> None:
         if t_ns < self._next_discovery_ns:
@@ -122,6 +171,8 @@ class Go2Bridge:
             sport_mode_released=released,
             no_other_lowcmd_writer=self.other_lowcmd_writers == 0,
             sport_detail="; ".join(why),
+            state_crc_ok=not self.crc_persisting(),
+            crc_detail=f"{self.n.state_crc_fail_run} in a row, {self.n.state_crc_failed} in all",
         )
 
     @staticmethod
@@ -242,6 +293,7 @@ class Go2Bridge:
             "motion_switcher_mode": None if self.motion_switcher is None else self.motion_switcher.mode_name,
             "other_lowcmd_writers": self.other_lowcmd_writers,
             "estop_latched": self.safety.estop_latched,
+            "alert": self.alert(),
             **vars(self.n),
             "mode_ticks": dict(self.safety.counts),
         }

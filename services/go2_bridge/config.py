@@ -30,6 +30,7 @@ class Go2BridgeConfig:
     loopback: bool = False  # DDS on 127.0.0.1 only (the fake robot, tests)
     dry_run: bool = False  # never create the rt/lowcmd writer: nothing is ever commanded
     check_state_crc: bool = True  # reject rt/lowstate samples whose CRC is wrong
+    crc_fail_run: int = 10  # this many rt/lowstate CRC failures in a row: refuse to arm until a good sample
     motor_map: str = "0,1,2,3,4,5,6,7,8,9,10,11"  # motor slot of each stack joint (FR FL RR RL x hip thigh calf)
     # safety (core/safety.py)
     cmd_timeout_ms: float = 50.0  # go2/low_cmd older than this -> damping [ms]
@@ -104,5 +105,7 @@ class Go2BridgeConfig:
         self.dds(), self.safety(), self.remote(), self.estimator(), self.motors()
         if self.sport_mode_check not in SPORT_MODE_CHECKS:
             raise Go2BridgeConfigError.choice("sport_mode_check", self.sport_mode_check, SPORT_MODE_CHECKS)
+        if self.crc_fail_run < 1:
+            raise Go2BridgeConfigError(f"crc_fail_run: {self.crc_fail_run!r} must be >= 1")
         if self.discovery_period_ms <= 0:
             raise Go2BridgeConfigError(f"discovery_period_ms: {self.discovery_period_ms!r} ms must be > 0")

@@ -58,6 +58,7 @@ def _ctypes_of(cls):
 
     prim = {
         "uint8": ctypes.c_uint8,
+        "byte": ctypes.c_uint8,  # IDL octet
         "int8": ctypes.c_int8,
         "uint16": ctypes.c_uint16,
         "int16": ctypes.c_int16,

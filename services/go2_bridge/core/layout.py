@@ -12,7 +12,7 @@ type hints, never written by hand:
   encapsulation header (808 and 1176 bytes here). It differs from the C layout, so the CRC
   may not be taken over the DDS payload.
 
-A sample is handled as one flat tuple of leaves in declaration order (``uint8`` arrays as a
+A sample is handled as one flat tuple of leaves in declaration order (octet arrays as a
 single ``bytes`` leaf), so packing and unpacking are one ``struct`` call each.
 """
 
@@ -55,7 +55,7 @@ class LayoutError(TandemError, ValueError):
 class Leaf:
     path: str  # e.g. "motor_cmd[3].q"
     code: str  # struct code of one element
-    count: int  # 1 for a scalar, n for an array (uint8 arrays: one bytes leaf of n)
+    count: int  # 1 for a scalar, n for an array (octet arrays: one bytes leaf of n)
     c_offset: int  # byte offset in the C struct
 
 

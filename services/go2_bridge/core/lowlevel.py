@@ -36,6 +36,7 @@ __all__ = [
     "DecodedLowState",
     "StateSample",
     "SampleError",
+    "StateCrcError",
     "encode_lowcmd",
     "decode_lowcmd",
     "encode_lowstate",
@@ -61,6 +62,10 @@ _MS = {k: _STATE.index[f"motor_state[0].{k}"] - _ST_MOTOR0 for k in ("mode", "q"
 
 class SampleError(TandemError, ValueError):
     """A DDS sample that is malformed (size, header, CRC, non-finite or out-of-range values)."""
+
+
+class StateCrcError(SampleError):
+    """An rt/lowstate sample whose CRC word is not the CRC of its C layout."""
 
 
 @dataclass(frozen=True)
@@ -181,6 +186,7 @@ class DecodedLowState:
     wireless_remote: bytes  # 40 bytes
     level_flag: int
     motor_mode: np.ndarray  # (12,)
+    crc_ok: bool = True  # the CRC word matched (always checked; only rejected when asked to)
 
 
 def decode_lowstate(payload: bytes, motor_map: MotorMap = MotorMap(), check_crc: bool = True) -> DecodedLowState:
@@ -191,10 +197,10 @@ def decode_lowstate(payload: bytes, motor_map: MotorMap = MotorMap(), check_crc:
         raise SampleError(f"LowState_: {exc}") from None
     if flat[0] != HEAD:
         raise SampleError(f"LowState_: head {flat[0].hex()}, expected {HEAD.hex()}")
-    if check_crc:
-        expected = struct_crc(_STATE.pack_c(flat))
-        if flat[-1] != expected:
-            raise SampleError(f"LowState_: crc {flat[-1]:#010x}, computed {expected:#010x}")
+    expected = struct_crc(_STATE.pack_c(flat))
+    crc_ok = flat[-1] == expected
+    if check_crc and not crc_ok:
+        raise StateCrcError(f"LowState_: crc {flat[-1]:#010x}, computed {expected:#010x}")
     ix = _STATE.index
     i = ix["imu_state.quaternion"]
     imu = np.array(flat[i : i + 10], dtype=float)
@@ -225,6 +231,7 @@ def decode_lowstate(payload: bytes, motor_map: MotorMap = MotorMap(), check_crc:
         wireless_remote=flat[ix["wireless_remote"]],
         level_flag=int(flat[ix["level_flag"]]),
         motor_mode=mode,
+        crc_ok=crc_ok,
     )
 
 

@@ -7,7 +7,8 @@ Modes (:class:`Mode`):
   motion_switcher service answers CheckMode with no mode, and no DDS writer on
   ``rt/sportmodestate`` exists: see the bridge's ``sport_mode_check``), no other writer on
   ``rt/lowcmd`` exists in the domain, and rt/lowstate has been received fresh
-  (< ``state_timeout_ms``) for ``arm_samples`` consecutive ticks.
+  (< ``state_timeout_ms``) for ``arm_samples`` consecutive ticks, and its samples are not
+  failing their CRC persistently (a robot whose CRC differs is refused, and says so).
 * ``DAMPING``: kp = 0, kd = ``damping_kd`` on every joint (the Go2's damping): when the
   latest go2/low_cmd is older than ``cmd_timeout_ms`` (50 ms), asks for damping, or was
   rejected, and when rt/lowstate goes stale after arming.
@@ -83,9 +84,13 @@ class Preconditions:
     sport_mode_released: bool  # motion_switcher reports no mode and/or no rt/sportmodestate writer
     no_other_lowcmd_writer: bool
     sport_detail: str = ""  # why sport mode counts as active
+    state_crc_ok: bool = True  # rt/lowstate is not failing its CRC persistently
+    crc_detail: str = ""  # the CRC failures, if any
 
     def reasons(self) -> list[str]:
         out = []
+        if not self.state_crc_ok:
+            out.append(f"rt/lowstate fails its CRC ({self.crc_detail or 'persistently'}): refusing to arm")
         if not self.sport_mode_released:
             out.append(f"sport mode not released ({self.sport_detail or 'active'}): release it first")
         if not self.no_other_lowcmd_writer:
@@ -158,6 +163,8 @@ class SafetySupervisor:
             self.armed = False
             return Decision(Mode.WAIT, None, "; ".join(pre.reasons()))
         if not self.armed:
+            if not pre.state_crc_ok:
+                return Decision(Mode.WAIT, None, "; ".join(pre.reasons()))
             if self.fresh_run < self.cfg.arm_samples:
                 return Decision(Mode.WAIT, None, f"rt/lowstate fresh for {self.fresh_run}/{self.cfg.arm_samples} ticks")
             self.armed = True

@@ -1,4 +1,4 @@
-# cyclonedds annotates IDL members in its own type language (t.array[t.uint8, 3], t.sequence[...]),
+# cyclonedds annotates IDL members in its own type language (t.array[t.byte, 3], t.sequence[...]),
 # which is not Python typing: mypy cannot check those annotations.
 # mypy: disable-error-code="type-arg, valid-type, assignment"
 """The Unitree request/response DDS types ``unitree_api::msg::dds_::*`` (Go2 RPC services).
@@ -30,6 +30,7 @@ __all__ = [
     "API_CHECK_MODE",
     "API_SELECT_MODE",
     "API_RELEASE_MODE",
+    "SPORT_API_STAND_DOWN",
     "parse_check_mode",
     "MotionSwitcherError",
 ]
@@ -37,6 +38,7 @@ __all__ = [
 API_CHECK_MODE = 1001  # reply data: {"form": "...", "name": "<mode>"}; name "" = released
 API_SELECT_MODE = 1002
 API_RELEASE_MODE = 1003
+SPORT_API_STAND_DOWN = 1005  # the sport service (rt/api/sport/*): lie down
 
 
 @dataclass

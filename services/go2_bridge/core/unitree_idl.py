@@ -6,12 +6,20 @@
 These are the types of the robot's ``rt/lowcmd`` (LowCmd_) and ``rt/lowstate`` (LowState_)
 topics. Type names, member names, member order and member types follow the layout Unitree
 publishes for the Go2 (unitree_go ``LowCmd_`` / ``LowState_`` / ``MotorCmd_`` / ``MotorState_`` /
-``IMUState_`` / ``BmsCmd_`` / ``BmsState_``); all are *final* structs with sequential member ids,
-so the XCDR1 little-endian body of a sample is byte-for-byte the C struct with natural
-alignment (no 8-byte members), which is what the robot's CRC covers (see :mod:`.crc`).
+``IMUState_`` / ``BmsCmd_`` / ``BmsState_``); all are *final* structs with sequential member ids.
 
-``octet`` members are declared ``types.uint8`` like Unitree's own Python SDK does; arrays of
-``uint8`` travel as ``bytes`` in Python.
+The DDS payload is **not** the C struct byte for byte: XCDR1 aligns each primitive relative to
+the start of the body and neither aligns nor pads nested structs, so the body is 808 / 1176
+bytes where the packed C struct is 812 / 1180. The robot's CRC is taken over the C layout
+(natural alignment), which :mod:`.layout` derives from these classes and :mod:`.crc` hashes;
+never over the payload.
+
+IDL ``octet`` members are declared ``types.byte``. Unitree's Python SDK writes them
+``types.uint8``, which cyclonedds 0.10.2 (the Go2's DDS) describes to discovery as an octet;
+cyclonedds 11 describes ``uint8`` as an unsigned 8-bit integer, which changes the XTypes type
+information, and Unitree's side then matches nothing (it rejects the type object). Declared
+as ``byte`` here, the type information is exactly 0.10.2's for Unitree's definitions
+(tests/go2_bridge/test_type_info.py). Arrays of octets travel as ``bytes`` in Python.
 """
 
 from dataclasses import dataclass, field
