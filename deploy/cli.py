@@ -8,6 +8,7 @@ tandem experiment <name> [...]     planner | study
 tandem plot RUN_DIR
 tandem scenario check FILE | tandem scenario random --seed N
 tandem router [--listen EP]
+tandem go2 check [--interface IFACE]   read-only bring-up check of a real Go2 (docs/hardware.md)
 """
 
 from __future__ import annotations
@@ -295,6 +296,7 @@ def main(argv: list[str] | None = None) -> int:
     sc.add_argument("--obstacles", type=int, default=10)
     sub.add_parser("plot", help="make the figures of a run from its recording", add_help=False)
     sub.add_parser("router", help="run a Zenoh router", add_help=False)
+    sub.add_parser("go2", help="the real robot: go2 check [--interface IFACE] (read-only)", add_help=False)
 
     if not argv or argv[0] in ("-h", "--help"):
         p.print_help()
@@ -313,6 +315,11 @@ def main(argv: list[str] | None = None) -> int:
         return _dispatch(module, rest[1:], f"tandem {cmd} {part}")
     if cmd == "plot":
         return _dispatch("services.recorder.plot", rest, "tandem plot")
+    if cmd == "go2":
+        if not rest or rest[0] != "check":
+            print("usage: tandem go2 check [--interface IFACE] [--domain-id N] [--seconds S]", file=sys.stderr)
+            return 0 if rest and rest[0] in ("-h", "--help") else 2
+        return _dispatch("services.go2_bridge.check", rest[1:], "tandem go2 check")
     if cmd == "router":
         from services.runtime.router import main as router_main
 

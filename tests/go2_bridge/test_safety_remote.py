@@ -42,6 +42,23 @@ def test_waits_for_preconditions_and_publishes_nothing():
     assert d.mode == Mode.ACTIVE
 
 
+def test_persistent_state_crc_failures_refuse_arming_with_the_reason():
+    s = SafetySupervisor(SafetyConfig(arm_samples=5))
+    bad = Preconditions(
+        state_fresh=True,
+        sport_mode_released=True,
+        no_other_lowcmd_writer=True,
+        state_crc_ok=False,
+        crc_detail="12 in a row, 12 in all",
+    )
+    for _ in range(50):
+        d = s.decide(bad, _cmd(), 0.0, False, False)
+        assert d.mode == Mode.WAIT and d.command is None
+    assert "CRC" in d.reason and "12 in a row" in d.reason and "refusing to arm" in d.reason
+    d = s.decide(OK, _cmd(), 0.0, False, False)  # good samples again: arms (the fresh run was kept)
+    assert d.mode == Mode.ACTIVE
+
+
 def test_stale_command_damps_at_the_threshold():
     s = _armed()
     assert s.decide(OK, _cmd(), 50.0, False, False).mode == Mode.ACTIVE
