@@ -96,7 +96,7 @@ def _py(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
 
 def test_bridge_and_unitree_sdk_robot_exchange_both_ways(sdk_python, tmp_path):
     dom = 60
-    robot = SdkRobot(sdk_python, dom, tmp_path)
+    robot = SdkRobot(sdk_python, dom, tmp_path, "--stand-down-fails", "1")
     port = _free_port()
     ep = f"tcp/127.0.0.1:{port}"
     rid = f"sdk{os.getpid()}"
@@ -165,16 +165,14 @@ def test_bridge_and_unitree_sdk_robot_exchange_both_ways(sdk_python, tmp_path):
             wait(lambda: health().get("state_samples", 0) > 500, 40, "rt/lowstate samples")
             h_wait = health()
             assert h_wait["mode"] == "wait_preconditions" and "mode 'normal'" in h_wait["reason"], h_wait
-            # sport mode handed over as Unitree does (StandDown, ReleaseMode, CheckMode)
-            rel = _py(
-                "services.go2_bridge.motion_switcher",
-                "release",
-                "--loopback",
-                "--domain-id",
-                str(dom),
-                "--stand-down-wait-s",
-                "0.3",
-            )
+            # sport mode handed over as Unitree does (StandDown, ReleaseMode, CheckMode); the first
+            # StandDown is refused by the robot, so the first release must refuse too
+            release = ("services.go2_bridge.motion_switcher", "release", "--loopback", "--domain-id", str(dom))
+            rel = _py(*release, "--stand-down-wait-s", "0.3")
+            assert rel.returncode == 1 and "ReleaseMode NOT sent" in rel.stdout, rel.stdout + rel.stderr
+            time.sleep(1.0)
+            assert health()["mode"] == "wait_preconditions", health()
+            rel = _py(*release, "--stand-down-wait-s", "0.3")
             assert rel.returncode == 0 and "released" in rel.stdout, rel.stdout + rel.stderr
             wait(lambda: health().get("mode") == "damping", 20, "the bridge to arm (damping)")
             t0, seq = time.monotonic(), 0
@@ -231,8 +229,10 @@ def test_bridge_and_unitree_sdk_robot_exchange_both_ways(sdk_python, tmp_path):
     reqs = rep["requests"]
     assert reqs and all(r["parameter"] == "{}" for r in reqs), reqs[:5]
     apis = [(r["service"], r["api"]) for r in reqs]
-    i_down, i_rel = apis.index(("sport", 1005)), apis.index(("motion_switcher", 1003))
-    assert i_down < i_rel and ("motion_switcher", 1001) in apis[i_rel + 1 :]
+    downs = [i for i, x in enumerate(apis) if x == ("sport", 1005)]
+    rels = [i for i, x in enumerate(apis) if x == ("motion_switcher", 1003)]
+    assert len(downs) == 2 and len(rels) == 1  # no ReleaseMode after the refused StandDown
+    assert downs[0] < downs[1] < rels[0] and ("motion_switcher", 1001) in apis[rels[0] + 1 :]
     assert rep["mode"] == "" and not rep["standing"]
 
 

@@ -21,7 +21,8 @@ in place of the SDK's interface XML; everything else of ``ChannelFactory`` is th
 rt/lowstate: 500 Hz from a ring of ``--ring`` states prepared at start (the SDK's pure-Python
 CRC takes ~9 ms per LowState_, too slow for 500 Hz live), each with its own tick, joint angles,
 temperatures and battery values. ``--wrong-state-crc`` publishes every state with its CRC
-off by one (a robot whose CRC differs from ours).
+off by one (a robot whose CRC differs from ours); ``--stand-down-fails N`` answers the first
+N StandDown requests with an error status.
 rt/lowcmd: every sample is checked: head, level_flag 0xFF, mode 0x01 on all 20 slots, and its
 CRC against the SDK's CRC of that sample (computed once per distinct sample content, so a
 stream of identical damping commands costs one CRC).
@@ -58,6 +59,7 @@ class Robot:
         ch.ChannelFactoryInitialize(a.domain_id, "lo")
         self.mode = "" if a.released else MODE_NAME
         self.standing = not a.released
+        self.stand_down_fails = a.stand_down_fails
         self.requests: list[dict] = []
         self.violations: dict[str, int] = {}
         self.examples: list[str] = []
@@ -166,6 +168,9 @@ class Robot:
 
     def _stand_down(self, parameter: str):
         self._log("sport", 1005, parameter)
+        if self.stand_down_fails > 0:  # the sport service cannot lie down now (e.g. mid-motion)
+            self.stand_down_fails -= 1
+            return 3204, ""
         self.standing = False
         return 0, ""
 
@@ -218,6 +223,7 @@ def main() -> int:
     ap.add_argument("--max-s", type=float, default=120.0)
     ap.add_argument("--released", action="store_true", help="start with no active mode, lying down")
     ap.add_argument("--wrong-state-crc", action="store_true")
+    ap.add_argument("--stand-down-fails", type=int, default=0, help="answer the first N StandDown with an error")
     a = ap.parse_args()
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
