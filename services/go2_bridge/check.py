@@ -22,7 +22,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["Row", "CheckReport", "run_check", "main"]
+__all__ = ["Row", "CheckReport", "run_check", "battery_row", "temperature_row", "main"]
 
 RATE_NOMINAL_HZ = 500.0
 TEMP_WARN_C = 70  # motor temperature worth a look before a session [degC]
@@ -65,6 +65,18 @@ class CheckReport:
         out = [f"{'check':<{w}}  {'value':<{v}}  status  note", "-" * (w + v + 20)]
         out += [f"{r.item:<{w}}  {r.value:<{v}}  {r.status:<6}  {r.note}" for r in self.rows]
         return "\n".join(out)
+
+
+def battery_row(soc: int, volt: float) -> Row:
+    low = soc < SOC_WARN
+    return Row("battery", f"{soc} % ({volt:.1f} V)", "WARN" if low else "OK", f"below {SOC_WARN} %" if low else "")
+
+
+def temperature_row(temps: list[int]) -> Row:
+    hot = max(temps)
+    st = "OK" if hot < TEMP_WARN_C else ("WARN" if hot < TEMP_FAIL_C else "FAIL")
+    note = "" if st == "OK" else f"hot (WARN from {TEMP_WARN_C} C, FAIL from {TEMP_FAIL_C} C)"
+    return Row("motor temperatures", f"max {hot} C (motor {temps.index(hot)})", st, note)
 
 
 def _hash_of(type_id: Any) -> str | None:
@@ -173,13 +185,8 @@ def run_check(domain_id: int = 0, interface: str = "", loopback: bool = False, s
     if last_flat is not None:
         soc = int(last_flat[ix["bms_state.soc"]])
         volt = float(last_flat[ix["power_v"]])
-        rep.add(
-            "battery", f"{soc} % ({volt:.1f} V)", "OK" if soc >= SOC_WARN else "WARN", "" if soc >= SOC_WARN else "low"
-        )
         temps = [int(last_flat[ix[f"motor_state[{i}].temperature"]]) for i in range(12)]
-        hot = max(temps)
-        st = "OK" if hot < TEMP_WARN_C else ("WARN" if hot < TEMP_FAIL_C else "FAIL")
-        rep.add("motor temperatures", f"max {hot} C (motor {temps.index(hot)})", st, "" if st == "OK" else "hot")
+        rep.rows += [battery_row(soc, volt), temperature_row(temps)]
         rep.facts.update(soc=soc, power_v=volt, motor_temperatures=temps)
 
     # motion switcher, other controllers, remote

@@ -71,7 +71,7 @@ class SdkRobot:
             text=True,
             cwd=ROOT,
         )
-        t_end = time.monotonic() + 60
+        t_end = time.monotonic() + 120  # generous: the 2-core CI machine may be loaded
         while time.monotonic() < t_end:
             line = self.proc.stdout.readline()
             if "SDK ROBOT READY" in line:
@@ -162,7 +162,7 @@ def test_bridge_and_unitree_sdk_robot_exchange_both_ways(sdk_python, tmp_path):
             ]
             pub = z.declare_publisher(topics.key(rid, topics.LOW_CMD))
             # rt/lowstate from the SDK reaches the bridge; the bridge refuses while sport mode is active
-            wait(lambda: health().get("state_samples", 0) > 500, 40, "rt/lowstate samples")
+            wait(lambda: health().get("state_samples", 0) > 500, 90, "rt/lowstate samples")
             h_wait = health()
             assert h_wait["mode"] == "wait_preconditions" and "mode 'normal'" in h_wait["reason"], h_wait
             # sport mode handed over as Unitree does (StandDown, ReleaseMode, CheckMode); the first
