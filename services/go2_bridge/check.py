@@ -3,7 +3,8 @@
     tandem go2 check --interface eth0            # the Go2 on its wired network, DDS domain 0
     tandem go2 check --loopback --domain-id 60   # a test robot on this machine
 
-It listens for ``--seconds`` (3) and prints a table and a verdict: DDS discovery of
+It listens for ``--seconds`` (3) from the first sample (waiting up to ``--discovery-s``, 10,
+for it) and prints a table and a verdict: DDS discovery of
 ``rt/lowstate`` (writers, their type name), whether the writer's type information equals the
 bridge's (the hash announced in discovery; a mismatch means no sample will ever flow), the
 samples' decoding and CRC, their rate, battery and motor temperatures, the motion_switcher's
@@ -86,8 +87,12 @@ def _hash_of(type_id: Any) -> str | None:
         return None
 
 
-def run_check(domain_id: int = 0, interface: str = "", loopback: bool = False, seconds: float = 3.0) -> CheckReport:
-    """Listen on the robot's DDS domain for ``seconds`` and judge what was seen (read-only)."""
+def run_check(
+    domain_id: int = 0, interface: str = "", loopback: bool = False, seconds: float = 3.0, discovery_s: float = 10.0
+) -> CheckReport:
+    """Listen on the robot's DDS domain for ``seconds`` from the first sample and judge what was seen (read-only).
+
+    No sample within ``discovery_s``: the rows say so (nothing discovered, no samples)."""
     from .core.layout import layout_of
     from .core.lowlevel import MotorMap, SampleError, StateCrcError, decode_lowstate
     from .core.remote import RemoteError, decode_remote
@@ -107,11 +112,15 @@ def run_check(domain_id: int = 0, interface: str = "", loopback: bool = False, s
     last_flat: tuple | None = None
     last_remote: bytes | None = None
     t0 = time.monotonic()
+    t_window: float | None = None  # the listening window starts with the first sample (after discovery)
     try:
-        while time.monotonic() - t0 < seconds:
+        while True:
             now = time.monotonic()
+            if (t_window is None and now - t0 > discovery_s) or (t_window is not None and now - t_window > seconds):
+                break
             ms.poll(now)
             for payload in link.take_raw(256):
+                t_window = now if t_window is None else t_window
                 try:
                     s = decode_lowstate(payload, MotorMap(), check_crc=True)
                 except StateCrcError as exc:
@@ -160,7 +169,7 @@ def run_check(domain_id: int = 0, interface: str = "", loopback: bool = False, s
         "samples",
         f"{total} in {seconds:g} s",
         "OK" if n else "FAIL",
-        "" if n else ("none valid" if total else "no sample arrived"),
+        "" if n else ("none valid" if total else f"no sample within {discovery_s:g} s"),
     )
     if crc_bad:
         rep.add(
@@ -228,9 +237,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--interface", default="", help='NIC on the robot\'s network (e.g. "eth0"); "" = Cyclone\'s choice')
     ap.add_argument("--domain-id", type=int, default=0, help="the Go2's DDS domain (0)")
     ap.add_argument("--loopback", action="store_true", help="DDS on 127.0.0.1 only (a test robot on this machine)")
-    ap.add_argument("--seconds", type=float, default=3.0, help="how long to listen [s]")
+    ap.add_argument("--seconds", type=float, default=3.0, help="how long to listen from the first sample [s]")
+    ap.add_argument("--discovery-s", type=float, default=10.0, help="how long to wait for the first sample [s]")
     a = ap.parse_args(argv)
-    rep = run_check(a.domain_id, a.interface, a.loopback, a.seconds)
+    rep = run_check(a.domain_id, a.interface, a.loopback, a.seconds, a.discovery_s)
     print(rep.table())
     print()
     print("verdict: " + rep.verdict())

@@ -88,7 +88,7 @@ class SdkRobot:
         return json.loads(self.report.read_text())
 
 
-def _py(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
+def _py(*args: str, timeout: float = 240) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, "-m", *args], capture_output=True, text=True, cwd=ROOT, env=_env(), timeout=timeout
     )
@@ -249,9 +249,11 @@ def test_robot_with_another_state_crc_is_refused_and_reported(sdk_python, tmp_pa
         row = next(x for x in chk.stdout.splitlines() if x.startswith("CRC"))
         assert "FAIL" in row and "verdict: FAIL" in chk.stdout
         b = Go2Bridge(Go2BridgeConfig(domain_id=dom, loopback=True, publish_base_state=False))
-        t0 = time.monotonic()
-        while time.monotonic() - t0 < 3.0:
+        t0, t_seen = time.monotonic(), None
+        while time.monotonic() - t0 < 60.0 and (t_seen is None or time.monotonic() - t_seen < 2.0):
             decisions.append(b.tick(time.monotonic_ns(), None, None).decision)
+            if t_seen is None and b.n.state_crc_failed > 100:
+                t_seen = time.monotonic()  # discovery done, failures flowing: 2 s more
             time.sleep(0.002)
         h = b.health()
     finally:

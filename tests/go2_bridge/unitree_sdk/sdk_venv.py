@@ -4,7 +4,9 @@
 wheels for CPython up to 3.10 only; the project runs a newer cyclonedds. So the interop
 tests run Unitree's code in its own interpreter: a Python 3.10 virtual environment created
 here, in the repository's ignored directory ``.venv-unitree``, and reused when its stamp
-says it holds exactly these requirements.
+says it holds exactly these requirements. The SDK is installed without its other declared
+requirements (numpy, opencv-python: ~130 MB), which none of the modules used here (``core``,
+``idl``, ``rpc``, ``utils.crc``) imports; cyclonedds comes with its own dependencies.
 
 Python 3.10 is found the way a user would find it: ``$TANDEM_UNITREE_PYTHON`` if set, else
 ``python3.10`` on ``PATH`` (if it runs: a pyenv shim for a version that is not selected does
@@ -28,7 +30,19 @@ __all__ = ["REQUIREMENTS", "VENV_DIR", "NoPython310", "find_python310", "ensure_
 
 REPO = Path(__file__).resolve().parents[3]
 VENV_DIR = REPO / ".venv-unitree"
-REQUIREMENTS = ("unitree-sdk2==1.0.1", "cyclonedds==0.10.2")
+# the SDK, the cyclonedds it pins, and cyclonedds' own dependencies, resolved once and pinned
+# (installed with --no-deps in one pip call: reproducible, and few index round trips)
+REQUIREMENTS = (
+    "unitree-sdk2==1.0.1",
+    "cyclonedds==0.10.2",
+    "rich-click==1.9.9",
+    "click==8.5.1",
+    "rich==15.0.0",
+    "markdown-it-py==4.3.0",
+    "mdurl==0.1.2",
+    "Pygments==2.21.0",
+    "typing_extensions==4.16.0",
+)
 
 
 class NoPython310(RuntimeError):
@@ -94,7 +108,7 @@ def find_python310() -> str:
 
 
 def _stamp() -> str:
-    return hashlib.sha256("\n".join(REQUIREMENTS).encode()).hexdigest()
+    return hashlib.sha256("\n".join((*REQUIREMENTS, "--no-deps")).encode()).hexdigest()
 
 
 def ensure_sdk_venv(venv: Path = VENV_DIR) -> Path:
@@ -111,13 +125,10 @@ def ensure_sdk_venv(venv: Path = VENV_DIR) -> Path:
             shutil.rmtree(venv)
         print(f"[unitree-sdk] creating {venv} with {base}", file=sys.stderr)
         subprocess.run([base, "-m", "venv", str(venv)], check=True)
-        r = subprocess.run(
-            [str(py), "-m", "pip", "install", "-q", "--disable-pip-version-check", *REQUIREMENTS],
-            capture_output=True,
-            text=True,
-        )
+        cmd = [str(py), "-m", "pip", "install", "-q", "--disable-pip-version-check", "--no-deps", *REQUIREMENTS]
+        r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode != 0:
-            raise RuntimeError(f"installing {' '.join(REQUIREMENTS)} into {venv} failed:\n{r.stdout}\n{r.stderr}")
+            raise RuntimeError(f"pip install {' '.join(REQUIREMENTS)} into {venv} failed:\n{r.stdout}\n{r.stderr}")
         stamp.write_text(_stamp() + "\n")
         return py
 
