@@ -102,7 +102,8 @@ def run_check(
 
     rep = CheckReport()
     link = DdsLink(DdsConfig(domain_id=domain_id, interface=interface, loopback=loopback), role="bridge", dry_run=True)
-    assert link.writer is None  # read-only: no rt/lowcmd writer exists
+    if link.writer is not None:  # read-only: no rt/lowcmd writer may exist
+        raise RuntimeError("tandem go2 check: the DDS link has an rt/lowcmd writer")
     ms = MotionSwitcherClient(link.dp, period_s=0.5)
     lay = layout_of(LowState_)
     ix = lay.index
