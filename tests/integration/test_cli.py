@@ -55,6 +55,13 @@ def test_tandem_help_and_dispatch():
     assert r.returncode == 2 and "not found" in r.stderr and "lab_gA" in r.stderr
 
 
+def test_tandem_go2_check_explains_itself():
+    r = _tandem("go2")
+    assert r.returncode == 2 and "tandem go2 check" in r.stderr
+    r = _tandem("go2", "check", "--help")
+    assert r.returncode == 0 and "--interface" in r.stdout and "read-only" in r.stdout
+
+
 def test_bad_scenario_is_rejected_with_the_key(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text(
