@@ -8,6 +8,7 @@ tandem experiment <name> [...]     planner | study
 tandem plot RUN_DIR
 tandem scenario check FILE | tandem scenario random --seed N
 tandem router [--listen EP]
+tandem keys init [--dir DIR] | tandem keys add ROLE NAME   the bus's certificates (docs/security.md)
 """
 
 from __future__ import annotations
@@ -71,10 +72,16 @@ def _up_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--viewer", action="store_true", help="open MuJoCo's viewer")
     p.add_argument("--json", action="store_true", help="print the run summary as one JSON object on stdout")
     p.add_argument("--port", type=int, default=7447, help="router port on 127.0.0.1 (sim profile)")
-    p.add_argument("--listen", default="", help="router endpoint (robot profile), e.g. tcp/0.0.0.0:7447")
     p.add_argument(
-        "--connect", default="", help="workstation profile: the robot's router, e.g. tcp/192.168.123.18:7447"
+        "--listen",
+        default="",
+        help="router endpoint (robot profile), e.g. tls/0.0.0.0:7447 (mutual TLS and the stack's ACL; plain "
+        "tcp beyond loopback needs --insecure)",
     )
+    p.add_argument(
+        "--connect", default="", help="workstation profile: the robot's router, e.g. tls/192.168.123.18:7447"
+    )
+    _bus_args(p)
     p.add_argument("--robot", default="go2", help="robot name (key prefix)")
     p.add_argument("--run-dir", default="", help="where to write logs and results (default runs/<time>)")
     p.add_argument("--quiet", action="store_true", help="no status lines")
@@ -102,9 +109,26 @@ def _up_parser(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _bus_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("bus security (docs/security.md)")
+    g.add_argument(
+        "--keys", default="", metavar="DIR", help="key directory (default $TANDEM_KEYS or ~/.config/tandem/keys)"
+    )
+    g.add_argument("--key-name", default="main", metavar="NAME", help="which certificate of each role (default main)")
+    g.add_argument(
+        "--insecure",
+        action="store_true",
+        help="allow a plain (unauthenticated, unencrypted) endpoint beyond loopback: anyone on the network "
+        "can then command the robot",
+    )
+    g.add_argument("--zenoh-config", default="", metavar="FILE", help="Zenoh config of every service, used as is")
+    g.add_argument("--router-zenoh-config", default="", metavar="FILE", help="Zenoh config of the router, used as is")
+
+
 def cmd_up(a: argparse.Namespace) -> int:
     from services.common.scenario import ScenarioError, load_scenario
 
+    from .bus import BusOptions
     from .launcher import REPO_ROOT, Launcher, LaunchOptions
     from .stack import StackError, load_stack
 
@@ -115,7 +139,7 @@ def cmd_up(a: argparse.Namespace) -> int:
         print(f"tandem up: error: {exc}", file=sys.stderr)
         return 2
     if a.profile == "workstation" and not a.connect:
-        print("tandem up: error: --profile workstation needs --connect tcp/ROBOT_HOST:7447", file=sys.stderr)
+        print("tandem up: error: --profile workstation needs --connect tls/ROBOT_HOST:7447", file=sys.stderr)
         return 2
     if not a.table_every > 0:
         print(
@@ -148,6 +172,7 @@ def cmd_up(a: argparse.Namespace) -> int:
         table_period_s=a.table_every,
         priorities=a.priorities,
         zenoh_mode=a.zenoh_mode,
+        bus=BusOptions(a.insecure, a.keys, a.key_name, a.zenoh_config, a.router_zenoh_config),
         goal=tuple(scenario.goal.pose),
         placeholders={
             "scenario": scenario.source,
@@ -295,6 +320,7 @@ def main(argv: list[str] | None = None) -> int:
     sc.add_argument("--obstacles", type=int, default=10)
     sub.add_parser("plot", help="make the figures of a run from its recording", add_help=False)
     sub.add_parser("router", help="run a Zenoh router", add_help=False)
+    sub.add_parser("keys", help="make the bus's CA and certificates, show its access-control list", add_help=False)
 
     if not argv or argv[0] in ("-h", "--help"):
         p.print_help()
@@ -313,6 +339,10 @@ def main(argv: list[str] | None = None) -> int:
         return _dispatch(module, rest[1:], f"tandem {cmd} {part}")
     if cmd == "plot":
         return _dispatch("services.recorder.plot", rest, "tandem plot")
+    if cmd == "keys":
+        from .keys_cli import main as keys_main
+
+        return keys_main(rest)
     if cmd == "router":
         from services.runtime.router import main as router_main
 

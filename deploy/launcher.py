@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from .bus import BusError, BusOptions, BusPlan, plan_bus
 from .stack import ServiceSpec, Stack
 
 if TYPE_CHECKING:
@@ -68,6 +69,7 @@ class LaunchOptions:
     status_period_s: float = 1.0  # the progress line
     table_period_s: float = 10.0  # the per-service health table (also at once when a service's state changes)
     stop_timeout_s: float = 90.0
+    bus: BusOptions = field(default_factory=BusOptions)  # TLS / ACL / --insecure / --zenoh-config (deploy.bus)
 
 
 class HealthBoard:
@@ -207,6 +209,7 @@ class Launcher:
         self.failures: list[str] = []
         self.master_exit: int | None = None
         self.sched_applied: dict[str, str] = {}
+        self.bus = BusPlan(endpoint=self._endpoint())
 
     def log(self, msg: str) -> None:
         if not self.opts.quiet:
@@ -219,14 +222,14 @@ class Launcher:
 
     def _start_router(self) -> None:
         host, port = _endpoint_host_port(self.opts.listen)
-        if not port_free(host if host != "0.0.0.0" else "", port):
+        if not self.opts.bus.router_zenoh_config and not port_free(host if host != "0.0.0.0" else "", port):
             raise RuntimeError(
                 f"router endpoint {self.opts.listen} is in use (another stack running? "
                 f"stop it or pick another with --port)"
             )
         log = open(self.opts.run_dir / "logs" / "router.log", "w")
         self.router = subprocess.Popen(
-            [sys.executable, "-m", "services.runtime.router", "--listen", self.opts.listen],
+            [sys.executable, "-m", "services.runtime.router", *self.bus.router_args],
             stdout=subprocess.PIPE,
             stderr=log,
             text=True,
@@ -260,7 +263,7 @@ class Launcher:
             args = [x for x in (a.format(**ph) for a in spec.args) if x]
         except KeyError as exc:
             raise RuntimeError(f"service {spec.name}: placeholder {exc} has no value") from None
-        argv = [sys.executable, "-m", spec.module, *args, "--connect", self._endpoint(), "--robot", self.opts.robot]
+        argv = [sys.executable, "-m", spec.module, *args, *self.bus.args_for(spec.host), "--robot", self.opts.robot]
         if self.opts.zenoh_mode != "client":
             argv += ["--zenoh-mode", self.opts.zenoh_mode]
         if self.opts.profile != "sim":
@@ -362,10 +365,15 @@ class Launcher:
             return 2
         lockstep_names = [s.name for s in runnable if s.lockstep]
         try:
+            self.bus = self._plan_bus(runnable)
+        except BusError as exc:  # said even with --quiet: the run is refused
+            print(f"[tandem] error: {exc}", file=sys.stderr, flush=True)
+            return 2
+        try:
             if self.opts.profile in ("sim", "robot"):
                 self._start_router()
             session = zenoh.open(self._monitor_config())
-        except RuntimeError as exc:
+        except (RuntimeError, zenoh.ZError) as exc:
             self.log(f"error: {exc}")
             self._shutdown()
             return 2
@@ -396,10 +404,20 @@ class Launcher:
             session.close()
         return code
 
-    def _monitor_config(self) -> zenoh.Config:
-        from services.runtime import RuntimeConfig, zenoh_config
+    def _plan_bus(self, runnable: list[ServiceSpec]) -> BusPlan:
+        o = self.opts
+        roles = sorted({s.host for s in runnable})
+        plan = plan_bus(
+            self.stack, o.profile, o.listen, o.connect, o.robot, o.run_dir / "zenoh", o.bus, roles, o.zenoh_mode
+        )
+        for w in plan.warnings:
+            self.log(f"warning: {w}")
+        if plan.secure:
+            self.log(f"bus: mutual TLS and the stack's access-control list ({plan.endpoint})")
+        return plan
 
-        return zenoh_config(RuntimeConfig(robot=self.opts.robot, connect=[self._endpoint()], zenoh_mode="client"))
+    def _monitor_config(self) -> zenoh.Config:
+        return self.bus.monitor_config(self.opts.robot)
 
     def _watch(self) -> int:
         next_status = time.monotonic() + self.opts.status_period_s

@@ -15,6 +15,7 @@ restart = "never"                   # never | on-failure
 when = ""                           # "" | "kinematic" | "legged": run only in that base mode
 priority = 70                       # real-time runs: SCHED_FIFO priority 1-99 (0: normal scheduling)
 nice = 0                            # real-time runs: nice value -20..19 for normal-scheduled services
+publishes = ["toy/a"]               # keys it publishes, for the router's ACL (default: read from its code)
 ```
 
 ``router = { listen = [...], priority = 75 }`` sets the router's priority the same way.
@@ -56,6 +57,7 @@ class ServiceSpec:
     when: str = ""
     priority: int = 0  # SCHED_FIFO priority in wall-clock runs (0: normal scheduling)
     nice: int = 0  # nice value in wall-clock runs (normal scheduling only)
+    publishes: tuple[str, ...] | None = None  # keys it publishes (ACL); None: derived from its code
 
 
 @dataclass(frozen=True)
@@ -80,7 +82,19 @@ class Stack:
         return out
 
 
-_SERVICE_KEYS = {"name", "module", "args", "host", "clock_master", "lockstep", "restart", "when", "priority", "nice"}
+_SERVICE_KEYS = {
+    "name",
+    "module",
+    "args",
+    "host",
+    "clock_master",
+    "lockstep",
+    "restart",
+    "when",
+    "priority",
+    "nice",
+    "publishes",
+}
 
 
 def _int_in(v, lo: int, hi: int, where: str) -> int:
@@ -130,6 +144,12 @@ def load_stack(path: str | Path) -> Stack:
             raise StackError(f"{where}.args: expected a list of strings")
         prio = _int_in(s.get("priority", 0), 0, 99, f"{where}.priority")
         nice = _int_in(s.get("nice", 0), -20, 19, f"{where}.nice")
+        publishes = s.get("publishes")
+        if publishes is not None and (
+            not isinstance(publishes, list)
+            or not all(isinstance(x, str) and x and not x.startswith("/") for x in publishes)
+        ):
+            raise StackError(f"{where}.publishes: expected a list of keys relative to tandem/<robot>/")
         services.append(
             ServiceSpec(
                 s["name"],
@@ -142,6 +162,7 @@ def load_stack(path: str | Path) -> Stack:
                 when,
                 prio,
                 nice,
+                None if publishes is None else tuple(publishes),
             )
         )
     if sum(s.clock_master for s in services) > 1:

@@ -53,12 +53,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         session = zenoh.open(router_config(listen, a.zenoh_config))
     except zenoh.ZError as exc:
-        log.error("cannot start the router on %s: %s", ", ".join(listen), exc)
+        log.error("cannot start the router on %s: %s", a.zenoh_config or ", ".join(listen), exc)
         return 2
     stop = threading.Event()
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    log.info("router %s listening on %s", session.zid(), ", ".join(listen))
+    where = f"the endpoints of {a.zenoh_config}" if a.zenoh_config else ", ".join(listen)
+    log.info("router %s listening on %s", session.zid(), where)
     print("ROUTER READY", flush=True)
     stop.wait()
     session.close()  # type: ignore[no-untyped-call]
