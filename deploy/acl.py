@@ -14,7 +14,7 @@ common name, ``default_permission = "deny"``) then allows, per role:
   lockstep or ``--realtime``) also ``lockstep/join`` and ``lockstep/done``, which every
   follower of the sim clock puts; in the LAN split (profiles robot / workstation, on the
   wall clock) it gets no lockstep key.
-* **operator**: an operator's console: ``teleop/command`` and ``mission/**``.
+* **operator**: an operator's console: ``teleop/command`` and ``mission/stop`` (its stop button).
 * **monitor**: nothing: it only subscribes.
 
 Every role may subscribe to, and receive, every key of the robot (``tandem/<robot>/**``). A
@@ -54,7 +54,7 @@ __all__ = [
 
 ROBOT_ONLY = ("go2/**", "clock", "clock/**", "lockstep/**", "sim/**")  # keys only the robot's services put
 WORKSTATION_GRANTS = ("mission/**",)  # besides what its services publish
-OPERATOR_GRANTS = (topics.TELEOP_COMMAND.name, "mission/**")
+OPERATOR_GRANTS = (topics.TELEOP_COMMAND.name, topics.MISSION_STOP.name)  # joystick and stop button
 LOCKSTEP_KEYS = (topics.LOCKSTEP_JOIN.name, topics.LOCKSTEP_DONE.name)
 _SUBSCRIBE = ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query", "query"]
 # what the router may send a client: data, tokens, replies, and the subscribers' declarations (a
