@@ -139,8 +139,9 @@ def plan_bus(
                 _check(_file_endpoints(opts.router_zenoh_config, "listen/endpoints"), opts, "router", plan.warnings)
                 plan.router_args = ["--zenoh-config", opts.router_zenoh_config]
             elif is_tls(listen):
+                server = keys.usable("robot", opts.key_name)
                 acl = access_control(role_policy(stack, profile), keys.common_names(), robot)
-                conf = router_zenoh_config([listen], keys, acl, keys.usable("robot", opts.key_name))
+                conf = router_zenoh_config([listen], keys, acl, server)
                 path = write_config(out_dir / "router.json5", conf)
                 plan.router_args = ["--zenoh-config", str(path)]
                 plan.secure = True

@@ -22,6 +22,7 @@ import shared_msgs
 from shared_msgs import Clock, CmdVel, Header, LockstepDone, LowCmd, MissionStop, SimTruth, TeleopCommand
 
 FORGED_SEQ = 10**12
+FORGED_VALUE = -12345.0  # a forged toy message's value
 PREFIX = "tandem/go2/"
 
 
@@ -42,6 +43,12 @@ def message(key: str, seq: int) -> bytes:
         return shared_msgs.encode(LockstepDone(Header(stamp_ns=t, seq=seq, source="planner")))
     if key == "sim/truth":
         return shared_msgs.encode(SimTruth(Header(stamp_ns=t, seq=seq, source="sim_bridge")))
+    if key.startswith("toy/"):
+        from services.runtime.toy import ToyMsg
+
+        return shared_msgs.encode(
+            ToyMsg(Header(stamp_ns=t, seq=seq, source=key[4:]), producer=key[4:], release_tick=1, value=FORGED_VALUE)
+        )
     raise SystemExit(f"bus_agent: no message for key {key!r}")
 
 

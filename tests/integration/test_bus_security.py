@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -24,7 +25,7 @@ from deploy.acl import access_control, client_zenoh_config, role_policy, router_
 from deploy.keys import KeyDir, add_identity
 from deploy.stack import load_stack
 from tests.conftest import REPO, env, free_port
-from tests.integration.bus_agent import FORGED_SEQ
+from tests.integration.bus_agent import FORGED_SEQ, FORGED_VALUE
 
 PY = sys.executable
 COMMAND_KEYS = ["planner/cmd_vel", "clock", "clock/hz/10", "mission/stop", "go2/low_cmd"]
@@ -245,3 +246,63 @@ def test_whole_stack_over_tls_with_intruders_flooding(bus, tmp_path):
     print(f"recorded cmd_vel from the planner: {n_legit}, forged messages recorded: {forged}")
     assert forged == {}
     assert n_legit > 30  # 10 Hz for 6 s of stack time
+
+
+def wait_running(log: Path, timeout_s: float = 90.0) -> None:
+    """Until the service's log says it runs (starting takes seconds on a loaded machine)."""
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        if log.is_file() and "running (rate" in log.read_text(errors="replace"):
+            return
+        time.sleep(0.2)
+    raise AssertionError(f"{log.name}: the service did not start in {timeout_s:g} s")
+
+
+def test_robot_and_workstation_profiles_over_tls(bus, tmp_path):
+    """The LAN split (tests/integration/test_lan_split.py) on tls/: the robot's ``tandem up`` runs the
+    router with mutual TLS and the ACL, the workstation's connects with its certificate; both sides hear
+    each other, and a monitor certificate still cannot put on the workstation's key."""
+    from tests.integration.test_lan_split import STACK
+
+    stack = STACK.replace('host = "robot"', 'host = "robot"\npublishes = ["toy/onboard"]').replace(
+        'host = "workstation"', 'host = "workstation"\npublishes = ["toy/offboard"]'
+    )
+    (tmp_path / "split.toml").write_text(stack)
+    keys_dir = tmp_path / "keys"
+    shutil.copytree(bus["keys"].path, keys_dir)
+    for p in (keys_dir / "workstation").glob("stray.*"):
+        p.unlink()
+    ep = f"tls/127.0.0.1:{free_port()}"
+
+    def up(*a: str) -> subprocess.Popen[str]:
+        return subprocess.Popen(
+            [PY, "-m", "deploy.cli", "up", "--stack", str(tmp_path / "split.toml"), "--keys", str(keys_dir), *a],
+            cwd=REPO, env=env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+
+    robot = up("--profile", "robot", "--listen", ep, "--run-dir", str(tmp_path / "robot"))
+    wait_running(tmp_path / "robot" / "logs" / "onboard.log")
+    ws = up("--profile", "workstation", "--connect", ep, "--run-dir", str(tmp_path / "ws"))
+    wait_running(tmp_path / "ws" / "logs" / "offboard.log")
+    k = KeyDir(keys_dir)
+    mon = agent(
+        "put", "--config", str(write_config(tmp_path / "m.json5", client_zenoh_config([ep], k, k.usable("monitor")))),
+        "--who", "monitor", "--keys", "toy/offboard", "--seconds", "6", "--hz", "50", "--forged",
+    )  # fmt: skip
+    time.sleep(5.0)
+    for p in (ws, robot):
+        p.send_signal(signal.SIGINT)
+    out_r = robot.communicate(timeout=120)
+    out_w = ws.communicate(timeout=120)
+    sent = result(mon)
+    assert robot.returncode == 0, out_r[1][-3000:]
+    assert ws.returncode == 0, out_w[1][-3000:]
+    assert "mutual TLS" in out_r[1] and "mutual TLS" in out_w[1]
+    assert "router up" in out_r[1] and "router up" not in out_w[1]
+    onboard = json.load(open(tmp_path / "robot" / "onboard.json"))["rows"]
+    offboard = json.load(open(tmp_path / "ws" / "offboard.json"))["rows"]
+    assert any(seen["offboard"] is not None for _, seen in onboard)
+    assert any(seen["onboard"] is not None for _, seen in offboard)
+    assert sent["opened"] and sent["sent"] > 0, sent
+    assert not any(seen["offboard"] and seen["offboard"][2] == FORGED_VALUE for _, seen in onboard)
+    assert json.loads((tmp_path / "robot" / "zenoh" / "router.json5").read_text())["access_control"]["enabled"]
