@@ -262,7 +262,8 @@ def cmd_status(a: argparse.Namespace) -> int:
     from .launcher import HealthBoard
 
     board = HealthBoard()
-    session = zenoh.open(zenoh_config(RuntimeConfig(robot=a.robot, connect=[a.connect], zenoh_mode="client")))
+    rt = RuntimeConfig(robot=a.robot, connect=[a.connect], zenoh_mode="client", zenoh_config=a.zenoh_config)
+    session = zenoh.open(zenoh_config(rt))
     decls = board.attach(session, a.robot)
     time.sleep(a.seconds)
     rows = board.rows()
@@ -305,6 +306,7 @@ def main(argv: list[str] | None = None) -> int:
     st = sub.add_parser("status", help="show the health of a running stack")
     st.add_argument("--connect", default="tcp/127.0.0.1:7447")
     st.add_argument("--robot", default="go2")
+    st.add_argument("--zenoh-config", default="", help="a secured stack: e.g. <run_dir>/zenoh/monitor.json5")
     st.add_argument("--seconds", type=float, default=2.5, help="how long to listen for health [s]")
     for name, choices, helptext in (
         ("bench", BENCH_PARTS, "speed benchmarks"),
