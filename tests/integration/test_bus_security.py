@@ -248,21 +248,11 @@ def test_whole_stack_over_tls_with_intruders_flooding(bus, tmp_path):
     assert n_legit > 30  # 10 Hz for 6 s of stack time
 
 
-def wait_running(log: Path, timeout_s: float = 90.0) -> None:
-    """Until the service's log says it runs (starting takes seconds on a loaded machine)."""
-    t_end = time.monotonic() + timeout_s
-    while time.monotonic() < t_end:
-        if log.is_file() and "running (rate" in log.read_text(errors="replace"):
-            return
-        time.sleep(0.2)
-    raise AssertionError(f"{log.name}: the service did not start in {timeout_s:g} s")
-
-
 def test_robot_and_workstation_profiles_over_tls(bus, tmp_path):
     """The LAN split (tests/integration/test_lan_split.py) on tls/: the robot's ``tandem up`` runs the
     router with mutual TLS and the ACL, the workstation's connects with its certificate; both sides hear
     each other, and a monitor certificate still cannot put on the workstation's key."""
-    from tests.integration.test_lan_split import STACK
+    from tests.integration.test_lan_split import STACK, wait_running
 
     stack = STACK.replace('host = "robot"', 'host = "robot"\npublishes = ["toy/onboard"]').replace(
         'host = "workstation"', 'host = "workstation"\npublishes = ["toy/offboard"]'

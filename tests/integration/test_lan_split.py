@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 from tests.conftest import REPO, env, free_port
 
@@ -26,6 +27,16 @@ host = "workstation"
 """
 
 
+def wait_running(log: Path, timeout_s: float = 90.0) -> None:
+    """Until the service's log says it runs (starting takes seconds on a loaded machine)."""
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        if log.is_file() and "running (rate" in log.read_text(errors="replace"):
+            return
+        time.sleep(0.2)
+    raise AssertionError(f"{log.name}: the service did not start in {timeout_s:g} s")
+
+
 def test_robot_and_workstation_profiles_talk_through_the_robots_router(tmp_path):
     (tmp_path / "split.toml").write_text(STACK)
     ep = f"tcp/127.0.0.1:{free_port()}"
@@ -41,9 +52,10 @@ def test_robot_and_workstation_profiles_talk_through_the_robots_router(tmp_path)
         )
 
     robot = up("--profile", "robot", "--listen", ep, "--run-dir", str(tmp_path / "robot"))
-    time.sleep(4.0)
+    wait_running(tmp_path / "robot" / "logs" / "onboard.log")
     ws = up("--profile", "workstation", "--connect", ep, "--run-dir", str(tmp_path / "ws"))
-    time.sleep(8.0)
+    wait_running(tmp_path / "ws" / "logs" / "offboard.log")
+    time.sleep(4.0)
     for p in (ws, robot):
         p.send_signal(signal.SIGINT)
     out_r = robot.communicate(timeout=120)
