@@ -147,7 +147,7 @@ def plan_bus(
                 plan.secure = True
             else:
                 _check([listen], opts, "--listen", plan.warnings)
-                plan.router_args = ["--listen", listen]
+                plan.router_args = ["--listen", listen] + (["--insecure"] if opts.insecure else [])
         else:
             _check([connect], opts, "--connect", plan.warnings)
         if opts.zenoh_config:

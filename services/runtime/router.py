@@ -34,6 +34,20 @@ def router_config(listen: list[str], config_file: str = "") -> zenoh.Config:
     return conf
 
 
+def _loopback_or_tls(ep: str) -> bool:
+    """A tls/ endpoint, a local socket, or a loopback address (what needs no --insecure)."""
+    import ipaddress
+
+    proto, _, body = ep.partition("/")
+    if proto in ("tls", "unixsock-stream", "unixpipe"):
+        return True
+    host = body.split("#", 1)[0].rpartition(":")[0].strip("[]")
+    try:
+        return host == "localhost" or ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         prog="python -m services.runtime.router", description="Run the Zenoh router of a Tandem stack."
@@ -45,11 +59,22 @@ def main(argv: list[str] | None = None) -> int:
         help="endpoint to listen on, repeatable (default tcp/127.0.0.1:7447)",
     )
     p.add_argument("--zenoh-config", default="", help="router JSON5 config file (TLS, auth, ACL)")
+    p.add_argument(
+        "--insecure", action="store_true", help="allow a --listen endpoint that is neither loopback nor tls/"
+    )
     p.add_argument("--log-level", default="INFO")
     a = p.parse_args(argv)
     setup_logging("router", a.log_level)
     log = logging.getLogger("router")
     listen = a.listen or ["tcp/127.0.0.1:7447"]
+    plain = [ep for ep in listen if not a.zenoh_config and not _loopback_or_tls(ep)]
+    if plain and not a.insecure:
+        log.error(
+            "refusing to listen on %s: plain and beyond loopback, anyone who reaches it could command the robot "
+            "(use tandem up --listen tls/..., docs/security.md, or --insecure)",
+            ", ".join(plain),
+        )
+        return 2
     try:
         session = zenoh.open(router_config(listen, a.zenoh_config))
     except zenoh.ZError as exc:

@@ -296,3 +296,21 @@ def test_robot_and_workstation_profiles_over_tls(bus, tmp_path):
     assert sent["opened"] and sent["sent"] > 0, sent
     assert not any(seen["offboard"] and seen["offboard"][2] == FORGED_VALUE for _, seen in onboard)
     assert json.loads((tmp_path / "robot" / "zenoh" / "router.json5").read_text())["access_control"]["enabled"]
+
+
+def test_the_router_itself_refuses_plain_beyond_loopback_unless_insecure():
+    ep = f"tcp/0.0.0.0:{free_port()}"
+    out = subprocess.run(
+        [PY, "-m", "services.runtime.router", "--listen", ep],
+        cwd=REPO, env=env(), capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert out.returncode == 2 and f"refusing to listen on {ep}" in out.stderr and "--insecure" in out.stderr
+    proc = subprocess.Popen(
+        [PY, "-m", "services.runtime.router", "--listen", ep, "--insecure"],
+        cwd=REPO, env=env(), stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+    )  # fmt: skip
+    try:
+        assert proc.stdout is not None and "ROUTER READY" in proc.stdout.readline()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
