@@ -15,7 +15,7 @@ restart = "never"                   # never | on-failure
 when = ""                           # "" | "kinematic" | "legged": run only in that base mode
 priority = 70                       # real-time runs: SCHED_FIFO priority 1-99 (0: normal scheduling)
 nice = 0                            # real-time runs: nice value -20..19 for normal-scheduled services
-publishes = ["toy/a"]               # keys it publishes, for the router's ACL (default: read from its code)
+# publishes = ["toy/a"]             # keys it publishes, for the router's ACL (default: read from its code)
 ```
 
 ``router = { listen = [...], priority = 75 }`` sets the router's priority the same way.
@@ -82,19 +82,8 @@ class Stack:
         return out
 
 
-_SERVICE_KEYS = {
-    "name",
-    "module",
-    "args",
-    "host",
-    "clock_master",
-    "lockstep",
-    "restart",
-    "when",
-    "priority",
-    "nice",
-    "publishes",
-}
+_SERVICE_KEYS = {"name", "module", "args", "host", "clock_master", "lockstep", "restart", "when", "priority", "nice"}
+_SERVICE_KEYS |= {"publishes"}  # for the router's access-control list (deploy/acl.py)
 
 
 def _int_in(v, lo: int, hi: int, where: str) -> int:
