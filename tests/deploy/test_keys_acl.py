@@ -222,3 +222,59 @@ def test_docs_security_holds_the_generated_role_table():
         table = role_table(role_policy(load_stack("sim"), profile))
         assert table in doc, f"docs/security.md: the role table of the sim stack ({profile}) is out of date:\n{table}"
     assert re.search(r"tandem keys init", doc)
+
+
+def test_user_zenoh_configs_are_passed_through_and_their_endpoints_checked(tmp_path):
+    import json
+
+    st = load_stack("sim")
+    plain = tmp_path / "plain.json5"
+    plain.write_text(json.dumps({"mode": "client", "connect": {"endpoints": ["tcp/192.0.2.7:7447"]}}))
+    with pytest.raises(BusError, match="--zenoh-config: tcp/192.0.2.7:7447 is plain tcp beyond loopback"):
+        plan_bus(
+            st,
+            "workstation",
+            "",
+            "tls/192.0.2.7:7447",
+            "go2",
+            tmp_path / "a",
+            BusOptions(zenoh_config=str(plain)),
+            ["workstation"],
+        )
+    tls = tmp_path / "tls.json5"
+    tls.write_text(json.dumps({"mode": "client", "connect": {"endpoints": ["tls/192.0.2.7:7447"]}}))
+    plan = plan_bus(
+        st,
+        "workstation",
+        "",
+        "tls/192.0.2.7:7447",
+        "go2",
+        tmp_path / "b",
+        BusOptions(zenoh_config=str(tls)),
+        ["workstation"],
+    )
+    assert plan.args_for("workstation") == ["--zenoh-config", str(tls)] and plan.monitor_file == str(tls)
+    router = tmp_path / "router.json5"
+    router.write_text(json.dumps({"mode": "router", "listen": {"endpoints": ["tcp/0.0.0.0:7447"]}}))
+    with pytest.raises(BusError, match="router: tcp/0.0.0.0:7447 is plain"):
+        plan_bus(
+            st,
+            "robot",
+            "tcp/127.0.0.1:7447",
+            "",
+            "go2",
+            tmp_path / "c",
+            BusOptions(router_zenoh_config=str(router)),
+            ["robot"],
+        )
+    ok = plan_bus(
+        st,
+        "robot",
+        "tcp/127.0.0.1:7447",
+        "",
+        "go2",
+        tmp_path / "d",
+        BusOptions(insecure=True, router_zenoh_config=str(router)),
+        ["robot"],
+    )
+    assert ok.router_args == ["--zenoh-config", str(router)] and ok.warnings
