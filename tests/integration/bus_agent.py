@@ -89,10 +89,10 @@ def listen(a: argparse.Namespace) -> dict:
 
 def put(a: argparse.Namespace) -> dict:
     keys = [k for k in a.keys.split(",") if k]
-    end = time.monotonic() + a.seconds
-    sess, err = open_session(a.config, end)
+    sess, err = open_session(a.config, time.monotonic() + 30)  # starting is slow on a loaded machine
     if sess is None:
         return {"who": a.who, "opened": False, "error": err, "sent": 0}
+    end = time.monotonic() + a.seconds  # then send for this long
     pubs = {k: sess.declare_publisher(PREFIX + k) for k in keys}
     seq = FORGED_SEQ if a.forged else 1
     sent = 0
