@@ -4,7 +4,7 @@ tandem up [--scenario lab_gA] [--mode shared] [--duration S] [--realtime] ...
 tandem status
 tandem bench <part> [--json]       transport | planner | sim | wbc | srb | perception
 tandem eval <part> [...]           planner | loco | perception | estimator
-tandem experiment <name> [...]     planner | study
+tandem experiment <name> [...]     planner | study | faults
 tandem plot RUN_DIR
 tandem scenario check FILE | tandem scenario random --seed N
 tandem router [--listen EP]
@@ -24,7 +24,7 @@ __all__ = ["main"]
 
 BENCH_PARTS = ("transport", "planner", "sim", "wbc", "srb", "perception")
 EVAL_PARTS = ("planner", "loco", "perception", "estimator")
-EXPERIMENTS = ("planner", "study")
+EXPERIMENTS = ("planner", "study", "faults")
 
 
 def _dispatch(module: str, argv: list[str], what: str) -> int:
