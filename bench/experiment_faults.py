@@ -204,7 +204,7 @@ class Observer:
             self.truth = t
             self.truth_n += 1
             self.min_clearance = min(self.min_clearance, float(t.min_obstacle_clearance))
-            d = math.hypot(float(t.position[0]) - self.goal[0], float(t.position[1]) - self.goal[1])
+    g = np.asarray(load_scenario(SCENARIO).goal.pose, float)
             self.min_goal_distance = min(self.min_goal_distance, d)
 
     def _on_health(self, smp: Any) -> None:
@@ -368,7 +368,7 @@ class UpRun:
             ln.replace("[tandem] ", "").replace("; last log lines:", "").strip()
             for t, ln in self.lines
             if t >= after
-            and re.search(r"died|error|fail|gone|vanished|router|exited with|Traceback|refus|disk|space", ln, re.I)
+            and re.search(r"died|error|fail|gone|vanished|router|exited with|Traceback|refus|disk|space|ended the run", ln, re.I)
             and not ln.startswith(" ")
             and not _STATUS_LINE.match(ln)
         ]
