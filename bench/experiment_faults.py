@@ -204,7 +204,8 @@ class Observer:
             self.truth = t
             self.truth_n += 1
             self.min_clearance = min(self.min_clearance, float(t.min_obstacle_clearance))
-    g = np.asarray(load_scenario(SCENARIO).goal.pose, float)
+            pos: Any = t.position
+            d = math.hypot(float(pos[0]) - self.goal[0], float(pos[1]) - self.goal[1])
             self.min_goal_distance = min(self.min_goal_distance, d)
 
     def _on_health(self, smp: Any) -> None:
@@ -253,6 +254,9 @@ class Observer:
 
 
 _STATUS_LINE = re.compile(r"^\[tandem\] (t = |\S+\s+(ok|degraded|fallback|stopped|GONE)\s+t=)")
+
+
+_SAID = re.compile(r"died|error|fail|gone|vanished|router|exited with|Traceback|refus|disk|space|ended the run", re.I)
 
 
 class UpRun:
@@ -367,10 +371,7 @@ class UpRun:
         keep = [
             ln.replace("[tandem] ", "").replace("; last log lines:", "").strip()
             for t, ln in self.lines
-            if t >= after
-            and re.search(r"died|error|fail|gone|vanished|router|exited with|Traceback|refus|disk|space|ended the run", ln, re.I)
-            and not ln.startswith(" ")
-            and not _STATUS_LINE.match(ln)
+            if t >= after and _SAID.search(ln) and not ln.startswith(" ") and not _STATUS_LINE.match(ln)
         ]
         return "; ".join(dict.fromkeys(keep))[:300]
 
@@ -582,7 +583,7 @@ class Forger:
 def _scenario_goal() -> tuple[float, float]:
     from services.common.scenario import load_scenario
 
-    g = load_scenario(SCENARIO).goal.pose
+    g = np.asarray(load_scenario(SCENARIO).goal.pose, float)
     return float(g[0]), float(g[1])
 
 
