@@ -182,6 +182,7 @@ class Observer:
         self.truth_n = 0
         self.min_clearance = math.inf
         self.health: dict[str, Any] = {}
+        self.states: dict[str, set[str]] = {}  # every health state each service reported
         self.low_cmd_stamp_ns = -1
         self.low_cmd_wall = 0.0
         self.goal = _scenario_goal()
@@ -217,6 +218,7 @@ class Observer:
             return
         with self.lock:
             self.health[h.service] = h
+            self.states.setdefault(h.service, set()).add(h.state)
 
     def _on_low_cmd(self, smp: Any) -> None:
         import shared_msgs
@@ -256,6 +258,7 @@ class Observer:
 _STATUS_LINE = re.compile(r"^\[tandem\] (t = |\S+\s+(ok|degraded|fallback|stopped|GONE)\s+t=)")
 
 
+_START_LINE = re.compile(r"^\[tandem\] (stack \S+ \(|router up on|started \S+: )")
 _SAID = re.compile(r"died|error|fail|gone|vanished|router|exited with|Traceback|refus|disk|space|ended the run", re.I)
 
 
@@ -940,6 +943,9 @@ def _mount_small_disk(where: Path, size: str) -> bool:
     return r.returncode == 0
 
 
+_DISK_FULL = re.compile(r"no space left|ENOSPC|disk (is )?full|file too large|EFBIG", re.I)
+
+
 @row("disk-full-recorder")
 def disk_full(ctx: Ctx) -> Row:
     """The recorder's file on a 1 MB filesystem (tmpfs when root, else a 1 MB file-size limit)."""
@@ -965,8 +971,8 @@ def disk_full(ctx: Ctx) -> Row:
     r = Row(name, f"{how}, kinematic lockstep")
     try:
         run = UpRun(ctx, name, ["--kinematic", "--duration", "12"], **popen)
-        t0 = time.monotonic()
         run.observe()
+        t0 = time.monotonic()
         s = run.finish(timeout_s=180)
         rec_path = mnt / "run.mcap" if mounted else run_dir / "run.mcap"
         figs, rchecks = recording_checks(rec_path)
@@ -979,7 +985,9 @@ def disk_full(ctx: Ctx) -> Row:
             pass
     o = robot_outcome(run, s)
     rec_log = (run_dir / "logs" / "recorder.log").read_text(errors="replace") if (run_dir / "logs").exists() else ""
-    said_disk = bool(re.search(r"no space|disk|ENOSPC|too large|EFBIG|degrad", run.said(after=t0) + rec_log, re.I))
+    said_by_up = bool(_DISK_FULL.search(run.said(after=t0)))
+    rec_states = sorted(run.obs.states.get("recorder", set())) if run.obs is not None else []
+    in_log = bool(_DISK_FULL.search(rec_log))
     r.exit_code = s["_exit_code"]
     r.up_said = run.said(after=t0) or "(nothing)"
     r.robot = describe_robot(o) + f"; recording: read_run {figs['read_run_messages']} of {figs['complete_on_disk']}"
@@ -988,7 +996,11 @@ def disk_full(ctx: Ctx) -> Row:
         [
             ("stack" in s, "tandem up printed no JSON summary"),
             (not s["_traceback"], "a traceback from tandem up"),
-            (said_disk, "nobody said the disk is full"),
+            (
+                said_by_up or "degraded" in rec_states,
+                f"the full disk not reported (tandem up silent, recorder health states {rec_states}, "
+                f"{'only in the recorder log' if in_log else 'not in the recorder log either'})",
+            ),
             (_contacts(o) == 0, f"{_contacts(o)} contact ticks"),
             *rchecks,
         ]
