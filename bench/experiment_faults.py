@@ -85,6 +85,8 @@ class Ctx:
     out: Path
     port_base: int = 0  # 0: free ports from the kernel
     _next: int = 0
+    runs: list[UpRun] = field(default_factory=list)  # every stack a row started: none outlives its row
+    helpers: list[subprocess.Popen[str]] = field(default_factory=list)  # relays: likewise
 
     def port(self) -> int:
         if self.port_base <= 0:
@@ -137,12 +139,16 @@ def _children(pid: int) -> dict[int, list[str]]:
     todo = [pid]
     while todo:
         p = todo.pop()
+        kids: list[int] = []
         try:
-            kids = []
-            for task in os.listdir(f"/proc/{p}/task"):
-                kids += [int(x) for x in Path(f"/proc/{p}/task/{task}/children").read_text().split()]
+            tasks = os.listdir(f"/proc/{p}/task")
         except OSError:
             continue
+        for task in tasks:  # threads come and go: one gone must not hide the others' children
+            try:
+                kids += [int(x) for x in Path(f"/proc/{p}/task/{task}/children").read_text().split()]
+            except OSError:
+                pass
         for k in kids:
             try:
                 out[k] = Path(f"/proc/{k}/cmdline").read_bytes().decode(errors="replace").split("\0")
@@ -265,12 +271,15 @@ _SAID = re.compile(r"died|error|fail|gone|vanished|router|exited with|Traceback|
 class UpRun:
     """One `tandem up` of the simulated stack, watched: stderr lines with their arrival times."""
 
-    def __init__(self, ctx: Ctx, name: str, flags: list[str], profile: str = "sim", **popen: Any) -> None:
+    def __init__(
+        self, ctx: Ctx, name: str, flags: list[str], profile: str = "sim", endpoint: str = "", **popen: Any
+    ) -> None:
         self.name = name
         self.run_dir = ctx.out / name
-        self.port = ctx.port()
-        self.endpoint = f"tcp/127.0.0.1:{self.port}"
-        where = ["--port", str(self.port)] if profile == "sim" else []
+        self.port = 0 if endpoint else ctx.port()
+        self.endpoint = endpoint or f"tcp/127.0.0.1:{self.port}"
+        where = [] if endpoint else ["--port", str(self.port)]
+        ctx.runs.append(self)
         argv = [sys.executable, "-m", "deploy.cli", "up", "--scenario", SCENARIO, "--json", "--table-every", "1e6"]
         argv += ["--profile", profile, "--run-dir", str(self.run_dir), *where, *flags]
         self.argv = argv
@@ -887,7 +896,8 @@ def mcap_complete_messages(path: str | Path) -> dict[str, Any]:
             except Exception:
                 out["bad_chunks"] += 1
         pos += 9 + ln
-    out["tail_bytes"] = len(data) - pos
+    tail = data[pos:]
+    out["tail_bytes"] = 0 if tail == _MAGIC else len(tail)  # a finished file ends with the magic again
     return out
 
 
@@ -1020,7 +1030,7 @@ def link_relay(ctx: Ctx) -> Row:
     cuts = [(8.0, 2.0), (16.0, 2.0)]
     pr, pw = ctx.port(), ctx.port()
     ep_robot = f"tcp/127.0.0.1:{pr}"
-    robot = UpRun(ctx, name + "/robot", ["--kinematic", "--listen", ep_robot], profile="robot")
+    robot = UpRun(ctx, name + "/robot", ["--kinematic", "--listen", ep_robot], profile="robot", endpoint=ep_robot)
     obs = robot.observe()
     relay = subprocess.Popen(
         [sys.executable, "-m", "deploy.relay", "--listen", f"127.0.0.1:{pw}", "--target", f"127.0.0.1:{pr}"]
@@ -1031,10 +1041,12 @@ def link_relay(ctx: Ctx) -> Row:
         stdout=subprocess.PIPE,
         text=True,
     )
+    ctx.helpers.append(relay)
     assert relay.stdout is not None
     relay.stdout.readline()
     t_relay = time.monotonic()
-    ws = UpRun(ctx, name + "/ws", ["--kinematic", "--connect", f"tcp/127.0.0.1:{pw}"], profile="workstation")
+    ep_ws = f"tcp/127.0.0.1:{pw}"
+    ws = UpRun(ctx, name + "/ws", ["--kinematic", "--connect", ep_ws], profile="workstation", endpoint=ep_ws)
     speeds: list[tuple[float, float]] = []
     goal = (4.2, 1.5)
     reached_wall = None
@@ -1127,6 +1139,15 @@ def run_rows(names: list[str], ctx: Ctx) -> list[Row]:
         except Exception as exc:  # the experiment's own failure: the row says so, the matrix goes on
             r = Row(n, "(the row could not run)")
             r.verdict, r.missed = "error", [f"{type(exc).__name__}: {exc}"]
+        for run in ctx.runs:  # a row that failed half-way leaves no stack behind
+            if run.popen.poll() is None:
+                run.finish(timeout_s=0.1)
+        for h in ctx.helpers:
+            if h.poll() is None:
+                h.terminate()
+                h.wait(timeout=10)
+        ctx.runs.clear()
+        ctx.helpers.clear()
         r.wall_s = round(time.monotonic() - t0, 1)
         progress(
             f"    {r.verdict} in {r.wall_s:.0f} s: {r.robot}" + (f"; missed: {'; '.join(r.missed)}" if r.missed else "")
