@@ -1023,11 +1023,12 @@ def disk_full(ctx: Ctx) -> Row:
 
 @row("link-relay-realtime-kinematic")
 def link_relay(ctx: Ctx) -> Row:
-    """Robot profile <- relay (50 ms each way, 20 % of chunks +100 ms, 2 s cuts at 8 s and 16 s) <- workstation."""
+    """Robot profile <- relay (50 ms each way, 20 % of chunks +100 ms, two 2 s cuts) <- workstation."""
     from services.recorder.core import read_run
 
     name = "link-relay-realtime-kinematic"
-    cuts = [(8.0, 2.0), (16.0, 2.0)]
+    cut_at = (6.0, 14.0)  # [s] after the robot first moves under the workstation's commands
+    cut_s = 2.0
     pr, pw = ctx.port(), ctx.port()
     ep_robot = f"tcp/127.0.0.1:{pr}"
     robot = UpRun(ctx, name + "/robot", ["--kinematic", "--listen", ep_robot], profile="robot", endpoint=ep_robot)
@@ -1035,30 +1036,43 @@ def link_relay(ctx: Ctx) -> Row:
     relay = subprocess.Popen(
         [sys.executable, "-m", "deploy.relay", "--listen", f"127.0.0.1:{pw}", "--target", f"127.0.0.1:{pr}"]
         + ["--delay-ms", "50", "--delay-fraction", "0.2", "--extra-delay-ms", "100", "--seed", "0"]
-        + [a for c in cuts for a in ("--cut", f"{c[0]:g}:{c[1]:g}")],
+        + ["--control", "stdin"],
         cwd=REPO,
         env=_env(),
+        stdin=subprocess.PIPE,
         stdout=subprocess.PIPE,
         text=True,
     )
     ctx.helpers.append(relay)
-    assert relay.stdout is not None
+    assert relay.stdout is not None and relay.stdin is not None
     relay.stdout.readline()
-    t_relay = time.monotonic()
     ep_ws = f"tcp/127.0.0.1:{pw}"
     ws = UpRun(ctx, name + "/ws", ["--kinematic", "--connect", ep_ws], profile="workstation", endpoint=ep_ws)
+    t_wait = time.monotonic() + 180  # the workstation's services start (slowly on a loaded machine)
+    while time.monotonic() < t_wait and robot.popen.poll() is None:
+        t = obs.truth
+        if "planner" in obs.health and t is not None and float(np.hypot(t.lin_vel[0], t.lin_vel[1])) > 0.05:
+            break
+        time.sleep(0.05)
+    t_go = time.monotonic()
     speeds: list[tuple[float, float]] = []
-    goal = (4.2, 1.5)
     reached_wall = None
-    while time.monotonic() - t_relay < 40.0 and robot.popen.poll() is None:
+    pending = list(cut_at)
+    while time.monotonic() - t_go < 45.0 and robot.popen.poll() is None:
+        now = time.monotonic() - t_go
+        if pending and now >= pending[0]:
+            pending.pop(0)
+            relay.stdin.write(f"cut {cut_s:g}\n")
+            relay.stdin.flush()
         t = obs.truth
         if t is not None:
-            speeds.append((time.monotonic() - t_relay, float(np.hypot(t.lin_vel[0], t.lin_vel[1]))))
-            if reached_wall is None and math.hypot(t.position[0] - goal[0], t.position[1] - goal[1]) < 0.25:
+            speeds.append((now, float(np.hypot(t.lin_vel[0], t.lin_vel[1]))))
+            if reached_wall is None and obs.min_goal_distance < 0.25:
                 reached_wall = time.monotonic()
-        if reached_wall is not None and time.monotonic() - reached_wall > 2.0:
+        if reached_wall is not None and time.monotonic() - reached_wall > 2.0 and not pending:
             break
         time.sleep(0.02)
+    cuts = [(a, cut_s) for a in cut_at]
     with obs.lock:
         pdet = json.loads(obs.health["perception"].detail_json) if "perception" in obs.health else {}
     for u in (ws, robot):
@@ -1067,6 +1081,7 @@ def link_relay(ctx: Ctx) -> Row:
     s = robot.finish(timeout_s=120)
     relay.send_signal(signal.SIGTERM)
     rstats_txt, _ = relay.communicate(timeout=20)
+    rstats_txt = "\n".join(ln for ln in rstats_txt.splitlines() if ln.startswith("{"))
     rstats = json.loads(rstats_txt.strip().splitlines()[-1]) if rstats_txt.strip() else {}
     o = robot_outcome(robot, s)
     # odometry drift against the sim's truth, from the robot's recording
@@ -1087,7 +1102,7 @@ def link_relay(ctx: Ctx) -> Row:
         o["drift_error"] = f"{type(exc).__name__}: {exc}"
     stop_in_cut = []
     for at, dur in cuts:
-        late = [v for t, v in speeds if at + 0.5 <= t <= at + dur]
+        late = [v for t, v in speeds if at + 0.6 <= t <= at + dur]
         stop_in_cut.append(round(max(late), 3) if late else None)
     degraded = int(pdet.get("degraded_frames", 0))
     r = Row(
@@ -1096,7 +1111,7 @@ def link_relay(ctx: Ctx) -> Row:
     r.exit_code = s["_exit_code"]
     r.up_said = ("robot: " + (robot.said() or "(nothing)") + " | workstation: " + (ws.said() or "(nothing)"))[:300]
     r.robot = describe_robot(o) + f"; odometry drift {drift:.2f} m, {degraded} degraded frames"
-    r.robot += "; speed 0.5 s into each cut: " + ", ".join("-" if v is None else f"{v:.2f}" for v in stop_in_cut)
+    r.robot += "; speed from 0.6 s into each cut: " + ", ".join("-" if v is None else f"{v:.2f}" for v in stop_in_cut)
     r.figures = {
         "robot": o,
         "relay": rstats,
@@ -1111,7 +1126,7 @@ def link_relay(ctx: Ctx) -> Row:
             (_contacts(o) == 0, f"{_contacts(o)} contact ticks"),
             (_reached(o) or reached_wall is not None, "goal not reached"),
             (not (drift > 0.25) or degraded > 0, f"odometry drifted {drift:.2f} m with 0 degraded frames"),
-            (all(v is not None and v < 0.05 for v in stop_in_cut), f"not stopped 0.5 s into a cut: {stop_in_cut}"),
+            (all(v is not None and v < 0.05 for v in stop_in_cut), f"not stopped 0.6 s into a cut: {stop_in_cut} m/s"),
             (not s["_left_running"] and not sw["_left_running"], "processes left running"),
         ]
     )

@@ -11,8 +11,10 @@ Every chunk read from one side is written to the other ``delay_ms`` later; a fra
 more; during a cut (``AT:DURATION`` seconds after the relay started) nothing is forwarded
 either way and what arrives is held until the cut ends (TCP keeps the connection, as over a
 link that drops out for a few seconds), or, with ``--cut-mode reset``, every connection is
-closed at the cut and new ones are refused until it ends. The byte stream stays in order, as
-TCP's does: a chunk never overtakes an earlier one, so one held chunk delays those behind it.
+closed at the cut and new ones are refused until it ends. With ``--control stdin`` a line
+``cut SECONDS`` cuts the link at once (for a caller that decides when, e.g. once the stack
+runs). The byte stream stays in order, as TCP's does: a chunk never overtakes an earlier one,
+so one held chunk delays those behind it.
 
 The scheduling (``Impairment``, ``Direction``) is pure and testable without sockets; the
 asyncio proxy (``serve``) only applies it. ``RELAY READY`` on stdout once listening; on
@@ -25,6 +27,7 @@ import argparse
 import asyncio
 import contextlib
 import json
+import math
 import random
 import signal
 import sys
@@ -85,6 +88,14 @@ class Impairment:
             raise RelayError(f"--delay-fraction {self.delay_fraction!r}: must be in [0, 1]")
         self.cuts = tuple(sorted(self.cuts, key=lambda c: c.at_s))
         self.rng = random.Random(self.seed)
+
+    def add_cut(self, at_s: float, duration_s: float) -> Cut:
+        """A cut decided while running (``--control stdin``: a line ``cut SECONDS`` cuts now)."""
+        if not (0.0 < duration_s < 1e6) or not math.isfinite(at_s):
+            raise RelayError(f"cut of {duration_s!r} s at {at_s!r} s: the duration must be in (0, 1e6) s")
+        c = Cut(at_s, duration_s)
+        self.cuts = tuple(sorted((*self.cuts, c), key=lambda k: k.at_s))
+        return c
 
     def cut_at(self, t: float) -> Cut | None:
         """The cut the link is in at time t, if any."""
@@ -176,6 +187,7 @@ async def serve(
     stop: asyncio.Event,
     ready: asyncio.Event | None = None,
     reset_on_cut: bool = False,
+    control_stdin: bool = False,
 ) -> dict[str, object]:
     """Run the relay until ``stop`` is set; returns its counters."""
     loop = asyncio.get_running_loop()
@@ -248,8 +260,25 @@ async def serve(
             for t in list(live):
                 t.cancel()
 
+    async def control() -> None:  # lines on stdin: "cut SECONDS" cuts the link now
+        reader = asyncio.StreamReader()
+        await loop.connect_read_pipe(lambda: asyncio.StreamReaderProtocol(reader), sys.stdin)
+        while line := await reader.readline():
+            parts = line.decode(errors="replace").split()
+            try:
+                if len(parts) != 2 or parts[0] != "cut":
+                    raise RelayError(f"control line {line!r}: expected 'cut SECONDS'")
+                c = imp.add_cut(now(), float(parts[1]))
+                print(f"CUT {c.at_s:.3f} {c.duration_s:g}", flush=True)
+                if reset_on_cut:
+                    for t in list(live):
+                        t.cancel()
+            except (RelayError, ValueError) as exc:
+                print(f"relay: {exc}", file=sys.stderr, flush=True)
+
     server = await asyncio.start_server(handle, *listen)
     cut_task = asyncio.create_task(cutter()) if reset_on_cut else None
+    ctl_task = asyncio.create_task(control()) if control_stdin else None
     if ready is not None:
         ready.set()
     try:
@@ -259,8 +288,9 @@ async def serve(
         for t in list(live):
             t.cancel()
         await asyncio.sleep(0)
-        if cut_task is not None:
-            cut_task.cancel()
+        for task in (cut_task, ctl_task):
+            if task is not None:
+                task.cancel()
     return {
         "connections": stats.connections,
         "refused_in_cut": stats.refused_in_cut,
@@ -281,6 +311,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--cut", action="append", default=[], metavar="AT:DURATION", help="link down [s], repeatable")
     p.add_argument("--cut-mode", choices=("hold", "reset"), default="hold", help="hold data or close connections")
     p.add_argument("--seed", type=int, default=0, help="seed of the delayed-chunk draw")
+    p.add_argument("--control", choices=("none", "stdin"), default="none", help="stdin: a line 'cut S' cuts now")
     p.add_argument("--stats", default="", help="also write the counters to this JSON file at the end")
     a = p.parse_args(argv)
     try:
@@ -297,7 +328,11 @@ def main(argv: list[str] | None = None) -> int:
         loop = asyncio.get_running_loop()
         for s in (signal.SIGINT, signal.SIGTERM):
             loop.add_signal_handler(s, stop.set)
-        task = asyncio.create_task(serve(listen, target, imp, stop, ready, reset_on_cut=a.cut_mode == "reset"))
+        task = asyncio.create_task(
+            serve(
+                listen, target, imp, stop, ready, reset_on_cut=a.cut_mode == "reset", control_stdin=a.control == "stdin"
+            )
+        )
         await asyncio.wait([task, asyncio.create_task(ready.wait())], return_when=asyncio.FIRST_COMPLETED)
         if task.done():
             return task.result()

@@ -50,6 +50,16 @@ def test_a_cut_holds_what_arrives_and_what_is_on_the_wire_until_it_ends():
     assert imp.cut_at(7.5) == Cut(7.0, 1.0) and imp.cut_at(8.0) is None
 
 
+def test_a_cut_added_while_running_holds_from_then_on():
+    imp = Impairment(delay_ms=20)
+    d = Direction(imp)
+    assert d.schedule(1.0, 1) == pytest.approx(1.02)
+    imp.add_cut(2.0, 1.5)
+    assert d.schedule(2.5, 1) == pytest.approx(3.52)
+    with pytest.raises(RelayError, match="duration"):
+        imp.add_cut(3.0, 0.0)
+
+
 @pytest.mark.parametrize("bad", ["5", "a:2", "5:0", "-1:2", "5:x"])
 def test_bad_cut_is_rejected_naming_it(bad):
     with pytest.raises(RelayError, match="--cut"):
