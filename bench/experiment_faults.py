@@ -1198,9 +1198,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--port-base", type=int, default=0, help="router/relay ports from here up (default: free ports)")
     p.add_argument("--out", default="", help="where the rows' run dirs go (default: a temporary directory)")
+    p.add_argument("--table-from", default="", metavar="JSON", help="print the table of a saved --json result")
     a = p.parse_args(argv)
     if a.list:
         print("\n".join(ROWS))
+        return 0
+    if a.table_from:
+        saved = json.loads(Path(a.table_from).read_text())
+        print(table([Row(**d) for d in saved["rows"]]))
         return 0
     names = select(a.rows)
     if not names:
