@@ -476,7 +476,7 @@ def kill_row(ctx: Ctx, name: str, svc: str, realtime: bool, legged: bool) -> Row
     last_cmd_ns = obs.low_cmd_stamp_ns
     os.kill(pid, signal.SIGKILL)
     hit = run.wait_line(rf"\b{svc}\b.*(died|gone|fail|lost|signal)|(died|fail|lost).*\b{svc}\b", 20, after=t0)
-    s = run.finish(timeout_s=25 if hit is None else 60)
+    s = run.finish(timeout_s=25 if hit is None else 110)  # the launcher's own stop timeout is 90 s
     o = robot_outcome(run, s)
     r.figures = {"robot": o, "left_running": s["_left_running"], "stopped_by_us": s["_stopped_by_us"]}
     r.exit_code = s["_exit_code"]
