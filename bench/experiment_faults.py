@@ -501,7 +501,19 @@ def kill_row(ctx: Ctx, name: str, svc: str, realtime: bool, legged: bool) -> Row
         r.figures["bridge_after"] = {k: detail.get(k) for k in ("mode", "watchdog_trips")}
         r.figures["last_low_cmd_stamp_s"] = last_cmd_ns / 1e9 if last_cmd_ns > 0 else None
         r.robot += f"; bridge mode {detail.get('mode', '?')}, watchdog trips {detail.get('watchdog_trips', '?')}"
-        checks.append((bool(detail.get("watchdog_trips")), "no damping (watchdog trip) reported by the bridge"))
+        # the bridge's watchdog damps 50 ms (stack time) after the last low_cmd; judged when the sim ran that long
+        t_end = obs.stack_time_s()
+        gap_ms = (t_end - last_cmd_ns / 1e9) * 1e3 if last_cmd_ns > 0 and t_end > 0 else float("nan")
+        r.figures["sim_ran_after_last_low_cmd_ms"] = round(gap_ms, 1)
+        if gap_ms > 52.0:
+            checks.append(
+                (
+                    bool(detail.get("watchdog_trips")),
+                    f"the sim ran {gap_ms:.0f} ms past the last low_cmd and no watchdog trip (damping) was heard",
+                )
+            )
+        else:
+            r.robot += f"; the sim stopped {gap_ms:.0f} ms after the last low_cmd (before the 50 ms watchdog)"
     r.judge(checks)
     return r
 
