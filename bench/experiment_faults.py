@@ -473,7 +473,6 @@ def kill_row(ctx: Ctx, name: str, svc: str, realtime: bool, legged: bool) -> Row
         return r
     pid = run.pid_of(_MODULES[svc])
     t0 = time.monotonic()
-    last_cmd_ns = obs.low_cmd_stamp_ns
     os.kill(pid, signal.SIGKILL)
     hit = run.wait_line(rf"\b{svc}\b.*(died|gone|fail|lost|signal)|(died|fail|lost).*\b{svc}\b", 20, after=t0)
     s = run.finish(timeout_s=25 if hit is None else 110)  # the launcher's own stop timeout is 90 s
@@ -499,11 +498,12 @@ def kill_row(ctx: Ctx, name: str, svc: str, realtime: bool, legged: bool) -> Row
         h = obs.health.get("sim_bridge")
         detail = json.loads(h.detail_json) if h is not None else {}
         r.figures["bridge_after"] = {k: detail.get(k) for k in ("mode", "watchdog_trips")}
-        r.figures["last_low_cmd_stamp_s"] = last_cmd_ns / 1e9 if last_cmd_ns > 0 else None
         r.robot += f"; bridge mode {detail.get('mode', '?')}, watchdog trips {detail.get('watchdog_trips', '?')}"
         # the bridge's watchdog damps 50 ms (stack time) after the last low_cmd; judged when the sim ran that long
         t_end = obs.stack_time_s()
+        last_cmd_ns = obs.low_cmd_stamp_ns  # the newest the wbc sent before it died
         gap_ms = (t_end - last_cmd_ns / 1e9) * 1e3 if last_cmd_ns > 0 and t_end > 0 else float("nan")
+        r.figures["last_low_cmd_stamp_s"] = last_cmd_ns / 1e9 if last_cmd_ns > 0 else None
         r.figures["sim_ran_after_last_low_cmd_ms"] = round(gap_ms, 1)
         if gap_ms > 52.0:
             checks.append(
