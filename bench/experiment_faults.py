@@ -186,6 +186,7 @@ class Observer:
         self.lock = threading.Lock()
         self.truth: Any = None
         self.truth_n = 0
+        self.truth_seen = 0
         self.min_clearance = math.inf
         self.health: dict[str, Any] = {}
         self.states: dict[str, set[str]] = {}  # every health state each service reported
@@ -203,6 +204,9 @@ class Observer:
     def _on_truth(self, smp: Any) -> None:
         import shared_msgs
 
+        self.truth_seen += 1
+        if self.truth_seen % 5 != 1:  # 100 of the 500 per second: the counts are cumulative, the fall latched
+            return
         try:
             t = shared_msgs.decode(smp.payload.to_bytes(), shared_msgs.SimTruth)
         except shared_msgs.DecodeError:
