@@ -441,6 +441,14 @@ def describe_robot(o: dict[str, Any]) -> str:
     return s
 
 
+def final_bad(summary: dict[str, Any], obs: Observer) -> dict[str, int]:
+    """Each service's bad-message count at the end: the newest of the summary's and the health heard live."""
+    out = {k: int(v) for k, v in (summary.get("bad_messages") or {}).items()}
+    for k, v in obs.bad().items():
+        out[k] = max(out.get(k, 0), v)
+    return out
+
+
 def _fell(o: dict[str, Any]) -> bool:
     return bool(o.get("fell")) or bool(o.get("truth_fell_latched"))
 
@@ -672,7 +680,7 @@ def forge_row(ctx: Ctx, name: str, what: str) -> Row:
     f.close()
     s = run.finish(timeout_s=180)
     o = robot_outcome(run, s)
-    bad1 = {k: int(v) for k, v in (s.get("bad_messages") or {}).items()}
+    bad1 = final_bad(s, obs)
     counted = bad1.get(receiver[what], 0) - bad0.get(receiver[what], 0)
     ended = (s.get("ended_by") or {}).get("reason", "?")
     early = [k for k, v in (s.get("exit_codes") or {}).items() if v not in (0, None)]
@@ -819,7 +827,7 @@ def malformed_flood(ctx: Ctx) -> Row:
     f.close()
     s = run.finish(timeout_s=240)
     o = robot_outcome(run, s)
-    bad1 = {k: int(v) for k, v in (s.get("bad_messages") or {}).items()}
+    bad1 = final_bad(s, obs)
     # every service counts what arrives on its inputs; the recorder takes every key
     expected = {n: FLOOD_N * sum(1 for i in v if i in flooded) for n, v in inputs.items()}
     if "recorder" in expected:
