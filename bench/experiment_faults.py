@@ -86,7 +86,7 @@ class Ctx:
     port_base: int = 0  # 0: free ports from the kernel
     _next: int = 0
     runs: list[UpRun] = field(default_factory=list)  # every stack a row started: none outlives its row
-    helpers: list[subprocess.Popen[str]] = field(default_factory=list)  # relays: likewise
+    relays: list[subprocess.Popen[str]] = field(default_factory=list)  # likewise
 
     def port(self) -> int:
         if self.port_base <= 0:
@@ -268,6 +268,7 @@ class Observer:
 _STATUS_LINE = re.compile(r"^\[tandem\] (t = |\S+\s+(ok|degraded|fallback|stopped|GONE)\s+t=)")
 
 
+_PATH = re.compile(r"(?:/[\w.+-]+)+/([\w.+-]+)")
 _START_LINE = re.compile(r"^\[tandem\] (stack \S+ \(|router up on|started \S+: )")
 _SAID = re.compile(r"died|error|fail|gone|vanished|router|exited with|Traceback|refus|disk|space|ended the run", re.I)
 
@@ -387,7 +388,11 @@ class UpRun:
         keep = [
             ln.replace("[tandem] ", "").replace("; last log lines:", "").strip()
             for t, ln in self.lines
-            if t >= after and _SAID.search(ln) and not ln.startswith(" ") and not _STATUS_LINE.match(ln)
+            if t >= after
+            and _SAID.search(_PATH.sub(r"\1", ln))  # a word in a path (a run dir named "disk-...") is not news
+            and not ln.startswith(" ")
+            and not _STATUS_LINE.match(ln)
+            and not _START_LINE.match(ln)
         ]
         return "; ".join(dict.fromkeys(keep))[:300]
 
@@ -1067,7 +1072,7 @@ def link_relay(ctx: Ctx) -> Row:
         stdout=subprocess.PIPE,
         text=True,
     )
-    ctx.helpers.append(relay)
+    ctx.relays.append(relay)
     assert relay.stdout is not None and relay.stdin is not None
     relay.stdout.readline()
     ep_ws = f"tcp/127.0.0.1:{pw}"
@@ -1181,12 +1186,12 @@ def run_rows(names: list[str], ctx: Ctx) -> list[Row]:
         for run in ctx.runs:  # a row that failed half-way leaves no stack behind
             if run.popen.poll() is None:
                 run.finish(timeout_s=0.1)
-        for h in ctx.helpers:
+        for h in ctx.relays:
             if h.poll() is None:
                 h.terminate()
                 h.wait(timeout=10)
         ctx.runs.clear()
-        ctx.helpers.clear()
+        ctx.relays.clear()
         r.wall_s = round(time.monotonic() - t0, 1)
         progress(
             f"    {r.verdict} in {r.wall_s:.0f} s: {r.robot}" + (f"; missed: {'; '.join(r.missed)}" if r.missed else "")
@@ -1196,7 +1201,8 @@ def run_rows(names: list[str], ctx: Ctx) -> list[Row]:
 
 
 def _cell(x: Any) -> str:
-    return str(x).replace("|", "/").replace("\n", " ")
+    """One table cell: no pipes, no newlines, file paths as their last part."""
+    return _PATH.sub(r"\1", str(x)).replace("|", "/").replace("\n", " ")
 
 
 def table(rows: list[Row]) -> str:
