@@ -268,7 +268,7 @@ class Observer:
 _STATUS_LINE = re.compile(r"^\[tandem\] (t = |\S+\s+(ok|degraded|fallback|stopped|GONE)\s+t=)")
 
 
-_PATH = re.compile(r"(?:/[\w.+-]+)+/([\w.+-]+)")
+_PATH = re.compile(r"(?<![\w./])(?:/[\w.+-]+)+/([\w.+-]+)")  # absolute paths, not keys like clock/hz/10
 _START_LINE = re.compile(r"^\[tandem\] (stack \S+ \(|router up on|started \S+: )")
 _SAID = re.compile(r"died|error|fail|gone|vanished|router|exited with|Traceback|refus|disk|space|ended the run", re.I)
 
