@@ -4,7 +4,7 @@ tandem up [--scenario lab_gA] [--mode shared] [--duration S] [--realtime] ...
 tandem status
 tandem bench <part> [--json]       transport | planner | sim | wbc | srb | perception
 tandem eval <part> [...]           planner | loco | perception | estimator
-tandem experiment <name> [...]     planner | study | faults
+tandem experiment <name> [...]     planner | study | adaptation | faults
 tandem plot RUN_DIR
 tandem scenario check FILE | tandem scenario random --seed N
 tandem router [--listen EP]
