@@ -86,14 +86,14 @@ def _meta(kind: int, unit: str, doc: str, **extra: Any) -> dict[str, Any]:
     return {"kind": kind, "unit": unit, "doc": doc, **extra}
 
 
-def f64(default: float = 0.0, unit: str = "", doc: str = "") -> Any:
-    """A finite float field."""
-    return field(default=default, metadata=_meta(_FLOAT, unit, doc))
+def f64(default: float = 0.0, unit: str = "", doc: str = "", lo: float | None = None, hi: float | None = None) -> Any:
+    """A finite float field; with ``lo`` / ``hi`` a value outside [lo, hi] is rejected both ways."""
+    return field(default=default, metadata=_meta(_FLOAT, unit, doc, lo=lo, hi=hi))
 
 
-def i64(default: int = 0, unit: str = "", doc: str = "") -> Any:
-    """A signed 64-bit integer field."""
-    return field(default=default, metadata=_meta(_INT, unit, doc))
+def i64(default: int = 0, unit: str = "", doc: str = "", lo: int | None = None, hi: int | None = None) -> Any:
+    """A signed 64-bit integer field; with ``lo`` / ``hi`` a value outside [lo, hi] is rejected both ways."""
+    return field(default=default, metadata=_meta(_INT, unit, doc, lo=lo, hi=hi))
 
 
 def flag(default: bool = False, doc: str = "") -> Any:
@@ -148,6 +148,8 @@ class _Spec:
     fixed_shape: list[int] | None = None  # the shape as a list when no dimension is free
     nbytes: int = 0  # for fixed shapes
     check_finite: bool = False  # a float array whose values must be finite
+    lo: float | None = None  # scalar fields: the valid range [lo, hi] (None: unbounded)
+    hi: float | None = None
 
 
 @dataclass_transform()
@@ -179,6 +181,8 @@ def message(name: str) -> Callable[[type[T]], type[T]]:
                     fixed,
                     nbytes,
                     bool(dt is not None and dt.kind == "f" and md.get("finite", True)),
+                    md.get("lo"),
+                    md.get("hi"),
                 )
             )
         names = [f.name for f in _fields(cls)]
@@ -198,6 +202,14 @@ def registry() -> dict[str, type]:
 
 
 # --- encode ----------------------------------------------------------------------------------
+
+
+def _check_range(spec: _Spec, v: float, err: type[ValueError], where: str) -> None:
+    """A scalar outside its declared [lo, hi] (only fields declared with a range)."""
+    if (spec.lo is not None and v < spec.lo) or (spec.hi is not None and v > spec.hi):
+        lo = "-inf" if spec.lo is None else spec.lo
+        hi = "inf" if spec.hi is None else spec.hi
+        raise err(f"{where}.{spec.name}: {v!r} is outside [{lo}, {hi}]")
 
 
 def _check_array(spec: _Spec, a: Any, err: type[ValueError], where: str) -> NDArray[Any]:
@@ -251,6 +263,8 @@ def encode(msg: Any) -> bytes:
             v = float(v)
             if not math.isfinite(v):
                 raise EncodeError(f"{where}.{s.name}: is not finite ({v})")
+            if s.lo is not None or s.hi is not None:
+                _check_range(s, v, EncodeError, where)
             out.append(v)
         elif k == _ARRAY:
             a = _check_array(s, v, EncodeError, where)
@@ -261,6 +275,8 @@ def encode(msg: Any) -> bytes:
         elif k == _INT:
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
                 raise EncodeError(f"{where}.{s.name}: expected an integer, got {v!r}")
+            if s.lo is not None or s.hi is not None:
+                _check_range(s, int(v), EncodeError, where)
             out.append(int(v))
         elif k == _BOOL:
             if not isinstance(v, (bool, np.bool_)):
@@ -316,6 +332,8 @@ def _decode_fields(cls: type, items: list[Any], where: str, older: bool = False)
                 v = float(v)
             if v - v != 0.0:  # NaN or inf
                 raise DecodeError(f"{where}.{s.name}: is not finite ({v})")
+            if s.lo is not None or s.hi is not None:
+                _check_range(s, v, DecodeError, where)
         elif k == _ARRAY:
             if type(v) is not list or len(v) != 3:
                 raise DecodeError(f"{where}.{s.name}: expected [dtype, shape, bytes]")
@@ -350,6 +368,8 @@ def _decode_fields(cls: type, items: list[Any], where: str, older: bool = False)
         elif k == _INT:
             if isinstance(v, bool) or not isinstance(v, int) or not _I64_MIN <= v <= _I64_MAX:
                 raise DecodeError(f"{where}.{s.name}: expected a 64-bit integer, got {v!r}")
+            if s.lo is not None or s.hi is not None:
+                _check_range(s, v, DecodeError, where)
         elif k == _BOOL:
             if not isinstance(v, bool):
                 raise DecodeError(f"{where}.{s.name}: expected a bool, got {v!r}")

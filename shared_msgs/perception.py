@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .codec import Header, array, f64, flag, message, text
+from .codec import Header, array, f64, flag, i64, message, text
 
 __all__ = ["Odometry", "Obstacles"]
 
@@ -16,8 +16,26 @@ class Odometry:
     y: float = f64(0.0, "m")
     yaw: float = f64(0.0, "rad")
     covariance: object = array("<f8", (3, 3), "m^2, rad^2", "covariance of (x, y, yaw)")
-    degraded: bool = flag(False, "True: LiDAR registration failed; pose predicted from base_state")
+    degraded: bool = flag(
+        False, "True: not trustworthy (registration failed or poor, or drifting from the map's walls); see quality"
+    )
     frame: str = text("odom")
+    # odometry quality (the consumers slow and stop on degraded frames)
+    valid_ns: int = i64(0, "ns", "stack time the pose refers to (the LiDAR frame end); 0: the header stamp", lo=0)
+    fitness: float = f64(
+        -1.0,
+        "",
+        "share of the registered points with a map point within the ICP threshold; -1: no ICP",
+        lo=-1.0,
+        hi=1.0,
+    )
+    correspondences: int = i64(0, "", "registered points with a map point within the ICP threshold", lo=0)
+    wall_drift: float = f64(
+        -1.0, "m", "RMS distance of the detected walls from the map's walls; -1: not measured", lo=-1.0
+    )
+    quality: str = text(
+        "", "why the frame is degraded: '' | a registration reason | low_fitness | few_correspondences | wall_drift"
+    )
 
 
 @message("Obstacles")

@@ -51,6 +51,8 @@ ODOMETRY = Topic("perception/odometry", perception.Odometry, 10)
 OBSTACLES = Topic("perception/obstacles", perception.Obstacles, 10)
 TELEOP_COMMAND = Topic("teleop/command", teleop.TeleopCommand, 50)
 CMD_VEL = Topic("planner/cmd_vel", planner.CmdVel, 10)
+# every velocity command after the robot-side safety stage (services/safety): what the base uses
+SAFE_CMD_VEL = Topic("safety/cmd_vel", planner.CmdVel, 50)
 PLANNER_STATUS = Topic("planner/status", planner.PlannerStatus, 10)
 LOCO_PLAN = Topic("loco/plan", loco.LocoPlan, 60)
 MISSION_GOAL = Topic("mission/goal", system.MissionGoal, 0)
@@ -70,6 +72,7 @@ ALL = (
     OBSTACLES,
     TELEOP_COMMAND,
     CMD_VEL,
+    SAFE_CMD_VEL,
     PLANNER_STATUS,
     LOCO_PLAN,
     MISSION_GOAL,

@@ -1,7 +1,7 @@
 """The sim bridge on the runtime: clock master, 500 Hz, physics in ``advance``.
 
 Per tick k (lockstep: after every service due at k has delivered):
-  step(k)    read ``go2/low_cmd`` (and ``planner/cmd_vel`` in kinematic mode) as visible at k;
+  step(k)    read ``go2/low_cmd`` (and ``safety/cmd_vel`` in kinematic mode) as visible at k;
              publish the state at k: ``go2/low_state``, ``go2/base_state``, ``sim/truth``,
              and ``go2/lidar`` at frame ends; the runtime then publishes ``clock`` k;
   advance(k) physics from k to k+1 under the command visible at k (the WBC's command from
@@ -21,6 +21,7 @@ import os
 import sys
 import time
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -42,6 +43,9 @@ class SimBridgeCfg(SimCfg):
     scenario: str = "lab_gA"  # scenario file or shipped name (services/common/scenarios)
     viewer_every_ticks: int = 8  # --viewer: sync the passive viewer every this many ticks
     summary: str = ""  # write a JSON summary (digest, counters, final truth) here at stop
+    # kinematic mode: the command the base follows: the safety stage's output (default), or the
+    # planner's directly (the paper's path, no robot-side filter)
+    cmd_vel_topic: Literal["safety/cmd_vel", "planner/cmd_vel"] = "safety/cmd_vel"
 
 
 class SimBridgeNode(Node):
@@ -57,7 +61,8 @@ class SimBridgeNode(Node):
         self.cfg = cfg
         self.core = SimCore(load_scenario(cfg.scenario), cfg)
         self.low_cmd = self.latest(topics.LOW_CMD, max_age_ms=cfg.lowlevel.watchdog_ms)
-        self.cmd_vel = self.latest(topics.CMD_VEL, max_age_ms=cfg.kinematic.cmd_timeout_s * 1e3)
+        cmd_topic = topics.SAFE_CMD_VEL if cfg.cmd_vel_topic == topics.SAFE_CMD_VEL.name else topics.CMD_VEL
+        self.cmd_vel = self.latest(cmd_topic, max_age_ms=cfg.kinematic.cmd_timeout_s * 1e3)
         self.pub_low = self.publisher(topics.LOW_STATE)
         self.pub_base = self.publisher(topics.BASE_STATE)
         self.pub_truth = self.publisher(topics.SIM_TRUTH)

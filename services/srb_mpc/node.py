@@ -1,4 +1,4 @@
-"""srb_mpc on the runtime: 60 Hz, reads go2/low_state, go2/base_state, planner/cmd_vel; publishes loco/plan.
+"""srb_mpc on the runtime: 60 Hz, reads go2/low_state, go2/base_state, safety/cmd_vel; publishes loco/plan.
 
 Per release (read, compute, write):
   read     the latest low_state / base_state (max age 50 ms) and cmd_vel (max age ``cmd_timeout_ms``);
@@ -11,6 +11,7 @@ Per release (read, compute, write):
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Literal
 
 import numpy as np
 
@@ -46,6 +47,9 @@ class SrbMpcConfig:
     cmd_timeout_ms: float = 500.0  # older cmd_vel -> decelerate to a stand [ms]
     cmd_schedule: str = ""  # "t:v:w,t:v:w": fixed command steps [s, m/s, rad/s] instead of cmd_vel
     start_after_s: float = 0.0  # publish nothing before this stack time [s]
+    # the command followed: the robot-side safety stage's output (default), or the planner's
+    # directly (the paper's path, no robot-side filter)
+    cmd_vel_topic: Literal["safety/cmd_vel", "planner/cmd_vel"] = "safety/cmd_vel"
 
     def validate(self) -> None:
         if not 1.0 <= self.rate_hz <= 500.0:
@@ -96,7 +100,8 @@ class SrbMpcNode(Node):
         self.cmd_steps = parse_schedule(cfg.cmd_schedule)
         self.low = self.latest(topics.LOW_STATE, max_age_ms=50.0)
         self.base = self.latest(topics.BASE_STATE, max_age_ms=50.0)
-        self.cmd = self.latest(topics.CMD_VEL, max_age_ms=cfg.cmd_timeout_ms)
+        cmd_topic = topics.SAFE_CMD_VEL if cfg.cmd_vel_topic == topics.SAFE_CMD_VEL.name else topics.CMD_VEL
+        self.cmd = self.latest(cmd_topic, max_age_ms=cfg.cmd_timeout_ms)
         # safety layers (docs/design.md): the joystick's e-stop goes straight to a stand, whatever the planner says
         self.teleop = self.latest(topics.TELEOP_COMMAND)
         self.estops = 0

@@ -14,6 +14,7 @@ SERVICES = [
     "perception",
     "planner",
     "srb_mpc",
+    "safety",
     "wbc",
     "teleop",
     "recorder",

@@ -18,9 +18,11 @@ ALL_TYPES = sorted(m.registry().values(), key=lambda c: c._wire_name)
 
 def _value(spec, draw):
     if spec.kind == _FLOAT:
-        return draw(st.floats(allow_nan=False, allow_infinity=False, width=64))
+        return draw(st.floats(min_value=spec.lo, max_value=spec.hi, allow_nan=False, allow_infinity=False, width=64))
     if spec.kind == _INT:
-        return draw(st.integers(-(2**63), 2**63 - 1))
+        lo = -(2**63) if spec.lo is None else int(spec.lo)
+        hi = 2**63 - 1 if spec.hi is None else int(spec.hi)
+        return draw(st.integers(lo, hi))
     if spec.kind == _BOOL:
         return draw(st.booleans())
     if spec.kind == _STR:
@@ -147,3 +149,19 @@ def test_every_topic_names_a_registered_type():
         assert t.name not in names
         names.add(t.name)
     assert m.topics.key("go2", m.topics.LOW_STATE) == "tandem/go2/go2/low_state"
+
+
+def test_declared_ranges_are_enforced_both_ways():
+    """A scalar declared with a range (Odometry's quality fields) is rejected outside it, on
+    encode and on decode, naming the field and the range."""
+    ok = m.Odometry(header=m.Header(), fitness=0.5, correspondences=10, wall_drift=0.02)
+    assert m.decode(m.encode(ok), m.Odometry).fitness == 0.5
+    for field, bad in (("fitness", 1.5), ("fitness", -2.0), ("correspondences", -1), ("wall_drift", -3.0)):
+        msg = dataclasses.replace(ok, **{field: bad})
+        with pytest.raises(m.EncodeError, match=f"Odometry.{field}: .* is outside"):
+            m.encode(msg)
+        items = msgpack.unpackb(m.encode(ok), raw=False)
+        names = [s.name for s in m.Odometry._wire_specs]
+        items[5 + names.index(field)] = bad
+        with pytest.raises(m.DecodeError, match=f"Odometry.{field}: .* is outside"):
+            m.decode(msgpack.packb(items, use_bin_type=True), m.Odometry)

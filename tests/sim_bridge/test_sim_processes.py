@@ -82,7 +82,14 @@ def test_watchdog_damps_when_the_controller_goes_silent(router, tmp_path):
 
 
 def test_kinematic_mode_follows_cmd_vel_over_zenoh(router, tmp_path):
-    sim, pd = _run_pair(router.endpoint, tmp_path, "k", 2.0, pd_args=["--cmd-v", "0.3"], sim_args=["--kinematic"])
+    sim, pd = _run_pair(
+        router.endpoint,
+        tmp_path,
+        "k",
+        2.0,
+        pd_args=["--cmd-v", "0.3"],
+        sim_args=["--kinematic", "--cmd-vel-topic", "planner/cmd_vel"],
+    )
     ft = sim["final_truth"]
     # cmd_vel of release 0 is visible from tick 1; the state of tick 999 is the last published
     assert ft["position"][0] == pytest.approx(0.6 + 0.3 * 998 * 0.002, abs=1e-6)
