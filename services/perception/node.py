@@ -28,6 +28,7 @@ from shared_msgs.codec import Header
 from shared_msgs.perception import Obstacles, Odometry
 
 from .core import BasePrior, DetectionCfg, FrameResult, MapCfg, OdometryCfg, PerceptionConfig, PerceptionCore
+from .core.quality import QualityCfg, Registration, judge, wall_drift
 
 __all__ = ["PerceptionNodeCfg", "PerceptionNode", "prior_from_base_state", "obstacles_message", "odometry_message"]
 
@@ -44,6 +45,7 @@ class PerceptionNodeCfg:
     odometry: OdometryCfg = field(default_factory=OdometryCfg)
     detection: DetectionCfg = field(default_factory=DetectionCfg)
     map: MapCfg = field(default_factory=MapCfg)
+    quality: QualityCfg = field(default_factory=QualityCfg)
 
     def core_config(self) -> PerceptionConfig:
         od = self.odometry
@@ -62,15 +64,25 @@ def prior_from_base_state(bs) -> BasePrior:
     )
 
 
-def odometry_message(res: FrameResult) -> Odometry:
+def odometry_message(
+    res: FrameResult, valid_ns: int = 0, reg: Registration | None = None, drift: float = -1.0, quality: str = ""
+) -> Odometry:
+    """The odometry of one frame; ``quality`` non-empty (core.quality.judge) marks it degraded too."""
     o = res.odometry
+    reg = reg or Registration()
+    degraded = bool(o.degraded) or bool(quality)
     return Odometry(
         header=Header(),
         x=float(o.x),
         y=float(o.y),
         yaw=float(o.yaw),
         covariance=np.ascontiguousarray(o.covariance, dtype="<f8"),
-        degraded=bool(o.degraded),
+        degraded=degraded,
+        valid_ns=max(0, int(valid_ns)),
+        fitness=float(min(1.0, max(-1.0, reg.fitness))),
+        correspondences=int(reg.correspondences),
+        wall_drift=float(max(-1.0, drift)),
+        quality=(o.reason if o.degraded else quality) if degraded else "",
     )
 
 
@@ -106,6 +118,15 @@ class PerceptionNode(Node):
         self.compute_ms = 0.0
         self._last: FrameResult | None = None
         self.reasons: dict[str, int] = {}
+        self.quality: dict[str, int] = {}  # frames degraded by core.quality, by reason
+        self._last_why = ""
+        self.last_quality: tuple[float, int, float] = (-1.0, 0, -1.0)  # fitness, correspondences, wall drift [m]
+        self.map_walls: np.ndarray | None = None  # the scenario room's walls (x1, y1, x2, y2) [m]
+        if cfg.scenario:
+            w = load_scenario(cfg.scenario).world
+            if w.walls:
+                sx, sy = float(w.size[0]), float(w.size[1])
+                self.map_walls = np.array([[0, 0, sx, 0], [sx, 0, sx, sy], [sx, sy, 0, sy], [0, sy, 0, 0]], float)
 
     def on_start(self) -> None:
         self.log.info("perception config: %s", self.core_cfg.as_dict())
@@ -134,7 +155,7 @@ class PerceptionNode(Node):
             res = self.core.process(
                 scan.points, scan.time_offsets, scan.sensor_in_base, scan.frame_period, self._prior_at(end_ns)
             )
-            self._publish(res)
+            self._publish(res, end_ns)
             self._last_frame_ns = t_ns
         if (
             not scans
@@ -145,22 +166,30 @@ class PerceptionNode(Node):
             self.core._count("no_lidar")
             est = self.core.odometry.skip(self._base[-1][1], "no_lidar")
             res = FrameResult(est, self.core.map.published(), self.core.map.walls.segments(), None, "no_lidar")
-            self._publish(res)
+            self._publish(res, self._base[-1][0])
         self.compute_ms = (time.perf_counter() - t0) * 1e3
 
-    def _publish(self, res: FrameResult) -> None:
+    def _publish(self, res: FrameResult, valid_ns: int) -> None:
         self.frames += 1
-        self.degraded += int(res.odometry.degraded and res.odometry.reason != "bootstrap")
+        reg = self.core.odometry.last_registration
+        drift = -1.0 if self.map_walls is None else wall_drift(res.walls, self.map_walls, self.cfg.quality)
+        why = judge(reg, drift, self.cfg.quality)
+        self.last_quality = (reg.fitness, reg.correspondences, drift)
+        self._last_why = why
+        if why:
+            self.quality[why] = self.quality.get(why, 0) + 1
+        self.degraded += int((res.odometry.degraded and res.odometry.reason != "bootstrap") or bool(why))
         self._last = res
         key = f"{res.odometry.reason or 'registered'}/{res.odometry.guess}"
         self.reasons[key] = self.reasons.get(key, 0) + 1
-        self.pub_odom.put(odometry_message(res))
+        self.pub_odom.put(odometry_message(res, valid_ns, reg, drift, why))
         self.pub_obst.put(obstacles_message(res))
 
     def health_state(self) -> str:
         return (
             "degraded"
-            if self._last is not None and self._last.odometry.degraded and self._last.odometry.reason != "bootstrap"
+            if self._last_why
+            or (self._last is not None and self._last.odometry.degraded and self._last.odometry.reason != "bootstrap")
             else "ok"
         )
 
@@ -169,6 +198,10 @@ class PerceptionNode(Node):
             "frames": self.frames,
             "degraded_frames": self.degraded,
             "odometry": dict(self.reasons),
+            "quality_degraded": dict(self.quality),
+            "fitness": round(self.last_quality[0], 3),
+            "correspondences": self.last_quality[1],
+            "wall_drift_m": round(self.last_quality[2], 4),
             "bad_input": dict(self.core.bad_input),
             "tracks": len(self.core.map.tracks),
             "walls": len(self.core.map.walls.walls),
@@ -184,6 +217,7 @@ class PerceptionNode(Node):
                 "frames": self.frames,
                 "degraded_frames": self.degraded,
                 "odometry_reasons": dict(self.reasons),
+                "quality_degraded": dict(self.quality),
                 "bad_input": dict(self.core.bad_input),
                 "bad_messages": getattr(self, "bad_messages", {}),
                 "pose": None if r is None else [r.odometry.x, r.odometry.y, r.odometry.yaw],

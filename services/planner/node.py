@@ -90,6 +90,7 @@ class PlannerNode(Node):
             teleop=None if tc is None else (tc.v, tc.omega, tc.deadman, tc.estop),
             teleop_age_ms=self.teleop.age_ms(),
             walls=self._walls(ob),
+            pose_degraded=bool(o is not None and o.degraded),
         )
         # compute + arbitrate
         d = self.core.release(inp)

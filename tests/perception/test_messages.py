@@ -33,3 +33,21 @@ def test_degraded_output_still_encodes(scene, straight):
     o = decode(encode(odometry_message(res)), Odometry)
     assert o.degraded and np.isfinite(o.covariance).all()
     assert len(decode(encode(obstacles_message(res)), Obstacles).centres) == 0
+
+
+def test_registered_frames_carry_their_quality(scene, straight):
+    core = PerceptionCore(make_cfg((straight.x[0], straight.y[0], straight.yaw[0])))
+    core.set_reference(straight.prior(0.0))
+    regs = []
+    for k in range(12):
+        f = simulate_frame(scene, straight, k)
+        res = core.process(f.points, f.time_offsets, f.sensor_in_base, f.period, f.prior)
+        regs.append((res.odometry.reason, core.odometry.last_registration))
+    icp = [r for why, r in regs if why == ""]
+    assert icp, regs  # some frames went through ICP
+    assert all(0.8 < r.fitness <= 1.0 and r.correspondences > 100 for r in icp), icp
+    assert all(r.fitness == -1.0 for why, r in regs if why == "bootstrap")
+    o = decode(encode(odometry_message(res, 123, core.odometry.last_registration, 0.02, "")), Odometry)
+    assert o.valid_ns == 123 and o.wall_drift == 0.02 and not o.degraded and o.quality == ""
+    d = decode(encode(odometry_message(res, 123, core.odometry.last_registration, 0.4, "wall_drift")), Odometry)
+    assert d.degraded and d.quality == "wall_drift"

@@ -62,3 +62,20 @@ def test_odometry_jump_stops_one_release(lab):
     d = s.release(_inp(lab, pose=(x - 1.0, y, a)))
     assert d.stop and d.reason == "odometry_jump"
     assert not s.release(_inp(lab, pose=(x - 1.0, y, a))).stop
+
+
+def test_degraded_odometry_slows_then_stops(lab):
+    """Perception's degraded flag: the command is scaled by degraded_scale, then stops after
+    degraded_stop_after releases in a row; a good frame resets the count."""
+    cfg = SupervisorConfig(degraded_scale=0.5, degraded_stop_after=3)
+    ref = PlannerSupervisor(PlannerConfig(horizon=20), cfg)
+    s = PlannerSupervisor(PlannerConfig(horizon=20), cfg)
+    good = ref.release(_inp(lab))
+    d1 = s.release(_inp(lab, pose_degraded=True))
+    assert not d1.stop and d1.v == pytest.approx(0.5 * good.v) and d1.omega == pytest.approx(0.5 * good.omega)
+    assert abs(good.v) > 0.05  # there was something to slow
+    assert not s.release(_inp(lab, pose_degraded=True)).stop
+    d3 = s.release(_inp(lab, pose_degraded=True))
+    assert d3.stop and d3.reason == "degraded_odometry"
+    assert s.counts["degraded_odometry"] == 1 and s.counts["degraded_odometry_slowed"] == 2
+    assert not s.release(_inp(lab)).stop  # trusted again

@@ -31,6 +31,7 @@ from services.common.geometry import (
 )
 
 from .config import OdometryCfg
+from .quality import Registration, registration_quality
 from .scan import PreparedScan
 
 __all__ = ["BasePrior", "OdometryEstimate", "LidarOdometry", "kiss_config"]
@@ -113,6 +114,7 @@ class LidarOdometry:
         self._reg_prior: NDArray[np.float64] | None = None  # base_state at the last registration
         self.P = np.diag([cfg.initial_sigma_xy**2, cfg.initial_sigma_xy**2, cfg.initial_sigma_yaw**2])
         self._align: NDArray[np.float64] | None = None  # odom <- base_state world, planar
+        self.last_registration = Registration()  # the last frame's correspondences (quality.py)
 
     def set_reference(self, prior: BasePrior) -> None:
         """Align the odometry frame: the base_state pose ``prior`` (the robot at the scenario
@@ -207,6 +209,7 @@ class LidarOdometry:
     # -- frames ------------------------------------------------------------------------
     def skip(self, prior: BasePrior | None, reason: str) -> OdometryEstimate:
         """A frame that cannot be registered: follow the prediction, say so (degraded)."""
+        self.last_registration = Registration()
         if self.pose is None:
             new, g = self._start_pose(prior), "start"
         else:
@@ -243,6 +246,7 @@ class LidarOdometry:
 
     def register(self, scan: PreparedScan, prior: BasePrior | None) -> OdometryEstimate:
         """Register a prepared (base-frame, deskewed) frame, fuse, update the local map."""
+        self.last_registration = Registration()
         if self.pose is None:
             initial, g = self._start_pose(prior), "start"
         else:
@@ -288,6 +292,8 @@ class LidarOdometry:
             self._advance(initial, prior)
             return self._estimate(initial, True, "icp_rejected", g, sigma, len(source))
         self.threshold.update_model_deviation(deviation)
+        # quality of this registration, against the map before this frame joins it
+        self.last_registration = registration_quality(self.local_map.point_cloud(), source, icp, sigma)
         new = self._fuse(initial, icp)
         if self._is_keyframe(new):
             self.local_map.update(frame_ds, new)

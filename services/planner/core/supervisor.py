@@ -1,6 +1,7 @@
 """Input supervision around the planner (docs/design.md, "Safety layers"), pure: no clocks, no I/O.
 
-Per release: stale or missing odometry, goal or obstacles -> stop; odometry that jumps away
+Per release: stale or missing odometry, goal or obstacles -> stop; odometry flagged degraded by
+perception -> the command slowed, then a stop once it lasts; odometry that jumps away
 from the pose the unicycle (3) predicts from the last command -> stop for that release;
 e-stop -> stop; teleop
 missing or stale -> ``no_teleop`` fallback (``autonomy``: lambda = 1 with u^H = 0 and no
@@ -34,6 +35,10 @@ class SupervisorConfig:
     no_teleop: Literal["autonomy", "stop"] = "autonomy"
     max_pose_jump_m: float = 0.3  # odometry farther than this from the pose predicted by (3): stop this tick
     max_yaw_jump: float = 0.6  # [rad], likewise
+    # odometry flagged degraded by perception (Odometry.degraded): the command is scaled by
+    # degraded_scale, and after degraded_stop_after releases in a row it stops (1.0 / 0: ignore it)
+    degraded_scale: float = 0.5
+    degraded_stop_after: int = 20  # releases (2 s at 10 Hz)
 
 
 @dataclass
@@ -48,6 +53,7 @@ class Inputs:
     teleop: tuple[float, float, bool, bool] | None  # v, omega, deadman, estop
     teleop_age_ms: float
     walls: np.ndarray | None = None  # (m, 4) wall segments x1, y1, x2, y2 [m], in the odometry frame
+    pose_degraded: bool = False  # perception flagged the odometry untrustworthy
 
 
 @dataclass
@@ -74,7 +80,10 @@ class PlannerSupervisor:
             "teleop_fallback": 0,
             "stale_obstacles": 0,
             "odometry_jump": 0,
+            "degraded_odometry": 0,
+            "degraded_odometry_slowed": 0,
         }
+        self._degraded_run = 0
         self._last_obstacles: np.ndarray | None = None
         self._pred: np.ndarray | None = None  # pose predicted for the next release
 
@@ -92,6 +101,9 @@ class PlannerSupervisor:
             return self._stop("stale_odometry")
         if inp.goal is None:
             return self._stop("no_goal")
+        self._degraded_run = self._degraded_run + 1 if inp.pose_degraded else 0
+        if c.degraded_stop_after > 0 and self._degraded_run >= c.degraded_stop_after:
+            return self._stop("degraded_odometry")
         pose = np.array(inp.pose, float)
         pred, self._pred = self._pred, None
         if pred is not None:
@@ -124,10 +136,14 @@ class PlannerSupervisor:
                 return self._stop("teleop_fallback")
             u_h, deadman, mode = (0.0, 0.0), False, "autonomy"
         st = self.planner.step(pose, np.array(inp.goal, float), obs, u_h, deadman, mode=mode)
-        self._pred = unicycle_step(pose, st.u, self.planner_cfg.ts)
+        u = np.asarray(st.u, float)
+        if inp.pose_degraded and c.degraded_scale < 1.0:
+            self.counts["degraded_odometry_slowed"] += 1
+            u = u * c.degraded_scale
+        self._pred = unicycle_step(pose, u, self.planner_cfg.ts)
         return Decision(
-            float(st.u[0]),
-            float(st.u[1]),
+            float(u[0]),
+            float(u[1]),
             bool(st.stop),
             "fallback" if st.stop else st.mode,
             "failed_solves" if st.stop else ("" if teleop_ok else "teleop_fallback"),
