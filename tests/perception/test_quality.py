@@ -41,9 +41,14 @@ def test_wall_drift_measures_the_shift_of_the_seen_walls():
     seen[1] = [8.0, 1.0, 8.0, 4.0]  # the east wall seen in place
     d = wall_drift(seen, ROOM, cfg)
     assert d == pytest.approx(np.sqrt((2 * 0.2**2 + 2 * 0.0) / 4))
-    interior = np.array([[3.0, 2.5, 5.0, 2.5]])  # a structure in the middle: no map wall along it
-    assert wall_drift(interior, ROOM, cfg) == -1.0
+    interior = np.array([[3.0, 2.5, 5.0, 2.5]])  # a structure in the middle, seen with the east wall in place
+    assert wall_drift(np.vstack([interior, [[8.0, 1.0, 8.0, 4.0]]]), ROOM, cfg) == pytest.approx(0.0)
+    diagonal = np.array([[1.0, 1.0, 3.0, 3.0]])  # along no map wall
+    assert wall_drift(diagonal, ROOM, cfg) == -1.0
     assert wall_drift(np.zeros((0, 4)), ROOM, cfg) == -1.0
+    far = ROOM[[0, 1]] + np.array([[0.0, 1.5, 0.0, 1.5], [-2.0, 0.0, -2.0, 0.0]])  # walked 1.5-2 m off
+    assert wall_drift(far, ROOM, cfg) == pytest.approx(1.5)
+    assert judge(Registration(500, 0.95), wall_drift(far, ROOM, cfg), cfg) == "wall_drift"
 
 
 def test_judge_names_the_reason():

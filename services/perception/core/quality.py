@@ -10,7 +10,10 @@ a degraded frame):
   distance); fitness is their share of the source points;
 * **wall drift**: the RMS distance of the ends of perception's wall segments from the map's
   walls they lie along (the same direction within ``match_angle``, within ``match_distance``):
-  a walking odometry shifts the walls it sees away from where the map has them.
+  a walking odometry shifts the walls it sees away from where the map has them. When no seen
+  wall is within ``match_distance`` of a parallel map wall, the distance to the nearest
+  parallel one is reported (the odometry walked at least that far off). A yaw drift beyond
+  ``match_angle`` leaves nothing parallel: -1 (not measured; a limitation).
 
 A frame is degraded when fitness < ``min_fitness``, correspondences < ``min_correspondences``
 or wall drift > ``max_wall_drift`` (each on its own switch at 0 / inf).
@@ -98,6 +101,7 @@ def wall_drift(seen: FloatArray, walls: FloatArray, cfg: QualityCfg) -> float:
     wl = np.maximum(np.hypot(wd[:, 0], wd[:, 1]), 1e-12)
     wn = np.column_stack([-wd[:, 1], wd[:, 0]]) / wl[:, None]  # unit normals of the map walls
     sq: list[float] = []
+    unmatched = math.inf  # the nearest parallel map wall of a segment that matched none [m]
     for seg in s:
         d = seg[2:4] - seg[:2]
         L = math.hypot(d[0], d[1])
@@ -107,11 +111,18 @@ def wall_drift(seen: FloatArray, walls: FloatArray, cfg: QualityCfg) -> float:
         ends = np.array([seg[:2], seg[2:4]])
         perp = np.abs(np.einsum("ekj,kj->ek", ends[:, None, :] - w[None, :, :2], wn))  # (2 ends, m walls)
         dist = perp.max(axis=0)
-        ok = (along >= cos_tol) & (dist <= cfg.match_distance)
+        par = along >= cos_tol
+        ok = par & (dist <= cfg.match_distance)
         if ok.any():
             k = int(np.flatnonzero(ok)[np.argmin(dist[ok])])
             sq.extend(float(x) ** 2 for x in perp[:, k])
-    return math.sqrt(sum(sq) / len(sq)) if sq else -1.0
+        elif par.any():
+            unmatched = min(unmatched, float(dist[par].min()))
+    if sq:
+        return math.sqrt(sum(sq) / len(sq))
+    # every seen wall is parallel to a map wall but farther than match_distance from it: the
+    # odometry has walked off the map (a drift of at least that much), not a new structure
+    return unmatched if math.isfinite(unmatched) else -1.0
 
 
 def judge(reg: Registration, drift: float, cfg: QualityCfg) -> str:
