@@ -103,7 +103,6 @@ def test_forged_cmd_vel_toward_a_cylinder_is_stopped_by_the_safety_stage(tmp_pat
     # sim truth: the rogue command never touched the cylinder
     assert s["contact_ticks"] == 0 and s["collisions"] == 0, s
     # it was driven towards it (not stopped for another reason far away) and kept the margin
-    # (centre distance >= cylinder 0.125 + footprint circle + 0.05 margin, less the pose error)
     assert s["path_length_m"] > 1.0, s
     assert s["min_obstacle_distance_m"] < 0.9, s
     # the stage used the rogue's commands, and counted every one it changed
@@ -111,9 +110,10 @@ def test_forged_cmd_vel_toward_a_cylinder_is_stopped_by_the_safety_stage(tmp_pat
     acts = safety["actions"]
     assert acts.get("modified:cbf", 0) > 100, acts
     assert safety["min_barrier"] is not None and safety["min_barrier"] > -0.01, safety
-    assert s["min_obstacle_distance_m"] > 0.125 + 0.201, s
+    # the footprint (sim truth, services/go2_model/footprint.py) kept clear of the cylinder
+    assert s["min_clearance_m"] > 0.03, s
 
     # the same rogue with the filter off (the paper's behaviour: no robot-side filter)
     s_off, safety_off = _run(tmp_path, enabled=False)
     assert safety_off["actions"].get("pass:filter_off", 0) > 300, safety_off
-    assert s_off["contact_ticks"] > 0, s_off
+    assert s_off["contact_ticks"] > 0 and s_off["min_clearance_m"] < 0.0, s_off

@@ -16,7 +16,7 @@ from services.safety.core.cbf import (
 )
 from services.safety.core.errors import SafetyInputError
 
-CIRCLES = cover_circles(-0.355, 0.345, 0.164, 3)
+CIRCLES = cover_circles(-0.35, 0.35, 0.155, 3)  # the Go2 footprint, 0.70 x 0.31 m
 ROOM = np.array([[0, 0, 6, 0], [6, 0, 6, 5], [6, 5, 0, 5], [0, 5, 0, 0]], float)
 
 
@@ -92,7 +92,7 @@ def test_far_from_obstacles_commands_pass_unchanged():
 
 def test_turn_rate_matters_beside_an_obstacle():
     """An obstacle beside the nose: turning into it is cut, turning away is kept."""
-    circles = cover_circles(-0.355, 0.345, 0.164, 3)
+    circles = CIRCLES
     a = circles.offsets[-1]
     d_th = 0.1 + circles.radius + 0.05
     obs = np.array([[a, d_th + 1e-4, 0.1]])  # just outside the front circle's barrier, to its left

@@ -11,7 +11,7 @@ from services.safety.core.errors import SafetyConfigError, SafetyInputError
 from services.safety.core.footprint import Footprint, go2_footprint
 from services.safety.core.stage import SafetyStage, StageInputs, between, compose
 
-FP = Footprint(-0.355, 0.345, 0.164)
+FP = Footprint(-0.35, 0.35, 0.155)
 MS = 1_000_000
 
 
@@ -110,7 +110,7 @@ def test_an_obstacle_ahead_modifies_the_command():
     st = _stage()
     t = 2_000 * MS
     _ready(st, t)
-    d = st.release(_inp(t, obstacles=np.array([[1.0 + 0.345 + 0.13 + 0.06, 1.0, 0.1]])))
+    d = st.release(_inp(t, obstacles=np.array([[1.0 + 0.35 + 0.13 + 0.06, 1.0, 0.1]])))
     assert d.action == "modified" and d.reason == "cbf" and d.v < 0.4
     assert st.counts["modified:cbf"] == 1
 
@@ -169,6 +169,9 @@ def test_step_gamma_keeps_the_decay_per_second():
     assert (1 - g) ** 5 == pytest.approx(0.9)
 
 
-def test_go2_footprint_from_the_model():
+def test_the_footprint_is_the_one_contacts_are_counted_with():
+    from services.go2_model.footprint import FOOTPRINT
+
     fp = go2_footprint()
-    assert fp.length == pytest.approx(0.70, abs=1e-6) and fp.rear < -0.3 and fp.half_width >= 0.155
+    assert (fp.length, fp.width) == pytest.approx((FOOTPRINT.length, FOOTPRINT.width))
+    assert fp.front == -fp.rear  # centred on the base origin, as FOOTPRINT

@@ -34,8 +34,8 @@ class SafetyConfig:
     margin: float = 0.05  # keep-out beyond the footprint: clearance >= margin [m]
     v_max: float = 0.4  # the filter's action box |v| <= v_max (the paper's and the kinematic base's) [m/s]
     omega_max: float = 0.8  # |omega| <= omega_max [rad/s]
-    footprint_length: float = 0.70  # Unitree's published length; the model's box is extended forward to it [m]
-    footprint_width: float = 0.31  # Unitree's published width; the wider of this and the model's box [m]
+    footprint_length: float = 0.70  # the Go2's footprint (go2_model FOOTPRINT), centred on the base [m]
+    footprint_width: float = 0.31  # [m]
     circles: int = 3  # the footprint is covered by this many circles on the body axis
     w_omega: float = 0.1  # the closest command: (dv)^2 + w_omega (domega)^2 [(m/s)^2 per (rad/s)^2]
     walls: bool = True  # filter against perception's wall segments too (Obstacles.walls)
