@@ -67,7 +67,7 @@ class FilterParams:
     margin: float  # clearance kept beyond the footprint circles [m]
     v_max: float  # |v| <= v_max [m/s]
     omega_max: float  # |omega| <= omega_max [rad/s]
-    w_omega: float = 0.1  # weight of (domega)^2 against (dv)^2 in the distance to the request
+    w_omega: float = 1.0  # weight of (domega)^2 against (dv)^2 in the distance to the request
     v_min: float | None = None  # lower bound on v (default -v_max) [m/s]
 
 

@@ -37,7 +37,9 @@ class SafetyConfig:
     footprint_length: float = 0.70  # the Go2's footprint (go2_model FOOTPRINT), centred on the base [m]
     footprint_width: float = 0.31  # [m]
     circles: int = 3  # the footprint is covered by this many circles on the body axis
-    w_omega: float = 0.1  # the closest command: (dv)^2 + w_omega (domega)^2 [(m/s)^2 per (rad/s)^2]
+    # the closest command: (dv)^2 + w_omega (domega)^2 [(m/s)^2 per (rad/s)^2]; 1: the turn the request
+    # asks for is kept as much as its speed (beside an obstacle: back off while turning, not stop)
+    w_omega: float = 1.0
     walls: bool = True  # filter against perception's wall segments too (Obstacles.walls)
     cmd_timeout_ms: float = 450.0  # older or missing command -> stop (visible within 0.5 s) [ms]
     odometry_max_age_ms: float = 400.0  # the pose (its own time, the LiDAR frame end) older -> stale [ms]
