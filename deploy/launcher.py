@@ -264,7 +264,7 @@ class Launcher:
         if self.opts.zenoh_mode != "client":
             argv += ["--zenoh-mode", self.opts.zenoh_mode]
         if self.opts.profile != "sim":
-            argv += ["--clock", "wall"]
+            argv += ["--clock", self._split_clock()]
         elif self.opts.realtime:
             argv += ["--realtime"]
         if spec.clock_master and self.opts.profile == "sim":
@@ -272,6 +272,12 @@ class Launcher:
             if self.opts.duration_s > 0:
                 argv += ["--duration", repr(self.opts.duration_s)]
         return argv
+
+    def _split_clock(self) -> str:
+        """The robot / workstation profiles' clock: the sim's stack clock, followed in real time
+        on both sides of the LAN, when the stack has a clock master (the sim bridge); the wall
+        clock (the hardware's stack clock) otherwise. See docs/design.md, "Time and lockstep"."""
+        return "follow" if any(s.clock_master for s in self.stack.services) else "wall"
 
     def _spawn(self, p: _Proc) -> None:
         p.log_path = self.opts.run_dir / "logs" / f"{p.spec.name}.log"

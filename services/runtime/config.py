@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
@@ -38,6 +39,10 @@ class RuntimeConfig:
     clock: Literal["lockstep", "follow", "wall"] = "lockstep"
     tick_ns: int = 2_000_000  # stack tick [ns] (wall mode; in sim the master's Clock says)
     health_period_s: float = 1.0  # wall-clock period of health messages [s]
+    # a received stamp further ahead of the receiver's stack time at arrival is rejected
+    # (services/runtime/freshness.py): real time [ms of wall time], lockstep [ms of stack time]
+    future_tolerance_ms: float = 50.0
+    lockstep_lead_ms: float = 1000.0
     log_level: str = "INFO"
     # clock master only
     clock_master: bool = False
@@ -55,6 +60,10 @@ class RuntimeConfig:
                 raise RuntimeConfigError(f"connect: {ep!r} is not a Zenoh endpoint like tcp/HOST:PORT")
         if not self.robot or "/" in self.robot or "*" in self.robot:
             raise RuntimeConfigError(f"robot: {self.robot!r} must be a plain name (no '/' or '*')")
+        for name in ("future_tolerance_ms", "lockstep_lead_ms"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v <= 60_000):
+                raise RuntimeConfigError.out_of_range(name, v, 0, 60_000, "ms")
         if self.zenoh_config and not Path(self.zenoh_config).is_file():
             raise RuntimeConfigError(f"zenoh_config: file {self.zenoh_config!r} not found")
 

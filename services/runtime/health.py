@@ -85,6 +85,9 @@ def health_message(
         counters.count_error(f"{service}: health_detail failed", exc)
         detail = {"health_detail_error": str(exc)}
     detail["internal_errors"] = counters.internal_errors
+    arrival = {i.topic.name: c for i in inputs if any((c := i.admission.counters()).values())}
+    if arrival:  # rejected on arrival (future, backwards, replay) and sources restarted, per input
+        detail["admission"] = arrival
     return Health(
         header=Header(stamp_ns=source.now_ns, source=service),
         service=service,

@@ -4,6 +4,11 @@ Every message carries ``header.stamp_ns``: the stack time at which it becomes vi
 lockstep a node released at tick k sees exactly the messages stamped at or before k's time
 (logical execution time); later ones wait in the buffer. In real time everything received
 is visible.
+
+A decoded message is admitted by :class:`~.freshness.Admission` on the receiver's own clock
+(stamps in the future, going backwards, replays are rejected and counted), and its age is
+measured from the earlier of its stamp and its arrival: a sender's stamp never makes a
+message fresher than its reception does.
 """
 
 from __future__ import annotations
@@ -17,6 +22,8 @@ import shared_msgs
 from shared_msgs import DecodeError, Header
 from shared_msgs.topics import Topic
 
+from .freshness import Admission, ArrivalClock
+
 __all__ = ["LatestInput", "QueueInput", "Publisher", "InputBase", "Stamped", "Put"]
 
 NEVER = -1.0
@@ -29,6 +36,8 @@ class Stamped(Protocol):
 
 
 M = TypeVar("M", bound=Stamped)
+LOCKSTEP_LEAD_MS = 1000.0  # default lockstep bound on a stamp's lead (see .freshness)
+PENDING_MAX = 1024  # messages held while the receiver does not know the stack time yet
 OnBad = Callable[[str, str], None]  # (topic, why) of a rejected message
 Put = Callable[[bytes], object]  # puts one encoded message on a Zenoh key
 
@@ -36,7 +45,7 @@ Put = Callable[[bytes], object]  # puts one encoded message on a Zenoh key
 class InputBase(Generic[M]):
     """Common part: decoding, bad-message counting, the visibility cut."""
 
-    def __init__(self, topic: Topic, on_bad: OnBad) -> None:
+    def __init__(self, topic: Topic, on_bad: OnBad, admission: Admission | None = None) -> None:
         self.topic = topic
         self.cls: type[M] = topic.type
         self._on_bad = on_bad
@@ -45,10 +54,51 @@ class InputBase(Generic[M]):
         self.bad = 0
         self._cut_ns: int | None = None  # None: everything visible (real time)
         self._now_ns = 0
+        self.admission = admission or Admission(ArrivalClock("lockstep"), LOCKSTEP_LEAD_MS)
+        self._pending: deque[M] = deque()  # arrived before the receiver knew the stack time
+        self._admit_lock = threading.Lock()  # admission in arrival order (receive thread, release)
 
     def on_payload(self, payload: bytes) -> None:
-        """Subscriber callback (Zenoh's receive thread): decode and buffer."""
+        """Subscriber callback (Zenoh's receive thread): decode, admit on arrival, buffer."""
+        msg = self._decode(payload)
+        if msg is None:
+            return
+        with self._admit_lock:
+            arrival = self.admission.clock.now()
+            if arrival is None:  # real time before the first tick: judged at the first release
+                if len(self._pending) >= PENDING_MAX:
+                    self._pending.popleft()
+                    self._reject(f"dropped: more than {PENDING_MAX} messages arrived before the first tick")
+                self._pending.append(msg)
+                return
+            self._admit_pending(arrival)
+            self._admit(msg, arrival)
+
+    def _admit_pending(self, arrival_ns: int) -> None:
+        """Admit what arrived before the stack time was known, as if it arrived at ``arrival_ns``."""
+        while self._pending:
+            self._admit(self._pending.popleft(), arrival_ns)
+
+    def _admit(self, msg: M, arrival_ns: int) -> None:
+        h = msg.header
+        rej = self.admission.admit(h.source, h.stamp_ns, h.seq, arrival_ns)
+        if rej is not None:
+            self._reject(rej.why)
+            return
+        self._store(msg, None if self.admission.lockstep else arrival_ns)
+
+    def _reject(self, why: str) -> None:
+        self.bad += 1
+        self._on_bad(self.topic.name, why)
+
+    def _store(self, msg: M, arrival_ns: int | None) -> None:
+        """Buffer an admitted message with its arrival time (None: lockstep, its visibility)."""
         raise NotImplementedError
+
+    def _age_from(self, msg: M, arrival_ns: int | None) -> float:
+        """Age [ms] at this release of a message that arrived at ``arrival_ns``."""
+        t = self.admission.effective_ns(msg.header.stamp_ns, arrival_ns)
+        return max(0.0, (self._now_ns - t) / 1e6)
 
     def age_ms(self) -> float:
         """Age of the newest message handed out at this release [ms]; -1 if none."""
@@ -68,6 +118,11 @@ class InputBase(Generic[M]):
         """Called by the runtime before each release: what is visible, and the stack time."""
         self._cut_ns = cut_ns
         self._now_ns = now_ns
+        self.admission.clock.on_tick(now_ns)
+        if self._pending:
+            with self._admit_lock:
+                arrival = self.admission.clock.now()
+                self._admit_pending(now_ns if arrival is None else arrival)
 
     def _visible(self, stamp: int) -> bool:
         return self._cut_ns is None or stamp <= self._cut_ns
@@ -76,31 +131,40 @@ class InputBase(Generic[M]):
 class LatestInput(InputBase[M]):
     """Latest value (a ring of size one as seen by the core), with lockstep visibility."""
 
-    def __init__(self, topic: Topic, on_bad: OnBad, max_age_ms: float | None = None, depth: int = 64) -> None:
-        super().__init__(topic, on_bad)
+    def __init__(
+        self,
+        topic: Topic,
+        on_bad: OnBad,
+        max_age_ms: float | None = None,
+        depth: int = 64,
+        admission: Admission | None = None,
+    ) -> None:
+        super().__init__(topic, on_bad, admission)
         self.max_age_ms = max_age_ms
-        self._buf: deque[M] = deque(maxlen=depth)
+        self._buf: deque[tuple[M, int | None]] = deque(maxlen=depth)
 
-    def on_payload(self, payload: bytes) -> None:
-        msg = self._decode(payload)
-        if msg is not None:
-            with self._lock:
-                self._buf.append(msg)
+    def _store(self, msg: M, arrival_ns: int | None) -> None:
+        with self._lock:
+            self._buf.append((msg, arrival_ns))
+
+    def _newest(self) -> tuple[M, int | None] | None:
+        with self._lock:
+            for entry in reversed(self._buf):
+                if self._visible(entry[0].header.stamp_ns):
+                    return entry
+        return None
 
     def get(self) -> M | None:
         """The newest message visible at this release, or None."""
-        with self._lock:
-            for msg in reversed(self._buf):
-                if self._visible(msg.header.stamp_ns):
-                    return msg
-        return None
+        e = self._newest()
+        return None if e is None else e[0]
 
     def age_ms(self) -> float:
-        """Age of :meth:`get` at this release [ms]; -1 if nothing was received."""
-        m = self.get()
-        if m is None:
+        """Age of :meth:`get` at this release [ms], from the earlier of its stamp and its arrival; -1 if none."""
+        e = self._newest()
+        if e is None:
             return NEVER
-        return max(0.0, (self._now_ns - m.header.stamp_ns) / 1e6)
+        return self._age_from(*e)
 
     def fresh(self) -> bool:
         """A message is visible and not older than ``max_age_ms``."""
@@ -111,40 +175,39 @@ class LatestInput(InputBase[M]):
 class QueueInput(InputBase[M]):
     """Every message, in order, handed out once when it becomes visible."""
 
-    def __init__(self, topic: Topic, on_bad: OnBad, maxlen: int = 10000) -> None:
-        super().__init__(topic, on_bad)
-        self._q: deque[M] = deque()
+    def __init__(self, topic: Topic, on_bad: OnBad, maxlen: int = 10000, admission: Admission | None = None) -> None:
+        super().__init__(topic, on_bad, admission)
+        self._q: deque[tuple[M, int | None]] = deque()
         self.maxlen = maxlen
         self.dropped = 0
-        self._last: M | None = None
+        self._last: tuple[M, int | None] | None = None
 
-    def on_payload(self, payload: bytes) -> None:
-        msg = self._decode(payload)
-        if msg is not None:
-            with self._lock:
-                if len(self._q) >= self.maxlen:
-                    self._q.popleft()
-                    self.dropped += 1
-                self._q.append(msg)
+    def _store(self, msg: M, arrival_ns: int | None) -> None:
+        with self._lock:
+            if len(self._q) >= self.maxlen:
+                self._q.popleft()
+                self.dropped += 1
+            self._q.append((msg, arrival_ns))
 
     def drain(self) -> list[M]:
         """Messages visible at this release that were not handed out yet, oldest first."""
-        out: list[M] = []
+        out: list[tuple[M, int | None]] = []
         with self._lock:
-            keep: deque[M] = deque()
+            keep: deque[tuple[M, int | None]] = deque()
             while self._q:
-                m = self._q.popleft()
-                (out if self._visible(m.header.stamp_ns) else keep).append(m)
+                e = self._q.popleft()
+                (out if self._visible(e[0].header.stamp_ns) else keep).append(e)
             self._q = keep
-        out.sort(key=lambda m: (m.header.stamp_ns, m.header.seq))
+        out.sort(key=lambda e: (e[0].header.stamp_ns, e[0].header.seq))
         if out:
             self._last = out[-1]
-        return out
+        return [e[0] for e in out]
 
     def age_ms(self) -> float:
+        """Age of the newest message handed out [ms], from the earlier of its stamp and its arrival."""
         if self._last is None:
             return NEVER
-        return max(0.0, (self._now_ns - self._last.header.stamp_ns) / 1e6)
+        return self._age_from(*self._last)
 
 
 class Publisher(Generic[M]):

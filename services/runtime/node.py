@@ -24,6 +24,7 @@ import logging
 import sys
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 import zenoh
@@ -34,6 +35,7 @@ from shared_msgs.topics import Topic
 
 from .barrier import LockstepBoard
 from .config import RuntimeConfig
+from .freshness import Admission, ArrivalClock, ClockKind
 from .health import HealthCounters, HealthReporter, health_message
 from .io import InputBase, LatestInput, Publisher, QueueInput
 from .lockstep_follower import ClockFollower
@@ -81,6 +83,7 @@ class Node:
         self.stop_reason = ""  # clock master: why the run ended, if a mission/stop ended it
         self._board = LockstepBoard(self._stop, self.log)
         self._mode: ClockMaster | ClockFollower | WallPacer | None = None
+        self.arrival_clock = ArrivalClock(self._arrival_kind())  # the inputs' clock at arrival
         # the clock master ends the run at the tick where a mission/stop becomes visible
         self._mission_stop = self.latest(topics.MISSION_STOP) if self.is_master else None
 
@@ -88,15 +91,26 @@ class Node:
 
     def latest(self, topic: Topic, max_age_ms: float | None = None) -> LatestInput[Any]:
         """Subscribe as latest value; ``.get()`` gives the newest message visible at the release."""
-        inp: LatestInput[Any] = LatestInput(topic, self._count_bad, max_age_ms)
+        inp: LatestInput[Any] = LatestInput(topic, self._count_bad, max_age_ms, admission=self._admission())
         self._inputs.append(inp)
         return inp
 
     def queue(self, topic: Topic, maxlen: int = 10000) -> QueueInput[Any]:
         """Subscribe as a queue; ``.drain()`` hands out each visible message once, in order."""
-        inp: QueueInput[Any] = QueueInput(topic, self._count_bad, maxlen)
+        inp: QueueInput[Any] = QueueInput(topic, self._count_bad, maxlen, admission=self._admission())
         self._inputs.append(inp)
         return inp
+
+    def _arrival_kind(self) -> ClockKind:
+        """How this node knows the stack time when a message arrives (see :mod:`.freshness`)."""
+        if self.rt.clock == "lockstep":
+            return "lockstep"
+        return "wall" if self.rt.clock == "wall" and not self.is_master else "paced"
+
+    def _admission(self) -> Admission:
+        """An input's admission rules on the node's arrival clock, with the clock mode's tolerance."""
+        lockstep = self.arrival_clock.kind == "lockstep"
+        return Admission(self.arrival_clock, self.rt.lockstep_lead_ms if lockstep else self.rt.future_tolerance_ms)
 
     def publisher(self, topic: Topic) -> Publisher[Any]:
         """Publish on ``topic``; ``.put(msg)`` stamps the message with its visibility time."""
@@ -241,7 +255,7 @@ class Node:
                 log=self.log,
             )
             clock = topics.clock_for_rate(exact_rate(self.rate_hz))
-            sess.subscribe(self.key(clock), decoding(Clock, "clock", mode.on_clock, self.counters))
+            sess.subscribe(self.key(clock), decoding(Clock, "clock", self._on_clock(mode), self.counters))
         on_done = decoding(LockstepDone, "lockstep/done", self._board.on_done, self.counters)
         sess.subscribe(self.key(topics.LOCKSTEP_DONE), on_done)
         sess.watch_liveliness(topics.liveliness_key(self.rt.robot, "*"), self._on_liveliness)
@@ -249,6 +263,15 @@ class Node:
             on_join = decoding(LockstepJoin, "lockstep/join", self._board.on_join, self.counters)
             sess.subscribe(self.key(topics.LOCKSTEP_JOIN), on_join)
         return mode
+
+    def _on_clock(self, mode: ClockFollower) -> Callable[[Clock], None]:
+        """A follower's clock callback: the tick is the newest known stack time, then the follower's."""
+
+        def on_clock(c: Clock) -> None:
+            self.arrival_clock.on_tick(c.tick * c.period_ns)
+            mode.on_clock(c)
+
+        return on_clock
 
     def _on_liveliness(self, service: str, alive: bool) -> None:
         self._board.on_liveliness(service, alive)

@@ -1,7 +1,8 @@
 """The sim bridge on the runtime: clock master, 500 Hz, physics in ``advance``.
 
 Per tick k (lockstep: after every service due at k has delivered):
-  step(k)    read ``go2/low_cmd`` (and ``planner/cmd_vel`` in kinematic mode) as visible at k;
+  step(k)    read ``go2/low_cmd`` (and ``planner/cmd_vel`` in kinematic mode) as visible at k,
+             if fresh (received within the watchdog, on the bridge's own clock);
              publish the state at k: ``go2/low_state``, ``go2/base_state``, ``sim/truth``,
              and ``go2/lidar`` at frame ends; the runtime then publishes ``clock`` k;
   advance(k) physics from k to k+1 under the command visible at k (the WBC's command from
@@ -95,8 +96,11 @@ class SimBridgeNode(Node):
         )
 
     def step(self, t_ns: int) -> None:
-        self._cmd = self.low_cmd.get()
-        self._vel = self.cmd_vel.get()
+        # only a command received within its deadline reaches the core: a stale one (old stamp, or
+        # not received for longer than the watchdog) leaves the core's watchdog running, whatever
+        # its header says (the runtime measures age from the earlier of stamp and arrival)
+        self._cmd = self.low_cmd.get() if self.low_cmd.fresh() else None
+        self._vel = self.cmd_vel.get() if self.cmd_vel.fresh() else None
         out = self.core.outputs()  # at tick 0 the initial state, then what advance() stepped to
         self.pub_low.put(out.low_state)
         self.pub_base.put(out.base_state)
