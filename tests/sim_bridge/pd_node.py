@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+import shared_msgs
 from services.go2_model import HOME_JOINT_ANGLES
 from services.runtime import Node, RuntimeConfig, service_main
 from shared_msgs import CmdVel, Header, LowCmd, topics
@@ -27,6 +28,7 @@ class PdCfg:
     cmd_v: float = 0.0  # != 0: also publish planner/cmd_vel (v, omega) at 10 Hz (kinematic-mode test)
     cmd_omega: float = 0.0
     wiggle: float = 0.0  # > 0: thigh targets home + wiggle * sin(2 pi 2 Hz t) [rad] (a time-varying command)
+    forge: bool = False  # after stop_after_s: put forged copies of the last command every release instead
 
 
 class PdNode(Node):
@@ -46,6 +48,28 @@ class PdNode(Node):
         self.lidar = self.queue(topics.LIDAR)
         self.lidar_frames = 0
         self.cmds = 0
+        self.forged_releases = 0
+        self._raw = None  # a plain Zenoh publisher on go2/low_cmd: headers as the forger writes them
+
+    def on_start(self) -> None:
+        if self.cfg.forge:
+            self._raw = self.session.declare_publisher(self.key(topics.LOW_CMD))
+
+    def _forge(self, t_ns: int) -> None:
+        """A replay of the last command, one stamped 2^62, one stamped 0 by its own source, one
+        stamped 0 by a new source: none may keep the bridge out of its watchdog."""
+        last = self.out.last_payload
+        if last is None or self._raw is None:
+            return
+        msg = shared_msgs.decode(last, LowCmd)
+        n = self.forged_releases
+        self._raw.put(last)
+        for stamp, seq, source in ((2**62, self.out.seq + n, self.name), (0, self.out.seq + n, self.name)):
+            msg.header = Header(stamp_ns=stamp, seq=seq, source=source)
+            self._raw.put(shared_msgs.encode(msg))
+        msg.header = Header(stamp_ns=0, seq=n, source="intruder")
+        self._raw.put(shared_msgs.encode(msg))
+        self.forged_releases += 1
 
     def step(self, t_ns: int) -> None:
         for tr in self.truth.drain():
@@ -57,6 +81,8 @@ class PdNode(Node):
         if (self.cfg.cmd_v or self.cfg.cmd_omega) and self.tick % 50 == 0:
             self.vel.put(CmdVel(header=Header(), v=self.cfg.cmd_v, omega=self.cfg.cmd_omega))
         if self.cfg.stop_after_s > 0 and t_ns >= self.cfg.stop_after_s * 1e9:
+            if self.cfg.forge:
+                self._forge(t_ns)
             return
         z = np.zeros(12)
         q = HOME_JOINT_ANGLES.copy()
@@ -76,6 +102,7 @@ class PdNode(Node):
                         "fell": self.fell,
                         "min_z": self.min_z,
                         "cmds": self.cmds,
+                        "forged_releases": self.forged_releases,
                         "lidar_frames": self.lidar_frames,
                         "last_tick": None if self.last is None else self.last.tick,
                         "last_position": None if self.last is None else self.last.position.tolist(),

@@ -81,6 +81,21 @@ def test_watchdog_damps_when_the_controller_goes_silent(router, tmp_path):
     assert c["watchdog_trips"] == 1 and c["mode"] == "watchdog"
 
 
+def test_forged_replayed_and_zero_stamped_commands_do_not_keep_the_bridge_out_of_its_watchdog(router, tmp_path):
+    """After 0.5 s the controller stops and a forger puts, every release, a replay of its last
+    command, one stamped 2^62, one stamped 0 by the controller's name and one stamped 0 by a new
+    source. The sim must do exactly what it does when the controller simply goes silent."""
+    silent, _ = _run_pair(router.endpoint, tmp_path, "s", 1.0, pd_args=["--stop-after-s", "0.5"])
+    forged, pd = _run_pair(router.endpoint, tmp_path, "f", 1.0, pd_args=["--stop-after-s", "0.5", "--forge", "true"])
+    c = forged["counters"]
+    assert c["watchdog_trips"] == 1 and c["mode"] == "watchdog"
+    assert forged["core_digest"] == silent["core_digest"]  # the same tick of damping, the same physics
+    assert pd["forged_releases"] > 200
+    # the replay, the future stamp and the controller's zero stamp are rejected and counted, each
+    # release (the new source's zero stamp is admitted, and stale on arrival)
+    assert forged["bad_messages"] == 3 * pd["forged_releases"]
+
+
 def test_kinematic_mode_follows_cmd_vel_over_zenoh(router, tmp_path):
     sim, pd = _run_pair(router.endpoint, tmp_path, "k", 2.0, pd_args=["--cmd-v", "0.3"], sim_args=["--kinematic"])
     ft = sim["final_truth"]
