@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import sys
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -49,7 +50,7 @@ class PdNode(Node):
         self.lidar_frames = 0
         self.cmds = 0
         self.forged_releases = 0
-        self._raw = None  # a plain Zenoh publisher on go2/low_cmd: headers as the forger writes them
+        self._raw: Any = None  # a plain Zenoh publisher on go2/low_cmd: headers as the forger writes them
 
     def on_start(self) -> None:
         if self.cfg.forge:
