@@ -110,6 +110,7 @@ def test_future_stamped_replayed_and_zero_stamped_low_cmd_do_not_keep_the_bridge
         str(tmp_path / "fake.json"),
     )
     node = None
+    node_rc: int | None = None
     w = Watch()
     sent = {"future": 0, "replay": 0, "zero_own": 0, "zero_new": 0}
     try:
