@@ -426,6 +426,9 @@ class Launcher:
                     self.log(f"{p.spec.name} ended the run")
                     return 0
                 if rc == 0:  # finished normally (e.g. after the master's stop clock)
+                    if all(q.exit_code == 0 for q in self.procs):  # the workstation: the robot's clock ended it
+                        self.log("every service finished after the clock master's stop")
+                        return 0
                     continue
                 how = f"signal {-rc}" if rc < 0 else f"exit code {rc}"
                 self.log(f"service {p.spec.name} died ({how}); last log lines:\n{_tail(p.log_path)}")

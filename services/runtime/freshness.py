@@ -51,8 +51,15 @@ class ArrivalClock:
     * ``lockstep``: the newest tick the receiver knows (its release, or a clock it received);
       0 before any.
     * ``paced`` (real time on the sim's stack clock: the clock master with ``--realtime`` and
-      its followers): the newest known tick plus the monotonic time since it became known;
-      ``None`` until the first tick.
+      its followers): the stack clock runs with the wall clock, so stack time = monotonic time -
+      offset. Every tick the receiver learns gives one sample of the offset, late by however
+      long the tick took to reach the receiver and to be handled (the receive thread waits for
+      the GIL while the service computes); none is early, so the smallest sample is the best
+      estimate. A tick handled late therefore cannot make the messages handled after it in
+      the same burst look ahead of their time. Never below the newest known tick: a follower
+      hears every tick of ``clock`` (the node subscribes it in real time), so a master catching
+      up after a lag (stack time running faster than the wall for a while) is followed tick by
+      tick. ``None`` until the first tick.
     * ``wall`` (hardware): the wall clock, which is the stack clock there.
     """
 
@@ -65,24 +72,27 @@ class ArrivalClock:
         self.kind = kind
         self._wall_ns = wall_ns
         self._mono_ns = mono_ns
-        self._ref: tuple[int, int] | None = None  # (stack time, monotonic time when it became known)
+        self._latest: int | None = None  # the newest known tick [ns of stack time]
+        self._offset: int | None = None  # paced: the smallest (monotonic - stack time) seen [ns]
 
     def on_tick(self, t_ns: int) -> None:
-        """A newer stack time became known (a clock arrived, a release began); older ones are ignored."""
-        ref = self._ref
-        if ref is None or t_ns > ref[0]:
-            self._ref = (t_ns, self._mono_ns())
+        """A stack time became known (a clock arrived, a release began)."""
+        if self._latest is None or t_ns > self._latest:
+            self._latest = t_ns
+        if self.kind == "paced":
+            off = self._mono_ns() - t_ns
+            if self._offset is None or off < self._offset:
+                self._offset = off
 
     def now(self) -> int | None:
         """The receiver's stack time now [ns], or None while it is not known yet."""
         if self.kind == "wall":
             return self._wall_ns()
-        ref = self._ref
-        if self.kind == "lockstep":
-            return 0 if ref is None else ref[0]
-        if ref is None:
-            return None
-        return ref[0] + (self._mono_ns() - ref[1])
+        if self._latest is None:
+            return 0 if self.kind == "lockstep" else None
+        if self.kind == "lockstep" or self._offset is None:
+            return self._latest
+        return max(self._latest, self._mono_ns() - self._offset)
 
 
 @dataclass(frozen=True)

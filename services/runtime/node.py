@@ -256,6 +256,14 @@ class Node:
             )
             clock = topics.clock_for_rate(exact_rate(self.rate_hz))
             sess.subscribe(self.key(clock), decoding(Clock, "clock", self._on_clock(mode), self.counters))
+            if self.arrival_clock.kind == "paced":
+                # real time: every tick of the stack clock (not only this rate's) tells the inputs
+                # the stack time at arrival, also while the master catches up after a lag
+                on_tick = self.arrival_clock.on_tick
+                sess.subscribe(
+                    self.key(topics.CLOCK),
+                    decoding(Clock, "clock", lambda c: on_tick(c.tick * c.period_ns), self.counters),
+                )
         on_done = decoding(LockstepDone, "lockstep/done", self._board.on_done, self.counters)
         sess.subscribe(self.key(topics.LOCKSTEP_DONE), on_done)
         sess.watch_liveliness(topics.liveliness_key(self.rt.robot, "*"), self._on_liveliness)

@@ -55,3 +55,54 @@ def test_robot_and_workstation_profiles_talk_through_the_robots_router(tmp_path)
     offboard = json.load(open(tmp_path / "ws" / "offboard.json"))["rows"]
     assert any(seen["offboard"] is not None for _, seen in onboard)
     assert any(seen["onboard"] is not None for _, seen in offboard)
+
+
+def test_the_sim_split_in_real_time_runs_on_the_robots_stack_clock_and_the_operator_is_heard(tmp_path):
+    """The sim stack split in real time: the robot (router, sim bridge, perception, recorder)
+    and the workstation (planner, teleop with the scenario's simulated operator). Both sides
+    follow the sim bridge's stack clock, so the workstation's stamps are the robot's time: the
+    operator sees fresh truth and acts, the planner hears it, nothing is rejected as stale or
+    from the future, and the operator ends the trial at the goal."""
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    common = ["--scenario", "short_corridor", "--kinematic", "--priorities", "off"]
+
+    def up(*a: str) -> subprocess.Popen[str]:
+        return subprocess.Popen(
+            [sys.executable, "-m", "deploy.cli", "up", *common, *a],
+            cwd=REPO,
+            env=env(),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+
+    robot = up("--profile", "robot", "--listen", ep, "--run-dir", str(tmp_path / "robot"), "--json")
+    time.sleep(3.0)
+    ws = up("--profile", "workstation", "--connect", ep, "--run-dir", str(tmp_path / "ws"))
+    try:
+        out_r = robot.communicate(timeout=300)
+        out_w = ws.communicate(timeout=120)  # the robot's clock master ended the run: so does the workstation
+    finally:
+        for p in (robot, ws):
+            if p.poll() is None:
+                p.kill()
+    assert robot.returncode == 0, out_r[1][-3000:]
+    assert ws.returncode == 0, out_w[1][-3000:]
+    assert "--clock follow" in out_w[1] and "--clock follow" in out_r[1]
+    assert "every service finished after the clock master's stop" in out_w[1]
+    summary = json.loads(out_r[0])
+    assert summary["bad_messages"] and all(n == 0 for n in summary["bad_messages"].values()), summary["bad_messages"]
+    sim_log = (tmp_path / "robot" / "logs" / "sim_bridge.log").read_text()
+    assert "mission stop from teleop" in sim_log and "goal reached" in sim_log
+
+    from services.recorder.core.mcap_io import read_run
+
+    commands = acting = heard = 0
+    for name, m in read_run(tmp_path / "robot" / "run.mcap", {"teleop/command", "planner/status"}):
+        if name == "teleop/command":
+            commands += 1
+            acting += bool(m.deadman or m.v or m.omega)
+        else:
+            heard += bool(any(abs(float(x)) > 0 for x in m.u_h_meas))
+    print(f"operator commands {commands}, acting {acting}; planner status with the operator's command {heard}")
+    assert commands > 100 and acting > 0.9 * commands and heard > 10

@@ -106,6 +106,9 @@ def test_arrival_clock_kinds():
     assert paced.now() == 47 * MS
     paced.on_tick(20 * MS)  # an older tick teaches nothing
     assert paced.now() == 47 * MS
+    clk.advance_ms(53 + 30)  # tick 100 ms was due 53 ms later and is handled 30 ms after that
+    paced.on_tick(100 * MS)  # (the receive thread waited for the GIL): it does not pull the
+    assert paced.now() == 130 * MS  # estimate back
     lock = ArrivalClock("lockstep", mono_ns=lambda: clk.mono)
     assert lock.now() == 0
     lock.on_tick(40 * MS)
@@ -113,6 +116,21 @@ def test_arrival_clock_kinds():
     assert lock.now() == 40 * MS  # lockstep: no wall time in it
     wall = ArrivalClock("wall", wall_ns=lambda: clk.wall)
     assert wall.now() == clk.wall
+
+
+def test_a_burst_after_a_late_tick_is_not_taken_for_future_stamps():
+    """A 10 Hz service computes for 100 ms holding the GIL: the clock of tick k and the 50 base
+    states stamped after it are handled in one burst. Each must pass."""
+    clk = Clocks()
+    inp, bad, ac = paced_input(clk)
+    for k in range(3):  # ticks handled on time: stack time = monotonic - 5 s
+        clk.mono = 5 * 10**9 + k * 100 * MS
+        ac.on_tick(k * 100 * MS)
+    clk.mono = 5 * 10**9 + 300 * MS + 100 * MS  # tick 300 ms, handled 100 ms late ...
+    ac.on_tick(300 * MS)
+    for i in range(50):  # ... with the base states of the 100 ms after it, in the same burst
+        inp.on_payload(low_cmd(300 * MS + 2 * MS * i, i))
+    assert bad.why == []
 
 
 def test_effective_time_is_the_earlier_of_stamp_and_arrival_except_in_lockstep():
