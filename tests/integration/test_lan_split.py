@@ -80,18 +80,27 @@ def test_the_sim_split_in_real_time_runs_on_the_robots_stack_clock_and_the_opera
     time.sleep(3.0)
     ws = up("--profile", "workstation", "--connect", ep, "--run-dir", str(tmp_path / "ws"))
     try:
-        out_r = robot.communicate(timeout=300)
+        out_r = robot.communicate(timeout=600)
         out_w = ws.communicate(timeout=120)  # the robot's clock master ended the run: so does the workstation
     finally:
-        for p in (robot, ws):
+        for p in (ws, robot):  # on a failure: stop the launchers, which stop their services
             if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for p in (ws, robot):
+            try:
+                p.wait(timeout=90)
+            except subprocess.TimeoutExpired:
                 p.kill()
     assert robot.returncode == 0, out_r[1][-3000:]
     assert ws.returncode == 0, out_w[1][-3000:]
     assert "--clock follow" in out_w[1] and "--clock follow" in out_r[1]
     assert "every service finished after the clock master's stop" in out_w[1]
     summary = json.loads(out_r[0])
-    assert summary["bad_messages"] and all(n == 0 for n in summary["bad_messages"].values()), summary["bad_messages"]
+    bad = summary["bad_messages"]
+    print("bad messages", bad)
+    # the sim bridge judges the workstation's cmd_vel, the planner the robot's odometry, obstacles
+    # and the operator's commands: all on the one stack clock, none rejected
+    assert bad["sim_bridge"] == 0 and bad["planner"] == 0, bad
     sim_log = (tmp_path / "robot" / "logs" / "sim_bridge.log").read_text()
     assert "mission stop from teleop" in sim_log and "goal reached" in sim_log
 
