@@ -42,7 +42,7 @@ class RuntimeConfig:
     # a received stamp further ahead of the receiver's stack time at arrival is rejected
     # (services/runtime/freshness.py): real time [ms of wall time], lockstep [ms of stack time]
     future_tolerance_ms: float = 50.0
-    lockstep_lead_ms: float = 1000.0
+    lockstep_lead_ms: float = 2000.0
     log_level: str = "INFO"
     # clock master only
     clock_master: bool = False

@@ -9,11 +9,11 @@ stack time at arrival (:class:`ArrivalClock`), and keeps the sources' histories
 
 * **future**: a stamp more than the tolerance ahead of the receiver's stack time at arrival
   is rejected. In real time the tolerance is ``future_tolerance_ms`` (50 ms: the receiver's
-  estimate of stack time is the master's last tick plus the wall time since it arrived, off by
-  the clock's one-way latency and the scheduler's jitter, a few ms on a LAN). In lockstep a
-  message is legitimately ahead: it is stamped with its sender's deadline and arrives before
-  the receiver reaches that tick (up to the sender's deadline plus the receiver's own, 200 ms
-  with the 10 Hz services); there the bound is ``lockstep_lead_ms`` (1 s of stack time), and a
+  stack time is known from the master's ticks, off by the clock's one-way latency and the
+  handling jitter, a few ms on a LAN). In lockstep a message is legitimately ahead: it is
+  stamped with its sender's deadline and arrives before the receiver reaches that tick (up
+  to the sender's deadline plus the receiver's period: 200 ms with the 10 Hz services, 2 s
+  with 1 Hz ones); there the bound is ``lockstep_lead_ms`` (2 s of stack time), and a
   message within it stays invisible until its stamp anyway.
 * **backwards**: a stamp older than the newest accepted from the same source on the topic.
 * **replay**: the same stamp as the newest accepted from that source and a ``seq`` not

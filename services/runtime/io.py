@@ -36,7 +36,7 @@ class Stamped(Protocol):
 
 
 M = TypeVar("M", bound=Stamped)
-LOCKSTEP_LEAD_MS = 1000.0  # default lockstep bound on a stamp's lead (see .freshness)
+LOCKSTEP_LEAD_MS = 2000.0  # default lockstep bound on a stamp's lead (see .freshness)
 PENDING_MAX = 1024  # messages held while the receiver does not know the stack time yet
 OnBad = Callable[[str, str], None]  # (topic, why) of a rejected message
 Put = Callable[[bytes], object]  # puts one encoded message on a Zenoh key

@@ -246,9 +246,9 @@ def test_lockstep_rejects_a_lead_beyond_its_bound():
     bad = Bad()
     inp: LatestInput[LowCmd] = LatestInput(topics.LOW_CMD, bad, max_age_ms=50.0)
     inp.set_cut(0, 0)
-    inp.on_payload(low_cmd(900 * MS, 0))  # within 1 s of stack time: a deadline, admitted (invisible)
+    inp.on_payload(low_cmd(900 * MS, 0))  # within 2 s of stack time: a deadline, admitted (invisible)
     inp.on_payload(low_cmd(2**62, 1))
-    assert len(bad.why) == 1 and "tolerance 1000 ms" in bad.why[0]
+    assert len(bad.why) == 1 and "tolerance 2000 ms" in bad.why[0]
 
 
 def test_a_queue_applies_the_same_rules():
