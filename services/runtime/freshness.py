@@ -10,11 +10,12 @@ stack time at arrival (:class:`ArrivalClock`), and keeps the sources' histories
 * **future**: a stamp more than the tolerance ahead of the receiver's stack time at arrival
   is rejected. In real time the tolerance is ``future_tolerance_ms`` (50 ms: the receiver's
   stack time is known from the master's ticks, off by the clock's one-way latency and the
-  handling jitter, a few ms on a LAN). In lockstep a message is legitimately ahead: it is
-  stamped with its sender's deadline and arrives before the receiver reaches that tick (up
-  to the sender's deadline plus the receiver's period: 200 ms with the 10 Hz services, 2 s
-  with 1 Hz ones); there the bound is ``lockstep_lead_ms`` (2 s of stack time), and a
-  message within it stays invisible until its stamp anyway.
+  handling jitter, a few ms on a LAN) plus, on the sim's clock, the receiver's period (see
+  :class:`ArrivalClock`). In lockstep a message is legitimately ahead: it is stamped with its
+  sender's deadline and arrives before the receiver reaches that tick (up to the sender's
+  deadline plus the receiver's period: 200 ms with the 10 Hz services, 2 s with 1 Hz ones);
+  there the bound is ``lockstep_lead_ms`` (2 s of stack time), and a message within it
+  stays invisible until its stamp anyway.
 * **backwards**: a stamp older than the newest accepted from the same source on the topic.
 * **replay**: the same stamp as the newest accepted from that source and a ``seq`` not
   greater (a duplicate or a replayed copy).
@@ -56,10 +57,11 @@ class ArrivalClock:
       long the tick took to reach the receiver and to be handled (the receive thread waits for
       the GIL while the service computes); none is early, so the smallest sample is the best
       estimate. A tick handled late therefore cannot make the messages handled after it in
-      the same burst look ahead of their time. Never below the newest known tick: a follower
-      hears every tick of ``clock`` (the node subscribes it in real time), so a master catching
-      up after a lag (stack time running faster than the wall for a while) is followed tick by
-      tick. ``None`` until the first tick.
+      the same burst look ahead of their time. Never below the newest known tick. A master
+      catching up after a lag runs the stack clock faster than the wall for a while; a
+      follower hears only its own rate's ticks, so between two of them honest stamps may run
+      up to one of its periods ahead of the estimate: the node adds its period to the
+      tolerance. ``None`` until the first tick.
     * ``wall`` (hardware): the wall clock, which is the stack clock there.
     """
 

@@ -108,9 +108,16 @@ class Node:
         return "wall" if self.rt.clock == "wall" and not self.is_master else "paced"
 
     def _admission(self) -> Admission:
-        """An input's admission rules on the node's arrival clock, with the clock mode's tolerance."""
-        lockstep = self.arrival_clock.kind == "lockstep"
-        return Admission(self.arrival_clock, self.rt.lockstep_lead_ms if lockstep else self.rt.future_tolerance_ms)
+        """An input's admission rules on the node's arrival clock, with the clock mode's tolerance.
+
+        Real time on the sim's clock: ``future_tolerance_ms`` plus this node's period, the stack
+        time that may pass between the ticks it hears (a master catching up after a lag runs
+        its stack clock faster than the wall for a while; see :mod:`.freshness`)."""
+        kind = self.arrival_clock.kind
+        if kind == "lockstep":
+            return Admission(self.arrival_clock, self.rt.lockstep_lead_ms)
+        period_ms = 1e3 / self.rate_hz if kind == "paced" else 0.0
+        return Admission(self.arrival_clock, self.rt.future_tolerance_ms + period_ms)
 
     def publisher(self, topic: Topic) -> Publisher[Any]:
         """Publish on ``topic``; ``.put(msg)`` stamps the message with its visibility time."""
@@ -256,14 +263,7 @@ class Node:
             )
             clock = topics.clock_for_rate(exact_rate(self.rate_hz))
             sess.subscribe(self.key(clock), decoding(Clock, "clock", self._on_clock(mode), self.counters))
-            if self.arrival_clock.kind == "paced":
-                # real time: every tick of the stack clock (not only this rate's) tells the inputs
-                # the stack time at arrival, also while the master catches up after a lag
-                on_tick = self.arrival_clock.on_tick
-                sess.subscribe(
-                    self.key(topics.CLOCK),
-                    decoding(Clock, "clock", lambda c: on_tick(c.tick * c.period_ns), self.counters),
-                )
+
         on_done = decoding(LockstepDone, "lockstep/done", self._board.on_done, self.counters)
         sess.subscribe(self.key(topics.LOCKSTEP_DONE), on_done)
         sess.watch_liveliness(topics.liveliness_key(self.rt.robot, "*"), self._on_liveliness)
