@@ -282,7 +282,7 @@ class Launcher:
         if self.opts.zenoh_mode != "client":
             argv += ["--zenoh-mode", self.opts.zenoh_mode]
         if self.opts.profile != "sim":
-            argv += ["--clock", "wall"]
+            argv += ["--clock", self._split_clock()]
         elif self.opts.realtime:
             argv += ["--realtime"]
         if spec.clock_master and self.opts.profile == "sim":
@@ -290,6 +290,12 @@ class Launcher:
             if self.opts.duration_s > 0:
                 argv += ["--duration", repr(self.opts.duration_s)]
         return argv
+
+    def _split_clock(self) -> str:
+        """The robot / workstation profiles' clock: the sim's stack clock, followed in real time
+        on both sides of the LAN, when the stack has a clock master (the sim bridge); the wall
+        clock (the hardware's stack clock) otherwise. See docs/design.md, "Time and lockstep"."""
+        return "follow" if any(s.clock_master for s in self.stack.services) else "wall"
 
     def _spawn(self, p: _Proc) -> None:
         p.log_path = self.opts.run_dir / "logs" / f"{p.spec.name}.log"
@@ -453,6 +459,9 @@ class Launcher:
                     self.log(f"{p.spec.name} ended the run")
                     return 0
                 if rc == 0:  # finished normally (e.g. after the master's stop clock)
+                    if all(q.exit_code == 0 for q in self.procs):  # the workstation: the robot's clock ended it
+                        self.log("every service finished after the clock master's stop")
+                        return 0
                     continue
                 how = f"signal {-rc}" if rc < 0 else f"exit code {rc}"
                 self.log(f"service {p.spec.name} died ({how}); last log lines:\n{_tail(p.log_path)}")
