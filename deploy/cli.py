@@ -185,6 +185,7 @@ def cmd_up(a: argparse.Namespace) -> int:
             summary = {**summary, **json.loads(summary_path.read_text())}
         except json.JSONDecodeError:
             pass
+    summary, code = launcher.conclude(summary, code)  # the sim's own truth, stops seen, every failure
     run_dir.mkdir(parents=True, exist_ok=True)
     summary_path.write_text(json.dumps(summary, indent=2))
     if a.json:

@@ -22,7 +22,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from .guard import pdeathsig_preexec
 from .stack import ServiceSpec, Stack
+from .supervise import (
+    FORGED_AFTER_S,
+    MISSION_STOP_MODULES,
+    GuardLink,
+    StopObserver,
+    apply_sim_outcome,
+    restart_refusal,
+)
 
 if TYPE_CHECKING:
     import zenoh
@@ -68,6 +77,8 @@ class LaunchOptions:
     status_period_s: float = 1.0  # the progress line
     table_period_s: float = 10.0  # the per-service health table (also at once when a service's state changes)
     stop_timeout_s: float = 90.0
+    early_exit_grace_s: float = 5.0  # an exit 0 is the run's end only if the clock master ends within this [s]
+    router_lost_stop_s: float = 10.0  # after the router died: services get this long to stop before SIGKILL [s]
 
 
 class HealthBoard:
@@ -170,6 +181,8 @@ class _Proc:
     log_path: Path | None = None
     restarts: int = 0
     exit_code: int | None = None
+    exited_at: float | None = None  # time.monotonic() when its exit was seen
+    restart_at: float | None = None  # a restart is due at this time.monotonic()
 
 
 def _runnable(module: str) -> bool:
@@ -207,6 +220,13 @@ class Launcher:
         self.failures: list[str] = []
         self.master_exit: int | None = None
         self.sched_applied: dict[str, str] = {}
+        self.guard: GuardLink | None = None
+        self.stops: StopObserver | None = None
+        self.notes: list[str] = []  # what the summary should say besides failures
+        self.restart_log: list[dict[str, Any]] = []
+        self._pending_exit0: dict[str, float] = {}  # service -> when its early exit 0 was seen
+        self._first_stop_seen: float | None = None
+        self._router_lost = False
 
     def log(self, msg: str) -> None:
         if not self.opts.quiet:
@@ -235,6 +255,8 @@ class Launcher:
             preexec_fn=self._sched_fn(self.stack.router_priority, 0),
         )
         self._note_sched("router", self.router.pid, self.stack.router_priority, 0)
+        if self.guard is not None:
+            self.guard.child(self.router.pid, "router", router=True)
         t_end = time.monotonic() + 20
         assert self.router.stdout is not None
         while time.monotonic() < t_end:
@@ -283,10 +305,26 @@ class Launcher:
             cwd=REPO_ROOT,
             env=self._env(),
             start_new_session=True,
-            preexec_fn=self._sched_fn(p.spec.priority, p.spec.nice),
+            preexec_fn=self._child_preexec(p.spec.priority, p.spec.nice),
         )
         self._note_sched(p.spec.name, p.popen.pid, p.spec.priority, p.spec.nice)
+        if self.guard is not None:
+            self.guard.child(p.popen.pid, p.spec.name)
         p.exit_code = None
+        p.exited_at = None
+        p.restart_at = None
+
+    def _child_preexec(self, priority: int, nice: int) -> Callable[[], None]:
+        """A service's preexec_fn: its scheduling, and SIGTERM when ``tandem up`` dies."""
+        sched = self._sched_fn(priority, nice)
+        death = pdeathsig_preexec()
+
+        def apply() -> None:
+            death()
+            if sched is not None:
+                sched()
+
+        return apply
 
     # ---- scheduling -----------------------------------------------------------------------
 
@@ -361,6 +399,7 @@ class Launcher:
             self.log("this stack has no clock master: nothing would advance the stack clock")
             return 2
         lockstep_names = [s.name for s in runnable if s.lockstep]
+        self._start_guard(runnable)
         try:
             if self.opts.profile in ("sim", "robot"):
                 self._start_router()
@@ -368,8 +407,11 @@ class Launcher:
         except RuntimeError as exc:
             self.log(f"error: {exc}")
             self._shutdown()
+            self._close_guard()
             return 2
         decls = self.board.attach(session, self.opts.robot)
+        if self.stops is not None:
+            decls += self.stops.attach(session)
         # followers first, the clock master last (it waits for the others' joins anyway)
         ordered = sorted(runnable, key=lambda s: s.clock_master)
         for s in ordered:
@@ -393,6 +435,7 @@ class Launcher:
                 except Exception:
                     pass
             self._shutdown()
+            self._close_guard()
             session.close()
         return code
 
@@ -408,28 +451,9 @@ class Launcher:
         gone_since: dict[str, float] = {}
         while not self._stop.is_set():
             time.sleep(0.1)
-            for p in self.procs:
-                if p.popen is None or p.exit_code is not None:
-                    continue
-                rc = p.popen.poll()
-                if rc is None:
-                    continue
-                p.exit_code = rc
-                if p.spec.clock_master and rc == 0:
-                    self.master_exit = 0
-                    self.log(f"{p.spec.name} ended the run")
-                    return 0
-                if rc == 0:  # finished normally (e.g. after the master's stop clock)
-                    continue
-                how = f"signal {-rc}" if rc < 0 else f"exit code {rc}"
-                self.log(f"service {p.spec.name} died ({how}); last log lines:\n{_tail(p.log_path)}")
-                if p.spec.restart == "on-failure" and p.restarts < 3:
-                    p.restarts += 1
-                    self.log(f"restarting {p.spec.name} (restart {p.restarts} of 3)")
-                    self._spawn(p)
-                    continue
-                self.failures.append(f"{p.spec.name}: {how}")
-                return 1
+            verdict = self._supervise()
+            if verdict is not None:
+                return verdict
             for svc in list(self.board.vanished):
                 if svc in reported_gone:
                     continue
@@ -461,18 +485,22 @@ class Launcher:
         return 0
 
     def _shutdown(self) -> None:
+        for p in self.procs:  # a restart still due is not made: the run is over
+            p.restart_at = None
         live = [(p, p.popen) for p in self.procs if p.popen is not None and p.popen.poll() is None]
         for _, popen in live:
             try:
                 os.killpg(popen.pid, signal.SIGTERM)
             except ProcessLookupError:
                 pass
-        t_end = time.monotonic() + self.opts.stop_timeout_s
+        # without a router nothing can end cleanly (the clock master's stop cannot reach anyone)
+        stop_s = self.opts.router_lost_stop_s if self._router_lost else self.opts.stop_timeout_s
+        t_end = time.monotonic() + stop_s
         for p, popen in live:
             try:
                 rc = popen.wait(timeout=max(0.1, t_end - time.monotonic()))
             except subprocess.TimeoutExpired:
-                self.log(f"{p.spec.name} did not stop in {self.opts.stop_timeout_s:g} s: killed")
+                self.log(f"{p.spec.name} did not stop in {stop_s:g} s: killed")
                 os.killpg(popen.pid, signal.SIGKILL)
                 rc = popen.wait()
             p.exit_code = rc
@@ -489,3 +517,127 @@ class Launcher:
 
     def exit_codes(self) -> dict[str, int | None]:
         return {p.spec.name: p.exit_code for p in self.procs}
+
+    # ---- supervision: what counts as a failure ---------------------------------------------
+
+    def _fail(self, what: str) -> None:
+        """A failure: into the summary's ``failures`` and on stderr (even with --quiet)."""
+        self.failures.append(what)
+        print(f"[tandem] FAILURE: {what}", file=sys.stderr, flush=True)
+
+    def _start_guard(self, runnable: list[ServiceSpec]) -> None:
+        self.guard = GuardLink(REPO_ROOT, self._env(), self.opts.run_dir / "logs" / "guard.log")
+        master = next((s.name for s in self.stack.services if s.clock_master), None)
+        mission = {s.name for s in self.stack.services if s.module in MISSION_STOP_MODULES}
+        self.stops = StopObserver(self.opts.robot, master, mission)
+        lockstep = self.opts.profile == "sim" and not self.opts.realtime
+        for s in runnable:
+            why = restart_refusal(s, lockstep)
+            if why:
+                self.log(why)
+                self.notes.append(why)
+
+    def _close_guard(self) -> None:
+        if self.guard is not None:
+            self.guard.close()
+            self.guard = None
+
+    def _supervise(self) -> int | None:
+        """One look at the router, the stops seen and every service; an exit code once the run is over."""
+        now = time.monotonic()
+        if self.router is not None and (rc := self.router.poll()) is not None:
+            how = f"signal {-rc}" if rc < 0 else f"exit code {rc}"
+            self._router_lost = True
+            self._fail(f"router: died ({how}) during the run")
+            self.log(f"router log:\n{_tail(self.opts.run_dir / 'logs' / 'router.log')}")
+            return 1
+        master_running = any(p.spec.clock_master and p.exit_code is None for p in self.procs)
+        if self.stops is not None:
+            for s in self.stops.poll(master_running):
+                self._fail(f"stop not from its sender: {s.describe()}")
+            if self._first_stop_seen is None and any(x.kind == "clock" and not x.verdict for x in self.stops.seen):
+                self._first_stop_seen = now
+            if self.failures:
+                return 1
+        for p in self.procs:
+            if p.restart_at is not None and now >= p.restart_at:
+                self.log(f"restarting {p.spec.name} (restart {p.restarts} of {p.spec.restart_max})")
+                self._keep_recording(p)
+                self._spawn(p)
+                self.restart_log[-1]["restarted_after_s"] = round(time.monotonic() - (p.exited_at or now), 3)
+                continue
+            if p.popen is None or p.exit_code is not None:
+                continue
+            rc = p.popen.poll()
+            if rc is None:
+                continue
+            p.exit_code, p.exited_at = rc, now
+            if p.spec.clock_master and rc == 0:
+                return self._master_ended(p, now)
+            if rc == 0:
+                self._pending_exit0[p.spec.name] = now
+                continue
+            how = f"signal {-rc}" if rc < 0 else f"exit code {rc}"
+            self.log(f"service {p.spec.name} died ({how}); last log lines:\n{_tail(p.log_path)}")
+            if self._may_restart(p):
+                p.restarts += 1
+                delay = p.spec.restart_backoff_s * 2 ** (p.restarts - 1)
+                p.restart_at = now + delay
+                self.restart_log.append({"service": p.spec.name, "died": how, "restart": p.restarts})
+                self.log(f"{p.spec.name} will be restarted in {delay:g} s ({p.restarts} of {p.spec.restart_max})")
+                continue
+            self._fail(f"{p.spec.name}: died ({how})")
+            return 1
+        # after the master's stop clock, give the master longer to finish (its own on_stop)
+        grace = self.opts.early_exit_grace_s + (FORGED_AFTER_S if self._first_stop_seen is not None else 0.0)
+        for name, t in list(self._pending_exit0.items()):
+            if now - t > grace:
+                self._fail(
+                    f"{name}: exited (code 0) before the run's end without being told to "
+                    f"(the clock master did not end the run within {grace:g} s)"
+                )
+                return 1
+        return None
+
+    def _master_ended(self, p: _Proc, now: float) -> int:
+        """The clock master ended the run: services that exited 0 just before it stopped with it."""
+        self.master_exit = 0
+        self.log(f"{p.spec.name} ended the run")
+        stop_seen = self._first_stop_seen
+        for name, t in self._pending_exit0.items():
+            told = stop_seen is not None and stop_seen <= t + 0.5  # it had the master's stop clock
+            if not told:
+                self._fail(f"{name}: exited (code 0) before the run's end without being told to")
+        self._pending_exit0.clear()
+        return 1 if self.failures else 0
+
+    def _may_restart(self, p: _Proc) -> bool:
+        if p.spec.restart != "on-failure" or p.restarts >= p.spec.restart_max:
+            return False
+        return not restart_refusal(p.spec, self.opts.profile == "sim" and not self.opts.realtime)
+
+    def _keep_recording(self, p: _Proc) -> None:
+        """A recorder starts a new file: keep the one its predecessor wrote under another name."""
+        if p.spec.module != "services.recorder":
+            return
+        mcap = self.opts.run_dir / "run.mcap"
+        if mcap.exists():
+            kept = mcap.with_name(f"run.before-restart-{p.restarts}.mcap")
+            mcap.rename(kept)
+            self.log(f"kept the recording before the restart as {kept.name}")
+            self.notes.append(f"recorder restarted: the recording before restart {p.restarts} is {kept.name}")
+
+    def conclude(self, summary: dict[str, Any], code: int) -> tuple[dict[str, Any], int]:
+        """The run summary with the sim's own truth, the stops seen, restarts and every failure; the exit code."""
+        out = dict(summary)
+        if any(p.spec.clock_master and p.spec.module == "services.sim_bridge" for p in self.procs):
+            out, note = apply_sim_outcome(out, self.opts.run_dir)
+            if note:
+                self.notes.append(note)
+            if out.get("fell"):
+                self._fail("the robot fell (sim truth)")
+        out["stops_seen"] = self.stops.summary() if self.stops is not None else []
+        out["restarts"] = self.restart_log
+        out["notes"] = self.notes
+        out["failures"] = self.failures
+        return out, (code or 1) if self.failures else code

@@ -11,7 +11,9 @@ args = ["--scenario", "{scenario}"] # placeholders: {scenario} {mode} {operator}
 host = "robot"                      # robot | workstation: which side of a LAN split runs it
 clock_master = true                 # the lockstep clock master (exactly one per sim stack)
 lockstep = true                     # takes part in the lockstep barrier (default true)
-restart = "never"                   # never | on-failure
+restart = "never"                   # never | on-failure (perception, planner, recorder only)
+restart_backoff_s = 1.0             # on-failure: wait this long before a restart, doubled each time [s]
+restart_max = 3                     # on-failure: at most this many restarts, then the death is a failure
 when = ""                           # "" | "kinematic" | "legged": run only in that base mode
 priority = 70                       # real-time runs: SCHED_FIFO priority 1-99 (0: normal scheduling)
 nice = 0                            # real-time runs: nice value -20..19 for normal-scheduled services
@@ -34,7 +36,7 @@ try:
 except ModuleNotFoundError:  # pragma: no cover
     import tomli as tomllib  # type: ignore[no-redef]
 
-__all__ = ["ServiceSpec", "Stack", "StackError", "load_stack", "STACK_DIR", "PROFILES"]
+__all__ = ["ServiceSpec", "Stack", "StackError", "load_stack", "STACK_DIR", "PROFILES", "RESTARTABLE_MODULES"]
 
 STACK_DIR = Path(__file__).resolve().parent / "stacks"
 PROFILES = ("sim", "robot", "workstation")
@@ -56,6 +58,8 @@ class ServiceSpec:
     when: str = ""
     priority: int = 0  # SCHED_FIFO priority in wall-clock runs (0: normal scheduling)
     nice: int = 0  # nice value in wall-clock runs (normal scheduling only)
+    restart_backoff_s: float = 1.0  # on-failure: first wait before a restart, doubled each time [s]
+    restart_max: int = 3  # on-failure: restarts allowed before a death is a failure
 
 
 @dataclass(frozen=True)
@@ -80,7 +84,43 @@ class Stack:
         return out
 
 
-_SERVICE_KEYS = {"name", "module", "args", "host", "clock_master", "lockstep", "restart", "when", "priority", "nice"}
+_SERVICE_KEYS = {
+    "name",
+    "module",
+    "args",
+    "host",
+    "clock_master",
+    "lockstep",
+    "restart",
+    "restart_backoff_s",
+    "restart_max",
+    "when",
+    "priority",
+    "nice",
+}
+# the services that may be restarted on failure; never the 500 Hz loops (the bridges, wbc,
+# srb_mpc): they must not come back mid-motion, the robot damps instead
+RESTARTABLE_MODULES = ("services.perception", "services.planner", "services.recorder")
+
+
+def _restart_policy(s: dict, where: str) -> tuple[str, float, int]:
+    """(restart, restart_backoff_s, restart_max) of one service entry, checked."""
+    restart = s.get("restart", "never")
+    if restart not in ("never", "on-failure"):
+        raise StackError(f"{where}.restart: {restart!r} is not never or on-failure")
+    if restart == "on-failure" and s["module"] not in RESTARTABLE_MODULES:
+        raise StackError(
+            f'{where}.restart: "on-failure" is not allowed for {s["name"]} ({s["module"]}): only '
+            f"{', '.join(m.split('.')[-1] for m in RESTARTABLE_MODULES)} may be restarted; the 500 Hz "
+            f"loops (sim/go2 bridge, wbc, srb_mpc) must not come back mid-motion, the robot damps instead"
+        )
+    backoff = s.get("restart_backoff_s", 1.0)
+    if isinstance(backoff, bool) or not isinstance(backoff, (int, float)) or not 0.0 <= backoff <= 60.0:
+        raise StackError(f"{where}.restart_backoff_s: expected a number of seconds in [0, 60], got {backoff!r}")
+    tries = _int_in(s.get("restart_max", 3), 1, 100, f"{where}.restart_max")
+    if restart == "never" and ("restart_backoff_s" in s or "restart_max" in s):
+        raise StackError(f'{where}: restart_backoff_s / restart_max need restart = "on-failure"')
+    return restart, float(backoff), tries
 
 
 def _int_in(v, lo: int, hi: int, where: str) -> int:
@@ -119,9 +159,7 @@ def load_stack(path: str | Path) -> Stack:
         host = s.get("host", "robot")
         if host not in ("robot", "workstation"):
             raise StackError(f"{where}.host: {host!r} is not robot or workstation")
-        restart = s.get("restart", "never")
-        if restart not in ("never", "on-failure"):
-            raise StackError(f"{where}.restart: {restart!r} is not never or on-failure")
+        restart, backoff, tries = _restart_policy(s, where)
         when = s.get("when", "")
         if when not in ("", "kinematic", "legged"):
             raise StackError(f"{where}.when: {when!r} is not '', kinematic or legged")
@@ -142,6 +180,8 @@ def load_stack(path: str | Path) -> Stack:
                 when,
                 prio,
                 nice,
+                backoff,
+                tries,
             )
         )
     if sum(s.clock_master for s in services) > 1:

@@ -21,9 +21,11 @@ import os
 import sys
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from services.common.outcome import RunOutcome
 from services.common.scenario import load_scenario
 from services.runtime import Node, RuntimeConfig
 from shared_msgs import SimTruth, topics
@@ -42,6 +44,7 @@ class SimBridgeCfg(SimCfg):
     scenario: str = "lab_gA"  # scenario file or shipped name (services/common/scenarios)
     viewer_every_ticks: int = 8  # --viewer: sync the passive viewer every this many ticks
     summary: str = ""  # write a JSON summary (digest, counters, final truth) here at stop
+    outcome: str = ""  # write the outcome from the truth (services.common.outcome) here, every second and at stop
 
 
 class SimBridgeNode(Node):
@@ -71,6 +74,9 @@ class SimBridgeNode(Node):
         self._want_viewer = bool(getattr(args, "viewer", False))
         self._truth_hash = hashlib.sha256()
         self._last_truth: SimTruth | None = None
+        goal = self.core.scenario.goal
+        self.outcome = RunOutcome(goal=tuple(goal.pose), tolerance=goal.tolerance)
+        self._outcome_written = 0.0  # time.monotonic() of the last periodic write
 
     def on_start(self) -> None:
         if (
@@ -108,6 +114,30 @@ class SimBridgeNode(Node):
             np.asarray(tr.position).tobytes() + np.asarray(tr.quat).tobytes() + tr.tick.to_bytes(8, "little")
         )
         self._last_truth = tr
+        pos: Any = tr.position  # (3,) [m]
+        self.outcome.add(
+            tr.header.stamp_ns / 1e9,
+            float(pos[0]),
+            float(pos[1]),
+            tr.min_obstacle_distance,
+            tr.obstacle_contacts,
+            tr.wall_contacts,
+            tr.fell,
+        )
+        if self.cfg.outcome and time.monotonic() - self._outcome_written >= 1.0:
+            self._write_outcome(complete=False)
+
+    def _write_outcome(self, complete: bool) -> None:
+        """The outcome so far into ``cfg.outcome`` (replaced atomically: a reader never sees half a file)."""
+        self._outcome_written = time.monotonic()
+        doc = {"complete": complete, "scenario": self.core.scenario.name, "outcome": self.outcome.as_dict()}
+        tmp = self.cfg.outcome + ".tmp"
+        try:
+            with open(tmp, "w") as f:
+                json.dump(doc, f, indent=1)
+            os.replace(tmp, self.cfg.outcome)
+        except OSError as exc:  # a full disk must not stop the physics: said, counted, the run goes on
+            self.counters.count_error(f"cannot write the outcome to {self.cfg.outcome}", exc)
 
     def advance(self, t_ns: int) -> None:
         t0 = time.perf_counter()
@@ -138,6 +168,8 @@ class SimBridgeNode(Node):
         return d
 
     def on_stop(self) -> None:
+        if self.cfg.outcome:
+            self._write_outcome(complete=True)
         if self.viewer is not None:
             try:
                 self.viewer.close()
