@@ -562,9 +562,11 @@ class Launcher:
         for p in self.procs:
             if p.restart_at is not None and now >= p.restart_at:
                 self.log(f"restarting {p.spec.name} (restart {p.restarts} of {p.spec.restart_max})")
+                died_at = p.exited_at if p.exited_at is not None else now
                 self._keep_recording(p)
                 self._spawn(p)
-                self.restart_log[-1]["restarted_after_s"] = round(time.monotonic() - (p.exited_at or now), 3)
+                entry = next(e for e in reversed(self.restart_log) if e["service"] == p.spec.name)
+                entry["restarted_after_s"] = round(time.monotonic() - died_at, 3)
                 continue
             if p.popen is None or p.exit_code is not None:
                 continue
@@ -588,8 +590,7 @@ class Launcher:
                 continue
             self._fail(f"{p.spec.name}: died ({how})")
             return 1
-        # after the master's stop clock, give the master longer to finish (its own on_stop)
-        grace = self.opts.early_exit_grace_s + (FORGED_AFTER_S if self._first_stop_seen is not None else 0.0)
+        grace = self._exit0_grace()
         for name, t in list(self._pending_exit0.items()):
             if now - t > grace:
                 self._fail(
@@ -603,13 +604,21 @@ class Launcher:
         """The clock master ended the run: services that exited 0 just before it stopped with it."""
         self.master_exit = 0
         self.log(f"{p.spec.name} ended the run")
-        stop_seen = self._first_stop_seen
+        if self.stops is not None:  # what is still queued: the master's stop clock, if it came late
+            for s in self.stops.poll(master_running=False):
+                self._fail(f"stop not from its sender: {s.describe()}")
         for name, t in self._pending_exit0.items():
-            told = stop_seen is not None and stop_seen <= t + 0.5  # it had the master's stop clock
-            if not told:
+            # it stopped within the grace before the master's end (its stop clock); the stop clock
+            # itself is not required: under load the launcher's own session may be the one that lost it
+            if now - t > self._exit0_grace():
                 self._fail(f"{name}: exited (code 0) before the run's end without being told to")
         self._pending_exit0.clear()
         return 1 if self.failures else 0
+
+    def _exit0_grace(self) -> float:
+        """How long an exit 0 may precede the clock master's end [s]: longer once its stop clock was seen
+        (the master still runs its own end of run)."""
+        return self.opts.early_exit_grace_s + (FORGED_AFTER_S if self._first_stop_seen is not None else 0.0)
 
     def _may_restart(self, p: _Proc) -> bool:
         if p.spec.restart != "on-failure" or p.restarts >= p.spec.restart_max:

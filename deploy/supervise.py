@@ -40,6 +40,8 @@ __all__ = [
 
 SIM_OUTCOME_FILE = "sim_outcome.json"  # written by the sim bridge into the run dir
 MISSION_STOP_MODULES = ("services.teleop",)  # the services that may end a run with mission/stop
+STOP_TRUE = b"\xc3"  # msgpack true: the last byte of an encoded Clock with stop set
+DRAIN_MAX = 50_000  # clocks handled per poll at most: the launcher's loop never stalls on them
 MAX_KEPT = 200  # stops kept for the summary (a flood of forged ones is counted beyond)
 FORGED_AFTER_S = 10.0  # a stop clock the clock master does not follow by its exit within this is not its [s]
 
@@ -184,17 +186,22 @@ class StopObserver:
         import shared_msgs
 
         sub = self._chan
-        while sub is not None:
+        for _ in range(DRAIN_MAX if sub is not None else 0):
             smp = sub.try_recv()
             if smp is None:
                 break
             key = str(smp.key_expr)[len(self._prefix) :]
+            payload = smp.payload.to_bytes()
+            prev = self._open_clock_stops.get(key)
+            # ``stop`` is a Clock's last field: a valid clock ends in msgpack true (0xc3) exactly when
+            # it stops. Only those are decoded, and the clocks after an unjudged stop on its key.
+            if payload[-1:] != STOP_TRUE and (prev is None or prev.verdict):
+                continue
             try:
-                c = shared_msgs.decode(smp.payload.to_bytes(), shared_msgs.Clock)
+                c = shared_msgs.decode(payload, shared_msgs.Clock)
             except shared_msgs.DecodeError:
                 self.bad += 1
                 continue
-            prev = self._open_clock_stops.get(key)
             if c.stop:
                 s = SeenStop("clock", key, c.header.source, c.tick)
                 if self.master is not None and c.header.source != self.master:

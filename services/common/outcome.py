@@ -1,10 +1,11 @@
-"""A run's outcome from the simulation's ground truth, tick by tick: one definition for all.
+"""A run's outcome from the simulation's ground truth, tick by tick.
 
-The sim bridge feeds it every tick it publishes (its own end-of-run summary, written even
-when the rest of the stack is gone) and the recorder's summary feeds it the recorded
-``sim/truth`` messages, so both say the same thing about the same ticks: whether and when
-the goal was reached, contact episodes and ticks with obstacles and walls, falls, the
-closest approach to an obstacle.
+The sim bridge feeds it every tick it publishes and writes it into the run directory (every
+second and at its stop), so ``tandem up`` has the outcome even when the router or the
+recorder is gone: whether and when the goal was reached, contact episodes and ticks with
+obstacles and walls, falls, the closest approach to an obstacle. It counts as the recorder's
+summary does from the recorded ``sim/truth`` (an episode is a run of ticks with a contact),
+and ``tandem up`` reports where the two disagree.
 """
 
 from __future__ import annotations

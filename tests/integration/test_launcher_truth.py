@@ -1,0 +1,419 @@
+"""``tandem up`` tells the truth: real router, real processes, the launcher as users run it.
+
+Router kill -9, a service that exits 0 early, kill -9 of ``tandem up`` itself, stops from a
+sender that may not send them, and the stack file's restart rules.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zenoh
+
+import shared_msgs
+from deploy.stack import StackError, load_stack
+from services.runtime import RuntimeConfig, zenoh_config
+from shared_msgs import Clock, Header, MissionStop
+from tests.conftest import REPO, env, free_port
+
+
+def _up(port: int, run_dir: Path, *args: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "deploy.cli", "up", "--port", str(port), "--run-dir", str(run_dir), "--json", *args],
+        cwd=REPO,
+        env=env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def _pids_on(port: int) -> list[int]:
+    """The processes (router and services) whose command line names the stack's port."""
+    r = subprocess.run(["pgrep", "-f", "--", f"127.0.0.1:{port}"], capture_output=True, text=True)
+    return [int(x) for x in r.stdout.split()]
+
+
+def _wait_for(cond, timeout_s: float, what: str) -> None:
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        if cond():
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
+
+
+def _router_listens(port: int) -> bool:
+    try:
+        socket.create_connection(("127.0.0.1", port), timeout=0.5).close()
+        return True
+    except OSError:
+        return False
+
+
+def _finish(up: subprocess.Popen, timeout_s: float = 180) -> tuple[dict, str]:
+    try:
+        out, err = up.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        up.kill()
+        out, err = up.communicate()
+        raise AssertionError(f"tandem up did not end in {timeout_s:g} s; stderr:\n{err[-3000:]}") from None
+    lines = [ln for ln in out.splitlines() if ln.startswith("{")]
+    assert lines, f"no JSON summary on stdout; stderr:\n{err[-3000:]}"
+    return json.loads(lines[-1]), err
+
+
+def _alive_seen(port: int, names: set[str], timeout_s: float = 90) -> None:
+    _wait_for(lambda: _router_listens(port), 60, "the router to listen")
+    s = zenoh.open(zenoh_config(RuntimeConfig(connect=[f"tcp/127.0.0.1:{port}"])))
+    seen: set[str] = set()
+    s.liveliness().declare_subscriber(
+        "tandem/go2/alive/*",
+        lambda smp: seen.add(str(smp.key_expr).rsplit("/", 1)[-1]) if smp.kind == zenoh.SampleKind.PUT else None,
+        history=True,
+    )
+    try:
+        _wait_for(lambda: names <= seen, timeout_s, f"liveliness of {sorted(names)}")
+    finally:
+        s.close()
+
+
+def _pid_of(port: int, name: str) -> int:
+    out = subprocess.check_output(["pgrep", "-f", "--", f"--name {name} .*127.0.0.1:{port}"]).split()
+    return int(out[0])
+
+
+@pytest.fixture
+def cleanup():
+    """Whatever a test leaves behind on its port is killed (by pid, after the test)."""
+    ports: list[int] = []
+    yield ports
+    for port in ports:
+        for pid in _pids_on(port):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+
+
+# ---- the router -------------------------------------------------------------------------------
+
+
+def test_router_kill_9_is_a_failure_naming_the_router_and_the_outcome_is_the_sims(tmp_path, cleanup):
+    port = free_port()
+    cleanup.append(port)
+    up = _up(port, tmp_path, "--kinematic", "--duration", "120", "--quiet")
+    try:
+        outcome = tmp_path / "sim_outcome.json"
+        _wait_for(
+            lambda: outcome.exists() and json.loads(outcome.read_text())["outcome"]["truth_samples"] > 500,
+            180,
+            "the sim to run",
+        )
+        router = [p for p in _pids_on(port) if b"services.runtime.router" in Path(f"/proc/{p}/cmdline").read_bytes()]
+        assert len(router) == 1
+        os.kill(router[0], signal.SIGKILL)
+        summary, err = _finish(up)
+    finally:
+        if up.poll() is None:
+            up.kill()
+    assert up.returncode != 0
+    assert summary["failures"], summary
+    assert summary["failures"][0] == "router: died (signal 9) during the run"
+    assert "FAILURE: router: died (signal 9)" in err
+    # the outcome is the sim bridge's own, written after the router was gone
+    sim = json.loads((tmp_path / "sim_outcome.json").read_text())
+    assert sim["complete"] is True
+    assert summary["truth_source"] == "sim_bridge"
+    assert summary["fell"] is False and sim["outcome"]["fell"] is False
+    assert summary["collisions"] == sim["outcome"]["collisions"] == 0
+    assert summary["truth_samples"] == sim["outcome"]["truth_samples"] > 500
+    assert summary["stack_time_s"] > 1.0
+    assert _pids_on(port) == []
+
+
+# ---- services that end early ------------------------------------------------------------------
+
+
+def test_a_service_exiting_0_before_the_end_is_a_failure(tmp_path, cleanup):
+    port = free_port()
+    cleanup.append(port)
+    up = _up(port, tmp_path, "--stack", "toy", "--duration", "300", "--quiet")
+    try:
+        _alive_seen(port, {"toy_master", "a", "b", "c"})
+        b = _pid_of(port, "b")
+        os.kill(b, signal.SIGTERM)  # not the launcher's stop: b leaves the run cleanly, exit 0
+        summary, err = _finish(up)
+    finally:
+        if up.poll() is None:
+            up.kill()
+    assert summary["exit_codes"]["b"] == 0
+    assert up.returncode == 1
+    assert summary["failures"] and summary["failures"][0].startswith(
+        "b: exited (code 0) before the run's end without being told to"
+    ), summary["failures"]
+    assert "FAILURE: b: exited (code 0)" in err
+
+
+def test_an_ordinary_end_is_not_a_failure(tmp_path, cleanup):
+    port = free_port()
+    cleanup.append(port)
+    summary, err = _finish(_up(port, tmp_path, "--stack", "toy", "--duration", "3", "--quiet"))
+    assert summary["failures"] == [], err
+    assert all(c == 0 for c in summary["exit_codes"].values()), summary["exit_codes"]
+    assert {s["verdict"] for s in summary["stops_seen"]} == {"expected"}
+    assert {s["key"] for s in summary["stops_seen"]} == {"clock", "clock/hz/10", "clock/hz/60", "clock/hz/500"}
+
+
+# ---- tandem up itself dies ---------------------------------------------------------------------
+
+
+def test_kill_9_of_tandem_up_leaves_no_router_and_no_service(tmp_path, cleanup):
+    port = free_port()
+    cleanup.append(port)
+    up = _up(port, tmp_path, "--stack", "toy", "--duration", "300", "--quiet")
+    _alive_seen(port, {"toy_master", "a", "b", "c"})
+    before = _pids_on(port)
+    assert len(before) == 5, before  # the router and four services
+    os.kill(up.pid, signal.SIGKILL)
+    up.communicate(timeout=10)
+
+    def gone() -> bool:
+        return _pids_on(port) == []
+
+    _wait_for(gone, 40, f"the children of tandem up to end (left: {_pids_on(port)})")
+    guard_log = (tmp_path / "logs" / "guard.log").read_text()
+    assert "tandem up is gone: stopping" in guard_log
+    assert "killed" not in guard_log  # every service stopped on its SIGTERM
+    assert not _router_listens(port)
+
+
+# ---- stops from a sender that may not send them -------------------------------------------------
+
+
+@pytest.mark.parametrize("source", ["intruder", "toy_master"])
+def test_a_forged_stop_clock_is_reported(tmp_path, cleanup, source):
+    port = free_port()
+    cleanup.append(port)
+    up = _up(port, tmp_path, "--stack", "toy", "--duration", "300", "--quiet")
+    try:
+        _alive_seen(port, {"toy_master", "a", "b", "c"})
+        time.sleep(1.0)
+        s = zenoh.open(zenoh_config(RuntimeConfig(connect=[f"tcp/127.0.0.1:{port}"])))
+        c = Clock(header=Header(source=source), tick=5, stop=True, delivered=[], delivered_ticks=np.zeros(0, np.int64))
+        s.put("tandem/go2/clock/hz/10", shared_msgs.encode(c))
+        summary, err = _finish(up)
+        s.close()
+    finally:
+        if up.poll() is None:
+            up.kill()
+    assert up.returncode == 1
+    forged = [x for x in summary["stops_seen"] if x["verdict"] != "expected"]
+    assert forged and forged[0]["key"] == "clock/hz/10" and forged[0]["source"] == source, summary["stops_seen"]
+    assert summary["failures"][0].startswith("stop not from its sender: stop clock on clock/hz/10"), summary
+    assert "FAILURE: stop not from its sender" in err
+    if source == "intruder":
+        assert "not from the clock master 'toy_master'" in summary["failures"][0]
+    else:  # a forged name: the master's next clock on that key gives it away
+        assert "the clock master went on" in summary["failures"][0]
+
+
+def test_a_mission_stop_from_a_service_that_may_not_send_it_is_reported(tmp_path, cleanup):
+    port = free_port()
+    cleanup.append(port)
+    up = _up(port, tmp_path, "--stack", "toy", "--duration", "300", "--quiet")
+    try:
+        _alive_seen(port, {"toy_master", "a", "b", "c"})
+        s = zenoh.open(zenoh_config(RuntimeConfig(connect=[f"tcp/127.0.0.1:{port}"])))
+        s.put(
+            "tandem/go2/mission/stop",
+            shared_msgs.encode(MissionStop(header=Header(source="planner"), reason="goal reached")),
+        )
+        summary, err = _finish(up)
+        s.close()
+    finally:
+        if up.poll() is None:
+            up.kill()
+    assert up.returncode == 1
+    m = [x for x in summary["stops_seen"] if x["kind"] == "mission"]
+    assert len(m) == 1 and m[0]["source"] == "planner"
+    assert m[0]["verdict"].startswith("not from a service that may end the mission (allowed: none in this stack)")
+    assert any(f.startswith("stop not from its sender: mission/stop (goal reached)") for f in summary["failures"])
+
+
+# ---- restart rules in the stack file -------------------------------------------------------------
+
+
+def _stack_with(tmp_path: Path, extra: dict[str, str]) -> Path:
+    """The shipped sim stack with lines added to some services' entries."""
+    text = (REPO / "deploy" / "stacks" / "sim.toml").read_text()
+    for name, lines in extra.items():
+        text = text.replace(f'name = "{name}"\n', f'name = "{name}"\n{lines}\n', 1)
+    p = tmp_path / "stack.toml"
+    p.write_text(text)
+    return p
+
+
+@pytest.mark.parametrize("svc", ["sim_bridge", "wbc", "srb_mpc", "teleop"])
+def test_restart_is_refused_for_the_500_hz_loops_and_others(tmp_path, svc):
+    with pytest.raises(StackError, match=rf'restart: "on-failure" is not allowed for {svc}'):
+        load_stack(_stack_with(tmp_path, {svc: 'restart = "on-failure"'}))
+
+
+def test_restart_policy_keys_are_checked(tmp_path):
+    st = load_stack(
+        _stack_with(tmp_path, {"planner": 'restart = "on-failure"\nrestart_backoff_s = 0.5\nrestart_max = 2'})
+    )
+    planner = next(s for s in st.services if s.name == "planner")
+    assert (planner.restart, planner.restart_backoff_s, planner.restart_max) == ("on-failure", 0.5, 2)
+    with pytest.raises(StackError, match=r"restart_backoff_s: expected a number of seconds in \[0, 60\], got -1"):
+        load_stack(_stack_with(tmp_path, {"planner": 'restart = "on-failure"\nrestart_backoff_s = -1'}))
+    with pytest.raises(StackError, match=r"restart_max: expected an integer in \[1, 100\], got 0"):
+        load_stack(_stack_with(tmp_path, {"planner": 'restart = "on-failure"\nrestart_max = 0'}))
+    with pytest.raises(StackError, match=r'need restart = "on-failure"'):
+        load_stack(_stack_with(tmp_path, {"planner": "restart_max = 2"}))
+
+
+# ---- a restart in a real-time run, the robot held stopped meanwhile -------------------------------
+
+
+class _Watch:
+    """sim/truth, perception/odometry and planner/cmd_vel as the test sees them live (stack time [s])."""
+
+    def __init__(self, port: int) -> None:
+        import threading
+
+        self.s = zenoh.open(zenoh_config(RuntimeConfig(connect=[f"tcp/127.0.0.1:{port}"])))
+        self.subs = {
+            k: self.s.declare_subscriber(f"tandem/go2/{k}", zenoh.handlers.RingChannel(1 << 16))
+            for k in ("sim/truth", "perception/odometry", "planner/cmd_vel")
+        }
+        self.truth: list[tuple[float, float, float]] = []
+        self.stamps: dict[str, list[float]] = {"perception/odometry": [], "planner/cmd_vel": []}
+        self.ups: dict[str, int] = {}
+        self.s.liveliness().declare_subscriber(
+            "tandem/go2/alive/*",
+            lambda smp: self._up(str(smp.key_expr).rsplit("/", 1)[-1]) if smp.kind == zenoh.SampleKind.PUT else None,
+            history=True,
+        )
+        self._stop = threading.Event()
+        self._t = threading.Thread(target=self._drain, daemon=True)
+        self._t.start()
+
+    def _up(self, svc: str) -> None:
+        self.ups[svc] = self.ups.get(svc, 0) + 1
+
+    def _drain(self) -> None:
+        while not self._stop.wait(0.05):
+            for k, sub in self.subs.items():
+                while (smp := sub.try_recv()) is not None:
+                    m = shared_msgs.decode_any(smp.payload.to_bytes())
+                    t = m.header.stamp_ns / 1e9
+                    if k == "sim/truth":
+                        if not self.truth or t > self.truth[-1][0]:
+                            self.truth.append((t, float(m.position[0]), float(m.position[1])))
+                    else:
+                        self.stamps[k].append(t)
+
+    def now(self) -> float:
+        return self.truth[-1][0] if self.truth else 0.0
+
+    def speed(self) -> float:
+        return _speed_before(self.truth, self.now()) if len(self.truth) > 10 else 0.0
+
+    def close(self) -> None:
+        self._stop.set()
+        self._t.join()
+        self.s.close()
+
+
+def _standstill(truth: list[tuple[float, float, float]], after_s: float, until_s: float) -> tuple[float, float]:
+    """(when the base came to rest after ``after_s``, its largest speed from then to ``until_s``) [s, m/s]."""
+    t_rest = None
+    vmax = 0.0
+    for (t0, x0, y0), (t1, x1, y1) in zip(truth, truth[1:], strict=False):
+        if t1 <= after_s or t1 - t0 <= 0:
+            continue
+        if t1 > until_s:
+            break
+        v = ((x1 - x0) ** 2 + (y1 - y0) ** 2) ** 0.5 / (t1 - t0)
+        if t_rest is None:
+            if v < 1e-3:
+                t_rest = t1
+        else:
+            vmax = max(vmax, v)
+    assert t_rest is not None, f"the base never came to rest between {after_s:.2f} s and {until_s:.2f} s"
+    return t_rest, vmax
+
+
+def _speed_before(truth: list[tuple[float, float, float]], t_s: float) -> float:
+    pts = [p for p in truth[-2000:] if t_s - 0.2 <= p[0] <= t_s]
+    (t0, x0, y0), (t1, x1, y1) = pts[0], pts[-1]
+    return ((x1 - x0) ** 2 + (y1 - y0) ** 2) ** 0.5 / max(t1 - t0, 1e-9)
+
+
+def _gap_after(stamps: list[float], t_s: float) -> tuple[float, float]:
+    """The first gap longer than 0.5 s in a 10 Hz topic's stamps after ``t_s``: (last before, first after) [s]."""
+    for a, b in zip(stamps, stamps[1:], strict=False):
+        if b > t_s and b - a > 0.5:
+            return a, b
+    raise AssertionError(f"no gap in the stamps after {t_s:.2f} s")
+
+
+def test_perception_and_planner_restart_in_real_time_with_the_robot_held_stopped(tmp_path, cleanup):
+    port = free_port()
+    cleanup.append(port)
+    policy = 'restart = "on-failure"\nrestart_backoff_s = 0.5\nrestart_max = 2'
+    stack = _stack_with(tmp_path, {"planner": policy, "perception": policy})
+    run_dir = tmp_path / "run"
+    up = _up(port, run_dir, "--stack", str(stack), "--kinematic", "--realtime", "--duration", "45", "--quiet")
+    kills: dict[str, float] = {}
+    try:
+        _wait_for(lambda: _router_listens(port), 60, "the router to listen")
+        w = _Watch(port)
+        for svc in ("perception", "planner"):
+            _wait_for(lambda: w.now() > 3.0 and w.speed() > 0.1, 60, f"the robot to move before killing {svc}")
+            kills[svc] = w.now()
+            os.kill(_pid_of_module(port, f"services.{svc}"), signal.SIGKILL)
+            _wait_for(lambda svc=svc: w.ups.get(svc, 0) >= 2, 90, f"{svc} to come back")
+            t_back = w.now()
+            _wait_for(lambda t_back=t_back: w.now() > t_back + 2.0, 60, "2 s more of the run")
+        summary, err = _finish(up)
+        w.close()
+    finally:
+        if up.poll() is None:
+            up.kill()
+    assert summary["failures"] == [], err[-3000:]
+    assert up.returncode == 0
+    assert [(r["service"], r["died"], r["restart"]) for r in summary["restarts"]] == [
+        ("perception", "signal 9", 1),
+        ("planner", "signal 9", 1),
+    ]
+    assert all(r["restarted_after_s"] >= 0.5 for r in summary["restarts"])  # the stack's backoff
+    assert summary["collisions"] == 0 and summary["fell"] is False
+    figures = {}
+    for svc, key in (("perception", "perception/odometry"), ("planner", "planner/cmd_vel")):
+        last, back = _gap_after(w.stamps[key], kills[svc] - 0.2)
+        t_rest, vmax = _standstill(w.truth, last, back)
+        figures[svc] = {"stopped_after_s": round(t_rest - last, 3), "outage_s": round(back - last, 2), "vmax": vmax}
+        # stopped within 0.5 s (the stale-input stops downstream: the sim bridge's cmd_vel time-out,
+        # counted from the command's arrival, i.e. its stamp plus the planner's compute and transport,
+        # allowed 50 ms here; the planner's 300 ms odometry age plus its 100 ms period) of the dead
+        # service's last output, and held stopped until the restarted service publishes again
+        assert t_rest - last <= 0.5 + 0.05, figures
+        assert vmax < 1e-3, figures
+    print("after the last output of the killed service:", figures)
+
+
+def _pid_of_module(port: int, module: str) -> int:
+    out = subprocess.check_output(["pgrep", "-f", "--", f"-m {module} .*127.0.0.1:{port}"]).split()
+    return int(out[0])
