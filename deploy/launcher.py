@@ -2,9 +2,12 @@
 
 One status line per service from its health (rate, compute p99, misses, bad messages);
 stops them all cleanly on Ctrl-C or when the clock master ends the run (``--duration``
-seconds of stack time, or the scenario's end). A service that dies is reported with its
-exit code and its last log lines, and ``tandem up`` exits non-zero, unless the stack gives
-it ``restart = "on-failure"``.
+seconds of stack time, or the scenario's end). Every failure is named in the summary's
+``failures`` and on stderr, and ``tandem up`` then exits non-zero: the router dying, a
+service dying (with its last log lines) unless its ``restart = "on-failure"`` applies, a
+service exiting 0 before the run's end without being told to, a stop from a sender that may
+not send it, a fall. When ``tandem up`` dies its guard stops the children (``deploy/guard.py``);
+the outcome comes from the sim bridge's own file (``deploy/supervise.py``).
 """
 
 from __future__ import annotations
@@ -400,6 +403,7 @@ class Launcher:
             return 2
         lockstep_names = [s.name for s in runnable if s.lockstep]
         self._start_guard(runnable)
+        self._own_priority()
         try:
             if self.opts.profile in ("sim", "robot"):
                 self._start_router()
@@ -536,6 +540,22 @@ class Launcher:
             if why:
                 self.log(why)
                 self.notes.append(why)
+
+    def _own_priority(self) -> None:
+        """In wall-clock runs the supervisor must not starve behind the services it watches.
+
+        ``tandem up`` takes SCHED_FIFO just below the router's priority (its work is small: a
+        10 Hz loop and the health and stop subscriptions), with SCHED_RESET_ON_FORK so the
+        children start from normal scheduling and take their own.
+        """
+        prio = self.stack.router_priority - 1
+        if not (self.priorities_on() and prio > 0 and hasattr(os, "SCHED_RESET_ON_FORK")):
+            return
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK, os.sched_param(prio))
+            self.sched_applied["tandem up"] = f"FIFO {prio}"
+        except OSError:
+            self.sched_applied["tandem up"] = "normal (SCHED_FIFO not permitted)"
 
     def _close_guard(self) -> None:
         if self.guard is not None:
