@@ -504,12 +504,14 @@ class Launcher:
             try:
                 rc = popen.wait(timeout=max(0.1, t_end - time.monotonic()))
             except subprocess.TimeoutExpired:
-                self.log(f"{p.spec.name} did not stop in {stop_s:g} s: killed")
+                self._fail(f"{p.spec.name}: did not stop in {stop_s:g} s at the end: killed")
                 os.killpg(popen.pid, signal.SIGKILL)
-                rc = popen.wait()
+                popen.wait()
+                p.exit_code = -signal.SIGKILL
+                continue
             p.exit_code = rc
             if rc not in (0, -signal.SIGTERM):
-                self.failures.append(f"{p.spec.name}: exit code {rc} at stop")
+                self._fail(f"{p.spec.name}: exit code {rc} at stop")
                 self.log(f"{p.spec.name} exited with {rc} at stop; last log lines:\n{_tail(p.log_path)}")
         if self.router is not None and self.router.poll() is None:
             self.router.send_signal(signal.SIGTERM)

@@ -11,7 +11,7 @@ args = ["--scenario", "{scenario}"] # placeholders: {scenario} {mode} {operator}
 host = "robot"                      # robot | workstation: which side of a LAN split runs it
 clock_master = true                 # the lockstep clock master (exactly one per sim stack)
 lockstep = true                     # takes part in the lockstep barrier (default true)
-restart = "never"                   # never | on-failure (perception, planner, recorder only)
+restart = "never"                   # never | on-failure (planner, recorder only)
 restart_backoff_s = 1.0             # on-failure: wait this long before a restart, doubled each time [s]
 restart_max = 3                     # on-failure: at most this many restarts, then the death is a failure
 when = ""                           # "" | "kinematic" | "legged": run only in that base mode
@@ -100,7 +100,15 @@ _SERVICE_KEYS = {
 }
 # the services that may be restarted on failure; never the 500 Hz loops (the bridges, wbc,
 # srb_mpc): they must not come back mid-motion, the robot damps instead
-RESTARTABLE_MODULES = ("services.perception", "services.planner", "services.recorder")
+RESTARTABLE_MODULES = ("services.planner", "services.recorder")
+# and why not the others that one might expect
+NOT_RESTARTABLE = {
+    "services.perception": (
+        "a restarted perception starts its odometry again at the scenario's start pose, wherever the "
+        "robot is: the planner would then drive by a wrong pose (measured: a wall contact of 3.5 s after "
+        "a restart in --realtime --kinematic); it needs to start from the robot's current pose first"
+    ),
+}
 
 
 def _restart_policy(s: dict, where: str) -> tuple[str, float, int]:
@@ -108,6 +116,11 @@ def _restart_policy(s: dict, where: str) -> tuple[str, float, int]:
     restart = s.get("restart", "never")
     if restart not in ("never", "on-failure"):
         raise StackError(f"{where}.restart: {restart!r} is not never or on-failure")
+    if restart == "on-failure" and s["module"] in NOT_RESTARTABLE:
+        raise StackError(
+            f'{where}.restart: "on-failure" is not allowed for {s["name"]} ({s["module"]}): '
+            f"{NOT_RESTARTABLE[s['module']]}"
+        )
     if restart == "on-failure" and s["module"] not in RESTARTABLE_MODULES:
         raise StackError(
             f'{where}.restart: "on-failure" is not allowed for {s["name"]} ({s["module"]}): only '

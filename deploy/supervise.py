@@ -230,7 +230,7 @@ class StopObserver:
 def restart_refusal(spec: ServiceSpec, lockstep: bool) -> str:
     """Why the stack's ``restart = "on-failure"`` of ``spec`` does not apply to this run ("" if it does).
 
-    The stack file already refuses it for every service but perception, planner and recorder.
+    The stack file already refuses it for every service but the planner and the recorder.
     In lockstep a restarted service cannot rejoin the barrier: the clock master fixes its
     members before tick 0 and drops a member that is gone (a run must stay a pure function of
     scenario and seed), so restarts apply only to runs paced by the wall clock.

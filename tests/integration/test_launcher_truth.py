@@ -272,10 +272,14 @@ def _stack_with(tmp_path: Path, extra: dict[str, str], without: str = "") -> Pat
     return p
 
 
-@pytest.mark.parametrize("svc", ["sim_bridge", "wbc", "srb_mpc", "teleop"])
+@pytest.mark.parametrize("svc", ["sim_bridge", "wbc", "srb_mpc", "teleop", "perception"])
 def test_restart_is_refused_for_the_500_hz_loops_and_others(tmp_path, svc):
-    with pytest.raises(StackError, match=rf'restart: "on-failure" is not allowed for {svc}'):
+    with pytest.raises(StackError, match=rf'restart: "on-failure" is not allowed for {svc}') as e:
         load_stack(_stack_with(tmp_path, {svc: 'restart = "on-failure"'}))
+    if svc in ("sim_bridge", "wbc", "srb_mpc"):
+        assert "the 500 Hz loops (sim/go2 bridge, wbc, srb_mpc) must not come back mid-motion" in str(e.value)
+    if svc == "perception":
+        assert "starts its odometry again at the scenario's start pose" in str(e.value)
 
 
 def test_restart_policy_keys_are_checked(tmp_path):
@@ -376,16 +380,16 @@ def _gap_after(stamps: list[float], t_s: float) -> tuple[float, float]:
     raise AssertionError(f"no gap in the stamps after {t_s:.2f} s")
 
 
-def test_perception_and_planner_restart_in_real_time_with_the_robot_held_stopped(tmp_path, cleanup):
+def test_planner_restarts_in_real_time_with_the_robot_held_stopped(tmp_path, cleanup):
     port = free_port()
     cleanup.append(port)
     policy = 'restart = "on-failure"\nrestart_backoff_s = 0.5\nrestart_max = 2'
     # without the recorder: the outcome is the sim bridge's own, and on this 2-core machine a real-time
     # recorder falls behind and loses the stop clock (its own matter, not the restarts')
-    stack = _stack_with(tmp_path, {"planner": policy, "perception": policy}, without="recorder")
+    stack = _stack_with(tmp_path, {"planner": policy}, without="recorder")
     run_dir = tmp_path / "run"
-    up = _up(port, run_dir, "--stack", str(stack), "--kinematic", "--realtime", "--duration", "45", "--quiet")
-    kills: dict[str, float] = {}
+    up = _up(port, run_dir, "--stack", str(stack), "--kinematic", "--realtime", "--duration", "30", "--quiet")
+    kills: list[float] = []
     outcome = run_dir / "sim_outcome.json"
 
     def stack_time() -> float:  # the sim bridge's own, written every second
@@ -398,12 +402,11 @@ def test_perception_and_planner_restart_in_real_time_with_the_robot_held_stopped
     try:
         _wait_for(lambda: _router_listens(port), 60, "the router to listen")
         w = _Watch(port)  # records for the analysis below; the kills go by the sim's stack time
-        for svc, at_s in (("perception", 5.0), ("planner", 3.0)):
-            t0 = stack_time()
-            _wait_for(lambda t0=t0, at_s=at_s: stack_time() > t0 + at_s, 90, f"{at_s:g} s more of the run")
-            kills[svc] = stack_time()
-            os.kill(_pid_of_module(port, f"services.{svc}"), signal.SIGKILL)
-            _wait_for(lambda svc=svc: w is not None and w.ups.get(svc, 0) >= 2, 90, f"{svc} to come back")
+        for n, at_s in ((2, 5.0), (3, 11.0)):  # twice: the second restart waits twice as long
+            _wait_for(lambda at_s=at_s: stack_time() > at_s, 90, f"{at_s:g} s of the run")
+            kills.append(stack_time())
+            os.kill(_pid_of_module(port, "services.planner"), signal.SIGKILL)
+            _wait_for(lambda n=n: w is not None and w.ups.get("planner", 0) >= n, 90, "the planner to come back")
         summary, err = _finish(up)
     finally:
         if up.poll() is None:
@@ -413,25 +416,44 @@ def test_perception_and_planner_restart_in_real_time_with_the_robot_held_stopped
     assert summary["failures"] == [], err[-3000:]
     assert up.returncode == 0
     assert [(r["service"], r["died"], r["restart"]) for r in summary["restarts"]] == [
-        ("perception", "signal 9", 1),
         ("planner", "signal 9", 1),
+        ("planner", "signal 9", 2),
     ]
-    assert all(r["restarted_after_s"] >= 0.5 for r in summary["restarts"])  # the stack's backoff
-    assert summary["collisions"] == 0 and summary["fell"] is False
+    first, second = (r["restarted_after_s"] for r in summary["restarts"])
+    assert first >= 0.5 and second >= 1.0  # the stack's backoff, doubled
+    assert summary["collisions"] == 0 and summary["wall_collisions"] == 0 and summary["fell"] is False
     assert w is not None
-    figures = {}
-    for svc, key in (("perception", "perception/odometry"), ("planner", "planner/cmd_vel")):
-        last, back = _gap_after(w.stamps[key], kills[svc] - 1.5)  # the file lags by up to 1 s
-        assert _speed_before(w.truth, last) > 0.05, f"the robot was not moving when {svc} died"
+    figures = []
+    for k in kills:
+        last, back = _gap_after(w.stamps["planner/cmd_vel"], k - 1.5)  # the file lags by up to 1 s
+        assert _speed_before(w.truth, last) > 0.05, "the robot was not moving when the planner died"
         t_rest, vmax = _standstill(w.truth, last, back)
-        figures[svc] = {"stopped_after_s": round(t_rest - last, 3), "outage_s": round(back - last, 2), "vmax": vmax}
-        # stopped within 0.5 s (the stale-input stops downstream: the sim bridge's cmd_vel time-out,
-        # counted from the command's arrival, i.e. its stamp plus the planner's compute and transport,
-        # allowed 50 ms here; the planner's 300 ms odometry age plus its 100 ms period) of the dead
-        # service's last output, and held stopped until the restarted service publishes again
+        figures.append({"stopped_after_s": round(t_rest - last, 3), "outage_s": round(back - last, 2), "vmax": vmax})
+        # stopped within 0.5 s of the planner's last command (the sim bridge's cmd_vel time-out,
+        # counted from the command's arrival: its stamp plus the planner's compute and transport,
+        # allowed 50 ms here), and held stopped until the restarted planner commands again
         assert t_rest - last <= 0.5 + 0.05, figures
         assert vmax < 1e-3, figures
-    print("after the last output of the killed service:", figures)
+    print("after the planner's last command:", figures)
+
+
+def test_a_lockstep_run_does_not_restart(tmp_path, cleanup):
+    port = free_port()
+    cleanup.append(port)
+    stack = _stack_with(tmp_path, {"planner": 'restart = "on-failure"\nrestart_backoff_s = 0.2'}, without="recorder")
+    up = _up(port, tmp_path, "--stack", str(stack), "--kinematic", "--duration", "120")
+    try:
+        _alive_seen(port, {"planner", "sim_bridge"})
+        time.sleep(1.0)
+        os.kill(_pid_of_module(port, "services.planner"), signal.SIGKILL)
+        summary, err = _finish(up)
+    finally:
+        if up.poll() is None:
+            up.kill()
+    assert up.returncode == 1
+    assert summary["failures"][0] == "planner: died (signal 9)"
+    assert summary["restarts"] == []
+    assert any("does not apply in lockstep" in n for n in summary["notes"])
 
 
 def _pid_of_module(port: int, module: str) -> int:
