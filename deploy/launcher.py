@@ -670,5 +670,8 @@ class Launcher:
         out["stops_seen"] = self.stops.summary() if self.stops is not None else []
         out["restarts"] = self.restart_log
         out["notes"] = self.notes
+        for f in summary.get("failures", []):  # e.g. the recorder's own, from its summary or health
+            if f not in self.failures:
+                self._fail(f)
         out["failures"] = self.failures
         return out, (code or 1) if self.failures else code
