@@ -8,6 +8,8 @@ tandem experiment <name> [...]     planner | study
 tandem plot RUN_DIR
 tandem scenario check FILE | tandem scenario random --seed N
 tandem router [--listen EP]
+tandem go2 check [--interface IFACE]   read-only bring-up check of a real Go2 (docs/hardware.md)
+tandem keys init [--dir DIR] | tandem keys add ROLE NAME   the bus's certificates (docs/security.md)
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ __all__ = ["main"]
 
 BENCH_PARTS = ("transport", "planner", "sim", "wbc", "srb", "perception")
 EVAL_PARTS = ("planner", "loco", "perception", "estimator")
-EXPERIMENTS = ("planner", "study")
+EXPERIMENTS = ("planner", "study", "adaptation")
 
 
 def _dispatch(module: str, argv: list[str], what: str) -> int:
@@ -56,6 +58,13 @@ def _up_parser(p: argparse.ArgumentParser) -> None:
         help="planner mode (default: the scenario's, shared)",
     )
     p.add_argument(
+        "--planner-profile",
+        default="",
+        choices=["", "tandem", "paper"],
+        help="tandem: the planner with this project's additions; paper: the paper's formulation and "
+        "IPOPT alone (docs/planner.md, Profiles; default: the scenario's, tandem)",
+    )
+    p.add_argument(
         "--operator",
         default="sim",
         help="sim (the scenario's simulated operator) | joystick | keyboard | straight | car_like | adversarial",
@@ -71,10 +80,16 @@ def _up_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--viewer", action="store_true", help="open MuJoCo's viewer")
     p.add_argument("--json", action="store_true", help="print the run summary as one JSON object on stdout")
     p.add_argument("--port", type=int, default=7447, help="router port on 127.0.0.1 (sim profile)")
-    p.add_argument("--listen", default="", help="router endpoint (robot profile), e.g. tcp/0.0.0.0:7447")
     p.add_argument(
-        "--connect", default="", help="workstation profile: the robot's router, e.g. tcp/192.168.123.18:7447"
+        "--listen",
+        default="",
+        help="router endpoint (robot profile), e.g. tls/0.0.0.0:7447 (mutual TLS and the stack's ACL; plain "
+        "tcp beyond loopback needs --insecure)",
     )
+    p.add_argument(
+        "--connect", default="", help="workstation profile: the robot's router, e.g. tls/192.168.123.18:7447"
+    )
+    _bus_args(p)
     p.add_argument("--robot", default="go2", help="robot name (key prefix)")
     p.add_argument("--run-dir", default="", help="where to write logs and results (default runs/<time>)")
     p.add_argument("--quiet", action="store_true", help="no status lines")
@@ -102,9 +117,26 @@ def _up_parser(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _bus_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("bus security (docs/security.md)")
+    g.add_argument(
+        "--keys", default="", metavar="DIR", help="key directory (default $TANDEM_KEYS or ~/.config/tandem/keys)"
+    )
+    g.add_argument("--key-name", default="main", metavar="NAME", help="which certificate of each role (default main)")
+    g.add_argument(
+        "--insecure",
+        action="store_true",
+        help="allow a plain (unauthenticated, unencrypted) endpoint beyond loopback: anyone on the network "
+        "can then command the robot",
+    )
+    g.add_argument("--zenoh-config", default="", metavar="FILE", help="Zenoh config of every service, used as is")
+    g.add_argument("--router-zenoh-config", default="", metavar="FILE", help="Zenoh config of the router, used as is")
+
+
 def cmd_up(a: argparse.Namespace) -> int:
     from services.common.scenario import ScenarioError, load_scenario
 
+    from .bus import BusOptions
     from .launcher import REPO_ROOT, Launcher, LaunchOptions
     from .stack import StackError, load_stack
 
@@ -115,7 +147,7 @@ def cmd_up(a: argparse.Namespace) -> int:
         print(f"tandem up: error: {exc}", file=sys.stderr)
         return 2
     if a.profile == "workstation" and not a.connect:
-        print("tandem up: error: --profile workstation needs --connect tcp/ROBOT_HOST:7447", file=sys.stderr)
+        print("tandem up: error: --profile workstation needs --connect tls/ROBOT_HOST:7447", file=sys.stderr)
         return 2
     if not a.table_every > 0:
         print(
@@ -134,6 +166,7 @@ def cmd_up(a: argparse.Namespace) -> int:
     run_dir = Path(a.run_dir) if a.run_dir else REPO_ROOT / "runs" / time.strftime("%Y%m%d-%H%M%S")
     listen = a.listen or f"tcp/127.0.0.1:{a.port}"
     mode = a.mode or scenario.planner.mode
+    planner_profile = a.planner_profile or scenario.planner.profile
     duration = a.duration if a.duration > 0 else scenario.run.time_limit
     opts = LaunchOptions(
         profile=a.profile,
@@ -148,10 +181,12 @@ def cmd_up(a: argparse.Namespace) -> int:
         table_period_s=a.table_every,
         priorities=a.priorities,
         zenoh_mode=a.zenoh_mode,
+        bus=BusOptions(a.insecure, a.keys, a.key_name, a.zenoh_config, a.router_zenoh_config),
         goal=tuple(scenario.goal.pose),
         placeholders={
             "scenario": scenario.source,
             "mode": mode,
+            "planner_profile": planner_profile,
             "operator": a.operator,
             "duration": repr(duration),
             "viewer": "--viewer" if a.viewer else "",
@@ -160,7 +195,8 @@ def cmd_up(a: argparse.Namespace) -> int:
     )
     launcher = Launcher(stack, opts)
     print(
-        f"[tandem] stack {stack.name} ({a.profile}), scenario {scenario.name}, mode {mode}, "
+        f"[tandem] stack {stack.name} ({a.profile}), scenario {scenario.name}, mode {mode} "
+        f"(planner profile {planner_profile}), "
         f"{'real time' if a.realtime else 'lockstep'}, run dir {run_dir}",
         file=sys.stderr,
     )
@@ -170,6 +206,7 @@ def cmd_up(a: argparse.Namespace) -> int:
         "profile": a.profile,
         "scenario": scenario.name,
         "mode": mode,
+        "planner_profile": planner_profile,
         "duration_s": duration,
         "exit_codes": launcher.exit_codes(),
         "skipped": launcher.skipped,
@@ -183,11 +220,18 @@ def cmd_up(a: argparse.Namespace) -> int:
     if summary_path.exists():  # the recorder/evaluator wrote a richer one
         try:
             summary = {**summary, **json.loads(summary_path.read_text())}
-        except json.JSONDecodeError:
+        except (json.JSONDecodeError, OSError, UnicodeDecodeError):
             pass
+    summary = {**summary, **_recorder_state(launcher.board.latest, summary)}
+    if summary.get("recorder", {}).get("degraded") and code == 0:
+        code = 1  # the run's record is incomplete: not a success
     summary, code = launcher.conclude(summary, code)  # the sim's own truth, stops seen, every failure
-    run_dir.mkdir(parents=True, exist_ok=True)
-    summary_path.write_text(json.dumps(summary, indent=2))
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        summary_path.write_text(json.dumps(summary, indent=2))
+    except OSError as exc:  # a full disk: the summary still goes to stdout
+        summary["summary_write_error"] = f"{summary_path}: {exc}"
+        print(f"[tandem] could not write {summary_path}: {exc}", file=sys.stderr)
     if a.json:
         print(json.dumps(summary))
     elif not a.quiet:
@@ -195,6 +239,25 @@ def cmd_up(a: argparse.Namespace) -> int:
             print("[tandem] " + line, file=sys.stderr)
     print(f"[tandem] run finished with code {code}; summary in {summary_path}", file=sys.stderr)
     return code
+
+
+def _recorder_state(latest: dict, summary: dict) -> dict:
+    """``recorder`` (recorded, rejected, degraded, write error) from its last health when
+    the recorder could not write its own summary, e.g. on a full disk; a degraded recording
+    is named in ``failures``."""
+    rec = summary.get("recorder")
+    h = latest.get("recorder")
+    if rec is None and h is not None:
+        try:
+            rec = json.loads(h.detail_json)
+        except json.JSONDecodeError:
+            rec = None
+    if not isinstance(rec, dict):
+        return {}
+    out: dict = {"recorder": rec}
+    if rec.get("degraded"):
+        out["failures"] = [*summary.get("failures", []), f"recorder: recording stopped: {rec.get('write_error', '')}"]
+    return out
 
 
 def summary_lines(s: dict) -> list[str]:
@@ -207,8 +270,12 @@ def summary_lines(s: dict) -> list[str]:
             f" (ended by {s.get('ended_by', {}).get('reason', 'time limit')} at {s.get('stack_time_s', 0):.1f} s"
             f" of stack time)"
         )
-        safety = (
-            f"safety: {s.get('collisions', 0)} obstacle and {s.get('wall_collisions', 0)} wall collisions, "
+        safety = f"safety: {s.get('contacts', 0)} footprint contact ticks"
+        if s.get("min_clearance_m") is not None:
+            safety += f" (min. footprint clearance {s['min_clearance_m']:.2f} m to an obstacle"
+            safety += f", {s.get('min_wall_clearance_m', float('inf')):.2f} m to a wall)"
+        safety += (
+            f", {s.get('collisions', 0)} obstacle and {s.get('wall_collisions', 0)} wall collisions in the physics, "
             f"{'FELL' if s.get('fell') else 'no fall'}"
         )
         if s.get("min_obstacle_distance_m") is not None:
@@ -216,6 +283,11 @@ def summary_lines(s: dict) -> list[str]:
         if s.get("min_wall_distance_m") is not None:
             safety += f", to a wall {s['min_wall_distance_m']:.2f} m"
         out.append(safety)
+    rec = s.get("recorder") or {}
+    if rec.get("degraded"):
+        out.append(
+            f"recording: STOPPED EARLY ({rec.get('write_error', '')}), {rec.get('dropped', 0)} messages not recorded"
+        )
     miss = s.get("deadline_misses") or {}
     out.append("deadline misses: " + (", ".join(f"{k} {v}" for k, v in sorted(miss.items())) or "no health heard"))
     ps = s.get("planner_solve_ms")
@@ -238,7 +310,8 @@ def cmd_status(a: argparse.Namespace) -> int:
     from .launcher import HealthBoard
 
     board = HealthBoard()
-    session = zenoh.open(zenoh_config(RuntimeConfig(robot=a.robot, connect=[a.connect], zenoh_mode="client")))
+    rt = RuntimeConfig(robot=a.robot, connect=[a.connect], zenoh_mode="client", zenoh_config=a.zenoh_config)
+    session = zenoh.open(zenoh_config(rt))
     decls = board.attach(session, a.robot)
     time.sleep(a.seconds)
     rows = board.rows()
@@ -281,6 +354,7 @@ def main(argv: list[str] | None = None) -> int:
     st = sub.add_parser("status", help="show the health of a running stack")
     st.add_argument("--connect", default="tcp/127.0.0.1:7447")
     st.add_argument("--robot", default="go2")
+    st.add_argument("--zenoh-config", default="", help="a secured stack: e.g. <run_dir>/zenoh/monitor.json5")
     st.add_argument("--seconds", type=float, default=2.5, help="how long to listen for health [s]")
     for name, choices, helptext in (
         ("bench", BENCH_PARTS, "speed benchmarks"),
@@ -295,7 +369,10 @@ def main(argv: list[str] | None = None) -> int:
     sc.add_argument("--seed", type=int, default=0)
     sc.add_argument("--obstacles", type=int, default=10)
     sub.add_parser("plot", help="make the figures of a run from its recording", add_help=False)
+    sub.add_parser("export", help="a recording (also a cut one) into a finished MCAP or JSON lines", add_help=False)
     sub.add_parser("router", help="run a Zenoh router", add_help=False)
+    sub.add_parser("go2", help="the real robot: go2 check [--interface IFACE] (read-only)", add_help=False)
+    sub.add_parser("keys", help="make the bus's CA and certificates, show its access-control list", add_help=False)
 
     if not argv or argv[0] in ("-h", "--help"):
         p.print_help()
@@ -314,6 +391,17 @@ def main(argv: list[str] | None = None) -> int:
         return _dispatch(module, rest[1:], f"tandem {cmd} {part}")
     if cmd == "plot":
         return _dispatch("services.recorder.plot", rest, "tandem plot")
+    if cmd == "export":
+        return _dispatch("services.recorder.export", rest, "tandem export")
+    if cmd == "go2":
+        if not rest or rest[0] != "check":
+            print("usage: tandem go2 check [--interface IFACE] [--domain-id N] [--seconds S]", file=sys.stderr)
+            return 0 if rest and rest[0] in ("-h", "--help") else 2
+        return _dispatch("services.go2_bridge.check", rest[1:], "tandem go2 check")
+    if cmd == "keys":
+        from .keys_cli import main as keys_main
+
+        return keys_main(rest)
     if cmd == "router":
         from services.runtime.router import main as router_main
 

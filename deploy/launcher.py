@@ -13,6 +13,7 @@ the outcome comes from the sim bridge's own file (``deploy/supervise.py``).
 from __future__ import annotations
 
 import importlib.util
+import json
 import os
 import signal
 import socket
@@ -25,6 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from .bus import BusError, BusOptions, BusPlan, plan_bus
 from .guard import pdeathsig_preexec
 from .stack import ServiceSpec, Stack
 from .supervise import (
@@ -80,6 +82,7 @@ class LaunchOptions:
     status_period_s: float = 1.0  # the progress line
     table_period_s: float = 10.0  # the per-service health table (also at once when a service's state changes)
     stop_timeout_s: float = 90.0
+    bus: BusOptions = field(default_factory=BusOptions)  # TLS / ACL / --insecure / --zenoh-config (deploy.bus)
     early_exit_grace_s: float = 5.0  # an exit 0 is the run's end only if the clock master ends within this [s]
     router_lost_stop_s: float = 10.0  # after the router died: services get this long to stop before SIGKILL [s]
 
@@ -151,7 +154,7 @@ class HealthBoard:
             st = h.state if alive.get(name, True) else "GONE"
             out.append(
                 f"{name:<12} {st:<9} t={h.stack_time_ns / 1e9:7.2f}s rate {h.rate_hz:6.1f}/{h.rate_hz_target:<5g}Hz "
-                f"p99 {h.compute_ms_p99:7.2f} ms  misses {h.deadline_misses:<4d} bad {h.bad_messages:<5d}"
+                f"p99 {h.compute_ms_p99:7.2f} ms  misses {h.deadline_misses:<4d} bad {h.bad_messages:<5d}" + _alert(h)
             )
         return out
 
@@ -174,6 +177,15 @@ class HealthBoard:
     def stack_time_s(self) -> float:
         with self._lock:
             return max((h.stack_time_ns for h in self.latest.values()), default=0) / 1e9
+
+
+def _alert(h: shared_msgs.Health) -> str:
+    """A service's ``alert`` (a string in its health detail, "" = none) as a status suffix."""
+    try:
+        a = json.loads(h.detail_json).get("alert", "")
+    except (ValueError, AttributeError):
+        return ""
+    return f"  ! {a}" if isinstance(a, str) and a else ""
 
 
 @dataclass
@@ -223,6 +235,7 @@ class Launcher:
         self.failures: list[str] = []
         self.master_exit: int | None = None
         self.sched_applied: dict[str, str] = {}
+        self.bus = BusPlan(endpoint=self._endpoint())
         self.guard: GuardLink | None = None
         self.stops: StopObserver | None = None
         self.notes: list[str] = []  # what the summary should say besides failures
@@ -242,14 +255,14 @@ class Launcher:
 
     def _start_router(self) -> None:
         host, port = _endpoint_host_port(self.opts.listen)
-        if not port_free(host if host != "0.0.0.0" else "", port):
+        if not self.opts.bus.router_zenoh_config and not port_free(host if host != "0.0.0.0" else "", port):
             raise RuntimeError(
                 f"router endpoint {self.opts.listen} is in use (another stack running? "
                 f"stop it or pick another with --port)"
             )
         log = open(self.opts.run_dir / "logs" / "router.log", "w")
         self.router = subprocess.Popen(
-            [sys.executable, "-m", "services.runtime.router", "--listen", self.opts.listen],
+            [sys.executable, "-m", "services.runtime.router", *self.bus.router_args],
             stdout=subprocess.PIPE,
             stderr=log,
             text=True,
@@ -280,12 +293,17 @@ class Launcher:
         return env
 
     def _argv(self, spec: ServiceSpec, lockstep_names: list[str]) -> list[str]:
-        ph = {"robot": self.opts.robot, "run_dir": str(self.opts.run_dir), **self.opts.placeholders}
+        ph = {
+            "robot": self.opts.robot,
+            "run_dir": str(self.opts.run_dir),
+            "planner_profile": "tandem",
+            **self.opts.placeholders,
+        }
         try:
             args = [x for x in (a.format(**ph) for a in spec.args) if x]
         except KeyError as exc:
             raise RuntimeError(f"service {spec.name}: placeholder {exc} has no value") from None
-        argv = [sys.executable, "-m", spec.module, *args, "--connect", self._endpoint(), "--robot", self.opts.robot]
+        argv = [sys.executable, "-m", spec.module, *args, *self.bus.args_for(spec.host), "--robot", self.opts.robot]
         if self.opts.zenoh_mode != "client":
             argv += ["--zenoh-mode", self.opts.zenoh_mode]
         if self.opts.profile != "sim":
@@ -402,13 +420,18 @@ class Launcher:
             self.log("this stack has no clock master: nothing would advance the stack clock")
             return 2
         lockstep_names = [s.name for s in runnable if s.lockstep]
+        try:
+            self.bus = self._plan_bus(runnable)
+        except BusError as exc:  # said even with --quiet: the run is refused
+            print(f"[tandem] error: {exc}", file=sys.stderr, flush=True)
+            return 2
         self._start_guard(runnable)
         self._own_priority()
         try:
             if self.opts.profile in ("sim", "robot"):
                 self._start_router()
             session = zenoh.open(self._monitor_config())
-        except RuntimeError as exc:
+        except (RuntimeError, zenoh.ZError) as exc:
             self.log(f"error: {exc}")
             self._shutdown()
             self._close_guard()
@@ -443,10 +466,20 @@ class Launcher:
             session.close()
         return code
 
-    def _monitor_config(self) -> zenoh.Config:
-        from services.runtime import RuntimeConfig, zenoh_config
+    def _plan_bus(self, runnable: list[ServiceSpec]) -> BusPlan:
+        o = self.opts
+        roles = sorted({s.host for s in runnable})
+        plan = plan_bus(
+            self.stack, o.profile, o.listen, o.connect, o.robot, o.run_dir / "zenoh", o.bus, roles, o.zenoh_mode
+        )
+        for w in plan.warnings:
+            self.log(f"warning: {w}")
+        if plan.secure:
+            self.log(f"bus: mutual TLS and the stack's access-control list ({plan.endpoint})")
+        return plan
 
-        return zenoh_config(RuntimeConfig(robot=self.opts.robot, connect=[self._endpoint()], zenoh_mode="client"))
+    def _monitor_config(self) -> zenoh.Config:
+        return self.bus.monitor_config(self.opts.robot)
 
     def _watch(self) -> int:
         next_status = time.monotonic() + self.opts.status_period_s

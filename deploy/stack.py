@@ -7,7 +7,7 @@ router = { listen = ["tcp/127.0.0.1:7447"] }
 [[service]]
 name = "sim_bridge"                 # service name (its health/liveliness name)
 module = "services.sim_bridge"      # run as python -m <module>
-args = ["--scenario", "{scenario}"] # placeholders: {scenario} {mode} {operator} {run_dir} {robot}
+args = ["--scenario", "{scenario}"] # placeholders: {scenario} {mode} {planner_profile} {operator} {run_dir} {robot}
 host = "robot"                      # robot | workstation: which side of a LAN split runs it
 clock_master = true                 # the lockstep clock master (exactly one per sim stack)
 lockstep = true                     # takes part in the lockstep barrier (default true)
@@ -17,6 +17,7 @@ restart_max = 3                     # on-failure: at most this many restarts, th
 when = ""                           # "" | "kinematic" | "legged": run only in that base mode
 priority = 70                       # real-time runs: SCHED_FIFO priority 1-99 (0: normal scheduling)
 nice = 0                            # real-time runs: nice value -20..19 for normal-scheduled services
+# publishes = ["toy/a"]             # keys it publishes, for the router's ACL (default: read from its code)
 ```
 
 ``router = { listen = [...], priority = 75 }`` sets the router's priority the same way.
@@ -58,6 +59,7 @@ class ServiceSpec:
     when: str = ""
     priority: int = 0  # SCHED_FIFO priority in wall-clock runs (0: normal scheduling)
     nice: int = 0  # nice value in wall-clock runs (normal scheduling only)
+    publishes: tuple[str, ...] | None = None  # keys it publishes (ACL); None: derived from its code
     restart_backoff_s: float = 1.0  # on-failure: first wait before a restart, doubled each time [s]
     restart_max: int = 3  # on-failure: restarts allowed before a death is a failure
 
@@ -97,6 +99,7 @@ _SERVICE_KEYS = {
     "when",
     "priority",
     "nice",
+    "publishes",  # for the router's access-control list (deploy/acl.py)
 }
 # the services that may be restarted on failure; never the 500 Hz loops (the bridges, wbc,
 # srb_mpc): they must not come back mid-motion, the robot damps instead
@@ -181,6 +184,12 @@ def load_stack(path: str | Path) -> Stack:
             raise StackError(f"{where}.args: expected a list of strings")
         prio = _int_in(s.get("priority", 0), 0, 99, f"{where}.priority")
         nice = _int_in(s.get("nice", 0), -20, 19, f"{where}.nice")
+        publishes = s.get("publishes")
+        if publishes is not None and (
+            not isinstance(publishes, list)
+            or not all(isinstance(x, str) and x and not x.startswith("/") for x in publishes)
+        ):
+            raise StackError(f"{where}.publishes: expected a list of keys relative to tandem/<robot>/")
         services.append(
             ServiceSpec(
                 s["name"],
@@ -193,6 +202,7 @@ def load_stack(path: str | Path) -> Stack:
                 when,
                 prio,
                 nice,
+                None if publishes is None else tuple(publishes),
                 backoff,
                 tries,
             )

@@ -285,8 +285,16 @@ def encode(msg: Any) -> bytes:
 _I64_MIN, _I64_MAX = -(2**63), 2**63 - 1
 
 
-def _decode_fields(cls: type, items: list[Any], where: str) -> Any:
+def _decode_fields(cls: type, items: list[Any], where: str, older: bool = False) -> Any:
     specs = _specs(cls)
+    missing = 5 + len(specs) - len(items)
+    if older and 0 < missing < len(specs):
+        # a message written by an earlier build, before fields were appended: those take their defaults
+        # (only for reading recordings; live input must match this build exactly)
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        tail = [fields[sp.name] for sp in specs[len(specs) - missing :]]
+        if all(f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING for f in tail):
+            items = list(items) + [_default_of(f) for f in tail]
     if len(items) != 5 + len(specs):
         raise DecodeError(f"{where}: expected {5 + len(specs)} items, got {len(items)}")
     schema, stamp, seq, source = items[1], items[2], items[3], items[4]
@@ -370,20 +378,40 @@ def _unpack(data: bytes | bytearray | memoryview) -> list[Any]:
     return items
 
 
-def decode(data: bytes | bytearray | memoryview, cls: type[T]) -> T:
-    """Bytes -> message of type ``cls``. Raises :class:`DecodeError` for anything wrong."""
+def decode(data: bytes | bytearray | memoryview, cls: type[T], older: bool = False) -> T:
+    """Bytes -> message of type ``cls``. Raises :class:`DecodeError` for anything wrong.
+
+    ``older``: as :func:`decode_any` (for reading recordings of an earlier build only).
+    """
     items = _unpack(data)
     wire_name = getattr(cls, "_wire_name", None)
     if items[0] != wire_name:
         raise DecodeError(f"expected message {wire_name!r}, got {items[0]!r}")
-    msg: T = _decode_fields(cls, items, cls.__name__)
+    msg: T = _decode_fields(cls, items, cls.__name__, older=older)
     return msg
 
 
-def decode_any(data: bytes | bytearray | memoryview) -> Any:
-    """Bytes -> message of whatever registered type the bytes name."""
+def decode_any(data: bytes | bytearray | memoryview, older: bool = False) -> Any:
+    """Bytes -> message of whatever registered type the bytes name.
+
+    ``older``: also accept a message an earlier build wrote before fields were appended to its type
+    (the missing trailing fields take their defaults); for reading recordings, never for live input.
+    """
     items = _unpack(data)
     cls = _REGISTRY.get(items[0])
     if cls is None:
         raise DecodeError(f"unknown message type {items[0]!r}")
-    return _decode_fields(cls, items, cls.__name__)
+    return _decode_fields(cls, items, cls.__name__, older=older)
+
+
+def _default_of(f: dataclasses.Field[Any]) -> Any:
+    """The wire value of a field's default (arrays as their encoded form)."""
+    if f.default is not dataclasses.MISSING:
+        v: Any = f.default
+    elif f.default_factory is not dataclasses.MISSING:
+        v = f.default_factory()
+    else:
+        raise DecodeError(f"{f.name}: has no default")
+    if isinstance(v, np.ndarray):
+        return [v.dtype.str, list(v.shape), v.tobytes()]
+    return v

@@ -64,6 +64,7 @@ class PlannerNode(Node):
                     d_th=pl.d_th,
                     gamma=pl.gamma,
                     horizon=pl.horizon,
+                    profile=cfg.planner.profile if cfg.planner.profile != "tandem" else pl.profile,
                 ),
             )
         self.cfg = cfg
@@ -114,6 +115,8 @@ class PlannerNode(Node):
                     failed_solves=int(st.failed_solves),
                     adapting=bool(st.adapting),
                     mode=d.mode,
+                    lam=float(st.lam),
+                    idle=bool(st.idle),
                 )
             )
 

@@ -55,13 +55,20 @@ def test_tandem_help_and_dispatch():
     assert r.returncode == 2 and "not found" in r.stderr and "lab_gA" in r.stderr
 
 
+def test_tandem_go2_check_explains_itself():
+    r = _tandem("go2")
+    assert r.returncode == 2 and "tandem go2 check" in r.stderr
+    r = _tandem("go2", "check", "--help")
+    assert r.returncode == 0 and "--interface" in r.stdout and "read-only" in r.stdout
+
+
 def test_bad_scenario_is_rejected_with_the_key(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text(
         "[world]\nobstacles = [[1.0, 1.0, -0.1]]\n[robot]\nstart = [0.5, 0.5, 0]\n[goal]\npose = [2, 2, 0]\n"
     )
     r = _tandem("scenario", "check", str(bad))
-    assert r.returncode == 2 and "world.obstacles[0]: radius must be positive" in r.stderr
+    assert r.returncode == 2 and "world.obstacles[0]: radius -0.1 is out of range [0.01, 5] m" in r.stderr
 
 
 def test_bad_service_flag_is_rejected_cleanly():

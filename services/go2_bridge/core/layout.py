@@ -12,7 +12,7 @@ type hints, never written by hand:
   encapsulation header (808 and 1176 bytes here). It differs from the C layout, so the CRC
   may not be taken over the DDS payload.
 
-A sample is handled as one flat tuple of leaves in declaration order (``uint8`` arrays as a
+A sample is handled as one flat tuple of leaves in declaration order (octet arrays as a
 single ``bytes`` leaf), so packing and unpacking are one ``struct`` call each.
 """
 
@@ -33,6 +33,7 @@ __all__ = ["Leaf", "Layout", "layout_of", "LayoutError"]
 
 _PRIMS = {  # idl name -> (struct code, size)
     "uint8": ("B", 1),
+    "byte": ("B", 1),  # IDL octet
     "int8": ("b", 1),
     "uint16": ("H", 2),
     "int16": ("h", 2),
@@ -54,7 +55,7 @@ class LayoutError(TandemError, ValueError):
 class Leaf:
     path: str  # e.g. "motor_cmd[3].q"
     code: str  # struct code of one element
-    count: int  # 1 for a scalar, n for an array (uint8 arrays: one bytes leaf of n)
+    count: int  # 1 for a scalar, n for an array (octet arrays: one bytes leaf of n)
     c_offset: int  # byte offset in the C struct
 
 

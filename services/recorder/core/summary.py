@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .mcap_io import read_run
+from .mcap_io import ReadReport, read_run
 
 __all__ = ["summarize", "collect"]
 
@@ -19,13 +19,19 @@ def _rows(x: list[NDArray[np.float64]], n: int) -> NDArray[np.float64]:
 
 
 def collect(mcap_path: str | Path) -> dict[str, Any]:
-    """Time series of truth, planner status, teleop and health from a recording."""
+    """Time series of truth, planner status, teleop and health from a recording.
+
+    ``recording``: what the reading recovered and skipped (:meth:`ReadReport.as_dict`).
+    """
+    report = ReadReport()
     truth_t: list[float] = []
     pos: list[NDArray[np.float64]] = []
     yaw: list[float] = []
     dmin: list[float] = []
     contacts: list[int] = []
     wall_c: list[int] = []
+    fp_obs: list[float] = []
+    fp_wall: list[float] = []
     fell: list[bool] = []
     st_t: list[float] = []
     theta: list[NDArray[np.float64]] = []
@@ -35,12 +41,16 @@ def collect(mcap_path: str | Path) -> dict[str, Any]:
     u: list[NDArray[np.float64]] = []
     solve: list[float] = []
     slack: list[float] = []
+    lam: list[float] = []
+    idle: list[bool] = []
     failed = 0
     health: dict[str, Any] = {}
     tele_t: list[float] = []
     tele: list[tuple[float, float, bool, bool]] = []
     ended_by: dict[str, Any] | None = None
-    for name, m in read_run(mcap_path, {"sim/truth", "planner/status", "teleop/command", "health", "mission/stop"}):
+    for name, m in read_run(
+        mcap_path, {"sim/truth", "planner/status", "teleop/command", "health", "mission/stop"}, report=report
+    ):
         t = m.header.stamp_ns / 1e9
         if name == "mission/stop":
             ended_by = ended_by or {"reason": m.reason, "by": m.header.source, "t_s": t}
@@ -54,6 +64,8 @@ def collect(mcap_path: str | Path) -> dict[str, Any]:
             dmin.append(m.min_obstacle_distance)
             contacts.append(m.obstacle_contacts)
             wall_c.append(m.wall_contacts)
+            fp_obs.append(m.footprint_clearance)
+            fp_wall.append(m.footprint_wall_clearance)
             fell.append(m.fell)
         elif name == "planner/status":
             st_t.append(t)
@@ -64,6 +76,8 @@ def collect(mcap_path: str | Path) -> dict[str, Any]:
             u.append(np.asarray(m.u, float))
             solve.append(m.solve_ms)
             slack.append(m.max_slack)
+            lam.append(m.lam)
+            idle.append(m.idle)
             failed = max(failed, m.failed_solves)
         elif name == "teleop/command":
             tele_t.append(t)
@@ -77,6 +91,8 @@ def collect(mcap_path: str | Path) -> dict[str, Any]:
         "dmin": np.asarray(dmin),
         "contacts": np.asarray(contacts, int),
         "wall_contacts": np.asarray(wall_c, int),
+        "footprint_clearance": np.asarray(fp_obs, float),
+        "footprint_wall_clearance": np.asarray(fp_wall, float),
         "fell": np.asarray(fell, bool),
         "status_t": np.asarray(st_t),
         "theta": _rows(theta, 4),
@@ -86,11 +102,14 @@ def collect(mcap_path: str | Path) -> dict[str, Any]:
         "u": _rows(u, 2),
         "solve_ms": np.asarray(solve),
         "slack": np.asarray(slack),
+        "lam": np.asarray(lam),
+        "idle": np.asarray(idle, bool),
         "failed_solves": failed,
         "health": health,
         "teleop_t": np.asarray(tele_t),
         "teleop": tele,
         "ended_by": ended_by,
+        "recording": report.as_dict(),
     }
 
 
@@ -108,6 +127,7 @@ def summarize(
         "recorded_truth_samples": int(d["truth_t"].size),
         "ended_by": d["ended_by"] or {"reason": "time limit or stop"},
         "stack_time_s": float(d["truth_t"][-1]) if d["truth_t"].size else 0.0,
+        "recording": d["recording"],
     }
     if d["truth_t"].size:
         dist = np.hypot(d["pos"][:, 0] - goal[0], d["pos"][:, 1] - goal[1])
@@ -115,7 +135,13 @@ def summarize(
         out["reached"] = bool(hit.size)
         out["time_to_goal_s"] = float(d["truth_t"][hit[0]]) if hit.size else None
         out["final_goal_distance_m"] = float(dist[-1])
-        out["min_obstacle_distance_m"] = float(np.min(d["dmin"]))
+        out["min_obstacle_distance_m"] = float(np.min(d["dmin"]))  # base centre to obstacle centre
+        # the Go2's footprint (services/go2_model/footprint.py): contacts = ticks with an overlap of the
+        # footprint with a cylinder or a wall; clearances signed (negative inside)
+        fo, fw = d["footprint_clearance"], d["footprint_wall_clearance"]
+        out["contacts"] = int(np.count_nonzero((fo < 0) | (fw < 0)))
+        out["min_clearance_m"] = float(np.min(fo))
+        out["min_wall_clearance_m"] = float(np.min(fw))
         c = d["contacts"] > 0
         out["collisions"] = int(np.count_nonzero(c[1:] & ~c[:-1]) + (1 if c.size and c[0] else 0))
         out["contact_ticks"] = int(np.count_nonzero(c))
@@ -133,7 +159,15 @@ def summarize(
             cc = np.hypot(d["pos"][:, None, 0] - ob[None, :, 0], d["pos"][:, None, 1] - ob[None, :, 1]) - ob[None, :, 2]
             out["close_calls"] = int(np.count_nonzero(np.min(cc, axis=1) < obstacle_radius_plus))
     else:
-        out.update(reached=False, time_to_goal_s=None, fell=None, collisions=None, min_obstacle_distance_m=None)
+        out.update(
+            reached=False,
+            time_to_goal_s=None,
+            fell=None,
+            collisions=None,
+            min_obstacle_distance_m=None,
+            contacts=None,
+            min_clearance_m=None,
+        )
     if d["solve_ms"].size:
         s = d["solve_ms"]
         out["planner_solve_ms"] = {
