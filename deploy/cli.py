@@ -225,6 +225,7 @@ def cmd_up(a: argparse.Namespace) -> int:
     summary = {**summary, **_recorder_state(launcher.board.latest, summary)}
     if summary.get("recorder", {}).get("degraded") and code == 0:
         code = 1  # the run's record is incomplete: not a success
+    summary, code = launcher.conclude(summary, code)  # the sim's own truth, stops seen, every failure
     try:
         run_dir.mkdir(parents=True, exist_ok=True)
         summary_path.write_text(json.dumps(summary, indent=2))

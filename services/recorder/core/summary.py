@@ -140,8 +140,8 @@ def summarize(
         # footprint with a cylinder or a wall; clearances signed (negative inside)
         fo, fw = d["footprint_clearance"], d["footprint_wall_clearance"]
         out["contacts"] = int(np.count_nonzero((fo < 0) | (fw < 0)))
-        out["min_clearance_m"] = float(np.min(fo))
-        out["min_wall_clearance_m"] = float(np.min(fw))
+        out["min_clearance_m"] = float(np.min(fo)) if fo.size and np.min(fo) < 1e6 else None  # 1e6: none near
+        out["min_wall_clearance_m"] = float(np.min(fw)) if fw.size and np.min(fw) < 1e6 else None
         c = d["contacts"] > 0
         out["collisions"] = int(np.count_nonzero(c[1:] & ~c[:-1]) + (1 if c.size and c[0] else 0))
         out["contact_ticks"] = int(np.count_nonzero(c))
