@@ -80,7 +80,7 @@ class Range:
 # Wide enough for any lab the stack can run, narrow enough that a typo cannot ask for a
 # day-long run, a planner that never finishes a solve or a number that overflows a solver.
 RANGES: dict[str, Range] = {
-    "world.size": Range(1.0, 100.0, "m"),
+    "world.size": Range(1.0, 1000.0, "m"),  # the locomotion eval drives a 200 m open floor
     "world.obstacles": Range(0, 200, "obstacles"),
     "world.obstacles.r": Range(0.01, 5.0, "m"),
     "world.obstacle_height": Range(0.05, 10.0, "m"),

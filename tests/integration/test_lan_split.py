@@ -118,12 +118,17 @@ def test_the_sim_split_in_real_time_runs_on_the_robots_stack_clock_and_the_opera
 
     from services.recorder.core.mcap_io import read_run
 
-    commands = acting = heard = 0
+    trace, heard = "", 0
     for name, m in read_run(tmp_path / "robot" / "run.mcap", {"teleop/command", "planner/status"}):
         if name == "teleop/command":
-            commands += 1
-            acting += bool(m.deadman or m.v or m.omega)
+            trace += "A" if (m.deadman or m.v or m.omega) else "."
         else:
             heard += bool(any(abs(float(x)) > 0 for x in m.u_h_meas))
-    print(f"operator commands {commands}, acting {acting}; planner status with the operator's command {heard}")
+    # the operator lets go at the goal and idles until the stack stops: count up to its last command
+    until_goal = trace.rstrip(".")
+    commands, acting = len(until_goal), until_goal.count("A")
+    print(
+        f"operator commands {len(trace)} ({commands} until the goal), acting {acting}; "
+        f"planner status with the operator's command {heard}"
+    )
     assert commands > 100 and acting > 0.9 * commands and heard > 10
