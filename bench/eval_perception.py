@@ -1,8 +1,14 @@
-"""``tandem eval perception --scenario FILE [--json]``: odometry drift and obstacle accuracy.
+"""``tandem eval perception``: odometry drift and obstacle accuracy on one or many labs.
 
-The robot drives a ~20 m loop through the lab's gaps at 0.35 m/s (a waypoint follower
-giving unicycle commands); every 0.1 s the LiDAR frame goes through the perception core,
-with the base_state at the frame end as its prior. Figures:
+    tandem eval perception [--scenario A --scenario B ...] [--random 0..19] [--jobs N] [--json]
+
+The robot drives ~20 m at 0.35 m/s (a waypoint follower giving unicycle commands) along a
+collision-free loop planned for the lab (``bench/_perception_sim.plan_loop``; ``--route
+lab_loop`` drives the fixed loop made for lab_gA); every 0.1 s the LiDAR frame goes through
+the perception core, with the base_state at the frame end as its prior. ``--random SPEC``
+adds ``random_lab(seed)`` labs (``0..19``, ``3,7``; ``--lab-obstacles``, ``--lab-radius``,
+``--lab-size`` change their generator). One row per lab and a summary; ``--json``: one
+object ``{"scenarios": [...], "summary": {...}}``. Figures per lab:
 
 * drift_percent: final planar position error / distance travelled x 100
 * yaw_drift_deg: |final yaw error|
@@ -12,27 +18,31 @@ with the base_state at the frame end as its prior. Figures:
   4 m and visible (>= 3 returns on them): latency 0, 1 or 2 frames is in time
 * false_obstacles: distinct track ids published at some frame while farther than 0.3 m
   from every real obstacle
+* process_median_ms / process_cpu_median_ms: the perception core's call per frame, wall
+  and thread CPU time (the two differ when the machine is loaded)
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from bench._perception_sim import Frame
-from bench.harness import Timer, emit
+from bench.harness import Timer, emit, machine
 from services.common.geometry import planar_from_matrix, pose_to_matrix, wrap_angle
-from services.common.scenario import Scenario, load_scenario
+from services.common.scenario import Scenario, ScenarioError, load_scenario, random_lab
 from services.perception.core import BasePrior, PerceptionConfig, PerceptionCore
 from services.perception.core.config import OdometryCfg
 
-__all__ = ["main", "run_eval"]
+__all__ = ["main", "run_eval", "run_many", "summarise", "parse_seeds"]
 
 DETECT_RANGE = 4.0  # [m]
 MATCH = 0.30  # [m] a track within this of a true centre is that obstacle
@@ -50,7 +60,7 @@ def _visible_counts(points_w: NDArray[np.float64], obstacles: NDArray[np.float64
 
 
 def synthetic_source(
-    sc: Scenario, distance: float, speed: float, noise: float
+    sc: Scenario, distance: float, speed: float, noise: float, waypoints: Sequence[tuple[float, float]] | None = None
 ) -> tuple[BasePrior, Iterator[Frame], str]:
     """Frames from the analytic L1-like ray caster (services/perception/synthetic.py)."""
     from services.perception.synthetic import (
@@ -64,7 +74,7 @@ def synthetic_source(
 
     scene = LabScene.from_scenario(sc)
     duration = distance / speed + 6.0
-    traj = unicycle_trajectory(waypoint_follower(LAB_LOOP, speed=speed), duration, sc.robot.start)
+    traj = unicycle_trajectory(waypoint_follower(waypoints or LAB_LOOP, speed=speed), duration, sc.robot.start)
     pat = L1Pattern()
     # stop at the requested distance
     d = np.concatenate([[0], np.cumsum(np.hypot(np.diff(traj.x), np.diff(traj.y)))])
@@ -80,8 +90,20 @@ def synthetic_source(
     return traj.prior(0.0), frames(), "synthetic analytic ray caster (services/perception/synthetic.py)"
 
 
+def route(sc: Scenario, kind: str) -> list[tuple[float, float]]:
+    """The drive's waypoints: ``planned`` (a collision-free loop for this lab) or ``lab_loop``."""
+    from bench._perception_sim import plan_loop
+    from services.perception.synthetic import LAB_LOOP
+
+    if kind == "lab_loop":
+        return list(LAB_LOOP)
+    if kind == "planned":
+        return plan_loop(sc)
+    raise ScenarioError.choice("route", kind, ("planned", "lab_loop"))
+
+
 def run_eval(
-    scenario: str,
+    scenario: str | Scenario,
     distance: float = 20.0,
     speed: float = 0.35,
     noise: float = 0.01,
@@ -89,23 +111,26 @@ def run_eval(
     cfg: PerceptionConfig | None = None,
     log: Callable[[str], None] | None = None,
     seed: int = 0,
+    route_kind: str = "planned",
 ) -> dict[str, Any]:
     """Drive the loop, run every frame through the perception core, return the figures."""
-    sc = load_scenario(scenario)
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     cfg = cfg or PerceptionConfig(odometry=OdometryCfg(start=sc.robot.start))
     cfg.odometry.start = sc.robot.start
     core = PerceptionCore(cfg)
+    wps = route(sc, route_kind)
     if source == "synthetic":
-        ref, frames, desc = synthetic_source(sc, distance, speed, noise)
+        ref, frames, desc = synthetic_source(sc, distance, speed, noise, wps)
     else:
         from bench._perception_sim import sim_source
 
-        ref, frames, desc = sim_source(sc, distance, speed, seed=seed)
+        ref, frames, desc = sim_source(sc, distance, speed, seed=seed, waypoints=wps)
     core.set_reference(ref)
     obs = sc.obstacles_array()
     first_visible = np.full(len(obs), -1)
     first_detected = np.full(len(obs), -1)
     false_ids: set[int] = set()
+    false_at: dict[int, tuple[float, float, int]] = {}  # where and when a false track was first published
     travelled = 0.0
     prev: tuple[float, float, float] | None = None
     degraded = 0
@@ -134,13 +159,14 @@ def run_eval(
                     first_detected[j] = k
             else:
                 false_ids.add(tr.id)
+                false_at.setdefault(tr.id, (float(tr.centre[0]), float(tr.centre[1]), k))
         if log and k % 100 == 0:
             log(
                 f"frame {k}: odom err {math.hypot(res.odometry.x - x, res.odometry.y - y):.3f} m, "
                 f"{len(res.obstacles)} obstacles, {len(res.walls)} walls"
             )
     frames_n = k + 1
-    assert prev is not None, f"{scenario}: the drive gave no LiDAR frame (distance {distance} m)"
+    assert prev is not None, f"{sc.name}: the drive gave no LiDAR frame (distance {distance} m)"
     # the base_state alone (the robot's own estimate), aligned like the odometry frame
     bx, by, byaw = (
         planar_from_matrix(core.odometry._align @ prior.matrix())
@@ -192,13 +218,133 @@ def run_eval(
         "bad_input": dict(core.bad_input),
         "walls_reported": int(len(res.walls)),
         "map_stats": dict(core.map.stats),
+        "route": route_kind,
+        "false_positions": {int(i): [round(float(v), 3) for v in false_at[i]] for i in sorted(false_ids)},
         "process_median_ms": round(timer.wall.median_ms, 2),
+        "process_cpu_median_ms": round(timer.cpu.median_ms, 2),
     }
+
+
+def parse_seeds(spec: str) -> list[int]:
+    """``"0..19"`` (inclusive), ``"3,7,9"`` or a mix ``"0..4,10"`` -> seeds."""
+    out: list[int] = []
+    for part in spec.split(","):
+        part = part.strip()
+        try:
+            if ".." in part:
+                a, b = part.split("..")
+                lo, hi = int(a), int(b)
+                if hi < lo:
+                    raise ValueError
+                out += list(range(lo, hi + 1))
+            elif part:
+                out.append(int(part))
+        except ValueError:
+            raise ScenarioError(f"--random {spec!r}: expected seeds like 0..19 or 3,7,9 (got {part!r})") from None
+    if not out:
+        raise ScenarioError(f"--random {spec!r}: no seed in it (expected e.g. 0..19 or 3,7,9)")
+    return out
+
+
+def _job(args: tuple[Any, dict[str, Any]]) -> dict[str, Any]:
+    sc, kw = args
+    return run_eval(sc, **kw)
+
+
+def run_many(
+    scenarios: Sequence[str | Scenario],
+    jobs: int = 1,
+    on_result: Callable[[dict[str, Any]], None] | None = None,
+    **kw: Any,
+) -> list[dict[str, Any]]:
+    """:func:`run_eval` on each scenario (``jobs`` processes), results in the given order.
+
+    Every run builds its own sim and perception core from the scenario and the seed, so the
+    figures (all but the times) do not depend on ``jobs``."""
+    out: list[dict[str, Any]] = []
+    if jobs <= 1 or len(scenarios) <= 1:
+        for sc in scenarios:
+            out.append(run_eval(sc, **kw))
+            if on_result:
+                on_result(out[-1])
+        return out
+    import multiprocessing as mp
+
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as ex:
+        for r in ex.map(_job, [(sc, kw) for sc in scenarios]):
+            out.append(r)
+            if on_result:
+                on_result(r)
+    return out
+
+
+def _passes(r: dict[str, Any]) -> bool:
+    return bool(r["missed"] == 0 and r["false_obstacles"] <= 1)
+
+
+def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Totals and worst cases over the labs; a lab passes with 0 missed and <= 1 false obstacle."""
+
+    def worst(key: str) -> float | None:
+        v = [r[key] for r in rows if r[key] is not None]
+        return max(v) if v else None
+
+    med = sorted(r["process_median_ms"] for r in rows)
+    return {
+        "labs": len(rows),
+        "labs_passing": sum(_passes(r) for r in rows),
+        "missed_total": sum(r["missed"] for r in rows),
+        "false_total": sum(r["false_obstacles"] for r in rows),
+        "false_max": max((r["false_obstacles"] for r in rows), default=0),
+        "centre_error_cm_max": worst("centre_error_cm_max"),
+        "radius_error_cm_max": worst("radius_error_cm_max"),
+        "drift_percent_max": worst("drift_percent"),
+        "yaw_drift_deg_max": worst("yaw_drift_deg"),
+        "process_median_ms_median": med[len(med) // 2] if med else None,
+        "process_median_ms_max": worst("process_median_ms"),
+        "process_cpu_median_ms_max": worst("process_cpu_median_ms"),
+        "degraded_frames_total": sum(r["degraded_frames"] for r in rows),
+    }
+
+
+_COLS = (  # header, width, key, number format
+    ("scenario", 22, "scenario", ""),
+    ("missed", 6, "missed", "d"),
+    ("false", 5, "false_obstacles", "d"),
+    ("centre cm", 9, "centre_error_cm_max", ".2f"),
+    ("radius cm", 9, "radius_error_cm_max", ".2f"),
+    ("drift %", 8, "drift_percent", ".3f"),
+    ("yaw deg", 8, "yaw_drift_deg", ".3f"),
+    ("frame ms", 8, "process_median_ms", ".2f"),
+    ("cpu ms", 7, "process_cpu_median_ms", ".2f"),
+)
+
+
+def _header() -> str:
+    return "  ".join(h.ljust(w) if not f else h.rjust(w) for h, w, _, f in _COLS)
+
+
+def _row(r: dict[str, Any]) -> str:
+    cells = []
+    for _, w, key, f in _COLS:
+        v = r[key]
+        cells.append(str(v).ljust(w) if not f else ("-" if v is None else format(v, f)).rjust(w))
+    extra = f"  missed ids {r['missed_ids']}" if r["missed"] else ""
+    return "  ".join(cells) + extra
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="tandem eval perception", description=__doc__.split("\n")[0])
-    ap.add_argument("--scenario", default="lab_gA", help="scenario file or shipped name")
+    ap.add_argument(
+        "--scenario", action="append", default=[], help="scenario file or shipped name (repeatable; default lab_gA)"
+    )
+    ap.add_argument(
+        "--random", default="", help="random labs by seed: 0..19, 3,7,9 (services.common.scenario.random_lab)"
+    )
+    ap.add_argument("--lab-obstacles", type=int, default=10, help="random labs: number of obstacles")
+    ap.add_argument("--lab-radius", type=float, default=0.125, help="random labs: obstacle radius [m]")
+    ap.add_argument("--lab-size", default="8.1,5.4", help="random labs: room size X,Y [m]")
+    ap.add_argument("--route", choices=["planned", "lab_loop"], default="planned", help="the drive (see above)")
     ap.add_argument("--distance", type=float, default=20.0, help="path length [m]")
     ap.add_argument("--speed", type=float, default=0.35, help="[m/s]")
     ap.add_argument(
@@ -209,17 +355,53 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--noise", type=float, default=0.01, help="synthetic range noise 1-sigma [m]")
     ap.add_argument("--seed", type=int, default=0, help="sim bridge noise seed (LiDAR, estimator)")
+    ap.add_argument("--jobs", type=int, default=1, help="labs evaluated in parallel processes (default 1)")
+    ap.add_argument("--verbose", action="store_true", help="progress lines on stderr")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
-    r = run_eval(
-        a.scenario, a.distance, a.speed, a.noise, a.lidar, log=lambda s: print(s, file=sys.stderr), seed=a.seed
-    )
+    if a.jobs < 1:
+        raise ScenarioError.out_of_range("--jobs", a.jobs, 1, os.cpu_count() or 1)
+    scenarios: list[str | Scenario] = list(a.scenario)
+    if a.random:
+        try:
+            size = tuple(float(v) for v in a.lab_size.split(","))
+        except ValueError:
+            size = ()
+        if len(size) != 2:
+            raise ScenarioError(f"--lab-size {a.lab_size!r}: expected X,Y in metres, e.g. 8.1,5.4")
+        for s in parse_seeds(a.random):
+            scenarios.append(random_lab(s, n_obstacles=a.lab_obstacles, size=(size[0], size[1]), radius=a.lab_radius))
+    if not scenarios:
+        scenarios = ["lab_gA"]
+    log = (lambda s: print(s, file=sys.stderr)) if a.verbose and a.jobs == 1 else None
+    kw = {
+        "distance": a.distance,
+        "speed": a.speed,
+        "noise": a.noise,
+        "source": a.lidar,
+        "log": log,
+        "seed": a.seed,
+        "route_kind": a.route,
+    }
+    if not a.json:
+        print(_header(), flush=True)
+    rows = run_many(scenarios, a.jobs, on_result=None if a.json else (lambda r: print(_row(r), flush=True)), **kw)
+    summary = summarise(rows)
+    summary.update(machine())
+    summary["jobs"] = a.jobs
 
     def table() -> None:
-        for kk, v in r.items():
-            print(f"{kk:28s} {v}")
+        s = summary
+        print(
+            f"summary: {s['labs_passing']}/{s['labs']} labs with 0 missed and <= 1 false; missed {s['missed_total']}, "
+            f"false {s['false_total']} (max {s['false_max']} in a lab); centre <= {s['centre_error_cm_max']} cm, "
+            f"radius <= {s['radius_error_cm_max']} cm, drift <= {s['drift_percent_max']} %; frame median "
+            f"{s['process_median_ms_median']} ms (max {s['process_median_ms_max']}; cpu max "
+            f"{s['process_cpu_median_ms_max']}) at load {s['load_average_1min']} on {s['cpu_count']} cores, "
+            f"{s['jobs']} job(s)"
+        )
 
-    emit(r, as_json=a.json, table=table)
+    emit({"scenarios": rows, "summary": summary}, as_json=a.json, table=table)
     return 0
 
 

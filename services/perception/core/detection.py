@@ -37,6 +37,7 @@ class FrameDetections:
     band_points: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))  # obstacle band, 2D
     ground_found: bool = False
     rejected: dict[str, int] = field(default_factory=dict)  # reason -> count (clusters not made cylinders)
+    rejected_at: list[tuple[str, float, float]] = field(default_factory=list)  # (reason, x, y) per rejected cluster
 
 
 def remove_ground(points: NDArray[np.float64], cfg: DetectionCfg) -> tuple[NDArray[np.float64], bool]:
@@ -131,6 +132,11 @@ def detect_in_band(
     qcur = cur[obst]
     found_walls = [segs]
     rej: dict[str, int] = {}
+
+    def reject(reason: str, at: NDArray[np.float64]) -> None:
+        rej[reason] = rej.get(reason, 0) + 1
+        out.rejected_at.append((reason, float(at[0]), float(at[1])))
+
     if len(q) >= cfg.dbscan_min_points:
         pcq = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.column_stack([q, np.zeros(len(q))])))
         labels = np.asarray(pcq.cluster_dbscan(cfg.dbscan_eps, cfg.dbscan_min_points))
@@ -138,8 +144,9 @@ def detect_in_band(
             sel = labels == lab
             c = q[sel]
             m = c.mean(axis=0)
+
             if np.linalg.norm(m - sensor_xy) > cfg.max_detect_range:
-                rej["range"] = rej.get("range", 0) + 1
+                reject("range", m)
                 continue
             extent = 2.0 * float(np.max(np.linalg.norm(c - m, axis=1)))
             if extent > cfg.max_cluster_extent:
@@ -147,14 +154,14 @@ def detect_in_band(
                 if s[1] / np.sqrt(len(c)) < cfg.wall_inlier_distance:
                     t = (c - m) @ vt[0]
                     found_walls.append(np.concatenate([m + t.min() * vt[0], m + t.max() * vt[0]])[None])
-                    rej["wall_cluster"] = rej.get("wall_cluster", 0) + 1
+                    reject("wall_cluster", m)
                 else:
-                    rej["large_structure"] = rej.get("large_structure", 0) + 1
+                    reject("large_structure", m)
                 continue
             _, sv, vt = np.linalg.svd(c - m, full_matrices=False)
             span = float(np.ptp((c - m) @ vt[0]))
             if span < cfg.min_span:
-                rej["small"] = rej.get("small", 0) + 1
+                reject("small", m)
                 continue
             rel = p2[low] - m
             along = rel @ vt[0]
@@ -166,20 +173,20 @@ def detect_in_band(
             # (a cylinder's tangent meeting the wall behind it) fills one or two bins
             support = len(np.unique(np.floor(along[on_line] / 0.1)))
             if support >= cfg.collinear_support:
-                rej["collinear"] = rej.get("collinear", 0) + 1  # lies on a longer line: a wall piece
+                reject("collinear", m)  # lies on a longer line: a wall piece
                 continue
             fit = fit_circle(c, sensor_xy, cfg.radius_prior, cfg.radius_prior_weight)
             if span >= cfg.flat_min_span and sv[1] / np.sqrt(len(c)) < cfg.flat_ratio * fit.rms:
-                rej["flat"] = rej.get("flat", 0) + 1  # a line explains it as well: a wall piece
+                reject("flat", m)  # a line explains it as well: a wall piece
                 continue
             if not fit.ok or not cfg.min_radius <= fit.radius <= cfg.max_radius:
-                rej["radius"] = rej.get("radius", 0) + 1
+                reject("radius", m)
                 continue
             if fit.rms > cfg.max_fit_rms:
-                rej["rms"] = rej.get("rms", 0) + 1
+                reject("rms", m)
                 continue
             if np.linalg.norm(fit.centre - sensor_xy) <= np.linalg.norm(m - sensor_xy):
-                rej["concave"] = rej.get("concave", 0) + 1  # centre in front of its own surface
+                reject("concave", m)  # centre in front of its own surface
                 continue
             out.circles.append(CircleDetection(fit.centre, fit.radius, fit.rms, c[qcur[sel]]))
     out.walls = np.vstack(found_walls)
