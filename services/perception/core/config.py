@@ -131,6 +131,8 @@ class DetectionCfg:
     wall_min_inliers: int = 12
     wall_min_length: float = 0.6  # [m]
     wall_max_gap: float = 0.5  # a wall run breaks at a gap larger than this [m]
+    wall_min_coverage: float = 0.5  # ... and its inliers fill this fraction of its 10 cm bins (0: off)
+    wall_max_gap_fraction: float = 0.4  # ... and no gap in it is longer than this fraction of it (1: off)
     wall_max_lines: int = 8
     wall_iterations: int = 64
     wall_clearance: float = 0.08  # clusters whose points lie this close to a wall are wall [m]
@@ -158,6 +160,12 @@ class DetectionCfg:
                 "DetectionCfg.band_min < band_max <= wall_band_max is required, got "
                 f"{self.band_min!r}, {self.band_max!r}, {self.wall_band_max!r}"
             )
+        if not 0.0 < self.wall_max_gap_fraction <= 1.0:
+            raise ConfigError(
+                f"DetectionCfg.wall_max_gap_fraction: must be in (0, 1], got {self.wall_max_gap_fraction!r}"
+            )
+        if not 0.0 <= self.wall_min_coverage <= 1.0:
+            raise ConfigError(f"DetectionCfg.wall_min_coverage: must be in [0, 1], got {self.wall_min_coverage!r}")
         if not self.min_radius < self.max_radius:
             raise ConfigError(
                 f"DetectionCfg.min_radius: must be < max_radius ({self.max_radius!r}), got {self.min_radius!r}"

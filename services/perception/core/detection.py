@@ -121,6 +121,8 @@ def detect_in_band(
         cfg.wall_max_lines,
         cfg.wall_iterations,
         rng,
+        cfg.wall_min_coverage,
+        max_gap_fraction=cfg.wall_max_gap_fraction,
     )
     on_wall[free[new_wall]] = True
     if len(segs):

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["extract_wall_runs", "point_segment_distance", "WallMap"]
+__all__ = ["extract_wall_runs", "run_coverage", "point_segment_distance", "WallMap"]
 
 
 def point_segment_distance(p: NDArray[np.float64], segs: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -41,12 +41,24 @@ def extract_wall_runs(
     max_lines: int,
     iterations: int,
     rng: np.random.Generator,
+    min_coverage: float = 0.0,
+    coverage_bin: float = 0.1,
+    max_gap_fraction: float = 1.0,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """Find long straight runs of points (walls) by sequential RANSAC on 2D points.
 
     Returns segments (K, 4) and a boolean mask of the points that belong to them. A line's
     inliers are split into runs at gaps > ``max_gap``; only runs of at least ``min_inliers``
     points and ``min_length`` metres are walls (so a row of cylinders is never a wall).
+
+    A wall is a continuous surface, so its inliers must also fill at least ``min_coverage``
+    of the run's ``coverage_bin`` [m] bins along the line (:func:`run_coverage`). The band is
+    projected to the floor, so a wall crossed at a right angle puts all its heights into
+    one spot of the line: without this test, that spot and a cylinder 0.4 m in front of
+    the wall made a "wall" through the cylinder (and the map then dropped the cylinder as
+    lying on a wall). For the same reason no gap inside a run may be longer than
+    ``max_gap_fraction`` of the run: a wall spot and a cylinder's side 0.4 m away are two
+    blobs, not a surface. ``min_coverage = 0`` and ``max_gap_fraction = 1`` turn the tests off.
     """
     n = len(p2)
     used = np.zeros(n, dtype=bool)
@@ -84,13 +96,28 @@ def extract_wall_runs(
         ends = np.concatenate([breaks + 1, [len(t)]])
         accepted = False
         for s, e in zip(starts, ends, strict=True):
-            if e - s >= min_inliers and t[e - 1] - t[s] >= min_length:
+            if (
+                e - s >= min_inliers
+                and t[e - 1] - t[s] >= min_length
+                and run_coverage(t[s:e], coverage_bin) >= min_coverage
+                and (e - s < 2 or float(np.max(np.diff(t[s:e]))) <= max_gap_fraction * (t[e - 1] - t[s]))
+            ):
                 segs.append(np.concatenate([m + t[s] * u, m + t[e - 1] * u]))
                 used[idx[s:e]] = True
                 accepted = True
         tried[idx] = True
         fails = 0 if accepted else fails + 1
     return (np.array(segs).reshape(-1, 4), used)
+
+
+def run_coverage(t: NDArray[np.float64], bin_size: float) -> float:
+    """Fraction of the ``bin_size`` bins between min(t) and max(t) holding a position of ``t``."""
+    if len(t) == 0:
+        return 0.0
+    lo = float(np.min(t))
+    n_bins = max(1, math.ceil((float(np.max(t)) - lo) / bin_size))
+    occupied = np.unique(np.minimum(np.floor((t - lo) / bin_size), n_bins - 1))
+    return float(len(occupied)) / n_bins
 
 
 @dataclass
