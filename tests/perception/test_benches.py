@@ -83,11 +83,6 @@ def test_eval_on_unseen_random_labs_misses_nothing(unseen_labs):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="not met yet: wall pieces published as cylinders before their wall is found (3 and 2 false "
-    "on these labs; docs/perception.md, Random labs)",
-)
 def test_eval_on_unseen_random_labs_at_most_one_false(unseen_labs):
     for r in unseen_labs["scenarios"]:
         assert r["false_obstacles"] <= 1, (r["scenario"], r["false_positions"])

@@ -105,3 +105,20 @@ def test_the_cylinder_in_front_of_a_wall_spot_stays_in_the_map():
 def test_config_rejects_out_of_range(field, value):
     with pytest.raises(ConfigError, match=field):
         DetectionCfg(**{field: value})
+
+
+def test_a_narrow_first_detection_waits_for_a_second():
+    """Too narrow for the line-vs-circle test (a wall piece or a cylinder's edge): published
+    once a second frame detects it; a wide one at once; ``confirm_min_span = 0``: at once."""
+    arc = np.c_[np.cos(np.linspace(-0.3, 0.3, 5)), np.sin(np.linspace(-0.3, 0.3, 5))] * 0.125 + [2.0, 1.0]
+    narrow = CircleDetection(np.array([2.0, 1.0]), 0.125, 0.005, arc, span=0.05)
+    wide = CircleDetection(np.array([3.0, 2.0]), 0.125, 0.005, arc + [1.0, 1.0], span=0.15)
+    sensor = np.array([0.5, 1.0])
+    m = ObstacleMap(MapCfg(), DetectionCfg())
+    m.update([narrow, wide], np.zeros((0, 4)), sensor, np.zeros((0, 2)))
+    assert [tuple(t.centre) for t in m.published()] == [(3.0, 2.0)]
+    m.update([narrow], np.zeros((0, 4)), sensor, np.zeros((0, 2)))
+    assert len(m.published()) == 2
+    old = ObstacleMap(MapCfg(confirm_min_span=0.0), DetectionCfg())
+    old.update([narrow, wide], np.zeros((0, 4)), sensor, np.zeros((0, 2)))
+    assert len(old.published()) == 2

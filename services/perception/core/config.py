@@ -182,6 +182,7 @@ class MapCfg:
     miss_decay: float = 0.3  # c *= (1 - miss_decay) when rays pass through the track
     see_through_min_rays: int = 3  # rays through a track's disc (beyond it) that count as a miss
     publish_confidence: float = 0.3  # published when c >= this
+    confirm_min_span: float = 0.08  # a first detection narrower than this waits for a second one (0: off)
     drop_confidence: float = 0.1  # forgotten below this
     forget_after_frames: int = 600  # forgotten when not detected for this many frames
     max_track_points: int = 400  # accumulated points per track (circle refit) [-]

@@ -28,6 +28,7 @@ class CircleDetection:
     radius: float  # [m]
     rms: float  # [m]
     points: NDArray[np.float64]  # (M, 2) the cluster [m]
+    span: float = float("inf")  # the cluster's extent along its main axis [m]
 
 
 @dataclass
@@ -190,7 +191,7 @@ def detect_in_band(
             if np.linalg.norm(fit.centre - sensor_xy) <= np.linalg.norm(m - sensor_xy):
                 reject("concave", m)  # centre in front of its own surface
                 continue
-            out.circles.append(CircleDetection(fit.centre, fit.radius, fit.rms, c[qcur[sel]]))
+            out.circles.append(CircleDetection(fit.centre, fit.radius, fit.rms, c[qcur[sel]], span))
     out.walls = np.vstack(found_walls)
     out.rejected = rej
     return out

@@ -34,6 +34,7 @@ class Track:
     first_frame: int
     last_frame: int
     rms: float = 0.0
+    confirmed: bool = True  # published only when confirmed (see MapCfg.confirm_min_span)
 
 
 class ObstacleMap:
@@ -56,11 +57,11 @@ class ObstacleMap:
 
     def _new(self, d: CircleDetection) -> None:
         c = self.cfg
-        self.tracks.append(
-            Track(
-                self._next_id, d.centre.copy(), d.radius, c.hit_gain, d.points.copy(), 1, self.frame, self.frame, d.rms
-            )
+        t = Track(
+            self._next_id, d.centre.copy(), d.radius, c.hit_gain, d.points.copy(), 1, self.frame, self.frame, d.rms
         )
+        t.confirmed = d.span >= c.confirm_min_span
+        self.tracks.append(t)
         self._next_id += 1
         self.stats["created"] += 1
 
@@ -107,6 +108,7 @@ class ObstacleMap:
             t = self.tracks[j]
             t.points = np.vstack([t.points, circles[i].points])[-c.max_track_points :]
             t.hits += 1
+            t.confirmed = True
             t.last_frame = self.frame
             t.confidence += c.hit_gain * (1.0 - t.confidence)
             self._refit(t)
@@ -135,6 +137,7 @@ class ObstacleMap:
                         keep, gone = (ta, tb) if ta.hits >= tb.hits else (tb, ta)
                         keep.points = np.vstack([keep.points, gone.points])[-self.cfg.max_track_points :]
                         keep.hits += gone.hits
+                        keep.confirmed = keep.confirmed or gone.confirmed
                         keep.confidence = max(keep.confidence, gone.confidence)
                         keep.first_frame = min(keep.first_frame, gone.first_frame)
                         keep.last_frame = max(keep.last_frame, gone.last_frame)
@@ -181,4 +184,4 @@ class ObstacleMap:
     # -- output ------------------------------------------------------------------------
     def published(self) -> list[Track]:
         """Tracks confident enough to give to the planner."""
-        return [t for t in self.tracks if t.confidence >= self.cfg.publish_confidence]
+        return [t for t in self.tracks if t.confidence >= self.cfg.publish_confidence and t.confirmed]
