@@ -55,12 +55,16 @@ def _receiver(endpoint: str, out: str, counts: dict[str, int]) -> int:
     import zenoh
 
     from services.runtime import LatestInput, RuntimeConfig, zenoh_config
+    from services.runtime.freshness import Admission, ArrivalClock
 
     s = zenoh.open(zenoh_config(RuntimeConfig(connect=[endpoint])))
     lat: dict[str, list[int]] = {f"{k}_{p}": [] for k in counts for p in ("raw", "runtime", "arrive")}
     subs = []
     for kind, (topic, _) in _payloads().items():
-        inp: LatestInput[Any] = LatestInput(topic, lambda *_: None)
+        # the sender stamps monotonic time: the receiver's clock is the same (the runtime's admission of
+        # each message on arrival, future/backwards/replay checks included, is part of what is timed)
+        clock = ArrivalClock("wall", wall_ns=time.monotonic_ns)
+        inp: LatestInput[Any] = LatestInput(topic, lambda *_: None, admission=Admission(clock, 50.0))
 
         def on_rt(smp: zenoh.Sample, inp: LatestInput[Any] = inp, kind: str = kind) -> None:
             t_in = time.monotonic_ns()
