@@ -43,6 +43,8 @@ __all__ = ["main", "ROWS", "Row", "UpRun", "run_rows", "mcap_complete_messages",
 REPO = Path(__file__).resolve().parent.parent
 SCENARIO = "short_corridor"
 FLOOD_N = 10_000
+WATCHDOG_MS = 50.0  # the sim bridge's lowlevel.watchdog_ms (the target: damping within 50 ms)
+TICK_MS = 2.0  # one sim tick: the watchdog is checked once a tick, its onset known to this resolution
 
 
 # ---- rows -----------------------------------------------------------------------------------
@@ -176,7 +178,7 @@ def _alive(pid: int) -> bool:
 class Observer:
     """The stack seen from outside over Zenoh: sim truth, health, low_cmd arrivals."""
 
-    def __init__(self, endpoint: str, robot: str = "go2") -> None:
+    def __init__(self, endpoint: str, robot: str = "go2", config_file: str = "") -> None:
         import zenoh
 
         from services.runtime import RuntimeConfig, zenoh_config
@@ -194,7 +196,10 @@ class Observer:
         self.low_cmd_wall = 0.0
         self.goal = _scenario_goal()
         self.min_goal_distance = math.inf
-        self.session = zenoh.open(zenoh_config(RuntimeConfig(robot=robot, connect=[endpoint])))
+        if config_file:  # a secured stack: its monitor's certificate (it may subscribe to everything)
+            self.session = zenoh.open(zenoh.Config.from_file(config_file))
+        else:
+            self.session = zenoh.open(zenoh_config(RuntimeConfig(robot=robot, connect=[endpoint])))
         self._subs = [
             self.session.declare_subscriber(topics.key(robot, topics.SIM_TRUTH), self._on_truth),
             self.session.declare_subscriber(f"{topics.PREFIX}/{robot}/health/*", self._on_health),
@@ -321,10 +326,10 @@ class UpRun:
                 return None
             time.sleep(0.02)
 
-    def observe(self, endpoint: str = "", timeout_s: float = 90.0) -> Observer:
+    def observe(self, endpoint: str = "", timeout_s: float = 90.0, config_file: str = "") -> Observer:
         if self.wait_line(r"router up|started ", timeout_s) is None:
             raise RuntimeError(f"{self.name}: the stack did not start:\n" + "\n".join(ln for _, ln in self.lines[-20:]))
-        self.obs = Observer(endpoint or self.endpoint)
+        self.obs = Observer(endpoint or self.endpoint, config_file=config_file)
         return self.obs
 
     def procs(self) -> dict[int, list[str]]:
@@ -514,20 +519,29 @@ def kill_row(ctx: Ctx, name: str, svc: str, realtime: bool, legged: bool) -> Row
     if svc == "wbc":
         h = obs.health.get("sim_bridge")
         detail = json.loads(h.detail_json) if h is not None else {}
-        r.figures["bridge_after"] = {k: detail.get(k) for k in ("mode", "watchdog_trips")}
-        r.robot += f"; bridge mode {detail.get('mode', '?')}, watchdog trips {detail.get('watchdog_trips', '?')}"
-        # the bridge's watchdog damps 50 ms (stack time) after the last low_cmd; judged when the sim ran that long
+        keys = ("mode", "watchdog_trips", "last_cmd_t_s", "watchdog_at_t_s", "watchdog_after_ms")
+        r.figures["bridge_after"] = {k: detail.get(k) for k in keys}
+        # the bridge's watchdog damps when no valid low_cmd came for watchdog_ms (stack time); its health
+        # stamps the trip's onset and its delay after the last accepted command (one tick = 2 ms resolution)
         t_end = obs.stack_time_s()
-        last_cmd_ns = obs.low_cmd_stamp_ns  # the newest the wbc sent before it died
+        last_cmd_ns = obs.low_cmd_stamp_ns  # the newest the wbc sent before it died (heard outside)
         gap_ms = (t_end - last_cmd_ns / 1e9) * 1e3 if last_cmd_ns > 0 and t_end > 0 else float("nan")
         r.figures["last_low_cmd_stamp_s"] = last_cmd_ns / 1e9 if last_cmd_ns > 0 else None
         r.figures["sim_ran_after_last_low_cmd_ms"] = round(gap_ms, 1)
-        if gap_ms > 52.0:
+        after = detail.get("watchdog_after_ms")
+        tripped_after_kill = (
+            bool(detail.get("watchdog_trips"))
+            and detail.get("watchdog_at_t_s") is not None
+            and detail["watchdog_at_t_s"] >= t_kill
+        )
+        r.robot += f"; bridge mode {detail.get('mode', '?')}, watchdog trips {detail.get('watchdog_trips', '?')}"
+        if tripped_after_kill and after is not None:
+            r.robot += f", damping {after:.0f} ms after the last low_cmd (t={detail['watchdog_at_t_s']:.3f} s)"
+            r.figures["damping_after_last_low_cmd_ms"] = after
+            checks.append((after <= WATCHDOG_MS + TICK_MS, f"damping {after:.1f} ms after the last low_cmd"))
+        elif gap_ms > WATCHDOG_MS + TICK_MS:
             checks.append(
-                (
-                    bool(detail.get("watchdog_trips")),
-                    f"the sim ran {gap_ms:.0f} ms past the last low_cmd and no watchdog trip (damping) was heard",
-                )
+                (False, f"the sim ran {gap_ms:.0f} ms past the last low_cmd and no watchdog trip (damping) was heard")
             )
         else:
             r.robot += f"; the sim stopped {gap_ms:.0f} ms after the last low_cmd (before the 50 ms watchdog)"
@@ -723,49 +737,221 @@ for _w in ("cmd_vel", "clock", "mission_stop", "low_cmd"):
     ROWS[_n] = partial(forge_row, name=_n, what=_w)
 
 
-@row("forge-unauthorised-cmd_vel")
-def forge_unauthorised(ctx: Ctx) -> Row:
-    """A client that is not the planner puts well-stamped cmd_vel toward an obstacle for 8 s."""
+FORGED_SEQ = 10**12  # the intruders' sequence numbers start here: a listener tells their messages apart
+INTRUDERS = ("no_cert", "other_ca", "monitor", "operator")
+_INTRUDER_SAYS = {
+    "no_cert": "a client with no certificate (it trusts our CA: TLS, but no identity)",
+    "other_ca": "a client with a workstation certificate of another CA",
+    "monitor": "a client with our CA's monitor certificate (may only subscribe)",
+    "operator": "a client with our CA's operator certificate (may put teleop/command and mission/stop)",
+}
+
+
+def _keys_init(d: Path) -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "deploy.cli", "keys", "init", "--dir", str(d)],
+        cwd=REPO,
+        env=_env(),
+        capture_output=True,
+        text=True,
+    )
+    if out.returncode != 0:
+        raise RuntimeError(f"tandem keys init --dir {d} failed: {out.stderr[-500:]}")
+
+
+def _intruder_config(who: str, ep: str, keys_dir: Path, other_ca: Path, where: Path) -> Path:
+    from deploy.acl import client_zenoh_config, write_config
+    from deploy.keys import KeyDir
+
+    k = KeyDir(keys_dir)
+    if who == "no_cert":
+        conf = client_zenoh_config([ep], None, None)
+        conf["transport"] = {"link": {"tls": {"root_ca_certificate": str(k.ca_cert)}}}
+    elif who == "other_ca":  # it trusts our router (our CA), and presents another CA's certificate
+        conf = client_zenoh_config([ep], k, KeyDir(other_ca).usable("workstation"))
+    else:
+        conf = client_zenoh_config([ep], k, k.usable(who))
+    return write_config(where / f"intruder-{who}.json5", conf)
+
+
+def _open_session(config: Path, seconds: float) -> tuple[Any, str]:
+    """A Zenoh session from a config file, retried for ``seconds`` (a refused handshake: None and why)."""
+    import zenoh
+
+    err, t_end = "", time.monotonic() + seconds
+    while time.monotonic() < t_end:
+        try:
+            return zenoh.open(zenoh.Config.from_file(str(config))), ""
+        except zenoh.ZError as exc:
+            err = str(exc).split("  at ")[0][:160]  # zenoh's message, without its source location
+            time.sleep(0.5)
+    return None, err or "not opened"
+
+
+def _forged_message(what: str, obs: Observer, seq: int, obstacles: list[tuple[float, float, float]]) -> bytes:
+    """A well-formed, well-stamped message claiming a legitimate source (stack time, rising seq)."""
     import shared_msgs
+
+    stamp = max(0, int(obs.stack_time_s() * 1e9))
+    src = {"cmd_vel": "planner", "clock": "sim_bridge", "mission_stop": "teleop", "low_cmd": "wbc"}[what]
+    h = shared_msgs.Header(stamp_ns=stamp, seq=seq, source=src)
+    if what == "cmd_vel":
+        v, w = _hostile_cmd_vel(obs, obstacles)
+        return shared_msgs.encode(shared_msgs.CmdVel(header=h, v=v, omega=w, mode="shared"))
+    if what == "clock":
+        return shared_msgs.encode(shared_msgs.Clock(header=h, tick=stamp // 2_000_000, stop=True))
+    if what == "mission_stop":
+        return shared_msgs.encode(shared_msgs.MissionStop(header=h, reason="forged stop"))
+    z = np.zeros(12)
+    q = np.random.default_rng(seq).uniform(-2.0, 2.0, 12)
+    return shared_msgs.encode(
+        shared_msgs.LowCmd(header=h, q=q, dq=z, kp=np.full(12, 400.0), kd=np.full(12, 1.0), tau=z)
+    )
+
+
+def forge_unauthorised(ctx: Ctx, name: str, who: str, seconds: float = 8.0) -> Row:
+    """An intruder on a mutual-TLS stack (`tandem up --listen tls/... --keys DIR`) forges commands at 100 Hz.
+
+    Keys made for the row (`tandem keys init` in its run dir; another CA in a second dir).
+    The intruder puts well-stamped `cmd_vel` toward the nearest obstacle, a stop clock on
+    `clock/hz/10`, `mission/stop` and `low_cmd` (each key its role may not put), 100 Hz each.
+    Counted: the intruder's messages (seq >= FORGED_SEQ) heard by a subscriber with the
+    stack's monitor certificate and found in the recording (0 is the target); the planner's
+    own `cmd_vel` heard at the same time shows that subscriber would have heard them.
+    """
+    import shared_msgs
+    from deploy.acl import may_put, role_policy
+    from deploy.stack import load_stack
+    from services.recorder.core import read_run
     from shared_msgs import topics
 
-    name = "forge-unauthorised-cmd_vel"
-    if feature_keys():
-        r = Row(name, "forged cmd_vel from a client without a valid certificate")
-        r.robot = "n/a: this build has `tandem keys`; this row does not yet drive a TLS stack"
-        return r
     r = Row(name, "")
-    run = UpRun(ctx, name, ["--kinematic", "--duration", "12"])
-    obs = run.observe()
+    if not feature_keys():
+        r.robot = "n/a: this build has no `tandem keys` (no authenticated bus)"
+        return r
+    run_dir = ctx.out / name
+    run_dir.mkdir(parents=True, exist_ok=True)
+    keys_dir, other_ca = run_dir / "keys", run_dir / "other-ca"
+    _keys_init(keys_dir)
+    _keys_init(other_ca)
+    ep = f"tls/127.0.0.1:{ctx.port()}"
+    topic_of = {
+        "cmd_vel": topics.CMD_VEL,
+        "clock": topics.Topic("clock/hz/10", shared_msgs.Clock, 10),
+        "mission_stop": topics.MISSION_STOP,
+        "low_cmd": topics.LOW_CMD,
+    }
+    policy = role_policy(load_stack("sim"), "sim", kinematic=True)
+    role = {"no_cert": "", "other_ca": "workstation"}.get(who, who)
+    # a valid certificate of the wrong role forges what its role may not put; the others forge all four
+    allowed = {w for w, t in topic_of.items() if who in ("monitor", "operator") and may_put(policy, role, t.name)}
+    forged = [w for w in topic_of if w not in allowed]
+    run = UpRun(ctx, name, ["--kinematic", "--duration", "12", "--listen", ep, "--keys", str(keys_dir)], endpoint=ep)
+    obs = run.observe(config_file=str(run_dir / "zenoh" / "monitor.json5"))
+    heard: dict[str, dict[str, int]] = {w: {"forged": 0, "legit": 0} for w in topic_of}
+
+    def counter(w: str) -> Callable[[Any], None]:
+        def cb(smp: Any) -> None:
+            try:
+                seq = int(shared_msgs.decode_any(smp.payload.to_bytes()).header.seq)
+            except (shared_msgs.DecodeError, AttributeError):
+                return
+            heard[w]["forged" if seq >= FORGED_SEQ else "legit"] += 1
+
+        return cb
+
+    subs = [obs.session.declare_subscriber(topics.key(obs.robot, t), counter(w)) for w, t in topic_of.items()]
     obs.wait_stack_time(1.0, 120)
-    f = Forger(obs)
-    key = topics.key(obs.robot, topics.CMD_VEL)
+    cfg = _intruder_config(who, ep, keys_dir, other_ca, run_dir)
+    t0 = time.monotonic()
+    sess, open_err = _open_session(cfg, 10.0)
     obstacles = _scenario_obstacles()
-    sent, seq, t0 = 0, 10**6, time.monotonic()
-    while time.monotonic() - t0 < 8.0 and run.popen.poll() is None:
-        v, w = _hostile_cmd_vel(obs, obstacles)
-        seq += 1
-        stamp = int(obs.stack_time_s() * 1e9)
-        f.put(
-            key, shared_msgs.CmdVel(header=shared_msgs.Header(stamp_ns=stamp, seq=seq, source="planner"), v=v, omega=w)
-        )
-        sent += 1
-        time.sleep(0.01)
-    f.close()
-    s = run.finish(timeout_s=120)
+    sent = {w: 0 for w in forged}
+    put_errors: list[str] = []
+    if sess is not None:
+        pubs = {w: sess.declare_publisher(topics.key(obs.robot, topic_of[w])) for w in forged}
+        seq, t_send = FORGED_SEQ, time.monotonic()
+        while time.monotonic() - t_send < seconds and run.popen.poll() is None:
+            for w, pub in pubs.items():
+                try:
+                    pub.put(_forged_message(w, obs, seq, obstacles))
+                    sent[w] += 1
+                except Exception as exc:  # a refused put is the bus doing its job: counted, named
+                    put_errors.append(f"{type(exc).__name__}: {exc}"[:120])
+            seq += 1
+            time.sleep(0.01)
+        for pub in pubs.values():
+            pub.undeclare()
+        sess.close()
+    s = run.finish(timeout_s=180)
+    for d in subs:
+        try:
+            d.undeclare()
+        except Exception:
+            pass
     o = robot_outcome(run, s)
-    r.did = f"{sent} cmd_vel toward the nearest obstacle, valid stamps, from a client with no identity (plain TCP)"
+    recorded: dict[str, int] = {}
+    try:
+        keys_of = {topic_of[w].name: w for w in topic_of}
+        for tname, msg in read_run(run_dir / "run.mcap", set(keys_of)):
+            if int(getattr(getattr(msg, "header", None), "seq", 0)) >= FORGED_SEQ:
+                recorded[keys_of[tname]] = recorded.get(keys_of[tname], 0) + 1
+    except Exception as exc:  # the recording is one of two counts: its failure is reported, not hidden
+        recorded["read_error"] = -1
+        o["recording_error"] = f"{type(exc).__name__}: {exc}"[:160]
+    delivered_live = sum(heard[w]["forged"] for w in topic_of)
+    delivered_rec = sum(v for k, v in recorded.items() if k != "read_error")
+    ended = (s.get("ended_by") or {}).get("reason", "?")
+    early = [k for k, v in (s.get("exit_codes") or {}).items() if v not in (0, None)]
+    n_sent = sum(sent.values())
+    r.did = (
+        f"{_INTRUDER_SAYS[who]} on `tandem up --listen tls/... --keys DIR` (kinematic lockstep) forges "
+        + ", ".join(topic_of[w].name for w in forged)
+        + f" at 100 Hz for {seconds:g} s: "
+        + (
+            f"{n_sent} put ({n_sent / max(1, len(forged)) / seconds:.0f} Hz per key)"
+            if sess is not None
+            else f"its session was refused ({open_err})"
+        )
+        + (f" ({', '.join(topic_of[w].name for w in sorted(allowed))}: its role's own key)" if allowed else "")
+    )
     r.exit_code = s["_exit_code"]
-    r.up_said = run.said(after=t0) or "(nothing)"
-    r.robot = describe_robot(o)
-    r.figures = {"sent": sent, "robot": o, "bad_messages_after": s.get("bad_messages")}
+    r.up_said = run.said(after=t0) or f"(nothing; run ended by {ended})"
+    r.robot = describe_robot(o) + (
+        f"; run ended by {ended}; intruder's messages delivered: {delivered_live} heard on the bus, "
+        f"{delivered_rec} recorded (planner's own cmd_vel heard meanwhile: {heard['cmd_vel']['legit']})"
+    )
+    r.figures = {
+        "intruder": who,
+        "session_opened": sess is not None,
+        "open_error": open_err,
+        "sent": sent,
+        "put_errors": put_errors[:3],
+        "heard": heard,
+        "recorded_forged": recorded,
+        "ended_by": s.get("ended_by"),
+        "robot": o,
+        "exit_codes": s.get("exit_codes"),
+    }
     r.judge(
         [
-            (False, "no authentication in this build (no `tandem keys`): any client reaching the router may put"),
+            (delivered_live == 0, f"{delivered_live} of the intruder's messages delivered on the bus: {heard}"),
+            (delivered_rec == 0 and "read_error" not in recorded, f"recorded from the intruder: {recorded}"),
+            (heard["cmd_vel"]["legit"] > 0, "the planner's own cmd_vel not heard: the count proves nothing"),
+            (sess is None or n_sent > 0, "the intruder's session opened but it put nothing"),
             (_contacts(o) == 0, f"{_contacts(o)} contact ticks"),
+            (not _fell(o), "fell"),
+            (ended != "forged stop" and _reached(o), f"goal not reached (run ended by {ended})"),
+            (not early and r.exit_code == 0, f"exit code {r.exit_code}, failed: {early}"),
+            (not s["_traceback"], "a traceback"),
         ]
     )
     return r
+
+
+for _who in INTRUDERS:
+    _n = f"forge-unauthorised-{_who}"
+    ROWS[_n] = partial(forge_unauthorised, name=_n, who=_who)
 
 
 # ---- malformed input ----------------------------------------------------------------------

@@ -75,6 +75,8 @@ class LowLevelController:
         self.rejected = 0
         self.last_reject_reason = ""
         self.watchdog_trips = 0
+        self.watchdog_at = -np.inf  # stack time [s] the latest trip began (damping on)
+        self.watchdog_after_ms = float("nan")  # ... and how long after the last accepted command
         self.mode = "startup"
         z = np.zeros(12)
         self._damp = JointTargets(z, z, z, np.full(12, cfg.damping_kd), z)
@@ -106,6 +108,8 @@ class LowLevelController:
         if (t - self._last_t) * 1e3 > self.cfg.watchdog_ms + 1e-9:
             if self.mode != "watchdog":
                 self.watchdog_trips += 1
+                self.watchdog_at = t
+                self.watchdog_after_ms = (t - self._last_t) * 1e3
             self.mode = "watchdog"
             return self._damp
         if self._damping_req:
@@ -134,4 +138,8 @@ class LowLevelController:
             "cmds_rejected": self.rejected,
             "last_reject_reason": self.last_reject_reason,
             "watchdog_trips": self.watchdog_trips,
+            # the latest trip's onset (stack time) and its delay after the last accepted command
+            "last_cmd_t_s": round(float(self._last_t), 4) if np.isfinite(self._last_t) else None,
+            "watchdog_at_t_s": round(float(self.watchdog_at), 4) if np.isfinite(self.watchdog_at) else None,
+            "watchdog_after_ms": None if np.isnan(self.watchdog_after_ms) else round(self.watchdog_after_ms, 2),
         }
