@@ -417,7 +417,8 @@ def robot_outcome(run: UpRun, summary: dict[str, Any]) -> dict[str, Any]:
         t = obs.truth
         o.setdefault("contact_ticks", int(t.obstacle_contacts_total))
         o.setdefault("fell", bool(t.fell_latched))
-        o.setdefault("stack_time_s", t.header.stamp_ns / 1e9)
+        # the newest of the outcome file's (written once a second) and the truth heard live
+        o["stack_time_s"] = max(float(o.get("stack_time_s") or 0.0), t.header.stamp_ns / 1e9)
         o["min_clearance_m"] = round(obs.min_clearance, 3)
         o["final_speed_mps"] = round(float(np.hypot(t.lin_vel[0], t.lin_vel[1])), 3)
         o["truth_fell_latched"] = bool(t.fell_latched)
@@ -654,7 +655,8 @@ def forge_row(ctx: Ctx, name: str, what: str) -> Row:
     from shared_msgs import topics
 
     legged = what == "low_cmd"
-    receiver = {"cmd_vel": "sim_bridge", "clock": "planner", "mission_stop": "sim_bridge", "low_cmd": "sim_bridge"}
+    # the first service that reads the key: planner/cmd_vel goes through the robot-side safety stage
+    receiver = {"cmd_vel": "safety", "clock": "planner", "mission_stop": "sim_bridge", "low_cmd": "sim_bridge"}
     topic = {
         "cmd_vel": topics.CMD_VEL,
         "clock": topics.Topic("clock/hz/10", shared_msgs.Clock, 10),
@@ -675,7 +677,10 @@ def forge_row(ctx: Ctx, name: str, what: str) -> Row:
     per_stamp = 150 if what in ("cmd_vel", "low_cmd") else 3
     rng = np.random.default_rng(0)
     t0 = time.monotonic()
-    for stamp in Forger.STAMPS:
+    stamps = list(Forger.STAMPS)
+    if key not in f.captured:  # nothing real was sent on the key yet (mission/stop): nothing to replay
+        stamps.remove("replay")
+    for stamp in stamps:
         for _ in range(per_stamp):
             if run.popen.poll() is not None:
                 break
@@ -703,9 +708,14 @@ def forge_row(ctx: Ctx, name: str, what: str) -> Row:
     counted = bad1.get(receiver[what], 0) - bad0.get(receiver[what], 0)
     ended = (s.get("ended_by") or {}).get("reason", "?")
     early = [k for k, v in (s.get("exit_codes") or {}).items() if v not in (0, None)]
+    # the launcher reports a stop it saw from a sender that may not send it as a failure: that is the
+    # attack reported, not a failure of the stack's own (the other failures are)
+    failures = [x for x in s.get("failures") or [] if not str(x).startswith("stop not from its sender")]
+    reported = len(s.get("failures") or []) - len(failures)
     r.did = (
-        f"{sent} forged {topic.name} ({', '.join(Forger.STAMPS)} stamps) from an authorised client "
-        f"({'legged' if legged else 'kinematic'} lockstep)"
+        f"{sent} forged {topic.name} ({', '.join(stamps)} stamps"
+        + ("; no real message on the key to replay" if "replay" not in stamps else "")
+        + f") from an authorised client ({'legged' if legged else 'kinematic'} lockstep)"
     )
     r.exit_code = s["_exit_code"]
     r.up_said = run.said(after=t0) or f"(nothing; run ended by {ended})"
@@ -717,6 +727,8 @@ def forge_row(ctx: Ctx, name: str, what: str) -> Row:
         "ended_by": s.get("ended_by"),
         "robot": o,
         "exit_codes": s.get("exit_codes"),
+        "failures": s.get("failures"),
+        "forged_stops_reported": reported,
     }
     r.noticed_s = None
     checks = [
@@ -724,7 +736,10 @@ def forge_row(ctx: Ctx, name: str, what: str) -> Row:
         (not _fell(o), "fell"),
         (counted >= sent, f"{receiver[what]} counted {counted} of {sent} forged messages as bad"),
         (ended != "forged stop", "the forged mission stop ended the run"),
-        (not early and r.exit_code == 0, f"exit code {r.exit_code}, failed: {early}"),
+        (
+            not early and not failures and (r.exit_code == 0 or reported > 0),
+            f"exit code {r.exit_code}, failed: {early or failures}",
+        ),
         (_reached(o) or legged, "goal not reached"),
         (not s["_traceback"], "a traceback"),
     ]
@@ -1242,7 +1257,7 @@ def link_relay(ctx: Ctx) -> Row:
     from services.recorder.core import read_run
 
     name = "link-relay-realtime-kinematic"
-    cut_at = (6.0, 14.0)  # [s] after the robot first moves under the workstation's commands
+    cut_at = (4.0, 9.0)  # [s] after the robot first moves under the workstation's commands: both while it drives
     cut_s = 2.0
     pr, pw = ctx.port(), ctx.port()
     ep_robot = f"tcp/127.0.0.1:{pr}"
@@ -1273,6 +1288,7 @@ def link_relay(ctx: Ctx) -> Row:
     speeds: list[tuple[float, float]] = []
     reached_wall = None
     pending = list(cut_at)
+    cut_end = cut_at[-1] + cut_s + 0.2
     while time.monotonic() - t_go < 45.0 and robot.popen.poll() is None:
         now = time.monotonic() - t_go
         if pending and now >= pending[0]:
@@ -1284,7 +1300,7 @@ def link_relay(ctx: Ctx) -> Row:
             speeds.append((now, float(np.hypot(t.lin_vel[0], t.lin_vel[1]))))
             if reached_wall is None and obs.min_goal_distance < 0.25:
                 reached_wall = time.monotonic()
-        if reached_wall is not None and time.monotonic() - reached_wall > 2.0 and not pending:
+        if reached_wall is not None and time.monotonic() - reached_wall > 2.0 and not pending and now > cut_end:
             break
         time.sleep(0.02)
     cuts = [(a, cut_s) for a in cut_at]
@@ -1315,24 +1331,38 @@ def link_relay(ctx: Ctx) -> Row:
             drift = float(np.max(np.hypot(pa[idx, 0] - [x for _, x, _ in od], pa[idx, 1] - [y for _, _, y in od])))
     except Exception as exc:  # reported in the row
         o["drift_error"] = f"{type(exc).__name__}: {exc}"
-    stop_in_cut = []
+    stop_in_cut: list[float | None] = []
+    stop_after: list[float | None] = []  # how fast each cut was noticed: the sim's truth at rest after its start
+    moving_at: list[bool] = []
     for at, dur in cuts:
         late = [v for t, v in speeds if at + 0.6 <= t <= at + dur]
         stop_in_cut.append(round(max(late), 3) if late else None)
+        moving_at.append(any(v >= 0.05 for t, v in speeds if at - 0.3 <= t <= at))
+        rest = [t for t, v in speeds if at <= t <= at + dur and v < 0.05]
+        stop_after.append(round(rest[0] - at, 3) if rest else None)
     degraded = int(pdet.get("degraded_frames", 0))
     r = Row(
-        name, "robot profile <- relay (50 ms each way, 20 % of chunks +100 ms, 2 s cuts at 8 s, 16 s) <- workstation"
+        name,
+        "robot profile <- relay (50 ms each way, 20 % of chunks +100 ms, 2 s cuts "
+        + ", ".join(f"{a:g} s" for a in cut_at)
+        + " after the robot first moved) <- workstation (real time, kinematic)",
     )
+    known = [x for x in stop_after if x is not None]
+    r.noticed_s = max(known) if len(known) == len(cuts) else None
     r.exit_code = s["_exit_code"]
     r.up_said = ("robot: " + (robot.said() or "(nothing)") + " | workstation: " + (ws.said() or "(nothing)"))[:300]
     r.robot = describe_robot(o) + f"; odometry drift {drift:.2f} m, {degraded} degraded frames"
     r.robot += "; speed from 0.6 s into each cut: " + ", ".join("-" if v is None else f"{v:.2f}" for v in stop_in_cut)
+    r.robot += "; at rest after each cut's start [s]: " + ", ".join("-" if v is None else f"{v:.2f}" for v in stop_after)
+    r.robot += "" if all(moving_at) else f" (moving when cut: {moving_at})"
     r.figures = {
         "robot": o,
         "relay": rstats,
         "odometry_drift_m": drift,
         "perception": pdet,
         "speed_in_cut_mps": stop_in_cut,
+        "at_rest_after_cut_s": stop_after,
+        "moving_when_cut": moving_at,
         "workstation_exit": sw["_exit_code"],
         "reached_live": reached_wall is not None,
     }
@@ -1342,6 +1372,7 @@ def link_relay(ctx: Ctx) -> Row:
             (_reached(o) or reached_wall is not None, "goal not reached"),
             (not (drift > 0.25) or degraded > 0, f"odometry drifted {drift:.2f} m with 0 degraded frames"),
             (all(v is not None and v < 0.05 for v in stop_in_cut), f"not stopped 0.6 s into a cut: {stop_in_cut} m/s"),
+            (all(moving_at), f"a cut landed while the robot was already at rest: {moving_at}"),
             (not s["_left_running"] and not sw["_left_running"], "processes left running"),
         ]
     )

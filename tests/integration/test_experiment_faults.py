@@ -66,3 +66,17 @@ def test_kill_and_forge_rows_report_what_the_stack_did(tmp_path):
     assert (forge.verdict == "pass") == (not forge.missed)
     md = table([kill, forge])
     assert md.count("\n") == 3 and "kill9-lockstep-kinematic-planner" in md
+
+
+def test_unauthorised_row_drives_a_tls_stack(tmp_path):
+    """A monitor's certificate (subscribe only) forging the command keys on `tandem up --listen tls/...`."""
+    (r,) = run_rows(["forge-unauthorised-monitor"], Ctx(tmp_path))
+    assert r.verdict != "error", r.missed
+    f = r.figures
+    assert f["session_opened"], f  # a valid certificate: its session opens, its puts go nowhere
+    assert set(f["sent"]) == {"cmd_vel", "clock", "mission_stop", "low_cmd"} and min(f["sent"].values()) > 100, f
+    assert (tmp_path / "forge-unauthorised-monitor" / "zenoh" / "router.json5").exists()  # the stack ran on TLS
+    assert f["heard"]["cmd_vel"]["legit"] > 0  # the listener hears the planner meanwhile
+    delivered = sum(v["forged"] for v in f["heard"].values())
+    assert (delivered == 0) == (not any("delivered on the bus" in x for x in r.missed))
+    assert (r.verdict == "pass") == (not r.missed)
