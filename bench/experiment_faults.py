@@ -1353,7 +1353,8 @@ def link_relay(ctx: Ctx) -> Row:
     r.up_said = ("robot: " + (robot.said() or "(nothing)") + " | workstation: " + (ws.said() or "(nothing)"))[:300]
     r.robot = describe_robot(o) + f"; odometry drift {drift:.2f} m, {degraded} degraded frames"
     r.robot += "; speed from 0.6 s into each cut: " + ", ".join("-" if v is None else f"{v:.2f}" for v in stop_in_cut)
-    r.robot += "; at rest after each cut's start [s]: " + ", ".join("-" if v is None else f"{v:.2f}" for v in stop_after)
+    rest_s = ", ".join("-" if v is None else f"{v:.2f}" for v in stop_after)
+    r.robot += f"; at rest after each cut's start [s]: {rest_s}"
     r.robot += "" if all(moving_at) else f" (moving when cut: {moving_at})"
     r.figures = {
         "robot": o,
