@@ -58,11 +58,12 @@ def test_kill_and_forge_rows_report_what_the_stack_did(tmp_path):
     assert (robot["contact_ticks"] == 0) == (not any("contact" in x for x in kill.missed))
     # forged mission stops with bad stamps: the verdict follows what ended the run and what was counted
     assert forge.verdict != "error", forge.missed
-    assert forge.figures["sent"] == 9
+    assert forge.figures["sent"] == 6  # 3 future, 3 zero stamps: no real mission/stop was sent to replay
+    assert "no real message on the key to replay" in forge.did
     ended = (forge.figures["ended_by"] or {}).get("reason")
     assert (ended == "forged stop") == any("forged mission stop ended the run" in x for x in forge.missed)
     counted = forge.figures["counted_bad_by_sim_bridge"]
-    assert (counted >= 9) == (not any("counted" in x for x in forge.missed))
+    assert (counted >= 6) == (not any("counted" in x for x in forge.missed))
     assert (forge.verdict == "pass") == (not forge.missed)
     md = table([kill, forge])
     assert md.count("\n") == 3 and "kill9-lockstep-kinematic-planner" in md
