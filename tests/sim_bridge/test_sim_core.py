@@ -39,6 +39,9 @@ def test_watchdog_damps_after_50ms_without_commands():
     core.step(None)
     core.step(None)
     assert core.ll.mode == "watchdog" and core.ll.watchdog_trips == 1
+    c = core.counters()  # the trip's onset, stamped: the first tick past 50 ms after the last command
+    assert c["watchdog_after_ms"] == 52.0
+    assert c["watchdog_at_t_s"] - c["last_cmd_t_s"] == pytest.approx(0.052)
     core.step(None)
     d = core.d
     expected = np.clip(-core.cfg.lowlevel.damping_kd * d.qvel[6:], -45.43, 45.43)
