@@ -894,7 +894,8 @@ def forge_unauthorised(ctx: Ctx, name: str, who: str, seconds: float = 8.0) -> R
                 except Exception as exc:  # a refused put is the bus doing its job: counted, named
                     put_errors.append(f"{type(exc).__name__}: {exc}"[:120])
             seq += 1
-            time.sleep(0.01)
+            # 100 Hz on a schedule (not 10 ms after each round): a late round is not made up twice over
+            time.sleep(max(0.0, t_send + (seq - FORGED_SEQ) * 0.01 - time.monotonic()))
         for pub in pubs.values():
             pub.undeclare()
         sess.close()
