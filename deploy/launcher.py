@@ -618,8 +618,8 @@ class Launcher:
                 self._fail(f"stop not from its sender: {s.describe()}")
             if self._first_stop_seen is None and any(x.kind == "clock" and not x.verdict for x in self.stops.seen):
                 self._first_stop_seen = now
-            if self.failures:
-                return 1
+            # a forged stop is reported (a failure: the exit code is non-zero) but does not end the run: the
+            # services judge every clock and mission stop themselves, and the robot goes on under its own
         for p in self.procs:
             if p.restart_at is not None and now >= p.restart_at:
                 self.log(f"restarting {p.spec.name} (restart {p.restarts} of {p.spec.restart_max})")

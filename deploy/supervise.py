@@ -271,6 +271,8 @@ def apply_sim_outcome(summary: dict[str, Any], run_dir: Path) -> tuple[dict[str,
     for k in OUTCOME_KEYS:
         if k in outcome:
             out[k] = outcome[k]
+    if isinstance(sim.get("ended_by"), dict):  # what the clock master acted on, not the first stop recorded
+        out["ended_by"] = sim["ended_by"]
     out["truth_source"] = "sim_bridge" if complete else "sim_bridge (cut: its last periodic write)"
     if disagree:
         out["recorder_disagrees_on"] = {k: summary[k] for k in disagree}

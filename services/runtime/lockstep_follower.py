@@ -33,6 +33,7 @@ __all__ = ["ClockFollower", "catch_up"]
 
 JOIN_REPEAT_S = 0.2  # repeat the join this often until the first clock arrives [s]
 POLL_S = 0.2  # re-check stop this often while no clock comes [s]
+MAX_CLOCK_JUMP_NS = 60 * 10**9  # a clock more than this ahead of the previous one is forged [ns of stack time]
 
 
 def catch_up(first: Clock, clocks: queue.Queue[Clock]) -> Clock:
@@ -78,17 +79,42 @@ class ClockFollower:
         self._log = log
         self.clocks: queue.Queue[Clock] = queue.Queue()
         self.got_clock = threading.Event()
+        self._last_tick_ns: int | None = None  # stack time of the newest accepted clock [ns]
 
     def on_clock(self, c: Clock) -> None:
-        """Subscriber of ``clock/hz/<rate>`` (Zenoh's receive thread): check and queue."""
+        """Subscriber of ``clock/hz/<rate>`` (Zenoh's receive thread): check and queue.
+
+        A clock is the master's only if its stamp is its tick's stack time, its tick lies after the
+        previous clock's (a replay or a zero stamp does not) and not absurdly far ahead of it (a
+        stamp in the far future): anything else is counted as bad and never releases or stops us.
+        """
+        why = self._implausible(c)
+        if why:
+            self._counters.count_bad("clock", f"tick {c.tick}: {why}")
+            return
         if len(c.delivered_ticks) != len(c.delivered):
             self._counters.count_bad(
                 "clock",
                 f"tick {c.tick}: {len(c.delivered)} delivered services but {len(c.delivered_ticks)} delivered ticks",
             )
             return
+        self._last_tick_ns = c.tick * c.period_ns
         self.got_clock.set()
         self.clocks.put(c)
+
+    def _implausible(self, c: Clock) -> str:
+        """Why ``c`` cannot be the master's next clock, or ""."""
+        if c.period_ns <= 0 or c.tick < 0:
+            return f"period {c.period_ns} ns, tick {c.tick}: not a clock"
+        t = c.tick * c.period_ns
+        if c.header.stamp_ns != t:
+            return f"stamp {c.header.stamp_ns} ns is not the tick's stack time {t} ns"
+        last = self._last_tick_ns
+        if last is not None and t <= last:
+            return f"stack time {t / 1e9:.3f} s is not after the previous clock's {last / 1e9:.3f} s (a replay?)"
+        if last is not None and t - last > MAX_CLOCK_JUMP_NS:
+            return f"stack time {t / 1e9:.3f} s jumps {(t - last) / 1e9:.0f} s ahead of the previous clock"
+        return ""
 
     def join_loop(self) -> None:
         """Repeat the join until the first clock arrives (the master may start after us)."""

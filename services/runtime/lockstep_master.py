@@ -23,7 +23,7 @@ from __future__ import annotations
 import logging
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -47,6 +47,8 @@ class RunEnd:
 
     exit_code: int = 0  # 0 clean, 1 advance failed, 2 the lockstep could not start
     stop_reason: str = ""  # the mission/stop's reason, if one ended the run
+    stop_by: str = field(default="", compare=False)  # the source its header names
+    stop_t_s: float | None = field(default=None, compare=False)  # stack time of the tick it ended at [s]
 
 
 class ClockMaster:
@@ -75,6 +77,8 @@ class ClockMaster:
         self._release = release
         self._advance = advance
         self._mission_stop = mission_stop
+        self.stopped_by: tuple[str, float | None] = ("", None)  # (source, stack time [s]) of the ending stop
+        self._stale_stop: tuple[str, int, int] | None = None  # the stale mission stop last counted
         self._board = board
         self._counters = counters
         self._stop = stop
@@ -138,7 +142,18 @@ class ClockMaster:
         ms = self._mission_stop.get()
         if ms is None:
             return None
+        if not self._mission_stop.fresh():  # a stale stop (stamped long ago) ends nothing: counted once
+            ident = (ms.header.source, ms.header.seq, ms.header.stamp_ns)
+            if ident != self._stale_stop:
+                self._stale_stop = ident
+                self._counters.count_bad(
+                    "mission/stop",
+                    f"from {ms.header.source!r} stamped {ms.header.stamp_ns / 1e9:.3f} s: "
+                    f"{self._mission_stop.age_ms():.0f} ms old at tick {k}, ignored (stale)",
+                )
+            return None
         reason = ms.reason or "mission/stop"
+        self.stopped_by = (ms.header.source, t_ns / 1e9)
         self._log.info("mission stop from %s at tick %d: %s", ms.header.source, k, reason)
         return reason
 
@@ -214,4 +229,5 @@ class ClockMaster:
                 c.late_episodes,
                 c.lag_max_ms,
             )
-        return RunEnd(exit_code, reason)
+        by, t_s = self.stopped_by
+        return RunEnd(exit_code, reason, by if reason else "", t_s if reason else None)

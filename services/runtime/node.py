@@ -45,6 +45,11 @@ from .session import StackSession, decoding
 from .stats import RollingStats
 from .wall_pacer import WallPacer
 
+# a mission/stop older than this on the master's clock (from the earlier of its stamp and its arrival) is
+# stale and does not end the run: a zero-stamped or replayed stop has no history to be compared against.
+# A real stop delayed longer by the link is ignored too (the operator sends it again; the time limit holds).
+MISSION_STOP_MAX_AGE_MS = 500.0
+
 __all__ = ["Node", "NodeError"]
 
 
@@ -81,11 +86,17 @@ class Node:
         self._sess: StackSession | None = None
         self.exit_code = 0
         self.stop_reason = ""  # clock master: why the run ended, if a mission/stop ended it
+        self.stop_by = ""  # and the source its header names
+        self.stop_t_s: float | None = None  # and the stack time it ended at [s]
         self._board = LockstepBoard(self._stop, self.log)
         self._mode: ClockMaster | ClockFollower | WallPacer | None = None
         self.arrival_clock = ArrivalClock(self._arrival_kind())  # the inputs' clock at arrival
         # the clock master ends the run at the tick where a mission/stop becomes visible
-        self._mission_stop = self.latest(topics.MISSION_STOP) if self.is_master else None
+        # a mission stop ends the run only while fresh on the master's clock: one stamped long ago (a zero
+        # stamp, a replay with no history to compare against) is stale, never a stop
+        self._mission_stop = (
+            self.latest(topics.MISSION_STOP, max_age_ms=MISSION_STOP_MAX_AGE_MS) if self.is_master else None
+        )
 
     # ---- declarations (call in __init__) ---------------------------------------------------
 
@@ -317,7 +328,7 @@ class Node:
             )
             end = mode.run()
             if isinstance(end, RunEnd):
-                self.stop_reason = end.stop_reason
+                self.stop_reason, self.stop_by, self.stop_t_s = end.stop_reason, end.stop_by, end.stop_t_s
                 if end.exit_code:
                     self.exit_code = end.exit_code
         except KeyboardInterrupt:

@@ -140,7 +140,13 @@ class SimBridgeNode(Node):
     def _write_outcome(self, complete: bool) -> None:
         """The outcome so far into ``cfg.outcome`` (replaced atomically: a reader never sees half a file)."""
         self._outcome_written = time.monotonic()
-        doc = {"complete": complete, "scenario": self.core.scenario.name, "outcome": self.outcome.as_dict()}
+        doc: dict[str, Any] = {
+            "complete": complete,
+            "scenario": self.core.scenario.name,
+            "outcome": self.outcome.as_dict(),
+        }
+        if self.stop_reason:  # the mission stop that really ended the run (the recording holds every one sent)
+            doc["ended_by"] = {"reason": self.stop_reason, "by": self.stop_by, "t_s": self.stop_t_s}
         tmp = self.cfg.outcome + ".tmp"
         try:
             with open(tmp, "w") as f:

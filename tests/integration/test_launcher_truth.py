@@ -213,6 +213,10 @@ def test_a_forged_stop_clock_is_reported(tmp_path, cleanup, source):
         sessions.append(s)
         c = Clock(header=Header(source=source), tick=5, stop=True, delivered=[], delivered_ticks=np.zeros(0, np.int64))
         s.put("tandem/go2/clock/hz/10", shared_msgs.encode(c))
+        # reported, but the run goes on (the followers judge the clock themselves): stop it by hand
+        time.sleep(3.0)
+        assert up.poll() is None, "a forged stop must not end the run"
+        up.send_signal(signal.SIGINT)
         summary, err = _finish(up)
     finally:
         if up.poll() is None:
@@ -243,6 +247,9 @@ def test_a_mission_stop_from_a_service_that_may_not_send_it_is_reported(tmp_path
             "tandem/go2/mission/stop",
             shared_msgs.encode(MissionStop(header=Header(source="planner"), reason="goal reached")),
         )
+        time.sleep(3.0)
+        if up.poll() is None:  # the master had it as stale (its stack time already past 0.5 s): stop by hand
+            up.send_signal(signal.SIGINT)
         summary, err = _finish(up)
     finally:
         if up.poll() is None:

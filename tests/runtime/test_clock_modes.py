@@ -16,6 +16,7 @@ from services.runtime.health import HealthCounters
 from services.runtime.io import LatestInput
 from services.runtime.lockstep_follower import ClockFollower, catch_up
 from services.runtime.lockstep_master import ClockMaster, RunEnd
+from services.runtime.node import MISSION_STOP_MAX_AGE_MS
 from shared_msgs import Clock, Header, LockstepDone, LockstepJoin, MissionStop, topics
 
 P = 2_000_000
@@ -34,7 +35,7 @@ class Master:
         self.clocks: dict[str, list[Clock]] = defaultdict(list)
         self.released: list[tuple[int, bool]] = []
         self.advanced: list[int] = []
-        self.mission = LatestInput(topics.MISSION_STOP, self.counters.count_bad)
+        self.mission = LatestInput(topics.MISSION_STOP, self.counters.count_bad, max_age_ms=MISSION_STOP_MAX_AGE_MS)
         for name, rate in rates.items():
             self.board.on_join(LockstepJoin(header=Header(), service=name, rate_hz=rate, deadline_ticks=0))
 
@@ -83,6 +84,25 @@ def test_master_publishes_every_tick_and_each_rate_at_its_releases():
     assert [c.tick for c in m.clocks["clock/hz/60"]] == sb.releases_in(0, 500) + [500]
     c100 = next(c for c in m.clocks["clock/hz/10"] if c.tick == 100)
     assert dict(zip(c100.delivered, c100.delivered_ticks.tolist(), strict=True)) == {"a": 100, "b": 100}
+
+
+def test_a_stale_mission_stop_does_not_end_the_run():
+    """A zero-stamped stop arriving at 0.6 s (no history to compare it with) is older than the mission
+    stop's max age: it does not end the run; a fresh one arriving later does."""
+    m = Master({"a": 10})
+    m.deliver_all("a")
+
+    def advance(t_ns: int) -> None:
+        if t_ns == 300 * P:
+            stale = MissionStop(header=Header(stamp_ns=0, source="teleop"), reason="zero-stamped")
+            m.mission.on_payload(shared_msgs.encode(stale))
+        if t_ns == 400 * P:
+            fresh = MissionStop(header=Header(stamp_ns=401 * P, seq=1, source="teleop"), reason="goal reached")
+            m.mission.on_payload(shared_msgs.encode(fresh))
+
+    assert m.run(advance) == RunEnd(0, "goal reached")
+    assert m.clocks["clock"][-1].tick == 401
+    assert m.counters.bad_messages == 1  # the stale stop, counted once though visible for 100 ticks
 
 
 def test_master_ends_at_the_tick_a_mission_stop_becomes_visible():
@@ -215,3 +235,24 @@ def test_catch_up_takes_the_last_queued_clock():
     for k in (50, 100):
         q.put(clock(k))
     assert catch_up(first, q).tick == 100 and q.empty()
+
+
+def test_follower_rejects_forged_stop_clocks_and_runs_on():
+    """A stop clock stamped in the far future, with a zero stamp, replayed, or with a stamp that is not
+    its tick's stack time never stops the follower; each is counted as bad."""
+    f = Follower(10)
+    f.board.on_done(LockstepDone(header=Header(), service="x", release_tick=0, deadline_tick=10**6))
+    f.f.on_clock(clock(0, delivered={"x": 0}))
+    f.f.on_clock(clock(50, delivered={"x": 50}))
+    far = clock(2**62 // P, stop=True)  # stamp and tick consistent, 2^62 ns ahead
+    zero = clock(0, stop=True)  # a zero stamp: not after the previous clock
+    replay = clock(50, stop=True)  # the previous tick again
+    odd = clock(60, stop=True)
+    odd.header = Header(stamp_ns=2**62)  # a stamp that is not the tick's stack time
+    for c in (far, zero, replay, odd):
+        f.f.on_clock(c)
+    assert f.counters.bad_messages == 4
+    f.f.on_clock(clock(100, delivered={"x": 100}))
+    f.f.on_clock(clock(150, stop=True))
+    f.f.run()
+    assert [r[0] for r in f.released] == [0, 50, 100]  # released on, stopped by the master's own stop only
