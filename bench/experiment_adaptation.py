@@ -40,8 +40,9 @@ __all__ = ["main", "run_one", "information_matrix", "oscillation_index"]
 TRUE_THETA = (4.0, 1.0, 0.5, 0.05)  # the simulated operator's (theta1_xy, theta1_yaw, theta2, theta3)
 INITIALS = {
     "paper": (0.4, 5.0, 2.0, 2.0),  # Sec. V-A's theta-hat(0)
-    "high": (12.0, 3.0, 2.0, 0.5),
-    "low": (1.0, 0.2, 0.1, 0.01),
+    # wrong in direction, not only in scale (the stationarity condition (6) cannot see the scale):
+    "wrong_a": (12.0, 0.3, 5.0, 1.0),  # 20 deg from the operator's theta
+    "wrong_b": (1.0, 3.0, 0.1, 0.01),  # 58 deg from it
 }
 LABELS = ("theta1_xy", "theta1_yaw", "theta2", "theta3")
 _SERIES = ("t", "theta", "err_norm", "states", "u_h", "direction_error_deg")  # per-tick series, not in the table
@@ -275,6 +276,7 @@ def main(argv: list[str] | None = None) -> int:
             print(
                 f"| {r['gamma']:g} | {r['init']} | {r['episodes']} | {100 * r['adapting_fraction']:.0f} % | "
                 f"({', '.join(f'{v:.3g}' for v in r['theta_final'])}) | "
+                f"{r['direction_error_deg_initial']:.1f} -> {r['direction_error_deg_final']:.1f} | "
                 + ", ".join(
                     f"{a:.2f} -> {b:.2f}"
                     for a, b in zip(r["relative_error_initial"], r["relative_error_final"], strict=True)
