@@ -531,6 +531,11 @@ class Launcher:
         for p in self.procs:  # a restart still due is not made: the run is over
             p.restart_at = None
         live = [(p, p.popen) for p in self.procs if p.popen is not None and p.popen.poll() is None]
+        for p in self.procs:  # exited since the last look (poll() above reaped it): its code, judged as at stop
+            if p.popen is not None and p.exit_code is None and p.popen.returncode is not None:
+                p.exit_code = p.popen.returncode
+                if p.exit_code not in (0, -signal.SIGTERM):
+                    self._fail(f"{p.spec.name}: exit code {p.exit_code} at stop")
         for _, popen in live:
             try:
                 os.killpg(popen.pid, signal.SIGTERM)

@@ -311,6 +311,10 @@ def test_the_router_itself_refuses_plain_beyond_loopback_unless_insecure():
     )  # fmt: skip
     try:
         assert proc.stdout is not None and "ROUTER READY" in proc.stdout.readline()
-    finally:
+    finally:  # cleanup (how fast a router stops under load is not what this test is about)
         proc.terminate()
-        proc.wait(timeout=10)
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
