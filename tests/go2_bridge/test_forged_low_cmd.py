@@ -203,7 +203,7 @@ def test_future_stamped_replayed_and_zero_stamped_low_cmd_do_not_keep_the_bridge
     # test machine, not the robot with its real-time priorities)
     ages = [int(a) for a in re.findall(r"mode damping: go2/low_cmd stale \((\d+) ms\)", log)]
     print(f"damping {t_future:.2f} s of wall time into the 2^62 stamps ({reason_future}); ages at damping {ages}")
-    assert ages and 50 < ages[0] < 1000, log[-3000:]
+    assert ages and 50 <= ages[0] < 1000, log[-3000:]  # the log prints whole ms (50.4 ms reads "50 ms")
     assert "stale" in reason_future
     # every rejected message counted, with its reason in the log; the new source's zero stamps
     # are admitted and stale on arrival
