@@ -81,7 +81,9 @@ class Footprint:
         c, s = math.cos(yaw), math.sin(yaw)
         hl, hw = self.length / 2, self.width / 2
         best, nearest = math.inf, -1
-        for i, (ox, oy, r) in enumerate(np.asarray(obstacles, float).reshape(-1, 3).tolist()):
+        # a list of (x, y, r) is used as it is (the sim converts its cylinders once, at start-up)
+        rows = obstacles if isinstance(obstacles, list) else np.asarray(obstacles, float).reshape(-1, 3).tolist()
+        for i, (ox, oy, r) in enumerate(rows):
             dx, dy = ox - x, oy - y
             px = abs(c * dx + s * dy) - hl
             py = abs(-s * dx + c * dy) - hw

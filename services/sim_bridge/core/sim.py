@@ -134,6 +134,7 @@ class SimCore:
         self._obst_set = set(np.flatnonzero(self._obst_geom).tolist())
         self._wall_set = set(np.flatnonzero(self._wall_geom).tolist())
         self.obstacles = scenario.obstacles_array() if scenario is not None else np.zeros((0, 3))
+        self._obstacle_rows = self.obstacles.tolist()  # (x, y, r) per cylinder, for the footprint at every tick
         self._room = scenario.world.size if scenario is not None else (1e6, 1e6)
         self._walls = bool(scenario is not None and scenario.world.walls)
         # farthest any robot geom reaches from the base origin, planar, with margin [m]
@@ -382,7 +383,7 @@ class SimCore:
             dmin = clr = 1e6
         n_obs, n_wall = self._contacts(clr, pos)
         yaw = yaw_of_quat(quat)
-        fp = FOOTPRINT.clearance(pos[0], pos[1], yaw, self.obstacles, self._room if self._walls else None)
+        fp = FOOTPRINT.clearance(pos[0], pos[1], yaw, self._obstacle_rows, self._room if self._walls else None)
         if n_obs:
             self.obstacle_contact_ticks += 1
         truth = SimTruth(
