@@ -41,6 +41,9 @@ class RecorderConfig:
     scenario: str = ""  # copied into the run dir; goal and obstacles for the summary
     plots: bool = True  # write the figures at the end
     flush_s: float = 1.0  # write the chunk in progress at least this often [s of wall time]
+    # at the end of a lockstep run, stop waiting for the master's stop clock once no message
+    # has been recorded for this long (the master died: nothing more is coming) [s of wall time]
+    quiet_s: float = 2.0
 
 
 class RecorderNode(Node):
@@ -64,6 +67,7 @@ class RecorderNode(Node):
         self._sub: Any = None  # the zenoh subscriber while recording
         self._clock_key = self.key(topics.CLOCK)
         self._saw_stop = threading.Event()
+        self._last_rx = time.monotonic()  # wall time of the last recorded arrival
         self._closing = threading.Event()
         self._flusher: threading.Thread | None = None
 
@@ -75,6 +79,7 @@ class RecorderNode(Node):
             if any(s in key[len(prefix) - 1 :] for s in SKIP):
                 return
             payload = smp.payload.to_bytes()
+            self._last_rx = time.monotonic()
             res = self.rec.add(key, payload)
             if res in REJECTED:
                 self._count_bad(key, REJECTED[res])
@@ -99,11 +104,24 @@ class RecorderNode(Node):
     def step(self, t_ns: int) -> None:
         self._flush()  # once a second of stack time too (lockstep: the same points on every machine)
 
+    def _wait_for_stop_clock(self, limit_s: float) -> bool:
+        """Wait for the master's stop clock; give up after ``limit_s``, or sooner once the bus
+        has been quiet for ``quiet_s`` (a dead master sends nothing more)."""
+        end = time.monotonic() + limit_s
+        while not self._saw_stop.wait(timeout=0.05):
+            now = time.monotonic()
+            if now >= end:
+                return False
+            if now - self._last_rx >= self.cfg.quiet_s:
+                self.log.warning("no message for %.1f s and no stop clock: the clock master is gone", self.cfg.quiet_s)
+                return False
+        return True
+
     def on_stop(self) -> None:
         # A stop (SIGTERM from tandem up, or the stop clock) may come while messages are
         # still queued for us: keep recording until the master's stop clock has come
         # through this subscription, which is in order with everything before it.
-        if self.rt.clock != "wall" and not self._saw_stop.wait(timeout=60.0):
+        if self.rt.clock != "wall" and not self._wait_for_stop_clock(60.0):
             self.log.warning("stopped before the clock master's end of run: the recording may be cut short")
         time.sleep(0.2)
         if self._sub is not None:

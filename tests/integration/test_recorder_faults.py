@@ -164,3 +164,58 @@ def test_tandem_up_with_a_refusing_disk_degrades_the_recorder_and_prints_the_sum
     n = sum(1 for _ in read_run(tmp_path / "run.mcap", report=rep))
     assert n > 0 and not rep.complete and (tmp_path / "run.mcap").stat().st_size <= limit
     assert n >= len(_stream_reader_messages((tmp_path / "run.mcap").read_bytes()))
+
+
+def test_recorder_stops_soon_after_its_clock_master_is_killed(router, tmp_path):
+    """kill -9 of the lockstep clock master (sim_bridge): no stop clock will ever come, so the
+    recorder, told to stop, gives up waiting once the bus has been quiet, says why, and keeps
+    every message it recorded."""
+    rec = spawn(
+        ["-m", "services.recorder", "--run-dir", str(tmp_path), "--connect", router.endpoint], tmp_path / "r.log"
+    )
+    sim = spawn(
+        [
+            "-m",
+            "services.sim_bridge",
+            "--kinematic",
+            "--kinematic-cmd-schedule",
+            "0:0.1:0",
+            "--scenario",
+            "short_corridor",
+            "--expect",
+            "recorder",
+            "--duration",
+            "600",
+            "--connect",
+            router.endpoint,
+        ],
+        tmp_path / "sim.log",
+    )
+    s = zenoh.open(zenoh_config(RuntimeConfig(connect=[router.endpoint])))
+    recorded: list[int] = []
+    s.declare_subscriber(
+        "tandem/go2/health/recorder",
+        lambda smp: recorded.append(json.loads(m.decode(smp.payload.to_bytes(), m.Health).detail_json)["recorded"]),
+    )
+    try:
+        t_end = time.monotonic() + 180
+        while time.monotonic() < t_end and not (recorded and recorded[-1] > 1000):
+            time.sleep(0.2)
+        assert recorded and recorded[-1] > 1000, recorded
+        os.kill(sim.pid, signal.SIGKILL)
+        assert sim.wait(timeout=10) == -signal.SIGKILL
+        time.sleep(0.5)
+        rec.send_signal(signal.SIGTERM)
+        # before, it waited 60 s for the stop clock; 45 s is only the test's patience
+        assert rec.wait(timeout=45) == 0
+    finally:
+        for p in (rec, sim):
+            if p.poll() is None:
+                p.kill()
+        s.close()
+    log = (tmp_path / "r.log").read_text()
+    assert "the clock master is gone" in log, log[-3000:]
+    assert "Traceback" not in log
+    rep = ReadReport()
+    n = sum(1 for _ in read_run(tmp_path / "run.mcap", report=rep))
+    assert rep.complete and n >= recorded[-1], (n, recorded[-1], rep.describe())
