@@ -33,15 +33,15 @@ def test_watchdog_damps_after_50ms_without_commands():
     for k in range(100):
         core.step(pd_cmd(k))
     assert core.ll.mode == "pd"
-    for _ in range(25):  # 50 ms of silence: still the last command
+    for _ in range(24):  # 48 ms of silence: still the last command
         core.step(None)
     assert core.ll.mode == "pd"
     core.step(None)
     core.step(None)
     assert core.ll.mode == "watchdog" and core.ll.watchdog_trips == 1
-    c = core.counters()  # the trip's onset, stamped: the first tick past 50 ms after the last command
-    assert c["watchdog_after_ms"] == 52.0
-    assert c["watchdog_at_t_s"] - c["last_cmd_t_s"] == pytest.approx(0.052)
+    c = core.counters()  # the trip's onset, stamped: the first tick 50 ms after the last command
+    assert c["watchdog_after_ms"] == 50.0
+    assert c["watchdog_at_t_s"] - c["last_cmd_t_s"] == pytest.approx(0.050)
     core.step(None)
     d = core.d
     expected = np.clip(-core.cfg.lowlevel.damping_kd * d.qvel[6:], -45.43, 45.43)

@@ -105,7 +105,7 @@ class LowLevelController:
         if self._targets is None:
             self.mode = "startup_" + self.cfg.startup
             return self._stand if self.cfg.startup == "stand" else self._damp
-        if (t - self._last_t) * 1e3 > self.cfg.watchdog_ms + 1e-9:
+        if (t - self._last_t) * 1e3 >= self.cfg.watchdog_ms - 1e-9:  # silent for the watchdog time: damp
             if self.mode != "watchdog":
                 self.watchdog_trips += 1
                 self.watchdog_at = t
