@@ -78,6 +78,14 @@ def _up_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--realtime", action="store_true", help="pace the sim to the wall clock (default lockstep)")
     p.add_argument("--kinematic", action="store_true", help="kinematic base (no srb_mpc/wbc): the fast profile")
     p.add_argument("--viewer", action="store_true", help="open MuJoCo's viewer")
+    p.add_argument(
+        "--foxglove",
+        nargs="?",
+        const="ws://127.0.0.1:8765",
+        default="",
+        metavar="ws://HOST:PORT",
+        help="serve the run live to Foxglove (the viewer service; default ws://127.0.0.1:8765; docs/foxglove.md)",
+    )
     p.add_argument("--json", action="store_true", help="print the run summary as one JSON object on stdout")
     p.add_argument("--port", type=int, default=7447, help="router port on 127.0.0.1 (sim profile)")
     p.add_argument(
@@ -183,6 +191,7 @@ def cmd_up(a: argparse.Namespace) -> int:
         zenoh_mode=a.zenoh_mode,
         bus=BusOptions(a.insecure, a.keys, a.key_name, a.zenoh_config, a.router_zenoh_config),
         goal=tuple(scenario.goal.pose),
+        options=frozenset({"foxglove"} if a.foxglove else ()),
         placeholders={
             "scenario": scenario.source,
             "mode": mode,
@@ -191,6 +200,7 @@ def cmd_up(a: argparse.Namespace) -> int:
             "duration": repr(duration),
             "viewer": "--viewer" if a.viewer else "",
             "kinematic": "--kinematic" if a.kinematic else "",
+            "foxglove": a.foxglove,
         },
     )
     launcher = Launcher(stack, opts)

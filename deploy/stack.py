@@ -15,6 +15,7 @@ restart = "never"                   # never | on-failure (planner, recorder only
 restart_backoff_s = 1.0             # on-failure: wait this long before a restart, doubled each time [s]
 restart_max = 3                     # on-failure: at most this many restarts, then the death is a failure
 when = ""                           # "" | "kinematic" | "legged": run only in that base mode
+option = ""                         # "" | a name: run only when tandem up is asked for it (e.g. foxglove)
 priority = 70                       # real-time runs: SCHED_FIFO priority 1-99 (0: normal scheduling)
 nice = 0                            # real-time runs: nice value -20..19 for normal-scheduled services
 # publishes = ["toy/a"]             # keys it publishes, for the router's ACL (default: read from its code)
@@ -41,6 +42,7 @@ __all__ = ["ServiceSpec", "Stack", "StackError", "load_stack", "STACK_DIR", "PRO
 
 STACK_DIR = Path(__file__).resolve().parent / "stacks"
 PROFILES = ("sim", "robot", "workstation")
+OPTIONS = ("", "foxglove")  # the options a service may wait for (tandem up --foxglove)
 
 
 class StackError(TandemError, ValueError):
@@ -62,6 +64,7 @@ class ServiceSpec:
     publishes: tuple[str, ...] | None = None  # keys it publishes (ACL); None: derived from its code
     restart_backoff_s: float = 1.0  # on-failure: first wait before a restart, doubled each time [s]
     restart_max: int = 3  # on-failure: restarts allowed before a death is a failure
+    option: str = ""  # "": always; else run only when tandem up enables this option (--foxglove: "foxglove")
 
 
 @dataclass(frozen=True)
@@ -72,7 +75,9 @@ class Stack:
     source: str = ""
     router_priority: int = 0
 
-    def for_profile(self, profile: str, kinematic: bool = False) -> list[ServiceSpec]:
+    def for_profile(
+        self, profile: str, kinematic: bool = False, options: frozenset[str] = frozenset()
+    ) -> list[ServiceSpec]:
         if profile not in PROFILES:
             raise StackError(f"profile {profile!r} is not one of {', '.join(PROFILES)}")
         out = []
@@ -80,6 +85,8 @@ class Stack:
             if s.when == "kinematic" and not kinematic:
                 continue
             if s.when == "legged" and kinematic:
+                continue
+            if s.option and s.option not in options:
                 continue
             if profile == "sim" or s.host == profile:
                 out.append(s)
@@ -97,6 +104,7 @@ _SERVICE_KEYS = {
     "restart_backoff_s",
     "restart_max",
     "when",
+    "option",
     "priority",
     "nice",
     "publishes",  # for the router's access-control list (deploy/acl.py)
@@ -179,6 +187,9 @@ def load_stack(path: str | Path) -> Stack:
         when = s.get("when", "")
         if when not in ("", "kinematic", "legged"):
             raise StackError(f"{where}.when: {when!r} is not '', kinematic or legged")
+        option = s.get("option", "")
+        if option not in OPTIONS:
+            raise StackError(f"{where}.option: {option!r} is not one of {', '.join(repr(o) for o in OPTIONS)}")
         args = s.get("args", [])
         if not isinstance(args, list) or not all(isinstance(x, str) for x in args):
             raise StackError(f"{where}.args: expected a list of strings")
@@ -205,6 +216,7 @@ def load_stack(path: str | Path) -> Stack:
                 None if publishes is None else tuple(publishes),
                 backoff,
                 tries,
+                option,
             )
         )
     if sum(s.clock_master for s in services) > 1:
