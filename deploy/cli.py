@@ -379,7 +379,11 @@ def main(argv: list[str] | None = None) -> int:
     sc.add_argument("--seed", type=int, default=0)
     sc.add_argument("--obstacles", type=int, default=10)
     sub.add_parser("plot", help="make the figures of a run from its recording", add_help=False)
-    sub.add_parser("export", help="a recording (also a cut one) into a finished MCAP or JSON lines", add_help=False)
+    sub.add_parser(
+        "export",
+        help="a recording (also a cut one) into a finished MCAP or JSON lines, or --to foxglove|rosbag2",
+        add_help=False,
+    )
     sub.add_parser("router", help="run a Zenoh router", add_help=False)
     sub.add_parser("go2", help="the real robot: go2 check [--interface IFACE] (read-only)", add_help=False)
     sub.add_parser("keys", help="make the bus's CA and certificates, show its access-control list", add_help=False)
@@ -402,7 +406,7 @@ def main(argv: list[str] | None = None) -> int:
     if cmd == "plot":
         return _dispatch("services.recorder.plot", rest, "tandem plot")
     if cmd == "export":
-        return _dispatch("services.recorder.export", rest, "tandem export")
+        return _dispatch("deploy.export", rest, "tandem export")
     if cmd == "go2":
         if not rest or rest[0] != "check":
             print("usage: tandem go2 check [--interface IFACE] [--domain-id N] [--seconds S]", file=sys.stderr)

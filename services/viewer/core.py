@@ -55,6 +55,8 @@ __all__ = [
     "ViewerInputError",
     "schema_class",
     "TOPICS_IN",
+    "open_channels",
+    "log_out",
 ]
 
 # channel -> Foxglove message type name (foxglove.messages) or "json"
@@ -183,6 +185,27 @@ def schema_class(name: str) -> Any:
     from foxglove import messages
 
     return getattr(messages, name)
+
+
+def open_channels(context: Any) -> dict[str, Any]:
+    """Every channel of :data:`CHANNELS` on a foxglove ``Context`` (a WebSocket server's or an MCAP file's)."""
+    import foxglove
+    from foxglove import channels as fch
+
+    out: dict[str, Any] = {}
+    for name, schema in CHANNELS.items():
+        if schema == "json":
+            out[name] = foxglove.Channel(name, schema=JSON_SCHEMAS[name], context=context)
+        else:
+            out[name] = getattr(fch, f"{schema}Channel")(name, context=context)
+    return out
+
+
+def log_out(channels: dict[str, Any], outs: list[Out]) -> int:
+    """Log core outputs to their channels (log time = the source's stack time); how many were logged."""
+    for o in outs:
+        channels[o.channel].log(o.message, log_time=o.log_time_ns)
+    return len(outs)
 
 
 def _m() -> Any:

@@ -26,9 +26,9 @@ from services.runtime import Node, RuntimeConfig
 from shared_msgs import topics
 from shared_msgs.errors import TandemError
 
-from .core import CHANNELS, JSON_SCHEMAS, TOPICS_IN, ViewerCore, ViewerCoreConfig, ViewerInputError
+from .core import TOPICS_IN, ViewerCore, ViewerCoreConfig, ViewerInputError, log_out, open_channels
 
-__all__ = ["ViewerConfig", "ViewerNode", "ViewerConfigError", "parse_ws_url", "open_channels", "log_out"]
+__all__ = ["ViewerConfig", "ViewerNode", "ViewerConfigError", "parse_ws_url"]
 
 DEFAULT_URL = "ws://127.0.0.1:8765"
 
@@ -58,27 +58,6 @@ def parse_ws_url(url: str) -> tuple[str, int]:
     if u.scheme != "ws" or not u.hostname or port is None or u.path not in ("", "/"):
         raise ViewerConfigError(f"--listen: {url!r} is not ws://HOST:PORT (e.g. {DEFAULT_URL})")
     return u.hostname, port
-
-
-def open_channels(context: Any) -> dict[str, Any]:
-    """Every channel of :data:`CHANNELS` on a foxglove ``Context`` (a server's or an MCAP file's)."""
-    import foxglove
-    from foxglove import channels as fch
-
-    out: dict[str, Any] = {}
-    for name, schema in CHANNELS.items():
-        if schema == "json":
-            out[name] = foxglove.Channel(name, schema=JSON_SCHEMAS[name], context=context)
-        else:
-            out[name] = getattr(fch, f"{schema}Channel")(name, context=context)
-    return out
-
-
-def log_out(channels: dict[str, Any], outs: list[Any]) -> int:
-    """Log core outputs to their channels; returns how many were logged."""
-    for o in outs:
-        channels[o.channel].log(o.message, log_time=o.log_time_ns)
-    return len(outs)
 
 
 class ViewerNode(Node):
