@@ -78,6 +78,14 @@ def _up_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--realtime", action="store_true", help="pace the sim to the wall clock (default lockstep)")
     p.add_argument("--kinematic", action="store_true", help="kinematic base (no srb_mpc/wbc): the fast profile")
     p.add_argument("--viewer", action="store_true", help="open MuJoCo's viewer")
+    p.add_argument(
+        "--foxglove",
+        nargs="?",
+        const="ws://127.0.0.1:8765",
+        default="",
+        metavar="ws://HOST:PORT",
+        help="serve the run live to Foxglove (the viewer service; default ws://127.0.0.1:8765; docs/foxglove.md)",
+    )
     p.add_argument("--json", action="store_true", help="print the run summary as one JSON object on stdout")
     p.add_argument("--port", type=int, default=7447, help="router port on 127.0.0.1 (sim profile)")
     p.add_argument(
@@ -183,6 +191,7 @@ def cmd_up(a: argparse.Namespace) -> int:
         zenoh_mode=a.zenoh_mode,
         bus=BusOptions(a.insecure, a.keys, a.key_name, a.zenoh_config, a.router_zenoh_config),
         goal=tuple(scenario.goal.pose),
+        options=frozenset({"foxglove"} if a.foxglove else ()),
         placeholders={
             "scenario": scenario.source,
             "mode": mode,
@@ -191,6 +200,7 @@ def cmd_up(a: argparse.Namespace) -> int:
             "duration": repr(duration),
             "viewer": "--viewer" if a.viewer else "",
             "kinematic": "--kinematic" if a.kinematic else "",
+            "foxglove": a.foxglove,
         },
     )
     launcher = Launcher(stack, opts)
@@ -369,7 +379,11 @@ def main(argv: list[str] | None = None) -> int:
     sc.add_argument("--seed", type=int, default=0)
     sc.add_argument("--obstacles", type=int, default=10)
     sub.add_parser("plot", help="make the figures of a run from its recording", add_help=False)
-    sub.add_parser("export", help="a recording (also a cut one) into a finished MCAP or JSON lines", add_help=False)
+    sub.add_parser(
+        "export",
+        help="a recording (also a cut one) into a finished MCAP or JSON lines, or --to foxglove|rosbag2",
+        add_help=False,
+    )
     sub.add_parser("router", help="run a Zenoh router", add_help=False)
     sub.add_parser("go2", help="the real robot: go2 check [--interface IFACE] (read-only)", add_help=False)
     sub.add_parser("keys", help="make the bus's CA and certificates, show its access-control list", add_help=False)
@@ -392,7 +406,7 @@ def main(argv: list[str] | None = None) -> int:
     if cmd == "plot":
         return _dispatch("services.recorder.plot", rest, "tandem plot")
     if cmd == "export":
-        return _dispatch("services.recorder.export", rest, "tandem export")
+        return _dispatch("deploy.export", rest, "tandem export")
     if cmd == "go2":
         if not rest or rest[0] != "check":
             print("usage: tandem go2 check [--interface IFACE] [--domain-id N] [--seconds S]", file=sys.stderr)
