@@ -22,6 +22,8 @@ import sys
 import time
 from pathlib import Path
 
+from .ros2_opts import add_ros2_args, ros2_error, ros2_options, ros2_placeholders
+
 __all__ = ["main"]
 
 BENCH_PARTS = ("transport", "planner", "sim", "wbc", "srb", "perception")
@@ -67,7 +69,8 @@ def _up_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--operator",
         default="sim",
-        help="sim (the scenario's simulated operator) | joystick | keyboard | straight | car_like | adversarial",
+        help="sim (the scenario's simulated operator) | joystick | keyboard | straight | car_like | adversarial "
+        "| ros2 (ROS 2's /cmd_vel and /joy, with --ros2)",
     )
     p.add_argument(
         "--duration",
@@ -78,6 +81,7 @@ def _up_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--realtime", action="store_true", help="pace the sim to the wall clock (default lockstep)")
     p.add_argument("--kinematic", action="store_true", help="kinematic base (no srb_mpc/wbc): the fast profile")
     p.add_argument("--viewer", action="store_true", help="open MuJoCo's viewer")
+    add_ros2_args(p)
     p.add_argument("--json", action="store_true", help="print the run summary as one JSON object on stdout")
     p.add_argument("--port", type=int, default=7447, help="router port on 127.0.0.1 (sim profile)")
     p.add_argument(
@@ -149,6 +153,9 @@ def cmd_up(a: argparse.Namespace) -> int:
     if a.profile == "workstation" and not a.connect:
         print("tandem up: error: --profile workstation needs --connect tls/ROBOT_HOST:7447", file=sys.stderr)
         return 2
+    if ros2_error(a):
+        print(f"tandem up: error: {ros2_error(a)}", file=sys.stderr)
+        return 2
     if not a.table_every > 0:
         print(
             f"tandem up: error: --table-every must be a positive number of seconds, got {a.table_every:g}",
@@ -183,7 +190,9 @@ def cmd_up(a: argparse.Namespace) -> int:
         zenoh_mode=a.zenoh_mode,
         bus=BusOptions(a.insecure, a.keys, a.key_name, a.zenoh_config, a.router_zenoh_config),
         goal=tuple(scenario.goal.pose),
+        options=ros2_options(a),
         placeholders={
+            **ros2_placeholders(a),
             "scenario": scenario.source,
             "mode": mode,
             "planner_profile": planner_profile,

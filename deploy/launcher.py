@@ -85,6 +85,7 @@ class LaunchOptions:
     bus: BusOptions = field(default_factory=BusOptions)  # TLS / ACL / --insecure / --zenoh-config (deploy.bus)
     early_exit_grace_s: float = 5.0  # an exit 0 is the run's end only if the clock master ends within this [s]
     router_lost_stop_s: float = 10.0  # after the router died: services get this long to stop before SIGKILL [s]
+    options: frozenset[str] = frozenset()  # the stack's optional services turned on (deploy.stack.OPTIONS)
 
 
 class HealthBoard:
@@ -411,7 +412,7 @@ class Launcher:
         import zenoh
 
         (self.opts.run_dir / "logs").mkdir(parents=True, exist_ok=True)
-        specs = self.stack.for_profile(self.opts.profile, self.opts.kinematic)
+        specs = self.stack.for_profile(self.opts.profile, self.opts.kinematic, self.opts.options)
         runnable = []
         for s in specs:
             if not _runnable(s.module):

@@ -15,6 +15,8 @@ restart = "never"                   # never | on-failure (planner, recorder only
 restart_backoff_s = 1.0             # on-failure: wait this long before a restart, doubled each time [s]
 restart_max = 3                     # on-failure: at most this many restarts, then the death is a failure
 when = ""                           # "" | "kinematic" | "legged": run only in that base mode
+only_with = ""                      # "" | an option of tandem up (e.g. "ros2"): run only when it is on
+not_with = ""                       # "" | an option of tandem up (e.g. "ros2_operator"): not run when it is on
 priority = 70                       # real-time runs: SCHED_FIFO priority 1-99 (0: normal scheduling)
 nice = 0                            # real-time runs: nice value -20..19 for normal-scheduled services
 # publishes = ["toy/a"]             # keys it publishes, for the router's ACL (default: read from its code)
@@ -37,7 +39,16 @@ try:
 except ModuleNotFoundError:  # pragma: no cover
     import tomli as tomllib  # type: ignore[no-redef]
 
-__all__ = ["ServiceSpec", "Stack", "StackError", "load_stack", "STACK_DIR", "PROFILES", "RESTARTABLE_MODULES"]
+__all__ = [
+    "ServiceSpec",
+    "Stack",
+    "StackError",
+    "load_stack",
+    "STACK_DIR",
+    "PROFILES",
+    "RESTARTABLE_MODULES",
+    "OPTIONS",
+]
 
 STACK_DIR = Path(__file__).resolve().parent / "stacks"
 PROFILES = ("sim", "robot", "workstation")
@@ -62,6 +73,8 @@ class ServiceSpec:
     publishes: tuple[str, ...] | None = None  # keys it publishes (ACL); None: derived from its code
     restart_backoff_s: float = 1.0  # on-failure: first wait before a restart, doubled each time [s]
     restart_max: int = 3  # on-failure: restarts allowed before a death is a failure
+    only_with: str = ""  # run only when ``tandem up`` turns this option on (e.g. "ros2": --ros2)
+    not_with: str = ""  # not run when this option is on (e.g. teleop under "ros2_operator": --operator ros2)
 
 
 @dataclass(frozen=True)
@@ -72,7 +85,10 @@ class Stack:
     source: str = ""
     router_priority: int = 0
 
-    def for_profile(self, profile: str, kinematic: bool = False) -> list[ServiceSpec]:
+    def for_profile(
+        self, profile: str, kinematic: bool = False, options: frozenset[str] = frozenset()
+    ) -> list[ServiceSpec]:
+        """The services of a run: its profile, its base mode and the options ``tandem up`` turned on."""
         if profile not in PROFILES:
             raise StackError(f"profile {profile!r} is not one of {', '.join(PROFILES)}")
         out = []
@@ -80,6 +96,8 @@ class Stack:
             if s.when == "kinematic" and not kinematic:
                 continue
             if s.when == "legged" and kinematic:
+                continue
+            if (s.only_with and s.only_with not in options) or (s.not_with and s.not_with in options):
                 continue
             if profile == "sim" or s.host == profile:
                 out.append(s)
@@ -100,7 +118,11 @@ _SERVICE_KEYS = {
     "priority",
     "nice",
     "publishes",  # for the router's access-control list (deploy/acl.py)
+    "only_with",
+    "not_with",
 }
+# the options of tandem up a service may depend on (only_with / not_with)
+OPTIONS = ("ros2", "ros2_operator")
 # the services that may be restarted on failure; never the 500 Hz loops (the bridges, wbc,
 # srb_mpc): they must not come back mid-motion, the robot damps instead
 RESTARTABLE_MODULES = ("services.planner", "services.recorder")
@@ -182,6 +204,12 @@ def load_stack(path: str | Path) -> Stack:
         args = s.get("args", [])
         if not isinstance(args, list) or not all(isinstance(x, str) for x in args):
             raise StackError(f"{where}.args: expected a list of strings")
+        gates = []
+        for k in ("only_with", "not_with"):
+            g = s.get(k, "")
+            if g not in ("", *OPTIONS):
+                raise StackError(f"{where}.{k}: {g!r} is not '' or one of {', '.join(OPTIONS)}")
+            gates.append(g)
         prio = _int_in(s.get("priority", 0), 0, 99, f"{where}.priority")
         nice = _int_in(s.get("nice", 0), -20, 19, f"{where}.nice")
         publishes = s.get("publishes")
@@ -205,6 +233,8 @@ def load_stack(path: str | Path) -> Stack:
                 None if publishes is None else tuple(publishes),
                 backoff,
                 tries,
+                gates[0],
+                gates[1],
             )
         )
     if sum(s.clock_master for s in services) > 1:

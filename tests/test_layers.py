@@ -28,6 +28,7 @@ OURS = ("shared_msgs", "services", "deploy", "bench")
 CORE_EDGES = {
     ("services.teleop.core", "services.planner.core"),
     ("services.wbc.core", "services.srb_mpc.core"),
+    ("services.ros2_bridge.core", "services.teleop.core"),
 }
 LIBRARIES = ("services.common", "services.go2_model", "services.runtime")
 
