@@ -74,7 +74,11 @@ def test_ros2_node_drives_by_cmd_vel_and_reads_odom(tmp_path):
 
 def _drive(up, run_dir, port, cmd, goal, odom, scan, Twist, Vec, Pose, Hdr, Odom, Cloud):
     out: dict = {}
-    threading.Thread(target=lambda: out.update(zip(("stdout", "stderr"), up.communicate(), strict=True)), daemon=True).start()
+
+    def collect() -> None:
+        out["stdout"], out["stderr"] = up.communicate()
+
+    threading.Thread(target=collect, daemon=True).start()
     poses: list[tuple[float, float, float, float]] = []  # (t [s], x, y, yaw) from /odom
     clouds = 0
     goals: list = []
