@@ -1,6 +1,6 @@
 # cyclonedds types its IDL members in its own type language (t.sequence, t.array), which mypy
 # reads as those classes, not as the lists they hold: the checks below cannot apply to them.
-# mypy: disable-error-code="arg-type, attr-defined, index"
+# mypy: disable-error-code="arg-type, attr-defined, index, call-overload, misc"
 """The bridge's pure core: ROS inputs refused with a message naming the field, teleop's deadman and
 staleness rules on /cmd_vel and /joy, the conversions out, and the stack option that turns it on."""
 
