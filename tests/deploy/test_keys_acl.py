@@ -100,7 +100,7 @@ def test_role_rights_of_the_sim_stack_in_the_lan_split():
     assert not may_put(pol, "operator", "planner/cmd_vel") and not may_put(pol, "operator", "mission/goal")
     assert pol.put["monitor"] == () and pol.tokens["monitor"] == ()
     assert not may_put(pol, "robot", "planner/cmd_vel")  # nothing on the robot publishes it
-    assert pol.tokens["workstation"] == ("alive/planner", "alive/teleop")
+    assert pol.tokens["workstation"] == ("alive/planner", "alive/ros2_bridge", "alive/teleop")
 
 
 def test_on_one_machine_the_workstation_services_follow_the_lockstep_barrier():
