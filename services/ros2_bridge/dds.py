@@ -23,7 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from cyclonedds._clayer import ddspy_take
+from cyclonedds._clayer import ddspy_take, ddspy_write
 from cyclonedds.core import InstanceState, Policy, Qos, SampleState, ViewState
 from cyclonedds.domain import Domain, DomainParticipant
 from cyclonedds.pub import DataWriter
@@ -139,6 +139,13 @@ class RosLink:
 
     def write(self, name: str, sample: Any) -> None:
         self.writers[name].write(sample)
+        self.written[name] += 1
+
+    def write_raw(self, name: str, payload: bytes) -> None:
+        """Publish one CDR payload (encapsulation header first) of ``name``'s type."""
+        ret = ddspy_write(self.writers[name]._ref, payload)
+        if ret < 0:
+            raise RuntimeError(f"dds write on {name} failed: {ret}")
         self.written[name] += 1
 
     def take_raw(self, name: str, n: int = 64) -> list[bytes]:

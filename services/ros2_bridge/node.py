@@ -26,6 +26,7 @@ from .core import (
     Frames,
     RosInputError,
     RosOperator,
+    cloud_payload,
     goal_from_pose,
     joy_to_state,
     lidar_static_tf,
@@ -196,7 +197,7 @@ class Ros2BridgeNode(Node):
             if pose != self._static_tf:
                 self.link.write("/tf_static", lidar_static_tf(sc.sensor_in_base, int(sc.header.stamp_ns), self.frames))
                 self._static_tf = pose
-            self.link.write("/scan", lidar_to_cloud(sc, self.frames))
+            self.link.write_raw("/scan", cloud_payload(lidar_to_cloud(sc, self.frames)))
         for st in self.status_in.drain():
             self.link.write("/planner/path", path_to_ros(st, self.frames))
             self.link.write("/planner/status", status_to_ros(st, self.rt.robot, self._odom_quality))

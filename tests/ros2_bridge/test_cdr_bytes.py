@@ -24,6 +24,7 @@ from rosbags.typesys.base import Nodetype
 
 from services.ros2_bridge.core import ros_types as R
 from services.ros2_bridge.core.convert import (
+    cloud_payload,
     lidar_to_cloud,
     obstacles_to_markers,
     odometry_tf,
@@ -183,6 +184,22 @@ def test_payload_bytes_equal_rosbags(store, key):
     assert ts.serialize_cdr(back, typename) == theirs
     # (our decoder gives uint8 sequences as lists where the sample may hold bytes: compare decoded)
     assert type(ours).deserialize(bytes(theirs)) == type(ours).deserialize(mine)
+
+
+@pytest.mark.parametrize("n", [0, 1, 37, 20_000])
+def test_cloud_fast_path_is_the_same_payload(n):
+    """The bridge writes /scan through cloud_payload (the data spliced in as bytes): the same bytes
+    as cyclonedds' own serialiser and as rosbags'."""
+    rng = np.random.default_rng(n)
+    scan = LidarScan(
+        header=Header(stamp_ns=n), points=rng.normal(size=(n, 3)).astype("<f4"), intensity=np.ones(n, "<f4")
+    )
+    c = lidar_to_cloud(scan)
+    fast = cloud_payload(c)
+    assert fast == c.serialize()
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    name = "sensor_msgs/msg/PointCloud2"
+    assert fast == bytes(ts.serialize_cdr(_to_rosbags(ts, name, c), name))
 
 
 def test_values_survive_as_ros_reads_them():

@@ -2,6 +2,7 @@
 
 from .convert import (
     Frames,
+    cloud_payload,
     cloud_points,
     goal_from_pose,
     joy_to_state,
@@ -26,6 +27,7 @@ __all__ = [
     "RosOperator",
     "ROS_JOY_MAPPING",
     "OperatorCommand",
+    "cloud_payload",
     "cloud_points",
     "goal_from_pose",
     "joy_to_state",

@@ -17,7 +17,9 @@ nothing is clamped, wrapped or otherwise quietly repaired.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import struct
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,6 +64,7 @@ __all__ = [
     "lidar_static_tf",
     "lidar_to_cloud",
     "cloud_points",
+    "cloud_payload",
     "path_to_ros",
     "status_to_ros",
     "obstacles_to_markers",
@@ -218,6 +221,21 @@ def lidar_to_cloud(scan: LidarScan, frames: Frames = Frames()) -> PointCloud2_:
         data=np.ascontiguousarray(arr).tobytes(),
         is_dense=True,
     )
+
+
+def cloud_payload(c: PointCloud2_) -> bytes:
+    """The CDR payload (encapsulation header first) of a PointCloud2: ``c.serialize()``, byte for byte.
+
+    The binding serialises a ``uint8`` sequence element by element (about 50 ms for a 20,000
+    point cloud); here the cloud is serialised without its data and the data spliced in as
+    bytes: ``data`` is the last member but one, followed by ``is_dense`` (one byte, no
+    alignment), so the prefix up to its length word does not depend on it.
+    """
+    data = bytes(c.data)
+    head: bytes = dataclasses.replace(c, data=[]).serialize()
+    if head[-5:-1] != b"\x00\x00\x00\x00":  # the empty data's length word
+        raise ValueError("cloud_payload: unexpected PointCloud2 layout")
+    return head[:-5] + struct.pack("<I", len(data)) + data + head[-1:]
 
 
 def cloud_points(c: PointCloud2_) -> np.ndarray:
