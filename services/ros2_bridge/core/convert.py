@@ -231,7 +231,7 @@ def cloud_payload(c: PointCloud2_) -> bytes:
     bytes: ``data`` is the last member but one, followed by ``is_dense`` (one byte, no
     alignment), so the prefix up to its length word does not depend on it.
     """
-    data = bytes(c.data)
+    data: bytes = bytes(c.data)
     head: bytes = dataclasses.replace(c, data=[]).serialize()
     if head[-5:-1] != b"\x00\x00\x00\x00":  # the empty data's length word
         raise ValueError("cloud_payload: unexpected PointCloud2 layout")
