@@ -101,7 +101,7 @@ def test_role_rights_of_the_sim_stack_in_the_lan_split():
     assert pol.put["monitor"] == () and pol.tokens["monitor"] == ()
     assert not may_put(pol, "robot", "planner/cmd_vel")  # nothing on the robot publishes it
     # the viewer (tandem up --foxglove) is a workstation service too: the ACL covers every service of the stack
-    assert pol.tokens["workstation"] == ("alive/planner", "alive/teleop", "alive/viewer")
+    assert pol.tokens["workstation"] == ("alive/planner", "alive/ros2_bridge", "alive/teleop", "alive/viewer")
     assert may_put(pol, "workstation", "health/viewer") and not may_put(pol, "workstation", "perception/odometry")
 
 
