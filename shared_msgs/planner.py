@@ -39,3 +39,6 @@ class PlannerStatus:
     mode: str = text("shared")
     lam: float = f64(0.35, "", "blend weight lambda of (20) applied this release")
     idle: bool = flag(False, "the operator issued no command (lambda = 1, adaptation paused: Sec. V-B)")
+    guarded: bool = flag(False, "the command guard cut v at an obstacle's inner barrier this release")
+    takeover: bool = flag(False, "guard takeover: shared mode driven as autonomy (lambda = 1) for takeover_s")
+    reason: str = text("", "the supervisor's reason: '' or teleop_fallback, failed_solves, ...")

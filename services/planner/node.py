@@ -118,6 +118,9 @@ class PlannerNode(Node):
                     mode=d.mode,
                     lam=float(st.lam),
                     idle=bool(st.idle),
+                    guarded=bool(st.guarded),
+                    takeover=bool(st.takeover),
+                    reason=d.reason,
                 )
             )
 

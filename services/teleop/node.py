@@ -24,16 +24,19 @@ from shared_msgs import Header, TeleopCommand, topics
 
 from .core import (
     Driver,
+    HudState,
     JoystickMapping,
     JoystickState,
     KeyboardState,
     TeleopError,
+    hud_line,
     joystick_command,
     js_event,
     make_driver,
+    mapping_from_dict,
 )
 
-__all__ = ["TeleopConfig", "TeleopNode", "TeleopError"]
+__all__ = ["TeleopConfig", "TeleopNode", "TeleopError", "check_joystick", "load_joystick_map"]
 
 
 @dataclass
@@ -42,7 +45,9 @@ class TeleopConfig:
     scenario: str = ""  # scenario file: goal, obstacles and the simulated operator's parameters
     rate_hz: float = 50.0
     decision_period_s: float = 0.1  # a simulated operator decides every T_s of the paper's model [s]
-    device: str = "/dev/input/js0"  # joystick device
+    device: str = "/dev/input/js0"  # joystick device (any Linux joystick, /dev/input/jsN)
+    joystick_map: str = ""  # TOML file of the joystick's axes and buttons (default: the DualShock 4's)
+    hud: Literal["auto", "on", "off"] = "auto"  # the one-line HUD on the terminal (auto: when one is on stdin)
     v_max: float = 0.4  # [m/s] the planner's box
     omega_max: float = 0.8  # [rad/s]
     truth_max_age_ms: float = 200.0  # a simulated operator lets go when it cannot see the robot
@@ -54,6 +59,8 @@ class TeleopConfig:
         for key in ("rate_hz", "decision_period_s"):
             if not getattr(self, key) > 0:
                 raise TeleopError(f"{key}: must be positive, got {getattr(self, key)!r}")
+        if self.hud not in ("auto", "on", "off"):
+            raise TeleopError(f"hud: {self.hud!r} is not one of auto, on, off")
         if self.operator not in ("joystick", "keyboard") and not self.scenario:
             raise TeleopError(
                 f"operator: {self.operator!r} needs --scenario (goal and obstacles); "
@@ -75,6 +82,11 @@ class TeleopNode(Node):
         self._stop_sent = False
         self.truth = self.latest(topics.SIM_TRUTH, max_age_ms=cfg.truth_max_age_ms)
         self.goal_in = self.latest(topics.MISSION_GOAL)
+        self.plan_status = self.latest(topics.PLANNER_STATUS)
+        self.plan_cmd = self.latest(topics.CMD_VEL)
+        self.hud_state = HudState()
+        self._hud_tty: Any = None
+        self.time_limit_s = 0.0
         self.driver: Driver | None = None
         self.goal: tuple[float, float, float] | None = None
         self.obstacles = np.zeros((0, 3))
@@ -92,6 +104,7 @@ class TeleopNode(Node):
             self.goal = sc.goal.pose
             self.goal_tolerance = sc.goal.tolerance
             self.obstacles = sc.obstacles_array()
+            self.time_limit_s = float(sc.run.time_limit)
             model = sc.operator.model if cfg.operator == "sim" else cfg.operator
             if model not in ("joystick", "keyboard"):
                 self.driver = make_driver(
@@ -100,17 +113,16 @@ class TeleopNode(Node):
         self._js: BinaryIO | None = None
         self._kb: KeyboardState | None = None
         if cfg.operator == "joystick":
-            if not os.path.exists(cfg.device):
-                raise TeleopError(
-                    f"no joystick at {cfg.device}: plug in a DualShock 4 (or any joystick) or use "
-                    f"--operator keyboard / sim"
-                )
-            self._js_state, self._js_map = JoystickState(), JoystickMapping()
+            self._js_map = load_joystick_map(cfg.joystick_map)
+            check_joystick(cfg.device)
+            self._js_state = JoystickState()
             self._js = open(cfg.device, "rb", buffering=0)
         if cfg.operator == "keyboard":
             if not sys.stdin.isatty():
                 raise TeleopError("--operator keyboard needs a terminal on stdin")
             self._kb = KeyboardState(cfg.v_max, cfg.omega_max)
+        if cfg.hud == "on" or (cfg.hud == "auto" and cfg.operator in ("keyboard", "joystick")):
+            self._hud_tty = _open_tty()
 
     def on_start(self) -> None:
         if self._js is not None:
@@ -118,6 +130,30 @@ class TeleopNode(Node):
         if self._kb is not None:
             threading.Thread(target=self._read_keyboard, daemon=True).start()
             print("keyboard teleop: w/s speed, a/d yaw, x zero, space e-stop, r reset", file=sys.stderr)
+        if self._hud_tty is not None:
+            threading.Thread(target=self._run_hud, daemon=True).start()
+
+    def _run_hud(self) -> None:
+        """The HUD line at 10 Hz (wall clock: a person reads it) on the terminal of stdin."""
+        tty = self._hud_tty
+        if self._kb is not None:
+            tty.write("keys: w/s speed, a/d yaw, x zero, space e-stop, r reset\r\n")
+        while not self.stopping:
+            try:
+                width = os.get_terminal_size(tty.fileno()).columns
+            except OSError:
+                width = 0
+            try:
+                tty.write("\r" + hud_line(self.hud_state, width) + "\x1b[K")
+                tty.flush()
+            except OSError:
+                return
+            time.sleep(0.1)
+        try:
+            tty.write("\r\n")
+            tty.flush()
+        except OSError:
+            pass
 
     def _read_joystick(self) -> None:
         js = self._js
@@ -169,6 +205,8 @@ class TeleopNode(Node):
                     self._cmd = (c.v, c.omega, c.deadman, False)
                     self._check_goal(x, t_ns)
         v, w, deadman, estop = self._cmd
+        if self._hud_tty is not None:
+            self.hud_state = self._hud_snapshot(t_ns)
         self.out.put(
             TeleopCommand(
                 header=Header(),
@@ -178,6 +216,38 @@ class TeleopNode(Node):
                 estop=bool(estop),
                 device=self.device,
             )
+        )
+
+    def _hud_snapshot(self, t_ns: int) -> HudState:
+        v, w, deadman, estop = self._cmd
+        st, cmd, tr = self.plan_status.get(), self.plan_cmd.get(), self.truth.get()
+        kw: dict[str, Any] = {}
+        if st is not None:
+            kw.update(
+                status_age_s=self.plan_status.age_ms() / 1e3,
+                mode=st.mode,
+                lam=float(st.lam),
+                u=(float(st.u[0]), float(st.u[1])),
+                min_barrier_m=float(st.min_barrier),
+                idle=bool(st.idle),
+                guarded=bool(st.guarded),
+                takeover=bool(st.takeover),
+                reason=st.reason,
+                max_slack=float(st.max_slack),
+            )
+        if cmd is not None:
+            kw.update(cmd_age_s=self.plan_cmd.age_ms() / 1e3, cmd_stop=bool(cmd.stop), cmd_mode=cmd.mode)
+        if tr is not None and self.truth.fresh():
+            kw["clearance_m"] = float(tr.footprint_clearance)
+        return HudState(
+            stick_v=float(v),
+            stick_omega=float(w),
+            deadman=bool(deadman),
+            estop=bool(estop),
+            device=self.device,
+            stack_time_s=t_ns / 1e9 if self.rt.clock != "wall" else None,  # the wall clock's is the epoch
+            time_limit_s=self.time_limit_s,
+            **kw,
         )
 
     def _check_goal(self, x: tuple[float, float, float], t_ns: int) -> None:
@@ -199,3 +269,53 @@ class TeleopNode(Node):
     def health_detail(self) -> dict[str, Any]:
         v, w, deadman, estop = self._cmd
         return {"operator": self.cfg.operator, "v": v, "omega": w, "deadman": deadman, "estop": estop}
+
+
+def load_joystick_map(path: str) -> JoystickMapping:
+    """The mapping in a TOML file (services/teleop/joysticks/*.toml), or the DualShock 4's for ""."""
+    if not path:
+        return JoystickMapping()
+    import tomllib
+
+    try:
+        with open(path, "rb") as f:
+            d = tomllib.load(f)
+    except FileNotFoundError:
+        raise TeleopError(f"joystick map {path}: no such file (see services/teleop/joysticks/ for examples)") from None
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise TeleopError(f"joystick map {path}: cannot read it: {exc}") from None
+    return mapping_from_dict(d, f"joystick map {path}")
+
+
+def list_joysticks() -> list[str]:
+    """The Linux joystick devices present (/dev/input/jsN)."""
+    try:
+        return sorted("/dev/input/" + p for p in os.listdir("/dev/input") if p.startswith("js"))
+    except OSError:
+        return []
+
+
+def check_joystick(device: str) -> None:
+    """Raise :class:`TeleopError` at once when ``device`` is not a readable joystick."""
+    if not os.path.exists(device):
+        present = list_joysticks()
+        found = f"joysticks present: {', '.join(present)}" if present else "no joystick present"
+        raise TeleopError(
+            f"no joystick at {device} ({found}): plug one in (a DualShock 4 by default; --joystick-map for "
+            f"another), choose it with --device, or use --operator keyboard / sim"
+        )
+    if not os.access(device, os.R_OK):
+        raise TeleopError(
+            f"joystick {device} is not readable by this user: add yourself to its group "
+            f"(ls -l {device}, usually 'input') and log in again"
+        )
+
+
+def _open_tty() -> Any:
+    """The terminal on stdin, opened for writing (the HUD goes where the keys come from), or None."""
+    try:
+        if not sys.stdin.isatty():
+            return None
+        return open(os.ttyname(sys.stdin.fileno()), "w", buffering=1)
+    except (OSError, ValueError, AttributeError):
+        return None

@@ -75,3 +75,25 @@ def test_failed_solve_uses_shifted_plan_then_stops(lab):
     for _ in range(12):
         st = pl.step(x, g, o, (0.3, 0.0))
     assert st.stop and np.allclose(st.u, 0.0)
+
+
+def test_guard_firing_is_reported_and_the_takeover_flagged(lab):
+    """An operator driving full speed at a cylinder: the guard fires (guarded), then the takeover
+    drives shared mode as autonomy (takeover, lambda = 1) for takeover_s, then shared again."""
+    from dataclasses import replace
+
+    cfg = replace(config_from_scenario(lab), mode="shared")
+    pl = SharedAutonomyPlanner(cfg)
+    o = np.array([[2.0, 0.0, 0.15]])
+    x, g = np.array([1.2, 0.0, 0.0]), np.array([5.0, 0.0, 0.0])
+    steps = []
+    for _ in range(40):
+        st = pl.step(x, g, o, (cfg.v_max, 0.0), True)
+        steps.append(st)
+        x = unicycle_step(x, st.u, cfg.ts)
+        if st.guarded:
+            break
+    assert steps[-1].guarded and not steps[-1].takeover
+    after = pl.step(x, g, o, (cfg.v_max, 0.0), True)
+    assert after.takeover and after.mode == "autonomy" and after.lam == 1.0
+    assert not any(s.takeover for s in steps)  # no takeover before the guard fired

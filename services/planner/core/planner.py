@@ -65,6 +65,7 @@ class PlanStep:
     failed_solves: int
     pgd_cost: float = float("nan")
     idle: bool = False  # the operator issued no command this tick (deadman released or stick at rest)
+    takeover: bool = False  # shared mode driven as autonomy after the guard fired (takeover_s)
 
 
 def shift_multipliers(layout: NlpLayout, lam: FloatArray) -> FloatArray:
@@ -332,4 +333,5 @@ class SharedAutonomyPlanner:
             failed_solves=self.failed_solves,
             pgd_cost=cost,
             idle=not commanding,
+            takeover=mode != requested,
         )

@@ -1,7 +1,8 @@
 """Pure teleop logic: operator models and device decoding (no I/O, no clocks)."""
 
-from .devices import JoystickMapping, JoystickState, KeyboardState, joystick_command, js_event
+from .devices import JoystickMapping, JoystickState, KeyboardState, joystick_command, js_event, mapping_from_dict
 from .errors import TeleopError
+from .hud import HudState, hud_line, intervention
 from .operators import (
     OPERATORS,
     AdversarialDriver,
@@ -19,6 +20,10 @@ __all__ = [
     "JoystickState",
     "KeyboardState",
     "js_event",
+    "mapping_from_dict",
+    "HudState",
+    "hud_line",
+    "intervention",
     "joystick_command",
     "OPERATORS",
     "AdversarialDriver",

@@ -10,11 +10,20 @@ deadman, Circle (button 1) the e-stop (latched until Options, button 9).
 from __future__ import annotations
 
 import struct
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from .errors import TeleopError
 
-__all__ = ["js_event", "JoystickMapping", "JoystickState", "joystick_command", "KeyboardState", "JS_EVENT_SIZE"]
+__all__ = [
+    "js_event",
+    "JoystickMapping",
+    "mapping_from_dict",
+    "JoystickState",
+    "joystick_command",
+    "KeyboardState",
+    "JS_EVENT_SIZE",
+]
 
 JS_EVENT_SIZE = 8
 JS_BUTTON, JS_AXIS, JS_INIT = 0x01, 0x02, 0x80
@@ -55,6 +64,36 @@ class JoystickState:
                 self.estop_latched = True
             if num == mapping.button_reset and value:
                 self.estop_latched = False
+
+
+def mapping_from_dict(d: Mapping[str, object], where: str = "joystick mapping") -> JoystickMapping:
+    """A :class:`JoystickMapping` from a TOML table (keys as the dataclass fields; the missing
+    ones keep the DualShock 4 default). Unknown keys and wrong types raise :class:`TeleopError`."""
+    fields = JoystickMapping.__dataclass_fields__
+    kw: dict[str, object] = {}
+    for k, v in d.items():
+        if k == "name":
+            continue
+        if k not in fields:
+            raise TeleopError(f"{where}: unknown key {k!r} (valid: name, {', '.join(fields)})")
+        default = getattr(JoystickMapping(), k)
+        if isinstance(default, bool):
+            if not isinstance(v, bool):
+                raise TeleopError(f"{where}: {k} must be true or false, got {v!r}")
+        elif isinstance(default, int):
+            if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 255:
+                raise TeleopError(f"{where}: {k} must be an axis/button number 0..255, got {v!r}")
+        elif isinstance(default, float):
+            if isinstance(v, bool) or not isinstance(v, int | float) or not 0.0 <= float(v) < 1.0:
+                raise TeleopError(f"{where}: {k} must be a fraction in [0, 1), got {v!r}")
+            v = float(v)
+        kw[k] = v
+    m = JoystickMapping(**kw)  # type: ignore[arg-type]
+    if m.axis_v == m.axis_omega:
+        raise TeleopError(f"{where}: axis_v and axis_omega are both {m.axis_v}")
+    if len({m.button_deadman, m.button_estop, m.button_reset}) != 3:
+        raise TeleopError(f"{where}: button_deadman, button_estop and button_reset must differ")
+    return m
 
 
 def _shape(x: float, deadzone: float) -> float:
