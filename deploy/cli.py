@@ -30,6 +30,8 @@ EXPERIMENTS = ("planner", "study", "adaptation", "faults")
 
 
 def _dispatch(module: str, argv: list[str], what: str) -> int:
+    from shared_msgs.errors import TandemError
+
     try:
         mod = importlib.import_module(module)
     except ModuleNotFoundError as exc:
@@ -37,7 +39,12 @@ def _dispatch(module: str, argv: list[str], what: str) -> int:
             print(f"tandem: {what} is not available in this build ({module} missing)", file=sys.stderr)
             return 2
         raise
-    return int(mod.main(argv) or 0)
+    try:
+        return int(mod.main(argv) or 0)
+    except (TandemError, FileNotFoundError, IsADirectoryError, NotADirectoryError) as exc:
+        # a user's mistake (an unknown scenario, a missing file): said in one line, not a traceback
+        print(f"{what}: error: {exc}", file=sys.stderr)
+        return 2
 
 
 def _up_parser(p: argparse.ArgumentParser) -> None:
@@ -75,7 +82,23 @@ def _up_parser(p: argparse.ArgumentParser) -> None:
         default=0.0,
         help="stop after this many seconds of stack time (default: the scenario's end)",
     )
-    p.add_argument("--realtime", action="store_true", help="pace the sim to the wall clock (default lockstep)")
+    p.add_argument(
+        "--device",
+        default="/dev/input/js0",
+        help="--operator joystick: the joystick device, any Linux joystick /dev/input/jsN (default js0)",
+    )
+    p.add_argument(
+        "--joystick-map",
+        default="",
+        metavar="FILE.toml",
+        help="--operator joystick: its axes and buttons (services/teleop/joysticks/; default the DualShock 4)",
+    )
+    p.add_argument(
+        "--realtime",
+        action="store_true",
+        help="pace the sim to the wall clock (default lockstep; implied by --operator keyboard / joystick)",
+    )
+    p.add_argument("--lockstep", action="store_true", help="keep lockstep even with --operator keyboard / joystick")
     p.add_argument("--kinematic", action="store_true", help="kinematic base (no srb_mpc/wbc): the fast profile")
     p.add_argument("--viewer", action="store_true", help="open MuJoCo's viewer")
     p.add_argument("--json", action="store_true", help="print the run summary as one JSON object on stdout")
@@ -146,6 +169,13 @@ def cmd_up(a: argparse.Namespace) -> int:
     except (StackError, ScenarioError) as exc:
         print(f"tandem up: error: {exc}", file=sys.stderr)
         return 2
+    from .user_checks import UserError, check_up
+
+    try:
+        check_up(a, lambda note: print(f"[tandem] {note}", file=sys.stderr))
+    except UserError as exc:
+        print(f"tandem up: error: {exc}", file=sys.stderr)
+        return 2
     if a.profile == "workstation" and not a.connect:
         print("tandem up: error: --profile workstation needs --connect tls/ROBOT_HOST:7447", file=sys.stderr)
         return 2
@@ -179,6 +209,7 @@ def cmd_up(a: argparse.Namespace) -> int:
         run_dir=run_dir,
         quiet=a.quiet,
         table_period_s=a.table_every,
+        progress=a.operator != "keyboard",  # the keyboard's HUD owns the terminal
         priorities=a.priorities,
         zenoh_mode=a.zenoh_mode,
         bus=BusOptions(a.insecure, a.keys, a.key_name, a.zenoh_config, a.router_zenoh_config),
@@ -191,6 +222,8 @@ def cmd_up(a: argparse.Namespace) -> int:
             "duration": repr(duration),
             "viewer": "--viewer" if a.viewer else "",
             "kinematic": "--kinematic" if a.kinematic else "",
+            "device": a.device,
+            "joystick_map": f"--joystick-map={Path(a.joystick_map).resolve()}" if a.joystick_map else "",
         },
     )
     launcher = Launcher(stack, opts)
@@ -306,12 +339,27 @@ def cmd_status(a: argparse.Namespace) -> int:
     import zenoh
 
     from services.runtime import RuntimeConfig, zenoh_config
+    from shared_msgs.errors import TandemError
 
     from .launcher import HealthBoard
 
     board = HealthBoard()
     rt = RuntimeConfig(robot=a.robot, connect=[a.connect], zenoh_mode="client", zenoh_config=a.zenoh_config)
-    session = zenoh.open(zenoh_config(rt))
+    try:
+        zconf = zenoh_config(rt)
+    except TandemError as exc:
+        print(f"tandem status: error: {str(exc).split(' at /')[0]}", file=sys.stderr)
+        return 2
+    try:
+        session = zenoh.open(zconf)
+    except zenoh.ZError as exc:
+        print(
+            f"tandem status: no stack reachable at {a.connect} ({str(exc).split(' at /')[0]}): start one with "
+            f"'tandem up', or point "
+            f"--connect at its router (e.g. --connect tls/ROBOT_HOST:7447 with --zenoh-config)",
+            file=sys.stderr,
+        )
+        return 1
     decls = board.attach(session, a.robot)
     time.sleep(a.seconds)
     rows = board.rows()

@@ -80,6 +80,7 @@ class LaunchOptions:
     zenoh_mode: str = "client"  # services' Zenoh mode: client (all through the router) | peer (direct links)
     priorities: str = "auto"  # auto (wall-clock runs only) | on | off: the stack file's SCHED_FIFO priorities / nice
     status_period_s: float = 1.0  # the progress line
+    progress: bool = True  # the run's progress (stack time / duration, ETA); off when a HUD owns the terminal
     table_period_s: float = 10.0  # the per-service health table (also at once when a service's state changes)
     stop_timeout_s: float = 90.0
     bus: BusOptions = field(default_factory=BusOptions)  # TLS / ACL / --insecure / --zenoh-config (deploy.bus)
@@ -243,6 +244,7 @@ class Launcher:
         self._pending_exit0: dict[str, float] = {}  # service -> when its early exit 0 was seen
         self._first_stop_seen: float | None = None
         self._router_lost = False
+        self._run_progress: Any = None  # deploy.run_progress.RunProgress, made at the first status
 
     def log(self, msg: str) -> None:
         if not self.opts.quiet:
@@ -297,6 +299,8 @@ class Launcher:
             "robot": self.opts.robot,
             "run_dir": str(self.opts.run_dir),
             "planner_profile": "tandem",
+            "device": "/dev/input/js0",
+            "joystick_map": "",
             **self.opts.placeholders,
         }
         try:
@@ -467,6 +471,8 @@ class Launcher:
                     d.undeclare()
                 except Exception:
                     pass
+            if self._run_progress is not None:
+                self._run_progress.close()
             self._shutdown()
             self._close_guard()
             session.close()
@@ -518,14 +524,20 @@ class Launcher:
                     rows = self.board.rows()
                     next_table, last_sig = now + self.opts.table_period_s, sig
                 prog = self.board.progress(self.opts.goal, self.opts.duration_s)
-                if prog:
-                    rows = [prog] + rows
                 if self.on_status:
-                    self.on_status(rows)
-                elif not self.opts.quiet and rows:
-                    print("\n".join(["[tandem] " + r for r in rows]), file=sys.stderr, flush=True)
+                    self.on_status([prog] + rows if prog else rows)
+                elif not self.opts.quiet:
+                    self._show_status(prog, rows)
         self.log("stopping (Ctrl-C)")
         return 0
+
+    def _show_status(self, prog: str, rows: list[str]) -> None:
+        """The run's progress (a bar with ETA on a terminal, plain lines when piped) and the table."""
+        from .run_progress import RunProgress
+
+        if self._run_progress is None:
+            self._run_progress = RunProgress(self.opts.duration_s, enabled=self.opts.progress)
+        self._run_progress.show(self.board, prog, ["[tandem] " + r for r in rows])
 
     def _shutdown(self) -> None:
         for p in self.procs:  # a restart still due is not made: the run is over

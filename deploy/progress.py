@@ -78,6 +78,13 @@ class Progress:
         else:
             print(self.line(note), file=self.stream, flush=True)
 
+    def write(self, text: str) -> None:
+        """Other output while the bar shows (the bar is redrawn below it); a plain print when piped."""
+        if self._bar is not None:
+            self._bar.write(text, file=self.stream)
+        else:
+            print(text, file=self.stream, flush=True)
+
     def close(self) -> None:
         if self._bar is not None:
             self._bar.close()

@@ -8,6 +8,7 @@ router = { listen = ["tcp/127.0.0.1:7447"] }
 name = "sim_bridge"                 # service name (its health/liveliness name)
 module = "services.sim_bridge"      # run as python -m <module>
 args = ["--scenario", "{scenario}"] # placeholders: {scenario} {mode} {planner_profile} {operator} {run_dir} {robot}
+                                    # {device} {joystick_map} (teleop's joystick)
 host = "robot"                      # robot | workstation: which side of a LAN split runs it
 clock_master = true                 # the lockstep clock master (exactly one per sim stack)
 lockstep = true                     # takes part in the lockstep barrier (default true)

@@ -287,6 +287,9 @@ def load_joystick_map(path: str) -> JoystickMapping:
     return mapping_from_dict(d, f"joystick map {path}")
 
 
+JOYSTICK_MAJOR = 13  # Linux input devices (joydev's /dev/input/jsN)
+
+
 def list_joysticks() -> list[str]:
     """The Linux joystick devices present (/dev/input/jsN)."""
     try:
@@ -303,6 +306,14 @@ def check_joystick(device: str) -> None:
         raise TeleopError(
             f"no joystick at {device} ({found}): plug one in (a DualShock 4 by default; --joystick-map for "
             f"another), choose it with --device, or use --operator keyboard / sim"
+        )
+    import stat
+
+    st = os.stat(device)
+    if not stat.S_ISCHR(st.st_mode) or os.major(st.st_rdev) != JOYSTICK_MAJOR:
+        raise TeleopError(
+            f"{device} is not a joystick (the Linux joystick API's devices are /dev/input/jsN, character major "
+            f"{JOYSTICK_MAJOR}; present: {', '.join(list_joysticks()) or 'none'})"
         )
     if not os.access(device, os.R_OK):
         raise TeleopError(

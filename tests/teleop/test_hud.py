@@ -103,3 +103,12 @@ def test_mapping_from_dict_and_files(tmp_path):
 def test_missing_joystick_is_named_at_once(tmp_path):
     with pytest.raises(TeleopError, match="no joystick at .*js9"):
         check_joystick(str(tmp_path / "js9"))
+
+
+def test_a_file_that_is_no_joystick_is_named(tmp_path):
+    f = tmp_path / "js0"
+    f.write_bytes(b"")
+    with pytest.raises(TeleopError, match="is not a joystick"):
+        check_joystick(str(f))
+    with pytest.raises(TeleopError, match="is not a joystick"):
+        check_joystick("/dev/null")
