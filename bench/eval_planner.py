@@ -14,13 +14,17 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from bench.report import failure_sentences, quantity_table
+from deploy.progress import Progress
 from services.common.scenario import Scenario, load_scenario
 from services.go2_model.footprint import FOOTPRINT
 from services.planner.core.config import PlannerConfig, resolve_profile
@@ -69,9 +73,15 @@ def _operator(sc: Scenario, cfg: PlannerConfig) -> BoltzmannOperator | None:
 
 
 def run_closed_loop(
-    sc: Scenario, cfg: PlannerConfig, planner: SharedAutonomyPlanner | None = None, record: bool = False
+    sc: Scenario,
+    cfg: PlannerConfig,
+    planner: SharedAutonomyPlanner | None = None,
+    record: bool = False,
+    on_step: Callable[[int, int], None] | None = None,
 ) -> dict[str, Any]:
-    """Run one scenario to the goal or the time limit; returns the metrics (and traces)."""
+    """Run one scenario to the goal or the time limit; returns the metrics (and traces).
+
+    ``on_step(i, n_steps)`` is called after each 10 Hz step (progress displays)."""
     cfg = resolve_profile(cfg)
     planner = planner or SharedAutonomyPlanner(cfg)
     if planner.cfg != cfg:
@@ -147,6 +157,8 @@ def run_closed_loop(
                 tr[k].append(v)
         tr["solve_ms"].append(st.solve_ms)
         x = unicycle_step(x, st.u, cfg.ts)
+        if on_step is not None:
+            on_step(i + 1, n_steps)
     sm = np.array(tr["solve_ms"]) if tr["solve_ms"] else np.zeros(1)
     out = {
         "scenario": sc.name,
@@ -242,6 +254,41 @@ def _plot(shared: dict, baseline: dict, out_dir: Path, name: str) -> list[str]:
     return files
 
 
+UNITS = {
+    "scenario": ("scenario", ""),
+    "mode": ("planner mode", ""),
+    "lambda": ("blend weight lambda of (20)", ""),
+    "reached": ("goal reached", ""),
+    "time_to_goal_s": ("time to the goal", "s"),
+    "final_goal_distance_m": ("final distance to the goal", "m"),
+    "min_obstacle_distance_m": ("min base centre to obstacle centre", "m"),
+    "min_wall_distance_m": ("min base centre to a wall", "m"),
+    "contacts": ("footprint contact steps (10 Hz)", "steps"),
+    "collisions": ("collisions (contact onsets)", "count"),
+    "min_clearance_m": ("min footprint clearance to an obstacle", "m"),
+    "min_wall_clearance_m": ("min footprint clearance to a wall", "m"),
+    "solve_ms": ("solve time (wall)", "ms"),
+    "failed_solves": ("failed solves", "count"),
+    "theta_hat_final": ("final theta-hat (theta1_xy, theta1_yaw, theta2, theta3)", ""),
+    "n_decision_variables": ("NLP decision variables", "count"),
+    "guarded_steps": ("steps the command guard cut v", "steps"),
+    "max_constraint_violation": ("max constraint violation of the NLP", ""),
+    "max_slack": ("max CBF slack delta", ""),
+    "solver": ("solver", ""),
+    "plots": ("figures", ""),
+    "baseline_min_obstacle_distance_m": ("baseline: min centre distance to an obstacle", "m"),
+}
+
+FAILURES = {
+    "contacts": "{n} steps with the footprint touching an obstacle or a wall: the run is not collision-free.",
+    "collisions": "{n} separate collisions (contact onsets).",
+    "failed_solves": "{n} solves failed: the planner applied its shifted last good plan (then stops after "
+    "repeated failures).",
+    "guarded_steps": "{n} steps the command guard cut the forward speed at an obstacle's inner barrier "
+    "(not a failure in itself: the operator or the plan pushed toward an obstacle).",
+}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="tandem eval planner", description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", required=True, help="scenario TOML file or shipped name (lab_gA, ...)")
@@ -265,10 +312,24 @@ def main(argv: list[str] | None = None) -> int:
         sc, mode=a.mode, profile=a.profile, solver=a.solver, sqp_iters=a.sqp_iters, reference=a.reference, **extra
     )
     planner = SharedAutonomyPlanner(cfg)
-    res = run_closed_loop(sc, cfg, planner, record=a.plot is not None)
+    limit_s = int(math.ceil(sc.run.time_limit))
+    runs = 2 if a.plot is not None else 1
+    with Progress(total=runs * limit_s, label="eval planner", enabled=not a.json or sys.stderr.isatty()) as prog:
+
+        def on_step(i: int, n: int, k: int = 0) -> None:  # one step of the display per second of sim time
+            reached = k * limit_s + min(limit_s, int(i * cfg.ts + 1e-9))
+            if reached > prog.done:
+                prog.advance(reached - prog.done, note=f"{cfg.mode if k == 0 else 'baseline'} t = {i * cfg.ts:.0f} s")
+
+        res = run_closed_loop(sc, cfg, planner, record=a.plot is not None, on_step=on_step)
+        prog.advance(limit_s - prog.done, note=f"{cfg.mode}: {'reached' if res['reached'] else 'not reached'}")
+        if a.plot is not None:
+            bcfg = replace(cfg, mode="baseline")
+            base = run_closed_loop(
+                sc, bcfg, SharedAutonomyPlanner(bcfg), record=True, on_step=lambda i, n: on_step(i, n, 1)
+            )
+            prog.advance(prog.total - prog.done, note="baseline done")
     if a.plot is not None:
-        bcfg = replace(cfg, mode="baseline")
-        base = run_closed_loop(sc, bcfg, SharedAutonomyPlanner(bcfg), record=True)
         res["obstacles"], res["goal"] = sc.obstacles_array().tolist(), list(sc.goal.pose)
         res["plots"] = _plot(res, base, a.plot, sc.name)
         res["baseline_min_obstacle_distance_m"] = base["min_obstacle_distance_m"]
@@ -278,8 +339,10 @@ def main(argv: list[str] | None = None) -> int:
     if a.json:
         print(json.dumps(res))
     else:
-        for k, v in res.items():
-            print(f"{k:28s} {v}")
+        print(f"{sc.name}, mode {cfg.mode}, solver {cfg.solver}: closed loop of the planner on the unicycle (3)")
+        print(quantity_table(res, UNITS))
+        for line in failure_sentences(res, FAILURES):
+            print(line)
     return 0 if res["reached"] and res["contacts"] == 0 else 1
 
 

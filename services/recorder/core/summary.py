@@ -43,6 +43,11 @@ def collect(mcap_path: str | Path) -> dict[str, Any]:
     slack: list[float] = []
     lam: list[float] = []
     idle: list[bool] = []
+    guarded: list[bool] = []
+    takeover: list[bool] = []
+    modes: list[str] = []
+    misses: list[tuple[float, str, int]] = []  # (t [s], service, new misses since its last health)
+    last_misses: dict[str, int] = {}
     failed = 0
     health: dict[str, Any] = {}
     tele_t: list[float] = []
@@ -78,12 +83,19 @@ def collect(mcap_path: str | Path) -> dict[str, Any]:
             slack.append(m.max_slack)
             lam.append(m.lam)
             idle.append(m.idle)
+            guarded.append(bool(getattr(m, "guarded", False)))  # older recordings: none recorded
+            takeover.append(bool(getattr(m, "takeover", False)))
+            modes.append(m.mode)
             failed = max(failed, m.failed_solves)
         elif name == "teleop/command":
             tele_t.append(t)
             tele.append((m.v, m.omega, m.deadman, m.estop))
         elif name.startswith("health/"):
             health[m.service] = m
+            n_miss = int(m.deadline_misses)
+            if n_miss > last_misses.get(m.service, 0):
+                misses.append((m.stack_time_ns / 1e9, m.service, n_miss - last_misses.get(m.service, 0)))
+            last_misses[m.service] = max(n_miss, last_misses.get(m.service, 0))
     return {
         "truth_t": np.asarray(truth_t),
         "pos": _rows(pos, 2),
@@ -104,6 +116,10 @@ def collect(mcap_path: str | Path) -> dict[str, Any]:
         "slack": np.asarray(slack),
         "lam": np.asarray(lam),
         "idle": np.asarray(idle, bool),
+        "guarded": np.asarray(guarded, bool),
+        "takeover": np.asarray(takeover, bool),
+        "mode": modes,
+        "deadline_misses": misses,
         "failed_solves": failed,
         "health": health,
         "teleop_t": np.asarray(tele_t),
