@@ -35,6 +35,8 @@ from typing import Any
 
 import numpy as np
 
+from deploy.progress import Progress
+
 __all__ = ["main", "run_one", "information_matrix", "oscillation_index"]
 
 TRUE_THETA = (4.0, 1.0, 0.5, 0.05)  # the simulated operator's (theta1_xy, theta1_yaw, theta2, theta3)
@@ -164,9 +166,10 @@ def _figures(rows: list[dict[str, Any]], out: Path, best_gamma: float | None) ->
         ax.axhline(TRUE_THETA[i], ls="--", color="k", label="operator's true value")
         ax.set_title(LABELS[i])
         ax.set_yscale("log")
+        ax.set_ylabel("weight theta-hat [-], log scale", fontsize=8)
     axs[0, 0].legend(fontsize=7)
     for ax in axs[1]:
-        ax.set_xlabel("t [s]")
+        ax.set_xlabel("stack time t [s]")
     fig.suptitle("theta-hat from the paper's theta-hat(0) = (0.4, 5, 2, 2), per adaptation gain Gamma (19)")
     files.append(str(out / "adaptation_theta_by_gamma.png"))
     fig.savefig(files[-1], dpi=110, bbox_inches="tight")
@@ -182,7 +185,7 @@ def _figures(rows: list[dict[str, Any]], out: Path, best_gamma: float | None) ->
     ax.set_title("Prediction error of the human model (6) while theta-hat adapts")
     ax.legend(fontsize=8)
     bx.set_ylabel("angle(theta-hat, theta) [deg]")
-    bx.set_xlabel("t [s]")
+    bx.set_xlabel("stack time t [s]")
     bx.set_title("Direction error: (6) fixes theta only up to scale")
     files.append(str(out / "adaptation_prediction_error.png"))
     fig.savefig(files[-1], dpi=110, bbox_inches="tight")
@@ -193,10 +196,13 @@ def _figures(rows: list[dict[str, Any]], out: Path, best_gamma: float | None) ->
         for i, ax in enumerate(axs.ravel()):
             for r in (r for r in rows if r["gamma"] == best_gamma):
                 ax.plot(r["t"], np.array(r["theta"])[:, i], label=f"from {r['init']}")
-            ax.axhline(TRUE_THETA[i], ls="--", color="k", label="true")
+            ax.axhline(TRUE_THETA[i], ls="--", color="k", label="operator's true value")
             ax.set_title(LABELS[i])
             ax.set_yscale("log")
+            ax.set_ylabel("weight theta-hat [-], log scale", fontsize=8)
         axs[0, 0].legend(fontsize=7)
+        for ax in axs[1]:
+            ax.set_xlabel("stack time t [s]")
         fig.suptitle(f"theta-hat from different initial values, Gamma = {best_gamma:g}")
         files.append(str(out / "adaptation_theta_by_initial.png"))
         fig.savefig(files[-1], dpi=110, bbox_inches="tight")
@@ -229,19 +235,17 @@ def main(argv: list[str] | None = None) -> int:
     out = a.out or Path("runs") / time.strftime("adaptation-%Y%m%d-%H%M%S")
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(g, i, a.duration, a.seed) for g in gammas for i in inits]
-    t0 = time.monotonic()
     rows: list[dict[str, Any]] = []
-    with ProcessPoolExecutor(max_workers=max(1, a.jobs)) as ex:
-        for k, r in enumerate(ex.map(run_one, jobs)):
+    with (
+        ProcessPoolExecutor(max_workers=max(1, a.jobs)) as ex,
+        Progress(total=len(jobs), label="experiment adaptation") as prog,
+    ):
+        for r in ex.map(run_one, jobs):
             rows.append(r)
-            el = time.monotonic() - t0
-            print(
-                f"[{k + 1}/{len(jobs)}] Gamma {r['gamma']:g} from {r['init']}: theta-hat "
+            prog.advance(
+                note=f"Gamma {r['gamma']:g} from {r['init']}: theta-hat "
                 f"({', '.join(f'{v:.3g}' for v in r['theta_final'])}), prediction error RMS "
-                f"{r['rms_err_first']:.3f} -> {r['rms_err_last']:.3f} "
-                f"({el:.0f} s, ETA {el / (k + 1) * (len(jobs) - k - 1):.0f} s)",
-                file=sys.stderr,
-                flush=True,
+                f"{r['rms_err_first']:.3f} -> {r['rms_err_last']:.3f}"
             )
     ref = next((r for r in rows if r["init"] == "paper"), rows[0])
     lab = _lab()
@@ -268,13 +272,14 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(summary))
     else:
         print(
-            "| Gamma | from | episodes | adapting | theta-hat final | direction error initial -> final [deg] "
-            "| rel. error initial -> final (per component) | pred. error RMS first -> last 20 % | oscillation index |"
+            "| Gamma [-] | from | episodes | adapting [% of steps] | theta-hat final [-] | direction error initial "
+            "-> final [deg] | rel. error initial -> final (per component) [-] | pred. error RMS first -> last 20 % "
+            "[m/s, rad/s] | oscillation index [-] |"
         )
         print("|---|---|---|---|---|---|---|---|---|")
         for r in summary["runs"]:
             print(
-                f"| {r['gamma']:g} | {r['init']} | {r['episodes']} | {100 * r['adapting_fraction']:.0f} % | "
+                f"| {r['gamma']:g} | {r['init']} | {r['episodes']} | {100 * r['adapting_fraction']:.0f} | "
                 f"({', '.join(f'{v:.3g}' for v in r['theta_final'])}) | "
                 f"{r['direction_error_deg_initial']:.1f} -> {r['direction_error_deg_final']:.1f} | "
                 + ", ".join(
@@ -291,6 +296,13 @@ def main(argv: list[str] | None = None) -> int:
             f"({', '.join(f'{v:+.2f}' for v in weakest)}) in ({', '.join(LABELS)})"
         )
         print(f"largest Gamma converging without oscillation (from the paper's theta-hat(0)): {best}")
+        bad = [r for r in rows if not _converged(r)]
+        if bad:
+            print(
+                f"{len(bad)} of {len(rows)} runs did not converge without oscillation (prediction error not lower in "
+                f"the last 20 % than in the first, or an oscillation index >= 3): "
+                + ", ".join(f"Gamma {r['gamma']:g} from {r['init']}" for r in bad)
+            )
         print(f"figures: {', '.join(figs)}; results: {out / 'results.json'}")
     return 0
 

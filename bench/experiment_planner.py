@@ -22,6 +22,9 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from bench.report import failure_sentences
+from deploy.progress import Progress
+
 __all__ = ["main", "CONFIGS", "scenario_for"]
 
 CONFIGS = [  # name, mode, lambda, w, planner profile
@@ -138,24 +141,58 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs-out", default="", help="append every finished run as one JSON line to this file")
     a = ap.parse_args(argv)
     wanted = set(a.configs.split(","))
+    names = [c[0] for c in CONFIGS]
+    unknown = sorted(wanted - set(names))
+    if unknown:
+        print(
+            f"tandem experiment planner: unknown config {', '.join(unknown)} (valid: {', '.join(names)})",
+            file=sys.stderr,
+        )
+        return 2
+    if a.n < 1 or a.jobs < 1 or not a.time_limit > 0:
+        print("tandem experiment planner: --n and --jobs must be >= 1 and --time-limit > 0 s", file=sys.stderr)
+        return 2
     jobs = [(s, *c, a.time_limit) for c in CONFIGS if c[0] in wanted for s in range(a.first_seed, a.first_seed + a.n)]
     t0 = time.time()
     rows = []
-    with ProcessPoolExecutor(max_workers=a.jobs) as ex:
-        for i, r in enumerate(ex.map(_run, jobs, chunksize=max(1, len(jobs) // (8 * a.jobs)))):
+    with (
+        ProcessPoolExecutor(max_workers=a.jobs) as ex,
+        Progress(total=len(jobs), label="experiment planner") as prog,
+    ):
+        for r in ex.map(_run, jobs, chunksize=max(1, len(jobs) // (8 * a.jobs))):
             rows.append(r)
             if a.runs_out:
                 with open(a.runs_out, "a") as fh:
                     fh.write(json.dumps(r) + "\n")
-            if (i + 1) % 10 == 0:
-                print(f"  {i + 1}/{len(jobs)} runs, {time.time() - t0:.0f} s", file=sys.stderr, flush=True)
+            prog.advance(note=f"seed {r['seed']} {r['config']}: {'reached' if r['reached'] else 'not reached'}")
     summary = summarise(rows)
     if a.json:
         print(json.dumps({"n_scenarios": a.n, "summary": summary, "runs": rows}))
     else:
         print(f"{a.n} random labs (seeds {a.first_seed}..{a.first_seed + a.n - 1}), {time.time() - t0:.0f} s")
         print(table(summary))
+        for line in failure_lines(summary):
+            print(line)
     return 0
+
+
+def failure_lines(summary: list[dict]) -> list[str]:
+    """A sentence on every non-zero failure count of every configuration."""
+    out = []
+    for s in summary:
+        failed_runs = s["runs"] - round(s["success_rate"] * s["runs"])
+        sentences = failure_sentences(
+            {**s, "not_reached": failed_runs},
+            {
+                "not_reached": "{n} of " + str(s["runs"]) + " runs did not reach the goal before the time limit.",
+                "runs_with_contact": "{n} runs had the Go2's footprint touching a cylinder or a wall ("
+                + str(s["contact_steps"])
+                + " steps of 0.1 s in all).",
+                "failed_solves": "{n} solves failed (the planner applied its shifted last good plan, or stopped).",
+            },
+        )
+        out += [f"{s['config']}: {x}" for x in sentences]
+    return out
 
 
 if __name__ == "__main__":
