@@ -16,10 +16,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 
 from bench.estimator_loop import run_closed_loop_trot, run_estimator_in_the_loop
 from bench.scripted_sim import MotionCfg, calibrate_foot_compliance, run_scripted
+from deploy.progress import Progress
 from services.go2_bridge.core.estimator import EstimatorConfig
 
 __all__ = ["main"]
@@ -41,31 +43,48 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", action="store_true")
     a = p.parse_args(argv)
     runs = {}
+    phases = [max(0.0, x) for x in (a.trot_s, a.sway_s, a.loco_s, a.in_loop_s)]
+    prog = Progress(total=max(1, math.ceil(sum(phases))), label="eval estimator")
+    offset = [0.0]
+
+    def at(t: float, what: str) -> None:  # seconds of simulated time, over all phases
+        reached = min(prog.total, int(offset[0] + t))
+        if reached > prog.done:
+            prog.advance(reached - prog.done, note=f"{what} t = {t:.0f} s")
+
+    def phase_done(dur: float, what: str) -> None:
+        offset[0] += dur
+        reached = min(prog.total, int(offset[0]))
+        if reached > prog.done:
+            prog.advance(reached - prog.done, note=what)
+
     for motion, dur in (("trot", a.trot_s), ("sway", a.sway_s)):
         if dur <= 0:
             continue
-        print(f"[eval estimator] {motion} {dur:.0f} s ...", file=sys.stderr)
+        prog.write(f"[eval estimator] {motion} {dur:.0f} s ...")
         r = run_scripted(
             MotionCfg(motion=motion, duration_s=dur, speed=a.speed, seed=a.seed),
-            progress=lambda t: print(f"  t = {t:.0f} s", file=sys.stderr),
+            progress=lambda t, m=motion: at(t, m),  # type: ignore[misc]
         )
         runs[motion] = r.metrics
+        phase_done(dur, f"{motion} done")
     calib = None
     if a.loco_s > 0:
         calib = calibrate_foot_compliance()
-        print(f"[eval estimator] foot compliance from the sway: {calib}", file=sys.stderr)
-        print(f"[eval estimator] loco_trot {a.loco_s:.0f} s (srb_mpc + wbc closed loop) ...", file=sys.stderr)
+        prog.write(f"[eval estimator] foot compliance from the sway: {calib}")
+        prog.write(f"[eval estimator] loco_trot {a.loco_s:.0f} s (srb_mpc + wbc closed loop) ...")
         cfgs = {"c=0": EstimatorConfig(), "c=sway": EstimatorConfig(foot_compliance=calib["foot_compliance"])}
-        rs = run_closed_loop_trot(
-            a.loco_s, a.speed, cfgs, progress=lambda t: print(f"  t = {t:.0f} s", file=sys.stderr)
-        )
+        rs = run_closed_loop_trot(a.loco_s, a.speed, cfgs, progress=lambda t: at(t, "loco_trot"))
         for r in rs.values():
             runs[r.metrics["motion"]] = r.metrics
+        phase_done(a.loco_s, "loco_trot done")
     in_loop = None
     if a.in_loop_s > 0:
         c = (calib or calibrate_foot_compliance())["foot_compliance"]
-        print(f"[eval estimator] estimator in the loop {a.in_loop_s:.0f} s ...", file=sys.stderr)
+        prog.write(f"[eval estimator] estimator in the loop {a.in_loop_s:.0f} s ...")
         in_loop = run_estimator_in_the_loop(a.in_loop_s, a.speed, EstimatorConfig(foot_compliance=c))
+        phase_done(a.in_loop_s, "in the loop done")
+    prog.close()
     head = runs.get("loco_trot[c=sway]") or runs.get("trot") or next(iter(runs.values()), None)
     if head is None:
         print(
@@ -95,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
             f"foot compliance c calibrated on the sway: {calib['foot_compliance']:.3g} m/N ({calib['samples']} samples)"
         )
     print(
-        f"{'motion':<18} {'dur s':>6} {'speed':>6} {'vel RMS':>8} {'x/y/z RMS m/s':>20} {'h RMS mm':>9} {'h max mm':>9}"
+        f"{'motion':<18} {'dur s':>6} {'m/s':>6} {'vel RMS':>8} {'x/y/z RMS m/s':>20} {'h RMS mm':>9} {'h max mm':>9}"
         f" {'legodo RMS':>10} {'legodo hmax':>11} {'upd ms p50/p99':>15}"
     )
     for m in runs.values():
@@ -113,7 +132,18 @@ def main(argv: list[str] | None = None) -> int:
             f" {in_loop['v_rms_error']:.4f} m/s; estimator vel RMS {in_loop['est_vel_rms_mps']:.4f} m/s,"
             f" h max {1e3 * in_loop['est_height_err_max_m']:.2f} mm"
         )
+    print(
+        "units: dur [s] of simulated time, m/s = mean true speed, vel RMS [m/s], h = base height error [mm], "
+        "legodo = the leg-odometry baseline, upd = estimator update time [ms wall]"
+    )
     print(f"targets: velocity RMS <= 0.05 m/s, height error <= 1 cm: {'met' if out['meets_targets'] else 'NOT met'}")
+    for m in runs.values():
+        if m["vel_rms_mps"] > 0.05:
+            print(f"{m['motion']}: velocity RMS error {m['vel_rms_mps']:.4f} m/s exceeds the 0.05 m/s target.")
+        if m["height_err_max_m"] > 0.01:
+            print(f"{m['motion']}: height error {1e3 * m['height_err_max_m']:.1f} mm exceeds the 10 mm target.")
+    if in_loop and in_loop["fell"]:
+        print("estimator in the loop: the robot FELL with the controllers on the estimator's base state.")
     return 0
 
 

@@ -27,6 +27,8 @@ import time
 
 import numpy as np
 
+from bench.report import failure_sentences, quantity_table
+from deploy.progress import Progress
 from services.common.geometry import yaw_of_quat
 
 TICK = 0.002
@@ -116,9 +118,15 @@ def run_inprocess(args) -> dict:
         settle=args.settle,
     )
     t0 = time.perf_counter()
-    res = loop.run(
-        cfg, progress=lambda t, h, v, w: print(f"  t={t:6.1f} s  h={h:.3f} m  v={v:+.3f}  w={w:+.3f}", file=sys.stderr)
-    )
+    with Progress(total=max(1, math.ceil(args.duration)), label="eval loco") as prog:
+
+        def show(t: float, h: float, v: float, w: float) -> None:
+            reached = min(prog.total, int(t))
+            if reached > prog.done:
+                prog.advance(reached - prog.done, note=f"height {h:.3f} m, v {v:+.3f} m/s, omega {w:+.3f} rad/s")
+
+        res = loop.run(cfg, progress=show)
+        prog.advance(prog.total - prog.done, note="fell" if res.fell else "done")
     m = res.metrics()
     m.update({"path": "inprocess", "wall_s": time.perf_counter() - t0, "push_applied": bool(args.push)})
     return m
@@ -236,14 +244,18 @@ def run_processes(args) -> dict:
             )
             sim = procs[-1]
             deadline = time.time() + args.timeout
+            prog = Progress(total=max(1, math.ceil(args.duration)), label="eval loco")
             while sim.poll() is None and time.time() < deadline:
                 time.sleep(0.5)
                 with lock:
                     n = len(truth)
                     if n and truth[-1][5]:
                         break
-                if n and int(n) % 5000 < 250:
-                    print(f"  stack time {n * TICK:6.1f} s", file=sys.stderr)
+                reached = min(prog.total, int(n * TICK))
+                if reached > prog.done:
+                    prog.advance(reached - prog.done, note=f"stack time {n * TICK:.1f} s")
+            prog.advance(prog.total - prog.done, note=f"stack time {n * TICK:.1f} s")
+            prog.close()
             time.sleep(1.5)  # last health messages
             for s in subs:
                 s.undeclare()
@@ -361,20 +373,28 @@ def main(argv: list[str] | None = None) -> int:
             f"eval loco ({m['path']}): v={args.v:+.2f} m/s, omega={args.omega:+.2f} rad/s, {args.duration:.0f} s"
             + (f", push {args.push:.0f} N at {args.push_time:.1f} s" if args.push else "")
         )
-        for k in (
-            "fell",
-            "mean_v",
-            "mean_omega",
-            "v_rms_error",
-            "omega_rms_error",
-            "v_rms_error_raw",
-            "omega_rms_error_raw",
-            "mean_height",
-            "wbc_failures",
-            "srb_failures",
+        units = {
+            "fell": ("the robot fell", ""),
+            "mean_v": ("mean forward speed (steady state)", "m/s"),
+            "mean_omega": ("mean yaw rate (steady state)", "rad/s"),
+            "v_rms_error": ("forward speed RMS error to the command", "m/s"),
+            "omega_rms_error": ("yaw rate RMS error to the command", "rad/s"),
+            "v_rms_error_raw": ("forward speed RMS error, unfiltered", "m/s"),
+            "omega_rms_error_raw": ("yaw rate RMS error, unfiltered", "rad/s"),
+            "mean_height": ("mean base height", "m"),
+            "wbc_failures": ("whole-body controller failures", "count"),
+            "srb_failures": ("SRB MPC failures", "count"),
+        }
+        print(quantity_table({k: m.get(k) for k in units}, units))
+        for line in failure_sentences(
+            m,
+            {
+                "fell": "The robot FELL.",
+                "wbc_failures": "{n} whole-body controller solves failed (see its log).",
+                "srb_failures": "{n} SRB MPC solves failed (see its log).",
+            },
         ):
-            val = m.get(k)
-            print(f"  {k:22} {val:.4f}" if isinstance(val, float) else f"  {k:22} {val}")
+            print(line)
     return 0
 
 

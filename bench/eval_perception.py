@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 
 from bench._perception_sim import Frame
 from bench.harness import Timer, emit, machine
+from bench.report import failure_sentences
 from services.common.geometry import planar_from_matrix, pose_to_matrix, wrap_angle
 from services.common.scenario import Scenario, ScenarioError, load_scenario, random_lab
 from services.perception.core import BasePrior, PerceptionConfig, PerceptionCore
@@ -383,9 +384,19 @@ def main(argv: list[str] | None = None) -> int:
         "seed": a.seed,
         "route_kind": a.route,
     }
+    from deploy.progress import Progress
+
     if not a.json:
         print(_header(), flush=True)
-    rows = run_many(scenarios, a.jobs, on_result=None if a.json else (lambda r: print(_row(r), flush=True)), **kw)
+    with Progress(total=len(scenarios), label="eval perception") as prog:
+
+        def on_result(r: dict[str, Any]) -> None:
+            if not a.json:
+                (prog.write if sys.stdout.isatty() else print)(_row(r))
+                sys.stdout.flush()
+            prog.advance(note=f"{r['scenario']}: {r['missed']} missed, {r['false_obstacles']} false")
+
+        rows = run_many(scenarios, a.jobs, on_result=on_result, **kw)
     summary = summarise(rows)
     summary.update(machine())
     summary["jobs"] = a.jobs
@@ -400,6 +411,20 @@ def main(argv: list[str] | None = None) -> int:
             f"{s['process_cpu_median_ms_max']}) at load {s['load_average_1min']} on {s['cpu_count']} cores, "
             f"{s['jobs']} job(s)"
         )
+        print(
+            "units: centre / radius errors [cm], drift [% of the distance driven], yaw drift [deg], "
+            "frame = processing time of one LiDAR frame [ms wall], cpu [ms CPU]"
+        )
+        for line in failure_sentences(
+            s,
+            {
+                "missed_total": "{n} obstacle(s) missed (not detected within the latency limit, or absent from "
+                "the final map): see 'missed ids' per lab.",
+                "false_total": "{n} false obstacle(s) reported (tracks matching no real cylinder).",
+                "degraded_frames_total": "{n} frame(s) left the odometry flagged degraded.",
+            },
+        ):
+            print(line)
 
     emit({"scenarios": rows, "summary": summary}, as_json=a.json, table=table)
     return 0

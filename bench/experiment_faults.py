@@ -1393,9 +1393,16 @@ def select(patterns: str) -> list[str]:
 
 
 def run_rows(names: list[str], ctx: Ctx) -> list[Row]:
+    from deploy.progress import Progress
+
+    with Progress(total=len(names), label="experiment faults") as bar:
+        return _run_rows(names, ctx, bar)
+
+
+def _run_rows(names: list[str], ctx: Ctx, bar: Any) -> list[Row]:
     rows = []
     for i, n in enumerate(names):
-        progress(f"[{i + 1}/{len(names)}] {n} ...")
+        bar.write(f"[faults] [{i + 1}/{len(names)}] {n} ...")
         t0 = time.monotonic()
         try:
             r = ROWS[n](ctx)
@@ -1412,9 +1419,11 @@ def run_rows(names: list[str], ctx: Ctx) -> list[Row]:
         ctx.runs.clear()
         ctx.relays.clear()
         r.wall_s = round(time.monotonic() - t0, 1)
-        progress(
-            f"    {r.verdict} in {r.wall_s:.0f} s: {r.robot}" + (f"; missed: {'; '.join(r.missed)}" if r.missed else "")
+        bar.write(
+            f"[faults]     {r.verdict} in {r.wall_s:.0f} s: {r.robot}"
+            + (f"; missed: {'; '.join(r.missed)}" if r.missed else "")
         )
+        bar.advance(note=f"{n}: {r.verdict}")
         rows.append(r)
     return rows
 
@@ -1483,6 +1492,10 @@ def main(argv: list[str] | None = None) -> int:
             f"\n{result['passed']} passed, {result['failed']} failed, {result['not_available']} not available, "
             f"in {result['wall_s']:.0f} s"
         )
+        for r in rows:
+            if r.verdict in ("FAIL", "error"):
+                what = "failed" if r.verdict == "FAIL" else "could not run"
+                print(f"row {r.row} {what}: {'; '.join(r.missed) or 'see its run dir'} (run dirs in {out})")
     return 0 if all(r.verdict == "pass" for r in ran) else 1
 
 
