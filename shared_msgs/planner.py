@@ -16,6 +16,7 @@ class CmdVel:
     omega: float = f64(0.0, "rad/s")
     stop: bool = flag(False, "True: come to a stand (e-stop, stale inputs, failed solves)")
     mode: str = text("shared", "shared | baseline | autonomy | fallback")
+    reason: str = text("", "why it stops or falls back: '' or stale_odometry, no_goal, failed_solves, ...")
 
 
 @message("PlannerStatus")

@@ -96,7 +96,7 @@ class PlannerNode(Node):
         d = self.core.release(inp)
         self.last_decision = d
         # write
-        self.out.put(CmdVel(header=Header(), v=d.v, omega=d.omega, stop=d.stop, mode=d.mode))
+        self.out.put(CmdVel(header=Header(), v=d.v, omega=d.omega, stop=d.stop, mode=d.mode, reason=d.reason))
         st = d.plan
         if st is not None:
             self.status.put(

@@ -236,7 +236,12 @@ class TeleopNode(Node):
                 max_slack=float(st.max_slack),
             )
         if cmd is not None:
-            kw.update(cmd_age_s=self.plan_cmd.age_ms() / 1e3, cmd_stop=bool(cmd.stop), cmd_mode=cmd.mode)
+            kw.update(
+                cmd_age_s=self.plan_cmd.age_ms() / 1e3,
+                cmd_stop=bool(cmd.stop),
+                cmd_mode=cmd.mode,
+                cmd_reason=cmd.reason,
+            )
         if tr is not None and self.truth.fresh():
             kw["clearance_m"] = float(tr.footprint_clearance)
         return HudState(

@@ -41,6 +41,8 @@ def test_without_truth_the_margin_to_d_th_is_shown():
         (dict(estop=True), "E-STOP"),
         (dict(cmd_stop=True, reason="stale_odometry"), "PLANNER STOPPED the robot: no fresh odometry"),
         (dict(cmd_stop=True), "PLANNER STOPPED the robot: no usable plan"),
+        (dict(cmd_stop=True, cmd_reason="no_goal"), "PLANNER STOPPED the robot: no goal"),
+        (dict(cmd_stop=True, status_age_s=3.0, cmd_reason="odometry_jump"), "STOPPED the robot: odometry jumped"),
         (dict(status_age_s=2.0, cmd_age_s=2.5), "PLANNER SILENT for 2.0 s"),
         (dict(status_age_s=None, cmd_age_s=None), "waiting for the planner"),
         (dict(reason="teleop_fallback", mode="autonomy", lam=1.0), "STALE OPERATOR"),
@@ -68,6 +70,11 @@ def test_takeover_outranks_guard_and_estop_outranks_all():
 def test_line_is_cut_to_the_terminal():
     line = hud_line(_shared(), width=40)
     assert len(line) == 40 and line.endswith("~")
+
+
+def test_a_stop_shows_no_numbers_of_the_last_plan():
+    line = hud_line(_shared(cmd_stop=True, cmd_reason="stale_odometry"))
+    assert "STOP robot v +0.00 w +0.00" in line and "lam" not in line and "+0.18" not in line
 
 
 def test_stale_status_shows_no_stale_numbers():

@@ -56,6 +56,7 @@ class HudState:
     cmd_age_s: float | None = None
     cmd_stop: bool = False
     cmd_mode: str = ""
+    cmd_reason: str = ""  # planner/cmd_vel's reason for a stop or fallback
     clearance_m: float | None = None  # footprint clearance to the nearest obstacle (sim truth) [m]
     stale_after_s: float = 0.5
 
@@ -71,8 +72,8 @@ def intervention(s: HudState) -> str:
     status_ok = _fresh(s.status_age_s, s.stale_after_s)
     cmd_ok = _fresh(s.cmd_age_s, s.stale_after_s)
     if cmd_ok and s.cmd_stop:
-        why = STOP_REASONS.get(s.reason, s.reason) if status_ok and s.reason else "no usable plan"
-        return f"PLANNER STOPPED the robot: {why}"
+        r = s.cmd_reason or (s.reason if status_ok else "")
+        return f"PLANNER STOPPED the robot: {STOP_REASONS.get(r, r) if r else 'no usable plan'}"
     if not status_ok and not cmd_ok:
         if s.status_age_s is None and s.cmd_age_s is None:
             return "waiting for the planner (no planner/status yet)"
@@ -111,7 +112,9 @@ def hud_line(s: HudState, width: int = 0) -> str:
         parts.append(f"t {s.stack_time_s:5.1f}" + (f"/{s.time_limit_s:g}" if s.time_limit_s > 0 else "") + " s")
     parts.append(f"you {_vw(s.stick_v, s.stick_omega)} " + ("DEADMAN" if s.deadman else "deadman off"))
     status_ok = _fresh(s.status_age_s, s.stale_after_s)
-    if status_ok:
+    if _fresh(s.cmd_age_s, s.stale_after_s) and s.cmd_stop:
+        parts.append("STOP robot v +0.00 w +0.00")  # the plan's numbers would be stale: the robot stands
+    elif status_ok:
         parts.append(f"{s.mode or '?'} lam {s.lam:.2f}")
         if s.u is not None:
             parts.append(f"robot {_vw(*s.u)}")
