@@ -111,6 +111,7 @@ def run_closed_loop(
             "adapting",
             "max_slack",
             "guarded",
+            "takeover",
         )
     }
     min_d, reached, t_goal, guarded = np.inf, False, None, 0
@@ -153,6 +154,7 @@ def run_closed_loop(
                 ("adapting", st.adapting),
                 ("max_slack", st.max_slack),
                 ("guarded", st.guarded),
+                ("takeover", st.takeover),
             ):
                 tr[k].append(v)
         tr["solve_ms"].append(st.solve_ms)
@@ -198,45 +200,52 @@ def _plot(shared: dict, baseline: dict, out_dir: Path, name: str) -> list[str]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from services.recorder.plot import THETA_MEANING, mark_events
+
     out_dir.mkdir(parents=True, exist_ok=True)
     files = []
     tr = shared["trace"]
     t = np.array(tr["t"])
+    ev = _events(t, np.array(tr["adapting"], bool), np.array(tr["guarded"], bool), np.array(tr["takeover"], bool))
     um, up = np.array(tr["u_h_meas"]), np.array(tr["u_h_pred"])
     bt = baseline["trace"]
     fig, ax = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
-    for j, lab in enumerate(("v^H [m/s]", "omega^H [rad/s]")):
+    for j, lab in enumerate(("forward speed v^H [m/s]", "yaw rate omega^H [rad/s]")):
         ax[j].plot(t, um[:, j], label="measured (shared)")
         ax[j].plot(t, up[:, j], "--", label="predicted (Boltzmann, shared)")
         ax[j].plot(bt["t"], np.array(bt["u_h_meas"])[:, j], alpha=0.6, label="measured (baseline)")
-        ax[j].set_ylabel(lab)
+        ax[j].set_ylabel(lab, fontsize=8)
+        mark_events(ax[j], ev, legend=j == 0)
     ax[0].legend(fontsize=7)
-    ax[1].set_xlabel("t [s]")
+    ax[1].set_xlabel("simulated time t [s]")
     fig.suptitle(f"Fig. 3 style: human velocities, {name}")
     files.append(str(out_dir / f"{name}_fig3_human_velocities.png"))
-    fig.savefig(files[-1], dpi=110)
+    fig.savefig(files[-1], dpi=110, bbox_inches="tight")
     plt.close(fig)
     fig, ax = plt.subplots(figsize=(8, 3.5))
     ax.plot(t, tr["dmin"], label="shared autonomy")
     ax.plot(bt["t"], bt["dmin"], label="baseline (human alone)")
-    ax.axhline(0.5, ls=":", c="k", label="d_th")
+    ax.axhline(0.5, ls=":", c="k", label="d_th: the CBF's keep-out distance")
     ax.axhline(0.125 + FOOTPRINT.width / 2, ls="--", c="r", label="footprint contact, side-on (r + 0.155 m)")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("min distance [m]")
+    mark_events(ax, ev)
+    ax.set_xlabel("simulated time t [s]")
+    ax.set_ylabel("base centre to nearest\nobstacle centre [m]", fontsize=8)
     ax.legend(fontsize=7)
     fig.suptitle(f"Fig. 4 style: minimum obstacle distance, {name}")
     files.append(str(out_dir / f"{name}_fig4_min_distance.png"))
-    fig.savefig(files[-1], dpi=110)
+    fig.savefig(files[-1], dpi=110, bbox_inches="tight")
     plt.close(fig)
     th = np.array(tr["theta"])
     fig, ax = plt.subplots(figsize=(8, 3.5))
-    for j, lab in enumerate(("theta1_xy", "theta1_yaw", "theta2", "theta3")):
+    for j, lab in enumerate(THETA_MEANING):
         ax.plot(t, th[:, j], label=lab)
-    ax.set_xlabel("t [s]")
+    mark_events(ax, ev)
+    ax.set_xlabel("simulated time t [s]")
+    ax.set_ylabel("estimated weight theta-hat [-]", fontsize=8)
     ax.legend(fontsize=7)
     fig.suptitle(f"Fig. 5 style: theta-hat, {name}")
     files.append(str(out_dir / f"{name}_fig5_theta_hat.png"))
-    fig.savefig(files[-1], dpi=110)
+    fig.savefig(files[-1], dpi=110, bbox_inches="tight")
     plt.close(fig)
     xs, xb = np.array(tr["x"]), np.array(bt["x"])
     fig, ax = plt.subplots(figsize=(8, 5.5))
@@ -245,13 +254,32 @@ def _plot(shared: dict, baseline: dict, out_dir: Path, name: str) -> list[str]:
     for o in shared["obstacles"]:
         ax.add_patch(plt.Circle(o[:2], o[2], color="k"))
         ax.add_patch(plt.Circle(o[:2], 0.5, fill=False, ls=":", color="gray"))
-    ax.plot(*shared["goal"][:2], "r*", ms=12)
+    ax.plot(*shared["goal"][:2], "r*", ms=12, label="goal")
+    g = xs[np.array(tr["guarded"], bool)] if len(tr["guarded"]) else np.zeros((0, 3))
+    if len(g):
+        ax.plot(g[:, 0], g[:, 1], "x", color="tab:orange", label=f"guard fired, shared ({len(g)} steps)")
     ax.set_aspect("equal")
+    ax.set_xlabel("x, room frame [m]")
+    ax.set_ylabel("y, room frame [m]")
+    ax.set_title(f"{name}: paths from above; black discs obstacles, grey dotted their d_th = 0.5 m", fontsize=9)
     ax.legend(fontsize=7)
     files.append(str(out_dir / f"{name}_paths.png"))
-    fig.savefig(files[-1], dpi=110)
+    fig.savefig(files[-1], dpi=110, bbox_inches="tight")
     plt.close(fig)
     return files
+
+
+def _events(t: Any, adapting: Any, guarded: Any, takeover: Any) -> dict[str, Any]:
+    """The closed loop's events in :func:`services.recorder.plot.mark_events`' form: adaptation paused
+    (no PGD step), guard takeovers and interventions (no deadline misses: one process, no deadlines)."""
+    from services.recorder.plot import _spans
+
+    return {
+        "pauses": _spans(t, ~adapting) if t.size else [],
+        "takeovers": _spans(t, takeover) if t.size else [],
+        "guard_t": t[guarded],
+        "misses": [],
+    }
 
 
 UNITS = {
@@ -275,7 +303,6 @@ UNITS = {
     "max_constraint_violation": ("max constraint violation of the NLP", ""),
     "max_slack": ("max CBF slack delta", ""),
     "solver": ("solver", ""),
-    "plots": ("figures", ""),
     "baseline_min_obstacle_distance_m": ("baseline: min centre distance to an obstacle", "m"),
 }
 
@@ -340,9 +367,11 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(res))
     else:
         print(f"{sc.name}, mode {cfg.mode}, solver {cfg.solver}: closed loop of the planner on the unicycle (3)")
-        print(quantity_table(res, UNITS))
+        print(quantity_table({k: v for k, v in res.items() if k != "plots"}, UNITS))
         for line in failure_sentences(res, FAILURES):
             print(line)
+        if res.get("plots"):
+            print("figures: " + ", ".join(res["plots"]))
     return 0 if res["reached"] and res["contacts"] == 0 else 1
 
 

@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from services.common.scenario import Scenario
 from shared_msgs.errors import TandemError
 
-__all__ = ["plot_run", "main", "NoRecording"]
+__all__ = ["plot_run", "main", "NoRecording", "events", "mark_events"]
 
 
 class NoRecording(TandemError, FileNotFoundError):
@@ -80,7 +80,7 @@ def events(d: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def _mark_events(ax: Any, ev: dict[str, Any], legend: bool = True) -> None:
+def mark_events(ax: Any, ev: dict[str, Any], legend: bool = True) -> None:
     """Shade the pauses (grey) and takeovers (red), draw the guard's interventions (orange lines)
     and the deadline misses (purple triangles at the top), each once in the legend with its count."""
     _shade(ax, ev["pauses"], legend)
@@ -159,7 +159,7 @@ def plot_run(run_dir: str | Path, compare: str | Path | None = None) -> list[Pat
         axs[2].set_ylim(-0.05, 1.05)
         axs[2].set_ylabel("blend weight lambda\n(0 operator, 1 planner)", fontsize=8)
         for k, a in enumerate(axs):
-            _mark_events(a, ev, legend=k == 0)
+            mark_events(a, ev, legend=k == 0)
             a.legend(fontsize=7, loc="upper right", framealpha=0.85)
         axs[2].set_xlabel("stack time t [s]")
         fig.suptitle("Human-commanded vs predicted velocities (cf. Fig. 3)")
@@ -171,7 +171,7 @@ def plot_run(run_dir: str | Path, compare: str | Path | None = None) -> list[Pat
         labels = ("theta1_xy", "theta1_yaw", "theta2", "theta3")
         for i in range(4):
             ax.plot(d["status_t"], d["theta"][:, i], label=labels[i])
-        _mark_events(ax, ev)
+        mark_events(ax, ev)
         ax.set_xlabel("stack time t [s]")
         ax.set_ylabel("estimated weight theta-hat [-]")
         handles, labs = ax.get_legend_handles_labels()
@@ -194,8 +194,8 @@ def plot_run(run_dir: str | Path, compare: str | Path | None = None) -> list[Pat
             bx.plot(d2["truth_t"], d2["footprint_clearance"], label=f"{other}: to a cylinder")
         ax.axhline(d_th, ls="--", color="tab:red", label=f"d_th = {d_th} m: the CBF's keep-out distance")
         ax.set_ylabel("base centre to nearest\nobstacle centre [m]")
-        _mark_events(ax, ev)
-        _mark_events(bx, ev, legend=False)
+        mark_events(ax, ev)
+        mark_events(bx, ev, legend=False)
         ax.legend(fontsize=7, framealpha=0.85)
         ax.set_title("Minimum distance to obstacles (cf. Fig. 4)")
         bx.axhline(0.0, ls=":", color="k", label="contact (footprint 0.70 x 0.31 m touches)")

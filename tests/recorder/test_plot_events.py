@@ -14,7 +14,7 @@ import pytest
 import shared_msgs as m
 from services.recorder.core import McapRecorder
 from services.recorder.core.summary import collect
-from services.recorder.plot import _mark_events, events, plot_run
+from services.recorder.plot import events, mark_events, plot_run
 
 PRE = "tandem/go2/"
 
@@ -67,7 +67,7 @@ def test_every_event_in_the_legend_with_its_count(tmp_path):
     _record(tmp_path / "run.mcap")
     ev = events(collect(tmp_path / "run.mcap"))
     fig, ax = plt.subplots()
-    _mark_events(ax, ev)
+    mark_events(ax, ev)
     labels = ax.get_legend_handles_labels()[1]
     plt.close(fig)
     assert labels == [
@@ -80,7 +80,7 @@ def test_every_event_in_the_legend_with_its_count(tmp_path):
 
 def test_an_eventless_run_marks_nothing(tmp_path):
     fig, ax = plt.subplots()
-    _mark_events(ax, {"pauses": [], "takeovers": [], "guard_t": np.zeros(0), "misses": []})
+    mark_events(ax, {"pauses": [], "takeovers": [], "guard_t": np.zeros(0), "misses": []})
     assert ax.get_legend_handles_labels()[1] == []
     plt.close(fig)
 
