@@ -326,6 +326,9 @@ def summary_lines(s: dict) -> list[str]:
     ps = s.get("planner_solve_ms")
     if ps:
         out.append(f"planner solve: median {ps['median']:.2f} ms, p99 {ps['p99']:.2f} ms (wall)")
+    ev = s.get("planner_events")
+    if ev:
+        out.append(planner_events_line(ev))
     th = s.get("theta_hat_final")
     if th:
         out.append("theta-hat final: (" + ", ".join(f"{v:.3g}" for v in th) + ")")
@@ -333,6 +336,22 @@ def summary_lines(s: dict) -> list[str]:
     if figs:
         out.append("figures: " + ", ".join(figs))
     return out
+
+
+def planner_events_line(ev: dict) -> str:
+    """How the planner intervened, in words (guard, takeovers, autonomy, the operator idle)."""
+    parts = [f"guard fired {ev.get('guard_ticks', 0)} ticks"]
+    parts.append(
+        f"{ev.get('takeovers', 0)} takeovers ({ev.get('takeover_s', 0):g} s"
+        + (f", first at {ev['first_takeover_s']:.1f} s)" if ev.get("first_takeover_s") is not None else ")")
+    )
+    if ev.get("autonomy_s"):
+        parts.append(
+            f"in autonomy {ev['autonomy_s']:g} s in {ev.get('autonomy_spans', 0)} spans (first at "
+            f"{ev.get('first_autonomy_s') or 0:.1f} s)"
+        )
+    parts.append(f"operator idle {ev.get('idle_s', 0):g} s (lambda = 1, adaptation paused)")
+    return "planner: " + ", ".join(parts)
 
 
 def cmd_status(a: argparse.Namespace) -> int:

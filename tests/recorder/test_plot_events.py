@@ -95,3 +95,17 @@ def test_the_figures_of_a_run_with_every_event_are_written(tmp_path):
         "fig4_min_distance.png",
     ]
     assert all(p.stat().st_size > 10_000 for p in made)
+
+
+def test_the_summary_counts_the_planners_interventions(tmp_path):
+    from deploy.cli import planner_events_line
+    from services.recorder.core.summary import planner_events
+
+    _record(tmp_path / "run.mcap")
+    ev = planner_events(collect(tmp_path / "run.mcap"))
+    assert ev["guard_ticks"] == 2 and ev["takeovers"] == 1 and ev["first_takeover_s"] == pytest.approx(10.0)
+    assert ev["takeover_s"] == pytest.approx(1.0) and ev["idle_spans"] == 1 and ev["idle_s"] == pytest.approx(2.0)
+    assert ev["autonomy_s"] == pytest.approx(1.0) and ev["first_autonomy_s"] == pytest.approx(10.0)
+    line = planner_events_line(ev)
+    assert line.startswith("planner: guard fired 2 ticks, 1 takeovers (1 s, first at 10.0 s)")
+    assert "in autonomy 1 s in 1 spans (first at 10.0 s)" in line and "operator idle 2 s" in line

@@ -129,6 +129,36 @@ def collect(mcap_path: str | Path) -> dict[str, Any]:
     }
 
 
+def planner_events(d: dict[str, Any]) -> dict[str, Any]:
+    """How often and how long the planner intervened (from planner/status at 10 Hz): guard ticks,
+    takeovers, the operator idle (lambda = 1, adaptation paused), the time in autonomy."""
+    t = d["status_t"]
+    if not t.size:
+        return {}
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 0.1
+
+    def runs(mask: NDArray[np.bool_]) -> tuple[int, float, float | None]:
+        m = np.asarray(mask, bool)
+        starts = np.flatnonzero(m & ~np.concatenate([[False], m[:-1]]))
+        return int(starts.size), float(np.count_nonzero(m) * dt), float(t[starts[0]]) if starts.size else None
+
+    n_take, s_take, first_take = runs(d["takeover"])
+    n_idle, s_idle, _ = runs(d["idle"])
+    autonomy = np.array([mo == "autonomy" for mo in d["mode"]], bool)
+    n_auto, s_auto, first_auto = runs(autonomy)
+    return {
+        "guard_ticks": int(np.count_nonzero(d["guarded"])),
+        "takeovers": n_take,
+        "takeover_s": round(s_take, 2),
+        "first_takeover_s": first_take,
+        "idle_spans": n_idle,
+        "idle_s": round(s_idle, 2),
+        "autonomy_spans": n_auto,
+        "autonomy_s": round(s_auto, 2),
+        "first_autonomy_s": first_auto,
+    }
+
+
 def summarize(
     mcap_path: str | Path,
     goal: tuple[float, float, float],
@@ -195,6 +225,7 @@ def summarize(
         out["theta_hat_final"] = [float(v) for v in d["theta"][-1]]
         out["max_slack"] = float(np.max(d["slack"]))
         out["failed_solves"] = int(d["failed_solves"])
+        out["planner_events"] = planner_events(d)
     out["deadline_misses"] = {k: int(h.deadline_misses) for k, h in sorted(d["health"].items())}
     out["bad_messages"] = {k: int(h.bad_messages) for k, h in sorted(d["health"].items())}
     out["compute_ms_p99"] = {k: float(h.compute_ms_p99) for k, h in sorted(d["health"].items())}
