@@ -14,13 +14,17 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from bench.report import failure_sentences, quantity_table
+from deploy.progress import Progress
 from services.common.scenario import Scenario, load_scenario
 from services.go2_model.footprint import FOOTPRINT
 from services.planner.core.config import PlannerConfig, resolve_profile
@@ -69,9 +73,15 @@ def _operator(sc: Scenario, cfg: PlannerConfig) -> BoltzmannOperator | None:
 
 
 def run_closed_loop(
-    sc: Scenario, cfg: PlannerConfig, planner: SharedAutonomyPlanner | None = None, record: bool = False
+    sc: Scenario,
+    cfg: PlannerConfig,
+    planner: SharedAutonomyPlanner | None = None,
+    record: bool = False,
+    on_step: Callable[[int, int], None] | None = None,
 ) -> dict[str, Any]:
-    """Run one scenario to the goal or the time limit; returns the metrics (and traces)."""
+    """Run one scenario to the goal or the time limit; returns the metrics (and traces).
+
+    ``on_step(i, n_steps)`` is called after each 10 Hz step (progress displays)."""
     cfg = resolve_profile(cfg)
     planner = planner or SharedAutonomyPlanner(cfg)
     if planner.cfg != cfg:
@@ -101,6 +111,7 @@ def run_closed_loop(
             "adapting",
             "max_slack",
             "guarded",
+            "takeover",
         )
     }
     min_d, reached, t_goal, guarded = np.inf, False, None, 0
@@ -143,10 +154,13 @@ def run_closed_loop(
                 ("adapting", st.adapting),
                 ("max_slack", st.max_slack),
                 ("guarded", st.guarded),
+                ("takeover", st.takeover),
             ):
                 tr[k].append(v)
         tr["solve_ms"].append(st.solve_ms)
         x = unicycle_step(x, st.u, cfg.ts)
+        if on_step is not None:
+            on_step(i + 1, n_steps)
     sm = np.array(tr["solve_ms"]) if tr["solve_ms"] else np.zeros(1)
     out = {
         "scenario": sc.name,
@@ -186,45 +200,52 @@ def _plot(shared: dict, baseline: dict, out_dir: Path, name: str) -> list[str]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from services.recorder.plot import THETA_MEANING, mark_events
+
     out_dir.mkdir(parents=True, exist_ok=True)
     files = []
     tr = shared["trace"]
     t = np.array(tr["t"])
+    ev = _events(t, np.array(tr["adapting"], bool), np.array(tr["guarded"], bool), np.array(tr["takeover"], bool))
     um, up = np.array(tr["u_h_meas"]), np.array(tr["u_h_pred"])
     bt = baseline["trace"]
     fig, ax = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
-    for j, lab in enumerate(("v^H [m/s]", "omega^H [rad/s]")):
+    for j, lab in enumerate(("forward speed v^H [m/s]", "yaw rate omega^H [rad/s]")):
         ax[j].plot(t, um[:, j], label="measured (shared)")
         ax[j].plot(t, up[:, j], "--", label="predicted (Boltzmann, shared)")
         ax[j].plot(bt["t"], np.array(bt["u_h_meas"])[:, j], alpha=0.6, label="measured (baseline)")
-        ax[j].set_ylabel(lab)
+        ax[j].set_ylabel(lab, fontsize=8)
+        mark_events(ax[j], ev, legend=j == 0)
     ax[0].legend(fontsize=7)
-    ax[1].set_xlabel("t [s]")
+    ax[1].set_xlabel("simulated time t [s]")
     fig.suptitle(f"Fig. 3 style: human velocities, {name}")
     files.append(str(out_dir / f"{name}_fig3_human_velocities.png"))
-    fig.savefig(files[-1], dpi=110)
+    fig.savefig(files[-1], dpi=110, bbox_inches="tight")
     plt.close(fig)
     fig, ax = plt.subplots(figsize=(8, 3.5))
     ax.plot(t, tr["dmin"], label="shared autonomy")
     ax.plot(bt["t"], bt["dmin"], label="baseline (human alone)")
-    ax.axhline(0.5, ls=":", c="k", label="d_th")
+    ax.axhline(0.5, ls=":", c="k", label="d_th: the CBF's keep-out distance")
     ax.axhline(0.125 + FOOTPRINT.width / 2, ls="--", c="r", label="footprint contact, side-on (r + 0.155 m)")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("min distance [m]")
+    mark_events(ax, ev)
+    ax.set_xlabel("simulated time t [s]")
+    ax.set_ylabel("base centre to nearest\nobstacle centre [m]", fontsize=8)
     ax.legend(fontsize=7)
     fig.suptitle(f"Fig. 4 style: minimum obstacle distance, {name}")
     files.append(str(out_dir / f"{name}_fig4_min_distance.png"))
-    fig.savefig(files[-1], dpi=110)
+    fig.savefig(files[-1], dpi=110, bbox_inches="tight")
     plt.close(fig)
     th = np.array(tr["theta"])
     fig, ax = plt.subplots(figsize=(8, 3.5))
-    for j, lab in enumerate(("theta1_xy", "theta1_yaw", "theta2", "theta3")):
+    for j, lab in enumerate(THETA_MEANING):
         ax.plot(t, th[:, j], label=lab)
-    ax.set_xlabel("t [s]")
+    mark_events(ax, ev)
+    ax.set_xlabel("simulated time t [s]")
+    ax.set_ylabel("estimated weight theta-hat [-]", fontsize=8)
     ax.legend(fontsize=7)
     fig.suptitle(f"Fig. 5 style: theta-hat, {name}")
     files.append(str(out_dir / f"{name}_fig5_theta_hat.png"))
-    fig.savefig(files[-1], dpi=110)
+    fig.savefig(files[-1], dpi=110, bbox_inches="tight")
     plt.close(fig)
     xs, xb = np.array(tr["x"]), np.array(bt["x"])
     fig, ax = plt.subplots(figsize=(8, 5.5))
@@ -233,13 +254,66 @@ def _plot(shared: dict, baseline: dict, out_dir: Path, name: str) -> list[str]:
     for o in shared["obstacles"]:
         ax.add_patch(plt.Circle(o[:2], o[2], color="k"))
         ax.add_patch(plt.Circle(o[:2], 0.5, fill=False, ls=":", color="gray"))
-    ax.plot(*shared["goal"][:2], "r*", ms=12)
+    ax.plot(*shared["goal"][:2], "r*", ms=12, label="goal")
+    g = xs[np.array(tr["guarded"], bool)] if len(tr["guarded"]) else np.zeros((0, 3))
+    if len(g):
+        ax.plot(g[:, 0], g[:, 1], "x", color="tab:orange", label=f"guard fired, shared ({len(g)} steps)")
     ax.set_aspect("equal")
+    ax.set_xlabel("x, room frame [m]")
+    ax.set_ylabel("y, room frame [m]")
+    ax.set_title(f"{name}: paths from above; black discs obstacles, grey dotted their d_th = 0.5 m", fontsize=9)
     ax.legend(fontsize=7)
     files.append(str(out_dir / f"{name}_paths.png"))
-    fig.savefig(files[-1], dpi=110)
+    fig.savefig(files[-1], dpi=110, bbox_inches="tight")
     plt.close(fig)
     return files
+
+
+def _events(t: Any, adapting: Any, guarded: Any, takeover: Any) -> dict[str, Any]:
+    """The closed loop's events in :func:`services.recorder.plot.mark_events`' form: adaptation paused
+    (no PGD step), guard takeovers and interventions (no deadline misses: one process, no deadlines)."""
+    from services.recorder.plot import _spans
+
+    return {
+        "pauses": _spans(t, ~adapting) if t.size else [],
+        "takeovers": _spans(t, takeover) if t.size else [],
+        "guard_t": t[guarded],
+        "misses": [],
+    }
+
+
+UNITS = {
+    "scenario": ("scenario", ""),
+    "mode": ("planner mode", ""),
+    "lambda": ("blend weight lambda of (20)", ""),
+    "reached": ("goal reached", ""),
+    "time_to_goal_s": ("time to the goal", "s"),
+    "final_goal_distance_m": ("final distance to the goal", "m"),
+    "min_obstacle_distance_m": ("min base centre to obstacle centre", "m"),
+    "min_wall_distance_m": ("min base centre to a wall", "m"),
+    "contacts": ("footprint contact steps (10 Hz)", "steps"),
+    "collisions": ("collisions (contact onsets)", "count"),
+    "min_clearance_m": ("min footprint clearance to an obstacle", "m"),
+    "min_wall_clearance_m": ("min footprint clearance to a wall", "m"),
+    "solve_ms": ("solve time (wall)", "ms"),
+    "failed_solves": ("failed solves", "count"),
+    "theta_hat_final": ("final theta-hat (theta1_xy, theta1_yaw, theta2, theta3)", ""),
+    "n_decision_variables": ("NLP decision variables", "count"),
+    "guarded_steps": ("steps the command guard cut v", "steps"),
+    "max_constraint_violation": ("max constraint violation of the NLP", ""),
+    "max_slack": ("max CBF slack delta", ""),
+    "solver": ("solver", ""),
+    "baseline_min_obstacle_distance_m": ("baseline: min centre distance to an obstacle", "m"),
+}
+
+FAILURES = {
+    "contacts": "{n} steps with the footprint touching an obstacle or a wall: the run is not collision-free.",
+    "collisions": "{n} separate collisions (contact onsets).",
+    "failed_solves": "{n} solves failed: the planner applied its shifted last good plan (then stops after "
+    "repeated failures).",
+    "guarded_steps": "{n} steps the command guard cut the forward speed at an obstacle's inner barrier "
+    "(not a failure in itself: the operator or the plan pushed toward an obstacle).",
+}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -265,10 +339,24 @@ def main(argv: list[str] | None = None) -> int:
         sc, mode=a.mode, profile=a.profile, solver=a.solver, sqp_iters=a.sqp_iters, reference=a.reference, **extra
     )
     planner = SharedAutonomyPlanner(cfg)
-    res = run_closed_loop(sc, cfg, planner, record=a.plot is not None)
+    limit_s = int(math.ceil(sc.run.time_limit))
+    runs = 2 if a.plot is not None else 1
+    with Progress(total=runs * limit_s, label="eval planner", enabled=not a.json or sys.stderr.isatty()) as prog:
+
+        def on_step(i: int, n: int, k: int = 0) -> None:  # one step of the display per second of sim time
+            reached = k * limit_s + min(limit_s, int(i * cfg.ts + 1e-9))
+            if reached > prog.done:
+                prog.advance(reached - prog.done, note=f"{cfg.mode if k == 0 else 'baseline'} t = {i * cfg.ts:.0f} s")
+
+        res = run_closed_loop(sc, cfg, planner, record=a.plot is not None, on_step=on_step)
+        prog.advance(limit_s - prog.done, note=f"{cfg.mode}: {'reached' if res['reached'] else 'not reached'}")
+        if a.plot is not None:
+            bcfg = replace(cfg, mode="baseline")
+            base = run_closed_loop(
+                sc, bcfg, SharedAutonomyPlanner(bcfg), record=True, on_step=lambda i, n: on_step(i, n, 1)
+            )
+            prog.advance(prog.total - prog.done, note="baseline done")
     if a.plot is not None:
-        bcfg = replace(cfg, mode="baseline")
-        base = run_closed_loop(sc, bcfg, SharedAutonomyPlanner(bcfg), record=True)
         res["obstacles"], res["goal"] = sc.obstacles_array().tolist(), list(sc.goal.pose)
         res["plots"] = _plot(res, base, a.plot, sc.name)
         res["baseline_min_obstacle_distance_m"] = base["min_obstacle_distance_m"]
@@ -278,8 +366,12 @@ def main(argv: list[str] | None = None) -> int:
     if a.json:
         print(json.dumps(res))
     else:
-        for k, v in res.items():
-            print(f"{k:28s} {v}")
+        print(f"{sc.name}, mode {cfg.mode}, solver {cfg.solver}: closed loop of the planner on the unicycle (3)")
+        print(quantity_table({k: v for k, v in res.items() if k != "plots"}, UNITS))
+        for line in failure_sentences(res, FAILURES):
+            print(line)
+        if res.get("plots"):
+            print("figures: " + ", ".join(res["plots"]))
     return 0 if res["reached"] and res["contacts"] == 0 else 1
 
 
