@@ -86,6 +86,8 @@ class TeleopNode(Node):
         self.plan_cmd = self.latest(topics.CMD_VEL)
         self.hud_state = HudState()
         self._hud_tty: Any = None
+        self._device_lost = False
+        self._kb_raw = threading.Event()  # the terminal is in cbreak mode: keys typed from now on count
         self.time_limit_s = 0.0
         self.driver: Driver | None = None
         self.goal: tuple[float, float, float] | None = None
@@ -137,6 +139,7 @@ class TeleopNode(Node):
         """The HUD line at 10 Hz (wall clock: a person reads it) on the terminal of stdin."""
         tty = self._hud_tty
         if self._kb is not None:
+            self._kb_raw.wait(timeout=5.0)  # keys typed before (tty.setcbreak flushes them) would be lost
             tty.write("keys: w/s speed, a/d yaw, x zero, space e-stop, r reset\r\n")
         while not self.stopping:
             try:
@@ -165,6 +168,7 @@ class TeleopNode(Node):
             raw = js.read(8)
             if not raw or len(raw) != 8:
                 self.log.error("joystick %s disconnected", self.cfg.device)
+                self._device_lost = True
                 self._cmd = (0.0, 0.0, False, True)
                 return
             _, value, typ, num = js_event(raw)
@@ -181,13 +185,29 @@ class TeleopNode(Node):
         old = termios.tcgetattr(fd)
         try:
             tty.setcbreak(fd)
+            self._kb_raw.set()
             while not self.stopping:
-                r, _, _ = select.select([sys.stdin], [], [], 0.1)
-                if r:
-                    kb.key(sys.stdin.read(1), time.monotonic())
+                r, _, _ = select.select([fd], [], [], 0.1)
+                if r:  # every key typed (os.read: a buffered sys.stdin.read(1) would hold the rest back)
+                    try:
+                        data = os.read(fd, 64)
+                    except OSError:  # EIO: the terminal hung up
+                        data = b""
+                    if not data:  # the terminal closed
+                        self.log.error("keyboard: the terminal closed")
+                        self._device_lost = True
+                        kb.key(" ", time.monotonic())
+                        self._cmd = kb.command(time.monotonic())
+                        return
+                    now = time.monotonic()
+                    for ch in data.decode(errors="replace"):
+                        kb.key(ch, now)
                 self._cmd = kb.command(time.monotonic())
         finally:
-            termios.tcsetattr(fd, termios.TCSADRAIN, old)
+            try:
+                termios.tcsetattr(fd, termios.TCSADRAIN, old)
+            except termios.error:  # the terminal is gone
+                pass
 
     def step(self, t_ns: int) -> None:
         g = self.goal_in.get()
@@ -250,6 +270,7 @@ class TeleopNode(Node):
             deadman=bool(deadman),
             estop=bool(estop),
             device=self.device,
+            device_lost=self._device_lost,
             stack_time_s=t_ns / 1e9 if self.rt.clock != "wall" else None,  # the wall clock's is the epoch
             time_limit_s=self.time_limit_s,
             **kw,

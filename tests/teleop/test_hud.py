@@ -39,6 +39,7 @@ def test_without_truth_the_margin_to_d_th_is_shown():
     ("kw", "words"),
     [
         (dict(estop=True), "E-STOP"),
+        (dict(estop=True, device="joystick", device_lost=True), "JOYSTICK LOST: it disconnected; e-stop latched"),
         (dict(cmd_stop=True, reason="stale_odometry"), "PLANNER STOPPED the robot: no fresh odometry"),
         (dict(cmd_stop=True), "PLANNER STOPPED the robot: no usable plan"),
         (dict(cmd_stop=True, cmd_reason="no_goal"), "PLANNER STOPPED the robot: no goal"),

@@ -54,11 +54,12 @@ def test_keyboard_hud_on_its_terminal(router, tmp_path):
     conf.insert_json5("connect/endpoints", f'["{router.endpoint}"]')
     s = zenoh.open(conf)
     try:
-        assert _read_until(master, r"waiting for the planner", 60, buf), "".join(buf)[-2000:]
+        assert _read_until(master, r"keys: w/s speed", 60, buf), "".join(buf)[-2000:]  # the terminal is raw now
+        assert _read_until(master, r"waiting for the planner", 10, buf), "".join(buf)[-2000:]
         os.write(master, b"w")
         time.sleep(0.2)
-        os.write(master, b"w")  # two steps of a quarter of 0.4 m/s (the first may precede the raw mode)
-        assert _read_until(master, r"you v \+0\.[12]0 w \+0\.00 DEADMAN", 10, buf), "".join(buf)[-2000:]
+        os.write(master, b"w")  # two steps of a quarter of 0.4 m/s
+        assert _read_until(master, r"you v \+0\.20 w \+0\.00 DEADMAN", 10, buf), "".join(buf)[-2000:]
         assert not re.search(r"\bt +\d+\.\d", "".join(buf)), "wall clock: no stack time shown"
         # a planner that took over: status and command published on the bus
         st_key = topics.key("go2", topics.PLANNER_STATUS)

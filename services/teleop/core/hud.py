@@ -59,6 +59,7 @@ class HudState:
     cmd_reason: str = ""  # planner/cmd_vel's reason for a stop or fallback
     clearance_m: float | None = None  # footprint clearance to the nearest obstacle (sim truth) [m]
     stale_after_s: float = 0.5
+    device_lost: bool = False  # the joystick disconnected (the node latched an e-stop)
 
 
 def _fresh(age: float | None, limit: float) -> bool:
@@ -67,6 +68,8 @@ def _fresh(age: float | None, limit: float) -> bool:
 
 def intervention(s: HudState) -> str:
     """Why the planner intervenes or took over, in words ("" never: plain shared control is said too)."""
+    if s.device_lost:
+        return f"{s.device.upper()} LOST: it disconnected; e-stop latched, the robot stands (restart teleop)"
     if s.estop:
         return "E-STOP latched: the robot stands; release it (r on the keyboard, Options on the DualShock)"
     status_ok = _fresh(s.status_age_s, s.stale_after_s)
