@@ -248,7 +248,14 @@ class Launcher:
 
     def log(self, msg: str) -> None:
         if not self.opts.quiet:
-            print(f"[tandem] {msg}", file=sys.stderr, flush=True)
+            self._say(f"[tandem] {msg}")
+
+    def _say(self, line: str) -> None:
+        """A line on stderr; above the run's progress bar while one shows."""
+        if self._run_progress is not None:
+            self._run_progress.write(line)
+        else:
+            print(line, file=sys.stderr, flush=True)
 
     # ---- start ----------------------------------------------------------------------------
 
@@ -585,7 +592,7 @@ class Launcher:
     def _fail(self, what: str) -> None:
         """A failure: into the summary's ``failures`` and on stderr (even with --quiet)."""
         self.failures.append(what)
-        print(f"[tandem] FAILURE: {what}", file=sys.stderr, flush=True)
+        self._say(f"[tandem] FAILURE: {what}")
 
     def _start_guard(self, runnable: list[ServiceSpec]) -> None:
         self.guard = GuardLink(REPO_ROOT, self._env(), self.opts.run_dir / "logs" / "guard.log")

@@ -48,6 +48,13 @@ class RunProgress:
             note = line.split("  ", 1)[1].strip() if "  " in line else ""  # the line without its "t = ..."
             bar.advance(reached - bar.done, note=note)
 
+    def write(self, line: str) -> None:
+        """Another line while the bar shows (the bar redrawn below it); a plain line otherwise."""
+        if self.bar is not None:
+            self.bar.write(line)
+        else:
+            print(line, file=self.stream, flush=True)
+
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
