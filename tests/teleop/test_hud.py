@@ -68,6 +68,12 @@ def test_takeover_outranks_guard_and_estop_outranks_all():
     assert "E-STOP" in intervention(_shared(estop=True, takeover=True, cmd_stop=True))
 
 
+def test_control_characters_from_the_bus_never_reach_the_terminal():
+    line = hud_line(_shared(mode="shared\x1b[2J", cmd_stop=True, cmd_reason="x\x1b]0;pwned\x07\n"))
+    assert "\x1b" not in line and "\x07" not in line and "\n" not in line
+    assert "PLANNER STOPPED the robot: x?]0;pwned??" in line
+
+
 def test_line_is_cut_to_the_terminal():
     line = hud_line(_shared(), width=40)
     assert len(line) == 40 and line.endswith("~")

@@ -128,7 +128,8 @@ def hud_line(s: HudState, width: int = 0) -> str:
     elif status_ok and s.min_barrier_m is not None and s.min_barrier_m < 1e8:
         parts.append(f"to d_th {s.min_barrier_m:+.2f} m")
     parts.append(intervention(s))
-    line = " | ".join(parts)
+    # the strings come from the bus: a forged mode or reason must not drive the operator's terminal
+    line = "".join(c if c.isprintable() else "?" for c in " | ".join(parts))
     if width > 0 and len(line) > width:
         line = line[: max(0, width - 1)] + "~"
     return line
