@@ -301,7 +301,10 @@ def load_joystick_map(path: str) -> JoystickMapping:
     """The mapping in a TOML file (services/teleop/joysticks/*.toml), or the DualShock 4's for ""."""
     if not path:
         return JoystickMapping()
-    import tomllib
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
 
     try:
         with open(path, "rb") as f:
