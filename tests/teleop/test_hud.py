@@ -39,6 +39,7 @@ def test_without_truth_the_margin_to_d_th_is_shown():
     ("kw", "words"),
     [
         (dict(estop=True), "E-STOP"),
+        (dict(estop=True, device="joystick", device_lost=True), "JOYSTICK LOST: it disconnected; e-stop latched"),
         (dict(cmd_stop=True, reason="stale_odometry"), "PLANNER STOPPED the robot: no fresh odometry"),
         (dict(cmd_stop=True), "PLANNER STOPPED the robot: no usable plan"),
         (dict(cmd_stop=True, cmd_reason="no_goal"), "PLANNER STOPPED the robot: no goal"),
@@ -65,6 +66,12 @@ def test_the_reason_in_words(kw, words):
 def test_takeover_outranks_guard_and_estop_outranks_all():
     assert "TAKEOVER" in intervention(_shared(takeover=True, guarded=True))
     assert "E-STOP" in intervention(_shared(estop=True, takeover=True, cmd_stop=True))
+
+
+def test_control_characters_from_the_bus_never_reach_the_terminal():
+    line = hud_line(_shared(mode="shared\x1b[2J", cmd_stop=True, cmd_reason="x\x1b]0;pwned\x07\n"))
+    assert "\x1b" not in line and "\x07" not in line and "\n" not in line
+    assert "PLANNER STOPPED the robot: x?]0;pwned??" in line
 
 
 def test_line_is_cut_to_the_terminal():

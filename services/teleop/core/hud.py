@@ -59,6 +59,7 @@ class HudState:
     cmd_reason: str = ""  # planner/cmd_vel's reason for a stop or fallback
     clearance_m: float | None = None  # footprint clearance to the nearest obstacle (sim truth) [m]
     stale_after_s: float = 0.5
+    device_lost: bool = False  # the joystick disconnected (the node latched an e-stop)
 
 
 def _fresh(age: float | None, limit: float) -> bool:
@@ -67,6 +68,8 @@ def _fresh(age: float | None, limit: float) -> bool:
 
 def intervention(s: HudState) -> str:
     """Why the planner intervenes or took over, in words ("" never: plain shared control is said too)."""
+    if s.device_lost:
+        return f"{s.device.upper()} LOST: it disconnected; e-stop latched, the robot stands (restart teleop)"
     if s.estop:
         return "E-STOP latched: the robot stands; release it (r on the keyboard, Options on the DualShock)"
     status_ok = _fresh(s.status_age_s, s.stale_after_s)
@@ -125,7 +128,8 @@ def hud_line(s: HudState, width: int = 0) -> str:
     elif status_ok and s.min_barrier_m is not None and s.min_barrier_m < 1e8:
         parts.append(f"to d_th {s.min_barrier_m:+.2f} m")
     parts.append(intervention(s))
-    line = " | ".join(parts)
+    # the strings come from the bus: a forged mode or reason must not drive the operator's terminal
+    line = "".join(c if c.isprintable() else "?" for c in " | ".join(parts))
     if width > 0 and len(line) > width:
         line = line[: max(0, width - 1)] + "~"
     return line
