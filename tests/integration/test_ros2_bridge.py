@@ -173,3 +173,74 @@ def _drive(up, run_dir, port, cmd, goal, odom, scan, Twist, Vec, Pose, Hdr, Odom
     log = (run_dir / "logs" / "ros2_bridge.log").read_text()
     assert "/cmd_vel: linear.x = nan is not finite" in log
     assert "/goal_pose: header.frame_id 'map'" in log
+
+
+def test_kill_9_of_the_ros2_node_while_it_drives_stops_the_robot(tmp_path):
+    """kill -9 of the ROS 2 node (its own process) while it drives by /cmd_vel, wall clock, kinematic:
+    no more Twists, the bridge lets go after its hold time, and the robot comes to rest while the
+    stack runs on; the run ends normally."""
+    import os
+    import signal
+
+    port = free_port()
+    driver = subprocess.Popen(
+        [sys.executable, "-m", "tests.ros2_bridge.ros_driver", str(DOMAIN + 1), "0.2", "0.0"],
+        cwd=REPO, env=env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )  # fmt: skip
+    up = subprocess.Popen(
+        [sys.executable, "-m", "deploy.cli", "up", "--stack", str(_stack(tmp_path)), "--ros2", "--operator", "ros2",
+         "--ros-domain-id", str(DOMAIN + 1), "--kinematic", "--realtime", "--mode", "baseline", "--scenario",
+         "short_corridor", "--duration", "11", "--port", str(port), "--run-dir", str(tmp_path / "run"), "--json",
+         "--quiet"],
+        cwd=REPO, env=env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    truth: list[tuple[float, float]] = []  # (stack time [s], planar speed [m/s])
+    now = [0.0]  # the stack time of the newest 10 Hz clock (light: never behind, unlike 500 Hz sim/truth)
+    sess = None
+    t_kill = None
+    try:
+        t_wall_end = time.monotonic() + 240
+        while time.monotonic() < t_wall_end and up.poll() is None:
+            if sess is None:
+                try:
+                    sess = zenoh.open(zenoh_config(RuntimeConfig(connect=[f"tcp/127.0.0.1:{port}"])))
+                except zenoh.ZError:
+                    time.sleep(0.5)
+                    continue
+                sess.declare_subscriber("tandem/go2/sim/truth", lambda smp: truth.append(_speed(smp)))
+                sess.declare_subscriber("tandem/go2/clock/hz/10", lambda smp: now.__setitem__(0, _tick_s(smp)))
+            if t_kill is None and now[0] >= 4.0:
+                os.kill(driver.pid, signal.SIGKILL)
+                t_kill = now[0]
+            time.sleep(0.05)
+        stdout, stderr = up.communicate(timeout=120)
+    finally:
+        for p in (up, driver):
+            if p.poll() is None:
+                p.kill()
+                p.wait(timeout=30)
+        if sess is not None:
+            sess.close()
+    assert t_kill is not None, "the run did not reach 4 s of stack time"
+    assert up.returncode == 0, stderr[-3000:]
+    a = np.array(truth)
+    rest = a[a[:, 0] >= t_kill + 1.5]
+    moving_until = a[(a[:, 0] >= t_kill - 1.0) & (a[:, 0] < t_kill)]
+    print(f"killed at {t_kill:.2f} s at {np.median(moving_until[:, 1]):.3f} m/s; max speed from 1.5 s after the "
+          f"kill to the end ({a[-1, 0]:.1f} s): {rest[:, 1].max():.4f} m/s")  # fmt: skip
+    after = a[a[:, 0] >= t_kill]
+    t_rest = after[np.argmax(after[:, 1] < 0.01), 0]
+    print(f"at rest (< 0.01 m/s) {t_rest - t_kill:.3f} s after the kill")
+    assert np.median(moving_until[:, 1]) > 0.15
+    assert rest.shape[0] > 500 and rest[:, 1].max() < 0.01
+    assert json.loads(stdout)["failures"] == []
+
+
+def _tick_s(smp) -> float:
+    c = m.decode(smp.payload.to_bytes(), m.Clock)
+    return c.tick * c.period_ns / 1e9
+
+
+def _speed(smp) -> tuple[float, float]:
+    tr = m.decode(smp.payload.to_bytes(), m.SimTruth)
+    return tr.header.stamp_ns / 1e9, float(np.hypot(tr.lin_vel[0], tr.lin_vel[1]))
