@@ -40,15 +40,15 @@ def ros_domain_id(a: argparse.Namespace) -> int:
 
 def ros2_error(a: argparse.Namespace) -> str:
     """What is wrong with the ROS 2 flags ("" when nothing)."""
+    if not a.ros2:
+        if a.operator == "ros2":
+            return "--operator ros2 needs --ros2 (the ROS 2 bridge is the operator's input)"
+        return "--ros-domain-id needs --ros2" if a.ros_domain_id is not None else ""
     env = os.environ.get("ROS_DOMAIN_ID", "").strip()
     if a.ros_domain_id is None and env and not env.isdigit():
         return f"ROS_DOMAIN_ID={env!r} is not a number: set it to 0-232 or pass --ros-domain-id N"
     if not 0 <= ros_domain_id(a) <= 232:
         return f"--ros-domain-id {ros_domain_id(a)}: a ROS domain id is 0-232 (ROS 2 recommends 0-101)"
-    if a.operator == "ros2" and not a.ros2:
-        return "--operator ros2 needs --ros2 (the ROS 2 bridge is the operator's input)"
-    if a.ros_domain_id is not None and not a.ros2:
-        return "--ros-domain-id needs --ros2"
     return ""
 
 

@@ -217,6 +217,8 @@ def test_ros2_flags(monkeypatch):
     assert "0-232" in ros2_error(_args("--ros2", "--ros-domain-id", "233"))
     monkeypatch.setenv("ROS_DOMAIN_ID", "abc")
     assert "not a number" in ros2_error(_args("--ros2"))
+    assert ros2_error(_args()) == ""  # without --ros2 the variable is none of tandem up's business
+    assert "needs --ros2" in ros2_error(_args("--ros-domain-id", "3"))
 
 
 def test_stack_option_gates_the_bridge_and_teleop(tmp_path):
