@@ -14,7 +14,9 @@ to keep-last histories, so the bridge never blocks on a ROS 2 peer.
 
 from __future__ import annotations
 
+import ipaddress
 import math
+import re
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -76,9 +78,27 @@ class Ros2BridgeConfig:
             v = getattr(self, k)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise RosInputError(f"{k}: must be a positive number, got {v!r}")
+        if self.interface and not re.fullmatch(r"[A-Za-z0-9_.:@-]{1,64}", self.interface):
+            raise RosInputError(f"interface: {self.interface!r} is not a network interface name (see ip link)")
+        for p in (x.strip() for x in self.peers.split(",") if x.strip()):
+            try:
+                ipaddress.ip_address(p)
+            except ValueError:
+                raise RosInputError(f"peers: {p!r} is not an IP address (peers: comma-separated addresses)") from None
         for k in ("joy_axis_v", "joy_axis_omega", "joy_button_deadman", "joy_button_estop", "joy_button_reset"):
             if not 0 <= getattr(self, k) < 128:
                 raise RosInputError(f"{k}: an index in 0..127, got {getattr(self, k)!r}")
+
+
+def _open_link(dds: DdsConfig, inputs: dict[str, tuple[type, str]]) -> RosLink:
+    try:
+        return RosLink(dds, OUT_TOPICS, inputs)
+    except Exception as exc:  # cyclonedds raises DDSException without saying which setting
+        where = f"interface {dds.interface!r}" if dds.interface else "Cyclone's default interface"
+        raise RosInputError(
+            f"DDS did not start on ROS domain {dds.domain_id} ({where}, peers {list(dds.peers) or 'none'}, "
+            f"loopback {dds.loopback}): {exc}. Check --interface (ip link) and --peers"
+        ) from None
 
 
 class Ros2BridgeNode(Node):
@@ -123,7 +143,7 @@ class Ros2BridgeNode(Node):
         dds = DdsConfig(
             cfg.domain_id, cfg.interface, cfg.loopback, tuple(p.strip() for p in cfg.peers.split(",") if p.strip())
         )
-        self.link = link if link is not None else RosLink(dds, OUT_TOPICS, inputs)
+        self.link = link if link is not None else _open_link(dds, inputs)
         self.accepted: dict[str, int] = {k: 0 for k in inputs}
         self.rejected: dict[str, int] = {k: 0 for k in inputs}
         self.last_rejection = ""

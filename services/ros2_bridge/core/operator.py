@@ -55,8 +55,8 @@ class RosOperator:
         """A checked Joy (see :func:`.convert.joy_to_state`) taken at time t [s]: the full device state."""
         st = self.joy
         st.axes = dict(enumerate(axes))
+        st.buttons = dict(enumerate(buttons))
         for i, b in enumerate(buttons):
-            st.buttons[i] = b
             if b and i == self.mapping.button_estop:
                 st.estop_latched = True
             if b and i == self.mapping.button_reset:
