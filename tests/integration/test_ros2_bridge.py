@@ -6,7 +6,9 @@ test process playing a ROS 2 node with types generated from rosbags' ROS 2 defin
 The node publishes /cmd_vel (geometry_msgs/Twist) at 20 Hz of wall time by a script in the
 stack time it reads back from /odom (nav_msgs/Odometry): still, then forward at 0.3 m/s, then
 turning in place at 0.5 rad/s, then one NaN Twist and silence. It also sends a /goal_pose in a
-wrong frame (refused) and one in odom (forwarded to mission/goal). Asserted: the speeds /odom
+wrong frame (refused) and one in odom (forwarded to mission/goal), and forged bytes on
+/cmd_vel (0x07 throughout: a Twist of 8.3e-275 in every component, refused as lateral). Cyclone DDS
+itself refuses to send a payload shorter than a Twist. Asserted: the speeds /odom
 reports over each phase's inner window are the commanded ones; under a stream of NaN Twists
 the bridge's teleop/command holds no deadman and the robot stands still; mission/goal
 carries the goal; the bridge's health counts the refused inputs.
@@ -24,6 +26,7 @@ import time
 import numpy as np
 import pytest
 import zenoh
+from cyclonedds._clayer import ddspy_write
 
 import shared_msgs as m
 from services.runtime import RuntimeConfig, zenoh_config
@@ -85,7 +88,7 @@ def _drive(up, run_dir, port, cmd, goal, odom, scan, Twist, Vec, Pose, Hdr, Odom
     health: list = []
     teleop: list = []
     sess = None
-    goal_sent = False
+    goal_sent = garbage_sent = False
     nan_sent = 0
     t_wall_end = time.monotonic() + 300
     while up.poll() is None and time.monotonic() < t_wall_end:
@@ -114,6 +117,9 @@ def _drive(up, run_dir, port, cmd, goal, odom, scan, Twist, Vec, Pose, Hdr, Odom
             right.pose.orientation.z, right.pose.orientation.w = math.sin(0.25), math.cos(0.25)  # yaw 0.5
             goal.write(right)
             goal_sent = True
+        if sess is not None and not garbage_sent and t >= 0.3:  # forged bytes, 12 more than a Twist
+            assert ddspy_write(cmd._ref, b"\x00\x01\x00\x00" + b"\x07" * 60) == 0
+            garbage_sent = True
         if T_FWD <= t < T_TURN:
             cmd.write(Twist(linear=Vec(x=V_CMD), angular=Vec()))
         elif T_TURN <= t < T_NAN:
@@ -166,12 +172,13 @@ def _drive(up, run_dir, port, cmd, goal, odom, scan, Twist, Vec, Pose, Hdr, Odom
     last = health[-1]
     detail = json.loads(last.detail_json)
     assert nan_sent >= 5
-    assert 1 <= detail["rejected"]["/cmd_vel"] <= nan_sent and detail["rejected"]["/goal_pose"] == 1, detail
+    assert 2 <= detail["rejected"]["/cmd_vel"] <= nan_sent + 1 and detail["rejected"]["/goal_pose"] == 1, detail
     assert last.bad_messages == detail["rejected"]["/cmd_vel"] + 1
     assert summary["bad_messages"]["ros2_bridge"] >= last.bad_messages
     assert detail["accepted"]["/goal_pose"] == 1 and detail["accepted"]["/cmd_vel"] > 20
     log = (run_dir / "logs" / "ros2_bridge.log").read_text()
     assert "/cmd_vel: linear.x = nan is not finite" in log
+    assert "/cmd_vel: linear.y = 8.3138" in log  # the forged bytes
     assert "/goal_pose: header.frame_id 'map'" in log
 
 
