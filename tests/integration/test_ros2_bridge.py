@@ -108,7 +108,7 @@ def _drive(up, run_dir, port, cmd, goal, odom, scan, Twist, Vec, Pose, Hdr, Odom
                 m.decode(smp.payload.to_bytes(), m.Health)))  # fmt: skip
             sess.declare_subscriber("tandem/go2/teleop/command", lambda smp: teleop.append(
                 m.decode(smp.payload.to_bytes(), m.TeleopCommand)))  # fmt: skip
-        if sess is not None and not goal_sent and t >= 0.3:
+        if health and not goal_sent and t >= 0.3:  # health seen: the subscriptions are in place
             wrong = Pose(header=Hdr(frame_id="map"))
             wrong.pose.position.x, wrong.pose.position.y = 4.0, 1.5
             goal.write(wrong)
@@ -117,7 +117,7 @@ def _drive(up, run_dir, port, cmd, goal, odom, scan, Twist, Vec, Pose, Hdr, Odom
             right.pose.orientation.z, right.pose.orientation.w = math.sin(0.25), math.cos(0.25)  # yaw 0.5
             goal.write(right)
             goal_sent = True
-        if sess is not None and not garbage_sent and t >= 0.3:  # forged bytes, 12 more than a Twist
+        if not garbage_sent and t >= T_NAN:  # forged bytes, 12 more than a Twist (with the NaNs)
             assert ddspy_write(cmd._ref, b"\x00\x01\x00\x00" + b"\x07" * 60) == 0
             garbage_sent = True
         if T_FWD <= t < T_TURN:
