@@ -53,25 +53,25 @@ IN_TOPICS: dict[str, tuple[type, str]] = {
 }
 
 
+# writers offer plain CDR (XCDR1), as ROS 2's middlewares write; readers accept XCDR1 and XCDR2
+# (the decoder reads either, by the encapsulation header)
+_WRITE_REPR = Policy.DataRepresentation(use_cdrv0_representation=True)
+_READ_REPR = Policy.DataRepresentation(use_cdrv0_representation=True, use_xcdrv2_representation=True)
+
+
 def _qos(profile: str) -> Qos:
+    reliable = Policy.Reliability.Reliable(duration(milliseconds=100))
+    volatile = Policy.Durability.Volatile
     if profile == "default":
-        return Qos(
-            Policy.Reliability.Reliable(duration(milliseconds=100)),
-            Policy.History.KeepLast(10),
-            Policy.Durability.Volatile,
-        )
+        return Qos(reliable, Policy.History.KeepLast(10), volatile, _WRITE_REPR)
     if profile == "sensor":
-        return Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(5), Policy.Durability.Volatile)
+        return Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(5), volatile, _WRITE_REPR)
     if profile == "clock":
-        return Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(1), Policy.Durability.Volatile)
+        return Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(1), volatile, _WRITE_REPR)
     if profile == "static":
-        return Qos(
-            Policy.Reliability.Reliable(duration(milliseconds=100)),
-            Policy.History.KeepLast(1),
-            Policy.Durability.TransientLocal,
-        )
+        return Qos(reliable, Policy.History.KeepLast(1), Policy.Durability.TransientLocal, _WRITE_REPR)
     if profile == "input":
-        return Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(10), Policy.Durability.Volatile)
+        return Qos(Policy.Reliability.BestEffort, Policy.History.KeepLast(10), volatile, _READ_REPR)
     raise ValueError(f"unknown QoS profile {profile!r}")
 
 

@@ -183,9 +183,9 @@ def _drive(up, run_dir, port, cmd, goal, odom, scan, Twist, Vec, Pose, Hdr, Odom
 
 
 def test_kill_9_of_the_ros2_node_while_it_drives_stops_the_robot(tmp_path):
-    """kill -9 of the ROS 2 node (its own process) while it drives by /cmd_vel, wall clock, kinematic:
-    no more Twists, the bridge lets go after its hold time, and the robot comes to rest while the
-    stack runs on; the run ends normally."""
+    """kill -9 of the ROS 2 node (its own process) once it has driven the robot at 0.2 m/s for 1 s by
+    /cmd_vel (wall clock, kinematic): no more Twists, the bridge lets go after its hold time, and the
+    robot comes to rest while the stack runs on; the run then ends normally (Ctrl-C)."""
     import os
     import signal
 
@@ -197,7 +197,7 @@ def test_kill_9_of_the_ros2_node_while_it_drives_stops_the_robot(tmp_path):
     up = subprocess.Popen(
         [sys.executable, "-m", "deploy.cli", "up", "--stack", str(_stack(tmp_path)), "--ros2", "--operator", "ros2",
          "--ros-domain-id", str(DOMAIN + 1), "--kinematic", "--realtime", "--mode", "baseline", "--scenario",
-         "short_corridor", "--duration", "11", "--port", str(port), "--run-dir", str(tmp_path / "run"), "--json",
+         "short_corridor", "--duration", "60", "--port", str(port), "--run-dir", str(tmp_path / "run"), "--json",
          "--quiet"],
         cwd=REPO, env=env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
@@ -216,10 +216,14 @@ def test_kill_9_of_the_ros2_node_while_it_drives_stops_the_robot(tmp_path):
                     continue
                 sess.declare_subscriber("tandem/go2/sim/truth", lambda smp: truth.append(_speed(smp)))
                 sess.declare_subscriber("tandem/go2/clock/hz/10", lambda smp: now.__setitem__(0, _tick_s(smp)))
-            if t_kill is None and now[0] >= 4.0:
+            recent = [v for tt, v in truth[-2000:] if tt >= now[0] - 1.0]
+            if t_kill is None and now[0] >= 2.0 and recent and np.median(recent) > 0.15:  # driving for 1 s
                 os.kill(driver.pid, signal.SIGKILL)
                 t_kill = now[0]
+            if t_kill is not None and now[0] >= t_kill + 5.0:
+                break
             time.sleep(0.05)
+        up.send_signal(signal.SIGINT)  # the end of the run, as Ctrl-C
         stdout, stderr = up.communicate(timeout=120)
     finally:
         for p in (up, driver):
@@ -228,7 +232,7 @@ def test_kill_9_of_the_ros2_node_while_it_drives_stops_the_robot(tmp_path):
                 p.wait(timeout=30)
         if sess is not None:
             sess.close()
-    assert t_kill is not None, "the run did not reach 4 s of stack time"
+    assert t_kill is not None, "the ROS 2 node never got the robot moving at 0.2 m/s"
     assert up.returncode == 0, stderr[-3000:]
     a = np.array(truth)
     rest = a[a[:, 0] >= t_kill + 1.5]

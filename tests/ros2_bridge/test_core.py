@@ -234,3 +234,29 @@ def test_stack_option_gates_the_bridge_and_teleop(tmp_path):
     bad.write_text('[[service]]\nname = "a"\nmodule = "services.teleop"\nonly_with = "foxes"\n')
     with pytest.raises(StackError, match="only_with: 'foxes' is not '' or one of ros2, ros2_operator"):
         load_stack(bad)
+
+
+def test_qos_profiles_are_ros2s():
+    from cyclonedds.core import Policy
+    from cyclonedds.util import duration
+
+    from services.ros2_bridge.dds import IN_TOPICS, OUT_TOPICS, QOS
+
+    rel = Policy.Reliability.Reliable(duration(milliseconds=100))
+    xcdr1 = Policy.DataRepresentation(use_cdrv0_representation=True)
+
+    def has(profile, *policies):
+        q = list(QOS[profile])
+        return all(p in q for p in policies)
+
+    assert has("default", rel, Policy.History.KeepLast(10), Policy.Durability.Volatile, xcdr1)
+    assert has("sensor", Policy.Reliability.BestEffort, Policy.History.KeepLast(5), Policy.Durability.Volatile)
+    assert has("clock", Policy.Reliability.BestEffort, Policy.History.KeepLast(1))
+    assert has("static", rel, Policy.History.KeepLast(1), Policy.Durability.TransientLocal)
+    assert has("input", Policy.Reliability.BestEffort, Policy.History.KeepLast(10))
+    assert {n: p for n, (_, p) in OUT_TOPICS.items() if p != "default"} == {
+        "/scan": "sensor",
+        "/clock": "clock",
+        "/tf_static": "static",
+    }
+    assert {p for _, p in IN_TOPICS.values()} == {"input"}
