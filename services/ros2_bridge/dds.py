@@ -148,12 +148,13 @@ class RosLink:
             raise RuntimeError(f"dds write on {name} failed: {ret}")
         self.written[name] += 1
 
-    def take_raw(self, name: str, n: int = 64) -> list[bytes]:
-        """Every valid-data payload received on ``name`` since the last call (raw CDR, encapsulation header first)."""
+    def take_raw(self, name: str, n: int = 64) -> list[tuple[bytes, int]]:
+        """Every valid-data sample received on ``name`` since the last call: (raw CDR with its
+        encapsulation header, the writer's source timestamp [ns, wall clock])."""
         ret = ddspy_take(self.readers[name]._ref, SampleState.Any | ViewState.Any | InstanceState.Any, n)
         if isinstance(ret, int):
             return []
-        return [bytes(data) for data, info in ret if info.valid_data]
+        return [(bytes(data), int(info.source_timestamp)) for data, info in ret if info.valid_data]
 
     def matched(self, name: str) -> int:
         """How many remote endpoints ``name``'s writer or reader is matched with."""

@@ -147,6 +147,7 @@ class Ros2BridgeNode(Node):
         self.accepted: dict[str, int] = {k: 0 for k in inputs}
         self.rejected: dict[str, int] = {k: 0 for k in inputs}
         self.last_rejection = ""
+        self.stale_on_take: dict[str, int] = {}  # samples already older than hold_s when taken (late, or a clock ahead)
         self._prev_odom: Any = None
         self._odom_quality = ""
         self._static_tf: tuple[float, ...] | None = None
@@ -160,40 +161,45 @@ class Ros2BridgeNode(Node):
         self.last_rejection = why
         self._count_bad(topic, why)
 
-    def _take(self, topic: str) -> list[Any]:
-        """The samples of a ROS input decoded with its type; a payload that does not decode is refused."""
+    def _take(self, topic: str, now_s: float) -> list[tuple[Any, float]]:
+        """The samples of a ROS input decoded with its type, each with its time [s, wall clock]: the
+        earlier of its source timestamp and now, so that a sample the bridge takes late (a starved
+        release) is not younger than it is. A payload that does not decode is refused."""
         typ = self.link.types[topic]
         out = []
-        for raw in self.link.take_raw(topic):
+        for raw, src_ns in self.link.take_raw(topic):
+            t = min(now_s, src_ns / 1e9) if src_ns > 0 else now_s
+            if now_s - t > self.cfg.hold_s:
+                self.stale_on_take[topic] = self.stale_on_take.get(topic, 0) + 1
             try:
-                out.append(typ.deserialize(raw))  # type: ignore[attr-defined]
+                out.append((typ.deserialize(raw), t))  # type: ignore[attr-defined]
             except Exception as exc:  # the binding's decoder raises anything on a malformed payload
                 self._reject(topic, f"{topic}: {len(raw)}-byte payload is not a {typ.__name__.rstrip('_')}: {exc}")
         return out
 
     def _ros_inputs(self, now_s: float) -> None:
         if "/cmd_vel" in self.link.readers:
-            for tw in self._take("/cmd_vel"):
+            for tw, t in self._take("/cmd_vel", now_s):
                 try:
                     v, w = twist_to_command(tw, self.cfg.v_max, self.cfg.omega_max)
                 except RosInputError as exc:
                     self.operator.drop_twist()
                     self._reject("/cmd_vel", str(exc))
                     continue
-                self.operator.on_twist(v, w, now_s)
+                self.operator.on_twist(v, w, t)
                 self.accepted["/cmd_vel"] += 1
         if "/joy" in self.link.readers:
-            for j in self._take("/joy"):
+            for j, t in self._take("/joy", now_s):
                 try:
                     axes, buttons = joy_to_state(j)
                 except RosInputError as exc:
                     self.operator.drop_joy()
                     self._reject("/joy", str(exc))
                     continue
-                self.operator.on_joy(axes, buttons, now_s)
+                self.operator.on_joy(axes, buttons, t)
                 self.accepted["/joy"] += 1
         if "/goal_pose" in self.link.readers:
-            for p in self._take("/goal_pose"):
+            for p, _t in self._take("/goal_pose", now_s):
                 try:
                     x, y, yaw = goal_from_pose(p, self.frames, self.bounds)
                 except RosInputError as exc:
@@ -226,7 +232,7 @@ class Ros2BridgeNode(Node):
         self.link.write("/clock", clock_to_ros(t_ns))
 
     def step(self, t_ns: int) -> None:
-        now_s = time.monotonic()
+        now_s = time.time()  # wall clock: the DDS source timestamps are the writers' wall clocks
         self._ros_inputs(now_s)
         if self.cfg.operator_input:
             self._cmd = self.operator.command(now_s)
@@ -248,6 +254,7 @@ class Ros2BridgeNode(Node):
             "accepted": dict(self.accepted),
             "rejected": dict(self.rejected),
             "last_rejection": self.last_rejection,
+            "stale_on_take": dict(self.stale_on_take),
             "written": dict(self.link.written),
             "goals_sent": self.goals_sent,
         }

@@ -12,8 +12,10 @@
   none: the operator lets go (deadman released, zero command). A fresh Joy wins over a fresh
   Twist (it carries the deadman and the e-stop); a latched e-stop is reported whatever else.
 
-Times are seconds of a monotonic clock the node supplies (the wall clock: a ROS node
-publishes in wall time whatever the stack's pacing).
+Times are seconds of the wall clock the node supplies (a ROS node publishes in wall time,
+whatever the stack's pacing): a sample's time is the earlier of its DDS source timestamp and
+the time the bridge took it, so a sample taken late (a starved release) counts as old as it
+is, and the writer's clock running ahead cannot make a sample younger than its arrival.
 """
 
 from __future__ import annotations
