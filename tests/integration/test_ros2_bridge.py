@@ -6,7 +6,9 @@ test process playing a ROS 2 node with types generated from rosbags' ROS 2 defin
 The node publishes /cmd_vel (geometry_msgs/Twist) at 20 Hz of wall time by a script in the
 stack time it reads back from /odom (nav_msgs/Odometry): still, then forward at 0.3 m/s, then
 turning in place at 0.5 rad/s, then one NaN Twist and silence. It also sends a /goal_pose in a
-wrong frame (refused) and one in odom (forwarded to mission/goal). Asserted: the speeds /odom
+wrong frame (refused) and one in odom (forwarded to mission/goal), and forged bytes on
+/cmd_vel (0x07 throughout: a Twist of 8.3e-275 in every component, refused as lateral). Cyclone DDS
+itself refuses to send a payload shorter than a Twist. Asserted: the speeds /odom
 reports over each phase's inner window are the commanded ones; under a stream of NaN Twists
 the bridge's teleop/command holds no deadman and the robot stands still; mission/goal
 carries the goal; the bridge's health counts the refused inputs.
@@ -24,6 +26,7 @@ import time
 import numpy as np
 import pytest
 import zenoh
+from cyclonedds._clayer import ddspy_write
 
 import shared_msgs as m
 from services.runtime import RuntimeConfig, zenoh_config
@@ -85,7 +88,7 @@ def _drive(up, run_dir, port, cmd, goal, odom, scan, Twist, Vec, Pose, Hdr, Odom
     health: list = []
     teleop: list = []
     sess = None
-    goal_sent = False
+    goal_sent = garbage_sent = False
     nan_sent = 0
     t_wall_end = time.monotonic() + 300
     while up.poll() is None and time.monotonic() < t_wall_end:
@@ -105,7 +108,7 @@ def _drive(up, run_dir, port, cmd, goal, odom, scan, Twist, Vec, Pose, Hdr, Odom
                 m.decode(smp.payload.to_bytes(), m.Health)))  # fmt: skip
             sess.declare_subscriber("tandem/go2/teleop/command", lambda smp: teleop.append(
                 m.decode(smp.payload.to_bytes(), m.TeleopCommand)))  # fmt: skip
-        if sess is not None and not goal_sent and t >= 0.3:
+        if health and not goal_sent and t >= 0.3:  # health seen: the subscriptions are in place
             wrong = Pose(header=Hdr(frame_id="map"))
             wrong.pose.position.x, wrong.pose.position.y = 4.0, 1.5
             goal.write(wrong)
@@ -114,6 +117,9 @@ def _drive(up, run_dir, port, cmd, goal, odom, scan, Twist, Vec, Pose, Hdr, Odom
             right.pose.orientation.z, right.pose.orientation.w = math.sin(0.25), math.cos(0.25)  # yaw 0.5
             goal.write(right)
             goal_sent = True
+        if not garbage_sent and t >= T_NAN:  # forged bytes, 12 more than a Twist (with the NaNs)
+            assert ddspy_write(cmd._ref, b"\x00\x01\x00\x00" + b"\x07" * 60) == 0
+            garbage_sent = True
         if T_FWD <= t < T_TURN:
             cmd.write(Twist(linear=Vec(x=V_CMD), angular=Vec()))
         elif T_TURN <= t < T_NAN:
@@ -166,10 +172,86 @@ def _drive(up, run_dir, port, cmd, goal, odom, scan, Twist, Vec, Pose, Hdr, Odom
     last = health[-1]
     detail = json.loads(last.detail_json)
     assert nan_sent >= 5
-    assert 1 <= detail["rejected"]["/cmd_vel"] <= nan_sent and detail["rejected"]["/goal_pose"] == 1, detail
+    assert 2 <= detail["rejected"]["/cmd_vel"] <= nan_sent + 1 and detail["rejected"]["/goal_pose"] == 1, detail
     assert last.bad_messages == detail["rejected"]["/cmd_vel"] + 1
     assert summary["bad_messages"]["ros2_bridge"] >= last.bad_messages
     assert detail["accepted"]["/goal_pose"] == 1 and detail["accepted"]["/cmd_vel"] > 20
     log = (run_dir / "logs" / "ros2_bridge.log").read_text()
     assert "/cmd_vel: linear.x = nan is not finite" in log
+    assert "/cmd_vel: linear.y = 8.3138" in log  # the forged bytes
     assert "/goal_pose: header.frame_id 'map'" in log
+
+
+def test_kill_9_of_the_ros2_node_while_it_drives_stops_the_robot(tmp_path):
+    """kill -9 of the ROS 2 node (its own process) once it has driven the robot at 0.2 m/s for 1 s by
+    /cmd_vel (wall clock, kinematic): no more Twists, the bridge lets go after its hold time, and the
+    robot comes to rest while the stack runs on; the run then ends normally (Ctrl-C)."""
+    import os
+    import signal
+
+    port = free_port()
+    driver = subprocess.Popen(
+        [sys.executable, "-m", "tests.ros2_bridge.ros_driver", str(DOMAIN + 1), "0.2", "0.0"],
+        cwd=REPO, env=env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )  # fmt: skip
+    up = subprocess.Popen(
+        [sys.executable, "-m", "deploy.cli", "up", "--stack", str(_stack(tmp_path)), "--ros2", "--operator", "ros2",
+         "--ros-domain-id", str(DOMAIN + 1), "--kinematic", "--realtime", "--mode", "baseline", "--scenario",
+         "short_corridor", "--duration", "60", "--port", str(port), "--run-dir", str(tmp_path / "run"), "--json",
+         "--quiet"],
+        cwd=REPO, env=env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    truth: list[tuple[float, float]] = []  # (stack time [s], planar speed [m/s])
+    now = [0.0]  # the stack time of the newest 10 Hz clock (light: never behind, unlike 500 Hz sim/truth)
+    sess = None
+    t_kill = None
+    try:
+        t_wall_end = time.monotonic() + 240
+        while time.monotonic() < t_wall_end and up.poll() is None:
+            if sess is None:
+                try:
+                    sess = zenoh.open(zenoh_config(RuntimeConfig(connect=[f"tcp/127.0.0.1:{port}"])))
+                except zenoh.ZError:
+                    time.sleep(0.5)
+                    continue
+                sess.declare_subscriber("tandem/go2/sim/truth", lambda smp: truth.append(_speed(smp)))
+                sess.declare_subscriber("tandem/go2/clock/hz/10", lambda smp: now.__setitem__(0, _tick_s(smp)))
+            recent = [v for tt, v in truth[-2000:] if tt >= now[0] - 1.0]
+            if t_kill is None and now[0] >= 2.0 and recent and np.median(recent) > 0.15:  # driving for 1 s
+                os.kill(driver.pid, signal.SIGKILL)
+                t_kill = now[0]
+            if t_kill is not None and now[0] >= t_kill + 5.0:
+                break
+            time.sleep(0.05)
+        up.send_signal(signal.SIGINT)  # the end of the run, as Ctrl-C
+        stdout, stderr = up.communicate(timeout=120)
+    finally:
+        for p in (up, driver):
+            if p.poll() is None:
+                p.kill()
+                p.wait(timeout=30)
+        if sess is not None:
+            sess.close()
+    assert t_kill is not None, "the ROS 2 node never got the robot moving at 0.2 m/s"
+    assert up.returncode == 0, stderr[-3000:]
+    a = np.array(truth)
+    rest = a[a[:, 0] >= t_kill + 1.5]
+    moving_until = a[(a[:, 0] >= t_kill - 1.0) & (a[:, 0] < t_kill)]
+    print(f"killed at {t_kill:.2f} s at {np.median(moving_until[:, 1]):.3f} m/s; max speed from 1.5 s after the "
+          f"kill to the end ({a[-1, 0]:.1f} s): {rest[:, 1].max():.4f} m/s")  # fmt: skip
+    after = a[a[:, 0] >= t_kill]
+    t_rest = after[np.argmax(after[:, 1] < 0.01), 0]
+    print(f"at rest (< 0.01 m/s) {t_rest - t_kill:.3f} s after the kill")
+    assert np.median(moving_until[:, 1]) > 0.15
+    assert rest.shape[0] > 500 and rest[:, 1].max() < 0.01
+    assert json.loads(stdout)["failures"] == []
+
+
+def _tick_s(smp) -> float:
+    c = m.decode(smp.payload.to_bytes(), m.Clock)
+    return c.tick * c.period_ns / 1e9
+
+
+def _speed(smp) -> tuple[float, float]:
+    tr = m.decode(smp.payload.to_bytes(), m.SimTruth)
+    return tr.header.stamp_ns / 1e9, float(np.hypot(tr.lin_vel[0], tr.lin_vel[1]))
