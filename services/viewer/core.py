@@ -8,8 +8,9 @@ stack time of the source message). The channels (:data:`CHANNELS`):
 
 * ``/tf`` ``FrameTransforms``: ``world -> odom`` (identity: the odometry frame is the lab's,
   aligned with the scenario's start), ``odom -> base`` (perception's odometry) and, in the sim,
-  ``world -> truth`` (the ground-truth base pose), so the odometry's drift is the gap between
-  ``base`` and ``truth``;
+  ``world -> truth`` (the ground-truth base pose, on ``/tf/truth``), so the odometry's drift is
+  the gap between ``base`` and ``truth``. One channel per source: after a seek, Foxglove
+  restores the newest message of each channel, so each source's newest transform is there;
 * ``/scene/room`` ``SceneUpdate``: the room's walls, the scenario's cylinders with their d_th
   circles, the start and the goal (with its tolerance);
 * ``/scene/robot``: the Go2's footprint box (``services/go2_model/footprint.py``) on ``base``
@@ -62,6 +63,7 @@ __all__ = [
 # channel -> Foxglove message type name (foxglove.messages) or "json"
 CHANNELS: dict[str, str] = {
     "/tf": "FrameTransforms",
+    "/tf/truth": "FrameTransforms",
     "/scene/room": "SceneUpdate",
     "/scene/robot": "SceneUpdate",
     "/scene/obstacles": "SceneUpdate",
@@ -503,7 +505,7 @@ class ViewerCore:
         if self.min_barrier is not None:
             clear["min_barrier_m"] = self.min_barrier
         robot = m.SceneUpdate(entities=[self._footprint(t, "truth", "truth", _TRUTH)])
-        return [Out("/tf", tf, t), Out("/scene/robot", robot, t), Out("/plot/clearance", clear, t)]
+        return [Out("/tf/truth", tf, t), Out("/scene/robot", robot, t), Out("/plot/clearance", clear, t)]
 
     def _lidar_scan(self, msg: Any, t: int) -> list[Out]:
         if not self._lidar.due(t):
