@@ -87,8 +87,9 @@ class ViewerNode(Node):
         self._room_at = 0.0
         self._last_t = 0
         self._prefix = f"{topics.PREFIX}/{rt.robot}/"
+        self._serve()  # before the bus: a port already taken is refused at once, with its reason
 
-    def on_start(self) -> None:
+    def _serve(self) -> None:
         import foxglove
 
         ctx = self._ctx = foxglove.Context()  # kept: the channels close with their context
@@ -101,10 +102,11 @@ class ViewerNode(Node):
                 context=ctx,
                 message_backlog_size=self.cfg.backlog,
             )
-        except Exception as exc:  # the port is taken, the address is not ours: say so and stop
+        except Exception as exc:  # the port is taken, the address is not this machine's: say so and stop
             raise ViewerConfigError(f"cannot serve Foxglove on {self.cfg.listen}: {exc}") from None
         self.log.info("Foxglove WebSocket server on ws://%s:%d", self.host, self._server.port)
 
+    def on_start(self) -> None:
         def on_sample(smp: zenoh.Sample) -> None:  # Zenoh's receive thread: keep the newest, return
             key = str(smp.key_expr)
             payload = smp.payload.to_bytes()
