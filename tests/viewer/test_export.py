@@ -201,3 +201,20 @@ def test_export_is_a_pure_function_of_the_recording(run: Path, tmp_path: Path) -
     )  # fmt: skip
     assert r.returncode == 1 and "exists" in r.stderr and "Traceback" not in r.stderr
     assert (tmp_path / "taken" / "keep").read_text() == "x"
+
+
+def test_a_recording_cut_by_a_kill_exports_as_far_as_it_goes(run: Path, tmp_path: Path) -> None:
+    data = (run / "run.mcap").read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: int(len(data) * 0.6)])  # no footer, a chunk cut in the middle
+    out = tmp_path / "cut_fg.mcap"
+    r = subprocess.run(
+        [sys.executable, "-m", "deploy.cli", "export", str(cut), "--to", "foxglove", "--out", str(out),
+         "--scenario", SCENARIO, "--quiet"],
+        cwd=REPO, env=env(), capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "cut:" in r.stderr  # the read report says the file was cut
+    n_cut = len(_mcap_messages(out)["/lidar"])
+    n_all = len(_recorded(run)["go2/lidar"])
+    assert 0 < n_cut < n_all
