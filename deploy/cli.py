@@ -171,6 +171,21 @@ def cmd_up(a: argparse.Namespace) -> int:
             f"default) gives the same physics at any speed; --kinematic fits in real time here.",
             file=sys.stderr,
         )
+    if a.foxglove:
+        from services.viewer.node import ViewerConfigError, parse_ws_url
+
+        try:
+            parse_ws_url(a.foxglove, "--foxglove")
+        except ViewerConfigError as exc:
+            print(f"tandem up: error: {exc}", file=sys.stderr)
+            return 2
+    if a.foxglove and a.profile == "robot":
+        print(
+            "tandem up: error: --foxglove starts the viewer on the workstation side: give it to "
+            "tandem up --profile workstation (or run the sim profile)",
+            file=sys.stderr,
+        )
+        return 2
     run_dir = Path(a.run_dir) if a.run_dir else REPO_ROOT / "runs" / time.strftime("%Y%m%d-%H%M%S")
     listen = a.listen or f"tcp/127.0.0.1:{a.port}"
     mode = a.mode or scenario.planner.mode

@@ -48,7 +48,7 @@ class ViewerConfig:
     backlog: int = 256  # messages queued per client before the oldest is dropped
 
 
-def parse_ws_url(url: str) -> tuple[str, int]:
+def parse_ws_url(url: str, flag: str = "--listen") -> tuple[str, int]:
     """``ws://HOST:PORT`` -> (host, port); anything else raises :class:`ViewerConfigError`."""
     u = urlsplit(url)
     try:
@@ -56,7 +56,7 @@ def parse_ws_url(url: str) -> tuple[str, int]:
     except ValueError:
         port = None
     if u.scheme != "ws" or not u.hostname or port is None or u.path not in ("", "/"):
-        raise ViewerConfigError(f"--listen: {url!r} is not ws://HOST:PORT (e.g. {DEFAULT_URL})")
+        raise ViewerConfigError(f"{flag}: {url!r} is not ws://HOST:PORT (e.g. {DEFAULT_URL})")
     return u.hostname, port
 
 

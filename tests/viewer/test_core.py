@@ -163,3 +163,20 @@ def test_the_committed_layouts_are_the_generated_ones():
     for cfg in layout["configById"].values():
         for p in cfg.get("paths", []):
             assert p["value"].split(".")[0] in CHANNELS, p
+
+
+def test_tandem_up_refuses_a_bad_foxglove_url_and_the_robot_profile_at_once():
+    import subprocess
+    import sys
+
+    from tests.conftest import env
+
+    for args, want in (
+        (["--foxglove", "http://127.0.0.1:8765"], "--foxglove: 'http://127.0.0.1:8765' is not ws://HOST:PORT"),
+        (["--foxglove", "--profile", "robot"], "--foxglove starts the viewer on the workstation side"),
+    ):
+        r = subprocess.run(
+            [sys.executable, "-m", "deploy.cli", "up", *args], cwd=REPO, env=env(), capture_output=True, text=True,
+            timeout=120,
+        )  # fmt: skip
+        assert r.returncode == 2 and want in r.stderr and "Traceback" not in r.stderr, r.stderr
