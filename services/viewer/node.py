@@ -48,7 +48,7 @@ class ViewerConfig:
     backlog: int = 256  # messages queued per client before the oldest is dropped
 
 
-def parse_ws_url(url: str) -> tuple[str, int]:
+def parse_ws_url(url: str, flag: str = "--listen") -> tuple[str, int]:
     """``ws://HOST:PORT`` -> (host, port); anything else raises :class:`ViewerConfigError`."""
     u = urlsplit(url)
     try:
@@ -56,7 +56,7 @@ def parse_ws_url(url: str) -> tuple[str, int]:
     except ValueError:
         port = None
     if u.scheme != "ws" or not u.hostname or port is None or u.path not in ("", "/"):
-        raise ViewerConfigError(f"--listen: {url!r} is not ws://HOST:PORT (e.g. {DEFAULT_URL})")
+        raise ViewerConfigError(f"{flag}: {url!r} is not ws://HOST:PORT (e.g. {DEFAULT_URL})")
     return u.hostname, port
 
 
@@ -87,8 +87,9 @@ class ViewerNode(Node):
         self._room_at = 0.0
         self._last_t = 0
         self._prefix = f"{topics.PREFIX}/{rt.robot}/"
+        self._serve()  # before the bus: a port already taken is refused at once, with its reason
 
-    def on_start(self) -> None:
+    def _serve(self) -> None:
         import foxglove
 
         ctx = self._ctx = foxglove.Context()  # kept: the channels close with their context
@@ -101,10 +102,11 @@ class ViewerNode(Node):
                 context=ctx,
                 message_backlog_size=self.cfg.backlog,
             )
-        except Exception as exc:  # the port is taken, the address is not ours: say so and stop
+        except Exception as exc:  # the port is taken, the address is not this machine's: say so and stop
             raise ViewerConfigError(f"cannot serve Foxglove on {self.cfg.listen}: {exc}") from None
         self.log.info("Foxglove WebSocket server on ws://%s:%d", self.host, self._server.port)
 
+    def on_start(self) -> None:
         def on_sample(smp: zenoh.Sample) -> None:  # Zenoh's receive thread: keep the newest, return
             key = str(smp.key_expr)
             payload = smp.payload.to_bytes()
