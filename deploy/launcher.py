@@ -28,6 +28,8 @@ from typing import TYPE_CHECKING, Any
 
 from .bus import BusError, BusOptions, BusPlan, plan_bus
 from .guard import pdeathsig_preexec
+from .pinning import PinPlan, allowed_cpus, plan_pinning, set_affinity
+from .pinning import applied as pinning_applied
 from .stack import ServiceSpec, Stack
 from .supervise import (
     FORGED_AFTER_S,
@@ -145,6 +147,26 @@ class HealthBoard:
                 for n, h in sorted(self.latest.items())
             )
 
+    def overruns(self, seen: dict[str, int]) -> list[str]:
+        """A warning per service whose ``late`` count (health detail) grew since ``seen`` (updated)."""
+        with self._lock:
+            items = sorted(self.latest.items())
+        out = []
+        for name, h in items:
+            try:
+                d = json.loads(h.detail_json)
+                late, worst = int(d.get("late", 0)), float(d.get("late_max_ms", 0.0))
+            except (ValueError, TypeError, AttributeError):
+                continue
+            before = seen.get(name, 0)
+            if late > before:
+                seen[name] = late
+                out.append(
+                    f"{name} overran its deadline: {late - before} late releases since the last report "
+                    f"({late} in all, worst {worst:.2f} ms late; {h.deadline_misses} misses)"
+                )
+        return out
+
     def rows(self) -> list[str]:
         with self._lock:
             items = sorted(self.latest.items())
@@ -243,6 +265,8 @@ class Launcher:
         self._pending_exit0: dict[str, float] = {}  # service -> when its early exit 0 was seen
         self._first_stop_seen: float | None = None
         self._router_lost = False
+        self.pins = PinPlan()  # CPU pinning of this run (wall-clock runs with enough cores)
+        self._late_seen: dict[str, int] = {}  # service -> its late count at the last warning
 
     def log(self, msg: str) -> None:
         if not self.opts.quiet:
@@ -268,7 +292,7 @@ class Launcher:
             text=True,
             cwd=REPO_ROOT,
             env=self._env(),
-            preexec_fn=self._sched_fn(self.stack.router_priority, 0),
+            preexec_fn=self._pinned(self._sched_fn(self.stack.router_priority, 0), "router"),
         )
         self._note_sched("router", self.router.pid, self.stack.router_priority, 0)
         if self.guard is not None:
@@ -332,7 +356,7 @@ class Launcher:
             cwd=REPO_ROOT,
             env=self._env(),
             start_new_session=True,
-            preexec_fn=self._child_preexec(p.spec.priority, p.spec.nice),
+            preexec_fn=self._pinned(self._child_preexec(p.spec.priority, p.spec.nice), p.spec.name),
         )
         self._note_sched(p.spec.name, p.popen.pid, p.spec.priority, p.spec.nice)
         if self.guard is not None:
@@ -354,6 +378,19 @@ class Launcher:
         return apply
 
     # ---- scheduling -----------------------------------------------------------------------
+
+    def _pinned(self, preexec: Callable[[], None] | None, name: str) -> Callable[[], None] | None:
+        """``preexec`` followed by this run's CPU affinity for ``name`` (deploy/pinning.py)."""
+        cpus = self.pins.cpus_for(name)
+        if cpus is None:
+            return preexec
+
+        def apply() -> None:
+            if preexec is not None:
+                preexec()
+            set_affinity(cpus)
+
+        return apply
 
     def priorities_on(self) -> bool:
         """Whether the stack file's priorities apply: wall-clock pacing only, unless forced."""
@@ -393,6 +430,12 @@ class Launcher:
         else:
             self.sched_applied[name] = f"nice {got_nice}"
 
+    def pinning_summary(self) -> str:
+        """The cores each started process got (read back from the kernel)."""
+        got = [("router", self.router.pid)] if self.router is not None else []
+        got += [(p.spec.name, p.popen.pid) for p in self.procs if p.popen is not None]
+        return "CPU affinity: " + ", ".join(f"{n} {pinning_applied(pid)}" for n, pid in got)
+
     def sched_summary(self) -> str:
         if not self.sched_applied:
             return ""
@@ -426,6 +469,11 @@ class Launcher:
             self.log("this stack has no clock master: nothing would advance the stack clock")
             return 2
         lockstep_names = [s.name for s in runnable if s.lockstep]
+        if self.priorities_on():
+            self.pins = plan_pinning(runnable, allowed_cpus())
+            if self.pins.message:
+                self.log(self.pins.message)
+                self.notes.append(self.pins.message)
         try:
             self.bus = self._plan_bus(runnable)
         except BusError as exc:  # said even with --quiet: the run is refused
@@ -454,6 +502,8 @@ class Launcher:
             self.log(f"started {s.name}: {' '.join(p.argv[1:])}")
         if self.sched_applied:
             self.log(self.sched_summary())
+        if self.pins.active:
+            self.log(self.pinning_summary())
         old_int = signal.signal(signal.SIGINT, lambda *_: self._stop.set())
         old_term = signal.signal(signal.SIGTERM, lambda *_: self._stop.set())
         code = 0
@@ -517,6 +567,8 @@ class Launcher:
                 if now >= next_table or sig != last_sig:
                     rows = self.board.rows()
                     next_table, last_sig = now + self.opts.table_period_s, sig
+                for w in self.board.overruns(self._late_seen):
+                    self.log(f"warning: {w}")
                 prog = self.board.progress(self.opts.goal, self.opts.duration_s)
                 if prog:
                     rows = [prog] + rows

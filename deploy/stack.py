@@ -17,6 +17,7 @@ restart_max = 3                     # on-failure: at most this many restarts, th
 when = ""                           # "" | "kinematic" | "legged": run only in that base mode
 priority = 70                       # real-time runs: SCHED_FIFO priority 1-99 (0: normal scheduling)
 nice = 0                            # real-time runs: nice value -20..19 for normal-scheduled services
+cpu = 1                             # real-time runs: pin to this core when there are enough (deploy/pinning.py)
 # publishes = ["toy/a"]             # keys it publishes, for the router's ACL (default: read from its code)
 ```
 
@@ -62,6 +63,7 @@ class ServiceSpec:
     publishes: tuple[str, ...] | None = None  # keys it publishes (ACL); None: derived from its code
     restart_backoff_s: float = 1.0  # on-failure: first wait before a restart, doubled each time [s]
     restart_max: int = 3  # on-failure: restarts allowed before a death is a failure
+    cpu: int = -1  # real-time runs: the core to pin it to when there are enough (-1: not pinned)
 
 
 @dataclass(frozen=True)
@@ -100,6 +102,7 @@ _SERVICE_KEYS = {
     "priority",
     "nice",
     "publishes",  # for the router's access-control list (deploy/acl.py)
+    "cpu",  # real-time runs: pin to this core (deploy/pinning.py)
 }
 # the services that may be restarted on failure; never the 500 Hz loops (the bridges, wbc,
 # srb_mpc): they must not come back mid-motion, the robot damps instead
@@ -205,6 +208,7 @@ def load_stack(path: str | Path) -> Stack:
                 None if publishes is None else tuple(publishes),
                 backoff,
                 tries,
+                _int_in(s.get("cpu", -1), -1, 1023, f"{where}.cpu"),
             )
         )
     if sum(s.clock_master for s in services) > 1:

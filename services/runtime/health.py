@@ -44,6 +44,20 @@ class HealthCounters:
         self.internal_errors = 0  # exceptions the runtime caught, logged and survived (or stopped on)
         self.late_episodes = 0  # clock master, real time: runs of ticks more than a period late
         self.lag_max_ms = 0.0  # clock master, real time: the largest lag behind the wall clock [ms]
+        # real time: releases that finished after their deadline on the wall clock (the clock master:
+        # ticks that started after their wall time), and the worst lateness [ms]; 0 in lockstep
+        self.late = 0
+        self.late_max_ms = 0.0
+
+    def count_late(self, lateness_ms: float) -> None:
+        """A release ``lateness_ms`` > 0 after its deadline: counted, the worst kept; logged the first times."""
+        self.late += 1
+        if lateness_ms > self.late_max_ms:
+            self.late_max_ms = lateness_ms
+        if _worth_logging(self.late):
+            self.log.warning(
+                "release %.3f ms late (%d late so far, worst %.3f ms)", lateness_ms, self.late, self.late_max_ms
+            )
 
     def count_bad(self, topic: str, why: str) -> None:
         """A rejected message on ``topic``: counted; logged the first times, then every thousandth."""
@@ -85,6 +99,10 @@ def health_message(
         counters.count_error(f"{service}: health_detail failed", exc)
         detail = {"health_detail_error": str(exc)}
     detail["internal_errors"] = counters.internal_errors
+    detail["late"] = counters.late
+    detail["late_max_ms"] = round(counters.late_max_ms, 4)
+    j50, j99, jmax = stats.jitter_summary()
+    detail["jitter_ms"] = {"p50": round(j50, 4), "p99": round(j99, 4), "max": round(jmax, 4)}
     arrival = {i.topic.name: c for i in inputs if any((c := i.admission.counters()).values())}
     if arrival:  # rejected on arrival (future, backwards, replay) and sources restarted, per input
         detail["admission"] = arrival

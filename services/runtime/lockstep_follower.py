@@ -20,6 +20,8 @@ from __future__ import annotations
 import logging
 import queue
 import threading
+import time
+from collections import OrderedDict
 
 import shared_msgs
 from shared_msgs import Clock, Header, LockstepDone, LockstepJoin
@@ -80,6 +82,9 @@ class ClockFollower:
         self.clocks: queue.Queue[Clock] = queue.Queue()
         self.got_clock = threading.Event()
         self._last_tick_ns: int | None = None  # stack time of the newest accepted clock [ns]
+        # real time: when each queued clock arrived (monotonic [ns]), the origin of its release's deadline
+        self._arrived: OrderedDict[int, int] = OrderedDict()
+        self._arrived_lock = threading.Lock()
 
     def on_clock(self, c: Clock) -> None:
         """Subscriber of ``clock/hz/<rate>`` (Zenoh's receive thread): check and queue.
@@ -100,7 +105,25 @@ class ClockFollower:
             return
         self._last_tick_ns = c.tick * c.period_ns
         self.got_clock.set()
+        if not c.lockstep:
+            with self._arrived_lock:
+                self._arrived[c.tick] = time.monotonic_ns()
         self.clocks.put(c)
+
+    def _arrival_of(self, tick: int) -> int | None:
+        """When the clock of ``tick`` arrived [ns, monotonic]; forgets it and every older one."""
+        with self._arrived_lock:
+            got = None
+            while self._arrived:
+                k, t = self._arrived.popitem(last=False)
+                if k == tick:
+                    got = t
+                    break
+                if k > tick:
+                    self._arrived[k] = t
+                    self._arrived.move_to_end(k, last=False)
+                    break
+            return got
 
     def _implausible(self, c: Clock) -> str:
         """Why ``c`` cannot be the master's next clock, or ""."""
@@ -155,6 +178,7 @@ class ClockFollower:
                 continue
             n = sched.index_at_or_after(k)
             deadline = sched.deadline_of(n)
+            arrived = None if c.lockstep else self._arrival_of(k)
             dt_ms = self._release(k, c.period_ns, c.lockstep, deadline)
             if c.lockstep:
                 done = LockstepDone(
@@ -164,5 +188,12 @@ class ClockFollower:
                     deadline_tick=deadline,
                 )
                 self._put_done(shared_msgs.encode(done))
-            elif dt_ms > (deadline - k) * c.period_ns / 1e6:
-                self._counters.deadline_misses += 1
+            else:
+                budget_ms = (deadline - k) * c.period_ns / 1e6
+                if dt_ms > budget_ms:
+                    self._counters.deadline_misses += 1
+                # late: finished after the deadline counted from the clock's arrival (queueing included)
+                if arrived is not None:
+                    lateness_ms = (time.monotonic_ns() - arrived) / 1e6 - budget_ms
+                    if lateness_ms > 0:
+                        self._counters.count_late(lateness_ms)

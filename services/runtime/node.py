@@ -201,6 +201,11 @@ class Node:
     def lag_max_ms(self) -> float:
         return self.counters.lag_max_ms
 
+    @property
+    def late(self) -> int:
+        """Real time: releases finished after their deadline (see :class:`.health.HealthCounters`)."""
+        return self.counters.late
+
     def _count_bad(self, topic: str, why: str) -> None:
         """Count (and log the first few of) rejected messages; services call it for their own checks."""
         self.counters.count_bad(topic, why)
@@ -220,6 +225,7 @@ class Node:
         for inp in self._inputs:
             inp.set_cut(t_ns if cut else None, t_ns)
         self._out_stamp_ns = deadline_tick * period_ns if cut else t_ns
+        self.stats.add_start(t_ns, time.monotonic_ns())
         t0 = time.perf_counter()
         try:
             self.step(t_ns)
@@ -344,9 +350,12 @@ class Node:
                 reporter.publish(state="stopped")
             sess.close()
             self.log.info(
-                "stopped after %d releases (%d deadline misses, %d bad messages, %d internal errors)",
+                "stopped after %d releases (%d deadline misses, %d late, worst %.3f ms, %d bad messages, "
+                "%d internal errors)",
                 self.stats.releases,
                 self.counters.deadline_misses,
+                self.counters.late,
+                self.counters.late_max_ms,
                 self.counters.bad_messages,
                 self.counters.internal_errors,
             )

@@ -1,4 +1,9 @@
-"""Rolling statistics for health: compute time percentiles and achieved rate."""
+"""Rolling statistics for health: compute time percentiles, achieved rate and release jitter.
+
+Release jitter is measured locally, without a shared reference: the wall-clock interval
+between two consecutive releases minus the stack time between their ticks (|dt_wall - dt_stack|).
+In lockstep it measures the barrier's pace, not a defect; in real time it is the jitter.
+"""
 
 from __future__ import annotations
 
@@ -19,6 +24,30 @@ class RollingStats:
         self._lock = threading.Lock()
         self.releases = 0
         self.max_ms = 0.0
+        self._jitter: deque[float] = deque(maxlen=n)
+        self.jitter_max_ms = 0.0
+        self._last_start: tuple[int, int] | None = None  # (stack time [ns], wall start [ns]) of the last release
+
+    def add_start(self, stamp_ns: int, wall_ns: int) -> None:
+        """A release of stack time ``stamp_ns`` started at ``wall_ns`` (monotonic): one jitter sample."""
+        last = self._last_start
+        self._last_start = (stamp_ns, wall_ns)
+        if last is None or stamp_ns <= last[0]:
+            return
+        j = abs((wall_ns - last[1]) - (stamp_ns - last[0])) / 1e6
+        with self._lock:
+            self._jitter.append(j)
+            if j > self.jitter_max_ms:
+                self.jitter_max_ms = j
+
+    def jitter_summary(self) -> tuple[float, float, float]:
+        """(p50 ms, p99 ms over the ring, max ms since start) of the release jitter; zeros before two releases."""
+        with self._lock:
+            j = np.asarray(self._jitter, dtype=float)
+        if j.size == 0:
+            return 0.0, 0.0, 0.0
+        p50, p99 = np.percentile(j, [50, 99])
+        return float(p50), float(p99), float(self.jitter_max_ms)
 
     def add(self, stamp_ns: int, compute_ms: float) -> None:
         with self._lock:

@@ -68,6 +68,9 @@ class WallPacer:
             dt_ms = self._release(base_tick + k_rel, sched.period_ns, False, base_tick + deadline)
             if overran(sched, n, dt_ms):
                 self._counters.deadline_misses += 1
+            lateness_ms = (self._now_ns() - (base_tick + deadline) * sched.period_ns) / 1e6
+            if lateness_ms > 0:  # finished after its deadline's wall time (late start included)
+                self._counters.count_late(lateness_ms)
             n_next = next_release(sched, n, self._now_ns() // sched.period_ns - base_tick)
             self._counters.deadline_misses += max(0, n_next - n - 1)
             n = n_next
@@ -91,12 +94,16 @@ class TickPacer:
         self._late = False
 
     def wait_for(self, tick: int) -> None:
-        """Sleep until tick's wall time; if it is more than a period past, count the lateness."""
+        """Sleep until tick's wall time; if it has passed, the tick is late (counted, the worst kept); more than
+        a period past, a miss too."""
         wait = (self._start_ns + tick * self.period_ns - self._now_ns()) / 1e9
         if wait > 0:
             self._sleep(wait)
             self._late = False
-        elif wait < -self.period_ns / 1e9:
+            return
+        if tick > 0 and wait < 0:  # the previous tick's work (step, clock, advance) ran past this tick's wall time
+            self._counters.count_late(-wait * 1e3)
+        if wait < -self.period_ns / 1e9:
             c = self._counters
             c.deadline_misses += 1
             if not self._late:

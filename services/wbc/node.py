@@ -3,6 +3,9 @@ publishes go2/low_cmd.
 
 Per release (read, compute, write):
   read     the latest low_state / base_state (max age 10 ms) and loco/plan (max age ``plan_timeout_ms``);
+           a state older than its max age gives no command at all (counted: ``stale_state_ticks``; the
+           bridge holds, then damps on its watchdog); a fresh state from before the release's tick (a late
+           release in real time) is used and counted (``state_behind_ticks``, the worst in ms);
   compute  WholeBodyController.compute (one proxsuite QP); a stale plan or a failed QP gives the
            controller's fallback (decayed torques, damped stand hold), counted in health;
   write    go2/low_cmd (visible at the next tick).
@@ -74,6 +77,9 @@ class WbcNode(Node):
         self._plan: PlanData | None = None
         self.solve_ms = 0.0
         self.stale_plan = 0
+        self.stale_state = 0  # releases with a state older than its max age: no command sent
+        self.state_behind = 0  # commands computed from a fresh state stamped before the release's tick
+        self.state_behind_max_ms = 0.0
 
     def step(self, t_ns: int) -> None:
         t = t_ns * 1e-9
@@ -82,6 +88,24 @@ class WbcNode(Node):
         low, base = self.low.get(), self.base.get()
         if low is None or base is None:
             return
+        if not (self.low.fresh() and self.base.fresh()):
+            # never a command for a stale state: nothing is sent, the bridge's watchdog takes over
+            self.stale_state += 1
+            if self.stale_state <= 5 or self.stale_state % 1000 == 0:
+                self.log.warning(
+                    "state too old at tick %d (low_state %.1f ms, base_state %.1f ms, max %.0f ms): no command "
+                    "(%d so far)",
+                    self.tick,
+                    self.low.age_ms(),
+                    self.base.age_ms(),
+                    self.low.max_age_ms or 0.0,
+                    self.stale_state,
+                )
+            return
+        behind_ns = t_ns - min(low.header.stamp_ns, base.header.stamp_ns)
+        if behind_ns > 0:  # real time only: in lockstep the state read at tick k is the state of k
+            self.state_behind += 1
+            self.state_behind_max_ms = max(self.state_behind_max_ms, behind_ns / 1e6)
         m = self.plan_in.get()
         if m is not None and self.plan_in.fresh():
             key = (m.header.stamp_ns, m.header.seq)
@@ -107,4 +131,7 @@ class WbcNode(Node):
             "wbc_failures": self.wbc.failures,
             "qp_ms": round(self.solve_ms, 4),
             "stale_plan_ticks": self.stale_plan,
+            "stale_state_ticks": self.stale_state,
+            "state_behind_ticks": self.state_behind,
+            "state_behind_max_ms": round(self.state_behind_max_ms, 3),
         }

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from collections import defaultdict
 from collections.abc import Callable
 
@@ -256,3 +257,33 @@ def test_follower_rejects_forged_stop_clocks_and_runs_on():
     f.f.on_clock(clock(150, stop=True))
     f.f.run()
     assert [r[0] for r in f.released] == [0, 50, 100]  # released on, stopped by the master's own stop only
+
+
+def test_follower_in_real_time_counts_a_release_past_its_deadline_as_late():
+    """10 Hz: the deadline is the next release, 100 ms after the clock's arrival; the second release takes
+    150 ms: late by about 50 ms (counted once, the worst kept) and a miss; the first is on time."""
+    f = Follower(10)
+    compute_s = [0.0, 0.15]
+
+    def release(tick: int, period_ns: int, cut: bool, deadline_tick: int) -> float:
+        dt = compute_s[len(f.released)]
+        time.sleep(dt)
+        f.released.append((tick, cut, deadline_tick))
+        return dt * 1e3
+
+    f.f._release = release
+    runner = threading.Thread(target=f.f.run)
+    runner.start()
+    try:
+        for n, k in enumerate((0, 50)):
+            f.f.on_clock(clock(k, lockstep=False))
+            t_end = time.monotonic() + 10
+            while len(f.released) <= n and time.monotonic() < t_end:
+                time.sleep(0.001)
+        f.f.on_clock(clock(100, lockstep=False, stop=True))
+    finally:
+        runner.join(10)
+        f.stop.set()
+    assert [r[0] for r in f.released] == [0, 50]
+    assert f.counters.late == 1 and f.counters.late_max_ms >= 49.0
+    assert f.counters.deadline_misses == 1

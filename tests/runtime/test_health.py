@@ -62,7 +62,13 @@ def test_health_message_carries_counters_inputs_and_detail():
     h = health_message(Source(), "svc", 10.0, stats, c, [odom])
     assert (h.service, h.state, h.releases, h.deadline_misses, h.bad_messages) == ("svc", "degraded", 2, 2, 5)
     assert h.input_names == ["perception/odometry"] and h.input_ages_ms.tolist() == [-1.0]
-    assert json.loads(h.detail_json) == {"solves": 3, "internal_errors": 0}
+    assert json.loads(h.detail_json) == {
+        "solves": 3,
+        "internal_errors": 0,
+        "late": 0,
+        "late_max_ms": 0.0,
+        "jitter_ms": {"p50": 0.0, "p99": 0.0, "max": 0.0},
+    }
     assert health_message(Source(), "svc", 10.0, stats, c, [], state="stopped").state == "stopped"
     shared_msgs.encode(h)
 
@@ -70,7 +76,8 @@ def test_health_message_carries_counters_inputs_and_detail():
 def test_a_failing_health_detail_is_reported_logged_and_counted():
     c = HealthCounters(logging.getLogger("svc"))
     h = health_message(Source(RuntimeError("no detail")), "svc", 10.0, RollingStats(), c, [])
-    assert json.loads(h.detail_json) == {"health_detail_error": "no detail", "internal_errors": 1}
+    d = json.loads(h.detail_json)
+    assert (d["health_detail_error"], d["internal_errors"]) == ("no detail", 1)
     assert c.internal_errors == 1
 
 
@@ -98,3 +105,17 @@ def test_reporter_publishes_periodically_and_survives_a_failing_put():
     assert c.internal_errors == 1
     last = shared_msgs.decode(got[-1], shared_msgs.Health)
     assert last.state == "stopped" and last.header == Header(stamp_ns=4_000_000, seq=0, source="svc")
+
+
+def test_late_releases_and_jitter_reach_the_health_detail():
+    c = HealthCounters(logging.getLogger("svc"))
+    c.count_late(0.25)
+    c.count_late(1.5)
+    c.count_late(0.75)
+    stats = RollingStats()
+    # releases 2 ms of stack time apart, started 2.0, 2.5 and 1.9 ms of wall time apart
+    for stamp_ms, wall_ms in ((0, 0.0), (2, 2.0), (4, 4.5), (6, 6.4)):
+        stats.add_start(stamp_ms * 1_000_000, int(wall_ms * 1e6))
+    d = json.loads(health_message(Source(), "svc", 500.0, stats, c, []).detail_json)
+    assert d["late"] == 3 and d["late_max_ms"] == 1.5
+    assert d["jitter_ms"]["max"] == 0.5 and d["jitter_ms"]["p50"] == 0.1

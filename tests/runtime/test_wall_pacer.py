@@ -80,3 +80,46 @@ def test_tick_pacer_counts_late_ticks_and_episodes():
     now[0] += 5 * P
     pacer.wait_for(14)
     assert c.late_episodes == 2 and c.deadline_misses == 5
+
+
+def test_tick_pacer_counts_every_late_tick_and_keeps_the_worst_lateness():
+    now = [0]
+
+    def sleep(s: float) -> None:
+        now[0] += int(s * 1e9)
+
+    c = counters()
+    pacer = TickPacer(P, c, sleep, now_ns=lambda: now[0])
+    pacer.wait_for(0)
+    pacer.wait_for(1)  # on time: slept
+    assert c.late == 0 and c.late_max_ms == 0.0
+    now[0] += P + 500_000  # tick 1's work took 2.5 ms: tick 2 starts 0.5 ms late (late, not a miss)
+    pacer.wait_for(2)
+    assert c.late == 1 and c.late_max_ms == 0.5 and c.deadline_misses == 0
+    now[0] += 3 * P  # then 6 ms more: tick 3 is 6.5 - 2 = 4.5 ms late, a miss too
+    pacer.wait_for(3)
+    assert c.late == 2 and c.late_max_ms == 4.5 and c.deadline_misses == 1
+
+
+def test_wall_pacer_counts_a_release_finished_after_its_deadline_as_late():
+    s = Schedule.make(10, P, deadline_ms=20)  # deadline 10 ticks (20 ms) after each release
+    wall = [1000 * P]
+    stop = threading.Event()
+    c = counters()
+    compute_ms = [5.0, 23.0, 5.0]
+    done: list[int] = []
+
+    def release(tick: int, period_ns: int, cut: bool, deadline_tick: int) -> float:
+        dt = compute_ms[len(done)]
+        done.append(tick)
+        wall[0] += int(dt * 1e6)
+        if len(done) == len(compute_ms):
+            stop.set()
+        return dt
+
+    def sleep(seconds: float) -> bool:
+        wall[0] += int(seconds * 1e9)
+        return stop.is_set()
+
+    WallPacer(s, release, c, stop, now_ns=lambda: wall[0], sleep=sleep).run()
+    assert c.late == 1 and abs(c.late_max_ms - 3.0) < 1e-9 and c.deadline_misses == 1
