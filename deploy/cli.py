@@ -2,7 +2,7 @@
 
 tandem up [--scenario lab_gA] [--mode shared] [--duration S] [--realtime] ...
 tandem status
-tandem bench <part> [--json]       transport | planner | sim | wbc | srb | perception
+tandem bench <part> [--json]       transport | planner | sim | wbc | srb | perception | stack
 tandem eval <part> [...]           planner | loco | perception | estimator
 tandem experiment <name> [...]     planner | study | adaptation | faults
 tandem plot RUN_DIR
@@ -24,7 +24,7 @@ from pathlib import Path
 
 __all__ = ["main"]
 
-BENCH_PARTS = ("transport", "planner", "sim", "wbc", "srb", "perception")
+BENCH_PARTS = ("transport", "planner", "sim", "wbc", "srb", "perception", "stack")
 EVAL_PARTS = ("planner", "loco", "perception", "estimator")
 EXPERIMENTS = ("planner", "study", "adaptation", "faults")
 

@@ -9,6 +9,17 @@ A decoded message is admitted by :class:`~.freshness.Admission` on the receiver'
 (stamps in the future, going backwards, replays are rejected and counted), and its age is
 measured from the earlier of its stamp and its arrival: a sender's stamp never makes a
 message fresher than its reception does.
+
+A :class:`LatestInput` declared with ``pull=True`` is not a callback: Zenoh keeps its samples
+in a ring of ``depth`` (the same bound as the input's own buffer) and the node's thread takes
+them just before each release (:meth:`InputBase.set_cut`), decoding and admitting them in
+arrival order, as the callback would. No Python runs per message on Zenoh's thread (measured:
+about 125 us of CPU per message with a callback, 45-60 us pulled, for a 500 Hz stream). The
+order the lockstep barrier needs holds (the sample is in the ring before the ``done`` behind it
+is seen). In real time the arrival a pulled message is judged at is the release that takes it
+(at most one period of the receiver after its real arrival): the future-stamp tolerance is
+that much wider and an age from arrival that much shorter. The runtime uses it for state
+streams read by their latest value, never for a command.
 """
 
 from __future__ import annotations
@@ -57,6 +68,24 @@ class InputBase(Generic[M]):
         self.admission = admission or Admission(ArrivalClock("lockstep"), LOCKSTEP_LEAD_MS)
         self._pending: deque[M] = deque()  # arrived before the receiver knew the stack time
         self._admit_lock = threading.Lock()  # admission in arrival order (receive thread, release)
+        self.pull = False  # samples pulled from a Zenoh ring before each release (see the module docstring)
+        self.capacity = 0  # the ring's size when pulled
+        self._channel: Any = None
+
+    def bind_channel(self, sub: Any) -> None:
+        """The Zenoh subscriber (a ring channel) a pulled input takes its samples from."""
+        self._channel = sub
+
+    def pull_now(self) -> int:
+        """Take every sample waiting in the ring, in arrival order (the node's thread); how many."""
+        ch = self._channel
+        if ch is None:
+            return 0
+        n = 0
+        while (smp := ch.try_recv()) is not None:
+            self.on_payload(smp.payload.to_bytes())
+            n += 1
+        return n
 
     def on_payload(self, payload: bytes) -> None:
         """Subscriber callback (Zenoh's receive thread): decode, admit on arrival, buffer."""
@@ -118,6 +147,8 @@ class InputBase(Generic[M]):
         """Called by the runtime before each release: what is visible, and the stack time."""
         self._cut_ns = cut_ns
         self._now_ns = now_ns
+        if self._channel is not None:  # arrived since the last release: judged at the latest known time
+            self.pull_now()
         self.admission.clock.on_tick(now_ns)
         if self._pending:
             with self._admit_lock:
@@ -138,10 +169,13 @@ class LatestInput(InputBase[M]):
         max_age_ms: float | None = None,
         depth: int = 64,
         admission: Admission | None = None,
+        pull: bool = False,
     ) -> None:
         super().__init__(topic, on_bad, admission)
         self.max_age_ms = max_age_ms
         self._buf: deque[tuple[M, int | None]] = deque(maxlen=depth)
+        self.pull = pull
+        self.capacity = depth
 
     def _store(self, msg: M, arrival_ns: int | None) -> None:
         with self._lock:

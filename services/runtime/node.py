@@ -100,9 +100,12 @@ class Node:
 
     # ---- declarations (call in __init__) ---------------------------------------------------
 
-    def latest(self, topic: Topic, max_age_ms: float | None = None) -> LatestInput[Any]:
-        """Subscribe as latest value; ``.get()`` gives the newest message visible at the release."""
-        inp: LatestInput[Any] = LatestInput(topic, self._count_bad, max_age_ms, admission=self._admission())
+    def latest(self, topic: Topic, max_age_ms: float | None = None, pull: bool = False) -> LatestInput[Any]:
+        """Subscribe as latest value; ``.get()`` gives the newest message visible at the release.
+
+        ``pull``: the samples wait in a Zenoh ring and are taken on the node's thread before each
+        release instead of a callback per message (for state streams; see :mod:`.io`)."""
+        inp: LatestInput[Any] = LatestInput(topic, self._count_bad, max_age_ms, admission=self._admission(), pull=pull)
         self._inputs.append(inp)
         return inp
 
@@ -309,7 +312,10 @@ class Node:
         reporter: HealthReporter | None = None
         try:
             for inp in self._inputs:
-                sess.subscribe(self.key(inp.topic), inp.on_payload)
+                if inp.pull:
+                    inp.bind_channel(sess.subscribe_pull(self.key(inp.topic), inp.capacity))
+                else:
+                    sess.subscribe(self.key(inp.topic), inp.on_payload)
             for pub in self._pubs:
                 pub.bind(sess.publisher(self.key(pub.topic)))
             health_pub = sess.health_publisher(topics.health_key(self.rt.robot, self.name))

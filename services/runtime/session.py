@@ -78,6 +78,13 @@ class StackSession:
 
         self._subs.append(self.zenoh.declare_subscriber(key, direct(on_sample)))
 
+    def subscribe_pull(self, key: str, capacity: int) -> zenoh.Subscriber[Any]:
+        """A subscriber keeping the newest ``capacity`` samples in a ring, taken with ``try_recv``
+        on the node's own thread (no Python per message on Zenoh's thread; :mod:`.io`)."""
+        sub: zenoh.Subscriber[Any] = self.zenoh.declare_subscriber(key, zenoh.handlers.RingChannel(capacity))
+        self._subs.append(sub)
+        return sub
+
     def publisher(self, key: str) -> zenoh.Publisher:
         """A publisher with the clock mode's congestion control (see the module docstring)."""
         return self.zenoh.declare_publisher(key, congestion_control=congestion(self.rt.clock), express=True)

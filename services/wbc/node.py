@@ -69,8 +69,8 @@ class WbcNode(Node):
         self.cfg = cfg
         self.wbc = make_wbc(cfg.wbc_config())
         self._gait_defaults = GaitConfig()
-        self.low = self.latest(topics.LOW_STATE, max_age_ms=10.0)
-        self.base = self.latest(topics.BASE_STATE, max_age_ms=10.0)
+        self.low = self.latest(topics.LOW_STATE, max_age_ms=10.0, pull=True)
+        self.base = self.latest(topics.BASE_STATE, max_age_ms=10.0, pull=True)
         self.plan_in = self.latest(topics.LOCO_PLAN, max_age_ms=cfg.plan_timeout_ms)
         self.out = self.publisher(topics.LOW_CMD)
         self._plan_key: tuple[int, int] | None = None

@@ -1,0 +1,521 @@
+"""``tandem bench stack``: the whole stack in real time, what each service costs, the hops it makes.
+
+Each run starts ``tandem up --realtime`` (legged, or ``--kinematic``) for ``--duration`` seconds
+of stack time and, side by side in the same run, the **baseline**: the same stack file with
+every service's compute replaced by nothing (:mod:`bench.stack_null`: the same inputs,
+outputs, rates and clock on the same runtime and router; the bridge repeats a cached state
+with no physics), so that ``ratio`` shows what is the work and what is transport and runtime.
+
+Per service (from the process, ``psutil``; counters from its last health):
+
+* ``cpu_cores``: user + system CPU time over the measured window / its wall time (window: from
+  ``--warmup`` s of stack time to 1.5 s before the end); ``cpu_main_cores`` the release loop's
+  thread, ``cpu_other_cores`` every other thread (Zenoh's, health, the join);
+* ``releases``, ``misses`` (whole run), ``late`` and ``late_max_ms`` (finished after the deadline),
+  release jitter p50/p99 (last 2000 releases) and max (whole run), compute p50/p99 (last 2000).
+
+End to end, measured by a monitor session on the same router (arrival times at the monitor):
+
+* ``hop``: ``go2/low_state`` of tick k -> ``go2/low_cmd`` stamped k (the 500 Hz loop through
+  the wbc: router, the wbc's clock and release, its publication, the router again);
+* ``lidar``: a ``go2/lidar`` frame -> the next ``perception/obstacles`` -> the next
+  ``planner/cmd_vel`` (includes the wait for the 10 Hz releases);
+* ``teleop``: a ``teleop/command`` -> the next ``safety/cmd_vel`` (the command the base follows;
+  includes the planner's and the safety stage's release phase).
+
+Headline (the 500 Hz hop, over the runs): ``median_ms`` (median of the runs' medians), ``p99_ms``
+(worst run), ``baseline_median_ms``, ``ratio`` = baseline / ours, ``cpu_cores_total`` (median
+over runs, every process of the stack: services, router, ``tandem up``), ``misses_total`` (sum of
+every service's misses, worst run). CPU is what to compare across machines under load; the
+wall-clock figures (latency, jitter, misses) need a quiet machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bench.harness import emit, machine
+
+__all__ = ["main", "null_stack_file"]
+
+REPO = Path(__file__).resolve().parent.parent
+TARGETS = {
+    "legged": {"misses_total": 0, "cpu_cores_total": 1.5, "p99_ms": 1.0},
+    "kinematic": {"misses_total": 0, "cpu_cores_total": 0.6},
+}
+WATCHED = (
+    "go2/low_state",
+    "go2/low_cmd",
+    "go2/lidar",
+    "perception/obstacles",
+    "planner/cmd_vel",
+    "safety/cmd_vel",
+    "teleop/command",
+)
+
+
+def null_stack_file(stack: str, out: Path) -> Path:
+    """The stack file ``stack`` with every service run by :mod:`bench.stack_null` (the baseline)."""
+    from deploy.stack import load_stack
+
+    st = load_stack(stack)
+
+    def q(x: str) -> str:
+        return json.dumps(x)
+
+    lines = [f"name = {q(st.name + '_null')}"]
+    listen = ", ".join(q(x) for x in st.router_listen)
+    lines.append(f"router = {{ listen = [{listen}], priority = {st.router_priority} }}")
+    for sv in st.services:
+        args = ", ".join(q(x) for x in (sv.module, *sv.args))
+        lines += [
+            "",
+            "[[service]]",
+            f"name = {q(sv.name)}",
+            'module = "bench.stack_null"',
+            f"args = [{args}]",
+            f"host = {q(sv.host)}",
+            f"clock_master = {str(sv.clock_master).lower()}",
+            f"lockstep = {str(sv.lockstep).lower()}",
+            f"when = {q(sv.when)}",
+            f"priority = {sv.priority}",
+            f"nice = {sv.nice}",
+            f"cpu = {sv.cpu}",
+        ]
+        if sv.publishes is not None:
+            lines.append(f"publishes = [{', '.join(q(x) for x in sv.publishes)}]")
+    out.write_text("\n".join(lines) + "\n")
+    return out
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _wait_listening(port: int, proc: subprocess.Popen[str], timeout_s: float) -> bool:
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end and proc.poll() is None:
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return True
+        time.sleep(0.1)
+    return False
+
+
+def _proc_name(cmd: list[str]) -> str | None:
+    """The stack's name for a process of ``tandem up`` (service, router, guard), from its command line."""
+    if "-m" not in cmd:
+        return None
+    mod = cmd[cmd.index("-m") + 1] if cmd.index("-m") + 1 < len(cmd) else ""
+    if mod == "bench.stack_null":
+        i = cmd.index("-m") + 2
+        mod = cmd[i] if i < len(cmd) else mod
+    if mod == "services.runtime.router":
+        return "router"
+    if mod == "deploy.cli":
+        return "tandem_up"
+    if mod.startswith("services."):
+        return mod.split(".", 1)[1]
+    return mod.rsplit(".", 1)[-1]
+
+
+@dataclass
+class CpuSample:
+    wall: float
+    cpu: dict[str, tuple[float, float]] = field(default_factory=dict)  # name -> (main thread, others) [s]
+
+
+def _cpu_sample(root_pid: int) -> CpuSample:
+    import psutil
+
+    out = CpuSample(time.monotonic())
+    try:
+        root = psutil.Process(root_pid)
+        procs = [root, *root.children(recursive=True)]
+    except psutil.NoSuchProcess:
+        return out
+    for p in procs:
+        try:
+            name = _proc_name(p.cmdline())
+            if name is None:
+                continue
+            main = 0.0
+            total = 0.0
+            for t in p.threads():
+                total += t.user_time + t.system_time
+                if t.id == p.pid:
+                    main = t.user_time + t.system_time
+            prev = out.cpu.get(name, (0.0, 0.0))
+            out.cpu[name] = (prev[0] + main, prev[1] + total - main)
+        except (psutil.NoSuchProcess, psutil.AccessDenied, psutil.ZombieProcess):
+            continue
+    return out
+
+
+class Monitor:
+    """A Zenoh session on the stack's router: arrival times of the watched topics, the latest health."""
+
+    def __init__(self, endpoint: str, robot: str = "go2") -> None:
+        import zenoh
+
+        from services.runtime import RuntimeConfig, zenoh_config
+
+        self.arrivals: dict[str, list[tuple[int, bytes]]] = {k: [] for k in WATCHED}
+        self.health: dict[str, Any] = {}
+        self.health_at_mark: dict[str, Any] = {}
+        self.stack_time_s = 0.0
+        self._lock = threading.Lock()
+        self.session = zenoh.open(zenoh_config(RuntimeConfig(connect=[endpoint])))
+        self._subs = []
+        for topic in WATCHED:
+
+            def on(smp: zenoh.Sample, topic: str = topic) -> None:
+                t = time.monotonic_ns()
+                b = smp.payload.to_bytes()
+                if topic == "go2/lidar":  # 300 kB a frame: only the header is kept
+                    b = b[:0]
+                self.arrivals[topic].append((t, b))
+
+            self._subs.append(
+                self.session.declare_subscriber(f"tandem/{robot}/{topic}", zenoh.handlers.Callback(on, indirect=False))
+            )
+
+        def on_health(smp: zenoh.Sample) -> None:
+            import shared_msgs
+
+            try:
+                h = shared_msgs.decode(smp.payload.to_bytes(), shared_msgs.Health)
+            except shared_msgs.DecodeError:
+                return
+            with self._lock:
+                self.health[h.service] = h
+                if h.service == "sim_bridge":
+                    self.stack_time_s = h.stack_time_ns / 1e9
+
+        self._subs.append(
+            self.session.declare_subscriber(
+                f"tandem/{robot}/health/*", zenoh.handlers.Callback(on_health, indirect=False)
+            )
+        )
+
+    def mark(self) -> None:
+        with self._lock:
+            self.health_at_mark = dict(self.health)
+
+    def close(self) -> None:
+        for s in self._subs:
+            try:
+                s.undeclare()
+            except Exception:
+                pass
+        self.session.close()  # type: ignore[no-untyped-call]
+
+
+def _stamps(items: list[tuple[int, bytes]], cls: type) -> tuple[np.ndarray, np.ndarray]:
+    """(arrival [ns], header stamp [ns]) of decodable messages."""
+    import shared_msgs
+
+    arr, st = [], []
+    for t, b in items:
+        try:
+            m: Any = shared_msgs.decode(b, cls)
+        except shared_msgs.DecodeError:
+            continue
+        arr.append(t)
+        st.append(m.header.stamp_ns)
+    return np.asarray(arr, dtype=np.int64), np.asarray(st, dtype=np.int64)
+
+
+def _lat_stats(x_ns: np.ndarray) -> dict[str, Any]:
+    if x_ns.size == 0:
+        return {"n": 0, "median_ms": None, "p99_ms": None, "max_ms": None}
+    ms = x_ns / 1e6
+    return {
+        "n": int(ms.size),
+        "median_ms": float(np.median(ms)),
+        "p99_ms": float(np.percentile(ms, 99)),
+        "max_ms": float(ms.max()),
+    }
+
+
+def _next_after(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """For each time in ``a``, the first time in sorted ``b`` after it (-1 if none)."""
+    if b.size == 0:
+        return np.full(a.shape, -1, dtype=np.int64)
+    i = np.searchsorted(b, a, side="right")
+    out = np.full(a.shape, -1, dtype=np.int64)
+    ok = i < b.size
+    out[ok] = b[i[ok]]
+    return out
+
+
+def latencies(mon: Monitor, t0_ns: int, t1_ns: int) -> dict[str, Any]:
+    """The three end-to-end latencies over arrivals in [t0, t1] (see the module docstring)."""
+    import shared_msgs as m
+
+    ls_arr, ls_st = _stamps(mon.arrivals["go2/low_state"], m.LowState)
+    lc_arr, lc_st = _stamps(mon.arrivals["go2/low_cmd"], m.LowCmd)
+    by_stamp = dict(zip(ls_st.tolist(), ls_arr.tolist(), strict=True))
+    hop = [
+        a - by_stamp[s]
+        for a, s in zip(lc_arr.tolist(), lc_st.tolist(), strict=True)
+        if t0_ns <= a <= t1_ns and s in by_stamp
+    ]
+    lid = np.asarray([t for t, _ in mon.arrivals["go2/lidar"]], dtype=np.int64)
+    obs = np.sort(np.asarray([t for t, _ in mon.arrivals["perception/obstacles"]], dtype=np.int64))
+    cmd = np.sort(np.asarray([t for t, _ in mon.arrivals["planner/cmd_vel"]], dtype=np.int64))
+    lid = lid[(lid >= t0_ns) & (lid <= t1_ns)]
+    o = _next_after(lid, obs)
+    c = _next_after(o, cmd)
+    ok = (o >= 0) & (c >= 0)
+    tel = np.asarray([t for t, _ in mon.arrivals["teleop/command"]], dtype=np.int64)
+    safe = np.sort(np.asarray([t for t, _ in mon.arrivals["safety/cmd_vel"]], dtype=np.int64))
+    tel = tel[(tel >= t0_ns) & (tel <= t1_ns)]
+    s = _next_after(tel, safe)
+    return {
+        "hop": _lat_stats(np.asarray(hop, dtype=np.int64)),
+        "hop_unmatched_low_cmd": int(np.sum((lc_arr >= t0_ns) & (lc_arr <= t1_ns))) - len(hop),
+        "lidar": _lat_stats((c - lid)[ok]),
+        "teleop": _lat_stats((s - tel)[s >= 0]),
+    }
+
+
+def _service_rows(mon: Monitor, cpu0: CpuSample, cpu1: CpuSample) -> dict[str, dict[str, Any]]:
+    dt = max(1e-9, cpu1.wall - cpu0.wall)
+    rows: dict[str, dict[str, Any]] = {}
+    for name in sorted(set(cpu1.cpu) | set(mon.health)):
+        r: dict[str, Any] = {}
+        if name in cpu1.cpu and name in cpu0.cpu:
+            (m1, o1), (m0, o0) = cpu1.cpu[name], cpu0.cpu[name]
+            r["cpu_main_cores"] = round((m1 - m0) / dt, 4)
+            r["cpu_other_cores"] = round((o1 - o0) / dt, 4)
+            r["cpu_cores"] = round(r["cpu_main_cores"] + r["cpu_other_cores"], 4)
+        h = mon.health.get(name)
+        if h is not None:
+            try:
+                d = json.loads(h.detail_json)
+            except ValueError:
+                d = {}
+            j = d.get("jitter_ms", {})
+            h0 = mon.health_at_mark.get(name)
+            r.update(
+                {
+                    "state": h.state,
+                    "rate_hz_target": h.rate_hz_target,
+                    "releases": int(h.releases),
+                    "misses": int(h.deadline_misses),
+                    "misses_in_window": None if h0 is None else int(h.deadline_misses - h0.deadline_misses),
+                    "late": d.get("late"),
+                    "late_max_ms": d.get("late_max_ms"),
+                    "jitter_ms_p50": j.get("p50"),
+                    "jitter_ms_p99": j.get("p99"),
+                    "jitter_ms_max": j.get("max"),
+                    "compute_ms_p50": float(h.compute_ms_p50),
+                    "compute_ms_p99": float(h.compute_ms_p99),
+                    "compute_ms_max": float(h.compute_ms_max),
+                    "bad_messages": int(h.bad_messages),
+                }
+            )
+        rows[name] = r
+    return rows
+
+
+def run_once(
+    stack: str, kinematic: bool, duration_s: float, warmup_s: float, port: int, work: Path, scenario: str, tag: str
+) -> dict[str, Any]:
+    """One ``tandem up --realtime`` of ``stack`` measured as the module docstring says."""
+    run_dir = work / tag
+    run_dir.mkdir(parents=True, exist_ok=True)
+    cmd = [
+        sys.executable,
+        "-m",
+        "deploy.cli",
+        "up",
+        "--stack",
+        stack,
+        "--scenario",
+        scenario,
+        "--realtime",
+        "--duration",
+        repr(duration_s),
+        "--port",
+        str(port),
+        "--run-dir",
+        str(run_dir),
+        "--quiet",
+        "--json",
+    ] + (["--kinematic"] if kinematic else [])
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
+    err = open(run_dir / "tandem_up.stderr", "w")
+    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=err, text=True)
+    out: dict[str, Any] = {"stack": stack, "command": " ".join(cmd[1:])}
+    mon: Monitor | None = None
+    try:
+        if not _wait_listening(port, proc, 60.0):
+            out["error"] = f"the router never listened on port {port} (see {run_dir}/tandem_up.stderr)"
+            return out
+        mon = Monitor(f"tcp/127.0.0.1:{port}")
+        t_limit = time.monotonic() + 120 + 4 * duration_s
+        while mon.stack_time_s < warmup_s and proc.poll() is None and time.monotonic() < t_limit:
+            time.sleep(0.05)
+        cpu0 = _cpu_sample(proc.pid)
+        mon.mark()
+        t0 = time.monotonic_ns()
+        while mon.stack_time_s < duration_s - 1.5 and proc.poll() is None and time.monotonic() < t_limit:
+            time.sleep(0.05)
+        cpu1 = _cpu_sample(proc.pid)
+        t1 = time.monotonic_ns()
+        stdout, _ = proc.communicate(timeout=max(60.0, t_limit - time.monotonic()))
+        time.sleep(0.3)  # the last health ("stopped") of each service
+        try:
+            summary = json.loads(stdout.strip().splitlines()[-1]) if stdout.strip() else {}
+        except (json.JSONDecodeError, IndexError):
+            summary = {}
+        rows = _service_rows(mon, cpu0, cpu1)
+        out.update(
+            {
+                "exit_code": proc.returncode,
+                "failures": summary.get("failures", []),
+                "reached": summary.get("reached"),
+                "window_s": round(cpu1.wall - cpu0.wall, 3),
+                "services": rows,
+                "cpu_cores_total": round(sum(r.get("cpu_cores", 0.0) for r in rows.values()), 4),
+                "misses_total": sum(r.get("misses", 0) for r in rows.values()),
+                "late_total": sum(r.get("late") or 0 for r in rows.values()),
+                **latencies(mon, t0, t1),
+            }
+        )
+        return out
+    finally:
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+        if mon is not None:
+            mon.close()
+        err.close()
+
+
+def _median(xs: list[float]) -> float | None:
+    v = [x for x in xs if x is not None]
+    return float(np.median(v)) if v else None
+
+
+def headline(runs: list[dict[str, Any]], profile: str) -> dict[str, Any]:
+    ours = [r["ours"] for r in runs]
+    base = [r["baseline"] for r in runs if "baseline" in r]
+    med = _median([o.get("hop", {}).get("median_ms") for o in ours])
+    p99s = [o.get("hop", {}).get("p99_ms") for o in ours if o.get("hop", {}).get("p99_ms") is not None]
+    bmed = _median([b.get("hop", {}).get("median_ms") for b in base])
+    out: dict[str, Any] = {
+        "profile": profile,
+        "median_ms": med,
+        "p99_ms": max(p99s) if p99s else None,
+        "baseline_median_ms": bmed,
+        "ratio": (bmed / med) if med and bmed else None,
+        "cpu_cores_total": _median([o.get("cpu_cores_total") for o in ours]),
+        "baseline_cpu_cores_total": _median([b.get("cpu_cores_total") for b in base]),
+        "misses_total": max((o.get("misses_total", 0) for o in ours), default=None),
+        "late_total": max((o.get("late_total", 0) for o in ours), default=None),
+        "lidar_to_cmd_vel_median_ms": _median([o.get("lidar", {}).get("median_ms") for o in ours]),
+        "teleop_to_applied_median_ms": _median([o.get("teleop", {}).get("median_ms") for o in ours]),
+    }
+    tg = TARGETS[profile]
+    out["targets"] = {k: {"target": v, "got": out[k], "met": out[k] is not None and out[k] <= v} for k, v in tg.items()}
+    return out
+
+
+def _table(res: dict[str, Any]) -> None:
+    for i, r in enumerate(res["runs"]):
+        for kind in ("ours", "baseline"):
+            x = r.get(kind)
+            if x is None:
+                continue
+            print(
+                f"run {i + 1} {kind}: exit {x.get('exit_code')}  cpu {x.get('cpu_cores_total')} cores  "
+                f"misses {x.get('misses_total')}  late {x.get('late_total')}  {x.get('error', '')}"
+            )
+            print(
+                f"  {'service':<12}{'cores':>7}{'main':>7}{'other':>7}{'rel':>8}{'miss':>6}{'late':>6}"
+                f"{'late max':>9}{'jit p50':>8}{'jit p99':>8}{'jit max':>8}{'c p50':>7}{'c p99':>7}"
+            )
+            for n, s in x.get("services", {}).items():
+
+                def f(k: str, fmt: str = "{:.3f}", s: dict[str, Any] = s) -> str:
+                    v = s.get(k)
+                    return "-" if v is None else fmt.format(v)
+
+                print(
+                    f"  {n:<12}{f('cpu_cores', '{:.2f}'):>7}{f('cpu_main_cores', '{:.2f}'):>7}"
+                    f"{f('cpu_other_cores', '{:.2f}'):>7}{f('releases', '{}'):>8}{f('misses', '{}'):>6}"
+                    f"{f('late', '{}'):>6}{f('late_max_ms', '{:.2f}'):>9}{f('jitter_ms_p50'):>8}"
+                    f"{f('jitter_ms_p99'):>8}{f('jitter_ms_max', '{:.2f}'):>8}{f('compute_ms_p50'):>7}"
+                    f"{f('compute_ms_p99'):>7}"
+                )
+            for k in ("hop", "lidar", "teleop"):
+                lat = x.get(k, {})
+                print(
+                    f"  {k:<8} n {lat.get('n')}  median {lat.get('median_ms')}  p99 {lat.get('p99_ms')}  "
+                    f"max {lat.get('max_ms')} [ms]"
+                )
+    print(json.dumps(res["headline"], indent=1))
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        prog="tandem bench stack", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument("--kinematic", action="store_true", help="the kinematic profile (no srb_mpc, no wbc)")
+    p.add_argument("--duration", type=float, default=60.0, help="seconds of stack time per run (default 60)")
+    p.add_argument("--runs", type=int, default=3, help="runs (default 3), each with its baseline")
+    p.add_argument("--warmup", type=float, default=3.0, help="seconds of stack time before measuring (default 3)")
+    p.add_argument("--no-baseline", action="store_true", help="skip the baseline runs")
+    p.add_argument("--stack", default="sim", help="stack file or name (default sim)")
+    p.add_argument("--scenario", default="lab_gA", help="scenario (default lab_gA)")
+    p.add_argument("--port", type=int, default=0, help="router port (default: a free one)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    a = p.parse_args(argv)
+    if a.duration <= a.warmup + 2.0:
+        p.error(f"--duration must exceed --warmup + 2 s, got {a.duration:g} and {a.warmup:g}")
+    from deploy.progress import Progress
+
+    work = Path(tempfile.mkdtemp(prefix="tandem-bench-stack-"))
+    null = str(null_stack_file(a.stack, work / "null_stack.toml"))
+    profile = "kinematic" if a.kinematic else "legged"
+    bar = Progress(a.runs * (1 if a.no_baseline else 2), f"bench stack ({profile}, {a.duration:g} s)")
+    runs: list[dict[str, Any]] = []
+    for i in range(a.runs):
+        r: dict[str, Any] = {}
+        for kind, stack in (("ours", a.stack), ("baseline", null)):
+            if kind == "baseline" and a.no_baseline:
+                continue
+            port = a.port or _free_port()
+            r[kind] = run_once(stack, a.kinematic, a.duration, a.warmup, port, work, a.scenario, f"run{i + 1}_{kind}")
+            bar.advance(note=f"run {i + 1} {kind}: cpu {r[kind].get('cpu_cores_total')} cores")
+        runs.append(r)
+    head = headline(runs, profile)
+    res: dict[str, Any] = {**head, "headline": head, "machine": machine(), "work_dir": str(work), "runs": runs}
+    emit(res, as_json=a.json, table=lambda: _table(res))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

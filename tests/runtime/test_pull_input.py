@@ -1,0 +1,70 @@
+"""Pulled inputs: samples wait in a Zenoh ring and are taken on the node's thread at the release,
+decoded, admitted and made visible exactly as a callback would (real router, real sessions)."""
+
+from __future__ import annotations
+
+import logging
+import time
+from typing import Any
+
+import numpy as np
+
+import shared_msgs
+from services.runtime import LatestInput, Publisher, RuntimeConfig
+from services.runtime.health import HealthCounters
+from services.runtime.session import StackSession
+from shared_msgs import Header, topics
+
+KEY = "tandem/test/go2/low_state"
+
+
+def _state(q0: float) -> Any:
+    return shared_msgs.LowState(
+        header=Header(),
+        q=np.full(12, q0),
+        dq=np.zeros(12),
+        tau_est=np.zeros(12),
+        imu_quat=np.array([1.0, 0, 0, 0]),
+        gyro=np.zeros(3),
+        accel=np.zeros(3),
+        foot_force=np.zeros(4),
+    )
+
+
+def _wait_for(inp: LatestInput[Any], cut_ns: int, n: int) -> None:
+    t_end = time.monotonic() + 10
+    while inp.received + inp.bad < n and time.monotonic() < t_end:
+        inp.set_cut(cut_ns, cut_ns)
+        time.sleep(0.02)
+
+
+def test_pulled_input_gives_what_a_callback_would_in_lockstep(router):
+    rt = RuntimeConfig(connect=[router.endpoint])
+    counters = HealthCounters(logging.getLogger("pull"))
+    recv = StackSession(rt, counters)
+    send = StackSession(rt, counters)
+    try:
+        pulled: LatestInput[Any] = LatestInput(topics.LOW_STATE, counters.count_bad, pull=True)
+        pushed: LatestInput[Any] = LatestInput(topics.LOW_STATE, counters.count_bad)
+        pulled.bind_channel(recv.subscribe_pull(KEY, pulled.capacity))
+        recv.subscribe(KEY, pushed.on_payload)
+        time.sleep(0.5)
+        stamp = [0]
+        pub: Publisher[Any] = Publisher(topics.LOW_STATE, send.publisher(KEY), "bridge", lambda: stamp[0])
+        for k in range(5):  # ticks 0..4 of 2 ms
+            stamp[0] = k * 2_000_000
+            pub.put(_state(float(k)))
+        send.publisher(KEY).put(b"not a message")
+        _wait_for(pushed, 4_000_000, 6)
+        _wait_for(pulled, 4_000_000, 6)
+        assert pulled.received == pushed.received == 5 and pulled.bad == pushed.bad == 1
+        for cut in (0, 4_000_000, 8_000_000):  # LET: at tick 2 (4 ms) the message stamped 4 ms, not later
+            pulled.set_cut(cut, cut)
+            pushed.set_cut(cut, cut)
+            a, b = pulled.get(), pushed.get()
+            assert a is not None and b is not None
+            assert a.header.stamp_ns == b.header.stamp_ns == min(cut, 8_000_000) and float(a.q[0]) == b.q[0]
+        assert pulled.pull_now() == 0  # the ring is empty once taken
+    finally:
+        recv.close()
+        send.close()
