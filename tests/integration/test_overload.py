@@ -1,0 +1,110 @@
+"""Overload, the safe way down: a wbc that stops answering (SIGSTOP: alive to the OS, silent on the
+bus) makes the bridge damp within its watchdog, in lockstep (stack time: nothing here depends on
+the machine's speed). Real router, real sim bridge, srb_mpc and wbc processes.
+
+The clock master waits for the stopped wbc's ``done`` until its Zenoh session lapses and its
+liveliness token vanishes; from then on the stack runs without it, and no fresh ``go2/low_cmd``
+arrives: the bridge must switch to damping exactly ``watchdog_ms`` of stack time after the last
+command it accepted (damping lets the robot sink down: the Go2's safe state).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import zenoh
+
+from services.runtime import RuntimeConfig, zenoh_config
+from tests.conftest import REPO
+from tests.conftest import env as _env
+
+WATCHDOG_MS = 50.0  # the bridge's default (services/sim_bridge/core/config.py)
+TICK_MS = 2.0
+
+
+@pytest.mark.slow
+def test_a_wbc_that_stops_answering_makes_the_bridge_damp_within_its_watchdog(router, tmp_path):
+    common = ["--connect", router.endpoint, "--log-level", "WARNING"]
+    logs = {n: open(tmp_path / f"{n}.log", "w") for n in ("sim", "srb", "wbc")}
+    srb = subprocess.Popen(
+        [sys.executable, "-m", "services.srb_mpc", *common, "--start-after-s", "0.3"],
+        cwd=REPO,
+        env=_env(),
+        stdout=logs["srb"],
+        stderr=subprocess.STDOUT,
+    )
+    wbc = subprocess.Popen(
+        [sys.executable, "-m", "services.wbc", *common, "--start-after-s", "0.3"],
+        cwd=REPO,
+        env=_env(),
+        stdout=logs["wbc"],
+        stderr=subprocess.STDOUT,
+    )
+    summary = tmp_path / "sim.json"
+    seen = {"low_cmd": 0}
+    session = zenoh.open(zenoh_config(RuntimeConfig(connect=[router.endpoint])))
+
+    def on_cmd(_smp: zenoh.Sample) -> None:
+        seen["low_cmd"] += 1
+
+    sub = session.declare_subscriber("tandem/go2/go2/low_cmd", zenoh.handlers.Callback(on_cmd, indirect=False))
+    sim = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "services.sim_bridge",
+            "--scenario",
+            "lab_gA",
+            "--expect",
+            "srb_mpc,wbc",
+            "--duration",
+            "2.0",
+            "--summary",
+            str(summary),
+            *common,
+        ],
+        cwd=REPO,
+        env=_env(),
+        stdout=logs["sim"],
+        stderr=subprocess.STDOUT,
+    )
+    stopped = False
+    try:
+        t_end = time.monotonic() + 300
+        while seen["low_cmd"] < 200 and sim.poll() is None and time.monotonic() < t_end:
+            time.sleep(0.01)
+        assert seen["low_cmd"] >= 200, "the wbc never commanded the bridge"
+        os.kill(wbc.pid, signal.SIGSTOP)  # alive, holding its session, silent
+        stopped = True
+        at_stop = seen["low_cmd"]
+        assert sim.wait(timeout=300) == 0
+        assert srb.wait(timeout=60) == 0
+    finally:
+        sub.undeclare()
+        session.close()  # type: ignore[no-untyped-call]
+        if stopped:
+            os.kill(wbc.pid, signal.SIGCONT)
+        for p in (sim, srb, wbc):
+            if p.poll() is None:
+                p.kill()
+                p.wait(10)
+        for f in logs.values():
+            f.close()
+    s = json.loads(summary.read_text())
+    c = s["counters"]
+    sim_log = (tmp_path / "sim.log").read_text()
+    assert "wbc died; continuing without it" in sim_log, sim_log[-2000:]
+    # at most the commands already on their way when the wbc was stopped arrived after it
+    assert c["cmds_accepted"] <= at_stop + 2
+    assert c["watchdog_trips"] == 1 and c["mode"] in ("watchdog", "damping"), c
+    # damping from the first tick past the watchdog after the last accepted command (stack time)
+    assert WATCHDOG_MS < c["watchdog_after_ms"] <= WATCHDOG_MS + TICK_MS, c
+    assert c["watchdog_at_t_s"] is not None and c["watchdog_at_t_s"] < 2.0
+    # the run went on to its end without the wbc (damping lets the robot sink: that is the safe state)
+    assert s["final_truth"]["tick"] == 999
