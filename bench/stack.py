@@ -1,17 +1,21 @@
 """``tandem bench stack``: the whole stack in real time, what each service costs, the hops it makes.
 
-Each run starts ``tandem up --realtime`` (legged, or ``--kinematic``) for ``--duration`` seconds
-of stack time and, side by side in the same run, the **baseline**: the same stack file with
+Each run starts ``tandem up --realtime`` (legged, or ``--kinematic``), waits until every service
+of the stack releases (in real time the clock waits for nobody), lets it run ``--warmup`` s,
+measures ``--duration`` s of wall time, then stops it (SIGINT, its clean stop); and, side by side
+in the same run, the **baseline**: the same stack file with
 every service's compute replaced by nothing (:mod:`bench.stack_null`: the same inputs,
 outputs, rates and clock on the same runtime and router; the bridge repeats a cached state
 with no physics), so that ``ratio`` shows what is the work and what is transport and runtime.
 
 Per service (from the process, ``psutil``; counters from its last health):
 
-* ``cpu_cores``: user + system CPU time over the measured window / its wall time (window: from
-  ``--warmup`` s of stack time to 1.5 s before the end); ``cpu_main_cores`` the release loop's
-  thread, ``cpu_other_cores`` every other thread (Zenoh's, health, the join);
-* ``releases``, ``misses`` (whole run), ``late`` and ``late_max_ms`` (finished after the deadline),
+* ``cpu_cores``: user + system CPU time over the measured window / its wall time;
+  ``cpu_main_cores`` the release loop's thread, ``cpu_other_cores`` every other thread (Zenoh's,
+  health, the join);
+* ``misses_in_window`` and ``late_in_window`` (finished after the deadline; from the health
+  messages at the window's ends, 1 s apart), ``misses`` over the whole run (start-up included),
+  ``late_max_ms``,
   release jitter p50/p99 (last 2000 releases) and max (whole run), compute p50/p99 (last 2000).
 
 End to end, measured by a monitor session on the same router (arrival times at the monitor):
@@ -26,7 +30,7 @@ End to end, measured by a monitor session on the same router (arrival times at t
 Headline (the 500 Hz hop, over the runs): ``median_ms`` (median of the runs' medians), ``p99_ms``
 (worst run), ``baseline_median_ms``, ``ratio`` = baseline / ours, ``cpu_cores_total`` (median
 over runs, every process of the stack: services, router, ``tandem up``), ``misses_total`` (sum of
-every service's misses, worst run). CPU is what to compare across machines under load; the
+every service's misses in the window, worst run). CPU is what to compare across machines under load; the
 wall-clock figures (latency, jitter, misses) need a quiet machine.
 """
 
@@ -35,6 +39,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -52,6 +57,7 @@ from bench.harness import emit, machine
 __all__ = ["main", "null_stack_file"]
 
 REPO = Path(__file__).resolve().parent.parent
+STARTUP_MAX_S = 180.0  # every service must be releasing this long after tandem up starts [s]
 TARGETS = {
     "legged": {"misses_total": 0, "cpu_cores_total": 1.5, "p99_ms": 1.0},
     "kinematic": {"misses_total": 0, "cpu_cores_total": 0.6},
@@ -93,8 +99,9 @@ def null_stack_file(stack: str, out: Path) -> Path:
             f"when = {q(sv.when)}",
             f"priority = {sv.priority}",
             f"nice = {sv.nice}",
-            f"cpu = {sv.cpu}",
         ]
+        if getattr(sv, "cpu", -1) >= 0:
+            lines.append(f"cpu = {sv.cpu}")
         if sv.publishes is not None:
             lines.append(f"publishes = [{', '.join(q(x) for x in sv.publishes)}]")
     out.write_text("\n".join(lines) + "\n")
@@ -137,7 +144,13 @@ def _proc_name(cmd: list[str]) -> str | None:
 @dataclass
 class CpuSample:
     wall: float
-    cpu: dict[str, tuple[float, float]] = field(default_factory=dict)  # name -> (main thread, others) [s]
+    # name -> (main thread CPU [s], other threads' CPU [s], wall time of the reading [s, monotonic])
+    cpu: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+
+    def update(self, newer: CpuSample) -> None:
+        """Keep the newest reading of every process (one that exited keeps its last)."""
+        self.wall = newer.wall
+        self.cpu.update(newer.cpu)
 
 
 def _cpu_sample(root_pid: int) -> CpuSample:
@@ -160,8 +173,8 @@ def _cpu_sample(root_pid: int) -> CpuSample:
                 total += t.user_time + t.system_time
                 if t.id == p.pid:
                     main = t.user_time + t.system_time
-            prev = out.cpu.get(name, (0.0, 0.0))
-            out.cpu[name] = (prev[0] + main, prev[1] + total - main)
+            prev = out.cpu.get(name, (0.0, 0.0, 0.0))
+            out.cpu[name] = (prev[0] + main, prev[1] + total - main, time.monotonic())
         except (psutil.NoSuchProcess, psutil.AccessDenied, psutil.ZombieProcess):
             continue
     return out
@@ -178,6 +191,7 @@ class Monitor:
         self.arrivals: dict[str, list[tuple[int, bytes]]] = {k: [] for k in WATCHED}
         self.health: dict[str, Any] = {}
         self.health_at_mark: dict[str, Any] = {}
+        self.health_at_end: dict[str, Any] = {}
         self.stack_time_s = 0.0
         self._lock = threading.Lock()
         self.session = zenoh.open(zenoh_config(RuntimeConfig(connect=[endpoint])))
@@ -216,6 +230,10 @@ class Monitor:
     def mark(self) -> None:
         with self._lock:
             self.health_at_mark = dict(self.health)
+
+    def mark_end(self) -> None:
+        with self._lock:
+            self.health_at_end = dict(self.health)
 
     def close(self) -> None:
         for s in self._subs:
@@ -296,12 +314,12 @@ def latencies(mon: Monitor, t0_ns: int, t1_ns: int) -> dict[str, Any]:
 
 
 def _service_rows(mon: Monitor, cpu0: CpuSample, cpu1: CpuSample) -> dict[str, dict[str, Any]]:
-    dt = max(1e-9, cpu1.wall - cpu0.wall)
     rows: dict[str, dict[str, Any]] = {}
     for name in sorted(set(cpu1.cpu) | set(mon.health)):
         r: dict[str, Any] = {}
         if name in cpu1.cpu and name in cpu0.cpu:
-            (m1, o1), (m0, o0) = cpu1.cpu[name], cpu0.cpu[name]
+            (m1, o1, w1), (m0, o0, w0) = cpu1.cpu[name], cpu0.cpu[name]
+            dt = max(1e-9, w1 - w0)
             r["cpu_main_cores"] = round((m1 - m0) / dt, 4)
             r["cpu_other_cores"] = round((o1 - o0) / dt, 4)
             r["cpu_cores"] = round(r["cpu_main_cores"] + r["cpu_other_cores"], 4)
@@ -313,14 +331,21 @@ def _service_rows(mon: Monitor, cpu0: CpuSample, cpu1: CpuSample) -> dict[str, d
                 d = {}
             j = d.get("jitter_ms", {})
             h0 = mon.health_at_mark.get(name)
+            h1 = mon.health_at_end.get(name, h)
+            try:
+                late0 = json.loads(h0.detail_json).get("late") if h0 is not None else None
+                late1 = json.loads(h1.detail_json).get("late")
+            except ValueError:
+                late0 = late1 = None
             r.update(
                 {
                     "state": h.state,
                     "rate_hz_target": h.rate_hz_target,
                     "releases": int(h.releases),
                     "misses": int(h.deadline_misses),
-                    "misses_in_window": None if h0 is None else int(h.deadline_misses - h0.deadline_misses),
+                    "misses_in_window": None if h0 is None else int(h1.deadline_misses - h0.deadline_misses),
                     "late": d.get("late"),
+                    "late_in_window": None if late0 is None or late1 is None else int(late1 - late0),
                     "late_max_ms": d.get("late_max_ms"),
                     "jitter_ms_p50": j.get("p50"),
                     "jitter_ms_p99": j.get("p99"),
@@ -335,10 +360,28 @@ def _service_rows(mon: Monitor, cpu0: CpuSample, cpu1: CpuSample) -> dict[str, d
     return rows
 
 
+def expected_services(stack: str, kinematic: bool) -> list[str]:
+    """The services ``tandem up`` starts for this stack and base mode (the sim profile)."""
+    from deploy.stack import load_stack
+
+    return [sv.name for sv in load_stack(stack).for_profile("sim", kinematic)]
+
+
+def _not_releasing(health: dict[str, Any], names: list[str]) -> list[str]:
+    """The services not yet running: no health heard, or no release yet at 5 Hz or faster (a 1 Hz
+    recorder may wait a second for its first clock)."""
+    return [n for n in names if n not in health or (health[n].releases == 0 and health[n].rate_hz_target >= 5.0)]
+
+
 def run_once(
     stack: str, kinematic: bool, duration_s: float, warmup_s: float, port: int, work: Path, scenario: str, tag: str
 ) -> dict[str, Any]:
-    """One ``tandem up --realtime`` of ``stack`` measured as the module docstring says."""
+    """One ``tandem up --realtime`` of ``stack`` measured as the module docstring says.
+
+    The stack runs until every service releases (in real time the clock does not wait for
+    anyone: a service still loading its models misses nothing yet), then ``warmup_s`` more,
+    then ``duration_s`` of wall time are measured, then ``tandem up`` is stopped (SIGINT, its
+    clean stop)."""
     run_dir = work / tag
     run_dir.mkdir(parents=True, exist_ok=True)
     cmd = [
@@ -352,7 +395,7 @@ def run_once(
         scenario,
         "--realtime",
         "--duration",
-        repr(duration_s),
+        repr(duration_s + STARTUP_MAX_S),
         "--port",
         str(port),
         "--run-dir",
@@ -366,22 +409,39 @@ def run_once(
     proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=err, text=True)
     out: dict[str, Any] = {"stack": stack, "command": " ".join(cmd[1:])}
     mon: Monitor | None = None
+    names = expected_services(stack, kinematic)
     try:
         if not _wait_listening(port, proc, 60.0):
             out["error"] = f"the router never listened on port {port} (see {run_dir}/tandem_up.stderr)"
             return out
         mon = Monitor(f"tcp/127.0.0.1:{port}")
-        t_limit = time.monotonic() + 120 + 4 * duration_s
-        while mon.stack_time_s < warmup_s and proc.poll() is None and time.monotonic() < t_limit:
-            time.sleep(0.05)
+        t_limit = time.monotonic() + STARTUP_MAX_S
+        while proc.poll() is None and time.monotonic() < t_limit:
+            h = dict(mon.health)
+            if not _not_releasing(h, names):
+                break
+            time.sleep(0.1)
+        else:
+            late = _not_releasing(dict(mon.health), names)
+            out["error"] = f"services never released within {STARTUP_MAX_S:g} s: {late}"
+            return out
+        out["startup_stack_time_s"] = round(mon.stack_time_s, 3)
+        time.sleep(warmup_s)
+        warm_stack_s = mon.stack_time_s
         cpu0 = _cpu_sample(proc.pid)
         mon.mark()
         t0 = time.monotonic_ns()
-        while mon.stack_time_s < duration_s - 1.5 and proc.poll() is None and time.monotonic() < t_limit:
-            time.sleep(0.05)
         cpu1 = _cpu_sample(proc.pid)
+        t_wall_end = time.monotonic() + duration_s
+        while proc.poll() is None and time.monotonic() < t_wall_end:
+            time.sleep(0.5)
+            cpu1.update(_cpu_sample(proc.pid))
         t1 = time.monotonic_ns()
-        stdout, _ = proc.communicate(timeout=max(60.0, t_limit - time.monotonic()))
+        ended_early = proc.poll() is not None
+        mon.mark_end()
+        if not ended_early:
+            proc.send_signal(signal.SIGINT)  # tandem up's clean stop (Ctrl-C)
+        stdout, _ = proc.communicate(timeout=120)
         time.sleep(0.3)  # the last health ("stopped") of each service
         try:
             summary = json.loads(stdout.strip().splitlines()[-1]) if stdout.strip() else {}
@@ -391,13 +451,15 @@ def run_once(
         out.update(
             {
                 "exit_code": proc.returncode,
+                "ended_before_the_window": ended_early,
                 "failures": summary.get("failures", []),
-                "reached": summary.get("reached"),
                 "window_s": round(cpu1.wall - cpu0.wall, 3),
+                "stack_time_at_window_start_s": round(warm_stack_s, 3),
                 "services": rows,
                 "cpu_cores_total": round(sum(r.get("cpu_cores", 0.0) for r in rows.values()), 4),
-                "misses_total": sum(r.get("misses", 0) for r in rows.values()),
-                "late_total": sum(r.get("late") or 0 for r in rows.values()),
+                "misses_total": sum(r.get("misses_in_window") or 0 for r in rows.values()),
+                "misses_whole_run_total": sum(r.get("misses", 0) for r in rows.values()),
+                "late_total": sum(r.get("late_in_window") or 0 for r in rows.values()),
                 **latencies(mon, t0, t1),
             }
         )
@@ -484,17 +546,29 @@ def main(argv: list[str] | None = None) -> int:
         prog="tandem bench stack", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     p.add_argument("--kinematic", action="store_true", help="the kinematic profile (no srb_mpc, no wbc)")
-    p.add_argument("--duration", type=float, default=60.0, help="seconds of stack time per run (default 60)")
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=60.0,
+        help="seconds measured per run, after start-up and warm-up (default 60)",
+    )
     p.add_argument("--runs", type=int, default=3, help="runs (default 3), each with its baseline")
-    p.add_argument("--warmup", type=float, default=3.0, help="seconds of stack time before measuring (default 3)")
+    p.add_argument(
+        "--warmup",
+        type=float,
+        default=3.0,
+        help="seconds after every service releases, before measuring (default 3)",
+    )
     p.add_argument("--no-baseline", action="store_true", help="skip the baseline runs")
     p.add_argument("--stack", default="sim", help="stack file or name (default sim)")
     p.add_argument("--scenario", default="lab_gA", help="scenario (default lab_gA)")
-    p.add_argument("--port", type=int, default=0, help="router port (default: a free one)")
+    p.add_argument(
+        "--port", type=int, default=0, help="first router port (run i: PORT + 2i, its baseline + 1; default: free ones)"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     a = p.parse_args(argv)
-    if a.duration <= a.warmup + 2.0:
-        p.error(f"--duration must exceed --warmup + 2 s, got {a.duration:g} and {a.warmup:g}")
+    if a.duration < 2.0 or a.warmup < 0:
+        p.error(f"--duration must be at least 2 s and --warmup not negative, got {a.duration:g} and {a.warmup:g}")
     from deploy.progress import Progress
 
     work = Path(tempfile.mkdtemp(prefix="tandem-bench-stack-"))
@@ -507,7 +581,7 @@ def main(argv: list[str] | None = None) -> int:
         for kind, stack in (("ours", a.stack), ("baseline", null)):
             if kind == "baseline" and a.no_baseline:
                 continue
-            port = a.port or _free_port()
+            port = (a.port + 2 * i + (kind == "baseline")) if a.port else _free_port()
             r[kind] = run_once(stack, a.kinematic, a.duration, a.warmup, port, work, a.scenario, f"run{i + 1}_{kind}")
             bar.advance(note=f"run {i + 1} {kind}: cpu {r[kind].get('cpu_cores_total')} cores")
         runs.append(r)

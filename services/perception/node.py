@@ -107,7 +107,7 @@ class PerceptionNode(Node):
         self.core_cfg = cfg.core_config()
         self.core = PerceptionCore(self.core_cfg)
         self.lidar = self.queue(topics.LIDAR, maxlen=20)
-        self.base = self.queue(topics.BASE_STATE, maxlen=1000)
+        self.base = self.queue(topics.BASE_STATE, maxlen=1000, pull=True)
         self.pub_odom = self.publisher(topics.ODOMETRY)
         self.pub_obst = self.publisher(topics.OBSTACLES)
         self._base: deque = deque(maxlen=600)  # (stamp_ns, BasePrior), ~1.2 s at 500 Hz

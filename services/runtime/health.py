@@ -106,6 +106,9 @@ def health_message(
     arrival = {i.topic.name: c for i in inputs if any((c := i.admission.counters()).values())}
     if arrival:  # rejected on arrival (future, backwards, replay) and sources restarted, per input
         detail["admission"] = arrival
+    dropped = {i.topic.name: n for i in inputs if (n := getattr(i, "dropped", 0))}
+    if dropped:  # queue inputs: messages dropped because the queue (or a pulled input's ring) was full
+        detail["dropped"] = dropped
     return Health(
         header=Header(stamp_ns=source.now_ns, source=service),
         service=service,

@@ -10,16 +10,17 @@ A decoded message is admitted by :class:`~.freshness.Admission` on the receiver'
 measured from the earlier of its stamp and its arrival: a sender's stamp never makes a
 message fresher than its reception does.
 
-A :class:`LatestInput` declared with ``pull=True`` is not a callback: Zenoh keeps its samples
-in a ring of ``depth`` (the same bound as the input's own buffer) and the node's thread takes
+An input declared with ``pull=True`` is not a callback: Zenoh keeps its samples in a ring of
+the input's own bound (a latest value's ``depth``, a queue's ``maxlen``; a queue counts what the
+ring dropped from the gaps in each sender's ``seq``) and the node's thread takes
 them just before each release (:meth:`InputBase.set_cut`), decoding and admitting them in
 arrival order, as the callback would. No Python runs per message on Zenoh's thread (measured:
 about 125 us of CPU per message with a callback, 45-60 us pulled, for a 500 Hz stream). The
 order the lockstep barrier needs holds (the sample is in the ring before the ``done`` behind it
 is seen). In real time the arrival a pulled message is judged at is the release that takes it
 (at most one period of the receiver after its real arrival): the future-stamp tolerance is
-that much wider and an age from arrival that much shorter. The runtime uses it for state
-streams read by their latest value, never for a command.
+that much wider and an age from arrival that much shorter. The services use it for the 500 Hz
+state streams, never for a command.
 """
 
 from __future__ import annotations
@@ -209,14 +210,30 @@ class LatestInput(InputBase[M]):
 class QueueInput(InputBase[M]):
     """Every message, in order, handed out once when it becomes visible."""
 
-    def __init__(self, topic: Topic, on_bad: OnBad, maxlen: int = 10000, admission: Admission | None = None) -> None:
+    def __init__(
+        self,
+        topic: Topic,
+        on_bad: OnBad,
+        maxlen: int = 10000,
+        admission: Admission | None = None,
+        pull: bool = False,
+    ) -> None:
         super().__init__(topic, on_bad, admission)
         self._q: deque[tuple[M, int | None]] = deque()
         self.maxlen = maxlen
         self.dropped = 0
         self._last: tuple[M, int | None] | None = None
+        self.pull = pull
+        self.capacity = maxlen
+        self._seq: dict[str, int] = {}  # pulled: the newest seq per source, to count what the ring dropped
 
     def _store(self, msg: M, arrival_ns: int | None) -> None:
+        if self.pull:  # the ring drops its oldest when full: the gap in the sender's seq says how many
+            h = msg.header
+            last = self._seq.get(h.source)
+            if last is not None and h.seq > last + 1:
+                self.dropped += h.seq - last - 1
+            self._seq[h.source] = h.seq
         with self._lock:
             if len(self._q) >= self.maxlen:
                 self._q.popleft()

@@ -109,9 +109,11 @@ class Node:
         self._inputs.append(inp)
         return inp
 
-    def queue(self, topic: Topic, maxlen: int = 10000) -> QueueInput[Any]:
-        """Subscribe as a queue; ``.drain()`` hands out each visible message once, in order."""
-        inp: QueueInput[Any] = QueueInput(topic, self._count_bad, maxlen, admission=self._admission())
+    def queue(self, topic: Topic, maxlen: int = 10000, pull: bool = False) -> QueueInput[Any]:
+        """Subscribe as a queue; ``.drain()`` hands out each visible message once, in order.
+
+        ``pull``: as for :meth:`latest`; what the ring drops when full is counted in ``dropped``."""
+        inp: QueueInput[Any] = QueueInput(topic, self._count_bad, maxlen, admission=self._admission(), pull=pull)
         self._inputs.append(inp)
         return inp
 

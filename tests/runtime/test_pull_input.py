@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 import shared_msgs
-from services.runtime import LatestInput, Publisher, RuntimeConfig
+from services.runtime import LatestInput, Publisher, QueueInput, RuntimeConfig
 from services.runtime.health import HealthCounters
 from services.runtime.session import StackSession
 from shared_msgs import Header, topics
@@ -31,7 +31,7 @@ def _state(q0: float) -> Any:
     )
 
 
-def _wait_for(inp: LatestInput[Any], cut_ns: int, n: int) -> None:
+def _wait_for(inp: LatestInput[Any] | QueueInput[Any], cut_ns: int, n: int) -> None:
     t_end = time.monotonic() + 10
     while inp.received + inp.bad < n and time.monotonic() < t_end:
         inp.set_cut(cut_ns, cut_ns)
@@ -65,6 +65,32 @@ def test_pulled_input_gives_what_a_callback_would_in_lockstep(router):
             assert a is not None and b is not None
             assert a.header.stamp_ns == b.header.stamp_ns == min(cut, 8_000_000) and float(a.q[0]) == b.q[0]
         assert pulled.pull_now() == 0  # the ring is empty once taken
+    finally:
+        recv.close()
+        send.close()
+
+
+def test_a_pulled_queue_counts_what_its_full_ring_dropped(router):
+    rt = RuntimeConfig(connect=[router.endpoint])
+    counters = HealthCounters(logging.getLogger("pull"))
+    recv = StackSession(rt, counters)
+    send = StackSession(rt, counters)
+    try:
+        q: QueueInput[Any] = QueueInput(topics.LOW_STATE, counters.count_bad, maxlen=4, pull=True)
+        q.bind_channel(recv.subscribe_pull(KEY, q.capacity))
+        time.sleep(0.5)
+        stamp = [0]
+        pub: Publisher[Any] = Publisher(topics.LOW_STATE, send.publisher(KEY), "bridge", lambda: stamp[0])
+        pub.put(_state(0.0))
+        _wait_for(q, 0, 1)
+        assert [m.header.seq for m in q.drain()] == [0]
+        for k in range(1, 11):  # ten more before the next release: the ring keeps the newest four
+            stamp[0] = k * 2_000_000
+            pub.put(_state(float(k)))
+        time.sleep(1.0)
+        q.set_cut(None, 20_000_000)
+        assert [m.header.seq for m in q.drain()] == [7, 8, 9, 10]
+        assert q.dropped == 6
     finally:
         recv.close()
         send.close()
