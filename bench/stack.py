@@ -323,6 +323,7 @@ def _service_rows(mon: Monitor, cpu0: CpuSample, cpu1: CpuSample) -> dict[str, d
             r["cpu_main_cores"] = round((m1 - m0) / dt, 4)
             r["cpu_other_cores"] = round((o1 - o0) / dt, 4)
             r["cpu_cores"] = round(r["cpu_main_cores"] + r["cpu_other_cores"], 4)
+            r["_cpu_s"] = (m1 - m0, o1 - o0)
         h = mon.health.get(name)
         if h is not None:
             try:
@@ -346,6 +347,7 @@ def _service_rows(mon: Monitor, cpu0: CpuSample, cpu1: CpuSample) -> dict[str, d
                     "misses_in_window": None if h0 is None else int(h1.deadline_misses - h0.deadline_misses),
                     "late": d.get("late"),
                     "late_in_window": None if late0 is None or late1 is None else int(late1 - late0),
+                    "releases_in_window": None if h0 is None else int(h1.releases - h0.releases),
                     "late_max_ms": d.get("late_max_ms"),
                     "jitter_ms_p50": j.get("p50"),
                     "jitter_ms_p99": j.get("p99"),
@@ -356,6 +358,11 @@ def _service_rows(mon: Monitor, cpu0: CpuSample, cpu1: CpuSample) -> dict[str, d
                     "bad_messages": int(h.bad_messages),
                 }
             )
+        cpu_s = r.pop("_cpu_s", None)
+        nrel = r.get("releases_in_window")
+        if cpu_s is not None and nrel:  # CPU per release: what a starved process needs, not what it got
+            r["cpu_us_per_release"] = round(1e6 * (cpu_s[0] + cpu_s[1]) / nrel, 1)
+            r["cpu_main_us_per_release"] = round(1e6 * cpu_s[0] / nrel, 1)
         rows[name] = r
     return rows
 
@@ -365,6 +372,18 @@ def expected_services(stack: str, kinematic: bool) -> list[str]:
     from deploy.stack import load_stack
 
     return [sv.name for sv in load_stack(stack).for_profile("sim", kinematic)]
+
+
+def _bridge_hop(mon: Monitor) -> dict[str, Any]:
+    """The 500 Hz hop measured in the bridge's process (health detail ``hop_ms``, window's end)."""
+    h = mon.health_at_end.get("sim_bridge") or mon.health.get("sim_bridge")
+    if h is None:
+        return {"n": 0, "median_ms": None, "p99_ms": None, "max_ms": None}
+    try:
+        d = json.loads(h.detail_json).get("hop_ms") or {}
+    except ValueError:
+        d = {}
+    return {"n": d.get("n", 0), "median_ms": d.get("p50"), "p99_ms": d.get("p99"), "max_ms": d.get("max")}
 
 
 def _not_releasing(health: dict[str, Any], names: list[str]) -> list[str]:
@@ -461,6 +480,7 @@ def run_once(
                 "misses_whole_run_total": sum(r.get("misses", 0) for r in rows.values()),
                 "late_total": sum(r.get("late_in_window") or 0 for r in rows.values()),
                 **latencies(mon, t0, t1),
+                "hop_at_bridge": _bridge_hop(mon),
             }
         )
         return out
@@ -476,7 +496,7 @@ def run_once(
         err.close()
 
 
-def _median(xs: list[float]) -> float | None:
+def _median(xs: list[Any]) -> float | None:
     v = [x for x in xs if x is not None]
     return float(np.median(v)) if v else None
 
@@ -484,9 +504,14 @@ def _median(xs: list[float]) -> float | None:
 def headline(runs: list[dict[str, Any]], profile: str) -> dict[str, Any]:
     ours = [r["ours"] for r in runs]
     base = [r["baseline"] for r in runs if "baseline" in r]
-    med = _median([o.get("hop", {}).get("median_ms") for o in ours])
-    p99s = [o.get("hop", {}).get("p99_ms") for o in ours if o.get("hop", {}).get("p99_ms") is not None]
-    bmed = _median([b.get("hop", {}).get("median_ms") for b in base])
+
+    def hop(x: dict[str, Any]) -> dict[str, Any]:  # the bridge's own measurement if it has one (robust under load)
+        hb = x.get("hop_at_bridge") or {}
+        return hb if hb.get("median_ms") is not None else x.get("hop", {})
+
+    med = _median([hop(o).get("median_ms") for o in ours])
+    p99s = [hop(o)["p99_ms"] for o in ours if hop(o).get("p99_ms") is not None]
+    bmed = _median([hop(b).get("median_ms") for b in base])
     out: dict[str, Any] = {
         "profile": profile,
         "median_ms": med,
@@ -532,7 +557,7 @@ def _table(res: dict[str, Any]) -> None:
                     f"{f('jitter_ms_p99'):>8}{f('jitter_ms_max', '{:.2f}'):>8}{f('compute_ms_p50'):>7}"
                     f"{f('compute_ms_p99'):>7}"
                 )
-            for k in ("hop", "lidar", "teleop"):
+            for k in ("hop_at_bridge", "hop", "lidar", "teleop"):
                 lat = x.get(k, {})
                 print(
                     f"  {k:<8} n {lat.get('n')}  median {lat.get('median_ms')}  p99 {lat.get('p99_ms')}  "

@@ -50,6 +50,7 @@ def null_node_class(module: str) -> type[Node]:
         _read_inputs(self)
         if self.is_master:
             low, base_state, truth, lidar = self._null_state
+            self.hop.on_state(t_ns)
             self.pub_low.put(low)
             self.pub_base.put(base_state)
             self.pub_truth.put(truth)

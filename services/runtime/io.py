@@ -26,6 +26,7 @@ state streams, never for a command.
 from __future__ import annotations
 
 import threading
+import time
 from collections import deque
 from collections.abc import Callable
 from typing import Any, Generic, Protocol, TypeVar
@@ -69,6 +70,8 @@ class InputBase(Generic[M]):
         self.admission = admission or Admission(ArrivalClock("lockstep"), LOCKSTEP_LEAD_MS)
         self._pending: deque[M] = deque()  # arrived before the receiver knew the stack time
         self._admit_lock = threading.Lock()  # admission in arrival order (receive thread, release)
+        # called with (message, time.monotonic_ns()) for every admitted message, on the thread that admitted it
+        self.on_arrival: Callable[[M, int], None] | None = None
         self.pull = False  # samples pulled from a Zenoh ring before each release (see the module docstring)
         self.capacity = 0  # the ring's size when pulled
         self._channel: Any = None
@@ -116,6 +119,8 @@ class InputBase(Generic[M]):
             self._reject(rej.why)
             return
         self._store(msg, None if self.admission.lockstep else arrival_ns)
+        if self.on_arrival is not None:
+            self.on_arrival(msg, time.monotonic_ns())
 
     def _reject(self, why: str) -> None:
         self.bad += 1

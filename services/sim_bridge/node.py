@@ -32,6 +32,7 @@ from services.runtime import Node, RuntimeConfig
 from shared_msgs import SimTruth, topics
 
 from .core import SimCfg, SimCore
+from .hop import HopMeter
 
 __all__ = ["SimBridgeCfg", "SimBridgeNode"]
 
@@ -82,6 +83,9 @@ class SimBridgeNode(Node):
         goal = self.core.scenario.goal
         self.outcome = RunOutcome(goal=tuple(goal.pose), tolerance=goal.tolerance)
         self._outcome_written = 0.0  # time.monotonic() of the last periodic write
+        # real time: the 500 Hz hop, go2/low_state of tick k out -> go2/low_cmd stamped k in [ms]
+        self.hop = HopMeter()
+        self.low_cmd.on_arrival = self.hop.on_command
 
     def on_start(self) -> None:
         if (
@@ -112,6 +116,7 @@ class SimBridgeNode(Node):
         self._cmd = self.low_cmd.get() if self.low_cmd.fresh() else None
         self._vel = self.cmd_vel.get() if self.cmd_vel.fresh() else None
         out = self.core.outputs()  # at tick 0 the initial state, then what advance() stepped to
+        self.hop.on_state(t_ns)
         self.pub_low.put(out.low_state)
         self.pub_base.put(out.base_state)
         self.pub_truth.put(out.truth)
@@ -179,6 +184,7 @@ class SimBridgeNode(Node):
                 "physics_ms": round(self.physics_ms, 4),
                 "lidar_frame_ms": round(self.lidar_ms, 3),
                 "scenario": self.core.scenario.name,
+                "hop_ms": self.hop.summary(),
             }
         )
         return d
