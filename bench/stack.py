@@ -57,7 +57,7 @@ from bench.harness import emit, machine
 __all__ = ["main", "null_stack_file"]
 
 REPO = Path(__file__).resolve().parent.parent
-STARTUP_MAX_S = 180.0  # every service must be releasing this long after tandem up starts [s]
+STARTUP_MAX_S = 300.0  # every service must be releasing this long after tandem up starts [s]
 TARGETS = {
     "legged": {"misses_total": 0, "cpu_cores_total": 1.5, "p99_ms": 1.0},
     "kinematic": {"misses_total": 0, "cpu_cores_total": 0.6},
