@@ -109,6 +109,9 @@ def health_message(
     dropped = {i.topic.name: n for i in inputs if (n := getattr(i, "dropped", 0))}
     if dropped:  # queue inputs: messages dropped because the queue (or a pulled input's ring) was full
         detail["dropped"] = dropped
+    superseded = {i.topic.name: n for i in inputs if (n := getattr(i, "superseded", 0))}
+    if superseded:  # pulled latest values in real time: older samples never decoded (a newer one was)
+        detail["superseded"] = superseded
     return Health(
         header=Header(stamp_ns=source.now_ns, source=service),
         service=service,

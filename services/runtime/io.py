@@ -14,8 +14,10 @@ An input declared with ``pull=True`` is not a callback: Zenoh keeps its samples 
 the input's own bound (a latest value's ``depth``, a queue's ``maxlen``; a queue counts what the
 ring dropped from the gaps in each sender's ``seq``) and the node's thread takes
 them just before each release (:meth:`InputBase.set_cut`), decoding and admitting them in
-arrival order, as the callback would. No Python runs per message on Zenoh's thread (measured:
-about 125 us of CPU per message with a callback, 45-60 us pulled, for a 500 Hz stream). The
+arrival order, as the callback would (in real time a latest value decodes only the newest sample
+it can admit: the older ones are superseded unread, counted in ``superseded``). No Python runs
+per message on Zenoh's thread (measured: about 125 us of CPU per message with a callback, 45-60
+us pulled, for a 500 Hz stream). The
 order the lockstep barrier needs holds (the sample is in the ring before the ``done`` behind it
 is seen). In real time the arrival a pulled message is judged at is the release that takes it
 (at most one period of the receiver after its real arrival): the future-stamp tolerance is
@@ -91,11 +93,11 @@ class InputBase(Generic[M]):
             n += 1
         return n
 
-    def on_payload(self, payload: bytes) -> None:
-        """Subscriber callback (Zenoh's receive thread): decode, admit on arrival, buffer."""
+    def on_payload(self, payload: bytes) -> bool:
+        """Subscriber callback (Zenoh's receive thread): decode, admit on arrival, buffer; True if kept."""
         msg = self._decode(payload)
         if msg is None:
-            return
+            return False
         with self._admit_lock:
             arrival = self.admission.clock.now()
             if arrival is None:  # real time before the first tick: judged at the first release
@@ -103,24 +105,25 @@ class InputBase(Generic[M]):
                     self._pending.popleft()
                     self._reject(f"dropped: more than {PENDING_MAX} messages arrived before the first tick")
                 self._pending.append(msg)
-                return
+                return True
             self._admit_pending(arrival)
-            self._admit(msg, arrival)
+            return self._admit(msg, arrival)
 
     def _admit_pending(self, arrival_ns: int) -> None:
         """Admit what arrived before the stack time was known, as if it arrived at ``arrival_ns``."""
         while self._pending:
             self._admit(self._pending.popleft(), arrival_ns)
 
-    def _admit(self, msg: M, arrival_ns: int) -> None:
+    def _admit(self, msg: M, arrival_ns: int) -> bool:
         h = msg.header
         rej = self.admission.admit(h.source, h.stamp_ns, h.seq, arrival_ns)
         if rej is not None:
             self._reject(rej.why)
-            return
+            return False
         self._store(msg, None if self.admission.lockstep else arrival_ns)
         if self.on_arrival is not None:
             self.on_arrival(msg, time.monotonic_ns())
+        return True
 
     def _reject(self, why: str) -> None:
         self.bad += 1
@@ -180,12 +183,30 @@ class LatestInput(InputBase[M]):
         super().__init__(topic, on_bad, admission)
         self.max_age_ms = max_age_ms
         self._buf: deque[tuple[M, int | None]] = deque(maxlen=depth)
+        self.superseded = 0  # pulled, real time: samples older than the newest admitted one, never decoded
         self.pull = pull
         self.capacity = depth
 
     def _store(self, msg: M, arrival_ns: int | None) -> None:
         with self._lock:
             self._buf.append((msg, arrival_ns))
+
+    def pull_now(self) -> int:
+        """Take the waiting samples. In lockstep every one (the cut decides what is visible); in real
+        time only the newest that is admitted is decoded, from the newest back: the older ones are
+        superseded unread (counted in ``superseded``), as a latest value supersedes them anyway."""
+        if self._channel is None:
+            return 0
+        if self.admission.lockstep:
+            return super().pull_now()
+        waiting = []
+        while (smp := self._channel.try_recv()) is not None:
+            waiting.append(smp)
+        for i in range(len(waiting) - 1, -1, -1):
+            if self.on_payload(waiting[i].payload.to_bytes()):
+                self.superseded += i
+                break
+        return len(waiting)
 
     def _newest(self) -> tuple[M, int | None] | None:
         with self._lock:

@@ -94,3 +94,34 @@ def test_a_pulled_queue_counts_what_its_full_ring_dropped(router):
     finally:
         recv.close()
         send.close()
+
+
+def test_in_real_time_a_pulled_latest_value_decodes_only_the_newest_it_can_admit(router):
+    from services.runtime.freshness import Admission, ArrivalClock
+
+    rt = RuntimeConfig(connect=[router.endpoint])
+    counters = HealthCounters(logging.getLogger("pull"))
+    recv = StackSession(rt, counters)
+    send = StackSession(rt, counters)
+    try:
+        clock = ArrivalClock("paced")
+        clock.on_tick(0)
+        inp: LatestInput[Any] = LatestInput(
+            topics.LOW_STATE, counters.count_bad, pull=True, admission=Admission(clock, 50.0)
+        )
+        inp.bind_channel(recv.subscribe_pull(KEY, inp.capacity))
+        time.sleep(0.5)
+        stamp = [0]
+        pub: Publisher[Any] = Publisher(topics.LOW_STATE, send.publisher(KEY), "bridge", lambda: stamp[0])
+        for k in range(6):
+            stamp[0] = k * 2_000_000
+            pub.put(_state(float(k)))
+        send.publisher(KEY).put(b"garbage last")  # the newest sample is bad: the one before it is used
+        time.sleep(1.0)
+        assert inp.pull_now() == 7
+        got = inp.get()
+        assert got is not None and got.header.seq == 5
+        assert inp.bad == 1 and inp.received == 1 and inp.superseded == 5  # five never decoded
+    finally:
+        recv.close()
+        send.close()
