@@ -70,7 +70,7 @@ class StackSession:
         self._subs: list[Any] = []
         self._token: zenoh.LivelinessToken | None = None
 
-    def subscribe(self, key: str, on_payload: Callable[[bytes], None]) -> None:
+    def subscribe(self, key: str, on_payload: Callable[[bytes], object]) -> None:
         """A direct subscriber handing each payload's bytes to ``on_payload``."""
 
         def on_sample(smp: zenoh.Sample) -> None:
