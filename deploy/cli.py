@@ -2,7 +2,7 @@
 
 tandem up [--scenario lab_gA] [--mode shared] [--duration S] [--realtime] ...
 tandem status
-tandem bench <part> [--json]       transport | planner | sim | wbc | srb | perception
+tandem bench <part> [--json]       transport | planner | sim | wbc | srb | perception | stack
 tandem eval <part> [...]           planner | loco | perception | estimator
 tandem experiment <name> [...]     planner | study | adaptation | faults
 tandem plot RUN_DIR
@@ -26,7 +26,7 @@ from .ros2_opts import add_ros2_args, ros2_error, ros2_options, ros2_placeholder
 
 __all__ = ["main"]
 
-BENCH_PARTS = ("transport", "planner", "sim", "wbc", "srb", "perception")
+BENCH_PARTS = ("transport", "planner", "sim", "wbc", "srb", "perception", "stack")
 EVAL_PARTS = ("planner", "loco", "perception", "estimator")
 EXPERIMENTS = ("planner", "study", "adaptation", "faults")
 

@@ -20,6 +20,7 @@ only_with = ""                      # "" | an option of tandem up (e.g. "ros2", 
 not_with = ""                       # "" | an option of tandem up (e.g. "ros2_operator"): not run when it is on
 priority = 70                       # real-time runs: SCHED_FIFO priority 1-99 (0: normal scheduling)
 nice = 0                            # real-time runs: nice value -20..19 for normal-scheduled services
+cpu = 1                             # real-time runs: pin to this core when there are enough (deploy/pinning.py)
 # publishes = ["toy/a"]             # keys it publishes, for the router's ACL (default: read from its code)
 ```
 
@@ -76,6 +77,7 @@ class ServiceSpec:
     restart_max: int = 3  # on-failure: restarts allowed before a death is a failure
     only_with: str = ""  # run only when ``tandem up`` turns this option on (e.g. "ros2": --ros2)
     not_with: str = ""  # not run when this option is on (e.g. teleop under "ros2_operator": --operator ros2)
+    cpu: int = -1  # real-time runs: the core to pin it to when there are enough (-1: not pinned)
 
 
 @dataclass(frozen=True)
@@ -121,6 +123,7 @@ _SERVICE_KEYS = {
     "publishes",  # for the router's access-control list (deploy/acl.py)
     "only_with",
     "not_with",
+    "cpu",  # real-time runs: pin to this core (deploy/pinning.py)
 }
 # the options of tandem up a service may depend on (only_with / not_with)
 OPTIONS = ("ros2", "ros2_operator", "foxglove")
@@ -236,6 +239,7 @@ def load_stack(path: str | Path) -> Stack:
                 tries,
                 gates[0],
                 gates[1],
+                _int_in(s.get("cpu", -1), -1, 1023, f"{where}.cpu"),
             )
         )
     if sum(s.clock_master for s in services) > 1:

@@ -9,11 +9,26 @@ A decoded message is admitted by :class:`~.freshness.Admission` on the receiver'
 (stamps in the future, going backwards, replays are rejected and counted), and its age is
 measured from the earlier of its stamp and its arrival: a sender's stamp never makes a
 message fresher than its reception does.
+
+An input declared with ``pull=True`` is not a callback: Zenoh keeps its samples in a ring of
+the input's own bound (a latest value's ``depth``, a queue's ``maxlen``; a queue counts what the
+ring dropped from the gaps in each sender's ``seq``) and the node's thread takes
+them just before each release (:meth:`InputBase.set_cut`), decoding and admitting them in
+arrival order, as the callback would (in real time a latest value decodes only the newest sample
+it can admit: the older ones are superseded unread, counted in ``superseded``). No Python runs
+per message on Zenoh's thread (measured: about 125 us of CPU per message with a callback, 45-60
+us pulled, for a 500 Hz stream). The
+order the lockstep barrier needs holds (the sample is in the ring before the ``done`` behind it
+is seen). In real time the arrival a pulled message is judged at is the release that takes it
+(at most one period of the receiver after its real arrival): the future-stamp tolerance is
+that much wider and an age from arrival that much shorter. The services use it for the 500 Hz
+state streams, never for a command.
 """
 
 from __future__ import annotations
 
 import threading
+import time
 from collections import deque
 from collections.abc import Callable
 from typing import Any, Generic, Protocol, TypeVar
@@ -57,12 +72,32 @@ class InputBase(Generic[M]):
         self.admission = admission or Admission(ArrivalClock("lockstep"), LOCKSTEP_LEAD_MS)
         self._pending: deque[M] = deque()  # arrived before the receiver knew the stack time
         self._admit_lock = threading.Lock()  # admission in arrival order (receive thread, release)
+        # called with (message, time.monotonic_ns()) for every admitted message, on the thread that admitted it
+        self.on_arrival: Callable[[M, int], None] | None = None
+        self.pull = False  # samples pulled from a Zenoh ring before each release (see the module docstring)
+        self.capacity = 0  # the ring's size when pulled
+        self._channel: Any = None
 
-    def on_payload(self, payload: bytes) -> None:
-        """Subscriber callback (Zenoh's receive thread): decode, admit on arrival, buffer."""
+    def bind_channel(self, sub: Any) -> None:
+        """The Zenoh subscriber (a ring channel) a pulled input takes its samples from."""
+        self._channel = sub
+
+    def pull_now(self) -> int:
+        """Take every sample waiting in the ring, in arrival order (the node's thread); how many."""
+        ch = self._channel
+        if ch is None:
+            return 0
+        n = 0
+        while (smp := ch.try_recv()) is not None:
+            self.on_payload(smp.payload.to_bytes())
+            n += 1
+        return n
+
+    def on_payload(self, payload: bytes) -> bool:
+        """Subscriber callback (Zenoh's receive thread): decode, admit on arrival, buffer; True if kept."""
         msg = self._decode(payload)
         if msg is None:
-            return
+            return False
         with self._admit_lock:
             arrival = self.admission.clock.now()
             if arrival is None:  # real time before the first tick: judged at the first release
@@ -70,22 +105,25 @@ class InputBase(Generic[M]):
                     self._pending.popleft()
                     self._reject(f"dropped: more than {PENDING_MAX} messages arrived before the first tick")
                 self._pending.append(msg)
-                return
+                return True
             self._admit_pending(arrival)
-            self._admit(msg, arrival)
+            return self._admit(msg, arrival)
 
     def _admit_pending(self, arrival_ns: int) -> None:
         """Admit what arrived before the stack time was known, as if it arrived at ``arrival_ns``."""
         while self._pending:
             self._admit(self._pending.popleft(), arrival_ns)
 
-    def _admit(self, msg: M, arrival_ns: int) -> None:
+    def _admit(self, msg: M, arrival_ns: int) -> bool:
         h = msg.header
         rej = self.admission.admit(h.source, h.stamp_ns, h.seq, arrival_ns)
         if rej is not None:
             self._reject(rej.why)
-            return
+            return False
         self._store(msg, None if self.admission.lockstep else arrival_ns)
+        if self.on_arrival is not None:
+            self.on_arrival(msg, time.monotonic_ns())
+        return True
 
     def _reject(self, why: str) -> None:
         self.bad += 1
@@ -118,6 +156,8 @@ class InputBase(Generic[M]):
         """Called by the runtime before each release: what is visible, and the stack time."""
         self._cut_ns = cut_ns
         self._now_ns = now_ns
+        if self._channel is not None:  # arrived since the last release: judged at the latest known time
+            self.pull_now()
         self.admission.clock.on_tick(now_ns)
         if self._pending:
             with self._admit_lock:
@@ -138,14 +178,35 @@ class LatestInput(InputBase[M]):
         max_age_ms: float | None = None,
         depth: int = 64,
         admission: Admission | None = None,
+        pull: bool = False,
     ) -> None:
         super().__init__(topic, on_bad, admission)
         self.max_age_ms = max_age_ms
         self._buf: deque[tuple[M, int | None]] = deque(maxlen=depth)
+        self.superseded = 0  # pulled, real time: samples older than the newest admitted one, never decoded
+        self.pull = pull
+        self.capacity = depth
 
     def _store(self, msg: M, arrival_ns: int | None) -> None:
         with self._lock:
             self._buf.append((msg, arrival_ns))
+
+    def pull_now(self) -> int:
+        """Take the waiting samples. In lockstep every one (the cut decides what is visible); in real
+        time only the newest that is admitted is decoded, from the newest back: the older ones are
+        superseded unread (counted in ``superseded``), as a latest value supersedes them anyway."""
+        if self._channel is None:
+            return 0
+        if self.admission.lockstep:
+            return super().pull_now()
+        waiting = []
+        while (smp := self._channel.try_recv()) is not None:
+            waiting.append(smp)
+        for i in range(len(waiting) - 1, -1, -1):
+            if self.on_payload(waiting[i].payload.to_bytes()):
+                self.superseded += i
+                break
+        return len(waiting)
 
     def _newest(self) -> tuple[M, int | None] | None:
         with self._lock:
@@ -175,14 +236,30 @@ class LatestInput(InputBase[M]):
 class QueueInput(InputBase[M]):
     """Every message, in order, handed out once when it becomes visible."""
 
-    def __init__(self, topic: Topic, on_bad: OnBad, maxlen: int = 10000, admission: Admission | None = None) -> None:
+    def __init__(
+        self,
+        topic: Topic,
+        on_bad: OnBad,
+        maxlen: int = 10000,
+        admission: Admission | None = None,
+        pull: bool = False,
+    ) -> None:
         super().__init__(topic, on_bad, admission)
         self._q: deque[tuple[M, int | None]] = deque()
         self.maxlen = maxlen
         self.dropped = 0
         self._last: tuple[M, int | None] | None = None
+        self.pull = pull
+        self.capacity = maxlen
+        self._seq: dict[str, int] = {}  # pulled: the newest seq per source, to count what the ring dropped
 
     def _store(self, msg: M, arrival_ns: int | None) -> None:
+        if self.pull:  # the ring drops its oldest when full: the gap in the sender's seq says how many
+            h = msg.header
+            last = self._seq.get(h.source)
+            if last is not None and h.seq > last + 1:
+                self.dropped += h.seq - last - 1
+            self._seq[h.source] = h.seq
         with self._lock:
             if len(self._q) >= self.maxlen:
                 self._q.popleft()
