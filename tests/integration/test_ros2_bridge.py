@@ -36,6 +36,10 @@ pytest.importorskip("rosbags")
 from tests.ros2_bridge.ros_peer import BEST_EFFORT, RosPeer, ros_type  # noqa: E402
 
 DOMAIN = 42  # this test's ROS domain (tests use 40-49)
+# at rest this long after the kill [s of stack time]: the system needs about 0.6-0.8 s (0.5 s hold, the
+# planner, the base); the rest is the uncertainty of the kill's stack time as this test process, starved
+# on a loaded machine, knows it (the newest clock it has received)
+REST_WITHIN_S = 2.5
 V_CMD, W_CMD = 0.3, 0.5
 T_FWD, T_TURN, T_NAN, T_END = 1.0, 4.0, 6.5, 10.0  # phase starts [s of stack time]
 
@@ -202,6 +206,7 @@ def test_kill_9_of_the_ros2_node_while_it_drives_stops_the_robot(tmp_path):
         cwd=REPO, env=env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     truth: list[tuple[float, float]] = []  # (stack time [s], planar speed [m/s])
+    truth_sub = None
     now = [0.0]  # the stack time of the newest 10 Hz clock (light: never behind, unlike 500 Hz sim/truth)
     sess = None
     t_kill = None
@@ -214,8 +219,11 @@ def test_kill_9_of_the_ros2_node_while_it_drives_stops_the_robot(tmp_path):
                 except zenoh.ZError:
                     time.sleep(0.5)
                     continue
-                sess.declare_subscriber("tandem/go2/sim/truth", lambda smp: truth.append(_speed(smp)))
+                # a channel, decoded in this loop: 500 Hz of callbacks would delay the clock's (the kill time)
+                truth_sub = sess.declare_subscriber("tandem/go2/sim/truth", zenoh.handlers.RingChannel(1 << 17))
                 sess.declare_subscriber("tandem/go2/clock/hz/10", lambda smp: now.__setitem__(0, _tick_s(smp)))
+            while (smp := truth_sub.try_recv()) is not None:
+                truth.append(_speed(smp))
             recent = [v for tt, v in truth[-2000:] if tt >= now[0] - 1.0]
             if t_kill is None and now[0] >= 2.0 and recent and np.median(recent) > 0.15:  # driving for 1 s
                 os.kill(driver.pid, signal.SIGKILL)
@@ -225,6 +233,8 @@ def test_kill_9_of_the_ros2_node_while_it_drives_stops_the_robot(tmp_path):
             time.sleep(0.05)
         up.send_signal(signal.SIGINT)  # the end of the run, as Ctrl-C
         stdout, stderr = up.communicate(timeout=120)
+        while sess is not None and (smp := truth_sub.try_recv()) is not None:
+            truth.append(_speed(smp))
     finally:
         for p in (up, driver):
             if p.poll() is None:
@@ -235,10 +245,10 @@ def test_kill_9_of_the_ros2_node_while_it_drives_stops_the_robot(tmp_path):
     assert t_kill is not None, "the ROS 2 node never got the robot moving at 0.2 m/s"
     assert up.returncode == 0, stderr[-3000:]
     a = np.array(truth)
-    rest = a[a[:, 0] >= t_kill + 1.5]
+    rest = a[a[:, 0] >= t_kill + REST_WITHIN_S]
     moving_until = a[(a[:, 0] >= t_kill - 1.0) & (a[:, 0] < t_kill)]
-    print(f"killed at {t_kill:.2f} s at {np.median(moving_until[:, 1]):.3f} m/s; max speed from 1.5 s after the "
-          f"kill to the end ({a[-1, 0]:.1f} s): {rest[:, 1].max():.4f} m/s")  # fmt: skip
+    print(f"killed at {t_kill:.2f} s at {np.median(moving_until[:, 1]):.3f} m/s; max speed from "
+          f"{REST_WITHIN_S} s after the kill to the end ({a[-1, 0]:.1f} s): {rest[:, 1].max():.4f} m/s")  # fmt: skip
     after = a[a[:, 0] >= t_kill]
     t_rest = after[np.argmax(after[:, 1] < 0.01), 0]
     print(f"at rest (< 0.01 m/s) {t_rest - t_kill:.3f} s after the kill")
