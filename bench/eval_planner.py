@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -49,10 +50,11 @@ def config_from_scenario(sc: Scenario, **overrides: Any) -> PlannerConfig:
     return PlannerConfig(**kw)
 
 
-def _operator(sc: Scenario, cfg: PlannerConfig) -> BoltzmannOperator | None:
+def _operator(sc: Scenario, cfg: PlannerConfig) -> Callable[[Any, Any, Any], tuple[Any, bool]] | None:
+    """The scenario's simulated operator as ``act(x, goal, obstacles) -> (u_h, deadman)`` (None: nobody)."""
     op = sc.operator
     if op.model == "boltzmann":
-        return BoltzmannOperator(
+        b = BoltzmannOperator(
             theta=op.theta,
             beta=op.beta,
             seed=op.seed,
@@ -61,11 +63,29 @@ def _operator(sc: Scenario, cfg: PlannerConfig) -> BoltzmannOperator | None:
             v_max=cfg.v_max,
             omega_max=cfg.omega_max,
         )
+        return lambda x, goal, obs: (np.array(b.act(x, goal, obs)), True)
     if op.model == "none":
         return None
-    raise SystemExit(
-        f"tandem eval planner: {PlannerConfigError.choice('operator.model', op.model, ('boltzmann', 'none'))}"
+    from services.teleop.core import make_driver
+
+    d = make_driver(
+        op.model,
+        op.theta,
+        op.beta,
+        op.seed,
+        cfg.v_max,
+        cfg.omega_max,
+        human=op,
+        dt=cfg.ts,
+        room=sc.world.size if sc.world.walls else None,
+        goal_tolerance=sc.goal.tolerance,
     )
+
+    def act(x: Any, goal: Any, obs: Any) -> tuple[Any, bool]:
+        c = d.act(tuple(x), tuple(goal), obs)
+        return np.array([c.v, c.omega]), bool(c.deadman)
+
+    return act
 
 
 def run_closed_loop(
@@ -125,7 +145,7 @@ def run_closed_loop(
         if op is None:
             u_h, deadman = np.zeros(2), False
         else:
-            u_h, deadman = np.array(op.act(x, goal, obs)), True
+            u_h, deadman = op(x, goal, obs)
         st = planner.step(x, goal, with_walls(obs, x, walls, cfg), u_h, deadman=deadman)  # as the node does
         guarded += int(st.guarded)
         max_viol = max(max_viol, st.violation)

@@ -37,23 +37,51 @@ QUESTIONS = (
 TRIALS = (("lab_gA", "shared"), ("lab_gA", "baseline"), ("lab_gB", "shared"), ("lab_gB", "baseline"))
 
 
+N_BOLTZMANN = 2  # of every 12 operators: the paper's model (4), whose true theta Fig. 5 can show
+
+
+def _boltzmann_operator(rng: np.random.Generator) -> dict:
+    theta = np.array([4.0, 1.0, 0.5, 0.05]) * np.exp(rng.normal(0.0, 0.35, 4))
+    beta = float(np.exp(rng.uniform(math.log(30.0), math.log(300.0))))
+    return {"model": "boltzmann", "theta": [round(float(t), 4) for t in theta], "beta": round(beta, 2)}
+
+
+def _human_operator(rng: np.random.Generator) -> dict:
+    """A person drawn from the population docs/study.md calibrates (services/teleop/core/human.py)."""
+    return {
+        "model": "human",
+        "reaction_delay": round(float(rng.uniform(0.2, 0.4)), 3),
+        "preferred_speed": round(float(rng.uniform(0.25, 0.4)), 3),
+        "stick_noise": round(float(rng.uniform(0.02, 0.08)), 3),
+        "stick_steps": int(rng.choice([16, 32, 128])),
+        "inattention_rate": round(float(rng.uniform(0.02, 0.1)), 3),
+        "inattention_s": round(float(rng.uniform(0.5, 1.5)), 3),
+        "deadman_rate": round(float(rng.uniform(0.0, 0.05)), 3),
+        "deadman_s": round(float(rng.uniform(0.5, 2.0)), 3),
+        "route_clearance": round(float(rng.uniform(0.08, 0.3)), 3),
+        "lookahead": round(float(rng.uniform(0.6, 1.5)), 3),
+        "turn_gain": round(float(rng.uniform(1.0, 2.5)), 3),
+    }
+
+
 def simulated_operators(n: int, seed: int = 0) -> list[dict]:
-    """n operators: theta log-normally around the goal-directed (4, 1, 0.5, 0.05), beta in [30, 300]."""
+    """n operators: of every 12, N_BOLTZMANN of the paper's Boltzmann model (theta log-normally around
+    the goal-directed (4, 1, 0.5, 0.05), beta in [30, 300]) and the rest human-like operators."""
     rng = np.random.default_rng(seed)
-    base = np.array([4.0, 1.0, 0.5, 0.05])
     ops = []
     for i in range(n):
-        theta = base * np.exp(rng.normal(0.0, 0.35, 4))
-        beta = float(np.exp(rng.uniform(math.log(30.0), math.log(300.0))))
-        ops.append(
-            {
-                "id": f"S{i + 1:02d}",
-                "theta": [round(float(t), 4) for t in theta],
-                "beta": round(beta, 2),
-                "seed": int(1000 + i),
-            }
-        )
+        op = _boltzmann_operator(rng) if i % 12 >= 12 - N_BOLTZMANN else _human_operator(rng)
+        ops.append({"id": f"S{i + 1:02d}", **op, "seed": int(1000 + i)})
     return ops
+
+
+def operator_cfg(op: dict):
+    """The scenario's OperatorCfg of a study operator (a dict of simulated_operators)."""
+    from services.common.scenario import HUMAN_KEYS, OperatorCfg
+
+    if op["model"] == "boltzmann":
+        return OperatorCfg(model="boltzmann", theta=tuple(op["theta"]), beta=op["beta"], seed=op["seed"])
+    return OperatorCfg(model=op["model"], seed=op["seed"], **{k: op[k] for k in HUMAN_KEYS if k in op})
 
 
 def trial_order(participant: str, seed: int = 0) -> list[tuple[str, str]]:
@@ -86,12 +114,12 @@ def run_trial(
     """One real `tandem up` of the stack with this operator and mode; returns its summary."""
     from deploy.launcher import Launcher, LaunchOptions
     from deploy.stack import load_stack
-    from services.common.scenario import OperatorCfg, load_scenario, scenario_to_toml
+    from services.common.scenario import load_scenario, scenario_to_toml
 
     sc = load_scenario(scenario_name)
     sc = replace(
         sc,
-        operator=OperatorCfg(model="boltzmann", theta=tuple(op["theta"]), beta=op["beta"], seed=op["seed"]),
+        operator=operator_cfg(op),
         planner=replace(sc.planner, mode=cast(Literal["shared", "baseline", "autonomy"], mode)),
         name=f"{sc.name}-{op['id']}-{mode}",
     )

@@ -44,13 +44,14 @@ __all__ = [
     "random_lab",
     "SCENARIO_DIR",
     "OPERATOR_MODELS",
+    "HUMAN_KEYS",
     "PLANNER_MODES",
     "RANGES",
     "Range",
 ]
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
-OPERATOR_MODELS = ("boltzmann", "straight", "car_like", "adversarial", "none")
+OPERATOR_MODELS = ("boltzmann", "human", "straight", "car_like", "adversarial", "none")
 PLANNER_MODES = ("shared", "baseline", "autonomy")
 PLANNER_PROFILES = ("tandem", "paper")  # the planner's additions on | the paper's formulation alone
 
@@ -96,7 +97,32 @@ RANGES: dict[str, Range] = {
     "planner.gamma": Range(0.0, 1.0, "", lo_open=True),
     "planner.horizon": Range(1, 500, "stages"),
     "run.time_limit": Range(0.0, 3600.0, "s", lo_open=True),
+    # the human-like operator (model "human", services/teleop/core/human.py): [operator] keys
+    "operator.reaction_delay": Range(0.0, 1.0, "s"),  # people: 0.2 - 0.4 s
+    "operator.preferred_speed": Range(0.0, 1.0, "m/s", lo_open=True),
+    "operator.stick_noise": Range(0.0, 0.5, "of full stick (std)"),
+    "operator.stick_steps": Range(2, 1024, "positions per half stick"),
+    "operator.inattention_rate": Range(0.0, 1.0, "per s"),
+    "operator.inattention_s": Range(0.0, 5.0, "s"),
+    "operator.deadman_rate": Range(0.0, 1.0, "per s"),
+    "operator.deadman_s": Range(0.0, 5.0, "s"),
+    "operator.route_clearance": Range(0.0, 1.0, "m"),
+    "operator.lookahead": Range(0.1, 3.0, "m"),
+    "operator.turn_gain": Range(0.0, 10.0, "1/s", lo_open=True),
 }
+HUMAN_KEYS = (
+    "reaction_delay",
+    "preferred_speed",
+    "stick_noise",
+    "stick_steps",
+    "inattention_rate",
+    "inattention_s",
+    "deadman_rate",
+    "deadman_s",
+    "route_clearance",
+    "lookahead",
+    "turn_gain",
+)
 
 
 def _check_range(v: float, key: str, rng: str) -> None:
@@ -136,12 +162,24 @@ class GoalCfg:
 
 @dataclass(frozen=True)
 class OperatorCfg:
-    model: Literal["boltzmann", "straight", "car_like", "adversarial", "none"] = "boltzmann"
+    model: Literal["boltzmann", "human", "straight", "car_like", "adversarial", "none"] = "boltzmann"
     # The operator's true value-function parameters (theta1_xy, theta1_yaw, theta2, theta3)
     # of eq. (5). Goal-directed defaults: see docs/planner.md.
     theta: tuple[float, float, float, float] = (4.0, 1.0, 0.5, 0.05)
     beta: float = 100.0  # rationality coefficient of eq. (4)
     seed: int = 0
+    # the human-like operator (model "human"): a typical person; ranges in RANGES["operator.<key>"]
+    reaction_delay: float = 0.3  # [s] it acts on what it saw this long ago
+    preferred_speed: float = 0.3  # [m/s] cruising speed on a clear stretch
+    stick_noise: float = 0.05  # std of the stick's jitter, fraction of full stick
+    stick_steps: int = 32  # stick positions per half stick (quantisation)
+    inattention_rate: float = 0.05  # [1/s] lapses of attention (the stick held where it was)
+    inattention_s: float = 0.8  # [s] length of a lapse
+    deadman_rate: float = 0.02  # [1/s] deadman releases (stick let go)
+    deadman_s: float = 1.0  # [s] length of a release
+    route_clearance: float = 0.25  # [m] its route keeps this from a cylinder's surface or a wall
+    lookahead: float = 0.8  # [m] pursuit lookahead on the route (longer: cuts corners more)
+    turn_gain: float = 1.5  # [1/s] yaw rate per rad of heading error
 
 
 @dataclass(frozen=True)
@@ -291,7 +329,7 @@ def parse_scenario(raw: dict[str, Any], source: str = "") -> Scenario:
     _check_free(pose, world, "goal.pose")
     tol = _ranged(gl.get("tolerance", 0.25), "goal.tolerance")
 
-    op = _table(raw, "operator", {"model", "theta", "beta", "seed"})
+    op = _table(raw, "operator", {"model", "theta", "beta", "seed", *HUMAN_KEYS})
     model = op.get("model", "boltzmann")
     if model not in OPERATOR_MODELS:
         raise ScenarioError(f"operator.model: {model!r} is not one of {', '.join(OPERATOR_MODELS)}")
@@ -299,7 +337,11 @@ def parse_scenario(raw: dict[str, Any], source: str = "") -> Scenario:
     _check_theta(theta, "operator.theta")
     beta = _ranged(op.get("beta", 100.0), "operator.beta")
     seed = _int(op.get("seed", 0), "operator.seed")
-    operator = OperatorCfg(model=model, theta=theta, beta=beta, seed=seed)
+    human: dict[str, Any] = {}
+    for k in HUMAN_KEYS:
+        if k in op:
+            human[k] = _int(op[k], f"operator.{k}") if k == "stick_steps" else _ranged(op[k], f"operator.{k}")
+    operator = OperatorCfg(model=model, theta=theta, beta=beta, seed=seed, **human)
 
     pl = _table(raw, "planner", {"mode", "lambda", "theta0", "w", "d_th", "gamma", "horizon", "profile"})
     mode = pl.get("mode", "shared")
@@ -393,6 +435,8 @@ def scenario_to_toml(s: Scenario) -> str:
         f"beta = {op.beta!r}",
         f"seed = {op.seed}",
     ]
+    if op.model == "human":
+        lines += [f"{k} = {getattr(op, k)!r}" for k in HUMAN_KEYS]
     pl = s.planner
     lines += [
         "",

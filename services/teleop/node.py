@@ -2,8 +2,9 @@
 
 Operators: ``joystick`` (Linux joystick API, DualShock 4 mapping), ``keyboard`` (the
 terminal), ``sim`` (the scenario's simulated operator: the Boltzmann model of eq. (4) with
-the scenario's theta, beta and seed, seeing the true pose from sim/truth), or a scripted
-driver by name (``straight``, ``car_like``, ``adversarial``, ``none``).
+the scenario's theta, beta and seed, or the human-like operator of core/human.py when the
+scenario says ``model = "human"``, seeing the true pose from sim/truth), or a scripted
+driver by name (``human``, ``straight``, ``car_like``, ``adversarial``, ``none``).
 """
 
 from __future__ import annotations
@@ -38,7 +39,9 @@ __all__ = ["TeleopConfig", "TeleopNode", "TeleopError"]
 
 @dataclass
 class TeleopConfig:
-    operator: Literal["sim", "joystick", "keyboard", "boltzmann", "straight", "car_like", "adversarial", "none"] = "sim"
+    operator: Literal[
+        "sim", "joystick", "keyboard", "boltzmann", "human", "straight", "car_like", "adversarial", "none"
+    ] = "sim"
     scenario: str = ""  # scenario file: goal, obstacles and the simulated operator's parameters
     rate_hz: float = 50.0
     decision_period_s: float = 0.1  # a simulated operator decides every T_s of the paper's model [s]
@@ -95,7 +98,16 @@ class TeleopNode(Node):
             model = sc.operator.model if cfg.operator == "sim" else cfg.operator
             if model not in ("joystick", "keyboard"):
                 self.driver = make_driver(
-                    model, sc.operator.theta, sc.operator.beta, sc.operator.seed, cfg.v_max, cfg.omega_max
+                    model,
+                    sc.operator.theta,
+                    sc.operator.beta,
+                    sc.operator.seed,
+                    cfg.v_max,
+                    cfg.omega_max,
+                    human=sc.operator,
+                    dt=cfg.decision_period_s,
+                    room=sc.world.size if sc.world.walls else None,
+                    goal_tolerance=sc.goal.tolerance,
                 )
         self._js: BinaryIO | None = None
         self._kb: KeyboardState | None = None

@@ -69,7 +69,7 @@ def test_boltzmann_driver_is_seeded():
 
 
 def test_unknown_operator_is_named():
-    with pytest.raises(TeleopError, match="operator model: 'drunk' is not one of boltzmann, straight, car_like"):
+    with pytest.raises(TeleopError, match="operator model: 'drunk' is not one of boltzmann, human, straight, car_like"):
         make_driver("drunk")
     with pytest.raises(TeleopError, match="expected 8 bytes, got 7"):
         js_event(b"\x00" * 7)

@@ -36,6 +36,7 @@ PAPER_PROFILE: dict[str, object] = {
     "solver": "ipopt",
     "ipopt_max_iter": 10,
     "accept_iterate": True,
+    "detour": False,
 }
 
 
@@ -88,9 +89,10 @@ class PlannerConfig:
     reference: Literal["path", "goal"] = "path"  # x_ref: path walked at v_ref | the goal itself (constant)
     v_ref: float = 0.3  # nominal speed of the reference path x_ref toward the goal [m/s]
     hard_barrier: bool = True  # un-slackened inner DT-CBF at r_l + robot_radius + margin
-    robot_radius: float = 0.3  # robot footprint radius of the inner barrier [m]
-    # (with 0.2 the Go2 touched a cylinder at 0.368 m centre distance)
-    hard_margin: float = 0.05  # extra margin of the inner barrier [m]
+    robot_radius: float = 0.39  # robot radius of the inner barrier [m]: the circle around the Go2's
+    # 0.70 x 0.31 m footprint (services/go2_model/footprint.py: half-diagonal 0.383 m), so a turn on the spot
+    # next to a cylinder cannot swing a corner into it (with 0.3 the footprint overlapped by up to 2.4 cm)
+    hard_margin: float = 0.03  # extra margin of the inner barrier [m]
     plan_margin: float = 0.03  # the NLP's inner barrier lies this much outside the command guard's [m], so that
     # RTI's small constraint violations and the command's transport delay stay clear of the guard (without it the
     # guard and the plan can deadlock at the barrier: the plan brushes it, the guard stops v, the plan repeats)
@@ -103,6 +105,15 @@ class PlannerConfig:
     idle_autonomy: bool = True  # Sec. V-B; False: lambda stays at lambda_ while idle (adaptation still pauses)
     idle_ramp_s: float = 0.3  # hand-over back from lambda = 1 to lambda_ once commands resume, linear [s] (0: a step)
     codegen: bool = True  # compile the RTI functions with gcc (casadi codegen)
+    # --- stalemate breaker (docs/planner.md, "Detours"): when the distance to the goal has not shrunk by
+    # stall_progress_m in stall_s while the operator commands in mode "shared", the planner takes over
+    # (lambda = 1) for detour_s along a grid path that keeps the inner barrier's clearance, with x_ref on
+    # that path and the NLP re-initialised from it
+    detour: bool = True
+    stall_s: float = 4.0  # [s]
+    stall_progress_m: float = 0.15  # [m]
+    detour_s: float = 6.0  # [s]
+    detour_resolution: float = 0.05  # grid of the detour's path [m]
 
     def __post_init__(self) -> None:
         _positive("ts", self.ts, "s")
@@ -140,6 +151,9 @@ class PlannerConfig:
         _positive("accept_max_violation", self.accept_max_violation)
         _within("idle_threshold", self.idle_threshold, 0.0, "inf", "m/s + rad/s")
         _within("idle_ramp_s", self.idle_ramp_s, 0.0, 60.0, "s")
+        for name, lo, hi in (("stall_s", 0.5, 60.0), ("detour_s", 0.1, 60.0), ("detour_resolution", 0.01, 0.5)):
+            _within(name, getattr(self, name), lo, hi, "s" if name.endswith("_s") else "m")
+        _within("stall_progress_m", self.stall_progress_m, 0.0, 10.0, "m")
         for name in ("robot_radius", "hard_margin", "plan_margin"):
             _within(name, getattr(self, name), 0.0, "inf", "m")
 

@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -13,6 +14,7 @@ from numpy.typing import ArrayLike
 from .adaptation import is_commanding, pgd_update
 from .blending import blend, guard_command
 from .config import PlannerConfig, blend_weight, resolve_profile
+from .detour import detour_path, path_reference
 from .models import FloatArray, Vector, predicted_human_action, unicycle_step
 from .nmpc import NlpBounds, NlpLayout, build_nmpc, pack_obstacles, reference_trajectory
 from .rti_native import NativeRtiSolver
@@ -65,6 +67,7 @@ class PlanStep:
     failed_solves: int
     pgd_cost: float = float("nan")
     idle: bool = False  # the operator issued no command this tick (deadman released or stick at rest)
+    detour: bool = False  # the planner follows a detour this tick (stalemate breaker, lambda = 1)
 
 
 def shift_multipliers(layout: NlpLayout, lam: FloatArray) -> FloatArray:
@@ -134,6 +137,10 @@ class SharedAutonomyPlanner:
         self.commanding_ticks = 0  # consecutive ticks with an operator command (0: idle)
         self.hard_dropped = False
         self.hard_dropped_count = 0
+        self.goal_dist: deque[float] = deque(maxlen=max(2, round(self.cfg.stall_s / self.cfg.ts) + 1))
+        self.detour_path: FloatArray | None = None  # (k, 2) the detour being followed, or None
+        self.detour_left = 0  # ticks of the detour left
+        self.detours = 0  # detours started since reset
 
     @property
     def n_decision_variables(self) -> int:
@@ -172,7 +179,10 @@ class SharedAutonomyPlanner:
         """One solve of (13) at x(t) with the current theta-hat, from ``w0`` (default: the warm start)."""
         x0 = np.asarray(x0, float)
         obs = np.asarray(obstacles, float).reshape(-1, 3) if np.size(obstacles) else np.zeros((0, 3))
-        xref = reference_trajectory(x0, goal, self.cfg)
+        if self.detour_path is not None and self.detour_left > 0:
+            xref = path_reference(x0, self.detour_path, goal, self.cfg)
+        else:
+            xref = reference_trajectory(x0, goal, self.cfg)
         p = self.prob.pack_params(x0, self.theta, goal, lam, obs, xref)
         _, active = pack_obstacles(obs, self.L.n_obs)
         bounds = self.prob.bounds(x0, active, lam if hard else 0.0)
@@ -191,6 +201,26 @@ class SharedAutonomyPlanner:
             lam_g0 = shift_multipliers(self.L, self.lam_prev) if warm and self.lam_prev is not None else None
             res = self.solver.solve(w0, p, *bounds, lam_g0=lam_g0)
         return NlpSolve(res, p, bounds)
+
+    def _update_detour(self, x: FloatArray, goal: FloatArray, obs: FloatArray, commanding: bool) -> bool:
+        """Track progress to the goal; start a detour when it stalls. True: one started this tick."""
+        cfg = self.cfg
+        dist = float(np.hypot(*(x[:2] - goal[:2])))
+        if not cfg.detour or not commanding or self.detour_left > 0:
+            self.goal_dist.clear()
+            return False
+        self.goal_dist.append(dist)
+        full = len(self.goal_dist) == self.goal_dist.maxlen
+        if not full or self.goal_dist[0] - dist >= cfg.stall_progress_m or dist < 2 * cfg.stall_progress_m:
+            return False
+        self.goal_dist.clear()
+        path = detour_path(x, goal, obs, cfg)
+        if path is None:
+            return False
+        self.detour_path, self.detour_left = path, int(round(cfg.detour_s / cfg.ts))
+        self.detours += 1
+        self.w_prev = self.w_iter = self.lam_prev = None
+        return True
 
     def blend_lambda(self, mode: str, commanding: bool) -> float:
         """lambda of (20) this tick; call once per tick (it counts the ticks since commands resumed).
@@ -223,21 +253,29 @@ class SharedAutonomyPlanner:
         """One 10 Hz tick: solve (13), adapt theta-hat (19), blend (20) and guard the command."""
         cfg = self.cfg
         mode = requested = mode or cfg.mode
-        if self.takeover_left > 0 and mode == "shared":
-            self.takeover_left -= 1
-            mode = "autonomy"  # guard takeover: the operator was driving into the inner barrier
         x = np.asarray(x, float)
         goal = np.asarray(goal, float)
+        obs = np.asarray(obstacles, float).reshape(-1, 3) if np.size(obstacles) else np.zeros((0, 3))
         u_h_meas = np.asarray(u_h_meas, float)
         commanding = is_commanding(u_h_meas, deadman, cfg.idle_threshold)
+        detour_started = mode == "shared" and self._update_detour(x, goal, obs, commanding)
+        if self.detour_left > 0 and mode == "shared":
+            self.detour_left -= 1
+            mode = "autonomy"  # along the detour
+        elif self.takeover_left > 0 and mode == "shared":
+            self.takeover_left -= 1
+            mode = "autonomy"  # guard takeover: the operator was driving into the inner barrier
         lam = self.blend_lambda(mode, commanding)
-        obs = np.asarray(obstacles, float).reshape(-1, 3) if np.size(obstacles) else np.zeros((0, 3))
         # a change of lambda (takeover, mode switch) changes the NLP: iterate more on that tick
         iters = None if self.lam_last in (None, lam) else max(self.cfg.sqp_iters, 5)
         self.lam_last = lam
         if iters is not None and self.w_prev is None:
             iters = None
-        if self.fails_in_row >= 3:  # stuck: restart the iteration from a fresh rollout
+        if detour_started and self.detour_path is not None:  # re-initialise the NLP on the detour
+            xs = path_reference(x, self.detour_path, goal, cfg)
+            w0 = self.L.stack(xs, np.zeros((self.L.N, 5)))
+            res = self.solve(x, goal, obs, lam, w0=w0, iters=10).result
+        elif self.fails_in_row >= 3:  # stuck: restart the iteration from a fresh rollout
             w0 = initial_guess(cfg, self.L, x, self.theta, goal, obs, lam)
             res = self.solve(x, goal, obs, lam, w0=w0, iters=10).result
         else:
@@ -332,4 +370,5 @@ class SharedAutonomyPlanner:
             failed_solves=self.failed_solves,
             pgd_cost=cost,
             idle=not commanding,
+            detour=self.detour_left > 0 or detour_started,
         )

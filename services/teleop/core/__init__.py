@@ -2,6 +2,7 @@
 
 from .devices import JoystickMapping, JoystickState, KeyboardState, joystick_command, js_event
 from .errors import TeleopError
+from .human import HumanLikeDriver, HumanParams
 from .operators import (
     OPERATORS,
     AdversarialDriver,
@@ -24,6 +25,8 @@ __all__ = [
     "AdversarialDriver",
     "BoltzmannDriver",
     "CarLikeDriver",
+    "HumanLikeDriver",
+    "HumanParams",
     "Command",
     "Driver",
     "StraightDriver",

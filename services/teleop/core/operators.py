@@ -31,7 +31,7 @@ __all__ = [
     "OPERATORS",
 ]
 
-OPERATORS = ("boltzmann", "straight", "car_like", "adversarial", "none")
+OPERATORS = ("boltzmann", "human", "straight", "car_like", "adversarial", "none")
 
 
 class Command(NamedTuple):
@@ -155,8 +155,27 @@ def make_driver(
     seed: int = 0,
     v_max: float = 0.4,
     omega_max: float = 0.8,
+    human: object | None = None,
+    dt: float = 0.1,
+    room: tuple[float, float] | None = None,
+    goal_tolerance: float = 0.25,
 ) -> Driver:
-    """A driver by name: boltzmann | straight | car_like | adversarial | none."""
+    """A driver by name: boltzmann | human | straight | car_like | adversarial | none.
+
+    ``human``: the human-like operator's parameters (a HumanParams, or an object with its
+    fields such as the scenario's OperatorCfg); ``dt`` the decision period [s], ``room`` the
+    lab's floor (walls) for its route.
+    """
+    if model == "human":
+        from dataclasses import fields
+
+        from .human import HumanLikeDriver, HumanParams
+
+        if human is None or isinstance(human, HumanParams):
+            hp = human or HumanParams()
+        else:
+            hp = HumanParams(**{f.name: getattr(human, f.name) for f in fields(HumanParams)})
+        return HumanLikeDriver(hp, seed, dt, v_max, omega_max, room, goal_tolerance)
     if model == "boltzmann":
         t1_xy, t1_yaw, t2, t3 = theta
         return BoltzmannDriver((t1_xy, t1_yaw, t2, t3), beta, seed, v_max, omega_max)

@@ -1,0 +1,62 @@
+"""The stalemate breaker's detour: a grid path to the goal that keeps the inner barrier's clearance.
+
+A CBF-filtered blend can stall where the nominal pull (the operator and x_ref toward the goal)
+points into a barrier: the goal behind a cylinder, the goal's yaw into a wall. Tuning gains does
+not remove such an equilibrium; changing the problem does. When progress stalls the planner
+takes over along :func:`detour_path` (a path around the obstacles that a straight-line x_ref
+cannot express) with x_ref from :func:`path_reference`, and re-initialises the NLP on it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from services.common.geometry import wrap_angle
+from services.common.gridpath import grid_path
+
+from .config import PlannerConfig
+from .models import FloatArray
+
+__all__ = ["detour_path", "path_reference"]
+
+
+def detour_path(x: ArrayLike, goal: ArrayLike, obstacles: ArrayLike, cfg: PlannerConfig) -> FloatArray | None:
+    """(k, 2) path from x to the goal keeping r + robot_radius + hard_margin + plan_margin from every
+    obstacle (cylinders and wall circles), on the box around x, goal and the cylinders; None: none."""
+    x, goal = np.asarray(x, float), np.asarray(goal, float)
+    o = np.asarray(obstacles, float).reshape(-1, 3)
+    cyl = o[o[:, 2] < 5.0] if len(o) else o  # the wall circles (radius 50 m) would stretch the box
+    pts = np.vstack([cyl[:, :2], x[None, :2], goal[None, :2]])
+    lo = pts.min(axis=0) - 0.5
+    hi = pts.max(axis=0) + 0.5
+    shifted = o.copy()
+    shifted[:, :2] -= lo
+    clearance = cfg.robot_radius + cfg.hard_margin + cfg.plan_margin
+    room = (float(hi[0] - lo[0]), float(hi[1] - lo[1]))
+    path = grid_path(x[:2] - lo, goal[:2] - lo, shifted, room, clearance, resolution=cfg.detour_resolution, walls=False)
+    return None if path is None else path + lo
+
+
+def path_reference(x0: ArrayLike, path: ArrayLike, goal: ArrayLike, cfg: PlannerConfig) -> FloatArray:
+    """x_ref (N+1, 3) walked along ``path`` at v_ref from its point nearest x0, heading along it
+    (the goal's yaw within 0.3 m of the goal), yaws unwrapped next to x0's."""
+    x0 = np.asarray(x0, float)
+    goal = np.asarray(goal, float)
+    p = np.asarray(path, float).reshape(-1, 2)
+    i = int(np.argmin(np.hypot(p[:, 0] - x0[0], p[:, 1] - x0[1])))
+    p = np.vstack([x0[None, :2], p[i:]])
+    seg = np.hypot(*np.diff(p, axis=0).T)
+    cum = np.r_[0.0, np.cumsum(seg)]
+    total = float(cum[-1])
+    N = cfg.horizon
+    s = np.minimum(np.arange(N + 1) * cfg.ts * cfg.v_ref, total)
+    ref = np.empty((N + 1, 3))
+    ref[:, 0] = np.interp(s, cum, p[:, 0])
+    ref[:, 1] = np.interp(s, cum, p[:, 1])
+    j = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1) if len(seg) else np.zeros(N + 1, int)
+    heading = np.arctan2(p[j + 1, 1] - p[j, 1], p[j + 1, 0] - p[j, 0]) if len(seg) else np.full(N + 1, goal[2])
+    near_goal = np.hypot(ref[:, 0] - goal[0], ref[:, 1] - goal[1]) < 0.3
+    ref[:, 2] = np.where(near_goal, goal[2], heading)
+    ref[:, 2] = x0[2] + np.array([wrap_angle(float(a - x0[2])) for a in ref[:, 2]])
+    return ref
