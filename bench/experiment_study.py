@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import random
 import sys
 import time
@@ -109,7 +110,14 @@ def paired_t(a: list[float], b: list[float]) -> dict:
 
 
 def run_trial(
-    scenario_name: str, mode: str, op: dict, kinematic: bool, run_dir: Path, duration: float | None, port: int
+    scenario_name: str,
+    mode: str,
+    op: dict,
+    kinematic: bool,
+    run_dir: Path,
+    duration: float | None,
+    port: int,
+    planner_profile: str = "tandem",
 ) -> dict:
     """One real `tandem up` of the stack with this operator and mode; returns its summary."""
     from deploy.launcher import Launcher, LaunchOptions
@@ -120,7 +128,11 @@ def run_trial(
     sc = replace(
         sc,
         operator=operator_cfg(op),
-        planner=replace(sc.planner, mode=cast(Literal["shared", "baseline", "autonomy"], mode)),
+        planner=replace(
+            sc.planner,
+            mode=cast(Literal["shared", "baseline", "autonomy"], mode),
+            profile=cast(Literal["tandem", "paper"], planner_profile),
+        ),
         name=f"{sc.name}-{op['id']}-{mode}",
     )
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -138,6 +150,7 @@ def run_trial(
         placeholders={
             "scenario": str(sc_path),
             "mode": mode,
+            "planner_profile": planner_profile,
             "operator": "sim",
             "duration": repr(dur),
             "viewer": "",
@@ -158,74 +171,56 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def simulated(a: argparse.Namespace) -> int:
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
-    ops = simulated_operators(a.operators, a.seed)
-    rows = []
+SUMMARY_KEYS = (
+    "reached",
+    "time_to_goal_s",
+    "min_obstacle_distance_m",
+    "collisions",
+    "contacts",
+    "min_clearance_m",
+    "min_wall_clearance_m",
+    "fell",
+    "wall_collisions",
+    "min_wall_distance_m",
+    "close_calls",
+    "exit_code",
+    "theta_hat_final",
+    "planner_solve_ms",
+)
+
+
+def _trial_job(job: tuple) -> dict:
+    """One trial in a worker process: run it and return its row (the stack's summary keys)."""
+    op, scn, mode, kinematic, rd, duration, profile = job
     t0 = time.monotonic()
-    total = len(ops) * len(TRIALS)
-    for i, op in enumerate(ops):
-        for j, (scn, mode) in enumerate(trial_order(op["id"], a.seed)):
-            k = i * len(TRIALS) + j + 1
-            rd = out / f"{op['id']}-{scn}-{mode}"
-            print(
-                f"[study] trial {k}/{total}: operator {op['id']} (theta {op['theta']}, beta {op['beta']}), "
-                f"{scn}, {mode} ... ",
-                end="",
-                file=sys.stderr,
-                flush=True,
-            )
-            s = run_trial(scn, mode, op, a.kinematic, rd, a.duration, _free_port())
-            rows.append(
-                {
-                    "operator": op["id"],
-                    "scenario": scn,
-                    "mode": mode,
-                    "run_dir": str(rd),
-                    **{
-                        k2: s.get(k2)
-                        for k2 in (
-                            "reached",
-                            "time_to_goal_s",
-                            "min_obstacle_distance_m",
-                            "collisions",
-                            "contacts",
-                            "min_clearance_m",
-                            "min_wall_clearance_m",
-                            "fell",
-                            "wall_collisions",
-                            "min_wall_distance_m",
-                            "close_calls",
-                            "exit_code",
-                            "theta_hat_final",
-                            "planner_solve_ms",
-                        )
-                    },
-                }
-            )
-            print(
-                f"reached={s.get('reached')} contacts={s.get('contacts')} clearance={s.get('min_clearance_m')} "
-                f"dmin={s.get('min_obstacle_distance_m')} collisions={s.get('collisions')} "
-                f"wall_dmin={s.get('min_wall_distance_m')} wall_collisions={s.get('wall_collisions')} "
-                f"({time.monotonic() - t0:.0f} s)",
-                file=sys.stderr,
-                flush=True,
-            )
-    res: dict[str, Any] = {"profile": "kinematic" if a.kinematic else "legged", "operators": ops, "trials": rows}
+    s = run_trial(scn, mode, op, kinematic, Path(rd), duration, _free_port(), profile)
+    return {
+        "operator": op["id"],
+        "model": op["model"],
+        "scenario": scn,
+        "mode": mode,
+        "run_dir": str(rd),
+        "wall_s": round(time.monotonic() - t0, 1),
+        **{k: s.get(k) for k in SUMMARY_KEYS},
+    }
+
+
+def aggregate(rows: list[dict]) -> dict[str, dict[str, Any]]:
+    """Per mode: success, footprint contacts, clearances, distances, times."""
     agg: dict[str, dict[str, Any]] = {}
     for mode in ("shared", "baseline"):
         r = [x for x in rows if x["mode"] == mode]
         d = [x["min_obstacle_distance_m"] for x in r if x["min_obstacle_distance_m"] is not None]
+        c = [x["min_clearance_m"] for x in r if x.get("min_clearance_m") is not None]
         agg[mode] = {
             "trials": len(r),
+            "reached": int(sum(bool(x["reached"]) for x in r)),
             "success_rate": float(np.mean([bool(x["reached"]) for x in r])) if r else None,
             "collisions": int(sum(x["collisions"] or 0 for x in r)),
             "contacts": int(sum(x.get("contacts") or 0 for x in r)),
             "trials_with_contact": int(sum(bool(x.get("contacts")) for x in r)),
-            "min_clearance_m": min(
-                (x["min_clearance_m"] for x in r if x.get("min_clearance_m") is not None), default=None
-            ),
+            "min_clearance_m": min(c, default=None),
+            "median_min_clearance_m": float(np.median(c)) if c else None,
             "falls": int(sum(bool(x["fell"]) for x in r)),
             "wall_collisions": int(sum(x.get("wall_collisions") or 0 for x in r)),
             "min_wall_distance_m": min(
@@ -238,40 +233,100 @@ def simulated(a: argparse.Namespace) -> int:
             if any(x["time_to_goal_s"] for x in r)
             else None,
         }
-    res["aggregate"] = agg
-    (out / "results.json").write_text(json.dumps(res, indent=2))
-    md = [
-        "| mode | trials | success rate | footprint contact ticks (trials) | min footprint clearance [m] "
-        "| physics collisions | falls | min centre distance [m] min / median / max "
-        "| median time to goal [s] | wall contacts | min wall distance [m] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for mode, g in agg.items():
-        mdist = g["min_distance_m"]
-        t_goal = g["time_to_goal_s_median"]
-        md.append(
-            f"| {mode} | {g['trials']} | {g['success_rate']:.2f} | {g['contacts']} ({g['trials_with_contact']}) | "
-            + (f"{g['min_clearance_m']:.3f}" if g["min_clearance_m"] is not None else "-")
-            + f" | {g['collisions']} | {g['falls']} | "
-            + (f"{mdist['min']:.2f} / {mdist['median']:.2f} / {mdist['max']:.2f}" if mdist else "-")
-            + f" | {t_goal if t_goal is None else round(t_goal, 1)} "
-            + f"| {g['wall_collisions']} | "
-            + (f"{g['min_wall_distance_m']:.2f}" if g["min_wall_distance_m"] is not None else "-")
-            + " |"
-        )
-    (out / "results.md").write_text("\n".join(md) + "\n")
-    # figures: a representative operator (the first), Fig. 3/5 from its shared gA run, Fig. 4 shared vs baseline
-    try:
-        from services.recorder.plot import plot_run
+    return agg
 
-        rep = ops[0]["id"]
-        plot_run(out / f"{rep}-lab_gA-shared", compare=out / f"{rep}-lab_gA-baseline")
+
+def _f(v: Any, fmt: str = ".2f") -> str:
+    return "-" if v is None else format(v, fmt)
+
+
+def tables(res: dict) -> str:
+    """The study's Markdown: the aggregate per mode, then per operator (baseline and shared)."""
+    md = [
+        "| mode | trials | reached | footprint contact ticks (trials) | min footprint clearance min / median [m] "
+        "| min centre distance min / median / max [m] | median time to goal [s] | falls |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for mode, g in res["aggregate"].items():
+        m = g["min_distance_m"]
+        md.append(
+            f"| {mode} | {g['trials']} | {g['reached']}/{g['trials']} | {g['contacts']} ({g['trials_with_contact']}) "
+            f"| {_f(g['min_clearance_m'], '.3f')} / {_f(g['median_min_clearance_m'], '.3f')} | "
+            + (f"{m['min']:.2f} / {m['median']:.2f} / {m['max']:.2f}" if m else "-")
+            + f" | {_f(g['time_to_goal_s_median'], '.1f')} | {g['falls']} |"
+        )
+    md += [
+        "",
+        "| operator | model | mode | reached (of 2) | contact ticks | min footprint clearance [m] "
+        "| min centre distance [m] | time to goal gA / gB [s] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for op in res["operators"]:
+        for mode in ("baseline", "shared"):
+            r = [x for x in res["trials"] if x["operator"] == op["id"] and x["mode"] == mode]
+            if not r:
+                continue
+            by = {x["scenario"]: x for x in r}
+            cl = [x["min_clearance_m"] for x in r if x.get("min_clearance_m") is not None]
+            dm = [x["min_obstacle_distance_m"] for x in r if x.get("min_obstacle_distance_m") is not None]
+            tg = " / ".join(_f(by[s_]["time_to_goal_s"], ".1f") if s_ in by else "-" for s_ in ("lab_gA", "lab_gB"))
+            md.append(
+                f"| {op['id']} | {op['model']} | {mode} | {sum(bool(x['reached']) for x in r)} "
+                f"| {sum(x.get('contacts') or 0 for x in r)} | {_f(min(cl, default=None), '.3f')} "
+                f"| {_f(min(dm, default=None))} | {tg} |"
+            )
+    return "\n".join(md) + "\n"
+
+
+def simulated(a: argparse.Namespace) -> int:
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    from deploy.progress import Progress
+
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    ops = simulated_operators(a.operators, a.seed)
+    jobs = [
+        (op, scn, mode, a.kinematic, str(out / f"{op['id']}-{scn}-{mode}"), a.duration, a.planner_profile)
+        for op in ops
+        for scn, mode in trial_order(op["id"], a.seed)
+        if a.modes is None or mode in a.modes
+    ][: a.limit or None]
+    rows: list[dict] = []
+    n_jobs = max(1, a.jobs or os.cpu_count() or 1)
+    print(
+        f"[study] {len(jobs)} trials ({'kinematic' if a.kinematic else 'legged'}), {n_jobs} in parallel",
+        file=sys.stderr,
+    )
+    with Progress(total=len(jobs), label="study") as bar, ProcessPoolExecutor(max_workers=n_jobs) as ex:
+        futs = [ex.submit(_trial_job, j) for j in jobs]
+        for fu in as_completed(futs):
+            r = fu.result()
+            rows.append(r)
+            bar.advance(
+                note=f"{r['operator']} {r['scenario']} {r['mode']}: reached={r['reached']} contacts={r['contacts']} "
+                f"clearance={_f(r['min_clearance_m'], '.3f')} ({r['wall_s']:.0f} s)"
+            )
+    order = {(j[0]["id"], j[1], j[2]): i for i, j in enumerate(jobs)}
+    rows.sort(key=lambda r: order[(r["operator"], r["scenario"], r["mode"])])
+    res: dict[str, Any] = {
+        "profile": "kinematic" if a.kinematic else "legged",
+        "planner_profile": a.planner_profile,
+        "operators": ops,
+        "trials": rows,
+        "aggregate": aggregate(rows),
+    }
+    (out / "results.json").write_text(json.dumps(res, indent=2))
+    md = tables(res)
+    (out / "results.md").write_text(md)
+    try:
+        from bench.study_figures import study_figures
+
+        for f in study_figures(out):
+            print(f"[study] wrote {f}", file=sys.stderr)
     except Exception as exc:  # figures are a convenience; the table stands
         print(f"[study] figures failed: {exc}", file=sys.stderr)
-    if a.json:
-        print(json.dumps(res))
-    else:
-        print("\n".join(md))
+    print(json.dumps(res) if a.json else md)
     return 0
 
 
@@ -356,10 +411,23 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--duration", type=float, default=None, help="stack seconds per trial (default: scenario's limit)")
     p.add_argument("--out", default="runs/study", help="output directory")
     p.add_argument("--json", action="store_true", help="print the results as one JSON object on stdout")
+    p.add_argument("--jobs", type=int, default=0, help="trials in parallel (default: the number of cores)")
+    p.add_argument("--planner-profile", choices=("tandem", "paper"), default="tandem")
+    p.add_argument("--modes", type=lambda v: tuple(v.split(",")), default=None, help="e.g. shared (default: both)")
+    p.add_argument("--limit", type=int, default=0, help="run only the first N trials (0: all)")
+    p.add_argument(
+        "--figures", action="store_true", help="only make Figs. 3-5 from the recordings of a finished study in --out"
+    )
     p.add_argument("--protocol", action="store_true", help="run the protocol with a real participant (joystick)")
     p.add_argument("--participant", default="", help="participant id for --protocol")
     p.add_argument("--analyze", default="", metavar="DIR", help="paired t-tests on recorded participants in DIR")
     a = p.parse_args(argv)
+    if a.figures:
+        from bench.study_figures import study_figures
+
+        for f in study_figures(Path(a.out)):
+            print(f)
+        return 0
     if a.analyze:
         return analyze(a.analyze)
     if a.protocol:
