@@ -22,7 +22,21 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-__all__ = ["main", "CONFIGS", "scenario_for"]
+__all__ = ["main", "CONFIGS", "scenario_for", "feasible"]
+
+
+def feasible(seed: int) -> bool:
+    """A grid planner finds a path from start to goal whose centre line keeps the footprint's half-width
+    (0.155 m) from every cylinder and wall (services/common/gridpath.py)."""
+    from services.common.gridpath import grid_path
+    from services.go2_model.footprint import FOOTPRINT
+
+    sc = scenario_for(seed, 60.0)
+    path = grid_path(
+        sc.robot.start, sc.goal.pose, sc.obstacles_array(), sc.world.size, FOOTPRINT.width / 2, walls=sc.world.walls
+    )
+    return path is not None
+
 
 CONFIGS = [  # name, mode, lambda, w, planner profile
     ("baseline", "baseline", 0.35, 1e3, "tandem"),
@@ -36,9 +50,16 @@ CONFIGS = [  # name, mode, lambda, w, planner profile
 
 
 def scenario_for(seed: int, time_limit: float):
+    """Random lab ``seed`` with its operator: even seeds a human-like operator drawn from the study's
+    population (bench/experiment_study.py), odd seeds a Boltzmann operator of varied theta and beta."""
     from services.common.scenario import OperatorCfg, random_lab
 
     rng = np.random.default_rng(10_000 + seed)
+    if seed % 2 == 0:
+        from bench.experiment_study import _human_operator, operator_cfg
+
+        op = operator_cfg({**_human_operator(rng), "seed": seed})
+        return random_lab(seed, operator=op, time_limit=time_limit)
     theta = (
         float(rng.uniform(2.0, 6.0)),
         float(rng.uniform(0.5, 2.0)),
@@ -92,6 +113,7 @@ def summarise(rows: list[dict]) -> list[dict]:
             {
                 "config": name,
                 "runs": len(r),
+                "reached": int(sum(bool(x["reached"]) for x in r)),
                 "success_rate": float(np.mean([x["reached"] for x in r])),
                 "runs_with_contact": int(sum(x["contacts"] > 0 for x in r)),
                 "contact_steps": int(sum(x["contacts"] for x in r)),
@@ -119,7 +141,7 @@ def table(summary: list[dict]) -> str:
     for s in summary:
         tg = "-" if s["time_to_goal_median_s"] is None else f"{s['time_to_goal_median_s']:.1f}"
         lines.append(
-            f"| {s['config']} | {s['runs']} | {100 * s['success_rate']:.0f}% | {s['runs_with_contact']} "
+            f"| {s['config']} | {s['runs']} | {s['reached']} ({100 * s['success_rate']:.0f}%) | {s['runs_with_contact']} "
             f"({s['contact_steps']}) | {s['min_clearance_median']:.3f} / {s['min_clearance_min']:.3f} | "
             f"{s['min_d_p5']:.3f} / {s['min_d_median']:.3f} / {s['min_d_min']:.3f} | {tg} | "
             f"{s['failed_solves']} | {s['guarded_steps']} | {s['solve_median_ms']:.2f} |"
@@ -137,24 +159,39 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--runs-out", default="", help="append every finished run as one JSON line to this file")
     a = ap.parse_args(argv)
+    from deploy.progress import Progress
+
     wanted = set(a.configs.split(","))
-    jobs = [(s, *c, a.time_limit) for c in CONFIGS if c[0] in wanted for s in range(a.first_seed, a.first_seed + a.n)]
+    seeds = list(range(a.first_seed, a.first_seed + a.n))
+    infeasible = [s for s in seeds if not feasible(s)]
+    if infeasible:
+        print(
+            f"infeasible (no path keeping the footprint's half-width), skipped: seeds {infeasible}",
+            file=sys.stderr,
+            flush=True,
+        )
+    seeds = [s for s in seeds if s not in infeasible]
+    jobs = [(s, *c, a.time_limit) for c in CONFIGS if c[0] in wanted for s in seeds]
     t0 = time.time()
     rows = []
-    with ProcessPoolExecutor(max_workers=a.jobs) as ex:
-        for i, r in enumerate(ex.map(_run, jobs, chunksize=max(1, len(jobs) // (8 * a.jobs)))):
+    with Progress(total=len(jobs), label="planner") as bar, ProcessPoolExecutor(max_workers=a.jobs) as ex:
+        for r in ex.map(_run, jobs, chunksize=max(1, len(jobs) // (8 * a.jobs))):
             rows.append(r)
             if a.runs_out:
                 with open(a.runs_out, "a") as fh:
                     fh.write(json.dumps(r) + "\n")
-            if (i + 1) % 10 == 0:
-                print(f"  {i + 1}/{len(jobs)} runs, {time.time() - t0:.0f} s", file=sys.stderr, flush=True)
+            bar.advance(note=f"seed {r['seed']} {r['config']}: reached={r['reached']} contacts={r['contacts']}")
     summary = summarise(rows)
     if a.json:
-        print(json.dumps({"n_scenarios": a.n, "summary": summary, "runs": rows}))
+        print(json.dumps({"n_scenarios": a.n, "infeasible": infeasible, "summary": summary, "runs": rows}))
     else:
-        print(f"{a.n} random labs (seeds {a.first_seed}..{a.first_seed + a.n - 1}), {time.time() - t0:.0f} s")
+        print(
+            f"{a.n} random labs (seeds {a.first_seed}..{a.first_seed + a.n - 1}): {len(seeds)} feasible, "
+            f"infeasible and skipped: {infeasible or 'none'}; {time.time() - t0:.0f} s"
+        )
         print(table(summary))
+        failed = [f"{r['seed']} ({r['config']})" for r in rows if r["config"].startswith("shared") and not r["reached"]]
+        print(f"shared runs that did not reach the goal: {', '.join(failed) or 'none'}")
     return 0
 
 

@@ -89,7 +89,7 @@ def study_figures(out: str | Path) -> list[Path]:
     ax.set_title(f"(a) {rep}, gA: minimum distance over time, shared and baseline")
     ax.legend(fontsize=7)
     ids = [op["id"] for op in res["operators"]]
-    for k, (mode, c, dx) in enumerate((("shared", "tab:blue", -0.12), ("baseline", "tab:orange", 0.12))):
+    for _k, (mode, c, dx) in enumerate((("shared", "tab:blue", -0.12), ("baseline", "tab:orange", 0.12))):
         for scn, mk in (("lab_gA", "o"), ("lab_gB", "^")):
             xs, ys = [], []
             for t in res["trials"]:

@@ -176,8 +176,24 @@ _SETTERS = {
     "planner.gamma": [(_in("planner", "gamma"), "planner.gamma")],
     "planner.horizon": [(_in("planner", "horizon"), "planner.horizon")],
     "run.time_limit": [(_in("run", "time_limit"), "run.time_limit")],
+    **{
+        f"operator.{k}": [(_in("operator", k), f"operator.{k}")]
+        for k in (
+            "reaction_delay",
+            "preferred_speed",
+            "stick_noise",
+            "stick_steps",
+            "inattention_rate",
+            "inattention_s",
+            "deadman_rate",
+            "deadman_s",
+            "route_clearance",
+            "lookahead",
+            "turn_gain",
+        )
+    },
 }
-_INTS = {"world.obstacles", "operator.seed", "planner.horizon"}
+_INTS = {"world.obstacles", "operator.seed", "planner.horizon", "operator.stick_steps"}
 
 
 def test_every_range_has_a_test():
