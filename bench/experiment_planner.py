@@ -141,8 +141,9 @@ def table(summary: list[dict]) -> str:
     for s in summary:
         tg = "-" if s["time_to_goal_median_s"] is None else f"{s['time_to_goal_median_s']:.1f}"
         lines.append(
-            f"| {s['config']} | {s['runs']} | {s['reached']} ({100 * s['success_rate']:.0f}%) | {s['runs_with_contact']} "
-            f"({s['contact_steps']}) | {s['min_clearance_median']:.3f} / {s['min_clearance_min']:.3f} | "
+            f"| {s['config']} | {s['runs']} | {s['reached']} ({100 * s['success_rate']:.0f}%) | "
+            f"{s['runs_with_contact']} ({s['contact_steps']}) | "
+            f"{s['min_clearance_median']:.3f} / {s['min_clearance_min']:.3f} | "
             f"{s['min_d_p5']:.3f} / {s['min_d_median']:.3f} / {s['min_d_min']:.3f} | {tg} | "
             f"{s['failed_solves']} | {s['guarded_steps']} | {s['solve_median_ms']:.2f} |"
         )

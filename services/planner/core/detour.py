@@ -28,11 +28,12 @@ def detour_path(x: ArrayLike, goal: ArrayLike, obstacles: ArrayLike, cfg: Planne
     o = np.asarray(obstacles, float).reshape(-1, 3)
     cyl = o[o[:, 2] < 5.0] if len(o) else o  # the wall circles (radius 50 m) would stretch the box
     pts = np.vstack([cyl[:, :2], x[None, :2], goal[None, :2]])
-    lo = pts.min(axis=0) - 0.5
-    hi = pts.max(axis=0) + 0.5
+    clearance = cfg.robot_radius + cfg.hard_margin + cfg.plan_margin
+    margin = 2.0 * clearance + (float(cyl[:, 2].max()) if len(cyl) else 0.0) + 0.2  # room to pass an outer one
+    lo = pts.min(axis=0) - margin
+    hi = pts.max(axis=0) + margin
     shifted = o.copy()
     shifted[:, :2] -= lo
-    clearance = cfg.robot_radius + cfg.hard_margin + cfg.plan_margin
     room = (float(hi[0] - lo[0]), float(hi[1] - lo[1]))
     path = grid_path(x[:2] - lo, goal[:2] - lo, shifted, room, clearance, resolution=cfg.detour_resolution, walls=False)
     return None if path is None else path + lo

@@ -1,0 +1,73 @@
+"""The stalemate breaker: layouts where the CBF-filtered blend stalls are resolved in shared mode
+with no footprint contact (the kinematic closed loop, lockstep), and the paper profile keeps the
+paper's behaviour (no detour)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from bench.eval_planner import config_from_scenario, run_closed_loop
+from services.common.scenario import GoalCfg, Obstacle, OperatorCfg, RobotCfg, RunCfg, Scenario, WorldCfg
+from services.planner.core.config import PlannerConfig, resolve_profile
+from services.planner.core.detour import detour_path, path_reference
+
+
+def goal_behind_cylinder() -> Scenario:
+    """An operator who drives straight at a goal hidden behind a cylinder: the barrier holds it in front."""
+    return Scenario(
+        name="goal-behind-cylinder",
+        world=WorldCfg(size=(6.0, 4.0), obstacles=(Obstacle(3.0, 2.0, 0.3),)),
+        robot=RobotCfg(start=(1.0, 2.0, 0.0)),
+        goal=GoalCfg(pose=(4.6, 2.0, 0.0)),
+        operator=OperatorCfg(model="straight", seed=1),
+        run=RunCfg(time_limit=40.0),
+    )
+
+
+def goal_yaw_into_wall() -> Scenario:
+    """The paper's Boltzmann operator along the top wall toward a goal whose yaw (+pi/2) faces that wall:
+    its goal-yaw term turns it into the wall and the wall's barrier holds it."""
+    obstacles = tuple(
+        Obstacle(x, y, 0.125)
+        for x, y in ((2.0, 1.3), (2.1, 3.9), (3.0, 2.6), (3.3, 0.6), (3.6, 4.6), (4.3, 1.6), (4.4, 3.5))
+        + ((5.4, 2.6), (5.7, 0.9), (5.9, 4.2))
+    )
+    return Scenario(
+        name="goal-yaw-into-wall",
+        world=WorldCfg(size=(8.1, 5.4), obstacles=obstacles),
+        robot=RobotCfg(start=(5.0, 4.9, 0.0)),
+        goal=GoalCfg(pose=(7.4, 4.0, 1.5708)),
+        operator=OperatorCfg(model="boltzmann", seed=1),
+        run=RunCfg(time_limit=40.0),
+    )
+
+
+@pytest.mark.parametrize("layout", [goal_behind_cylinder, goal_yaw_into_wall])
+def test_stalemate_layout_is_resolved_in_shared_mode_without_contact(layout) -> None:
+    sc = layout()
+    stuck = run_closed_loop(sc, config_from_scenario(sc, mode="shared", detour=False))
+    assert not stuck["reached"], "the layout must be a stalemate without the detour"
+    out = run_closed_loop(sc, config_from_scenario(sc, mode="shared"))
+    assert out["reached"], out["final_goal_distance_m"]
+    assert out["contacts"] == 0, out["min_clearance_m"]
+
+
+def test_paper_profile_has_no_detour() -> None:
+    assert resolve_profile(PlannerConfig(profile="paper")).detour is False
+    assert PlannerConfig().detour is True
+
+
+def test_detour_path_keeps_the_inner_barrier_clearance_and_the_reference_follows_it() -> None:
+    cfg = PlannerConfig()
+    obs = np.array([[3.0, 2.0, 0.3]])
+    path = detour_path((1.0, 2.0, 0.0), (4.6, 2.0, 0.0), obs, cfg)
+    assert path is not None
+    clear = np.hypot(path[:, 0] - 3.0, path[:, 1] - 2.0) - 0.3
+    assert clear.min() >= cfg.robot_radius + cfg.hard_margin + cfg.plan_margin - 1e-9
+    ref = path_reference((1.0, 2.0, 0.0), path, (4.6, 2.0, 0.0), replace(cfg, horizon=200))
+    step = np.hypot(*np.diff(ref[:, :2], axis=0).T)
+    assert step.max() <= cfg.v_ref * cfg.ts + 1e-9  # walked at v_ref
+    assert np.allclose(ref[-1, :2], (4.6, 2.0), atol=1e-6)  # reaches the goal within 20 s of horizon
