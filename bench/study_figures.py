@@ -67,7 +67,7 @@ def study_figures(out: str | Path) -> list[Path]:
             axs[i].plot(t, d["uh_pred"][:, i], "--", label=f"predicted {lab} (Boltzmann model, theta-hat)")
             axs[i].set_ylabel(f"{lab} [{unit}]")
             _shade(axs[i], spans)
-            axs[i].legend(fontsize=7, loc="upper right")
+            axs[i].legend(fontsize=7, loc="best")
         axs[1].set_xlabel("t [s]")
         fig.suptitle(f"Fig. 3: measured vs predicted human velocity, {rep} (human-like), gA, shared, {profile}")
         files.append(out / "study_fig3_human_velocity.png")

@@ -41,8 +41,8 @@ from services.common.geometry import wrap_angle
 from services.common.gridpath import grid_path
 from services.common.scenario import RANGES
 
+from .command import Command
 from .errors import TeleopError
-from .operators import Command
 
 __all__ = ["HumanParams", "HumanLikeDriver"]
 

@@ -11,13 +11,14 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import NamedTuple, Protocol
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from services.common.geometry import wrap_angle
 
+from .command import Command
 from .errors import TeleopError
 
 __all__ = [
@@ -32,12 +33,6 @@ __all__ = [
 ]
 
 OPERATORS = ("boltzmann", "human", "straight", "car_like", "adversarial", "none")
-
-
-class Command(NamedTuple):
-    v: float  # [m/s]
-    omega: float  # [rad/s]
-    deadman: bool = True
 
 
 class Driver(Protocol):
