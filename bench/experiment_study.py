@@ -278,6 +278,41 @@ def tables(res: dict) -> str:
     return "\n".join(md) + "\n"
 
 
+def collect_results(a: argparse.Namespace) -> int:
+    """Rebuild results.json/.md from the trial directories a (possibly unfinished) study left in --out."""
+    out = Path(a.out)
+    ops = simulated_operators(a.operators, a.seed)
+    rows = []
+    for op in ops:
+        for scn, mode in trial_order(op["id"], a.seed):
+            rd = out / f"{op['id']}-{scn}-{mode}"
+            p = rd / "summary.json"
+            if p.exists():
+                s = json.loads(p.read_text())
+                rows.append(
+                    {
+                        "operator": op["id"],
+                        "model": op["model"],
+                        "scenario": scn,
+                        "mode": mode,
+                        "run_dir": str(rd),
+                        **{k: s.get(k) for k in SUMMARY_KEYS},
+                    }
+                )
+    res: dict[str, Any] = {
+        "profile": "kinematic" if a.kinematic else "legged",
+        "planner_profile": a.planner_profile,
+        "operators": ops,
+        "trials": rows,
+        "aggregate": aggregate(rows),
+    }
+    (out / "results.json").write_text(json.dumps(res, indent=2))
+    md = tables(res)
+    (out / "results.md").write_text(md)
+    print(md)
+    return 0
+
+
 def simulated(a: argparse.Namespace) -> int:
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -416,12 +451,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--modes", type=lambda v: tuple(v.split(",")), default=None, help="e.g. shared (default: both)")
     p.add_argument("--limit", type=int, default=0, help="run only the first N trials (0: all)")
     p.add_argument(
+        "--collect", action="store_true", help="rebuild results.json from the trial directories in --out (no runs)"
+    )
+    p.add_argument(
         "--figures", action="store_true", help="only make Figs. 3-5 from the recordings of a finished study in --out"
     )
     p.add_argument("--protocol", action="store_true", help="run the protocol with a real participant (joystick)")
     p.add_argument("--participant", default="", help="participant id for --protocol")
     p.add_argument("--analyze", default="", metavar="DIR", help="paired t-tests on recorded participants in DIR")
     a = p.parse_args(argv)
+    if a.collect:
+        return collect_results(a)
     if a.figures:
         from bench.study_figures import study_figures
 
