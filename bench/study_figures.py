@@ -2,8 +2,8 @@
 
 Reads ``results.json`` and every trial's ``run.mcap`` under the study's directory:
 
-* ``study_fig3_human_velocity.png``: measured vs predicted human velocity (v^H, omega^H) of a
-  representative human-like operator's shared trial, spans without a command (lambda = 1,
+* ``study_fig3_human_velocity.png``: measured vs predicted human velocity (v^H, omega^H) of the
+  shared gA trial of the human-like operator with the most deadman releases, spans without a command (lambda = 1,
   adaptation paused) shaded (cf. the paper's Fig. 3).
 * ``study_fig4_min_distance.png``: (a) the distance from the base centre to the nearest
   cylinder centre over time, shared and baseline of the same operator and target on one axis,
@@ -26,11 +26,14 @@ LABELS = ("theta1_xy", "theta1_yaw", "theta2", "theta3")
 
 
 def _pick(res: dict, model: str, scenario: str = "lab_gA") -> str | None:
-    for op in res["operators"]:
-        if op["model"] == model:
-            for t in res["trials"]:
-                if t["operator"] == op["id"] and t["scenario"] == scenario and t["mode"] == "shared":
-                    return str(op["id"])
+    """The operator of this model with a shared trial on ``scenario``: of the human-like ones the one
+    with the most deadman releases per second (so Fig. 3 shows pauses), else the first."""
+    ops = [op for op in res["operators"] if op["model"] == model]
+    ops.sort(key=lambda op: -float(op.get("deadman_rate", 0.0)))
+    for op in ops:
+        for t in res["trials"]:
+            if t["operator"] == op["id"] and t["scenario"] == scenario and t["mode"] == "shared":
+                return str(op["id"])
     return None
 
 
