@@ -325,7 +325,7 @@ def simulated(a: argparse.Namespace) -> int:
         (op, scn, mode, a.kinematic, str(out / f"{op['id']}-{scn}-{mode}"), a.duration, a.planner_profile)
         for op in ops
         for scn, mode in trial_order(op["id"], a.seed)
-        if a.modes is None or mode in a.modes
+        if (a.modes is None or mode in a.modes) and (a.only is None or op["id"] in a.only)
     ][: a.limit or None]
     rows: list[dict] = []
     n_jobs = max(1, a.jobs or os.cpu_count() or 1)
@@ -450,6 +450,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--planner-profile", choices=("tandem", "paper"), default="tandem")
     p.add_argument("--modes", type=lambda v: tuple(v.split(",")), default=None, help="e.g. shared (default: both)")
     p.add_argument("--limit", type=int, default=0, help="run only the first N trials (0: all)")
+    p.add_argument(
+        "--only", type=lambda v: tuple(v.split(",")), default=None, help="only these operators, e.g. S11,S12"
+    )
     p.add_argument(
         "--collect", action="store_true", help="rebuild results.json from the trial directories in --out (no runs)"
     )
