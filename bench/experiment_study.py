@@ -257,7 +257,7 @@ def tables(res: dict) -> str:
         )
     md += [
         "",
-        "| operator | model | mode | reached (of 2) | contact ticks | min footprint clearance [m] "
+        "| operator | model | mode | reached / trials | contact ticks | min footprint clearance [m] "
         "| min centre distance [m] | time to goal gA / gB [s] |",
         "|---|---|---|---|---|---|---|---|",
     ]
@@ -271,7 +271,7 @@ def tables(res: dict) -> str:
             dm = [x["min_obstacle_distance_m"] for x in r if x.get("min_obstacle_distance_m") is not None]
             tg = " / ".join(_f(by[s_]["time_to_goal_s"], ".1f") if s_ in by else "-" for s_ in ("lab_gA", "lab_gB"))
             md.append(
-                f"| {op['id']} | {op['model']} | {mode} | {sum(bool(x['reached']) for x in r)} "
+                f"| {op['id']} | {op['model']} | {mode} | {sum(bool(x['reached']) for x in r)}/{len(r)} "
                 f"| {sum(x.get('contacts') or 0 for x in r)} | {_f(min(cl, default=None), '.3f')} "
                 f"| {_f(min(dm, default=None))} | {tg} |"
             )

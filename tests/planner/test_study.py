@@ -37,7 +37,7 @@ def test_tables_count_per_mode_and_per_operator() -> None:
     assert agg["baseline"]["reached"] == 1 and agg["baseline"]["trials_with_contact"] == 1
     assert agg["baseline"]["min_clearance_m"] == -0.01
     md = tables({"operators": ops, "trials": rows, "aggregate": agg})
-    assert "| S01 | human | baseline | 1 | 3 | -0.010 |" in md
+    assert "| S01 | human | baseline | 1/2 | 3 | -0.010 |" in md
     assert "| shared | 2 | 2/2 | 0 (0) |" in md
 
 
