@@ -3,6 +3,7 @@
 from .devices import JoystickMapping, JoystickState, KeyboardState, joystick_command, js_event, mapping_from_dict
 from .errors import TeleopError
 from .hud import HudState, hud_line, intervention
+from .human import HumanLikeDriver, HumanParams
 from .operators import (
     OPERATORS,
     AdversarialDriver,
@@ -29,6 +30,8 @@ __all__ = [
     "AdversarialDriver",
     "BoltzmannDriver",
     "CarLikeDriver",
+    "HumanLikeDriver",
+    "HumanParams",
     "Command",
     "Driver",
     "StraightDriver",
