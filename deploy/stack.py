@@ -11,7 +11,7 @@ args = ["--scenario", "{scenario}"] # placeholders: {scenario} {mode} {planner_p
 host = "robot"                      # robot | workstation: which side of a LAN split runs it
 clock_master = true                 # the lockstep clock master (exactly one per sim stack)
 lockstep = true                     # takes part in the lockstep barrier (default true)
-restart = "never"                   # never | on-failure (planner, recorder only)
+restart = "never"                   # never | on-failure (planner, recorder, viewer only)
 restart_backoff_s = 1.0             # on-failure: wait this long before a restart, doubled each time [s]
 restart_max = 3                     # on-failure: at most this many restarts, then the death is a failure
 when = ""                           # "" | "kinematic" | "legged": run only in that base mode
@@ -111,7 +111,7 @@ _SERVICE_KEYS = {
 }
 # the services that may be restarted on failure; never the 500 Hz loops (the bridges, wbc,
 # srb_mpc): they must not come back mid-motion, the robot damps instead
-RESTARTABLE_MODULES = ("services.planner", "services.recorder")
+RESTARTABLE_MODULES = ("services.planner", "services.recorder", "services.viewer")
 # and why not the others that one might expect
 NOT_RESTARTABLE = {
     "services.perception": (

@@ -237,7 +237,7 @@ def restart_refusal(spec: ServiceSpec, lockstep: bool) -> str:
     """
     if spec.restart != "on-failure":
         return ""
-    if lockstep:
+    if lockstep and spec.lockstep:  # one outside the barrier (the viewer) may come back any time
         return (
             f'restart = "on-failure" of {spec.name} does not apply in lockstep: a restarted service '
             f"cannot rejoin the barrier (its members are fixed before tick 0); it applies with --realtime "
