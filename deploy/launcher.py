@@ -28,6 +28,8 @@ from typing import TYPE_CHECKING, Any
 
 from .bus import BusError, BusOptions, BusPlan, plan_bus
 from .guard import pdeathsig_preexec
+from .pinning import PinPlan, allowed_cpus, plan_pinning, set_affinity
+from .pinning import applied as pinning_applied
 from .stack import ServiceSpec, Stack
 from .supervise import (
     FORGED_AFTER_S,
@@ -80,12 +82,13 @@ class LaunchOptions:
     zenoh_mode: str = "client"  # services' Zenoh mode: client (all through the router) | peer (direct links)
     priorities: str = "auto"  # auto (wall-clock runs only) | on | off: the stack file's SCHED_FIFO priorities / nice
     status_period_s: float = 1.0  # the progress line
+    progress: bool = True  # the run's progress (stack time / duration, ETA); off when a HUD owns the terminal
     table_period_s: float = 10.0  # the per-service health table (also at once when a service's state changes)
     stop_timeout_s: float = 90.0
     bus: BusOptions = field(default_factory=BusOptions)  # TLS / ACL / --insecure / --zenoh-config (deploy.bus)
     early_exit_grace_s: float = 5.0  # an exit 0 is the run's end only if the clock master ends within this [s]
     router_lost_stop_s: float = 10.0  # after the router died: services get this long to stop before SIGKILL [s]
-    options: frozenset[str] = frozenset()  # the stack's optional services to run (e.g. "foxglove": the viewer)
+    options: frozenset[str] = frozenset()  # the stack's optional services turned on (deploy.stack.OPTIONS)
 
 
 class HealthBoard:
@@ -145,6 +148,26 @@ class HealthBoard:
                 (n, h.state, self.alive.get(n, True), h.deadline_misses, h.bad_messages)
                 for n, h in sorted(self.latest.items())
             )
+
+    def overruns(self, seen: dict[str, int]) -> list[str]:
+        """A warning per service whose ``late`` count (health detail) grew since ``seen`` (updated)."""
+        with self._lock:
+            items = sorted(self.latest.items())
+        out = []
+        for name, h in items:
+            try:
+                d = json.loads(h.detail_json)
+                late, worst = int(d.get("late", 0)), float(d.get("late_max_ms", 0.0))
+            except (ValueError, TypeError, AttributeError):
+                continue
+            before = seen.get(name, 0)
+            if late > before:
+                seen[name] = late
+                out.append(
+                    f"{name} overran its deadline: {late - before} late releases since the last report "
+                    f"({late} in all, worst {worst:.2f} ms late; {h.deadline_misses} misses)"
+                )
+        return out
 
     def rows(self) -> list[str]:
         with self._lock:
@@ -244,10 +267,20 @@ class Launcher:
         self._pending_exit0: dict[str, float] = {}  # service -> when its early exit 0 was seen
         self._first_stop_seen: float | None = None
         self._router_lost = False
+        self._run_progress: Any = None  # deploy.run_progress.RunProgress, made at the first status
+        self.pins = PinPlan()  # CPU pinning of this run (wall-clock runs with enough cores)
+        self._late_seen: dict[str, int] = {}  # service -> its late count at the last warning
 
     def log(self, msg: str) -> None:
         if not self.opts.quiet:
-            print(f"[tandem] {msg}", file=sys.stderr, flush=True)
+            self._say(f"[tandem] {msg}")
+
+    def _say(self, line: str) -> None:
+        """A line on stderr; above the run's progress bar while one shows."""
+        if self._run_progress is not None:
+            self._run_progress.write(line)
+        else:
+            print(line, file=sys.stderr, flush=True)
 
     # ---- start ----------------------------------------------------------------------------
 
@@ -269,7 +302,7 @@ class Launcher:
             text=True,
             cwd=REPO_ROOT,
             env=self._env(),
-            preexec_fn=self._sched_fn(self.stack.router_priority, 0),
+            preexec_fn=self._pinned(self._sched_fn(self.stack.router_priority, 0), "router"),
         )
         self._note_sched("router", self.router.pid, self.stack.router_priority, 0)
         if self.guard is not None:
@@ -298,6 +331,8 @@ class Launcher:
             "robot": self.opts.robot,
             "run_dir": str(self.opts.run_dir),
             "planner_profile": "tandem",
+            "device": "/dev/input/js0",
+            "joystick_map": "",
             **self.opts.placeholders,
         }
         try:
@@ -333,7 +368,7 @@ class Launcher:
             cwd=REPO_ROOT,
             env=self._env(),
             start_new_session=True,
-            preexec_fn=self._child_preexec(p.spec.priority, p.spec.nice),
+            preexec_fn=self._pinned(self._child_preexec(p.spec.priority, p.spec.nice), p.spec.name),
         )
         self._note_sched(p.spec.name, p.popen.pid, p.spec.priority, p.spec.nice)
         if self.guard is not None:
@@ -355,6 +390,19 @@ class Launcher:
         return apply
 
     # ---- scheduling -----------------------------------------------------------------------
+
+    def _pinned(self, preexec: Callable[[], None] | None, name: str) -> Callable[[], None] | None:
+        """``preexec`` followed by this run's CPU affinity for ``name`` (deploy/pinning.py)."""
+        cpus = self.pins.cpus_for(name)
+        if cpus is None:
+            return preexec
+
+        def apply() -> None:
+            if preexec is not None:
+                preexec()
+            set_affinity(cpus)
+
+        return apply
 
     def priorities_on(self) -> bool:
         """Whether the stack file's priorities apply: wall-clock pacing only, unless forced."""
@@ -394,6 +442,12 @@ class Launcher:
         else:
             self.sched_applied[name] = f"nice {got_nice}"
 
+    def pinning_summary(self) -> str:
+        """The cores each started process got (read back from the kernel)."""
+        got = [("router", self.router.pid)] if self.router is not None else []
+        got += [(p.spec.name, p.popen.pid) for p in self.procs if p.popen is not None]
+        return "CPU affinity: " + ", ".join(f"{n} {pinning_applied(pid)}" for n, pid in got)
+
     def sched_summary(self) -> str:
         if not self.sched_applied:
             return ""
@@ -427,6 +481,11 @@ class Launcher:
             self.log("this stack has no clock master: nothing would advance the stack clock")
             return 2
         lockstep_names = [s.name for s in runnable if s.lockstep]
+        if self.priorities_on():
+            self.pins = plan_pinning(runnable, allowed_cpus())
+            if self.pins.message:
+                self.log(self.pins.message)
+                self.notes.append(self.pins.message)
         try:
             self.bus = self._plan_bus(runnable)
         except BusError as exc:  # said even with --quiet: the run is refused
@@ -455,6 +514,8 @@ class Launcher:
             self.log(f"started {s.name}: {' '.join(p.argv[1:])}")
         if self.sched_applied:
             self.log(self.sched_summary())
+        if self.pins.active:
+            self.log(self.pinning_summary())
         old_int = signal.signal(signal.SIGINT, lambda *_: self._stop.set())
         old_term = signal.signal(signal.SIGTERM, lambda *_: self._stop.set())
         code = 0
@@ -468,6 +529,8 @@ class Launcher:
                     d.undeclare()
                 except Exception:
                     pass
+            if self._run_progress is not None:
+                self._run_progress.close()
             self._shutdown()
             self._close_guard()
             session.close()
@@ -518,15 +581,23 @@ class Launcher:
                 if now >= next_table or sig != last_sig:
                     rows = self.board.rows()
                     next_table, last_sig = now + self.opts.table_period_s, sig
+                for w in self.board.overruns(self._late_seen):
+                    self.log(f"warning: {w}")
                 prog = self.board.progress(self.opts.goal, self.opts.duration_s)
-                if prog:
-                    rows = [prog] + rows
                 if self.on_status:
-                    self.on_status(rows)
-                elif not self.opts.quiet and rows:
-                    print("\n".join(["[tandem] " + r for r in rows]), file=sys.stderr, flush=True)
+                    self.on_status([prog] + rows if prog else rows)
+                elif not self.opts.quiet:
+                    self._show_status(prog, rows)
         self.log("stopping (Ctrl-C)")
         return 0
+
+    def _show_status(self, prog: str, rows: list[str]) -> None:
+        """The run's progress (a bar with ETA on a terminal, plain lines when piped) and the table."""
+        from .run_progress import RunProgress
+
+        if self._run_progress is None:
+            self._run_progress = RunProgress(self.opts.duration_s, enabled=self.opts.progress)
+        self._run_progress.show(self.board, prog, ["[tandem] " + r for r in rows])
 
     def _shutdown(self) -> None:
         for p in self.procs:  # a restart still due is not made: the run is over
@@ -574,7 +645,7 @@ class Launcher:
     def _fail(self, what: str) -> None:
         """A failure: into the summary's ``failures`` and on stderr (even with --quiet)."""
         self.failures.append(what)
-        print(f"[tandem] FAILURE: {what}", file=sys.stderr, flush=True)
+        self._say(f"[tandem] FAILURE: {what}")
 
     def _start_guard(self, runnable: list[ServiceSpec]) -> None:
         self.guard = GuardLink(REPO_ROOT, self._env(), self.opts.run_dir / "logs" / "guard.log")

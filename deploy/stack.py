@@ -8,6 +8,7 @@ router = { listen = ["tcp/127.0.0.1:7447"] }
 name = "sim_bridge"                 # service name (its health/liveliness name)
 module = "services.sim_bridge"      # run as python -m <module>
 args = ["--scenario", "{scenario}"] # placeholders: {scenario} {mode} {planner_profile} {operator} {run_dir} {robot}
+                                    # {device} {joystick_map} (teleop's joystick)
 host = "robot"                      # robot | workstation: which side of a LAN split runs it
 clock_master = true                 # the lockstep clock master (exactly one per sim stack)
 lockstep = true                     # takes part in the lockstep barrier (default true)
@@ -15,9 +16,11 @@ restart = "never"                   # never | on-failure (planner, recorder, vie
 restart_backoff_s = 1.0             # on-failure: wait this long before a restart, doubled each time [s]
 restart_max = 3                     # on-failure: at most this many restarts, then the death is a failure
 when = ""                           # "" | "kinematic" | "legged": run only in that base mode
-option = ""                         # "" | a name: run only when tandem up is asked for it (e.g. foxglove)
+only_with = ""                      # "" | an option of tandem up (e.g. "ros2", "foxglove"): run only when it is on
+not_with = ""                       # "" | an option of tandem up (e.g. "ros2_operator"): not run when it is on
 priority = 70                       # real-time runs: SCHED_FIFO priority 1-99 (0: normal scheduling)
 nice = 0                            # real-time runs: nice value -20..19 for normal-scheduled services
+cpu = 1                             # real-time runs: pin to this core when there are enough (deploy/pinning.py)
 # publishes = ["toy/a"]             # keys it publishes, for the router's ACL (default: read from its code)
 ```
 
@@ -38,11 +41,19 @@ try:
 except ModuleNotFoundError:  # pragma: no cover
     import tomli as tomllib  # type: ignore[no-redef]
 
-__all__ = ["ServiceSpec", "Stack", "StackError", "load_stack", "STACK_DIR", "PROFILES", "RESTARTABLE_MODULES"]
+__all__ = [
+    "ServiceSpec",
+    "Stack",
+    "StackError",
+    "load_stack",
+    "STACK_DIR",
+    "PROFILES",
+    "RESTARTABLE_MODULES",
+    "OPTIONS",
+]
 
 STACK_DIR = Path(__file__).resolve().parent / "stacks"
 PROFILES = ("sim", "robot", "workstation")
-OPTIONS = ("", "foxglove")  # the options a service may wait for (tandem up --foxglove)
 
 
 class StackError(TandemError, ValueError):
@@ -64,7 +75,9 @@ class ServiceSpec:
     publishes: tuple[str, ...] | None = None  # keys it publishes (ACL); None: derived from its code
     restart_backoff_s: float = 1.0  # on-failure: first wait before a restart, doubled each time [s]
     restart_max: int = 3  # on-failure: restarts allowed before a death is a failure
-    option: str = ""  # "": always; else run only when tandem up enables this option (--foxglove: "foxglove")
+    only_with: str = ""  # run only when ``tandem up`` turns this option on (e.g. "ros2": --ros2)
+    not_with: str = ""  # not run when this option is on (e.g. teleop under "ros2_operator": --operator ros2)
+    cpu: int = -1  # real-time runs: the core to pin it to when there are enough (-1: not pinned)
 
 
 @dataclass(frozen=True)
@@ -78,6 +91,7 @@ class Stack:
     def for_profile(
         self, profile: str, kinematic: bool = False, options: frozenset[str] = frozenset()
     ) -> list[ServiceSpec]:
+        """The services of a run: its profile, its base mode and the options ``tandem up`` turned on."""
         if profile not in PROFILES:
             raise StackError(f"profile {profile!r} is not one of {', '.join(PROFILES)}")
         out = []
@@ -86,7 +100,7 @@ class Stack:
                 continue
             if s.when == "legged" and kinematic:
                 continue
-            if s.option and s.option not in options:
+            if (s.only_with and s.only_with not in options) or (s.not_with and s.not_with in options):
                 continue
             if profile == "sim" or s.host == profile:
                 out.append(s)
@@ -104,11 +118,15 @@ _SERVICE_KEYS = {
     "restart_backoff_s",
     "restart_max",
     "when",
-    "option",
     "priority",
     "nice",
     "publishes",  # for the router's access-control list (deploy/acl.py)
+    "only_with",
+    "not_with",
+    "cpu",  # real-time runs: pin to this core (deploy/pinning.py)
 }
+# the options of tandem up a service may depend on (only_with / not_with)
+OPTIONS = ("ros2", "ros2_operator", "foxglove")
 # the services that may be restarted on failure; never the 500 Hz loops (the bridges, wbc,
 # srb_mpc): they must not come back mid-motion, the robot damps instead
 RESTARTABLE_MODULES = ("services.planner", "services.recorder", "services.viewer")
@@ -187,12 +205,15 @@ def load_stack(path: str | Path) -> Stack:
         when = s.get("when", "")
         if when not in ("", "kinematic", "legged"):
             raise StackError(f"{where}.when: {when!r} is not '', kinematic or legged")
-        option = s.get("option", "")
-        if option not in OPTIONS:
-            raise StackError(f"{where}.option: {option!r} is not one of {', '.join(repr(o) for o in OPTIONS)}")
         args = s.get("args", [])
         if not isinstance(args, list) or not all(isinstance(x, str) for x in args):
             raise StackError(f"{where}.args: expected a list of strings")
+        gates = []
+        for k in ("only_with", "not_with"):
+            g = s.get(k, "")
+            if g not in ("", *OPTIONS):
+                raise StackError(f"{where}.{k}: {g!r} is not '' or one of {', '.join(OPTIONS)}")
+            gates.append(g)
         prio = _int_in(s.get("priority", 0), 0, 99, f"{where}.priority")
         nice = _int_in(s.get("nice", 0), -20, 19, f"{where}.nice")
         publishes = s.get("publishes")
@@ -216,7 +237,9 @@ def load_stack(path: str | Path) -> Stack:
                 None if publishes is None else tuple(publishes),
                 backoff,
                 tries,
-                option,
+                gates[0],
+                gates[1],
+                _int_in(s.get("cpu", -1), -1, 1023, f"{where}.cpu"),
             )
         )
     if sum(s.clock_master for s in services) > 1:

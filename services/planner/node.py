@@ -96,7 +96,7 @@ class PlannerNode(Node):
         d = self.core.release(inp)
         self.last_decision = d
         # write
-        self.out.put(CmdVel(header=Header(), v=d.v, omega=d.omega, stop=d.stop, mode=d.mode))
+        self.out.put(CmdVel(header=Header(), v=d.v, omega=d.omega, stop=d.stop, mode=d.mode, reason=d.reason))
         st = d.plan
         if st is not None:
             self.status.put(
@@ -118,6 +118,9 @@ class PlannerNode(Node):
                     mode=d.mode,
                     lam=float(st.lam),
                     idle=bool(st.idle),
+                    guarded=bool(st.guarded),
+                    takeover=bool(st.takeover),
+                    reason=d.reason,
                 )
             )
 

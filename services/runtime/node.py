@@ -100,15 +100,20 @@ class Node:
 
     # ---- declarations (call in __init__) ---------------------------------------------------
 
-    def latest(self, topic: Topic, max_age_ms: float | None = None) -> LatestInput[Any]:
-        """Subscribe as latest value; ``.get()`` gives the newest message visible at the release."""
-        inp: LatestInput[Any] = LatestInput(topic, self._count_bad, max_age_ms, admission=self._admission())
+    def latest(self, topic: Topic, max_age_ms: float | None = None, pull: bool = False) -> LatestInput[Any]:
+        """Subscribe as latest value; ``.get()`` gives the newest message visible at the release.
+
+        ``pull``: the samples wait in a Zenoh ring and are taken on the node's thread before each
+        release instead of a callback per message (for state streams; see :mod:`.io`)."""
+        inp: LatestInput[Any] = LatestInput(topic, self._count_bad, max_age_ms, admission=self._admission(), pull=pull)
         self._inputs.append(inp)
         return inp
 
-    def queue(self, topic: Topic, maxlen: int = 10000) -> QueueInput[Any]:
-        """Subscribe as a queue; ``.drain()`` hands out each visible message once, in order."""
-        inp: QueueInput[Any] = QueueInput(topic, self._count_bad, maxlen, admission=self._admission())
+    def queue(self, topic: Topic, maxlen: int = 10000, pull: bool = False) -> QueueInput[Any]:
+        """Subscribe as a queue; ``.drain()`` hands out each visible message once, in order.
+
+        ``pull``: as for :meth:`latest`; what the ring drops when full is counted in ``dropped``."""
+        inp: QueueInput[Any] = QueueInput(topic, self._count_bad, maxlen, admission=self._admission(), pull=pull)
         self._inputs.append(inp)
         return inp
 
@@ -201,6 +206,11 @@ class Node:
     def lag_max_ms(self) -> float:
         return self.counters.lag_max_ms
 
+    @property
+    def late(self) -> int:
+        """Real time: releases finished after their deadline (see :class:`.health.HealthCounters`)."""
+        return self.counters.late
+
     def _count_bad(self, topic: str, why: str) -> None:
         """Count (and log the first few of) rejected messages; services call it for their own checks."""
         self.counters.count_bad(topic, why)
@@ -220,6 +230,7 @@ class Node:
         for inp in self._inputs:
             inp.set_cut(t_ns if cut else None, t_ns)
         self._out_stamp_ns = deadline_tick * period_ns if cut else t_ns
+        self.stats.add_start(t_ns, time.monotonic_ns())
         t0 = time.perf_counter()
         try:
             self.step(t_ns)
@@ -303,7 +314,10 @@ class Node:
         reporter: HealthReporter | None = None
         try:
             for inp in self._inputs:
-                sess.subscribe(self.key(inp.topic), inp.on_payload)
+                if inp.pull:
+                    inp.bind_channel(sess.subscribe_pull(self.key(inp.topic), inp.capacity))
+                else:
+                    sess.subscribe(self.key(inp.topic), inp.on_payload)
             for pub in self._pubs:
                 pub.bind(sess.publisher(self.key(pub.topic)))
             health_pub = sess.health_publisher(topics.health_key(self.rt.robot, self.name))
@@ -344,9 +358,12 @@ class Node:
                 reporter.publish(state="stopped")
             sess.close()
             self.log.info(
-                "stopped after %d releases (%d deadline misses, %d bad messages, %d internal errors)",
+                "stopped after %d releases (%d deadline misses, %d late, worst %.3f ms, %d bad messages, "
+                "%d internal errors)",
                 self.stats.releases,
                 self.counters.deadline_misses,
+                self.counters.late,
+                self.counters.late_max_ms,
                 self.counters.bad_messages,
                 self.counters.internal_errors,
             )
