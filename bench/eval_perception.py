@@ -41,6 +41,7 @@ from services.common.geometry import planar_from_matrix, pose_to_matrix, wrap_an
 from services.common.scenario import Scenario, ScenarioError, load_scenario, random_lab
 from services.perception.core import BasePrior, PerceptionConfig, PerceptionCore
 from services.perception.core.config import OdometryCfg
+from services.perception.core.walls import room_walls
 
 __all__ = ["main", "run_eval", "run_many", "summarise", "parse_seeds"]
 
@@ -112,12 +113,15 @@ def run_eval(
     log: Callable[[str], None] | None = None,
     seed: int = 0,
     route_kind: str = "planned",
+    map_walls: bool = True,
 ) -> dict[str, Any]:
-    """Drive the loop, run every frame through the perception core, return the figures."""
+    """Drive the loop, run every frame through the perception core, return the figures.
+
+    ``map_walls``: the core is given the scenario room's walls (as the node is); False: map-free."""
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     cfg = cfg or PerceptionConfig(odometry=OdometryCfg(start=sc.robot.start))
     cfg.odometry.start = sc.robot.start
-    core = PerceptionCore(cfg)
+    core = PerceptionCore(cfg, room_walls(sc.world.size) if map_walls and sc.world.walls else None)
     wps = route(sc, route_kind)
     if source == "synthetic":
         ref, frames, desc = synthetic_source(sc, distance, speed, noise, wps)
@@ -219,6 +223,7 @@ def run_eval(
         "walls_reported": int(len(res.walls)),
         "map_stats": dict(core.map.stats),
         "route": route_kind,
+        "map_walls": core.map_walls is not None,
         "false_positions": {int(i): [round(float(v), 3) for v in false_at[i]] for i in sorted(false_ids)},
         "process_median_ms": round(timer.wall.median_ms, 2),
         "process_cpu_median_ms": round(timer.cpu.median_ms, 2),
@@ -355,6 +360,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--noise", type=float, default=0.01, help="synthetic range noise 1-sigma [m]")
     ap.add_argument("--seed", type=int, default=0, help="sim bridge noise seed (LiDAR, estimator)")
+    ap.add_argument(
+        "--no-map-walls",
+        action="store_true",
+        help="do not give perception the scenario room's walls (the map-free detection)",
+    )
     ap.add_argument("--jobs", type=int, default=1, help="labs evaluated in parallel processes (default 1)")
     ap.add_argument("--verbose", action="store_true", help="progress lines on stderr")
     ap.add_argument("--json", action="store_true")
@@ -382,6 +392,7 @@ def main(argv: list[str] | None = None) -> int:
         "log": log,
         "seed": a.seed,
         "route_kind": a.route,
+        "map_walls": not a.no_map_walls,
     }
     if not a.json:
         print(_header(), flush=True)

@@ -29,6 +29,7 @@ from shared_msgs.perception import Obstacles, Odometry
 
 from .core import BasePrior, DetectionCfg, FrameResult, MapCfg, OdometryCfg, PerceptionConfig, PerceptionCore
 from .core.quality import QualityCfg, Registration, judge, wall_drift
+from .core.walls import room_walls
 
 __all__ = ["PerceptionNodeCfg", "PerceptionNode", "prior_from_base_state", "obstacles_message", "odometry_message"]
 
@@ -105,7 +106,6 @@ class PerceptionNode(Node):
         super().__init__(rt, name="perception", rate_hz=cfg.rate_hz)
         self.cfg = cfg
         self.core_cfg = cfg.core_config()
-        self.core = PerceptionCore(self.core_cfg)
         self.lidar = self.queue(topics.LIDAR, maxlen=20)
         self.base = self.queue(topics.BASE_STATE, maxlen=1000)
         self.pub_odom = self.publisher(topics.ODOMETRY)
@@ -125,8 +125,9 @@ class PerceptionNode(Node):
         if cfg.scenario:
             w = load_scenario(cfg.scenario).world
             if w.walls:
-                sx, sy = float(w.size[0]), float(w.size[1])
-                self.map_walls = np.array([[0, 0, sx, 0], [sx, 0, sx, sy], [sx, sy, 0, sy], [0, sy, 0, 0]], float)
+                self.map_walls = room_walls(w.size)
+        # the detector takes them as known walls unless detection.use_map_walls is off
+        self.core = PerceptionCore(self.core_cfg, self.map_walls)
 
     def on_start(self) -> None:
         self.log.info("perception config: %s", self.core_cfg.as_dict())

@@ -49,6 +49,9 @@ class OdometryCfg:
     keyframe_angle: float = 0.0  # ... or this much rotation since the last map frame [rad]
     bootstrap_frames: int = 5  # first frames go into the map at the base_state pose, unregistered
     deskew: bool = True  # per-point deskew with the base twist and time_offsets
+    # the deskew's twist: "frame_motion" = the base_state motion since the last frame over the
+    # period (the mean twist of the frame), "velocity" = the base_state velocities at the frame end
+    deskew_twist: str = "frame_motion"
     min_points: int = 200  # fewer valid points: the frame is skipped (degraded)
     max_guess_deviation_m: float = 0.25  # ICP farther than this from the base_state guess: rejected [m]
     max_guess_deviation_rad: float = 0.15  # ... or rotated more than this [rad]
@@ -95,6 +98,10 @@ class OdometryCfg:
             raise ConfigError(
                 f"OdometryCfg.max_num_threads: must be >= 0 (0 = all cores), got {self.max_num_threads!r}"
             )
+        if self.deskew_twist not in ("frame_motion", "velocity"):
+            raise ConfigError(
+                f"OdometryCfg.deskew_twist: expected 'frame_motion' or 'velocity', got {self.deskew_twist!r}"
+            )
         if len(self.start) != 3:
             raise ConfigError(f"OdometryCfg.start: expected (x, y, yaw), got {self.start!r}")
 
@@ -136,6 +143,13 @@ class DetectionCfg:
     wall_max_lines: int = 8
     wall_iterations: int = 64
     wall_clearance: float = 0.08  # clusters whose points lie this close to a wall are wall [m]
+    # The room's walls when the scenario gives them (``PerceptionCore(map_walls=...)``, docs
+    # "Known walls"); ``use_map_walls = False`` is the map-free behaviour of the paper's stack.
+    use_map_walls: bool = True
+    map_wall_clearance: float = 0.10  # band points this close to a known wall, or beyond it, are wall [m]
+    map_blob_min_points: int = 3  # with known walls: a cluster too narrow to fit (< min_span) but with
+    # this many points, off every wall, is an obstacle of the prior radius behind its points (0: off)
+    map_dbscan_min_points: int = 3  # with known walls: DBSCAN's min_points (stray wall points are gone)
     seed: int = 0  # RANSAC seed (runs are reproducible)
 
     def __post_init__(self) -> None:
@@ -154,7 +168,12 @@ class DetectionCfg:
             "wall_min_inliers",
             "wall_min_length",
             "wall_iterations",
+            "map_wall_clearance",
         )
+        if self.map_dbscan_min_points < 1:
+            raise ConfigError(f"DetectionCfg.map_dbscan_min_points: must be >= 1, got {self.map_dbscan_min_points!r}")
+        if self.map_blob_min_points < 0:
+            raise ConfigError(f"DetectionCfg.map_blob_min_points: must be >= 0, got {self.map_blob_min_points!r}")
         if not self.band_min < self.band_max <= self.wall_band_max:
             raise ConfigError(
                 "DetectionCfg.band_min < band_max <= wall_band_max is required, got "

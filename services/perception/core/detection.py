@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 from .circle_fit import fit_circle
 from .config import DetectionCfg
 from .plane import fit_plane
-from .walls import extract_wall_runs, point_segment_distance
+from .walls import beyond_walls, extract_wall_runs, point_segment_distance
 
 __all__ = ["CircleDetection", "FrameDetections", "remove_ground", "band_points", "detect_obstacles", "detect_in_band"]
 
@@ -77,10 +77,11 @@ def detect_obstacles(
     cfg: DetectionCfg,
     known_walls: NDArray[np.float64] | None = None,
     rng: np.random.Generator | None = None,
+    map_walls: NDArray[np.float64] | None = None,
 ) -> FrameDetections:
     """Cylinders and wall segments in one deskewed frame given in the odometry frame (N, 3)."""
     band, found = band_points(points, cfg)
-    out = detect_in_band(band, np.ones(len(band), dtype=bool), sensor_xy, cfg, known_walls, rng)
+    out = detect_in_band(band, np.ones(len(band), dtype=bool), sensor_xy, cfg, known_walls, rng, map_walls)
     out.ground_found = found
     return out
 
@@ -92,11 +93,21 @@ def detect_in_band(
     cfg: DetectionCfg,
     known_walls: NDArray[np.float64] | None = None,
     rng: np.random.Generator | None = None,
+    map_walls: NDArray[np.float64] | None = None,
 ) -> FrameDetections:
     """Walls and cylinders in band points (M, 3) of (x, y, height), e.g. several frames'.
 
     ``current`` marks the points of the newest frame: the see-through test of the map and
     each detection's ``points`` (what a track accumulates) use only those.
+
+    ``known_walls`` are the walls perception found itself (its WallMap); ``map_walls`` (K, 4)
+    are the room's walls given by the scenario, used when ``cfg.use_map_walls``: band points
+    within ``map_wall_clearance`` of one or beyond it (seen from the sensor) are wall, the
+    collinear test counts only points off them, and a cluster off them is taken as an
+    obstacle without the line-vs-circle ("flat") test, and even when it is too narrow to fit
+    (``map_blob_min_points``): that test and that limit exist to keep pieces of walls
+    not yet found out of the map, which known walls do by themselves. Without map walls
+    (or with ``use_map_walls = False``) the detection is the map-free one.
     """
     rng = rng or np.random.default_rng(cfg.seed)
     out = FrameDetections()
@@ -110,8 +121,15 @@ def detect_in_band(
     cur = np.asarray(ds.colors)[:, 0] > 0
     p2 = pts[:, :2]
     on_wall = np.zeros(len(p2), dtype=bool)
+    with_map = cfg.use_map_walls and map_walls is not None and len(map_walls) > 0
+    if with_map:
+        assert map_walls is not None
+        on_wall = (point_segment_distance(p2, map_walls).min(axis=1) < cfg.map_wall_clearance) | beyond_walls(
+            p2, map_walls, sensor_xy
+        )
+    on_map = on_wall.copy()
     if known_walls is not None and len(known_walls):
-        on_wall = point_segment_distance(p2, known_walls).min(axis=1) < cfg.wall_clearance
+        on_wall |= point_segment_distance(p2, known_walls).min(axis=1) < cfg.wall_clearance
     free = np.flatnonzero(~on_wall)  # new walls are searched only among points off the known ones
     segs, new_wall = extract_wall_runs(
         p2[free],
@@ -133,6 +151,7 @@ def detect_in_band(
     out.band_points = p2[low & cur]
     q = p2[obst]
     qcur = cur[obst]
+    support_pts = p2[low & ~on_map]  # the collinear test's points: off the known room walls
     found_walls = [segs]
     rej: dict[str, int] = {}
 
@@ -140,9 +159,10 @@ def detect_in_band(
         rej[reason] = rej.get(reason, 0) + 1
         out.rejected_at.append((reason, float(at[0]), float(at[1])))
 
-    if len(q) >= cfg.dbscan_min_points:
+    min_points = cfg.map_dbscan_min_points if with_map else cfg.dbscan_min_points
+    if len(q) >= min_points:
         pcq = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.column_stack([q, np.zeros(len(q))])))
-        labels = np.asarray(pcq.cluster_dbscan(cfg.dbscan_eps, cfg.dbscan_min_points))
+        labels = np.asarray(pcq.cluster_dbscan(cfg.dbscan_eps, min_points))
         for lab in range(labels.max() + 1 if len(labels) else 0):
             sel = labels == lab
             c = q[sel]
@@ -164,9 +184,14 @@ def detect_in_band(
             _, sv, vt = np.linalg.svd(c - m, full_matrices=False)
             span = float(np.ptp((c - m) @ vt[0]))
             if span < cfg.min_span:
+                if with_map and 0 < cfg.map_blob_min_points <= len(c):
+                    blob = _blob(c, m, sensor_xy, cfg.radius_prior)
+                    if blob is not None:
+                        out.circles.append(CircleDetection(blob, cfg.radius_prior, 0.0, c[qcur[sel]], span))
+                        continue
                 reject("small", m)
                 continue
-            rel = p2[low] - m
+            rel = support_pts - m
             along = rel @ vt[0]
             off = np.abs(rel @ vt[1])
             # the line of a few-point cluster is uncertain by a few degrees: widen with distance
@@ -179,19 +204,41 @@ def detect_in_band(
                 reject("collinear", m)  # lies on a longer line: a wall piece
                 continue
             fit = fit_circle(c, sensor_xy, cfg.radius_prior, cfg.radius_prior_weight)
-            if span >= cfg.flat_min_span and sv[1] / np.sqrt(len(c)) < cfg.flat_ratio * fit.rms:
+            if not with_map and span >= cfg.flat_min_span and sv[1] / np.sqrt(len(c)) < cfg.flat_ratio * fit.rms:
                 reject("flat", m)  # a line explains it as well: a wall piece
                 continue
+            why = ""
             if not fit.ok or not cfg.min_radius <= fit.radius <= cfg.max_radius:
-                reject("radius", m)
-                continue
-            if fit.rms > cfg.max_fit_rms:
-                reject("rms", m)
-                continue
-            if np.linalg.norm(fit.centre - sensor_xy) <= np.linalg.norm(m - sensor_xy):
-                reject("concave", m)  # centre in front of its own surface
+                why = "radius"
+            elif fit.rms > cfg.max_fit_rms:
+                why = "rms"
+            elif np.linalg.norm(fit.centre - sensor_xy) <= np.linalg.norm(m - sensor_xy):
+                why = "concave"  # centre in front of its own surface
+            if why and with_map:
+                # off the known walls and compact: an obstacle whose shape the fit cannot tell
+                blob = _blob(c, m, sensor_xy, cfg.radius_prior)
+                if blob is not None:
+                    out.circles.append(CircleDetection(blob, cfg.radius_prior, fit.rms, c[qcur[sel]], span))
+                    continue
+            if why:
+                reject(why, m)
                 continue
             out.circles.append(CircleDetection(fit.centre, fit.radius, fit.rms, c[qcur[sel]], span))
     out.walls = np.vstack(found_walls)
     out.rejected = rej
     return out
+
+
+def _blob(
+    c: NDArray[np.float64], m: NDArray[np.float64], sensor_xy: NDArray[np.float64], radius: float
+) -> NDArray[np.float64] | None:
+    """Centre of a ``radius`` cylinder whose near surface is the compact cluster ``c`` (mean ``m``):
+    the nearest point to the sensor pushed back by the radius along the line of sight."""
+    d = m - sensor_xy
+    n = float(np.linalg.norm(d))
+    if n < 1e-6:
+        return None
+    u = d / n
+    near = float(np.min((c - sensor_xy) @ u))
+    centre: NDArray[np.float64] = sensor_xy + (near + radius) * u
+    return centre

@@ -40,9 +40,17 @@ class Track:
 class ObstacleMap:
     """Cylinder tracks and wall segments, updated once per frame."""
 
-    def __init__(self, cfg: MapCfg, det: DetectionCfg):
+    def __init__(self, cfg: MapCfg, det: DetectionCfg, map_walls: NDArray[np.float64] | None = None):
         self.cfg = cfg
         self.det = det
+        # the room's walls given by the scenario (None: map-free); a track on or behind one is dropped
+        # and a first detection needs no confirmation (MapCfg.confirm_min_span guards against wall
+        # pieces seen before their wall is found, which known walls exclude by themselves)
+        self.map_walls = (
+            np.asarray(map_walls, float).reshape(-1, 4)
+            if det.use_map_walls and map_walls is not None and len(map_walls)
+            else None
+        )
         self.tracks: list[Track] = []
         self.walls = WallMap(cfg.wall_merge_angle_deg, cfg.wall_merge_distance, cfg.wall_merge_gap)
         self._next_id = 0
@@ -60,7 +68,7 @@ class ObstacleMap:
         t = Track(
             self._next_id, d.centre.copy(), d.radius, c.hit_gain, d.points.copy(), 1, self.frame, self.frame, d.rms
         )
-        t.confirmed = d.span >= c.confirm_min_span
+        t.confirmed = self.map_walls is not None or d.span >= c.confirm_min_span
         self.tracks.append(t)
         self._next_id += 1
         self.stats["created"] += 1
@@ -149,9 +157,12 @@ class ObstacleMap:
                 if merged:
                     break
 
-    def _behind_wall(self, t: Track, sensor_xy: NDArray[np.float64], segs: NDArray[np.float64]) -> bool:
+    def _behind_wall(
+        self, t: Track, sensor_xy: NDArray[np.float64], segs: NDArray[np.float64], clearance: float | None = None
+    ) -> bool:
         """The track's centre lies on the far side of a known wall (line extended 0.5 m) from
         the sensor, or within radius + clearance of its line."""
+        clearance = self.det.wall_clearance if clearance is None else clearance
         a, b = segs[:, :2], segs[:, 2:]
         L = np.linalg.norm(b - a, axis=1)
         ok = L > 1e-6
@@ -164,7 +175,7 @@ class ObstacleMap:
         s_track = np.sum(n * (t.centre - a), axis=1)
         along = np.sum(u * (t.centre - a), axis=1)
         within = (along >= -0.5) & (along <= L + 0.5)
-        hit = within & ((s_sensor * s_track < 0) | (np.abs(s_track) < t.radius + self.det.wall_clearance))
+        hit = within & ((s_sensor * s_track < 0) | (np.abs(s_track) < t.radius + clearance))
         return bool(hit.any())
 
     def _drop(self, sensor_xy: NDArray[np.float64]) -> None:
@@ -176,6 +187,9 @@ class ObstacleMap:
                 self.stats["forgotten"] += 1
                 continue
             if len(segs) and self._behind_wall(t, sensor_xy, segs):
+                self.stats["wall_dropped"] += 1
+                continue
+            if self.map_walls is not None and self._behind_wall(t, sensor_xy, self.map_walls, 0.0):
                 self.stats["wall_dropped"] += 1
                 continue
             keep.append(t)

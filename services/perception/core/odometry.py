@@ -147,6 +147,14 @@ class LidarOdometry:
         if not self.cfg.deskew:
             return None
         if prior is not None:
+            if self.cfg.deskew_twist == "frame_motion" and self._prior_prev is not None:
+                # the base_state motion over the frame (last frame end -> this one): exact on
+                # average when the speed changes inside the frame, where the end velocities are
+                # not (a turn command stepping 0.1 -> 0.8 rad/s swung 5 m-away points by 0.3 m)
+                from scipy.spatial.transform import Rotation
+
+                d = np.linalg.inv(self._prior_prev) @ prior.matrix()
+                return np.concatenate([d[:3, 3], Rotation.from_matrix(d[:3, :3]).as_rotvec()]) / frame_period
             return prior.twist()
         if self.pose is None:
             return None

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .config import PerceptionConfig
+from .config import ConfigError, PerceptionConfig
 from .detection import FrameDetections, band_points, detect_in_band
 from .obstacle_map import ObstacleMap, Track
 from .odometry import BasePrior, LidarOdometry, OdometryEstimate
@@ -29,10 +29,16 @@ class FrameResult:
 class PerceptionCore:
     """The pure perception pipeline; one call of :meth:`process` per LiDAR frame."""
 
-    def __init__(self, cfg: PerceptionConfig | None = None):
+    def __init__(self, cfg: PerceptionConfig | None = None, map_walls: ArrayLike | None = None):
+        """``map_walls`` (K, 4): the room's walls x0 y0 x1 y1 in the odometry frame, when the scenario
+        gives them (``walls.room_walls``); used unless ``cfg.detection.use_map_walls`` is off."""
         self.cfg = cfg or PerceptionConfig()
+        mw = None if map_walls is None else np.asarray(map_walls, dtype=float)
+        if mw is not None and (mw.ndim != 2 or mw.shape[1] != 4 or not np.isfinite(mw).all()):
+            raise ConfigError(f"map_walls: expected finite (K, 4) segments x0 y0 x1 y1, got shape {mw.shape}")
+        self.map_walls = mw if self.cfg.detection.use_map_walls and mw is not None and len(mw) else None
         self.odometry = LidarOdometry(self.cfg.odometry)
-        self.map = ObstacleMap(self.cfg.map, self.cfg.detection)
+        self.map = ObstacleMap(self.cfg.map, self.cfg.detection, self.map_walls)
         self.rng = np.random.default_rng(self.cfg.detection.seed)
         self.bad_input: dict[str, int] = {}
         self.frames = 0
@@ -85,7 +91,9 @@ class PerceptionCore:
         stacked = np.vstack(list(self._window))
         current = np.zeros(len(stacked), dtype=bool)
         current[len(stacked) - len(band) :] = True
-        det = detect_in_band(stacked, current, sensor_xy, self.cfg.detection, self.map.walls.segments(), self.rng)
+        det = detect_in_band(
+            stacked, current, sensor_xy, self.cfg.detection, self.map.walls.segments(), self.rng, self.map_walls
+        )
         det.ground_found = found
         self.map.update(det.circles, det.walls, sensor_xy, det.band_points)
         return det

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["extract_wall_runs", "run_coverage", "point_segment_distance", "WallMap"]
+__all__ = ["extract_wall_runs", "run_coverage", "point_segment_distance", "beyond_walls", "room_walls", "WallMap"]
 
 
 def point_segment_distance(p: NDArray[np.float64], segs: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -23,6 +23,33 @@ def point_segment_distance(p: NDArray[np.float64], segs: NDArray[np.float64]) ->
     q = a + t[..., None] * ab
     dist: NDArray[np.float64] = np.linalg.norm(p[:, None] - q, axis=2)
     return dist
+
+
+def beyond_walls(
+    p: NDArray[np.float64], segs: NDArray[np.float64], viewpoint: NDArray[np.float64]
+) -> NDArray[np.bool_]:
+    """Points (N, 2) on the far side of a segment (K, 4) from ``viewpoint`` (2,), within its extent."""
+    if len(segs) == 0 or len(p) == 0:
+        return np.zeros(len(p), dtype=bool)
+    a, b = segs[:, :2], segs[:, 2:]
+    L = np.linalg.norm(b - a, axis=1)
+    ok = L > 1e-9
+    a, b, L = a[ok], b[ok], L[ok]
+    u = (b - a) / L[:, None]
+    n = np.stack([-u[:, 1], u[:, 0]], axis=1)
+    s_view = np.sum(n * (viewpoint - a), axis=1)  # (K,)
+    rel = p[:, None, :] - a[None]  # (N, K, 2)
+    s_p = np.sum(rel * n[None], axis=2)
+    along = np.sum(rel * u[None], axis=2)
+    hit = (s_p * s_view[None] < 0) & (along >= 0) & (along <= L[None])
+    out: NDArray[np.bool_] = hit.any(axis=1)
+    return out
+
+
+def room_walls(size: tuple[float, float]) -> NDArray[np.float64]:
+    """The four walls (4, 4) x0 y0 x1 y1 of a scenario's room [0, sx] x [0, sy] [m]."""
+    sx, sy = float(size[0]), float(size[1])
+    return np.array([[0, 0, sx, 0], [sx, 0, sx, sy], [sx, sy, 0, sy], [0, sy, 0, 0]], dtype=float)
 
 
 def _fit_line(p: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
