@@ -1,11 +1,13 @@
 """``tandem eval perception``: odometry drift and obstacle accuracy on one or many labs.
 
-    tandem eval perception [--scenario A --scenario B ...] [--random 0..19] [--jobs N] [--json]
+    tandem eval perception [--scenario A --scenario B ...] [--random 0..19] [--jobs N] [--no-map-walls] [--json]
 
 The robot drives ~20 m at 0.35 m/s (a waypoint follower giving unicycle commands) along a
 collision-free loop planned for the lab (``bench/_perception_sim.plan_loop``; ``--route
 lab_loop`` drives the fixed loop made for lab_gA); every 0.1 s the LiDAR frame goes through
-the perception core, with the base_state at the frame end as its prior. ``--random SPEC``
+the perception core, with the base_state at the frame end as its prior, and the scenario
+room's walls as known walls as the node gives them (``--no-map-walls``: the map-free
+detection). ``--random SPEC``
 adds ``random_lab(seed)`` labs (``0..19``, ``3,7``; ``--lab-obstacles``, ``--lab-radius``,
 ``--lab-size`` change their generator). One row per lab and a summary; ``--json``: one
 object ``{"scenarios": [...], "summary": {...}}``. Figures per lab:
