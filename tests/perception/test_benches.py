@@ -78,6 +78,7 @@ def unseen_labs() -> dict:
 @pytest.mark.slow
 def test_eval_on_unseen_random_labs_misses_nothing(unseen_labs):
     for r in unseen_labs["scenarios"]:
+        assert r["map_walls"], r["scenario"]  # the detection the node runs: the room's walls known
         assert r["obstacles_within_4m"] >= 3, r["scenario"]  # the check is not empty
         assert r["missed"] == 0, (r["scenario"], r["missed_ids"])
 
