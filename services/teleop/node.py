@@ -351,10 +351,13 @@ def check_joystick(device: str) -> None:
     import stat
 
     st = os.stat(device)
-    if not stat.S_ISCHR(st.st_mode) or os.major(st.st_rdev) != JOYSTICK_MAJOR:
+    # a FIFO carrying the js protocol (a joystick relayed from another machine, or a test's) is
+    # accepted as well: the reader checks every 8-byte event all the same
+    is_js = stat.S_ISCHR(st.st_mode) and os.major(st.st_rdev) == JOYSTICK_MAJOR
+    if not (is_js or stat.S_ISFIFO(st.st_mode)):
         raise TeleopError(
             f"{device} is not a joystick (the Linux joystick API's devices are /dev/input/jsN, character major "
-            f"{JOYSTICK_MAJOR}; present: {', '.join(list_joysticks()) or 'none'})"
+            f"{JOYSTICK_MAJOR}, or a FIFO speaking its protocol; present: {', '.join(list_joysticks()) or 'none'})"
         )
     if not os.access(device, os.R_OK):
         raise TeleopError(

@@ -85,12 +85,13 @@ def test_deadman_and_estop_through_teleop_and_planner(router, tmp_path):
         n0 = len(cmds)
         feed(2.0)
         held = [t for t in teleops[-20:]]
+        assert len(held) >= 10, (tmp_path / "teleop.log").read_text()[-2000:]
         assert all(t.deadman and abs(t.v - 0.4) < 1e-9 and not t.estop for t in held[-10:])
         moving = cmds[n0 + 5 :]
         assert moving and all(not c.stop for c in moving) and all(c.v > 0.05 for c in moving[-5:])
         os.write(fd, _ev(0, 1, 4))  # deadman released: the joystick sends nothing
         feed(1.0)
-        assert all(not t.deadman and t.v == 0.0 for t in teleops[-10:])
+        assert len(teleops) >= 10 and all(not t.deadman and t.v == 0.0 for t in teleops[-10:])
         os.write(fd, _ev(1, 1, 4))
         os.write(fd, _ev(1, 1, 1))  # Circle: e-stop
         n1 = len(cmds)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 import pytest
@@ -126,3 +127,9 @@ def test_a_file_that_is_no_joystick_is_named(tmp_path):
         check_joystick(str(f))
     with pytest.raises(TeleopError, match="is not a joystick"):
         check_joystick("/dev/null")
+
+
+def test_a_fifo_speaking_the_js_protocol_is_accepted(tmp_path):
+    f = tmp_path / "js0"
+    os.mkfifo(f)
+    check_joystick(str(f))  # a relayed joystick or a test's: no error
