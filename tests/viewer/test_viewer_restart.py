@@ -16,7 +16,7 @@ from tests.conftest import REPO, env, free_port
 def test_a_killed_viewer_comes_back_and_the_run_succeeds(tmp_path):
     run = tmp_path / "run"
     up = subprocess.Popen(
-        [sys.executable, "-m", "deploy.cli", "up", "--scenario", "short_corridor", "--kinematic", "--duration", "12",
+        [sys.executable, "-m", "deploy.cli", "up", "--scenario", "short_corridor", "--kinematic", "--duration", "30",
          "--port", str(free_port()), "--run-dir", str(run), "--quiet", "--json",
          "--foxglove", f"ws://127.0.0.1:{free_port()}"],
         cwd=REPO, env=env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
