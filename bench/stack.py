@@ -100,6 +100,9 @@ def null_stack_file(stack: str, out: Path) -> Path:
             f"priority = {sv.priority}",
             f"nice = {sv.nice}",
         ]
+        for gate in ("only_with", "not_with"):  # the optional services stay optional
+            if getattr(sv, gate, ""):
+                lines.append(f"{gate} = {q(getattr(sv, gate))}")
         if getattr(sv, "cpu", -1) >= 0:
             lines.append(f"cpu = {sv.cpu}")
         if sv.publishes is not None:
