@@ -11,6 +11,9 @@ stack time of the source message). The channels (:data:`CHANNELS`):
   ``world -> truth`` (the ground-truth base pose, on ``/tf/truth``), so the odometry's drift is
   the gap between ``base`` and ``truth``. One channel per source: after a seek, Foxglove
   restores the newest message of each channel, so each source's newest transform is there;
+* ``/tf/legs`` (legged profile): ``base -> body`` (the trunk at the nominal standing height)
+  and, per leg, ``body -> XX_hip -> XX_thigh -> XX_calf -> XX_foot`` from the joint angles of
+  ``go2/low_state`` and the joint origins and axes of ``services/go2_model``'s parameters;
 * ``/scene/room`` ``SceneUpdate``: the room's walls, the scenario's cylinders with their d_th
   circles, the start and the goal (with its tolerance);
 * ``/scene/robot``: the Go2's footprint box (``services/go2_model/footprint.py``) on ``base``
@@ -64,6 +67,7 @@ __all__ = [
 CHANNELS: dict[str, str] = {
     "/tf": "FrameTransforms",
     "/tf/truth": "FrameTransforms",
+    "/tf/legs": "FrameTransforms",
     "/scene/room": "SceneUpdate",
     "/scene/robot": "SceneUpdate",
     "/scene/obstacles": "SceneUpdate",
@@ -89,6 +93,7 @@ TOPICS_IN = (
     "teleop/command",
     "mission/goal",
     "sim/truth",
+    "go2/low_state",
     "health",
 )
 
@@ -172,6 +177,7 @@ class ViewerCoreConfig:
     lidar_hz: float = 5.0  # point clouds out at most this often [Hz of stack time]; 0: every scan
     truth_hz: float = 20.0  # sim truth (TF, footprint, clearance) at most this often; 0: every message
     commands_hz: float = 10.0  # the command arrows and plots at most this often; 0: every message
+    legs_hz: float = 20.0  # the legs' TF (go2/low_state, 500 Hz) at most this often; 0: every message
     d_th: float = 0.5  # CBF keep-out distance drawn around every obstacle [m] (the scenario's if given)
 
 
@@ -284,6 +290,8 @@ class ViewerCore:
         self._lidar = _Thin(cfg.lidar_hz)
         self._truth = _Thin(cfg.truth_hz)
         self._cmds = _Thin(cfg.commands_hz)
+        self._legs = _Thin(cfg.legs_hz)
+        self._leg_chain: list[tuple[str, str, tuple[float, float, float], tuple[float, float, float]]] | None = None
         self.rejected: dict[str, int] = {}  # topic -> messages the viewer could not draw
         self._handlers: dict[str, Callable[[Any, int], list[Out]]] = {
             "perception/odometry": self._odometry,
@@ -295,6 +303,7 @@ class ViewerCore:
             "teleop/command": self._teleop,
             "mission/goal": self._goal,
             "sim/truth": self._sim_truth,
+            "go2/low_state": self._low_state,
         }
 
     # ---- entry points ---------------------------------------------------------------------
@@ -506,6 +515,65 @@ class ViewerCore:
             clear["min_barrier_m"] = self.min_barrier
         robot = m.SceneUpdate(entities=[self._footprint(t, "truth", "truth", _TRUTH)])
         return [Out("/tf/truth", tf, t), Out("/scene/robot", robot, t), Out("/plot/clearance", clear, t)]
+
+    def _chain(self) -> list[tuple[str, str, tuple[float, float, float], tuple[float, float, float]]]:
+        """(parent, child, joint origin, joint axis) of the 12 joints, in the wire's joint order."""
+        if self._leg_chain is None:
+            from services.go2_model.params import load_params
+
+            chain = []
+            for leg in load_params().legs:
+                parent = "body"
+                for b in leg.bodies:
+                    chain.append((parent, b.name, tuple(map(float, b.pos)), tuple(map(float, b.axis))))
+                    parent = b.name
+            self._leg_chain = chain  # type: ignore[assignment]
+        assert self._leg_chain is not None
+        return self._leg_chain
+
+    def _low_state(self, msg: Any, t: int) -> list[Out]:
+        if not self._legs.due(t):
+            return []
+        from services.go2_model.model import STANDING_HEIGHT
+        from services.go2_model.params import load_params
+
+        m = _m()
+        q = np.asarray(msg.q, dtype=float)
+        if q.shape != (12,) or not np.all(np.isfinite(q)):
+            raise ViewerInputError(f"low_state.q: expected 12 finite joint angles, got {q.tolist()}")
+        tfs = [
+            m.FrameTransform(
+                timestamp=_ts(t),
+                parent_frame_id="base",
+                child_frame_id="body",
+                translation=m.Vector3(x=0.0, y=0.0, z=float(STANDING_HEIGHT)),
+                rotation=m.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0),
+            )
+        ]
+        for (parent, child, pos, axis), angle in zip(self._chain(), q, strict=True):
+            half = 0.5 * float(angle)
+            sn = math.sin(half)
+            tfs.append(
+                m.FrameTransform(
+                    timestamp=_ts(t),
+                    parent_frame_id=parent,
+                    child_frame_id=child,
+                    translation=m.Vector3(x=pos[0], y=pos[1], z=pos[2]),
+                    rotation=m.Quaternion(x=axis[0] * sn, y=axis[1] * sn, z=axis[2] * sn, w=math.cos(half)),
+                )
+            )
+        for leg in load_params().legs:
+            fp = tuple(map(float, leg.foot_pos))
+            tfs.append(
+                m.FrameTransform(
+                    timestamp=_ts(t),
+                    parent_frame_id=leg.bodies[2].name,
+                    child_frame_id=f"{leg.name}_foot",
+                    translation=m.Vector3(x=fp[0], y=fp[1], z=fp[2]),
+                    rotation=m.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0),
+                )
+            )
+        return [Out("/tf/legs", m.FrameTransforms(transforms=tfs), t)]
 
     def _lidar_scan(self, msg: Any, t: int) -> list[Out]:
         if not self._lidar.due(t):

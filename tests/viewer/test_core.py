@@ -121,7 +121,7 @@ def test_commands_arrows_and_words():
 
 def test_unknown_topics_are_ignored_and_impossible_values_refused():
     core = ViewerCore()
-    assert core.feed("go2/low_state", shared_msgs.LowState(header=_h(0))) == []
+    assert core.feed("go2/base_state", shared_msgs.BaseState(header=_h(0))) == []
     bad = shared_msgs.Obstacles(header=_h(0), centres=np.array([[np.nan, 0.0]]), radii=np.array([0.1]),
                                 ids=np.array([1]), confidence=np.array([1.0]), walls=np.zeros((0, 4)))  # fmt: skip
     with pytest.raises(ViewerInputError, match="perception/obstacles: centres: not finite"):
@@ -180,3 +180,52 @@ def test_tandem_up_refuses_a_bad_foxglove_url_and_the_robot_profile_at_once():
             timeout=120,
         )  # fmt: skip
         assert r.returncode == 2 and want in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+def _compose(tfs: dict, frame: str) -> np.ndarray:
+    """The 4x4 pose of ``frame`` in ``body`` by chaining the FrameTransforms up to ``body``."""
+    out = np.eye(4)
+    while frame != "body":
+        tf = tfs[frame]
+        qx, qy, qz, qw = tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w
+        r = np.array(
+            [
+                [1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)],
+                [2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)],
+                [2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)],
+            ]
+        )
+        h = np.eye(4)
+        h[:3, :3] = r
+        h[:3, 3] = [tf.translation.x, tf.translation.y, tf.translation.z]
+        out = h @ out
+        frame = tf.parent_frame_id
+    return out
+
+
+def test_legs_tf_puts_the_feet_where_pinocchio_does():
+    """The legs' TF from go2/low_state against Pinocchio's forward kinematics of the same model."""
+    import pinocchio as pin
+
+    from services.go2_model.model import load_pinocchio_model
+
+    core = ViewerCore(None)
+    rng = np.random.default_rng(3)
+    q = np.tile([0.1, 0.8, -1.6], 4) + rng.uniform(-0.3, 0.3, 12)
+    outs = core.feed("go2/low_state", shared_msgs.LowState(header=Header(stamp_ns=10**9), q=q, dq=np.zeros(12)))
+    assert [o.channel for o in outs] == ["/tf/legs"]
+    tfs = {t.child_frame_id: t for t in _by(outs)["/tf/legs"].transforms}
+    assert tfs["body"].parent_frame_id == "base" and len(tfs) == 1 + 12 + 4
+    model, feet = load_pinocchio_model()
+    data = model.createData()
+    qp = np.concatenate([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0], q])  # base at the origin, upright
+    pin.framesForwardKinematics(model, data, qp)
+    for name in feet:
+        want = data.oMf[model.getFrameId(name)].translation
+        np.testing.assert_allclose(_compose(tfs, name)[:3, 3], want, atol=1e-9)
+    # thinned to legs_hz of stack time, and impossible angles refused
+    assert core.feed("go2/low_state", shared_msgs.LowState(header=Header(stamp_ns=10**9 + 2_000_000), q=q)) == []
+    bad = q.copy()
+    bad[4] = np.nan
+    with pytest.raises(ViewerInputError, match="low_state.q"):
+        core.feed("go2/low_state", shared_msgs.LowState(header=Header(stamp_ns=2 * 10**9), q=bad))
