@@ -25,6 +25,8 @@ from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
+from services.common.dds import DdsConfig, cyclonedds_xml
+
 from .core.unitree_idl import LowCmd_, LowState_
 
 __all__ = ["DdsConfig", "cyclonedds_xml", "DdsLink", "LOWCMD_TOPIC", "LOWSTATE_TOPIC", "SPORTSTATE_TOPIC"]
@@ -32,36 +34,6 @@ __all__ = ["DdsConfig", "cyclonedds_xml", "DdsLink", "LOWCMD_TOPIC", "LOWSTATE_T
 LOWCMD_TOPIC = "rt/lowcmd"
 LOWSTATE_TOPIC = "rt/lowstate"
 SPORTSTATE_TOPIC = "rt/sportmodestate"
-
-
-@dataclass(frozen=True)
-class DdsConfig:
-    domain_id: int = 0  # the Go2 uses domain 0
-    interface: str = ""  # NIC on the robot's network, e.g. "eth0" / "enp3s0"; "" = Cyclone's choice
-    loopback: bool = False  # True: 127.0.0.1 only, unicast discovery (tests, fake robot)
-    peers: tuple[str, ...] = ()  # extra unicast discovery peers (IP addresses)
-
-    def __post_init__(self) -> None:
-        if not 0 <= self.domain_id <= 232:
-            raise ValueError(f"domain_id must be in 0..232, got {self.domain_id}")
-
-
-def cyclonedds_xml(cfg: DdsConfig) -> str:
-    """The CycloneDDS XML configuration for ``cfg`` (what CYCLONEDDS_URI would hold)."""
-    if cfg.loopback:
-        iface = '<NetworkInterface address="127.0.0.1"/>'
-        peers = ("127.0.0.1", *cfg.peers)
-        general = f"<Interfaces>{iface}</Interfaces><AllowMulticast>false</AllowMulticast>"
-    else:
-        peers = cfg.peers
-        general = f'<Interfaces><NetworkInterface name="{cfg.interface}"/></Interfaces>' if cfg.interface else ""
-    disc = ""
-    if peers:
-        disc = (
-            "<Discovery><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>60</MaxAutoParticipantIndex>"
-            "<Peers>" + "".join(f'<Peer address="{p}"/>' for p in peers) + "</Peers></Discovery>"
-        )
-    return f'<CycloneDDS><Domain id="any"><General>{general}</General>{disc}</Domain></CycloneDDS>'
 
 
 @dataclass

@@ -20,7 +20,6 @@ ROS 2 machine does), or ``interface`` / ``peers``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 from cyclonedds._clayer import ddspy_take, ddspy_write
@@ -30,6 +29,8 @@ from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
+
+from services.common.dds import DdsConfig, cyclonedds_xml
 
 from .core import ros_types as R
 
@@ -81,37 +82,6 @@ QOS = {p: _qos(p) for p in ("default", "sensor", "clock", "static", "input")}
 def dds_topic(ros_name: str) -> str:
     """``/cmd_vel`` -> ``rt/cmd_vel`` (ROS 2's DDS topic name)."""
     return "rt" + ros_name
-
-
-@dataclass(frozen=True)
-class DdsConfig:
-    domain_id: int = 0  # ROS_DOMAIN_ID
-    interface: str = ""  # NIC, e.g. "eth0"; "" = Cyclone's choice
-    loopback: bool = False  # 127.0.0.1 only, unicast discovery (tests)
-    peers: tuple[str, ...] = ()  # extra unicast discovery peers (IP addresses)
-
-    def __post_init__(self) -> None:
-        if not 0 <= self.domain_id <= 232:
-            raise ValueError(f"ros domain id must be in 0..232, got {self.domain_id}")
-
-
-def cyclonedds_xml(cfg: DdsConfig) -> str:
-    """The CycloneDDS XML configuration for ``cfg`` (what CYCLONEDDS_URI would hold)."""
-    if cfg.loopback:
-        peers: tuple[str, ...] = ("127.0.0.1", *cfg.peers)
-        general = (
-            '<Interfaces><NetworkInterface address="127.0.0.1"/></Interfaces><AllowMulticast>false</AllowMulticast>'
-        )
-    else:
-        peers = cfg.peers
-        general = f'<Interfaces><NetworkInterface name="{cfg.interface}"/></Interfaces>' if cfg.interface else ""
-    disc = ""
-    if peers:
-        disc = (
-            "<Discovery><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>60</MaxAutoParticipantIndex>"
-            "<Peers>" + "".join(f'<Peer address="{p}"/>' for p in peers) + "</Peers></Discovery>"
-        )
-    return f'<CycloneDDS><Domain id="any"><General>{general}</General>{disc}</Domain></CycloneDDS>'
 
 
 class RosLink:

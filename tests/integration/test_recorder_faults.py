@@ -43,28 +43,21 @@ def _stream_reader_messages(data: bytes) -> list[tuple[str, bytes]]:
     return out
 
 
-def test_recorder_kill_9_leaves_a_file_read_run_reads(router, tmp_path):
+def _recorder_and_sim(router, tmp_path):
+    """A recorder and a kinematic sim bridge (its lockstep master, waiting for the recorder), as processes."""
     rec = spawn(
         ["-m", "services.recorder", "--run-dir", str(tmp_path), "--connect", router.endpoint], tmp_path / "r.log"
     )
     sim = spawn(
-        [
-            "-m",
-            "services.sim_bridge",
-            "--kinematic",
-            "--kinematic-cmd-schedule",
-            "0:0.1:0",
-            "--scenario",
-            "short_corridor",
-            "--expect",
-            "recorder",
-            "--duration",
-            "600",
-            "--connect",
-            router.endpoint,
-        ],
+        ["-m", "services.sim_bridge", "--kinematic", "--kinematic-cmd-schedule", "0:0.1:0", "--scenario",
+         "short_corridor", "--expect", "recorder", "--duration", "600", "--connect", router.endpoint],
         tmp_path / "sim.log",
-    )
+    )  # fmt: skip
+    return rec, sim
+
+
+def test_recorder_kill_9_leaves_a_file_read_run_reads(router, tmp_path):
+    rec, sim = _recorder_and_sim(router, tmp_path)
     s = zenoh.open(zenoh_config(RuntimeConfig(connect=[router.endpoint])))
     health: list[tuple[float, dict]] = []
     lock = threading.Lock()
@@ -170,27 +163,7 @@ def test_recorder_stops_soon_after_its_clock_master_is_killed(router, tmp_path):
     """kill -9 of the lockstep clock master (sim_bridge): no stop clock will ever come, so the
     recorder, told to stop, gives up waiting once the bus has been quiet, says why, and keeps
     every message it recorded."""
-    rec = spawn(
-        ["-m", "services.recorder", "--run-dir", str(tmp_path), "--connect", router.endpoint], tmp_path / "r.log"
-    )
-    sim = spawn(
-        [
-            "-m",
-            "services.sim_bridge",
-            "--kinematic",
-            "--kinematic-cmd-schedule",
-            "0:0.1:0",
-            "--scenario",
-            "short_corridor",
-            "--expect",
-            "recorder",
-            "--duration",
-            "600",
-            "--connect",
-            router.endpoint,
-        ],
-        tmp_path / "sim.log",
-    )
+    rec, sim = _recorder_and_sim(router, tmp_path)
     s = zenoh.open(zenoh_config(RuntimeConfig(connect=[router.endpoint])))
     recorded: list[int] = []
     s.declare_subscriber(
