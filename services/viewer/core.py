@@ -48,6 +48,7 @@ import numpy as np
 
 from services.common.scenario import Scenario
 from services.go2_model.footprint import FOOTPRINT
+from services.go2_model.params import load_params
 from shared_msgs.errors import TandemError
 
 __all__ = [
@@ -240,6 +241,38 @@ def _ts(ns: int) -> Any:
     return _m().Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
 
 
+def _tf(t_ns: int, parent: str, child: str, xyz: tuple[float, ...] = (0.0, 0.0, 0.0), rot: Any = None) -> Any:
+    """One FrameTransform ``parent -> child`` at stack time ``t_ns`` (no rotation unless ``rot``)."""
+    m = _m()
+    return m.FrameTransform(
+        timestamp=_ts(t_ns),
+        parent_frame_id=parent,
+        child_frame_id=child,
+        translation=m.Vector3(x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2])),
+        rotation=rot if rot is not None else _quat_yaw(0.0),
+    )
+
+
+_Joint = tuple[str, str, tuple[float, ...], tuple[float, ...]]  # parent, child, origin [m], axis
+_Foot = tuple[str, str, tuple[float, ...]]  # calf, foot, foot centre in the calf [m]
+
+
+def _leg_frames() -> tuple[list[_Joint], list[_Foot]]:
+    """(parent, child, joint origin, joint axis) of the 12 joints in the wire's order, and
+    (calf, foot, foot centre) of the 4 feet, from the Go2's parameters (services/go2_model)."""
+    from services.go2_model.params import load_params
+
+    joints: list[_Joint] = []
+    feet: list[_Foot] = []
+    for leg in load_params().legs:
+        parent = "body"
+        for b in leg.bodies:
+            joints.append((parent, b.name, tuple(map(float, b.pos)), tuple(map(float, b.axis))))
+            parent = b.name
+        feet.append((parent, f"{leg.name}_foot", tuple(map(float, leg.foot_pos))))
+    return joints, feet
+
+
 def _circle(x: float, y: float, r: float, color: tuple[float, float, float, float], z: float = 0.02) -> Any:
     m = _m()
     pts = [m.Point3(x=x + r * math.cos(a), y=y + r * math.sin(a), z=z) for a in np.linspace(0, 2 * math.pi, 49)[:-1]]
@@ -270,6 +303,10 @@ class _Thin:
         return True
 
 
+_LEG_JOINTS, _FEET = _leg_frames()
+_STANDING_HEIGHT = float(load_params().standing_height_nominal)  # the trunk's height drawn [m]
+
+
 class ViewerCore:
     """Messages in, Foxglove messages out; keeps the latest pose, commands and health."""
 
@@ -291,7 +328,6 @@ class ViewerCore:
         self._truth = _Thin(cfg.truth_hz)
         self._cmds = _Thin(cfg.commands_hz)
         self._legs = _Thin(cfg.legs_hz)
-        self._leg_chain: list[tuple[str, str, tuple[float, float, float], tuple[float, float, float]]] | None = None
         self.rejected: dict[str, int] = {}  # topic -> messages the viewer could not draw
         self._handlers: dict[str, Callable[[Any, int], list[Out]]] = {
             "perception/odometry": self._odometry,
@@ -417,17 +453,7 @@ class ViewerCore:
                     ],
                 )
             )
-        root = m.FrameTransforms(
-            transforms=[
-                m.FrameTransform(
-                    timestamp=_ts(t_ns),
-                    parent_frame_id="world",
-                    child_frame_id="odom",
-                    translation=m.Vector3(x=0.0, y=0.0, z=0.0),
-                    rotation=_quat_yaw(0.0),
-                )
-            ]
-        )
+        root = m.FrameTransforms(transforms=[_tf(t_ns, "world", "odom")])
         return [Out("/scene/room", m.SceneUpdate(entities=ents), t_ns), Out("/tf", root, t_ns)]
 
     # ---- per topic ------------------------------------------------------------------------
@@ -438,20 +464,8 @@ class ViewerCore:
         self.pose = (msg.x, msg.y, msg.yaw)
         tf = m.FrameTransforms(
             transforms=[
-                m.FrameTransform(
-                    timestamp=_ts(t),
-                    parent_frame_id="world",
-                    child_frame_id="odom",
-                    translation=m.Vector3(x=0.0, y=0.0, z=0.0),
-                    rotation=_quat_yaw(0.0),
-                ),
-                m.FrameTransform(
-                    timestamp=_ts(t),
-                    parent_frame_id="odom",
-                    child_frame_id="base",
-                    translation=m.Vector3(x=msg.x, y=msg.y, z=0.0),
-                    rotation=_quat_yaw(msg.yaw),
-                ),
+                _tf(t, "world", "odom"),
+                _tf(t, "odom", "base", (msg.x, msg.y, 0.0), _quat_yaw(msg.yaw)),
             ]
         )
         colour = (0.9, 0.2, 0.2, 0.85) if msg.degraded else _ROBOT
@@ -491,15 +505,7 @@ class ViewerCore:
         m = _m()
         _finite("position", msg.position, msg.quat)
         tf = m.FrameTransforms(
-            transforms=[
-                m.FrameTransform(
-                    timestamp=_ts(t),
-                    parent_frame_id="world",
-                    child_frame_id="truth",
-                    translation=m.Vector3(x=float(msg.position[0]), y=float(msg.position[1]), z=0.0),
-                    rotation=_quat_yaw(float(msg.yaw)),
-                )
-            ]
+            transforms=[_tf(t, "world", "truth", (msg.position[0], msg.position[1], 0.0), _quat_yaw(float(msg.yaw)))]
         )
         # 1e6 means "nothing there" (no obstacles, no walls): such a key is left out, not plotted
         clear = {
@@ -516,63 +522,19 @@ class ViewerCore:
         robot = m.SceneUpdate(entities=[self._footprint(t, "truth", "truth", _TRUTH)])
         return [Out("/tf/truth", tf, t), Out("/scene/robot", robot, t), Out("/plot/clearance", clear, t)]
 
-    def _chain(self) -> list[tuple[str, str, tuple[float, float, float], tuple[float, float, float]]]:
-        """(parent, child, joint origin, joint axis) of the 12 joints, in the wire's joint order."""
-        if self._leg_chain is None:
-            from services.go2_model.params import load_params
-
-            chain = []
-            for leg in load_params().legs:
-                parent = "body"
-                for b in leg.bodies:
-                    chain.append((parent, b.name, tuple(map(float, b.pos)), tuple(map(float, b.axis))))
-                    parent = b.name
-            self._leg_chain = chain  # type: ignore[assignment]
-        assert self._leg_chain is not None
-        return self._leg_chain
-
     def _low_state(self, msg: Any, t: int) -> list[Out]:
         if not self._legs.due(t):
             return []
-        from services.go2_model.model import STANDING_HEIGHT
-        from services.go2_model.params import load_params
-
-        m = _m()
         q = np.asarray(msg.q, dtype=float)
         if q.shape != (12,) or not np.all(np.isfinite(q)):
             raise ViewerInputError(f"low_state.q: expected 12 finite joint angles, got {q.tolist()}")
-        tfs = [
-            m.FrameTransform(
-                timestamp=_ts(t),
-                parent_frame_id="base",
-                child_frame_id="body",
-                translation=m.Vector3(x=0.0, y=0.0, z=float(STANDING_HEIGHT)),
-                rotation=m.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0),
-            )
-        ]
-        for (parent, child, pos, axis), angle in zip(self._chain(), q, strict=True):
-            half = 0.5 * float(angle)
-            sn = math.sin(half)
-            tfs.append(
-                m.FrameTransform(
-                    timestamp=_ts(t),
-                    parent_frame_id=parent,
-                    child_frame_id=child,
-                    translation=m.Vector3(x=pos[0], y=pos[1], z=pos[2]),
-                    rotation=m.Quaternion(x=axis[0] * sn, y=axis[1] * sn, z=axis[2] * sn, w=math.cos(half)),
-                )
-            )
-        for leg in load_params().legs:
-            fp = tuple(map(float, leg.foot_pos))
-            tfs.append(
-                m.FrameTransform(
-                    timestamp=_ts(t),
-                    parent_frame_id=leg.bodies[2].name,
-                    child_frame_id=f"{leg.name}_foot",
-                    translation=m.Vector3(x=fp[0], y=fp[1], z=fp[2]),
-                    rotation=m.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0),
-                )
-            )
+        m = _m()
+        tfs = [_tf(t, "base", "body", (0.0, 0.0, _STANDING_HEIGHT))]
+        for (parent, child, pos, axis), angle in zip(_LEG_JOINTS, q, strict=True):
+            sn = math.sin(0.5 * angle)  # the rotation by the joint angle about the joint's axis
+            quat = m.Quaternion(x=axis[0] * sn, y=axis[1] * sn, z=axis[2] * sn, w=math.cos(0.5 * angle))
+            tfs.append(_tf(t, parent, child, pos, quat))
+        tfs += [_tf(t, calf, foot, pos) for calf, foot, pos in _FEET]
         return [Out("/tf/legs", m.FrameTransforms(transforms=tfs), t)]
 
     def _lidar_scan(self, msg: Any, t: int) -> list[Out]:
