@@ -348,8 +348,8 @@ class Launcher:
             argv += ["--realtime"]
         if spec.clock_master and self.opts.profile == "sim":
             argv += ["--expect", ",".join(n for n in lockstep_names if n != spec.name)]
-            if self.opts.duration_s > 0:
-                argv += ["--duration", repr(self.opts.duration_s)]
+        if spec.clock_master and self.opts.duration_s > 0:  # the sim's clock ends the run in every profile
+            argv += ["--duration", repr(self.opts.duration_s)]
         return argv
 
     def _split_clock(self) -> str:

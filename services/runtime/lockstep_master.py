@@ -67,8 +67,11 @@ class ClockMaster:
         counters: HealthCounters,
         stop: threading.Event,
         log: logging.Logger,
+        declare_final: Callable[[topics.Topic], Put] | None = None,
     ) -> None:
-        """``put_clock`` publishes on ``clock``; ``declare(topic)`` gives the put of a ``clock/hz/<rate>``."""
+        """``put_clock`` publishes on ``clock``; ``declare(topic)`` gives the put of a ``clock/hz/<rate>``;
+        ``declare_final(topic)`` the put for the stop clock on ``topic`` (one that must not be dropped:
+        a BLOCK publisher even in real time), default ``declare``."""
         self.name = name
         self.rt = rt
         self.period_ns = rt.tick_ns
@@ -87,7 +90,13 @@ class ClockMaster:
         self._bad_rates: set[float] = set()
         self._put_clock = put_clock
         self._declare = declare
+        # declared ahead of the stop (a publisher declared at the last moment may put before the
+        # router has matched it to the subscribers, and its one message is then lost)
+        declare_final = declare_final or declare
+        self._declare_final = declare_final
+        self._final_clock = declare_final(topics.CLOCK)
         self._group_puts: dict[str, Put] = {}
+        self._final_puts: dict[str, Put] = {}
 
     # ---- before tick 0 ------------------------------------------------------------------------
 
@@ -169,15 +178,17 @@ class ClockMaster:
             t = self._groups.add(sched, k)
             if t is not None:
                 self._group_puts[t.name] = self._declare(t)
+                self._final_puts[t.name] = self._declare_final(t)
 
     def _publish(self, k: int, delivered: list[str], stop: bool) -> None:
         """Tick k on ``clock`` and on the ``clock/hz/<rate>`` of every rate released at k."""
         ticks = np.full(len(delivered), k, dtype=np.int64)
         c = clock_message(k, self.period_ns, self.lockstep, delivered, ticks, stop, self.name)
-        self._put_clock(shared_msgs.encode(c))
+        (self._final_clock if stop else self._put_clock)(shared_msgs.encode(c))
         for g in self._groups.on_tick(k, delivered, stop):
             gc = clock_message(k, self.period_ns, self.lockstep, g.delivered, g.delivered_ticks, stop, self.name)
-            self._group_puts[g.topic](shared_msgs.encode(gc))
+            put = self._final_puts[g.topic] if stop else self._group_puts[g.topic]
+            put(shared_msgs.encode(gc))
 
     # ---- the loop -----------------------------------------------------------------------------
 

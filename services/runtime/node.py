@@ -264,6 +264,7 @@ class Node:
                 self._mission_stop,
                 put_clock=sess.put_for(self.key(topics.CLOCK)),
                 declare=lambda t: sess.put_for(self.key(t)),
+                declare_final=lambda t: sess.final_put_for(self.key(t)),
                 board=self._board,
                 counters=self.counters,
                 stop=self._stop,

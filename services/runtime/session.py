@@ -12,7 +12,9 @@ records (under a short lock, never held while waiting); it never calls back into
 Congestion control is BLOCK in lockstep (every message must arrive: the run is a function of
 all of them) and DROP on the wall clock, where a subscriber that cannot keep up (a starved
 recorder, a workstation on Wi-Fi) must not stall the router and with it the 500 Hz loops: a
-dropped latest value is replaced 2 ms later, a blocked control loop is not.
+dropped latest value is replaced 2 ms later, a blocked control loop is not. The one exception is
+the end of a run: the stop clock is not replaced by a later one, so the clock master sends it on
+a BLOCK publisher in every clock mode (:meth:`StackSession.final_put_for`).
 """
 
 from __future__ import annotations
@@ -92,6 +94,12 @@ class StackSession:
     def put_for(self, key: str) -> Put:
         """The ``put`` of a new :meth:`publisher` on ``key``."""
         return self.publisher(key).put
+
+    def final_put_for(self, key: str) -> Put:
+        """The ``put`` of a BLOCK publisher on ``key`` in every clock mode: for a message that nothing
+        later replaces (the stop clock), which a DROP publisher could lose to a full queue under load."""
+        pub = self.zenoh.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK, express=True)
+        return pub.put
 
     def health_publisher(self, key: str) -> zenoh.Publisher:
         """The health publisher, with Zenoh's default congestion control (DROP) in every clock mode."""

@@ -88,7 +88,11 @@ def test_the_sim_split_in_real_time_runs_on_the_robots_stack_clock_and_the_opera
             text=True,
         )
 
-    robot = up("--profile", "robot", "--listen", ep, "--run-dir", str(tmp_path / "robot"), "--json")
+    # the operator ends the trial at the goal; the sim's clock ends it at 90 s of stack time if it
+    # does not get there (the scenario's 30 s limit is for lockstep: a loaded machine is slower)
+    robot = up(
+        "--profile", "robot", "--listen", ep, "--run-dir", str(tmp_path / "robot"), "--json", "--duration", "90"
+    )  # fmt: skip
     time.sleep(3.0)
     ws = up("--profile", "workstation", "--connect", ep, "--run-dir", str(tmp_path / "ws"))
     try:

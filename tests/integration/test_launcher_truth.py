@@ -350,6 +350,17 @@ class _Watch:
                 else:
                     self.stamps[k].append(t)
 
+    def moving_for(self, span_s: float) -> bool:
+        """The base has moved faster than 0.05 m/s over each 0.2 s of the last ``span_s``, and the
+        planner has commanded in the last 0.2 s (both in stack time, as the test has seen them)."""
+        truth, cmds = self.truth[:], self.stamps["planner/cmd_vel"][:]
+        if not truth or not cmds or truth[-1][0] - cmds[-1] > 0.2:
+            return False
+        t_end = truth[-1][0]
+        return t_end > span_s and all(
+            _speed_before(truth, t_end - k * 0.2) > 0.05 for k in range(int(round(span_s / 0.2)))
+        )
+
     def close(self) -> None:
         self._stop.set()
         self._t.join()
@@ -399,21 +410,16 @@ def test_planner_restarts_in_real_time_with_the_robot_held_stopped(tmp_path, cle
     run_dir = tmp_path / "run"
     up = _up(port, run_dir, "--stack", str(stack), "--kinematic", "--realtime", "--duration", "30", "--quiet")
     kills: list[float] = []
-    outcome = run_dir / "sim_outcome.json"
-
-    def stack_time() -> float:  # the sim bridge's own, written every second
-        try:
-            return float(json.loads(outcome.read_text())["outcome"]["stack_time_s"] or 0.0)
-        except (OSError, ValueError, KeyError, TypeError):
-            return 0.0
 
     w: _Watch | None = None
     try:
         _wait_for(lambda: _router_listens(port), 60, "the router to listen")
-        w = _Watch(port)  # records for the analysis below; the kills go by the sim's stack time
-        for n, at_s in ((2, 5.0), (3, 11.0)):  # twice: the second restart waits twice as long
-            _wait_for(lambda at_s=at_s: stack_time() > at_s, 90, f"{at_s:g} s of the run")
-            kills.append(stack_time())
+        w = _Watch(port)  # records for the analysis below; the kills go by the robot's own motion
+        for n in (2, 3):  # twice: the second restart waits twice as long
+            # kill while the planner drives the robot: on a loaded machine the planner's start (and
+            # its restart) takes a varying time, so no fixed stack time is sure to find it driving
+            _wait_for(lambda w=w: w.moving_for(1.0), 120, "the robot to drive for 1 s")
+            kills.append(w.stamps["planner/cmd_vel"][-1])
             os.kill(_pid_of_module(port, "services.planner"), signal.SIGKILL)
             _wait_for(lambda n=n: w is not None and w.ups.get("planner", 0) >= n, 90, "the planner to come back")
         summary, err = _finish(up)
@@ -434,7 +440,7 @@ def test_planner_restarts_in_real_time_with_the_robot_held_stopped(tmp_path, cle
     assert w is not None
     figures = []
     for k in kills:
-        last, back = _gap_after(w.stamps["planner/cmd_vel"], k - 1.5)  # the file lags by up to 1 s
+        last, back = _gap_after(w.stamps["planner/cmd_vel"], k - 0.05)  # k: the newest command seen at the kill
         assert _speed_before(w.truth, last) > 0.05, "the robot was not moving when the planner died"
         t_rest, vmax = _standstill(w.truth, last, back)
         figures.append({"stopped_after_s": round(t_rest - last, 3), "outage_s": round(back - last, 2), "vmax": vmax})
