@@ -99,6 +99,10 @@ def obstacles_message(res: FrameResult) -> Obstacles:
     )
 
 
+FRAME_QUEUE = 20  # LiDAR frames kept for a late release (2 s at the L1's 10 Hz)
+BASE_HISTORY = 1500  # base states kept (3 s at 500 Hz): the frame queue's span and a second more
+
+
 class PerceptionNode(Node):
     SERVICE = "perception"
 
@@ -106,11 +110,15 @@ class PerceptionNode(Node):
         super().__init__(rt, name="perception", rate_hz=cfg.rate_hz)
         self.cfg = cfg
         self.core_cfg = cfg.core_config()
-        self.lidar = self.queue(topics.LIDAR, maxlen=20)
-        self.base = self.queue(topics.BASE_STATE, maxlen=1000, pull=True)
+        # a starved release finds up to 2 s of frames queued; each needs the base states of its own
+        # time, so the base-state ring and history reach back further than the oldest queued frame
+        # (shorter, and the late frames lose their motion prior and register on a constant-velocity
+        # guess, which is how a starved perception's odometry walked off the map)
+        self.lidar = self.queue(topics.LIDAR, maxlen=FRAME_QUEUE)
+        self.base = self.queue(topics.BASE_STATE, maxlen=BASE_HISTORY, pull=True)
         self.pub_odom = self.publisher(topics.ODOMETRY)
         self.pub_obst = self.publisher(topics.OBSTACLES)
-        self._base: deque = deque(maxlen=600)  # (stamp_ns, BasePrior), ~1.2 s at 500 Hz
+        self._base: deque = deque(maxlen=BASE_HISTORY)  # (stamp_ns, BasePrior)
         self._ref_set = False
         self._last_frame_ns: int | None = None
         self.frames = 0

@@ -43,13 +43,14 @@ def _pids_on(port: int) -> list[int]:
     return [int(x) for x in r.stdout.split()]
 
 
-def _wait_for(cond, timeout_s: float, what: str) -> None:
+def _wait_for(cond, timeout_s: float, what: str, seen=None) -> None:
+    """Poll ``cond`` until true; on the time-out say what was waited for (and ``seen()``, if given)."""
     t_end = time.monotonic() + timeout_s
     while time.monotonic() < t_end:
         if cond():
             return
         time.sleep(0.1)
-    raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
+    raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}" + (f"; {seen()}" if seen else ""))
 
 
 def _router_listens(port: int) -> bool:
@@ -322,6 +323,7 @@ class _Watch:
         self.truth: list[tuple[float, float, float]] = []
         self.stamps: dict[str, list[float]] = {"perception/odometry": [], "planner/cmd_vel": []}
         self.ups: dict[str, int] = {}
+        self.last_cmd = ""
         self.s.liveliness().declare_subscriber(
             "tandem/go2/alive/*",
             lambda smp: self._up(str(smp.key_expr).rsplit("/", 1)[-1]) if smp.kind == zenoh.SampleKind.PUT else None,
@@ -349,17 +351,27 @@ class _Watch:
                         self.truth.append((t, float(m.position[0]), float(m.position[1])))
                 else:
                     self.stamps[k].append(t)
+                    if k == "planner/cmd_vel":
+                        self.last_cmd = f"v {m.v:.2f} stop {m.stop} mode {m.mode} reason {m.reason!r}"
 
     def moving_for(self, span_s: float) -> bool:
         """The base has moved faster than 0.05 m/s over each 0.2 s of the last ``span_s``, and the
-        planner has commanded in the last 0.2 s (both in stack time, as the test has seen them)."""
+        planner has commanded in the last 0.5 s (both in stack time, as the test has seen them)."""
         truth, cmds = self.truth[:], self.stamps["planner/cmd_vel"][:]
-        if not truth or not cmds or truth[-1][0] - cmds[-1] > 0.2:
+        if not truth or not cmds or truth[-1][0] - cmds[-1] > 0.5:
             return False
         t_end = truth[-1][0]
         return t_end > span_s and all(
             _speed_before(truth, t_end - k * 0.2) > 0.05 for k in range(int(round(span_s / 0.2)))
         )
+
+    def seen(self) -> str:
+        """What the watch has seen, for a time-out's message."""
+        truth, cmds = self.truth[:], self.stamps["planner/cmd_vel"][:]
+        last = f"truth up to {truth[-1][0]:.2f} s at ({truth[-1][1]:.2f}, {truth[-1][2]:.2f})" if truth else "no truth"
+        speed = f", speed {_speed_before(truth, truth[-1][0]):.2f} m/s" if len(truth) > 1 else ""
+        at = f"{cmds[-1]:.2f} s ({self.last_cmd})" if cmds else "-"
+        return f"{last}{speed}; {len(cmds)} planner commands, the last at {at}; ups {self.ups}"
 
     def close(self) -> None:
         self._stop.set()
@@ -418,10 +430,10 @@ def test_planner_restarts_in_real_time_with_the_robot_held_stopped(tmp_path, cle
         for n in (2, 3):  # twice: the second restart waits twice as long
             # kill while the planner drives the robot: on a loaded machine the planner's start (and
             # its restart) takes a varying time, so no fixed stack time is sure to find it driving
-            _wait_for(lambda w=w: w.moving_for(1.0), 120, "the robot to drive for 1 s")
+            _wait_for(lambda w=w: w.moving_for(1.0), 120, "the robot to drive for 1 s", w.seen)
             kills.append(w.stamps["planner/cmd_vel"][-1])
             os.kill(_pid_of_module(port, "services.planner"), signal.SIGKILL)
-            _wait_for(lambda n=n: w is not None and w.ups.get("planner", 0) >= n, 90, "the planner to come back")
+            _wait_for(lambda n=n, w=w: w.ups.get("planner", 0) >= n, 90, "the planner to come back", w.seen)
         summary, err = _finish(up)
     finally:
         if up.poll() is None:
