@@ -287,3 +287,37 @@ def test_follower_in_real_time_counts_a_release_past_its_deadline_as_late():
     assert [r[0] for r in f.released] == [0, 50]
     assert f.counters.late == 1 and f.counters.late_max_ms >= 49.0
     assert f.counters.deadline_misses == 1
+
+
+def test_the_stop_clock_goes_out_on_the_final_publishers_declared_when_each_clock_starts():
+    """Real time drops a message a full queue cannot take; the stop clock has no successor, so it
+    goes out on the ``declare_final`` publishers (BLOCK in the node), declared ahead of the stop."""
+    m = Master({"a": 10, "b": 60}, clock="follow")
+    m.deliver_all("a", "b")
+    final: dict[str, list[Clock]] = defaultdict(list)
+    declared_at: dict[str, int] = {}
+
+    def declare_final(t: topics.Topic) -> Callable[[bytes], None]:
+        declared_at[t.name] = len(m.clocks["clock"])  # clocks sent before this declaration
+        return lambda payload: final[t.name].append(shared_msgs.decode(payload, Clock))
+
+    master = ClockMaster(
+        "m",
+        m.rt,
+        m.release,
+        m.advanced.append,
+        m.mission,
+        put_clock=m.put_on(topics.CLOCK),
+        declare=m.put_on,
+        board=m.board,
+        counters=m.counters,
+        stop=m.stop,
+        log=LOG,
+        declare_final=declare_final,
+    )
+    assert master.run() == RunEnd()
+    assert sorted(final) == ["clock", "clock/hz/10", "clock/hz/60"]
+    for name, got in final.items():
+        assert [c.stop for c in got] == [True], name  # the stop, and only it
+        assert not any(c.stop for c in m.clocks[name]), name  # never on the ordinary publisher
+        assert declared_at[name] <= 1, name  # declared at start (tick 0), not at the stop
