@@ -47,11 +47,17 @@ def grid_path(
     resolution: float = 0.05,
     walls: bool = True,
     proximity_weight: float = 0.0,
+    escape: bool = False,
 ) -> NDArray[np.float64] | None:
     """A collision-free polyline (k, 2) from start to goal keeping ``clearance`` [m], or None.
 
     Start and goal cells are allowed even when inside the inflated obstacles (the robot may
     start close to one); every other cell of the path keeps the clearance.
+
+    ``escape``: a start deep inside the inflated obstacles (its neighbours blocked too) may leave
+    them: a step between two cells inside is allowed when it does not get closer to the nearest
+    surface, so the path first climbs out (never nearer than the start) and then keeps the
+    clearance. Without it such a start has no path.
     """
     xs, ys, d = clearance_map(obstacles, room, resolution, walls)
     nx, ny = d.shape
@@ -64,6 +70,8 @@ def grid_path(
 
     s, g = cell(start), cell(goal)
     free = d >= clearance
+    free_inside = free.copy()  # the cells outside the inflated obstacles (escape: where climbing out ends)
+    free_inside[s] = free[s] or not escape
     free[s] = free[g] = True
     penalty = proximity_weight / np.maximum(d, 1e-3) if proximity_weight > 0 else np.zeros_like(d)
     steps = [(1, 0, 1.0), (-1, 0, 1.0), (0, 1, 1.0), (0, -1, 1.0)]
@@ -80,9 +88,12 @@ def grid_path(
             continue
         for di, dj, step in steps:
             a, b = i + di, j + dj
-            if not (0 <= a < nx and 0 <= b < ny) or not free[a, b]:
+            if not (0 <= a < nx and 0 <= b < ny):
                 continue
-            if di and dj and not (free[i + di, j] and free[i, j + dj]):
+            if not free[a, b]:
+                if not (escape and not free_inside[i, j] and d[a, b] >= d[i, j]):
+                    continue
+            elif di and dj and not (free[i + di, j] and free[i, j + dj]) and free_inside[i, j]:
                 continue  # no corner cutting between two blocked cells
             nc = c + step * resolution * (1.0 + penalty[a, b])
             if nc < cost[a, b]:

@@ -23,7 +23,11 @@ __all__ = ["detour_path", "path_reference"]
 
 def detour_path(x: ArrayLike, goal: ArrayLike, obstacles: ArrayLike, cfg: PlannerConfig) -> FloatArray | None:
     """(k, 2) path from x to the goal keeping r + robot_radius + hard_margin + plan_margin from every
-    obstacle (cylinders and wall circles), on the box around x, goal and the cylinders; None: none."""
+    obstacle (cylinders and wall circles), on the box around x, goal and the cylinders; None: none.
+
+    From a pose already inside that clearance (a legged base that tracked its command loosely) the
+    path first climbs out, never nearer to the surface than x (``grid_path``'s ``escape``): without
+    it no detour can start where the stalemate it breaks is worst."""
     x, goal = np.asarray(x, float), np.asarray(goal, float)
     o = np.asarray(obstacles, float).reshape(-1, 3)
     cyl = o[o[:, 2] < 5.0] if len(o) else o  # the wall circles (radius 50 m) would stretch the box
@@ -35,7 +39,9 @@ def detour_path(x: ArrayLike, goal: ArrayLike, obstacles: ArrayLike, cfg: Planne
     shifted = o.copy()
     shifted[:, :2] -= lo
     room = (float(hi[0] - lo[0]), float(hi[1] - lo[1]))
-    path = grid_path(x[:2] - lo, goal[:2] - lo, shifted, room, clearance, resolution=cfg.detour_resolution, walls=False)
+    path = grid_path(
+        x[:2] - lo, goal[:2] - lo, shifted, room, clearance, resolution=cfg.detour_resolution, walls=False, escape=True
+    )
     return None if path is None else path + lo
 
 
