@@ -1262,7 +1262,15 @@ def link_relay(ctx: Ctx) -> Row:
     cut_s = 2.0
     pr, pw = ctx.port(), ctx.port()
     ep_robot = f"tcp/127.0.0.1:{pr}"
-    robot = UpRun(ctx, name + "/robot", ["--kinematic", "--listen", ep_robot], profile="robot", endpoint=ep_robot)
+    # the row ends the run itself (SIGINT, after the goal and both cuts); the sim's clock would end it
+    # at the scenario's limit, which a slow start on a loaded machine could reach first
+    robot = UpRun(
+        ctx,
+        name + "/robot",
+        ["--kinematic", "--listen", ep_robot, "--duration", "300"],
+        profile="robot",
+        endpoint=ep_robot,
+    )
     obs = robot.observe()
     relay = subprocess.Popen(
         [sys.executable, "-m", "deploy.relay", "--listen", f"127.0.0.1:{pw}", "--target", f"127.0.0.1:{pr}"]
