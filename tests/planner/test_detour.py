@@ -73,12 +73,21 @@ def test_detour_path_keeps_the_inner_barrier_clearance_and_the_reference_follows
     assert np.allclose(ref[-1, :2], (4.6, 2.0), atol=1e-6)  # reaches the goal within 20 s of horizon
 
 
-def test_a_detour_starts_from_inside_the_clearance_and_climbs_out_first():
+def test_a_detour_with_escape_starts_from_inside_the_clearance_and_climbs_out_first():
     """The legged study's stalemate (lab gA, operator S04): the base tracked its command loosely and
-    stood 0.34 m from a cylinder's centre, inside the detour's clearance, where no grid path could
-    start. The detour now climbs out, never nearer to the surface than the start, then keeps the
-    clearance to the goal."""
-    cfg = resolve_profile(PlannerConfig())
+    stood 0.34 m from a cylinder's centre, inside the detour's clearance, where no grid path can
+    start. With ``detour_escape`` the detour climbs out, never nearer to the surface than the start,
+    then keeps the clearance to the goal."""
+    cfg = resolve_profile(PlannerConfig(detour_escape=True))
+    assert (
+        detour_path(
+            np.array([4.081, 1.858, 0.433]),
+            np.array([7.4, 1.4, 0.0]),
+            np.array([[4.286, 1.573, 0.135]]),
+            resolve_profile(PlannerConfig()),
+        )
+        is None
+    )  # the default: no detour from inside
     cyl = np.array([[4.286, 1.573, 0.135], [5.396, 2.586, 0.125], [2.988, 2.595, 0.125], [3.284, 0.598, 0.123]])
     x = np.array([4.081, 1.858, 0.433])
     goal = np.array([7.4, 1.4, 0.0])
@@ -88,7 +97,9 @@ def test_a_detour_starts_from_inside_the_clearance_and_climbs_out_first():
     path = detour_path(x, goal, cyl, cfg)
     assert path is not None
     assert np.allclose(path[0], x[:2]) and np.allclose(path[-1], goal[:2])
-    d = np.min(np.hypot(path[:, None, 0] - cyl[None, :, 0], path[:, None, 1] - cyl[None, :, 1]) - cyl[None, :, 2], axis=1)
+    d = np.min(
+        np.hypot(path[:, None, 0] - cyl[None, :, 0], path[:, None, 1] - cyl[None, :, 1]) - cyl[None, :, 2], axis=1
+    )
     out = int(np.argmax(d >= clearance - cfg.detour_resolution))
     assert out > 0 and np.all(d[out:-1] >= clearance - cfg.detour_resolution)  # out, then clear (to the grid)
     # on the way out the path never gets nearer to the surface than the start (grid cells: half a cell)
@@ -101,4 +112,7 @@ def test_a_detour_starts_from_inside_the_clearance_and_climbs_out_first():
     shifted = cyl.copy()
     shifted[:, :2] -= lo
     assert grid_path(x[:2] - lo, goal[:2] - lo, shifted, (12.0, 8.0), clearance, 0.05, walls=False) is None
-    assert grid_path(x[:2] - lo, goal[:2] - lo, shifted, (12.0, 8.0), clearance, 0.05, walls=False, escape=True) is not None
+    assert (
+        grid_path(x[:2] - lo, goal[:2] - lo, shifted, (12.0, 8.0), clearance, 0.05, walls=False, escape=True)
+        is not None
+    )

@@ -114,6 +114,12 @@ class PlannerConfig:
     stall_progress_m: float = 0.15  # [m]
     detour_s: float = 6.0  # [s]
     detour_resolution: float = 0.05  # grid of the detour's path [m]
+    # a detour may start from inside the clearance, climbing out first (grid_path's escape). Off by
+    # default: in the legged study it broke one stalemate (lab gA, S04: reached) and in another trial
+    # (lab gB, S04) its manoeuvres next to a cylinder ended in a 1.3 cm footprint contact, because the
+    # legged base does not track the planner's reversing bang-bang commands as the unicycle the
+    # robot-side safety stage assumes (docs/planner.md, "Detours")
+    detour_escape: bool = False
 
     def __post_init__(self) -> None:
         _positive("ts", self.ts, "s")

@@ -25,9 +25,9 @@ def detour_path(x: ArrayLike, goal: ArrayLike, obstacles: ArrayLike, cfg: Planne
     """(k, 2) path from x to the goal keeping r + robot_radius + hard_margin + plan_margin from every
     obstacle (cylinders and wall circles), on the box around x, goal and the cylinders; None: none.
 
-    From a pose already inside that clearance (a legged base that tracked its command loosely) the
-    path first climbs out, never nearer to the surface than x (``grid_path``'s ``escape``): without
-    it no detour can start where the stalemate it breaks is worst."""
+    From a pose already inside that clearance (a legged base that tracked its command loosely) there
+    is no path, unless ``cfg.detour_escape``: then the path first climbs out, never nearer to the
+    surface than x (``grid_path``'s ``escape``)."""
     x, goal = np.asarray(x, float), np.asarray(goal, float)
     o = np.asarray(obstacles, float).reshape(-1, 3)
     cyl = o[o[:, 2] < 5.0] if len(o) else o  # the wall circles (radius 50 m) would stretch the box
@@ -40,7 +40,14 @@ def detour_path(x: ArrayLike, goal: ArrayLike, obstacles: ArrayLike, cfg: Planne
     shifted[:, :2] -= lo
     room = (float(hi[0] - lo[0]), float(hi[1] - lo[1]))
     path = grid_path(
-        x[:2] - lo, goal[:2] - lo, shifted, room, clearance, resolution=cfg.detour_resolution, walls=False, escape=True
+        x[:2] - lo,
+        goal[:2] - lo,
+        shifted,
+        room,
+        clearance,
+        resolution=cfg.detour_resolution,
+        walls=False,
+        escape=cfg.detour_escape,
     )
     return None if path is None else path + lo
 
