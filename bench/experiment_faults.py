@@ -42,6 +42,10 @@ __all__ = ["main", "ROWS", "Row", "UpRun", "run_rows", "mcap_complete_messages",
 
 REPO = Path(__file__).resolve().parent.parent
 SCENARIO = "short_corridor"
+# stack time a kinematic row runs for when it must reach the goal (short_corridor: 16.6 s in shared
+# mode since the inner barrier covers the footprint; its own limit is 30 s)
+RUN_S = 30.0
+FLOOD_SCENARIO = "lab_gA"  # the flood's lab: about 19 s to the goal, time for 10k messages per key
 FLOOD_N = 10_000
 WATCHDOG_MS = 50.0  # the sim bridge's lowlevel.watchdog_ms (the target: damping within 50 ms)
 TICK_MS = 2.0  # one sim tick: the watchdog is checked once a tick, its onset known to this resolution
@@ -663,7 +667,7 @@ def forge_row(ctx: Ctx, name: str, what: str) -> Row:
         "mission_stop": topics.MISSION_STOP,
         "low_cmd": topics.LOW_CMD,
     }[what]
-    duration = 6.0 if legged else 12.0
+    duration = 6.0 if legged else RUN_S  # kinematic: the run must reach the goal under attack
     r = Row(name, "")
     run = UpRun(ctx, name, ([] if legged else ["--kinematic"]) + ["--duration", repr(duration)])
     obs = run.observe()
@@ -861,7 +865,9 @@ def forge_unauthorised(ctx: Ctx, name: str, who: str, seconds: float = 8.0) -> R
     # a valid certificate of the wrong role forges what its role may not put; the others forge all four
     allowed = {w for w, t in topic_of.items() if who in ("monitor", "operator") and may_put(policy, role, t.name)}
     forged = [w for w in topic_of if w not in allowed]
-    run = UpRun(ctx, name, ["--kinematic", "--duration", "12", "--listen", ep, "--keys", str(keys_dir)], endpoint=ep)
+    run = UpRun(
+        ctx, name, ["--kinematic", "--duration", repr(RUN_S), "--listen", ep, "--keys", str(keys_dir)], endpoint=ep
+    )
     obs = run.observe(config_file=str(run_dir / "zenoh" / "monitor.json5"))
     heard: dict[str, dict[str, int]] = {w: {"forged": 0, "legit": 0} for w in topic_of}
 
@@ -990,7 +996,8 @@ def malformed_flood(ctx: Ctx) -> Row:
 
     name = "malformed-flood"
     r = Row(name, "")
-    run = UpRun(ctx, name, ["--kinematic", "--duration", "14"])
+    # the longer lab: the flood must be delivered before the operator ends the trial at the goal
+    run = UpRun(ctx, name, ["--kinematic", "--scenario", FLOOD_SCENARIO, "--duration", "60"])
     obs = run.observe()
     obs.wait_stack_time(1.5, 120)
     t_wait = time.monotonic() + 10

@@ -273,6 +273,8 @@ def apply_sim_outcome(summary: dict[str, Any], run_dir: Path) -> tuple[dict[str,
             out[k] = outcome[k]
     if isinstance(sim.get("ended_by"), dict):  # what the clock master acted on, not the first stop recorded
         out["ended_by"] = sim["ended_by"]
+    elif complete:  # the master ended without a mission stop: a stop the recorder saw (forged, stale) did not end it
+        out["ended_by"] = {"reason": "time limit or stop"}
     out["truth_source"] = "sim_bridge" if complete else "sim_bridge (cut: its last periodic write)"
     if disagree:
         out["recorder_disagrees_on"] = {k: summary[k] for k in disagree}
