@@ -181,7 +181,12 @@ class PerceptionNode(Node):
     def _publish(self, res: FrameResult, valid_ns: int) -> None:
         self.frames += 1
         reg = self.core.odometry.last_registration
-        drift = -1.0 if self.map_walls is None else wall_drift(res.walls, self.map_walls, self.cfg.quality)
+        # this frame's wall evidence, not the wall map's: a segment the map keeps from one bad frame
+        # (a spurious line 0.27 m off the top wall, seen once) would hold every later frame degraded,
+        # and a robot stopped on degraded odometry never moves to see it corrected; a real drift
+        # shows in every frame's walls
+        seen = res.detections.walls if res.detections is not None else np.zeros((0, 4))
+        drift = -1.0 if self.map_walls is None else wall_drift(seen, self.map_walls, self.cfg.quality)
         why = judge(reg, drift, self.cfg.quality)
         self.last_quality = (reg.fitness, reg.correspondences, drift)
         self._last_why = why

@@ -8,7 +8,8 @@ a degraded frame):
   KISS-ICP's adaptive threshold sigma: a point counts when one of the 27 voxels around it
   holds a map point (so within 2 sqrt(3) sigma, about the ICP's 3 sigma correspondence
   distance); fitness is their share of the source points;
-* **wall drift**: the RMS distance of the ends of perception's wall segments from the map's
+* **wall drift**: the RMS distance of the ends of the wall segments perception found in this
+  frame (the node passes the frame's own, not its accumulated wall map) from the map's
   walls they lie along (the same direction within ``match_angle``, within ``match_distance``):
   a walking odometry shifts the walls it sees away from where the map has them. When no seen
   wall is within ``match_distance`` of a parallel map wall, the distance to the nearest
