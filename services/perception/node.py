@@ -113,7 +113,7 @@ class PerceptionNode(Node):
         # a starved release finds up to 2 s of frames queued; each needs the base states of its own
         # time, so the base-state ring and history reach back further than the oldest queued frame
         # (shorter, and the late frames lose their motion prior and register on a constant-velocity
-        # guess, which is how a starved perception's odometry walked off the map)
+        # guess)
         self.lidar = self.queue(topics.LIDAR, maxlen=FRAME_QUEUE)
         self.base = self.queue(topics.BASE_STATE, maxlen=BASE_HISTORY, pull=True)
         self.pub_odom = self.publisher(topics.ODOMETRY)
