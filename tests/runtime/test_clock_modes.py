@@ -52,7 +52,11 @@ class Master:
         self.released.append((tick, cut))
         return 0.0
 
-    def run(self, advance: Callable[[int], None] | None = None) -> RunEnd:
+    def run(
+        self,
+        advance: Callable[[int], None] | None = None,
+        declare_final: Callable[[topics.Topic], Callable[[bytes], None]] | None = None,
+    ) -> RunEnd:
         m = ClockMaster(
             "m",
             self.rt,
@@ -65,6 +69,7 @@ class Master:
             counters=self.counters,
             stop=self.stop,
             log=LOG,
+            declare_final=declare_final,
         )
         return m.run()
 
@@ -301,21 +306,7 @@ def test_the_stop_clock_goes_out_on_the_final_publishers_declared_when_each_cloc
         declared_at[t.name] = len(m.clocks["clock"])  # clocks sent before this declaration
         return lambda payload: final[t.name].append(shared_msgs.decode(payload, Clock))
 
-    master = ClockMaster(
-        "m",
-        m.rt,
-        m.release,
-        m.advanced.append,
-        m.mission,
-        put_clock=m.put_on(topics.CLOCK),
-        declare=m.put_on,
-        board=m.board,
-        counters=m.counters,
-        stop=m.stop,
-        log=LOG,
-        declare_final=declare_final,
-    )
-    assert master.run() == RunEnd()
+    assert m.run(declare_final=declare_final) == RunEnd()
     assert sorted(final) == ["clock", "clock/hz/10", "clock/hz/60"]
     for name, got in final.items():
         assert [c.stop for c in got] == [True], name  # the stop, and only it
