@@ -109,6 +109,9 @@ def health_message(
     dropped = {i.topic.name: n for i in inputs if (n := getattr(i, "dropped", 0))}
     if dropped:  # queue inputs: messages dropped because the queue (or a pulled input's ring) was full
         detail["dropped"] = dropped
+    overflows = {i.topic.name: n for i in inputs if (n := i.overflows)}
+    if overflows:  # pulled inputs: releases that found the Zenoh ring full (older samples lost unread)
+        detail["ring_overflows"] = overflows
     superseded = {i.topic.name: n for i in inputs if (n := getattr(i, "superseded", 0))}
     if superseded:  # pulled latest values in real time: older samples never decoded (a newer one was)
         detail["superseded"] = superseded

@@ -11,11 +11,15 @@ measured from the earlier of its stamp and its arrival: a sender's stamp never m
 message fresher than its reception does.
 
 An input declared with ``pull=True`` is not a callback: Zenoh keeps its samples in a ring of
-the input's own bound (a latest value's ``depth``, a queue's ``maxlen``; a queue counts what the
-ring dropped from the gaps in each sender's ``seq``) and the node's thread takes
+``PULL_RING`` samples (far more than the input's own bound: the ring must hold whatever arrives
+between two releases, a flood of malformed messages included, so that every one is read and
+counted; it allocates only what it holds) and the node's thread takes
 them just before each release (:meth:`InputBase.set_cut`), decoding and admitting them in
 arrival order, as the callback would (in real time a latest value decodes only the newest sample
-it can admit: the older ones are superseded unread, counted in ``superseded``). No Python runs
+it can admit: the older ones are superseded unread, counted in ``superseded``). A release that
+finds the ring full cannot know how many older samples it lost: it counts one bad message and an
+``overflows`` in health (a lower bound, never silence). A queue also counts what its sender's
+``seq`` says was lost. No Python runs
 per message on Zenoh's thread (measured: about 125 us of CPU per message with a callback, 45-60
 us pulled, for a 500 Hz stream). The
 order the lockstep barrier needs holds (the sample is in the ring before the ``done`` behind it
@@ -53,6 +57,7 @@ class Stamped(Protocol):
 M = TypeVar("M", bound=Stamped)
 LOCKSTEP_LEAD_MS = 2000.0  # default lockstep bound on a stamp's lead (see .freshness)
 PENDING_MAX = 1024  # messages held while the receiver does not know the stack time yet
+PULL_RING = 65536  # samples a pulled input's Zenoh ring holds between two releases
 OnBad = Callable[[str, str], None]  # (topic, why) of a rejected message
 Put = Callable[[bytes], object]  # puts one encoded message on a Zenoh key
 
@@ -75,12 +80,20 @@ class InputBase(Generic[M]):
         # called with (message, time.monotonic_ns()) for every admitted message, on the thread that admitted it
         self.on_arrival: Callable[[M, int], None] | None = None
         self.pull = False  # samples pulled from a Zenoh ring before each release (see the module docstring)
-        self.capacity = 0  # the ring's size when pulled
+        self.capacity = 0  # the input's own bound (a latest value's depth, a queue's maxlen)
+        self.ring = PULL_RING  # the Zenoh ring's size when pulled
+        self.overflows = 0  # pulled: releases that found the ring full (older samples lost unread)
         self._channel: Any = None
 
     def bind_channel(self, sub: Any) -> None:
-        """The Zenoh subscriber (a ring channel) a pulled input takes its samples from."""
+        """The Zenoh subscriber (a ring channel of ``self.ring`` samples) a pulled input takes its samples from."""
         self._channel = sub
+
+    def _check_ring(self, n: int) -> None:
+        """``n`` samples were waiting: a full ring may have dropped older ones, unread and uncounted."""
+        if n >= self.ring:
+            self.overflows += 1
+            self._reject(f"ring overflow: {n} samples waiting, older ones were dropped unread (ring {self.ring})")
 
     def pull_now(self) -> int:
         """Take every sample waiting in the ring, in arrival order (the node's thread); how many."""
@@ -91,6 +104,7 @@ class InputBase(Generic[M]):
         while (smp := ch.try_recv()) is not None:
             self.on_payload(smp.payload.to_bytes())
             n += 1
+        self._check_ring(n)
         return n
 
     def on_payload(self, payload: bytes) -> bool:
@@ -202,6 +216,7 @@ class LatestInput(InputBase[M]):
         waiting = []
         while (smp := self._channel.try_recv()) is not None:
             waiting.append(smp)
+        self._check_ring(len(waiting))
         for i in range(len(waiting) - 1, -1, -1):
             if self.on_payload(waiting[i].payload.to_bytes()):
                 self.superseded += i

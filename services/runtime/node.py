@@ -316,7 +316,7 @@ class Node:
         try:
             for inp in self._inputs:
                 if inp.pull:
-                    inp.bind_channel(sess.subscribe_pull(self.key(inp.topic), inp.capacity))
+                    inp.bind_channel(sess.subscribe_pull(self.key(inp.topic), inp.ring))
                 else:
                     sess.subscribe(self.key(inp.topic), inp.on_payload)
             for pub in self._pubs:

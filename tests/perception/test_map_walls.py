@@ -176,3 +176,29 @@ def test_detection_with_known_walls_is_the_same_in_every_process():
         assert r.returncode == 0, r.stderr[-2000:]
         outs.add(r.stdout.strip())
     assert len(outs) == 1, outs
+
+
+def _foot_glimpse(heights: list[float], centre=(3.5, 2.0), r=0.125) -> np.ndarray:
+    """Returns on a cylinder's near side at the given heights, about 5 cm apart across it."""
+    a = np.pi + np.linspace(-0.4, 0.4, len(heights))
+    xy = np.asarray(centre) + r * np.c_[np.cos(a), np.sin(a)]
+    return np.c_[xy, heights]
+
+
+def test_a_return_just_above_the_floor_only_counts_toward_a_cluster_beside_band_returns():
+    cfg = DetectionCfg()  # with known walls: 3 points make a cluster, at most 1 of them a support return
+    cur = np.ones(3, dtype=bool)
+    two_and_foot = _foot_glimpse([0.3, 0.044, 0.5])
+    det = detect_in_band(two_and_foot, cur, SENSOR, cfg, map_walls=ROOM)
+    assert len(det.circles) == 1 and np.linalg.norm(det.circles[0].centre - [3.5, 2.0]) < 0.1
+    assert len(det.circles[0].points) == 2  # the shape comes from the band returns alone
+    off = DetectionCfg(support_max_points=0)  # the switch: the band alone, as before
+    assert detect_in_band(two_and_foot, cur, SENSOR, off, map_walls=ROOM).circles == []
+    one_and_two_feet = _foot_glimpse([0.04, 0.3, 0.045])
+    det = detect_in_band(one_and_two_feet, cur, SENSOR, cfg, map_walls=ROOM)
+    assert det.circles == [] and det.rejected == {"support": 1}
+    floor_noise = _foot_glimpse([0.04, 0.05, 0.045])  # the floor's own noise reaches this high
+    det = detect_in_band(floor_noise, cur, SENSOR, cfg, map_walls=ROOM)
+    assert det.circles == [] and det.rejected == {"support": 1}
+    with pytest.raises(ConfigError, match="support_min"):
+        DetectionCfg(support_min=0.08)

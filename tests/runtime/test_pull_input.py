@@ -46,7 +46,7 @@ def test_pulled_input_gives_what_a_callback_would_in_lockstep(router):
     try:
         pulled: LatestInput[Any] = LatestInput(topics.LOW_STATE, counters.count_bad, pull=True)
         pushed: LatestInput[Any] = LatestInput(topics.LOW_STATE, counters.count_bad)
-        pulled.bind_channel(recv.subscribe_pull(KEY, pulled.capacity))
+        pulled.bind_channel(recv.subscribe_pull(KEY, pulled.ring))
         recv.subscribe(KEY, pushed.on_payload)
         time.sleep(0.5)
         stamp = [0]
@@ -77,7 +77,8 @@ def test_a_pulled_queue_counts_what_its_full_ring_dropped(router):
     send = StackSession(rt, counters)
     try:
         q: QueueInput[Any] = QueueInput(topics.LOW_STATE, counters.count_bad, maxlen=4, pull=True)
-        q.bind_channel(recv.subscribe_pull(KEY, q.capacity))
+        q.ring = 4  # a ring as small as the queue, to make it overflow
+        q.bind_channel(recv.subscribe_pull(KEY, q.ring))
         time.sleep(0.5)
         stamp = [0]
         pub: Publisher[Any] = Publisher(topics.LOW_STATE, send.publisher(KEY), "bridge", lambda: stamp[0])
@@ -90,7 +91,8 @@ def test_a_pulled_queue_counts_what_its_full_ring_dropped(router):
         time.sleep(1.0)
         q.set_cut(None, 20_000_000)
         assert [m.header.seq for m in q.drain()] == [7, 8, 9, 10]
-        assert q.dropped == 6
+        assert q.dropped == 6  # from the seq gap
+        assert q.overflows == 1 and q.bad == 1  # the release found the ring full: said, not silent
     finally:
         recv.close()
         send.close()
@@ -109,7 +111,7 @@ def test_in_real_time_a_pulled_latest_value_decodes_only_the_newest_it_can_admit
         inp: LatestInput[Any] = LatestInput(
             topics.LOW_STATE, counters.count_bad, pull=True, admission=Admission(clock, 50.0)
         )
-        inp.bind_channel(recv.subscribe_pull(KEY, inp.capacity))
+        inp.bind_channel(recv.subscribe_pull(KEY, inp.ring))
         time.sleep(0.5)
         stamp = [0]
         pub: Publisher[Any] = Publisher(topics.LOW_STATE, send.publisher(KEY), "bridge", lambda: stamp[0])
@@ -125,3 +127,43 @@ def test_in_real_time_a_pulled_latest_value_decodes_only_the_newest_it_can_admit
     finally:
         recv.close()
         send.close()
+
+
+def test_a_flood_between_two_releases_is_read_and_counted_whole(router):
+    """Ten thousand malformed messages and one real one between two releases, on the ring a pulled
+    input gets by default: every malformed one is read and counted, the real one is used."""
+    rt = RuntimeConfig(connect=[router.endpoint])
+    counters = HealthCounters(logging.getLogger("pull"))
+    recv = StackSession(rt, counters)
+    send = StackSession(rt, counters)
+    try:
+        q: QueueInput[Any] = QueueInput(topics.LOW_STATE, counters.count_bad, maxlen=50, pull=True)
+        inp: LatestInput[Any] = LatestInput(topics.LOW_STATE, counters.count_bad, depth=8, pull=True)
+        q.bind_channel(recv.subscribe_pull(KEY, q.ring))
+        inp.bind_channel(recv.subscribe_pull(KEY, inp.ring))
+        time.sleep(0.5)
+        raw = send.zenoh.declare_publisher(KEY, congestion_control=zenoh_block())
+        rng = np.random.default_rng(3)
+        for _ in range(10_000):
+            raw.put(rng.bytes(int(rng.integers(1, 200))))
+        pub: Publisher[Any] = Publisher(topics.LOW_STATE, raw, "bridge", lambda: 0)
+        pub.put(_state(1.0))
+        t_end = time.monotonic() + 20
+        while q.bad + q.received < 10_001 and time.monotonic() < t_end:
+            time.sleep(0.2)
+            q.set_cut(0, 0)
+            inp.set_cut(0, 0)
+        assert q.bad == 10_000 and q.received == 1 and q.overflows == 0
+        assert inp.bad == 10_000 and inp.received == 1 and inp.overflows == 0
+        got = inp.get()
+        assert got is not None and float(got.q[0]) == 1.0
+        assert [float(m.q[0]) for m in q.drain()] == [1.0]
+    finally:
+        recv.close()
+        send.close()
+
+
+def zenoh_block() -> Any:
+    import zenoh
+
+    return zenoh.CongestionControl.BLOCK

@@ -116,6 +116,12 @@ class DetectionCfg:
     ground_max_tilt_deg: float = 10.0  # plane normal within this of vertical, else no ground found
     accumulate_frames: int = 10  # detection runs on the band points of this many frames (odom frame)
     band_min: float = 0.06  # obstacle height band above the ground [m]
+    # Returns from support_min up to band_min (the floor's own noise reaches ~4.5 cm) never make
+    # a cluster and never shape a fit: they only count toward a cluster's min points, at most
+    # support_max_points of them, beside at least min_points - support_max_points band returns.
+    # (support_max_points = 0: off, the band alone.)
+    support_min: float = 0.035  # [m]
+    support_max_points: int = 1
     band_max: float = 1.6
     wall_band_max: float = 2.5  # walls are searched up to this height [m]
     voxel_size: float = 0.03  # open3d voxel grid before clustering [m]
@@ -174,6 +180,12 @@ class DetectionCfg:
             raise ConfigError(f"DetectionCfg.map_dbscan_min_points: must be >= 1, got {self.map_dbscan_min_points!r}")
         if self.map_blob_min_points < 0:
             raise ConfigError(f"DetectionCfg.map_blob_min_points: must be >= 0, got {self.map_blob_min_points!r}")
+        if not 0.0 < self.support_min <= self.band_min:
+            raise ConfigError(
+                f"DetectionCfg.support_min: must be in (0, band_min = {self.band_min!r}], got {self.support_min!r}"
+            )
+        if self.support_max_points < 0:
+            raise ConfigError(f"DetectionCfg.support_max_points: must be >= 0, got {self.support_max_points!r}")
         if not self.band_min < self.band_max <= self.wall_band_max:
             raise ConfigError(
                 "DetectionCfg.band_min < band_max <= wall_band_max is required, got "

@@ -63,11 +63,15 @@ def _voxel(points: NDArray[np.float64], size: float) -> NDArray[np.float64]:
 
 
 def band_points(points: NDArray[np.float64], cfg: DetectionCfg) -> tuple[NDArray[np.float64], bool]:
-    """Ground removed, height band kept: (M, 3) of (x, y, height above the floor), ground found."""
+    """Ground removed, height band kept: (M, 3) of (x, y, height above the floor), ground found.
+
+    With ``support_max_points`` > 0 the returns from ``support_min`` up to ``band_min`` are kept
+    too (their height says which they are): :func:`detect_in_band` lets them only count."""
     if len(points) == 0:
         return np.zeros((0, 3)), False
     h, found = remove_ground(points, cfg)
-    band = (h >= cfg.band_min) & (h <= cfg.wall_band_max)
+    lo = cfg.support_min if cfg.support_max_points > 0 else cfg.band_min
+    band = (h >= lo) & (h <= cfg.wall_band_max)
     return np.column_stack([points[band, :2], h[band]]), found
 
 
@@ -119,6 +123,7 @@ def detect_in_band(
     ds = pc.voxel_down_sample(cfg.voxel_size)
     pts = np.asarray(ds.points)
     cur = np.asarray(ds.colors)[:, 0] > 0
+    sup = pts[:, 2] < cfg.band_min  # support returns: they only count toward a cluster's size
     p2 = pts[:, :2]
     on_wall = np.zeros(len(p2), dtype=bool)
     with_map = cfg.use_map_walls and map_walls is not None and len(map_walls) > 0
@@ -130,7 +135,7 @@ def detect_in_band(
     on_map = on_wall.copy()
     if known_walls is not None and len(known_walls):
         on_wall |= point_segment_distance(p2, known_walls).min(axis=1) < cfg.wall_clearance
-    free = np.flatnonzero(~on_wall)  # new walls are searched only among points off the known ones
+    free = np.flatnonzero(~on_wall & ~sup)  # new walls are searched only among points off the known ones
     segs, new_wall = extract_wall_runs(
         p2[free],
         cfg.wall_inlier_distance,
@@ -148,9 +153,11 @@ def detect_in_band(
         on_wall |= point_segment_distance(p2, segs).min(axis=1) < cfg.wall_clearance
     low = pts[:, 2] <= cfg.band_max
     obst = (~on_wall) & low
+    low &= ~sup
     out.band_points = p2[low & cur]
     q = p2[obst]
     qcur = cur[obst]
+    qsup = sup[obst]
     support_pts = p2[low & ~on_map]  # the collinear test's points: off the known room walls
     found_walls = [segs]
     rej: dict[str, int] = {}
@@ -165,6 +172,13 @@ def detect_in_band(
         labels = np.asarray(pcq.cluster_dbscan(cfg.dbscan_eps, min_points))
         for lab in range(labels.max() + 1 if len(labels) else 0):
             sel = labels == lab
+            n_all = int(np.count_nonzero(sel))  # with the support returns: what min points counts
+            if int(np.count_nonzero(sel & qsup)) > 0:
+                n_band = int(np.count_nonzero(sel & ~qsup))
+                if n_band < max(1, min_points - cfg.support_max_points):
+                    reject("support", q[sel].mean(axis=0))  # mostly near-floor returns: not evidence enough
+                    continue
+                sel &= ~qsup  # the band returns alone give the shape
             c = q[sel]
             m = c.mean(axis=0)
 
@@ -184,7 +198,7 @@ def detect_in_band(
             _, sv, vt = np.linalg.svd(c - m, full_matrices=False)
             span = float(np.ptp((c - m) @ vt[0]))
             if span < cfg.min_span:
-                if with_map and 0 < cfg.map_blob_min_points <= len(c):
+                if with_map and 0 < cfg.map_blob_min_points <= n_all:
                     blob = _blob(c, m, sensor_xy, cfg.radius_prior)
                     if blob is not None:
                         out.circles.append(CircleDetection(blob, cfg.radius_prior, 0.0, c[qcur[sel]], span))
