@@ -40,9 +40,10 @@ def _random_world(rng: np.random.Generator):
 
 @pytest.mark.parametrize("seed", range(12))
 def test_never_enters_the_barrier_set(seed):
-    """Random obstacle sets, random and adversarial commands, exact arc integration."""
+    """Random obstacle sets, random and adversarial commands, exact arc integration (with and
+    without the exact refinement)."""
     rng = np.random.default_rng(seed)
-    p = params(gamma=float(rng.uniform(0.005, 1.0)), w_omega=float(rng.uniform(0.01, 2.0)))
+    p = params(gamma=float(rng.uniform(0.005, 1.0)), w_omega=float(rng.uniform(0.01, 2.0)), refine=bool(seed % 2))
     obs, pose = _random_world(rng)
     h_min = math.inf
     modified = 0
@@ -114,6 +115,45 @@ def test_inside_a_barrier_it_never_gets_closer():
     assert np.all(h1[h0 < 0] >= h0[h0 < 0] - 1e-9)
     back = filter_command(pose, (-0.3, 0.0), obs, np.zeros((0, 4)), CIRCLES, p)
     assert not back.modified  # backing away is allowed
+
+
+def _meets(pose, r, obs, walls, p) -> bool:
+    h0, _, _ = barriers(pose, obs, walls, CIRCLES, p.margin)
+    h1, _, _ = barriers(arc_step(pose, r.v, r.omega, p.period), obs, walls, CIRCLES, p.margin)
+    return bool(np.all(h1 - h0 >= -p.gamma * np.maximum(h0, 0.0) - 1e-12))
+
+
+def test_inside_a_barrier_beside_a_cylinder_the_base_may_still_turn():
+    """The legged base's stalemate: a cylinder beside the body, the middle circle inside its
+    barrier. A turn in place does not move that circle; the exact test lets the turn through
+    as far as the end circles allow, the polygon alone (refine off) forbids every turn."""
+    obs = np.array([[0.0, 0.32, 0.125]])
+    pose = np.array([0.0, 0.0, 0.0])
+    p = params(period=0.02, gamma=0.021, refine=True)
+    for w in (0.5, -0.5):
+        exact = filter_command(pose, (0.0, w), obs, np.zeros((0, 4)), CIRCLES, p)
+        assert exact.inside and exact.reason == "cbf" and 0.1 < abs(exact.omega) < 0.5
+        assert np.sign(exact.omega) == np.sign(w) and _meets(pose, exact, obs, np.zeros((0, 4)), p)
+        polygon = filter_command(
+            pose, (0.0, w), obs, np.zeros((0, 4)), CIRCLES, params(period=0.02, gamma=0.021, refine=False)
+        )
+        assert polygon.omega == 0.0
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_every_command_meets_the_dt_cbf_condition_exactly_also_inside_barriers(seed):
+    rng = np.random.default_rng(100 + seed)
+    p = params(period=0.02, gamma=float(rng.uniform(0.005, 0.5)), refine=bool(seed % 2))
+    obs = np.column_stack([rng.uniform(0.5, 5.5, 6), rng.uniform(0.5, 4.5, 6), rng.uniform(0.05, 0.3, 6)])
+    inside = 0
+    for _ in range(300):
+        pose = np.array([rng.uniform(0.3, 5.7), rng.uniform(0.3, 4.7), rng.uniform(-math.pi, math.pi)])
+        cmd = (float(rng.uniform(-0.6, 0.6)), float(rng.uniform(-1.2, 1.2)))
+        r = filter_command(pose, cmd, obs, ROOM, CIRCLES, p)
+        inside += r.inside
+        if r.reason != "infeasible":
+            assert _meets(pose, r, obs, ROOM, p), (pose.tolist(), cmd, r)
+    assert inside > 10  # the poses put the base inside some barrier often
 
 
 def test_the_box_alone_is_named():

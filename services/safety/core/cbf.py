@@ -22,6 +22,22 @@ always holds (0, 0). The command closest to the request in the metric
 (dv)^2 + w_omega (domega)^2 over that polygon (and the action box) is found exactly by
 enumerating the request, its projections on each active line and the pairwise vertices
 (a 2-D QP; a few dozen candidate points).
+
+That polygon is a sufficient condition, and a conservative one: its |omega| term charges every
+circle the box's largest speed, so a circle already inside a barrier forbids every turn, even a
+turn in place that does not move it. Beside a cylinder the base then cannot turn away, and a
+planner that asks it to stands still (a stalemate seen on the legged base, which drifts nearer
+than the kinematic one). ``refine`` adds the exact test: the arc's end pose is
+computed (:func:`arc_step`) and every barrier checked there, h(x_{k+1}) - h(x_k) >=
+-gamma max(h(x_k), 0), the DT-CBF condition itself. The request passes if it meets that
+test; if not, the command is the last point that meets it on the segment from the polygon's
+answer toward the request (bisection, ``refine_steps``). Every command the stage puts out
+still meets the DT-CBF condition at the end of its period, exactly, not by linearisation.
+``refine = False`` (the default) gives the polygon alone. The refinement is off by default
+because the planner upstream leans on the polygon's caution: on lab gA (kinematic, lockstep)
+the freer stage let the base reach the planner's inner barrier, where its command guard holds
+v at 0 inside the detour's clearance, and the run stalled 2 m short of the goal
+(docs/design.md, "Safety stage").
 """
 
 from __future__ import annotations
@@ -69,6 +85,8 @@ class FilterParams:
     omega_max: float  # |omega| <= omega_max [rad/s]
     w_omega: float = 1.0  # weight of (domega)^2 against (dv)^2 in the distance to the request
     v_min: float | None = None  # lower bound on v (default -v_max) [m/s]
+    refine: bool = False  # the exact end-of-period test beyond the polygon (module docstring)
+    refine_steps: int = 12  # bisection steps toward the request
 
 
 @dataclass
@@ -227,12 +245,53 @@ def filter_command(
     v, w = float(z[0]), float(z[1] / sw)
     v = min(p.v_max, max(v_lo, v))
     w = min(p.omega_max, max(-p.omega_max, w))
-    modified = abs(v - v_c) > 1e-9 or abs(w - w_c) > 1e-9
     boxed = (min(p.v_max, max(v_lo, v_c)), min(p.omega_max, max(-p.omega_max, w_c)))
+    if p.refine and len(h):
+        v, w = _refine(pz, (v, w), boxed, h, obs, seg, circles, p)
+    modified = abs(v - v_c) > 1e-9 or abs(w - w_c) > 1e-9
     reason = ""
     if modified:
         reason = "box" if abs(v - boxed[0]) <= 1e-9 and abs(w - boxed[1]) <= 1e-9 else "cbf"
     return FilterResult(v, w, modified, reason, int(act.sum()), min_h, inside, nearest)
+
+
+def _meets_dt_cbf(
+    pose: FloatArray,
+    cmd: tuple[float, float],
+    h0: FloatArray,
+    obs: FloatArray,
+    seg: FloatArray,
+    circles: Circles,
+    p: FilterParams,
+) -> bool:
+    """The DT-CBF condition of every barrier at the end of the period under ``cmd`` (the arc), exactly."""
+    h1, _, _ = barriers(arc_step(pose, cmd[0], cmd[1], p.period), obs, seg, circles, p.margin)
+    return bool(np.all(h1 - h0 >= -p.gamma * np.maximum(h0, 0.0)))
+
+
+def _refine(
+    pose: FloatArray,
+    safe: tuple[float, float],
+    request: tuple[float, float],
+    h0: FloatArray,
+    obs: FloatArray,
+    seg: FloatArray,
+    circles: Circles,
+    p: FilterParams,
+) -> tuple[float, float]:
+    """The request if it meets the exact test, else the last point meeting it on the segment from
+    ``safe`` (the polygon's answer, which meets it by the linear bound) toward the request."""
+    if _meets_dt_cbf(pose, request, h0, obs, seg, circles, p):
+        return request
+    lo, hi = 0.0, 1.0
+    dv, dw = request[0] - safe[0], request[1] - safe[1]
+    for _ in range(p.refine_steps):
+        mid = 0.5 * (lo + hi)
+        if _meets_dt_cbf(pose, (safe[0] + mid * dv, safe[1] + mid * dw), h0, obs, seg, circles, p):
+            lo = mid
+        else:
+            hi = mid
+    return (safe[0] + lo * dv, safe[1] + lo * dw) if lo > 0.0 else safe
 
 
 def arc_step(pose: ArrayLike, v: float, omega: float, dt: float) -> FloatArray:

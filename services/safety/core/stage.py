@@ -184,6 +184,7 @@ class SafetyStage:
             v_max=c.v_max * scale,
             omega_max=c.omega_max * scale,
             w_omega=c.w_omega,
+            refine=c.refine,
         )
         r = filter_command(pose, (v_c, w_c), obs, seg, self.circles, p)
         self.min_h = min(self.min_h, r.min_h)
