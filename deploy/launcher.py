@@ -522,18 +522,24 @@ class Launcher:
         try:
             code = self._watch()
         finally:
-            signal.signal(signal.SIGINT, old_int)
-            signal.signal(signal.SIGTERM, old_term)
-            for d in decls:
-                try:
-                    d.undeclare()
-                except Exception:
-                    pass
-            if self._run_progress is not None:
-                self._run_progress.close()
-            self._shutdown()
-            self._close_guard()
-            session.close()
+            # the handlers stay until every child is stopped: a Ctrl-C or SIGTERM during the
+            # shutdown (a second one, or the run's end and an operator's at once) must not
+            # interrupt it with a traceback and leave children running; the shutdown is bounded
+            # by stop_timeout_s anyway
+            try:
+                for d in decls:
+                    try:
+                        d.undeclare()
+                    except Exception:
+                        pass
+                if self._run_progress is not None:
+                    self._run_progress.close()
+                self._shutdown()
+                self._close_guard()
+                session.close()
+            finally:
+                signal.signal(signal.SIGINT, old_int)
+                signal.signal(signal.SIGTERM, old_term)
         return code
 
     def _plan_bus(self, runnable: list[ServiceSpec]) -> BusPlan:

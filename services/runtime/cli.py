@@ -88,7 +88,13 @@ def add_runtime_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--realtime", action="store_true", help="shorthand for --clock follow")
     g.add_argument("--log-level", default="INFO", help="DEBUG, INFO, WARNING, ERROR")
     g.add_argument(
-        "--expect", default="", metavar="A,B", help="clock master only: services the lockstep barrier waits for"
+        "--expect",
+        default="",
+        metavar="A,B",
+        help=(
+            "clock master only: services whose joins tick 0 waits for "
+            "(lockstep: and the barrier; real time: at most --join-timeout)"
+        ),
     )
     g.add_argument(
         "--duration",

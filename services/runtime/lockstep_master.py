@@ -14,7 +14,11 @@ Per tick k, in this order:
    ``advance(t_k)`` (physics to k + 1 under the inputs visible at k) while the followers
    compute.
 
-Before tick 0 (lockstep) the master waits for the joins of every service of ``rt.expect``.
+Before tick 0 the master waits for the joins of every service of ``rt.expect``: in lockstep
+the run fails if one never joins; in real time the clock starts anyway after the join timeout,
+with a warning (a robot's clock must not hang on a service), but not before: a service still
+importing when the clock starts would miss the start of the run, and the sim's robot would
+move with a planner but no perception or recorder yet.
 The last clock carries ``stop``: every follower leaves its loop after it.
 """
 
@@ -192,6 +196,24 @@ class ClockMaster:
 
     # ---- the loop -----------------------------------------------------------------------------
 
+    def _wait_realtime_joins(self) -> bool:
+        """Real time: wait for the joins of ``rt.expect`` before tick 0; False if the node stopped."""
+        expect = [e for e in self.rt.expect if e != self.name]
+        if not expect:
+            return True
+        missing = self._board.wait_joins(expect, self.rt.join_timeout_s)
+        if missing is None:
+            return False
+        if missing:
+            self._log.warning(
+                "real time: starting the clock without %s (not joined within %.0f s)",
+                ", ".join(missing),
+                self.rt.join_timeout_s,
+            )
+        else:
+            self._log.info("real time: %s joined; the clock starts", ", ".join(expect))
+        return True
+
     def run(self) -> RunEnd:
         members = Members({})
         if self.lockstep:
@@ -199,6 +221,8 @@ class ClockMaster:
             if isinstance(got, RunEnd):
                 return got
             members = got
+        elif not self._wait_realtime_joins():
+            return RunEnd()
         end_tick = int(round(self.rt.duration_s * 1e9 / self.period_ns)) if self.rt.duration_s > 0 else None
         pacer = None if self.lockstep else TickPacer(self.period_ns, self._counters, self._stop.wait)
         exit_code, reason = 0, ""

@@ -12,7 +12,7 @@ DESCRIPTION = """MuJoCo Go2 in the scenario's lab, the simulated L1 LiDAR, and t
 
 Publishes go2/low_state, go2/base_state, sim/truth (500 Hz), go2/lidar (10 Hz) and clock;
 reads go2/low_cmd (and planner/cmd_vel with --kinematic). Lockstep by default; --realtime
-paces the clock to the wall clock. --expect lists the services the lockstep clock waits for.
+paces the clock to the wall clock. --expect lists the services whose joins tick 0 waits for.
 """
 
 

@@ -200,6 +200,24 @@ def test_kill_9_of_tandem_up_leaves_no_router_and_no_service(tmp_path, cleanup):
     assert not _router_listens(port)
 
 
+def test_ctrl_c_during_the_shutdown_neither_interrupts_it_nor_leaves_children(tmp_path, cleanup):
+    """Ctrl-C again and again while tandem up stops its services: the shutdown runs to its end,
+    with the summary and without a traceback, and nothing is left running."""
+    port = free_port()
+    cleanup.append(port)
+    up = _up(port, tmp_path, "--stack", "toy", "--duration", "300", "--quiet")
+    _alive_seen(port, {"toy_master", "a", "b", "c"})
+    for _ in range(60):  # every 50 ms for up to 3 s: several land while the children are stopping
+        if up.poll() is not None:
+            break
+        up.send_signal(signal.SIGINT)
+        time.sleep(0.05)
+    summary, err = _finish(up, 120)
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err[-3000:]
+    assert set(summary["exit_codes"]) == {"toy_master", "a", "b", "c"}
+    _wait_for(lambda: _pids_on(port) == [], 10, f"nothing left on the port (left: {_pids_on(port)})")
+
+
 # ---- stops from a sender that may not send them -------------------------------------------------
 
 

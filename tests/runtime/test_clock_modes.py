@@ -312,3 +312,23 @@ def test_the_stop_clock_goes_out_on_the_final_publishers_declared_when_each_cloc
         assert [c.stop for c in got] == [True], name  # the stop, and only it
         assert not any(c.stop for c in m.clocks[name]), name  # never on the ordinary publisher
         assert declared_at[name] <= 1, name  # declared at start (tick 0), not at the stop
+
+
+def test_in_real_time_tick_0_waits_for_the_expected_joins():
+    """A service still starting when the clock starts would miss the run's start: the real-time
+    master starts at the last expected join, or after the join timeout with a warning."""
+    m = Master({"a": 10}, clock="follow", duration_s=0.02)
+    m.rt.expect.append("late")
+    threading.Timer(
+        0.3, lambda: m.board.on_join(LockstepJoin(header=Header(), service="late", rate_hz=10, deadline_ticks=0))
+    ).start()
+    t0 = time.monotonic()
+    assert m.run() == RunEnd()
+    assert time.monotonic() - t0 >= 0.3 and len(m.released) == 10
+    never = Master({"a": 10}, clock="follow", duration_s=0.02, join_timeout_s=0.2)
+    never.rt.expect.append("absent")
+    assert never.run() == RunEnd() and len(never.released) == 10  # started anyway: a robot's clock never hangs
+    stopped = Master({"a": 10}, clock="follow", join_timeout_s=30.0)
+    stopped.rt.expect.append("absent")
+    stopped.stop.set()
+    assert stopped.run() == RunEnd() and not stopped.released
