@@ -80,7 +80,6 @@ class InputBase(Generic[M]):
         # called with (message, time.monotonic_ns()) for every admitted message, on the thread that admitted it
         self.on_arrival: Callable[[M, int], None] | None = None
         self.pull = False  # samples pulled from a Zenoh ring before each release (see the module docstring)
-        self.capacity = 0  # the input's own bound (a latest value's depth, a queue's maxlen)
         self.ring = PULL_RING  # the Zenoh ring's size when pulled
         self.overflows = 0  # pulled: releases that found the ring full (older samples lost unread)
         self._channel: Any = None
@@ -199,7 +198,6 @@ class LatestInput(InputBase[M]):
         self._buf: deque[tuple[M, int | None]] = deque(maxlen=depth)
         self.superseded = 0  # pulled, real time: samples older than the newest admitted one, never decoded
         self.pull = pull
-        self.capacity = depth
 
     def _store(self, msg: M, arrival_ns: int | None) -> None:
         with self._lock:
@@ -265,7 +263,6 @@ class QueueInput(InputBase[M]):
         self.dropped = 0
         self._last: tuple[M, int | None] | None = None
         self.pull = pull
-        self.capacity = maxlen
         self._seq: dict[str, int] = {}  # pulled: the newest seq per source, to count what the ring dropped
 
     def _store(self, msg: M, arrival_ns: int | None) -> None:
