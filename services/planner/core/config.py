@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from typing import Literal
 
@@ -88,6 +89,12 @@ class PlannerConfig:
     # --- design choices beyond the paper ----------------------------------------------
     reference: Literal["path", "goal"] = "path"  # x_ref: path walked at v_ref | the goal itself (constant)
     v_ref: float = 0.3  # nominal speed of the reference path x_ref toward the goal [m/s]
+    # x_ref turns to the goal yaw within goal_yaw_zone of the goal; where that yaw is more than
+    # goal_yaw_max_turn off the heading of travel (a goal to be faced backward), it keeps the heading of
+    # travel until the reference has arrived and turns there, in place: a unicycle reference that faces
+    # away from where it moves has a standstill for an optimum (pi: the zone alone, as before)
+    goal_yaw_zone: float = 0.3  # [m]
+    goal_yaw_max_turn: float = math.pi / 2  # [rad]
     hard_barrier: bool = True  # un-slackened inner DT-CBF at r_l + robot_radius + margin
     robot_radius: float = 0.39  # robot radius of the inner barrier [m]: the circle around the Go2's
     # 0.70 x 0.31 m footprint (services/go2_model/footprint.py: half-diagonal 0.383 m), so a turn on the spot
@@ -111,7 +118,10 @@ class PlannerConfig:
     # that path and the NLP re-initialised from it
     detour: bool = True
     stall_s: float = 4.0  # [s]
-    stall_progress_m: float = 0.15  # [m]
+    stall_progress_m: float = 0.15  # [m]; within 2 stall_progress_m of the goal: half the distance left
+    # within this distance of the goal progress is not watched (the final metres are: an operator can
+    # hold the robot just outside the goal's tolerance as well as in front of a cylinder)
+    stall_goal_m: float = 0.1  # [m]
     detour_s: float = 6.0  # [s]
     detour_resolution: float = 0.05  # grid of the detour's path [m]
     # a detour may start from inside the clearance, climbing out first (grid_path's escape). Off by
@@ -153,6 +163,8 @@ class PlannerConfig:
         _within("sqp_iters", self.sqp_iters, 1, "inf")
         _within("max_obstacles", self.max_obstacles, 1, "inf")
         _positive("v_ref", self.v_ref, "m/s")
+        _within("goal_yaw_zone", self.goal_yaw_zone, 0.0, 10.0, "m")
+        _within("goal_yaw_max_turn", self.goal_yaw_max_turn, 0.0, math.pi, "rad")
         _one_of("reference", self.reference, REFERENCES)
         _positive("accept_max_violation", self.accept_max_violation)
         _within("idle_threshold", self.idle_threshold, 0.0, "inf", "m/s + rad/s")
@@ -160,6 +172,7 @@ class PlannerConfig:
         for name, lo, hi in (("stall_s", 0.5, 60.0), ("detour_s", 0.1, 60.0), ("detour_resolution", 0.01, 0.5)):
             _within(name, getattr(self, name), lo, hi, "s" if name.endswith("_s") else "m")
         _within("stall_progress_m", self.stall_progress_m, 0.0, 10.0, "m")
+        _within("stall_goal_m", self.stall_goal_m, 0.0, 10.0, "m")
         for name in ("robot_radius", "hard_margin", "plan_margin"):
             _within(name, getattr(self, name), 0.0, "inf", "m")
 

@@ -17,6 +17,7 @@ from services.common.gridpath import grid_path
 
 from .config import PlannerConfig
 from .models import FloatArray
+from .nmpc import approach_yaw
 
 __all__ = ["detour_path", "path_reference"]
 
@@ -54,7 +55,7 @@ def detour_path(x: ArrayLike, goal: ArrayLike, obstacles: ArrayLike, cfg: Planne
 
 def path_reference(x0: ArrayLike, path: ArrayLike, goal: ArrayLike, cfg: PlannerConfig) -> FloatArray:
     """x_ref (N+1, 3) walked along ``path`` at v_ref from its point nearest x0, heading along it
-    (the goal's yaw within 0.3 m of the goal), yaws unwrapped next to x0's."""
+    (the goal's yaw near the goal, :func:`~.nmpc.approach_yaw`), yaws unwrapped next to x0's."""
     x0 = np.asarray(x0, float)
     goal = np.asarray(goal, float)
     p = np.asarray(path, float).reshape(-1, 2)
@@ -70,7 +71,7 @@ def path_reference(x0: ArrayLike, path: ArrayLike, goal: ArrayLike, cfg: Planner
     ref[:, 1] = np.interp(s, cum, p[:, 1])
     j = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1) if len(seg) else np.zeros(N + 1, int)
     heading = np.arctan2(p[j + 1, 1] - p[j, 1], p[j + 1, 0] - p[j, 0]) if len(seg) else np.full(N + 1, goal[2])
-    near_goal = np.hypot(ref[:, 0] - goal[0], ref[:, 1] - goal[1]) < 0.3
-    ref[:, 2] = np.where(near_goal, goal[2], heading)
+    remaining = np.where(s >= total - 1e-9, 0.0, total - s)  # the path ends at the goal's cell
+    ref[:, 2] = approach_yaw(heading, remaining, float(goal[2]), cfg)
     ref[:, 2] = x0[2] + np.array([wrap_angle(float(a - x0[2])) for a in ref[:, 2]])
     return ref

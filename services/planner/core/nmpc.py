@@ -38,6 +38,7 @@ from .config import PlannerConfig
 from .errors import PlannerInputError
 
 __all__ = [
+    "approach_yaw",
     "NX",
     "NU",
     "NlpBounds",
@@ -298,8 +299,23 @@ def reference_trajectory(x0: ArrayLike, goal: ArrayLike, cfg: PlannerConfig) -> 
     else:
         ref[:, :2] = goal[:2]
     bearing = math.atan2(d[1], d[0]) if dist > 1e-9 else goal[2]
-    at_goal = (dist - s) < 0.3
-    ref[:, 2] = np.where(at_goal | (dist < 0.3), goal[2], bearing)
+    ref[:, 2] = approach_yaw(np.full(N + 1, bearing), dist - s, goal[2], cfg)
     # unwrap the reference yaw next to the current yaw so the stored numbers stay continuous
     ref[:, 2] = x0[2] + wrap_angle(ref[:, 2] - x0[2])
     return ref
+
+
+def approach_yaw(heading: ArrayLike, remaining: ArrayLike, goal_yaw: float, cfg: PlannerConfig) -> FloatArray:
+    """Yaw of x_ref's points: the heading of travel, the goal yaw within ``cfg.goal_yaw_zone`` of the goal.
+
+    ``heading`` is each point's direction of travel and ``remaining`` its distance left to the goal
+    [m]. A point whose heading is more than ``cfg.goal_yaw_max_turn`` off the goal yaw keeps its
+    heading until it has arrived (remaining 0), so the reference turns in place at the goal: a
+    unicycle reference that moves one way while facing another (a goal yaw opposite the approach,
+    the goal beside a wall) has a standstill for an optimum, which the shared loop cannot leave.
+    """
+    hd = np.asarray(heading, float)
+    rem = np.asarray(remaining, float)
+    off = np.abs(np.arctan2(np.sin(goal_yaw - hd), np.cos(goal_yaw - hd)))
+    turn = (rem < cfg.goal_yaw_zone) & ((off <= cfg.goal_yaw_max_turn) | (rem <= 1e-9))
+    return np.asarray(np.where(turn, goal_yaw, hd), float)

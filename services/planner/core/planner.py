@@ -212,7 +212,8 @@ class SharedAutonomyPlanner:
             return False
         self.goal_dist.append(dist)
         full = len(self.goal_dist) == self.goal_dist.maxlen
-        if not full or self.goal_dist[0] - dist >= cfg.stall_progress_m or dist < 2 * cfg.stall_progress_m:
+        need = min(cfg.stall_progress_m, 0.5 * self.goal_dist[0])  # near the goal: half of what was left
+        if not full or self.goal_dist[0] - dist >= need or dist < cfg.stall_goal_m:
             return False
         self.goal_dist.clear()
         path = detour_path(x, goal, obs, cfg)
