@@ -31,7 +31,6 @@ import math
 import os
 import sys
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -39,6 +38,7 @@ from numpy.typing import NDArray
 
 from bench._perception_sim import Frame
 from bench.harness import Timer, emit, machine
+from bench.pool import pool_map
 from bench.report import failure_sentences
 from services.common.geometry import planar_from_matrix, pose_to_matrix, wrap_angle
 from services.common.scenario import Scenario, ScenarioError, load_scenario, random_lab
@@ -278,11 +278,12 @@ def run_many(
         return out
     import multiprocessing as mp
 
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as ex:
-        for r in ex.map(_job, [(sc, kw) for sc in scenarios]):
-            out.append(r)
-            if on_result:
-                on_result(r)
+    for r in pool_map(
+        _job, [(sc, kw) for sc in scenarios], jobs, mp_context=mp.get_context("spawn"), label="perception"
+    ):
+        out.append(r)
+        if on_result:
+            on_result(r)
     return out
 
 

@@ -28,13 +28,13 @@ import json
 import math
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from bench.pool import pool_map
 from deploy.progress import Progress
 
 __all__ = ["main", "run_one", "information_matrix", "oscillation_index"]
@@ -236,11 +236,8 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(g, i, a.duration, a.seed) for g in gammas for i in inits]
     rows: list[dict[str, Any]] = []
-    with (
-        ProcessPoolExecutor(max_workers=max(1, a.jobs)) as ex,
-        Progress(total=len(jobs), label="experiment adaptation") as prog,
-    ):
-        for r in ex.map(run_one, jobs):
+    with Progress(total=len(jobs), label="experiment adaptation") as prog:
+        for r in pool_map(run_one, jobs, a.jobs, label="adaptation"):
             rows.append(r)
             prog.advance(
                 note=f"Gamma {r['gamma']:g} from {r['init']}: theta-hat "

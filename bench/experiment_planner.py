@@ -18,10 +18,10 @@ import argparse
 import json
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from bench.pool import pool_map
 from bench.report import failure_sentences
 from deploy.progress import Progress
 
@@ -187,13 +187,18 @@ def main(argv: list[str] | None = None) -> int:
     jobs = [(s, *c, a.time_limit) for c in CONFIGS if c[0] in wanted for s in seeds]
     t0 = time.time()
     rows = []
-    with Progress(total=len(jobs), label="planner") as bar, ProcessPoolExecutor(max_workers=a.jobs) as ex:
-        for r in ex.map(_run, jobs, chunksize=max(1, len(jobs) // (8 * a.jobs))):
-            rows.append(r)
-            if a.runs_out:
-                with open(a.runs_out, "a") as fh:
-                    fh.write(json.dumps(r) + "\n")
-            bar.advance(note=f"seed {r['seed']} {r['config']}: reached={r['reached']} contacts={r['contacts']}")
+    try:
+        with Progress(total=len(jobs), label="planner") as bar:
+            for r in pool_map(_run, jobs, a.jobs, label="planner"):
+                rows.append(r)
+                if a.runs_out:
+                    with open(a.runs_out, "a") as fh:
+                        fh.write(json.dumps(r) + "\n")
+                bar.advance(note=f"seed {r['seed']} {r['config']}: reached={r['reached']} contacts={r['contacts']}")
+    except KeyboardInterrupt:
+        kept = f"; they are in {a.runs_out}" if a.runs_out else ""
+        print(f"[planner] interrupted after {len(rows)} of {len(jobs)} runs{kept}", file=sys.stderr)
+        return 130
     summary = summarise(rows)
     if a.json:
         print(json.dumps({"n_scenarios": a.n, "infeasible": infeasible, "summary": summary, "runs": rows}))

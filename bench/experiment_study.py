@@ -314,8 +314,7 @@ def collect_results(a: argparse.Namespace) -> int:
 
 
 def simulated(a: argparse.Namespace) -> int:
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
+    from bench.pool import pool_map
     from deploy.progress import Progress
 
     out = Path(a.out)
@@ -333,15 +332,21 @@ def simulated(a: argparse.Namespace) -> int:
         f"[study] {len(jobs)} trials ({'kinematic' if a.kinematic else 'legged'}), {n_jobs} in parallel",
         file=sys.stderr,
     )
-    with Progress(total=len(jobs), label="study") as bar, ProcessPoolExecutor(max_workers=n_jobs) as ex:
-        futs = [ex.submit(_trial_job, j) for j in jobs]
-        for fu in as_completed(futs):
-            r = fu.result()
-            rows.append(r)
-            bar.advance(
-                note=f"{r['operator']} {r['scenario']} {r['mode']}: reached={r['reached']} contacts={r['contacts']} "
-                f"clearance={_f(r['min_clearance_m'], '.3f')} ({r['wall_s']:.0f} s)"
-            )
+    try:
+        with Progress(total=len(jobs), label="study") as bar:
+            for r in pool_map(_trial_job, jobs, n_jobs, ordered=False, label="study"):
+                rows.append(r)
+                bar.advance(
+                    note=f"{r['operator']} {r['scenario']} {r['mode']}: reached={r['reached']} "
+                    f"contacts={r['contacts']} clearance={_f(r['min_clearance_m'], '.3f')} ({r['wall_s']:.0f} s)"
+                )
+    except KeyboardInterrupt:
+        print(
+            f"[study] interrupted after {len(rows)} of {len(jobs)} trials; their directories are in {out} "
+            f"(`--collect` makes the tables from them)",
+            file=sys.stderr,
+        )
+        return 130
     order = {(j[0]["id"], j[1], j[2]): i for i, j in enumerate(jobs)}
     rows.sort(key=lambda r: order[(r["operator"], r["scenario"], r["mode"])])
     res: dict[str, Any] = {
