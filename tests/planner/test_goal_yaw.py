@@ -120,3 +120,20 @@ def test_a_stall_just_outside_the_goal_starts_a_detour_but_not_at_the_goal() -> 
     assert np.allclose(pl.detour_path[-1], goal[:2], atol=cfg.detour_resolution)
     assert not any(ticks(np.array([7.5, 3.085, -0.2]), moved=0.14))  # more than half of 0.26 m: progress
     assert not any(ticks(np.array([7.5, 3.265, -0.2])))  # 0.08 m out: at the goal, not watched
+
+
+def test_the_detour_reference_walks_on_from_the_robots_projection_not_from_a_vertex_behind_it() -> None:
+    """The robot stands beside a detour path, past its nearest vertex (the path was planned from where
+    the detour began): every point of x_ref after x0 lies ahead on the path and faces along it."""
+    cfg = PlannerConfig()
+    path = np.array([[6.69, 1.83], [6.89, 2.03], [7.09, 2.18], [7.29, 2.38], [7.5, 2.54]])
+    x0 = np.array([6.646, 1.912, 0.033])  # 9 cm from the first vertex, which lies behind-right of it
+    ref = path_reference(x0, path, (7.5, 2.54, -math.pi / 2), cfg)
+    assert np.allclose(ref[0, :2], x0[:2])
+    moving = np.r_[False, np.hypot(*np.diff(ref[:, :2], axis=0).T) > 1e-12][1:]
+    first = ref[1 : 1 + moving.sum()]
+    ahead = np.hypot(first[:, 0] - 7.5, first[:, 1] - 2.54)
+    assert np.all(np.diff(ahead) < 0)  # walking toward the goal from the first step on
+    on_way = first[ahead > 1e-9]  # not yet arrived (there the goal yaw, as above)
+    assert len(on_way) > 10
+    assert np.all(_yaw_off(on_way[:, 2], math.atan2(0.2, 0.2)) < 0.75)  # along the path's segments, never backward

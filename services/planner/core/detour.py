@@ -54,24 +54,39 @@ def detour_path(x: ArrayLike, goal: ArrayLike, obstacles: ArrayLike, cfg: Planne
 
 
 def path_reference(x0: ArrayLike, path: ArrayLike, goal: ArrayLike, cfg: PlannerConfig) -> FloatArray:
-    """x_ref (N+1, 3) walked along ``path`` at v_ref from its point nearest x0, heading along it
-    (the goal's yaw near the goal, :func:`~.nmpc.approach_yaw`), yaws unwrapped next to x0's."""
+    """x_ref (N+1, 3) walked along ``path`` at v_ref from x0's projection on it, heading along it
+    (the goal's yaw near the goal, :func:`~.nmpc.approach_yaw`), yaws unwrapped next to x0's.
+
+    Point 0 is x0 itself (the NLP's fixed initial state). The walk starts at the nearest point of
+    the polyline, not at its nearest vertex: a vertex behind the robot (the path was planned from
+    where the detour started) would make the first points of x_ref face backward, and the plan
+    then dithers at u = 0 between turning back and following the path (random lab 81: 5 s at a
+    standstill, every tick)."""
     x0 = np.asarray(x0, float)
     goal = np.asarray(goal, float)
     p = np.asarray(path, float).reshape(-1, 2)
-    i = int(np.argmin(np.hypot(p[:, 0] - x0[0], p[:, 1] - x0[1])))
-    p = np.vstack([x0[None, :2], p[i:]])
-    seg = np.hypot(*np.diff(p, axis=0).T)
-    cum = np.r_[0.0, np.cumsum(seg)]
-    total = float(cum[-1])
+    keep = np.r_[True, np.hypot(*np.diff(p, axis=0).T) > 1e-9]
+    p = p[keep]
     N = cfg.horizon
-    s = np.minimum(np.arange(N + 1) * cfg.ts * cfg.v_ref, total)
     ref = np.empty((N + 1, 3))
-    ref[:, 0] = np.interp(s, cum, p[:, 0])
-    ref[:, 1] = np.interp(s, cum, p[:, 1])
-    j = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1) if len(seg) else np.zeros(N + 1, int)
-    heading = np.arctan2(p[j + 1, 1] - p[j, 1], p[j + 1, 0] - p[j, 0]) if len(seg) else np.full(N + 1, goal[2])
-    remaining = np.where(s >= total - 1e-9, 0.0, total - s)  # the path ends at the goal's cell
-    ref[:, 2] = approach_yaw(heading, remaining, float(goal[2]), cfg)
+    if len(p) < 2:  # a path of one point: the goal's cell
+        ref[:, :2] = p[0] if len(p) else goal[:2]
+        ref[:, 2] = goal[2]
+    else:
+        d = np.diff(p, axis=0)
+        seg = np.hypot(d[:, 0], d[:, 1])
+        cum = np.r_[0.0, np.cumsum(seg)]
+        total = float(cum[-1])
+        t = np.clip(np.einsum("ij,ij->i", x0[None, :2] - p[:-1], d) / seg**2, 0.0, 1.0)
+        near = p[:-1] + t[:, None] * d
+        m = int(np.argmin(np.hypot(near[:, 0] - x0[0], near[:, 1] - x0[1])))
+        s = np.minimum(cum[m] + t[m] * seg[m] + np.arange(N + 1) * cfg.ts * cfg.v_ref, total)
+        ref[:, 0] = np.interp(s, cum, p[:, 0])
+        ref[:, 1] = np.interp(s, cum, p[:, 1])
+        j = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1)
+        heading = np.arctan2(d[j, 1], d[j, 0])
+        remaining = np.where(s >= total - 1e-9, 0.0, total - s)  # the path ends at the goal's cell
+        ref[:, 2] = approach_yaw(heading, remaining, float(goal[2]), cfg)
+    ref[0, :2] = x0[:2]
     ref[:, 2] = x0[2] + np.array([wrap_angle(float(a - x0[2])) for a in ref[:, 2]])
     return ref
