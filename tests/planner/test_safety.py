@@ -3,7 +3,7 @@ import numpy as np
 from bench.eval_planner import config_from_scenario, run_closed_loop
 from services.common.scenario import load_scenario
 from services.planner.core.blending import blend, guard_command, saturate
-from services.planner.core.config import blend_weight
+from services.planner.core.config import PlannerConfig, blend_weight
 from services.planner.core.models import unicycle_step
 from services.planner.core.planner import SharedAutonomyPlanner
 
@@ -97,3 +97,39 @@ def test_guard_firing_is_reported_and_the_takeover_flagged(lab):
     after = pl.step(x, g, o, (cfg.v_max, 0.0), True)
     assert after.takeover and after.mode == "autonomy" and after.lam == 1.0
     assert not any(s.takeover for s in steps)  # no takeover before the guard fired
+
+
+def test_inside_the_inner_barrier_the_nlp_stays_feasible_and_plans_without_the_guard():
+    """A robot 3 cm inside the NLP's inner barrier, heading along it (random lab 114: the guard held it
+    there for 40 s). With ``hard_inside = "recover"`` the barrier asks for 9 mm back in one step, which
+    no v gives along the barrier: the NLP is infeasible, is solved without the barrier and plans into
+    it, and the guard cuts v. With "hold" (never nearer) v = 0 meets it: the NLP keeps the barrier."""
+    from dataclasses import replace
+
+    obs = np.array([[6.446, 1.175, 0.125]])
+    x = np.array([6.445, 1.72, -0.092])
+    goal = np.array([7.5, 1.333, -1.5708])
+    cfg = PlannerConfig(mode="autonomy")
+    assert cfg.hard_inside == "hold"
+    r_nlp = 0.125 + cfg.robot_radius + cfg.hard_margin + cfg.plan_margin
+    assert -0.031 < np.hypot(*(x[:2] - obs[0, :2])) - r_nlp < -0.029
+    for mode, feasible in (("recover", False), ("hold", True)):
+        pl = SharedAutonomyPlanner(replace(cfg, hard_inside=mode))
+        assert pl.solve(x, goal, obs, 1.0, iters=30).result.found is feasible, mode
+        st = pl.step(x, goal, obs, (0.0, 0.0), deadman=False)
+        assert pl.hard_dropped is (not feasible) and st.guarded is (not feasible), mode
+
+
+def test_the_guard_never_cuts_a_standstill_inside_the_barrier(rng):
+    o = np.array([[1.0, 0.0, 0.125]])
+    rin = 0.42 + 0.125
+    for _ in range(200):
+        a, d = rng.uniform(-np.pi, np.pi), rng.uniform(0.2, rin)  # inside
+        x = np.array([1.0 + d * np.cos(a), d * np.sin(a), rng.uniform(-np.pi, np.pi)])
+        v = rng.uniform(-0.4, 0.4)
+        u, _ = guard_command(x, np.array([v, 0.3]), o, 0.1, rin, 0.3, 0.4, "hold")
+        h0 = np.hypot(*(x[:2] - o[0, :2])) - rin
+        h1 = np.hypot(*(unicycle_step(x, u, 0.1)[:2] - o[0, :2])) - rin
+        assert h1 >= h0 - 1e-9  # never nearer
+        u0, changed = guard_command(x, np.array([0.0, 0.3]), o, 0.1, rin, 0.3, 0.4, "hold")
+        assert not changed and u0[0] == 0.0  # a standstill always passes (turning in place included)

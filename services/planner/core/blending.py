@@ -24,13 +24,22 @@ def blend(u_r: ArrayLike, u_h: ArrayLike, lam: float, v_max: float, omega_max: f
 
 
 def guard_command(
-    x: Vector, u: Vector, obstacles: ArrayLike, ts: float, inner_radius: ArrayLike, gamma: float, v_max: float
+    x: Vector,
+    u: Vector,
+    obstacles: ArrayLike,
+    ts: float,
+    inner_radius: ArrayLike,
+    gamma: float,
+    v_max: float,
+    inside: str = "hold",
 ) -> tuple[FloatArray, bool]:
     """Smallest change of v keeping h_in(f(x, u)) >= (1 - gamma) h_in(x) for every obstacle.
 
     h_in(x) = ||p - o_l|| - inner_radius_l. Only v moves the next position of the unicycle
     (3), so the admissible v form a union of intervals; the closest admissible v to the
-    blended one is returned (v = 0 is admissible whenever h_in(x) >= 0). Returns (u, changed).
+    blended one is returned. Inside a barrier (h_in(x) < 0) ``inside = "hold"`` asks for never
+    nearer, h_in(f) >= h_in(x), so v = 0 is always admissible; ``"recover"`` keeps (1 - gamma) h_in
+    (gamma |h_in| back per step, or the largest reverse speed when no v gives it). Returns (u, changed).
     """
     o = np.asarray(obstacles, float).reshape(-1, 3) if np.size(obstacles) else np.zeros((0, 3))
     if len(o) == 0:
@@ -42,7 +51,8 @@ def guard_command(
         px, py = x[0] + ts * v * c, x[1] + ts * v * s
         dn = np.hypot(px - o[:, 0], py - o[:, 1]) - rin
         d0 = np.hypot(x[0] - o[:, 0], x[1] - o[:, 1]) - rin
-        return bool(np.all(dn >= (1.0 - gamma) * d0 - 1e-12))
+        floor = d0 - gamma * np.maximum(d0, 0.0) if inside == "hold" else (1.0 - gamma) * d0
+        return bool(np.all(dn >= floor - 1e-12))
 
     v = float(u[0])
     if ok(v):

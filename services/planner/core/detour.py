@@ -26,11 +26,17 @@ def detour_path(x: ArrayLike, goal: ArrayLike, obstacles: ArrayLike, cfg: Planne
     """(k, 2) path from x to the goal keeping r + robot_radius + hard_margin + plan_margin from every
     obstacle (cylinders and wall circles), on the box around x, goal and the cylinders; None: none.
 
-    From a pose already inside that clearance (a legged base that tracked its command loosely) there
-    is no path, unless ``cfg.detour_escape``: then the path first climbs out, never nearer to the
-    surface than x (``grid_path``'s ``escape``)."""
+    From a pose inside that clearance but outside the inner barrier r + robot_radius + hard_margin
+    (the command guard holds a robot there) the path first climbs out, never nearer to the surface
+    than x (``grid_path``'s ``escape``). From deeper inside (a legged base that tracked its command
+    loosely) there is no path, unless ``cfg.detour_escape``."""
     x, goal = np.asarray(x, float), np.asarray(goal, float)
     o = np.asarray(obstacles, float).reshape(-1, 3)
+    # a start between the command guard's inner barrier and the clearance (where the guard holds a
+    # robot that pushed into the barrier) climbs out, never nearer than it is: the path then never
+    # enters the inner barrier. Deeper starts only with cfg.detour_escape.
+    surface = float(np.min(np.hypot(o[:, 0] - x[0], o[:, 1] - x[1]) - o[:, 2])) if len(o) else np.inf
+    escape = cfg.detour_escape or surface >= cfg.robot_radius + cfg.hard_margin
     cyl = o[o[:, 2] < 5.0] if len(o) else o  # the wall circles (radius 50 m) would stretch the box
     pts = np.vstack([cyl[:, :2], x[None, :2], goal[None, :2]])
     clearance = cfg.robot_radius + cfg.hard_margin + cfg.plan_margin
@@ -48,7 +54,7 @@ def detour_path(x: ArrayLike, goal: ArrayLike, obstacles: ArrayLike, cfg: Planne
         clearance,
         resolution=cfg.detour_resolution,
         walls=False,
-        escape=cfg.detour_escape,
+        escape=escape,
     )
     return None if path is None else path + lo
 

@@ -8,7 +8,7 @@ Constraints, stage-wise ``[gap_0, lincon_0, gap_1, lincon_1, ...]`` (the order H
   gap_k      f(x_k, lambda u^R_k + (1 - lambda) u^H_k) - x_{k+1} = 0           (1), (2)
   lincon_k   phi(x_k, u^H_k, theta-hat) = 0                                     (6) Human Action
              psi_l = h_l(f(x_k, u_k)) - (1 - gamma) h_l(x_k) - delta_k >= 0     (10), (11) CBF
-             [hard]  h^in_l(f(x_k, u_k)) - (1 - gamma_in) h^in_l(x_k) >= 0      inner barrier
+             [hard]  h^in_l(f(x_k, u_k)) - h^in_l(x_k) + gamma_in max(h^in_l(x_k), 0) >= 0   inner barrier
 with h_l(x) = ||C_xy x - o_l|| - d_th (9), h^in_l(x) = ||C_xy x - o_l|| - (r_l + r_robot + margin).
 u^R_k in U^R is a variable bound. psi is written with f(x_k, u_k) rather than the variable
 x_{k+1}: it is (11) literally, equal to h(x_{k+1}) at every dynamically consistent point,
@@ -239,7 +239,11 @@ def stage_expressions(
     rows = [(dist_next - cfg.d_th) - (1 - cfg.gamma) * (dist_now - cfg.d_th) - dk]  # (10)/(11) with slack
     if cfg.hard_barrier:
         r_in = o[:, 2] + cfg.robot_radius + cfg.hard_margin + cfg.plan_margin  # the guard's radius + plan_margin
-        rows.append((dist_next - r_in) - (1 - cfg.gamma_hard) * (dist_now - r_in))
+        h_now = dist_now - r_in
+        if cfg.hard_inside == "hold":  # inside the barrier: never nearer (v = 0 always meets it)
+            rows.append((dist_next - r_in) - h_now + cfg.gamma_hard * ca.fmax(h_now, 0))
+        else:  # "recover": (1 - gamma) h also inside, gamma |h| back per step (infeasible when v cannot)
+            rows.append((dist_next - r_in) - (1 - cfg.gamma_hard) * h_now)
     e = ca.vertcat(xk[0] - xref_k[0], xk[1] - xref_k[1], _wrap_sx(xk[2] - xref_k[2]))
     return fx, ca.vertcat(phi_v, phi_w), ca.vertcat(*rows), e
 
