@@ -116,3 +116,24 @@ def test_a_detour_with_escape_starts_from_inside_the_clearance_and_climbs_out_fi
         grid_path(x[:2] - lo, goal[:2] - lo, shifted, (12.0, 8.0), clearance, 0.05, walls=False, escape=True)
         is not None
     )
+
+
+def test_a_detour_starts_between_the_inner_barrier_and_its_clearance_and_never_enters_the_barrier():
+    """Random lab 143: the guard held the robot on a cylinder's inner barrier 0.445 m from the top
+    wall, inside the detour's 0.45 m clearance, so no grid path started and it stood for 48 s. Such a
+    shallow start climbs out by default; the path never comes nearer to any surface than the start,
+    so never inside the inner barrier."""
+    cfg = resolve_profile(PlannerConfig())
+    assert cfg.detour_escape is False
+    o = np.array([[4.17, 4.72, 0.125], [2.99, 3.94, 0.125], [4.4, 3.26, 0.125], [3.673, 55.4, 50.0]])
+    x = np.array([3.673, 4.955, 0.046])
+    goal = np.array([7.5, 3.895, 0.0])
+    surface = np.hypot(o[:, 0] - x[0], o[:, 1] - x[1]) - o[:, 2]
+    inner = cfg.robot_radius + cfg.hard_margin
+    clearance = inner + cfg.plan_margin
+    assert inner <= surface.min() < clearance
+    path = detour_path(x, goal, o, cfg)
+    assert path is not None and np.allclose(path[-1], goal[:2])
+    d = np.min(np.hypot(path[:, None, 0] - o[None, :, 0], path[:, None, 1] - o[None, :, 1]) - o[None, :, 2], axis=1)
+    assert np.all(d[1:] >= inner - cfg.detour_resolution / 2)  # never into the inner barrier (to the grid)
+    assert np.all(d[1:] >= surface.min() - cfg.detour_resolution / 2)
