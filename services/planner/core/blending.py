@@ -31,7 +31,7 @@ def guard_command(
     inner_radius: ArrayLike,
     gamma: float,
     v_max: float,
-    inside: str = "hold",
+    inside: str = "recover",
 ) -> tuple[FloatArray, bool]:
     """Smallest change of v keeping h_in(f(x, u)) >= (1 - gamma) h_in(x) for every obstacle.
 

@@ -104,12 +104,14 @@ class PlannerConfig:
     # RTI's small constraint violations and the command's transport delay stay clear of the guard (without it the
     # guard and the plan can deadlock at the barrier: the plan brushes it, the guard stops v, the plan repeats)
     gamma_hard: float = 0.3  # DT-CBF gain of the inner barrier
-    # inside the inner barrier (a robot that drifted in): "hold" = never nearer, h(x_k+1) >= h(x_k), in the
-    # NLP and the command guard (v = 0 always meets it, so the NLP with the barrier stays feasible and
-    # plans a way out); "recover" = (1 - gamma_hard) h there too, gamma_hard |h| back per step, which
-    # no v can give when the heading is along the barrier: the NLP then dropped the barrier and planned
-    # into it while the guard held v at 0 (a standstill)
+    # inside the NLP's inner barrier: "hold" = never nearer, h(x_k+1) >= h(x_k) (v = 0 always meets it, so
+    # the NLP keeps the barrier and stays feasible); "recover" = (1 - gamma_hard) h there too, gamma_hard |h|
+    # back per step, which no v gives when the heading is along the barrier: the NLP was then solved
+    # without the barrier and planned into it while the guard held v at 0 (a standstill)
     hard_inside: Literal["hold", "recover"] = "hold"
+    # inside the command guard's barrier (a legged base that drifted in): "recover" = the closest v that
+    # gives gamma_hard |h| back, else full reverse (pushes the base out); "hold" = never nearer (v = 0 passes)
+    guard_inside: Literal["hold", "recover"] = "recover"
     command_guard: bool = True  # keep the applied command inside the inner barrier
     takeover_s: float = 1.0  # after the guard fired: lambda = 1 (autonomy) for this long [s] (0: off)
     # --- the operator idle (Sec. V-B): "the process pauses whenever no command is issued, with lambda set to 1"
@@ -173,6 +175,7 @@ class PlannerConfig:
         _within("goal_yaw_max_turn", self.goal_yaw_max_turn, 0.0, math.pi, "rad")
         _one_of("reference", self.reference, REFERENCES)
         _one_of("hard_inside", self.hard_inside, ("hold", "recover"))
+        _one_of("guard_inside", self.guard_inside, ("hold", "recover"))
         _positive("accept_max_violation", self.accept_max_violation)
         _within("idle_threshold", self.idle_threshold, 0.0, "inf", "m/s + rad/s")
         _within("idle_ramp_s", self.idle_ramp_s, 0.0, 60.0, "s")

@@ -346,7 +346,7 @@ class SharedAutonomyPlanner:
         guarded = False
         if cfg.command_guard and mode != "baseline" and len(obs) and not stop:
             rin = obs[:, 2] + cfg.robot_radius + cfg.hard_margin
-            u, guarded = guard_command(x, u, obs, cfg.ts, rin, cfg.gamma_hard, cfg.v_max, cfg.hard_inside)
+            u, guarded = guard_command(x, u, obs, cfg.ts, rin, cfg.gamma_hard, cfg.v_max, cfg.guard_inside)
             if guarded and requested == "shared" and cfg.takeover_s > 0:
                 self.takeover_left = int(round(cfg.takeover_s / cfg.ts))
         dist = np.hypot(x[0] - obs[:, 0], x[1] - obs[:, 1]) if len(obs) else np.array([np.inf])
