@@ -33,11 +33,12 @@ computed (:func:`arc_step`) and every barrier checked there, h(x_{k+1}) - h(x_k)
 test; if not, the command is the last point that meets it on the segment from the polygon's
 answer toward the request (bisection, ``refine_steps``). Every command the stage puts out
 still meets the DT-CBF condition at the end of its period, exactly, not by linearisation.
-``refine = False`` (the default) gives the polygon alone. The refinement is off by default
-because the planner upstream leans on the polygon's caution: on lab gA (kinematic, lockstep)
-the freer stage let the base reach the planner's inner barrier, where its command guard holds
-v at 0 inside the detour's clearance, and the run stalled 2 m short of the goal
-(docs/design.md, "Safety stage").
+``refine = False`` (the default) gives the polygon alone. The refinement was off because the
+planner upstream leaned on the polygon's caution: on lab gA (kinematic, lockstep) the freer
+stage let the base reach the planner's inner barrier, where no detour could start, and the run
+stalled 2 m short of the goal. The planner now starts detours there and the same run reaches
+the goal with it; it stays off until the studies have been run with it (docs/design.md,
+"Safety stage").
 """
 
 from __future__ import annotations

@@ -43,7 +43,7 @@ class SafetyConfig:
     walls: bool = True  # filter against perception's wall segments too (Obstacles.walls)
     # the exact end-of-period DT-CBF test beyond the linear polygon (cbf module docstring): a base
     # inside a barrier may turn where the turn moves no circle closer; False: the polygon alone
-    # (the default: with it on, the planner's guard stalled lab gA; see the cbf module docstring)
+    # (off by default: the studies and the fault matrix ran with the polygon alone; see the cbf module docstring)
     refine: bool = False
     cmd_timeout_ms: float = 450.0  # older or missing command -> stop (visible within 0.5 s) [ms]
     odometry_max_age_ms: float = 400.0  # the pose (its own time, the LiDAR frame end) older -> stale [ms]
