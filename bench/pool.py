@@ -16,7 +16,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from typing import Any, TypeVar
 
 __all__ = ["pool_map"]
@@ -68,15 +68,8 @@ def pool_map(
     done_ok = False
     try:
         futs: list[Future[R]] = [ex.submit(_call, fn, j) for j in jobs]
-        if ordered:
-            for fu in futs:
-                yield fu.result()
-        else:
-            pending = set(futs)
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for fu in done:
-                    yield fu.result()
+        for fu in futs if ordered else as_completed(futs):
+            yield fu.result()
         done_ok = True
     finally:
         if done_ok:

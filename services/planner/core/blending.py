@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -31,7 +32,7 @@ def guard_command(
     inner_radius: ArrayLike,
     gamma: float,
     v_max: float,
-    inside: str = "recover",
+    inside: Literal["hold", "recover"] = "recover",
 ) -> tuple[FloatArray, bool]:
     """Smallest change of v keeping h_in(f(x, u)) >= (1 - gamma) h_in(x) for every obstacle.
 

@@ -320,6 +320,6 @@ def approach_yaw(heading: ArrayLike, remaining: ArrayLike, goal_yaw: float, cfg:
     """
     hd = np.asarray(heading, float)
     rem = np.asarray(remaining, float)
-    off = np.abs(np.arctan2(np.sin(goal_yaw - hd), np.cos(goal_yaw - hd)))
+    off = np.abs(wrap_angle(goal_yaw - hd))
     turn = (rem < cfg.goal_yaw_zone) & ((off <= cfg.goal_yaw_max_turn) | (rem <= 1e-9))
     return np.asarray(np.where(turn, goal_yaw, hd), float)
