@@ -397,23 +397,22 @@ class _Watch:
         self.s.close()
 
 
-def _standstill(truth: list[tuple[float, float, float]], after_s: float, until_s: float) -> tuple[float, float]:
-    """(when the base came to rest after ``after_s``, its largest speed from then to ``until_s``) [s, m/s]."""
-    t_rest = None
-    vmax = 0.0
+def _last_motion(truth: list[tuple[float, float, float]], after_s: float, until_s: float) -> tuple[float, float]:
+    """(when the base last moved between ``after_s`` and ``until_s``, how long the truth covers the
+    rest of that span) [s]. A tick at rest and then moving again (a turn in place, a one-tick stop of
+    the safety stage while the last command is still fresh) is motion, so the time returned is when the
+    base came to rest for good before ``until_s``."""
+    t_moved = after_s
+    t_seen = after_s
     for (t0, x0, y0), (t1, x1, y1) in zip(truth, truth[1:], strict=False):
         if t1 <= after_s or t1 - t0 <= 0:
             continue
         if t1 > until_s:
             break
-        v = ((x1 - x0) ** 2 + (y1 - y0) ** 2) ** 0.5 / (t1 - t0)
-        if t_rest is None:
-            if v < 1e-3:
-                t_rest = t1
-        else:
-            vmax = max(vmax, v)
-    assert t_rest is not None, f"the base never came to rest between {after_s:.2f} s and {until_s:.2f} s"
-    return t_rest, vmax
+        t_seen = t1
+        if ((x1 - x0) ** 2 + (y1 - y0) ** 2) ** 0.5 / (t1 - t0) >= 1e-3:
+            t_moved = t1
+    return t_moved, t_seen - t_moved
 
 
 def _speed_before(truth: list[tuple[float, float, float]], t_s: float) -> float:
@@ -472,13 +471,16 @@ def test_planner_restarts_in_real_time_with_the_robot_held_stopped(tmp_path, cle
     for k in kills:
         last, back = _gap_after(w.stamps["planner/cmd_vel"], k - 0.05)  # k: the newest command seen at the kill
         assert _speed_before(w.truth, last) > 0.05, "the robot was not moving when the planner died"
-        t_rest, vmax = _standstill(w.truth, last, back)
-        figures.append({"stopped_after_s": round(t_rest - last, 3), "outage_s": round(back - last, 2), "vmax": vmax})
-        # stopped within 0.5 s of the planner's last command (the sim bridge's cmd_vel time-out,
-        # counted from the command's arrival: its stamp plus the planner's compute and transport,
-        # allowed 50 ms here), and held stopped until the restarted planner commands again
+        t_rest, held = _last_motion(w.truth, last, back)
+        figures.append(
+            {"stopped_after_s": round(t_rest - last, 3), "outage_s": round(back - last, 2), "held_s": round(held, 2)}
+        )
+        # the base's last motion before the restarted planner commands again ends within 0.5 s of the
+        # planner's last command (the sim bridge's cmd_vel time-out, counted from the command's arrival:
+        # its stamp plus the planner's compute and transport, allowed 50 ms here); after it, at rest
         assert t_rest - last <= 0.5 + 0.05, figures
-        assert vmax < 1e-3, figures
+        # and the truth saw it held at rest for most of the outage (the restart waits 0.5 s or more)
+        assert held >= back - last - 0.5 - 0.05 - 0.2, figures
     print("after the planner's last command:", figures)
 
 
