@@ -18,10 +18,16 @@ Per service (from the process, ``psutil``; counters from its last health):
   ``late_max_ms``,
   release jitter p50/p99 (last 2000 releases) and max (whole run), compute p50/p99 (last 2000).
 
-End to end, measured by a monitor session on the same router (arrival times at the monitor):
+End to end:
 
-* ``hop``: ``go2/low_state`` of tick k -> ``go2/low_cmd`` stamped k (the 500 Hz loop through
-  the wbc: router, the wbc's clock and release, its publication, the router again);
+* ``hop_at_bridge`` (the headline): the bridge's state of tick k out -> the command stamped k
+  back in, measured by the bridge on its own clock (health ``detail.hop_ms``);
+
+and by a monitor session on the same router (arrival times at the monitor):
+
+* ``hop`` (only with ``--watch-hop``: two 500 Hz streams more through the router and a
+  monitor's Python callbacks, about 0.15 cores this machine then lacks): ``go2/low_state`` of
+  tick k -> ``go2/low_cmd`` stamped k, as a session beside the stack sees it;
 * ``lidar``: a ``go2/lidar`` frame -> the next ``perception/obstacles`` -> the next
   ``planner/cmd_vel`` (includes the wait for the 10 Hz releases);
 * ``teleop``: a ``teleop/command`` -> the next ``safety/cmd_vel`` (the command the base follows;
@@ -62,9 +68,9 @@ TARGETS = {
     "legged": {"misses_total": 0, "cpu_cores_total": 1.5, "p99_ms": 1.0},
     "kinematic": {"misses_total": 0, "cpu_cores_total": 0.6},
 }
+HOP_WATCHED = ("go2/low_state", "go2/low_cmd")  # only with --watch-hop
 WATCHED = (
-    "go2/low_state",
-    "go2/low_cmd",
+    *HOP_WATCHED,
     "go2/lidar",
     "perception/obstacles",
     "planner/cmd_vel",
@@ -186,7 +192,7 @@ def _cpu_sample(root_pid: int) -> CpuSample:
 class Monitor:
     """A Zenoh session on the stack's router: arrival times of the watched topics, the latest health."""
 
-    def __init__(self, endpoint: str, robot: str = "go2") -> None:
+    def __init__(self, endpoint: str, robot: str = "go2", watch_hop: bool = False) -> None:
         import zenoh
 
         from services.runtime import RuntimeConfig, zenoh_config
@@ -200,6 +206,8 @@ class Monitor:
         self.session = zenoh.open(zenoh_config(RuntimeConfig(connect=[endpoint])))
         self._subs = []
         for topic in WATCHED:
+            if topic in HOP_WATCHED and not watch_hop:
+                continue
 
             def on(smp: zenoh.Sample, topic: str = topic) -> None:
                 t = time.monotonic_ns()
@@ -396,7 +404,17 @@ def _not_releasing(health: dict[str, Any], names: list[str]) -> list[str]:
 
 
 def run_once(
-    stack: str, kinematic: bool, duration_s: float, warmup_s: float, port: int, work: Path, scenario: str, tag: str
+    stack: str,
+    kinematic: bool,
+    duration_s: float,
+    warmup_s: float,
+    port: int,
+    work: Path,
+    scenario: str,
+    tag: str,
+    zenoh_mode: str = "client",
+    watch_hop: bool = False,
+    cpu_latency: str = "auto",
 ) -> dict[str, Any]:
     """One ``tandem up --realtime`` of ``stack`` measured as the module docstring says.
 
@@ -406,25 +424,30 @@ def run_once(
     clean stop)."""
     run_dir = work / tag
     run_dir.mkdir(parents=True, exist_ok=True)
-    cmd = [
-        sys.executable,
-        "-m",
-        "deploy.cli",
-        "up",
-        "--stack",
-        stack,
-        "--scenario",
-        scenario,
-        "--realtime",
-        "--duration",
-        repr(duration_s + STARTUP_MAX_S),
-        "--port",
-        str(port),
-        "--run-dir",
-        str(run_dir),
-        "--quiet",
-        "--json",
-    ] + (["--kinematic"] if kinematic else [])
+    cmd = (
+        [
+            sys.executable,
+            "-m",
+            "deploy.cli",
+            "up",
+            "--stack",
+            stack,
+            "--scenario",
+            scenario,
+            "--realtime",
+            "--duration",
+            repr(duration_s + STARTUP_MAX_S),
+            "--port",
+            str(port),
+            "--run-dir",
+            str(run_dir),
+            "--quiet",
+            "--json",
+        ]
+        + (["--kinematic"] if kinematic else [])
+        + (["--zenoh-mode", zenoh_mode] if zenoh_mode != "client" else [])
+        + (["--cpu-latency", cpu_latency] if cpu_latency != "auto" else [])
+    )
     env = dict(os.environ)
     env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
     err = open(run_dir / "tandem_up.stderr", "w")
@@ -436,7 +459,7 @@ def run_once(
         if not _wait_listening(port, proc, 60.0):
             out["error"] = f"the router never listened on port {port} (see {run_dir}/tandem_up.stderr)"
             return out
-        mon = Monitor(f"tcp/127.0.0.1:{port}")
+        mon = Monitor(f"tcp/127.0.0.1:{port}", watch_hop=watch_hop)
         t_limit = time.monotonic() + STARTUP_MAX_S
         while proc.poll() is None and time.monotonic() < t_limit:
             h = dict(mon.health)
@@ -593,6 +616,23 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--port", type=int, default=0, help="first router port (run i: PORT + 2i, its baseline + 1; default: free ones)"
     )
+    p.add_argument(
+        "--zenoh-mode",
+        choices=("client", "peer"),
+        default="client",
+        help="the services' Zenoh mode, as tandem up's (default client: every message through the router)",
+    )
+    p.add_argument(
+        "--cpu-latency",
+        choices=("auto", "off"),
+        default="auto",
+        help="tandem up's --cpu-latency (default auto: the CPUs' wake-up latency held at 0 us when permitted)",
+    )
+    p.add_argument(
+        "--watch-hop",
+        action="store_true",
+        help="also time the 500 Hz hop from a monitor session (two more 500 Hz streams: it loads the machine)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     a = p.parse_args(argv)
     if a.duration < 2.0 or a.warmup < 0:
@@ -610,7 +650,19 @@ def main(argv: list[str] | None = None) -> int:
             if kind == "baseline" and a.no_baseline:
                 continue
             port = (a.port + 2 * i + (kind == "baseline")) if a.port else _free_port()
-            r[kind] = run_once(stack, a.kinematic, a.duration, a.warmup, port, work, a.scenario, f"run{i + 1}_{kind}")
+            r[kind] = run_once(
+                stack,
+                a.kinematic,
+                a.duration,
+                a.warmup,
+                port,
+                work,
+                a.scenario,
+                f"run{i + 1}_{kind}",
+                a.zenoh_mode,
+                a.watch_hop,
+                a.cpu_latency,
+            )
             bar.advance(note=f"run {i + 1} {kind}: cpu {r[kind].get('cpu_cores_total')} cores")
         runs.append(r)
     head = headline(runs, profile)

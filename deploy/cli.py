@@ -143,6 +143,14 @@ def _up_parser(p: argparse.ArgumentParser) -> None:
         "by the wall clock (--realtime, the robot), where they keep the 500 Hz loops on time",
     )
     p.add_argument(
+        "--cpu-latency",
+        choices=("auto", "off"),
+        default="auto",
+        help="hold every CPU's wake-up latency at 0 us while the run lasts (the kernel's PM QoS request, "
+        "/dev/cpu_dma_latency, as cyclictest does: idle CPUs poll instead of sleeping deeply; needs root): "
+        "auto = whenever the priorities apply",
+    )
+    p.add_argument(
         "--table-every",
         type=float,
         default=10.0,
@@ -241,6 +249,7 @@ def cmd_up(a: argparse.Namespace) -> int:
         table_period_s=a.table_every,
         progress=a.operator != "keyboard",  # the keyboard's HUD owns the terminal
         priorities=a.priorities,
+        cpu_latency=a.cpu_latency,
         zenoh_mode=a.zenoh_mode,
         bus=BusOptions(a.insecure, a.keys, a.key_name, a.zenoh_config, a.router_zenoh_config),
         goal=tuple(scenario.goal.pose),
@@ -281,6 +290,7 @@ def cmd_up(a: argparse.Namespace) -> int:
         "deadline_misses": {n: h.deadline_misses for n, h in launcher.board.latest.items()},
         "bad_messages": {n: h.bad_messages for n, h in launcher.board.latest.items()},
         "scheduling": launcher.sched_applied,
+        "cpu_wakeup_latency": launcher.cpu_latency_summary(),
     }
     summary_path = run_dir / "summary.json"
     if summary_path.exists():  # the recorder/evaluator wrote a richer one

@@ -39,6 +39,7 @@ from .supervise import (
     apply_sim_outcome,
     restart_refusal,
 )
+from .wakeup import WakeupRequest, hold_wakeup_latency
 
 if TYPE_CHECKING:
     import zenoh
@@ -81,6 +82,7 @@ class LaunchOptions:
     quiet: bool = False
     zenoh_mode: str = "client"  # services' Zenoh mode: client (all through the router) | peer (direct links)
     priorities: str = "auto"  # auto (wall-clock runs only) | on | off: the stack file's SCHED_FIFO priorities / nice
+    cpu_latency: str = "auto"  # auto (with the priorities) | off: CPU wake-up latency held at 0 us (deploy/wakeup.py)
     status_period_s: float = 1.0  # the progress line
     progress: bool = True  # the run's progress (stack time / duration, ETA); off when a HUD owns the terminal
     table_period_s: float = 10.0  # the per-service health table (also at once when a service's state changes)
@@ -98,9 +100,30 @@ class HealthBoard:
         self.latest: dict = {}
         self.alive: dict[str, bool] = {}
         self.vanished: list[str] = []
-        self.truth: shared_msgs.SimTruth | None = None  # every 50th sim/truth (10 Hz), for the progress line
-        self._truth_n = 0
+        self._truth: shared_msgs.SimTruth | None = None
+        self._truth_sub: Any = None  # a one-sample Zenoh ring: no Python runs per 500 Hz sim/truth
         self._lock = threading.Lock()
+
+    @property
+    def truth(self) -> shared_msgs.SimTruth | None:
+        """The newest sim/truth received (decoded when asked: the progress line, a few times a second)."""
+        import shared_msgs
+
+        sub = self._truth_sub
+        try:
+            smp = sub.try_recv() if sub is not None else None
+        except Exception:  # the session closed at the end of the run: the last one seen
+            smp = self._truth_sub = None
+        if smp is not None:
+            try:
+                self._truth = shared_msgs.decode(smp.payload.to_bytes(), shared_msgs.SimTruth)
+            except shared_msgs.DecodeError:
+                pass
+        return self._truth
+
+    @truth.setter
+    def truth(self, value: shared_msgs.SimTruth | None) -> None:
+        self._truth = value
 
     def attach(self, session: zenoh.Session, robot: str) -> list[zenoh.Subscriber[None]]:
         import zenoh
@@ -126,17 +149,9 @@ class HealthBoard:
                 else:
                     self.alive[svc] = True
 
-        def on_truth(smp: zenoh.Sample) -> None:
-            self._truth_n += 1
-            if self._truth_n % 50 != 1:
-                return
-            try:
-                self.truth = shared_msgs.decode(smp.payload.to_bytes(), shared_msgs.SimTruth)
-            except shared_msgs.DecodeError:
-                pass
-
+        self._truth_sub = session.declare_subscriber(topics.key(robot, topics.SIM_TRUTH), zenoh.handlers.RingChannel(1))
         return [
-            session.declare_subscriber(topics.key(robot, topics.SIM_TRUTH), on_truth),
+            self._truth_sub,
             session.declare_subscriber(f"{topics.PREFIX}/{robot}/health/*", on_health),
             session.liveliness().declare_subscriber(topics.liveliness_key(robot, "*"), on_alive, history=True),
         ]
@@ -259,6 +274,7 @@ class Launcher:
         self.failures: list[str] = []
         self.master_exit: int | None = None
         self.sched_applied: dict[str, str] = {}
+        self.wakeup: WakeupRequest | None = None  # the PM QoS request held for a wall-clock run
         self.bus = BusPlan(endpoint=self._endpoint())
         self.guard: GuardLink | None = None
         self.stops: StopObserver | None = None
@@ -486,6 +502,11 @@ class Launcher:
             if self.pins.message:
                 self.log(self.pins.message)
                 self.notes.append(self.pins.message)
+            if self.opts.cpu_latency == "auto":
+                self.wakeup = hold_wakeup_latency(0)
+                self.log(self.wakeup.message)
+                if not self.wakeup.held:
+                    self.notes.append(self.wakeup.message)
         try:
             self.bus = self._plan_bus(runnable)
         except BusError as exc:  # said even with --quiet: the run is refused
@@ -501,6 +522,7 @@ class Launcher:
             self.log(f"error: {exc}")
             self._shutdown()
             self._close_guard()
+            self._release_wakeup()
             return 2
         decls = self.board.attach(session, self.opts.robot)
         if self.stops is not None:
@@ -536,6 +558,7 @@ class Launcher:
                     self._run_progress.close()
                 self._shutdown()
                 self._close_guard()
+                self._release_wakeup()
                 session.close()
             finally:
                 signal.signal(signal.SIGINT, old_int)
@@ -680,6 +703,16 @@ class Launcher:
             self.sched_applied["tandem up"] = f"FIFO {prio}"
         except OSError:
             self.sched_applied["tandem up"] = "normal (SCHED_FIFO not permitted)"
+
+    def _release_wakeup(self) -> None:
+        if self.wakeup is not None:
+            self.wakeup.release()
+
+    def cpu_latency_summary(self) -> str:
+        """What the run held of the CPUs' wake-up latency ("" when it did not ask)."""
+        if self.wakeup is None:
+            return ""
+        return f"held at {self.wakeup.max_us} us" if "held at" in self.wakeup.message else self.wakeup.message
 
     def _close_guard(self) -> None:
         if self.guard is not None:

@@ -2,8 +2,13 @@
 run (the master's stop clock, or SIGINT/SIGTERM) the summary and the figures.
 
 It listens to ``tandem/<robot>/**`` (except the barrier's own bookkeeping and liveliness)
-on Zenoh's receive thread in arrival order, and joins the lockstep at 1 Hz only so that the
-clock master waits for it before tick 0.
+in arrival order, and joins the lockstep at 1 Hz only so that the clock master waits for it
+before tick 0. No Python runs per message on Zenoh's receive thread: the samples wait in a
+bounded FIFO (``FIFO_SAMPLES``) that a drain thread empties every ``drain_s`` in batches, off
+the stack's critical path. A full FIFO blocks Zenoh's receive thread, as a slow callback did:
+in lockstep (congestion control BLOCK) the stack waits for the recorder and nothing is lost;
+in real time (DROP) the router drops what the recorder cannot take, and the recording says
+how much from the senders' ``seq`` gaps (health ``detail.gaps``, ``gaps_per_topic``).
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ from .core import McapRecorder, summarize
 
 __all__ = ["RecorderConfig", "RecorderNode"]
 
+FIFO_SAMPLES = 1 << 16  # samples waiting for the drain thread before Zenoh's receive thread blocks
 SKIP = ("/lockstep/", "/alive/", "/clock/hz/")  # clock/hz/*: per-rate copies of clock
 REJECTED = {
     "undecodable": "not a valid message",
@@ -41,6 +47,7 @@ class RecorderConfig:
     scenario: str = ""  # copied into the run dir; goal and obstacles for the summary
     plots: bool = True  # write the figures at the end
     flush_s: float = 1.0  # write the chunk in progress at least this often [s of wall time]
+    drain_s: float = 0.02  # take the waiting samples this often [s of wall time]
     # at the end of a lockstep run, stop waiting for the master's stop clock once no message
     # has been recorded for this long (the master died: nothing more is coming) [s of wall time]
     quiet_s: float = 2.0
@@ -72,28 +79,42 @@ class RecorderNode(Node):
         self._flusher: threading.Thread | None = None
 
     def on_start(self) -> None:
-        prefix = f"{topics.PREFIX}/{self.rt.robot}/"
+        self._prefix = f"{topics.PREFIX}/{self.rt.robot}/"
+        self._sub = self.session.declare_subscriber(self._prefix + "**", zenoh.handlers.FifoChannel(FIFO_SAMPLES))
+        self._flusher = threading.Thread(target=self._drain_loop, name="recorder-drain", daemon=True)
+        self._flusher.start()
 
-        def on_sample(smp: zenoh.Sample) -> None:
+    def _drain(self) -> int:
+        """Record every sample waiting in the FIFO, in arrival order; how many were taken."""
+        sub = self._sub
+        if sub is None:
+            return 0
+        n = 0
+        cut = len(self._prefix) - 1
+        while (smp := sub.try_recv()) is not None:
+            n += 1
             key = str(smp.key_expr)
-            if any(s in key[len(prefix) - 1 :] for s in SKIP):
-                return
+            if any(s in key[cut:] for s in SKIP):
+                continue
             payload = smp.payload.to_bytes()
-            self._last_rx = time.monotonic()
             res = self.rec.add(key, payload)
             if res in REJECTED:
                 self._count_bad(key, REJECTED[res])
             elif key == self._clock_key and shared_msgs.decode(payload, shared_msgs.Clock).stop:
                 self._saw_stop.set()
+        if n:
+            self._last_rx = time.monotonic()
+        return n
 
-        self._sub = self.session.declare_subscriber(prefix + "**", zenoh.handlers.Callback(on_sample, indirect=False))
-        self._flusher = threading.Thread(target=self._flush_loop, name="recorder-flush", daemon=True)
-        self._flusher.start()
-
-    def _flush_loop(self) -> None:
-        """Write the chunk in progress every ``flush_s`` of wall time, whatever the clock does."""
-        while not self._closing.wait(self.cfg.flush_s):
-            self._flush()
+    def _drain_loop(self) -> None:
+        """Take the waiting samples every ``drain_s`` and write the chunk in progress every ``flush_s``
+        of wall time, whatever the clock does."""
+        next_flush = time.monotonic() + self.cfg.flush_s
+        while not self._closing.wait(self.cfg.drain_s):
+            self._drain()
+            if time.monotonic() >= next_flush:
+                self._flush()
+                next_flush = time.monotonic() + self.cfg.flush_s
 
     def _flush(self) -> None:
         was = self.rec.degraded
@@ -124,10 +145,13 @@ class RecorderNode(Node):
         if self.rt.clock != "wall" and not self._wait_for_stop_clock(60.0):
             self.log.warning("stopped before the clock master's end of run: the recording may be cut short")
         time.sleep(0.2)
+        self._closing.set()
+        if self._flusher is not None:
+            self._flusher.join()
+        self._drain()  # what arrived since the drain thread's last pass
         if self._sub is not None:
             self._sub.undeclare()
             self._sub = None
-        self._closing.set()
         self.rec.close()
         self.log.info(
             "recorded %d messages on %d topics into %s", self.rec.count, len(self.rec.per_topic), self.rec.path
@@ -168,6 +192,8 @@ class RecorderNode(Node):
             "rejected": self.rec.bad,
             "rejected_by_reason": dict(sorted(self.rec.rejected.items())),
             "dropped": self.rec.dropped,
+            "gaps": self.rec.gaps,  # messages never received, from the senders' seq (real time: the router's drops)
+            "gaps_per_topic": dict(sorted(self.rec.gaps_per_topic.items())),
             "unflushed_at_error": self.rec.unflushed_at_error,  # of "recorded": at most these are not in the file
             "degraded": self.rec.degraded,
             "write_error": self.rec.write_error,

@@ -15,6 +15,15 @@ recorder, a workstation on Wi-Fi) must not stall the router and with it the 500 
 dropped latest value is replaced 2 ms later, a blocked control loop is not. The one exception is
 the end of a run: the stop clock is not replaced by a later one, so the clock master sends it on
 a BLOCK publisher in every clock mode (:meth:`StackSession.final_put_for`).
+
+The data publishers are not *express* (``EXPRESS``): Zenoh may put the messages a node sends
+back to back (the bridge's four states of a tick, a service's output and its ``done``) into one
+batch on the link, in their order, instead of one write and one wake-up of the router and of
+every receiver per message. Measured on the 2-core development VM, ``tandem bench stack
+--kinematic`` (20 s, one run each, same session): 1.55 -> 1.28 cores with the work, 1.02 -> 0.87
+cores for transport and runtime alone (router 0.17 -> 0.11); a lockstep kinematic run of 15 s of
+stack time 38 -> 28 s of wall time with the same outcome; one-way latency of a 600-byte message
+at 500 Hz +50 us median (0.37 -> 0.42 ms). The stop clock and health stay express.
 """
 
 from __future__ import annotations
@@ -30,7 +39,9 @@ from .config import RuntimeConfig, zenoh_config
 from .health import HealthCounters
 from .io import Put
 
-__all__ = ["StackSession", "direct", "congestion", "decoding"]
+__all__ = ["StackSession", "direct", "congestion", "decoding", "EXPRESS"]
+
+EXPRESS = False  # the data publishers' Zenoh express flag (see the module docstring)
 
 M = TypeVar("M")
 
@@ -89,7 +100,7 @@ class StackSession:
 
     def publisher(self, key: str) -> zenoh.Publisher:
         """A publisher with the clock mode's congestion control (see the module docstring)."""
-        return self.zenoh.declare_publisher(key, congestion_control=congestion(self.rt.clock), express=True)
+        return self.zenoh.declare_publisher(key, congestion_control=congestion(self.rt.clock), express=EXPRESS)
 
     def put_for(self, key: str) -> Put:
         """The ``put`` of a new :meth:`publisher` on ``key``."""

@@ -113,3 +113,26 @@ def test_plot_run_writes_the_figures_and_names_a_missing_recording(tmp_path):
     with pytest.raises(NoRecording, match="no recording"):
         plot_run(tmp_path / "empty")
     assert main([str(tmp_path / "empty")]) == 2
+
+
+def test_the_senders_seq_gaps_are_counted_per_topic_and_source(tmp_path):
+    """What never reached the recorder (the router's drops in real time) is counted from each
+    sender's seq; a sender that comes back from a lower seq (a restart) is no gap, nor is another
+    source on the same key."""
+    rec = McapRecorder(tmp_path / "run.mcap")
+    key = "tandem/go2/sim/truth"
+    for seq in (0, 1, 2, 5, 6, 10):  # 3, 4 and 7, 8, 9 lost: 5 messages
+        rec.add(key, m.encode(_truth(seq, 0.0, 0.0)))
+    restarted = _truth(11, 0.0, 0.0)
+    restarted.header = m.Header(stamp_ns=restarted.header.stamp_ns, seq=0, source="sim")
+    rec.add(key, m.encode(restarted))
+    other = _truth(12, 0.0, 0.0)
+    other.header = m.Header(stamp_ns=other.header.stamp_ns, seq=40, source="other")
+    rec.add(key, m.encode(other))
+    rec.add(key, b"\x00junk")  # rejected: no seq to judge
+    st = m.PlannerStatus(header=m.Header(stamp_ns=1_000_000, seq=3, source="planner"), solve_ms=1.5)
+    rec.add("tandem/go2/planner/status", m.encode(st))
+    rec.close()
+    assert rec.gaps == 5
+    assert rec.gaps_per_topic == {key: 5}
+    assert rec.count == 9 and rec.bad == 1

@@ -134,6 +134,11 @@ class McapRecorder:
         self.rejected: dict[str, int] = {}  # reason (undecodable, wrong_type, unknown_topic) -> messages
         self.dropped = 0  # valid messages not recorded because writing had failed
         self.unflushed_at_error = 0  # messages added since the last flush when writing failed: at most these are lost
+        # messages the senders' header.seq says never reached the recorder (dropped by the router in
+        # real time, lost on a link), per (key, source); a sender that restarts from a lower seq is new
+        self.gaps = 0
+        self.gaps_per_topic: dict[str, int] = {}
+        self._last_seq: dict[tuple[str, str], int] = {}
         self._since_flush = 0
         self._finished = False
         self._lock = threading.Lock()  # Zenoh may call back from more than one thread
@@ -171,6 +176,7 @@ class McapRecorder:
             except DecodeError:
                 return self._reject("undecodable")
             return self._reject("wrong_type")
+        self._count_gap(key, msg.header.source, msg.header.seq)
         if self.write_error:
             self.dropped += 1
             return "dropped"
@@ -182,6 +188,13 @@ class McapRecorder:
         self._since_flush += 1
         self.per_topic[key] = self.per_topic.get(key, 0) + 1
         return "recorded"
+
+    def _count_gap(self, key: str, source: str, seq: int) -> None:
+        last = self._last_seq.get((key, source))
+        if last is not None and seq > last + 1:
+            self.gaps += seq - last - 1
+            self.gaps_per_topic[key] = self.gaps_per_topic.get(key, 0) + seq - last - 1
+        self._last_seq[(key, source)] = seq
 
     def _write(self, key: str, cls: type[Any], msg: Any, payload: bytes) -> None:
         sid = self._schemas.get(cls._wire_name)
