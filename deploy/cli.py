@@ -17,10 +17,10 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
-import os
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from .ros2_opts import add_ros2_args, ros2_error, ros2_options, ros2_placeholders
 
@@ -176,6 +176,26 @@ def _bus_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--router-zenoh-config", default="", metavar="FILE", help="Zenoh config of the router, used as is")
 
 
+def _warn_cores(stack: Any, kinematic: bool) -> None:
+    """Say so when the stack's measured real-time CPU need (cores_needed) is more than this machine has."""
+    from .pinning import allowed_cpus
+
+    specs = stack.for_profile("sim", kinematic)
+    need = stack.router_cores_needed + sum(s.need(kinematic) for s in specs)
+    cores = len(allowed_cpus())
+    if need <= cores:
+        return
+    parts = [("router", stack.router_cores_needed)] + [(s.name, s.need(kinematic)) for s in specs]
+    said = ", ".join(f"{n} {c:g}" for n, c in sorted(parts, key=lambda x: -x[1]) if c > 0)
+    base = "kinematic" if kinematic else "legged"
+    print(
+        f"[tandem] warning: the {base} stack needs about {need:.1f} cores in real time (the stack file's "
+        f"cores_needed, measured with tandem bench stack: {said}); this machine has {cores}: expect deadline "
+        f"misses{'' if kinematic else ' and possibly a fall'}. Lockstep (the default) gives the same run at any speed.",
+        file=sys.stderr,
+    )
+
+
 def cmd_up(a: argparse.Namespace) -> int:
     from services.common.scenario import ScenarioError, load_scenario
 
@@ -208,14 +228,8 @@ def cmd_up(a: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
-    if a.realtime and not a.kinematic and a.profile == "sim" and (os.cpu_count() or 1) < 4:
-        print(
-            f"[tandem] warning: the legged simulated stack needs about 2.3 cores in real time (measured on a "
-            f"2-core machine: sim bridge 0.7, wbc 0.5, srb_mpc 0.25, router 0.2, perception 0.2, recorder 0.2); "
-            f"this machine has {os.cpu_count()}: expect deadline misses and possibly a fall. Lockstep (the "
-            f"default) gives the same physics at any speed; --kinematic fits in real time here.",
-            file=sys.stderr,
-        )
+    if a.realtime and a.profile == "sim":
+        _warn_cores(stack, a.kinematic)
     if a.foxglove:
         from services.viewer.node import ViewerConfigError, parse_ws_url
 

@@ -30,6 +30,7 @@ from .bus import BusError, BusOptions, BusPlan, plan_bus
 from .guard import pdeathsig_preexec
 from .pinning import PinPlan, allowed_cpus, plan_pinning, set_affinity
 from .pinning import applied as pinning_applied
+from .rt_budget import FifoPlan, plan_fifo, rt_bandwidth
 from .stack import ServiceSpec, Stack
 from .supervise import (
     FORGED_AFTER_S,
@@ -275,6 +276,7 @@ class Launcher:
         self.master_exit: int | None = None
         self.sched_applied: dict[str, str] = {}
         self.wakeup: WakeupRequest | None = None  # the PM QoS request held for a wall-clock run
+        self.fifo: FifoPlan | None = None  # who gets SCHED_FIFO in a wall-clock run (deploy/rt_budget.py)
         self.bus = BusPlan(endpoint=self._endpoint())
         self.guard: GuardLink | None = None
         self.stops: StopObserver | None = None
@@ -318,9 +320,9 @@ class Launcher:
             text=True,
             cwd=REPO_ROOT,
             env=self._env(),
-            preexec_fn=self._pinned(self._sched_fn(self.stack.router_priority, 0), "router"),
+            preexec_fn=self._pinned(self._sched_fn(self._prio("router", self.stack.router_priority), 0), "router"),
         )
-        self._note_sched("router", self.router.pid, self.stack.router_priority, 0)
+        self._note_sched("router", self.router.pid, self._prio("router", self.stack.router_priority), 0)
         if self.guard is not None:
             self.guard.child(self.router.pid, "router", router=True)
         t_end = time.monotonic() + 20
@@ -384,9 +386,11 @@ class Launcher:
             cwd=REPO_ROOT,
             env=self._env(),
             start_new_session=True,
-            preexec_fn=self._pinned(self._child_preexec(p.spec.priority, p.spec.nice), p.spec.name),
+            preexec_fn=self._pinned(
+                self._child_preexec(self._prio(p.spec.name, p.spec.priority), p.spec.nice), p.spec.name
+            ),
         )
-        self._note_sched(p.spec.name, p.popen.pid, p.spec.priority, p.spec.nice)
+        self._note_sched(p.spec.name, p.popen.pid, self._prio(p.spec.name, p.spec.priority), p.spec.nice)
         if self.guard is not None:
             self.guard.child(p.popen.pid, p.spec.name)
         p.exit_code = None
@@ -425,6 +429,10 @@ class Launcher:
         if self.opts.priorities in ("on", "off"):
             return self.opts.priorities == "on"
         return self.opts.realtime or self.opts.profile != "sim"
+
+    def _prio(self, name: str, wanted: int) -> int:
+        """The FIFO priority ``name`` gets in this run: the stack file's while the RT budget holds it."""
+        return wanted if self.fifo is None else self.fifo.priority(name, wanted)
 
     def _sched_wanted(self, priority: int, nice: int) -> bool:
         return self.priorities_on() and (priority > 0 or nice != 0) and hasattr(os, "sched_setscheduler")
@@ -502,6 +510,13 @@ class Launcher:
             if self.pins.message:
                 self.log(self.pins.message)
                 self.notes.append(self.pins.message)
+            wanted = [("router", self.stack.router_priority, self.stack.router_cores_needed)] + [
+                (s.name, s.priority, s.need(self.opts.kinematic)) for s in runnable
+            ]
+            self.fifo = plan_fifo(wanted, len(allowed_cpus()), rt_bandwidth())
+            if self.fifo.message:
+                self.log(self.fifo.message)
+                self.notes.append(self.fifo.message)
             if self.opts.cpu_latency == "auto":
                 self.wakeup = hold_wakeup_latency(0)
                 self.log(self.wakeup.message)
@@ -695,7 +710,7 @@ class Launcher:
         10 Hz loop and the health and stop subscriptions), with SCHED_RESET_ON_FORK so the
         children start from normal scheduling and take their own.
         """
-        prio = self.stack.router_priority - 1
+        prio = self._prio("router", self.stack.router_priority) - 1
         if not (self.priorities_on() and prio > 0 and hasattr(os, "SCHED_RESET_ON_FORK")):
             return
         try:

@@ -19,12 +19,15 @@ when = ""                           # "" | "kinematic" | "legged": run only in t
 only_with = ""                      # "" | an option of tandem up (e.g. "ros2", "foxglove"): run only when it is on
 not_with = ""                       # "" | an option of tandem up (e.g. "ros2_operator"): not run when it is on
 priority = 70                       # real-time runs: SCHED_FIFO priority 1-99 (0: normal scheduling)
+cores_needed = 0.8                  # real-time runs: its CPU need [cores], measured (tandem bench stack);
+                                    # FIFO only while the needs fit the kernel's RT bandwidth (deploy/rt_budget.py)
+cores_needed_kinematic = 0.5        # the same with --kinematic (default: cores_needed)
 nice = 0                            # real-time runs: nice value -20..19 for normal-scheduled services
 cpu = 1                             # real-time runs: pin to this core when there are enough (deploy/pinning.py)
 # publishes = ["toy/a"]             # keys it publishes, for the router's ACL (default: read from its code)
 ```
 
-``router = { listen = [...], priority = 75 }`` sets the router's priority the same way.
+``router = { listen = [...], priority = 75, cores_needed = 0.2 }`` sets the router's the same way.
 Priorities apply only when the stack is paced by the wall clock (``tandem up --realtime``, the
 robot): in lockstep nothing depends on who runs first.
 """
@@ -78,6 +81,14 @@ class ServiceSpec:
     only_with: str = ""  # run only when ``tandem up`` turns this option on (e.g. "ros2": --ros2)
     not_with: str = ""  # not run when this option is on (e.g. teleop under "ros2_operator": --operator ros2)
     cpu: int = -1  # real-time runs: the core to pin it to when there are enough (-1: not pinned)
+    cores_needed: float = 0.0  # real-time runs: its measured CPU need [cores], for the FIFO budget
+    cores_needed_kinematic: float | None = None  # the same in the kinematic base mode (None: cores_needed)
+
+    def need(self, kinematic: bool) -> float:
+        """Its CPU need in real time in this base mode [cores]."""
+        if kinematic and self.cores_needed_kinematic is not None:
+            return self.cores_needed_kinematic
+        return self.cores_needed
 
 
 @dataclass(frozen=True)
@@ -87,6 +98,7 @@ class Stack:
     router_listen: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
     source: str = ""
     router_priority: int = 0
+    router_cores_needed: float = 0.0
 
     def for_profile(
         self, profile: str, kinematic: bool = False, options: frozenset[str] = frozenset()
@@ -124,6 +136,8 @@ _SERVICE_KEYS = {
     "only_with",
     "not_with",
     "cpu",  # real-time runs: pin to this core (deploy/pinning.py)
+    "cores_needed",  # real-time runs: the CPU it needs, for the FIFO budget (deploy/rt_budget.py)
+    "cores_needed_kinematic",
 }
 # the options of tandem up a service may depend on (only_with / not_with)
 OPTIONS = ("ros2", "ros2_operator", "foxglove")
@@ -169,6 +183,12 @@ def _int_in(v, lo: int, hi: int, where: str) -> int:
     if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
         raise StackError(f"{where}: expected an integer in [{lo}, {hi}], got {v!r}")
     return v
+
+
+def _cores_in(v, where: str) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v <= 256:
+        raise StackError(f"{where}: expected a number of cores in [0, 256], got {v!r}")
+    return float(v)
 
 
 def load_stack(path: str | Path) -> Stack:
@@ -240,14 +260,19 @@ def load_stack(path: str | Path) -> Stack:
                 gates[0],
                 gates[1],
                 _int_in(s.get("cpu", -1), -1, 1023, f"{where}.cpu"),
+                _cores_in(s.get("cores_needed", 0.0), f"{where}.cores_needed"),
+                None
+                if "cores_needed_kinematic" not in s
+                else _cores_in(s["cores_needed_kinematic"], f"{where}.cores_needed_kinematic"),
             )
         )
     if sum(s.clock_master for s in services) > 1:
         raise StackError(f"{p.name}: more than one service has clock_master = true")
     router = raw.get("router", {})
-    bad = set(router) - {"listen", "priority"}
+    bad = set(router) - {"listen", "priority", "cores_needed"}
     if bad:
-        raise StackError(f"{p.name}: router.{sorted(bad)[0]}: unknown key (valid: listen, priority)")
+        raise StackError(f"{p.name}: router.{sorted(bad)[0]}: unknown key (valid: cores_needed, listen, priority)")
     listen = tuple(router.get("listen", ["tcp/127.0.0.1:7447"]))
     rprio = _int_in(router.get("priority", 0), 0, 99, f"{p.name}: router.priority")
-    return Stack(raw.get("name", p.stem), tuple(services), listen, str(p), rprio)
+    rneed = _cores_in(router.get("cores_needed", 0.0), f"{p.name}: router.cores_needed")
+    return Stack(raw.get("name", p.stem), tuple(services), listen, str(p), rprio, rneed)
