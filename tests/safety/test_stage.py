@@ -175,3 +175,23 @@ def test_the_footprint_is_the_one_contacts_are_counted_with():
     fp = go2_footprint()
     assert (fp.length, fp.width) == pytest.approx((FOOTPRINT.length, FOOTPRINT.width))
     assert fp.front == -fp.rear  # centred on the base origin, as FOOTPRINT
+
+
+def test_the_base_state_at_a_time_is_the_nearest_sample_earliest_on_ties():
+    """The bisection finds what a search over every sample finds: the nearest stamp, the earliest
+    sample among equal stamps and on a tie, none beyond the largest gap (random histories)."""
+    rng = np.random.default_rng(7)
+    for _ in range(400):
+        st = SafetyStage(SafetyConfig(), go2_footprint())
+        t = 0
+        for i in range(int(rng.integers(1, 60))):
+            t += int(rng.choice([0, 0, 1, 2, 5, 200])) * 1_000_000
+            st.add_base_state(t, float(i), 0.0, 0.0)
+        stamps = np.array([s for s, _ in st._base])
+        for q in rng.integers(-300, t // 1_000_000 + 300, size=20) * 1_000_000 + rng.choice([0, 500_000], size=20):
+            k = int(np.argmin(np.abs(stamps - int(q))))  # the first index of the smallest distance
+            want = None if abs(int(stamps[k]) - int(q)) > st.cfg.max_pose_gap_ms * 1e6 else st._base[k][1]
+            got = st._base_at(int(q))
+            assert (want is None) == (got is None)
+            if want is not None:
+                assert got is want

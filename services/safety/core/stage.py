@@ -17,6 +17,7 @@ Per release at stack time t (the output becomes visible at t + T and holds for o
 from __future__ import annotations
 
 import math
+from bisect import bisect_left
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -86,6 +87,7 @@ class SafetyStage:
         fp = self.footprint
         self.circles: Circles = cover_circles(fp.rear, fp.front, fp.half_width, self.cfg.circles)
         self._base: deque[tuple[int, FloatArray]] = deque(maxlen=2048)  # (stamp_ns, planar pose)
+        self._stamps: deque[int] = deque(maxlen=2048)  # the same stamps, non-decreasing, for bisection
         self._last_u = (0.0, 0.0)
         self._degraded_since: int | None = None
         self.releases = 0
@@ -102,13 +104,18 @@ class SafetyStage:
                 f"base_state at {stamp_ns} ns: older than the last one ({self._base[-1][0]} ns); not used"
             )
         self._base.append((int(stamp_ns), np.array([x, y, yaw], float)))
+        self._stamps.append(int(stamp_ns))
 
     def _base_at(self, t_ns: int) -> FloatArray | None:
-        if not self._base:
+        """The sample nearest in time to ``t_ns`` (on a tie, or among equal stamps, the earliest)."""
+        st = self._stamps
+        if not st:
             return None
-        stamps = np.fromiter((s for s, _ in self._base), dtype=np.int64, count=len(self._base))
-        k = int(np.argmin(np.abs(stamps - t_ns)))
-        if abs(int(stamps[k]) - t_ns) > self.cfg.max_pose_gap_ms * 1e6:
+        hi = bisect_left(st, t_ns)  # the first stamp >= t_ns (len: none)
+        k = hi
+        if hi == len(st) or (hi > 0 and t_ns - st[hi - 1] <= st[hi] - t_ns):
+            k = bisect_left(st, st[hi - 1])  # the earliest sample of the nearest earlier stamp
+        if abs(st[k] - t_ns) > self.cfg.max_pose_gap_ms * 1e6:
             return None
         return self._base[k][1]
 
