@@ -105,6 +105,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--small", type=int, default=2500, help="small messages per path (at 500 Hz)")
     p.add_argument("--clouds", type=int, default=40, help="point clouds per path (at 10 Hz)")
+    p.add_argument(
+        "--cpu-latency",
+        choices=("hold", "off"),
+        default="off",
+        help="hold the CPUs' wake-up latency at 0 us while measuring (PM QoS, as tandem up --realtime does; "
+        "needs root); default off: the machine as it comes",
+    )
     p.add_argument("--role", default="sender", help=argparse.SUPPRESS)
     p.add_argument("--endpoint", default="", help=argparse.SUPPRESS)
     p.add_argument("--out", default="", help=argparse.SUPPRESS)
@@ -118,8 +125,12 @@ def main(argv: list[str] | None = None) -> int:
     import zenoh
 
     import shared_msgs as m
+    from deploy.wakeup import hold_wakeup_latency
     from services.runtime import Publisher, RuntimeConfig, zenoh_config
 
+    wake = hold_wakeup_latency(0) if a.cpu_latency == "hold" else None
+    if wake is not None:
+        print(f"[bench transport] {wake.message}", file=sys.stderr)
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         port = sock.getsockname()[1]
@@ -186,6 +197,9 @@ def main(argv: list[str] | None = None) -> int:
     s.close()
     router.terminate()
     router.wait(timeout=10)
+    held = wake is not None and wake.held
+    if wake is not None:
+        wake.release()
     lat = json.loads((tmp / "lat.json").read_text())
     res: dict[str, Any] = {}
     for kind in ("small", "cloud"):
@@ -197,6 +211,7 @@ def main(argv: list[str] | None = None) -> int:
             res[f"{kind}_{path}_received"] = len(v)
     overhead_p99 = res["small_runtime_p99_us"] - res["small_raw_p99_us"]
     out = {
+        "cpu_wakeup_latency": "off" if wake is None else ("held at 0 us" if held else wake.message),
         "median_ms": res["small_runtime_p50_us"] / 1e3,
         "p99_ms": res["small_runtime_p99_us"] / 1e3,
         "baseline_median_ms": res["small_raw_p50_us"] / 1e3,

@@ -5,8 +5,9 @@ that state is a halt the hypervisor serves by descheduling the vCPU, and waking 
 millisecond or more: every hop of the 500 Hz loop (a state out, through the router, into the wbc,
 its command back) can wait that long for a CPU to wake. Measured on the 2-core development VM
 (cpuidle driver ``haltpoll``, guest halt polling off), one-way latency of a 600-byte Zenoh
-message at 500 Hz through the router, median / p99: 1.9 / 17 ms as the machine comes; 0.37 / 0.72
-ms with the request below held.
+message at 500 Hz through the router, median / p99: 1.9 / 17 ms as the machine came while the host
+was busy (0.45 / 1-2.5 ms when it was quieter); 0.37 / 0.72 ms with the request below held
+(docs/realtime.md; ``tandem bench transport --cpu-latency hold|off`` measures it).
 
 The request is the kernel's own interface (``Documentation/power/pm_qos_interface.rst``): a
 process writes the largest wake-up latency it accepts, in us, to ``/dev/cpu_dma_latency`` and
