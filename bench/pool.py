@@ -64,7 +64,9 @@ def pool_map(
     jobs = list(jobs)
     ex = ProcessPoolExecutor(max_workers=max(1, n_jobs), mp_context=mp_context, initializer=_init_worker)
     main = threading.current_thread() is threading.main_thread()
-    old_term = signal.signal(signal.SIGTERM, _raise_interrupt) if main else None
+    # SIGINT too: a process started in the background of a script inherits SIGINT ignored, and
+    # Python then installs no KeyboardInterrupt for it; a Ctrl-C or kill -INT must stop the pool anyway
+    old = {sig: signal.signal(sig, _raise_interrupt) for sig in (signal.SIGTERM, signal.SIGINT)} if main else {}
     done_ok = False
     try:
         futs: list[Future[R]] = [ex.submit(_call, fn, j) for j in jobs]
@@ -76,8 +78,8 @@ def pool_map(
             ex.shutdown(wait=True)
         else:
             _stop(ex, grace_s, label)
-        if main:
-            signal.signal(signal.SIGTERM, old_term)
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
 
 
 def _stop(ex: ProcessPoolExecutor, grace_s: float, label: str) -> None:

@@ -96,12 +96,15 @@ class RecorderNode(Node):
             key = str(smp.key_expr)
             if any(s in key[cut:] for s in SKIP):
                 continue
-            payload = smp.payload.to_bytes()
-            res = self.rec.add(key, payload)
-            if res in REJECTED:
-                self._count_bad(key, REJECTED[res])
-            elif key == self._clock_key and shared_msgs.decode(payload, shared_msgs.Clock).stop:
-                self._saw_stop.set()
+            try:
+                payload = smp.payload.to_bytes()
+                res = self.rec.add(key, payload)
+                if res in REJECTED:
+                    self._count_bad(key, REJECTED[res])
+                elif key == self._clock_key and shared_msgs.decode(payload, shared_msgs.Clock).stop:
+                    self._saw_stop.set()
+            except Exception as exc:  # never the drain thread's end: counted, logged, the next sample taken
+                self.counters.count_error(f"recording a sample on {key}", exc)
         if n:
             self._last_rx = time.monotonic()
         return n
