@@ -526,6 +526,7 @@ class Launcher:
             self.bus = self._plan_bus(runnable)
         except BusError as exc:  # said even with --quiet: the run is refused
             print(f"[tandem] error: {exc}", file=sys.stderr, flush=True)
+            self._release_wakeup()
             return 2
         self._start_guard(runnable)
         self._own_priority()
