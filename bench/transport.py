@@ -197,7 +197,6 @@ def main(argv: list[str] | None = None) -> int:
     s.close()
     router.terminate()
     router.wait(timeout=10)
-    held = wake is not None and wake.held
     if wake is not None:
         wake.release()
     lat = json.loads((tmp / "lat.json").read_text())
@@ -211,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
             res[f"{kind}_{path}_received"] = len(v)
     overhead_p99 = res["small_runtime_p99_us"] - res["small_raw_p99_us"]
     out = {
-        "cpu_wakeup_latency": "off" if wake is None else ("held at 0 us" if held else wake.message),
+        "cpu_wakeup_latency": "off" if wake is None else ("held at 0 us" if wake.granted else wake.message),
         "median_ms": res["small_runtime_p50_us"] / 1e3,
         "p99_ms": res["small_runtime_p99_us"] / 1e3,
         "baseline_median_ms": res["small_raw_p50_us"] / 1e3,

@@ -20,9 +20,12 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from .ros2_opts import add_ros2_args, ros2_error, ros2_options, ros2_placeholders
+
+if TYPE_CHECKING:
+    from .stack import Stack
 
 __all__ = ["main"]
 
@@ -176,17 +179,16 @@ def _bus_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--router-zenoh-config", default="", metavar="FILE", help="Zenoh config of the router, used as is")
 
 
-def _warn_cores(stack: Any, kinematic: bool) -> None:
+def _warn_cores(stack: Stack, kinematic: bool) -> None:
     """Say so when the stack's measured real-time CPU need (cores_needed) is more than this machine has."""
     from .pinning import allowed_cpus
 
-    specs = stack.for_profile("sim", kinematic)
-    need = stack.router_cores_needed + sum(s.need(kinematic) for s in specs)
+    parts = stack.realtime_needs(stack.for_profile("sim", kinematic), kinematic)
+    need = sum(c for _, _, c in parts)
     cores = len(allowed_cpus())
     if need <= cores:
         return
-    parts = [("router", stack.router_cores_needed)] + [(s.name, s.need(kinematic)) for s in specs]
-    said = ", ".join(f"{n} {c:g}" for n, c in sorted(parts, key=lambda x: -x[1]) if c > 0)
+    said = ", ".join(f"{n} {c:g}" for n, _, c in sorted(parts, key=lambda x: -x[2]) if c > 0)
     base = "kinematic" if kinematic else "legged"
     print(
         f"[tandem] warning: the {base} stack needs about {need:.1f} cores in real time (the stack file's "

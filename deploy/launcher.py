@@ -108,12 +108,14 @@ class HealthBoard:
     @property
     def truth(self) -> shared_msgs.SimTruth | None:
         """The newest sim/truth received (decoded when asked: the progress line, a few times a second)."""
+        import zenoh
+
         import shared_msgs
 
         sub = self._truth_sub
         try:
             smp = sub.try_recv() if sub is not None else None
-        except Exception:  # the session closed at the end of the run: the last one seen
+        except zenoh.ZError:  # the session closed at the end of the run: the last one seen
             smp = self._truth_sub = None
         if smp is not None:
             try:
@@ -510,9 +512,7 @@ class Launcher:
             if self.pins.message:
                 self.log(self.pins.message)
                 self.notes.append(self.pins.message)
-            wanted = [("router", self.stack.router_priority, self.stack.router_cores_needed)] + [
-                (s.name, s.priority, s.need(self.opts.kinematic)) for s in runnable
-            ]
+            wanted = self.stack.realtime_needs(runnable, self.opts.kinematic)
             self.fifo = plan_fifo(wanted, len(allowed_cpus()), rt_bandwidth())
             if self.fifo.message:
                 self.log(self.fifo.message)
@@ -728,7 +728,7 @@ class Launcher:
         """What the run held of the CPUs' wake-up latency ("" when it did not ask)."""
         if self.wakeup is None:
             return ""
-        return f"held at {self.wakeup.max_us} us" if "held at" in self.wakeup.message else self.wakeup.message
+        return f"held at {self.wakeup.max_us} us" if self.wakeup.granted else self.wakeup.message
 
     def _close_guard(self) -> None:
         if self.guard is not None:

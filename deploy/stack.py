@@ -100,6 +100,12 @@ class Stack:
     router_priority: int = 0
     router_cores_needed: float = 0.0
 
+    def realtime_needs(self, specs: list[ServiceSpec], kinematic: bool) -> list[tuple[str, int, float]]:
+        """(name, FIFO priority, measured CPU need [cores]) of the router and of ``specs``, in this base mode."""
+        return [("router", self.router_priority, self.router_cores_needed)] + [
+            (s.name, s.priority, s.need(kinematic)) for s in specs
+        ]
+
     def for_profile(
         self, profile: str, kinematic: bool = False, options: frozenset[str] = frozenset()
     ) -> list[ServiceSpec]:

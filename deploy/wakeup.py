@@ -41,8 +41,17 @@ class WakeupRequest:
     max_us: int = 0
 
     @property
+    def granted(self) -> bool:
+        """The kernel took the request (still true after :meth:`release`)."""
+        return self._granted
+
+    @property
     def held(self) -> bool:
+        """The request is in force now."""
         return self.fd is not None
+
+    def __post_init__(self) -> None:
+        self._granted = self.fd is not None
 
     def release(self) -> None:
         if self.fd is not None:

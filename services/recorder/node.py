@@ -76,13 +76,13 @@ class RecorderNode(Node):
         self._saw_stop = threading.Event()
         self._last_rx = time.monotonic()  # wall time of the last recorded arrival
         self._closing = threading.Event()
-        self._flusher: threading.Thread | None = None
+        self._drainer: threading.Thread | None = None
 
     def on_start(self) -> None:
         self._prefix = f"{topics.PREFIX}/{self.rt.robot}/"
         self._sub = self.session.declare_subscriber(self._prefix + "**", zenoh.handlers.FifoChannel(FIFO_SAMPLES))
-        self._flusher = threading.Thread(target=self._drain_loop, name="recorder-drain", daemon=True)
-        self._flusher.start()
+        self._drainer = threading.Thread(target=self._drain_loop, name="recorder-drain", daemon=True)
+        self._drainer.start()
 
     def _drain(self) -> int:
         """Record every sample waiting in the FIFO, in arrival order; how many were taken."""
@@ -149,8 +149,8 @@ class RecorderNode(Node):
             self.log.warning("stopped before the clock master's end of run: the recording may be cut short")
         time.sleep(0.2)
         self._closing.set()
-        if self._flusher is not None:
-            self._flusher.join()
+        if self._drainer is not None:
+            self._drainer.join()
         self._drain()  # what arrived since the drain thread's last pass
         if self._sub is not None:
             self._sub.undeclare()

@@ -10,10 +10,7 @@ from deploy.stack import StackError, load_stack
 
 def _wanted(stack_name: str, kinematic: bool) -> list[tuple[str, int, float]]:
     st = load_stack(stack_name)
-    specs = st.for_profile("sim", kinematic)
-    return [("router", st.router_priority, st.router_cores_needed)] + [
-        (s.name, s.priority, s.need(kinematic)) for s in specs
-    ]
+    return st.realtime_needs(st.for_profile("sim", kinematic), kinematic)
 
 
 def test_two_cores_legged_keep_fifo_for_the_500_hz_path_only():

@@ -34,7 +34,7 @@ def test_the_request_holds_while_open_and_goes_with_the_descriptor():
         assert _aggregate_us() == 0
     finally:
         req.release()
-    assert not req.held
+    assert req.granted and not req.held  # what was granted is still known: the run's summary says it
     assert _aggregate_us() == before
 
 
@@ -50,7 +50,7 @@ def test_a_killed_holder_leaves_no_request_behind():
 
 def test_no_device_is_said_not_held(tmp_path):
     req = hold_wakeup_latency(0, str(tmp_path / "no_such_device"))
-    assert not req.held
+    assert not req.held and not req.granted
     assert "not held" in req.message and "no_such_device" in req.message
     req.release()  # nothing to withdraw: no error
 

@@ -479,7 +479,7 @@ def test_planner_restarts_in_real_time_with_the_robot_held_stopped(tmp_path, cle
         # planner's last command (the sim bridge's cmd_vel time-out, counted from the command's arrival:
         # its stamp plus the planner's compute and transport, allowed 50 ms here); after it, at rest
         assert t_rest - last <= 0.5 + 0.05, figures
-        # and the truth saw it held at rest for most of the outage (the restart waits 0.5 s or more)
+        # and the truth covers the outage to within 0.2 s of the restart (the rest above is seen, not assumed)
         assert held >= back - last - 0.5 - 0.05 - 0.2, figures
     print("after the planner's last command:", figures)
 

@@ -76,6 +76,10 @@ class StageOutput:
     pose: FloatArray | None = None  # the pose the filter used (at t + T)
 
 
+def _stamp(sample: tuple[int, FloatArray]) -> int:
+    return sample[0]
+
+
 @dataclass
 class SafetyStage:
     cfg: SafetyConfig
@@ -87,7 +91,6 @@ class SafetyStage:
         fp = self.footprint
         self.circles: Circles = cover_circles(fp.rear, fp.front, fp.half_width, self.cfg.circles)
         self._base: deque[tuple[int, FloatArray]] = deque(maxlen=2048)  # (stamp_ns, planar pose)
-        self._stamps: deque[int] = deque(maxlen=2048)  # the same stamps, non-decreasing, for bisection
         self._last_u = (0.0, 0.0)
         self._degraded_since: int | None = None
         self.releases = 0
@@ -104,20 +107,19 @@ class SafetyStage:
                 f"base_state at {stamp_ns} ns: older than the last one ({self._base[-1][0]} ns); not used"
             )
         self._base.append((int(stamp_ns), np.array([x, y, yaw], float)))
-        self._stamps.append(int(stamp_ns))
 
     def _base_at(self, t_ns: int) -> FloatArray | None:
         """The sample nearest in time to ``t_ns`` (on a tie, or among equal stamps, the earliest)."""
-        st = self._stamps
-        if not st:
+        b = self._base  # stamps non-decreasing (add_base_state refuses older ones)
+        if not b:
             return None
-        hi = bisect_left(st, t_ns)  # the first stamp >= t_ns (len: none)
+        hi = bisect_left(b, t_ns, key=_stamp)  # the first sample stamped >= t_ns (len: none)
         k = hi
-        if hi == len(st) or (hi > 0 and t_ns - st[hi - 1] <= st[hi] - t_ns):
-            k = bisect_left(st, st[hi - 1])  # the earliest sample of the nearest earlier stamp
-        if abs(st[k] - t_ns) > self.cfg.max_pose_gap_ms * 1e6:
+        if hi == len(b) or (hi > 0 and t_ns - b[hi - 1][0] <= b[hi][0] - t_ns):
+            k = bisect_left(b, b[hi - 1][0], key=_stamp)  # the earliest sample of the nearest earlier stamp
+        if abs(b[k][0] - t_ns) > self.cfg.max_pose_gap_ms * 1e6:
             return None
-        return self._base[k][1]
+        return b[k][1]
 
     # -- one release ----------------------------------------------------------------------
     def _count(self, key: str) -> None:
