@@ -2,7 +2,7 @@
 
 tandem up [--scenario lab_gA] [--mode shared] [--duration S] [--realtime] ...
 tandem status
-tandem bench <part> [--json]       transport | planner | sim | wbc | srb | perception | stack
+tandem bench <part> [--json]       transport | planner | sim | wbc | srb | perception | stack | codec
 tandem eval <part> [...]           planner | loco | perception | estimator
 tandem experiment <name> [...]     planner | study | adaptation | faults
 tandem plot RUN_DIR
@@ -29,7 +29,7 @@ if TYPE_CHECKING:
 
 __all__ = ["main"]
 
-BENCH_PARTS = ("transport", "planner", "sim", "wbc", "srb", "perception", "stack")
+BENCH_PARTS = ("transport", "planner", "sim", "wbc", "srb", "perception", "stack", "codec")
 EVAL_PARTS = ("planner", "loco", "perception", "estimator")
 EXPERIMENTS = ("planner", "study", "adaptation", "faults")
 
