@@ -122,6 +122,9 @@ def service_publishes(spec: ServiceSpec) -> tuple[str, ...]:
     return keys
 
 
+_BY_NAME = {t.name: t.rate_hz for t in topics.ALL}  # nominal rate of each topic [Hz]
+
+
 def _relative(key: str) -> str:
     """``tandem/<robot>/x/y`` -> ``x/y``."""
     return key.split("/", 2)[2]
@@ -170,6 +173,8 @@ def role_policy(stack: Stack, profile: str = "sim", kinematic: bool = False) -> 
         tokens[role].add(_relative(topics.liveliness_key("R", spec.name)))
         if spec.clock_master:
             put[role].update((topics.CLOCK.name, "clock/**"))
+            # the per-rate copies of its 500 Hz streams (Node.publisher(rate_copies=True))
+            put[role].update(f"{k}/hz/**" for k in own if _BY_NAME.get(k, 0.0) >= topics.CLOCK.rate_hz)
         if role == "robot" or profile == "sim":
             put[role].update(LOCKSTEP_KEYS)
     put["robot"].update(LOCKSTEP_KEYS)

@@ -11,7 +11,17 @@ from fractions import Fraction
 
 from . import go2, loco, perception, planner, sim, system, teleop
 
-__all__ = ["Topic", "ALL", "clock_for_rate", "key", "health_key", "liveliness_key", "PREFIX"]
+__all__ = [
+    "Topic",
+    "ALL",
+    "clock_for_rate",
+    "rate_copy",
+    "rate_suffix",
+    "key",
+    "health_key",
+    "liveliness_key",
+    "PREFIX",
+]
 
 PREFIX = "tandem"
 
@@ -26,6 +36,20 @@ class Topic:
 CLOCK = Topic("clock", system.Clock, 500)
 
 
+def rate_suffix(rate: Fraction) -> str:
+    """``hz/60``, or ``hz/200_3`` for 66.666... Hz: the last part of a rate's keys."""
+    if not isinstance(rate, Fraction) or rate <= 0:
+        raise ValueError(f"rate_suffix: expected a positive Fraction (exact_rate), got {rate!r}")
+    return f"hz/{rate.numerator}" if rate.denominator == 1 else f"hz/{rate.numerator}_{rate.denominator}"
+
+
+def rate_copy(topic: Topic, rate: Fraction) -> Topic:
+    """``<topic>/hz/<rate>``: the clock master's copy of one of its 500 Hz streams, put only at the
+    release ticks of that rate (see ``services.runtime.node``): what a slower follower reads instead of
+    receiving every message."""
+    return Topic(f"{topic.name}/{rate_suffix(rate)}", topic.type, float(rate))
+
+
 def clock_for_rate(rate: Fraction) -> Topic:
     """``clock/hz/<rate>``: the ticks at which a service of this rate is released.
 
@@ -34,11 +58,7 @@ def clock_for_rate(rate: Fraction) -> Topic:
     """
     if not isinstance(rate, Fraction) or rate <= 0:
         raise ValueError(f"clock_for_rate: expected a positive Fraction (exact_rate), got {rate!r}")
-    return Topic(
-        f"clock/hz/{rate.numerator}" if rate.denominator == 1 else f"clock/hz/{rate.numerator}_{rate.denominator}",
-        system.Clock,
-        float(rate),
-    )
+    return Topic(f"clock/{rate_suffix(rate)}", system.Clock, float(rate))
 
 
 LOCKSTEP_JOIN = Topic("lockstep/join", system.LockstepJoin, 0)

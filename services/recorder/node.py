@@ -33,7 +33,8 @@ from .core import McapRecorder, summarize
 __all__ = ["RecorderConfig", "RecorderNode"]
 
 FIFO_SAMPLES = 1 << 16  # samples waiting for the drain thread before Zenoh's receive thread blocks
-SKIP = ("/lockstep/", "/alive/", "/clock/hz/")  # clock/hz/*: per-rate copies of clock
+# clock/hz/* and <topic>/hz/*: the clock master's per-rate copies of clock and of its 500 Hz streams
+SKIP = ("/lockstep/", "/alive/", "/hz/")
 REJECTED = {
     "undecodable": "not a valid message",
     "wrong_type": "a message of another type than the topic's",

@@ -302,13 +302,17 @@ class QueueInput(InputBase[M]):
 class Publisher(Generic[M]):
     """Encodes, stamps and puts messages of one topic."""
 
-    def __init__(self, topic: Topic, zpub: Any, source: str, stamp: Callable[[], int]) -> None:
+    def __init__(
+        self, topic: Topic, zpub: Any, source: str, stamp: Callable[[], int], rate_copies: bool = False
+    ) -> None:
         self.topic = topic
         self._zpub = zpub
         self._source = source
         self._stamp = stamp
         self.seq = 0
         self.last_payload: bytes | None = None
+        self.last_stamp_ns: int | None = None  # the stamp of the last message put
+        self.rate_copies = rate_copies  # clock master: also put at each follower rate's release ticks
 
     def bind(self, zpub: Any) -> None:
         """The Zenoh publisher to put on (the runtime declares it when the node runs)."""
@@ -326,4 +330,5 @@ class Publisher(Generic[M]):
         self._zpub.put(payload)
         self.seq += 1
         self.last_payload = payload
+        self.last_stamp_ns = msg.header.stamp_ns
         return payload

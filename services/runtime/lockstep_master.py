@@ -72,10 +72,13 @@ class ClockMaster:
         stop: threading.Event,
         log: logging.Logger,
         declare_final: Callable[[topics.Topic], Put] | None = None,
+        rate_copies: Callable[[int, int, list[str]], None] | None = None,
     ) -> None:
         """``put_clock`` publishes on ``clock``; ``declare(topic)`` gives the put of a ``clock/hz/<rate>``;
         ``declare_final(topic)`` the put for the stop clock on ``topic`` (one that must not be dropped:
-        a BLOCK publisher even in real time), default ``declare``."""
+        a BLOCK publisher even in real time), default ``declare``; ``rate_copies(tick, period_ns,
+        clock_topics)`` puts the node's copies for the rates whose clocks go out at ``tick``, just
+        before those clocks (the node's :meth:`~services.runtime.node.Node.publisher`)."""
         self.name = name
         self.rt = rt
         self.period_ns = rt.tick_ns
@@ -101,6 +104,7 @@ class ClockMaster:
         self._final_clock = declare_final(topics.CLOCK)
         self._group_puts: dict[str, Put] = {}
         self._final_puts: dict[str, Put] = {}
+        self._rate_copies = rate_copies
 
     # ---- before tick 0 ------------------------------------------------------------------------
 
@@ -189,7 +193,10 @@ class ClockMaster:
         ticks = np.full(len(delivered), k, dtype=np.int64)
         c = clock_message(k, self.period_ns, self.lockstep, delivered, ticks, stop, self.name)
         (self._final_clock if stop else self._put_clock)(shared_msgs.encode(c))
-        for g in self._groups.on_tick(k, delivered, stop):
+        due = self._groups.on_tick(k, delivered, stop)
+        if due and not stop and self._rate_copies is not None:  # before the clocks: visible at the release
+            self._rate_copies(k, self.period_ns, [g.topic for g in due])
+        for g in due:
             gc = clock_message(k, self.period_ns, self.lockstep, g.delivered, g.delivered_ticks, stop, self.name)
             put = self._final_puts[g.topic] if stop else self._group_puts[g.topic]
             put(shared_msgs.encode(gc))

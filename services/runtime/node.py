@@ -77,6 +77,8 @@ class Node:
         self.log = logging.getLogger(name)
         self._inputs: list[InputBase[Any]] = []
         self._pubs: list[Publisher[Any]] = []
+        self._at_my_rate: set[int] = set()  # ids of the inputs that read the master's copy at this rate
+        self._copy_puts: dict[str, Any] = {}  # clock master: the put of each rate copy's key
         self._stop = threading.Event()
         self._out_stamp_ns = 0
         self.now_ns = 0  # stack time of the current release [ns]
@@ -100,13 +102,21 @@ class Node:
 
     # ---- declarations (call in __init__) ---------------------------------------------------
 
-    def latest(self, topic: Topic, max_age_ms: float | None = None, pull: bool = False) -> LatestInput[Any]:
+    def latest(
+        self, topic: Topic, max_age_ms: float | None = None, pull: bool = False, at_my_rate: bool = False
+    ) -> LatestInput[Any]:
         """Subscribe as latest value; ``.get()`` gives the newest message visible at the release.
 
         ``pull``: the samples wait in a Zenoh ring and are taken on the node's thread before each
-        release instead of a callback per message (for state streams; see :mod:`.io`)."""
+        release instead of a callback per message (for state streams; see :mod:`.io`).
+        ``at_my_rate``: a follower of the sim's clock reads the master's copy of the stream put at
+        this node's release ticks only (``<topic>/hz/<rate>``, see :meth:`publisher`): the same
+        message a release would read from the full stream, without receiving the others. On the
+        wall clock (the robot: no master) the full stream."""
         inp: LatestInput[Any] = LatestInput(topic, self._count_bad, max_age_ms, admission=self._admission(), pull=pull)
         self._inputs.append(inp)
+        if at_my_rate:
+            self._at_my_rate.add(id(inp))
         return inp
 
     def queue(self, topic: Topic, maxlen: int = 10000, pull: bool = False) -> QueueInput[Any]:
@@ -135,11 +145,34 @@ class Node:
         period_ms = 1e3 / self.rate_hz if kind == "paced" else 0.0
         return Admission(self.arrival_clock, self.rt.future_tolerance_ms + period_ms)
 
-    def publisher(self, topic: Topic) -> Publisher[Any]:
-        """Publish on ``topic``; ``.put(msg)`` stamps the message with its visibility time."""
-        pub: Publisher[Any] = Publisher(topic, None, self.name, lambda: self._out_stamp_ns)
+    def publisher(self, topic: Topic, rate_copies: bool = False) -> Publisher[Any]:
+        """Publish on ``topic``; ``.put(msg)`` stamps the message with its visibility time.
+
+        ``rate_copies`` (the clock master's 500 Hz streams): at every tick where the clock of a
+        follower rate r goes out, the message put at that tick is also put on ``<topic>/hz/<r>``,
+        just before that clock (so in lockstep it is visible at r's release, as the full stream's
+        is). A follower declared with ``latest(..., at_my_rate=True)`` reads that copy: at 60 Hz it
+        receives 60 messages a second instead of 500 (each delivery costs the router and the
+        receiver's Zenoh threads about 80 us of CPU, docs/realtime.md)."""
+        pub: Publisher[Any] = Publisher(topic, None, self.name, lambda: self._out_stamp_ns, rate_copies=rate_copies)
         self._pubs.append(pub)
         return pub
+
+    def _put_rate_copies(self, tick: int, period_ns: int, clock_topics: list[str]) -> None:
+        """Clock master: the copies of tick ``tick``'s messages for the rates whose clocks go out now."""
+        sess = self._sess
+        if sess is None:
+            return
+        t_ns = tick * period_ns
+        for pub in self._pubs:
+            if not pub.rate_copies or pub.last_stamp_ns != t_ns or pub.last_payload is None:
+                continue
+            for ct in clock_topics:
+                k = f"{pub.topic.name}/{ct.removeprefix('clock/')}"
+                put = self._copy_puts.get(k)
+                if put is None:
+                    put = self._copy_puts[k] = sess.put_for(self.key(k))
+                put(pub.last_payload)
 
     # ---- to override ----------------------------------------------------------------------
 
@@ -247,6 +280,12 @@ class Node:
 
     # ---- the run ---------------------------------------------------------------------------
 
+    def _input_key(self, inp: InputBase[Any]) -> str:
+        """The Zenoh key an input subscribes to: its topic, or the master's copy at this node's rate."""
+        if id(inp) in self._at_my_rate and self.rt.clock != "wall" and not self.is_master:
+            return self.key(topics.rate_copy(inp.topic, exact_rate(self.rate_hz)))
+        return self.key(inp.topic)
+
     def _declare_mode(self, sess: StackSession) -> ClockMaster | ClockFollower | WallPacer:
         """The clock mode, with the lockstep topics it needs declared on ``sess``."""
         if self.rt.clock == "wall" and not self.is_master:
@@ -265,6 +304,7 @@ class Node:
                 put_clock=sess.put_for(self.key(topics.CLOCK)),
                 declare=lambda t: sess.put_for(self.key(t)),
                 declare_final=lambda t: sess.final_put_for(self.key(t)),
+                rate_copies=self._put_rate_copies,
                 board=self._board,
                 counters=self.counters,
                 stop=self._stop,
@@ -315,10 +355,11 @@ class Node:
         reporter: HealthReporter | None = None
         try:
             for inp in self._inputs:
+                key = self._input_key(inp)
                 if inp.pull:
-                    inp.bind_channel(sess.subscribe_pull(self.key(inp.topic), inp.ring))
+                    inp.bind_channel(sess.subscribe_pull(key, inp.ring))
                 else:
-                    sess.subscribe(self.key(inp.topic), inp.on_payload)
+                    sess.subscribe(key, inp.on_payload)
             for pub in self._pubs:
                 pub.bind(sess.publisher(self.key(pub.topic)))
             health_pub = sess.health_publisher(topics.health_key(self.rt.robot, self.name))

@@ -67,9 +67,10 @@ class SimBridgeNode(Node):
         self.low_cmd = self.latest(topics.LOW_CMD, max_age_ms=cfg.lowlevel.watchdog_ms)
         cmd_topic = topics.SAFE_CMD_VEL if cfg.cmd_vel_topic == topics.SAFE_CMD_VEL.name else topics.CMD_VEL
         self.cmd_vel = self.latest(cmd_topic, max_age_ms=cfg.kinematic.cmd_timeout_s * 1e3)
-        self.pub_low = self.publisher(topics.LOW_STATE)
-        self.pub_base = self.publisher(topics.BASE_STATE)
-        self.pub_truth = self.publisher(topics.SIM_TRUTH)
+        # the 500 Hz streams also at each follower rate's release ticks, for the slower readers
+        self.pub_low = self.publisher(topics.LOW_STATE, rate_copies=True)
+        self.pub_base = self.publisher(topics.BASE_STATE, rate_copies=True)
+        self.pub_truth = self.publisher(topics.SIM_TRUTH, rate_copies=True)
         self.pub_lidar = self.publisher(topics.LIDAR)
         self._cmd = None
         self._vel = None

@@ -98,8 +98,9 @@ class SrbMpcNode(Node):
         self._data = self._model.createData()
         self._foot_ids = [self._model.getFrameId(f) for f in feet]
         self.cmd_steps = parse_schedule(cfg.cmd_schedule)
-        self.low = self.latest(topics.LOW_STATE, max_age_ms=50.0, pull=True)
-        self.base = self.latest(topics.BASE_STATE, max_age_ms=50.0, pull=True)
+        # the bridge's copies at 60 Hz: the state of each release tick, not all 500 a second
+        self.low = self.latest(topics.LOW_STATE, max_age_ms=50.0, pull=True, at_my_rate=True)
+        self.base = self.latest(topics.BASE_STATE, max_age_ms=50.0, pull=True, at_my_rate=True)
         cmd_topic = topics.SAFE_CMD_VEL if cfg.cmd_vel_topic == topics.SAFE_CMD_VEL.name else topics.CMD_VEL
         self.cmd = self.latest(cmd_topic, max_age_ms=cfg.cmd_timeout_ms)
         # safety layers (docs/design.md): the joystick's e-stop goes straight to a stand, whatever the planner says

@@ -83,7 +83,7 @@ class TeleopNode(Node):
         self.goal_tolerance = 0.25
         self._at_goal_since_ns: int | None = None
         self._stop_sent = False
-        self.truth = self.latest(topics.SIM_TRUTH, max_age_ms=cfg.truth_max_age_ms, pull=True)
+        self.truth = self.latest(topics.SIM_TRUTH, max_age_ms=cfg.truth_max_age_ms, pull=True, at_my_rate=True)
         self.goal_in = self.latest(topics.MISSION_GOAL)
         self.plan_status = self.latest(topics.PLANNER_STATUS)
         self.plan_cmd = self.latest(topics.CMD_VEL)

@@ -56,6 +56,7 @@ class Master:
         self,
         advance: Callable[[int], None] | None = None,
         declare_final: Callable[[topics.Topic], Callable[[bytes], None]] | None = None,
+        rate_copies: Callable[[int, int, list[str]], None] | None = None,
     ) -> RunEnd:
         m = ClockMaster(
             "m",
@@ -70,6 +71,7 @@ class Master:
             stop=self.stop,
             log=LOG,
             declare_final=declare_final,
+            rate_copies=rate_copies,
         )
         return m.run()
 
@@ -90,6 +92,49 @@ def test_master_publishes_every_tick_and_each_rate_at_its_releases():
     assert [c.tick for c in m.clocks["clock/hz/60"]] == sb.releases_in(0, 500) + [500]
     c100 = next(c for c in m.clocks["clock/hz/10"] if c.tick == 100)
     assert dict(zip(c100.delivered, c100.delivered_ticks.tolist(), strict=True)) == {"a": 100, "b": 100}
+
+
+def test_rate_copies_go_out_at_each_rates_releases_just_before_its_clock():
+    """The copies of the master's streams for rate r are put at r's release ticks, after the tick's
+    release and before r's clock (so in lockstep a follower of r sees them at its release), and never
+    at the stop tick (no release there: nothing new to copy)."""
+    m = Master({"a": 10, "b": 60})
+    m.deliver_all("a", "b")
+    events: list[tuple[str, int, tuple[str, ...]]] = []
+    rel = m.release
+
+    def release(tick: int, period_ns: int, cut: bool, deadline_tick: int) -> float:
+        events.append(("release", tick, ()))
+        return rel(tick, period_ns, cut, deadline_tick)
+
+    m.release = release  # type: ignore[method-assign]
+    put_on = m.put_on
+
+    def declare(t: topics.Topic) -> Callable[[bytes], None]:
+        inner = put_on(t)
+
+        def put(payload: bytes) -> None:
+            events.append(("clock", shared_msgs.decode(payload, Clock).tick, (t.name,)))
+            inner(payload)
+
+        return put
+
+    m.put_on = declare  # type: ignore[method-assign]
+    assert m.run(rate_copies=lambda k, p, names: events.append(("copies", k, tuple(names)))) == RunEnd()
+    sa, sb = Schedule.make(10, P), Schedule.make(60, P)
+    copies = [(k, names) for kind, k, names in events if kind == "copies"]
+    want = [
+        (k, tuple(n for n, s in (("clock/hz/10", sa), ("clock/hz/60", sb)) if s.is_release(k)))
+        for k in range(500)
+        if sa.is_release(k) or sb.is_release(k)
+    ]
+    assert copies == want
+    for i, (kind, k, names) in enumerate(events):
+        if kind == "copies":
+            assert events[i - 1][:2] == ("release", k) or events[i - 1][0] == "clock"  # after the tick's release
+            later = [e for e in events[i + 1 :] if e[0] == "clock" and e[1] == k and e[2][0] != "clock"]
+            assert {e[2][0] for e in later} == set(names)  # every clock of those rates comes after the copies
+            assert not any(e[0] == "clock" and e[1] == k and e[2][0] in names for e in events[:i])
 
 
 def test_a_stale_mission_stop_does_not_end_the_run():

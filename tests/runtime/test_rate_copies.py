@@ -1,0 +1,81 @@
+"""A follower's ``at_my_rate`` input reads the clock master's copy at its rate; the copies the master
+puts are the very bytes of the tick's message."""
+
+from __future__ import annotations
+
+from fractions import Fraction
+
+import pytest
+
+from services.runtime import Node, RuntimeConfig
+from shared_msgs import Header, LowState, topics
+
+
+class _Follower(Node):
+    def __init__(self, clock: str, rate_hz: float) -> None:
+        super().__init__(RuntimeConfig(clock=clock), name="f", rate_hz=rate_hz)
+        self.copy = self.latest(topics.LOW_STATE, pull=True, at_my_rate=True)
+        self.full = self.latest(topics.BASE_STATE, pull=True)
+
+
+@pytest.mark.parametrize("clock", ["lockstep", "follow"])
+def test_a_follower_reads_the_copy_at_its_own_rate(clock):
+    n = _Follower(clock, 60.0)
+    assert n._input_key(n.copy) == "tandem/go2/go2/low_state/hz/60"
+    assert n._input_key(n.full) == "tandem/go2/go2/base_state"
+    odd = _Follower(clock, 200 / 3)
+    assert odd._input_key(odd.copy) == "tandem/go2/go2/low_state/hz/200_3"
+
+
+def test_on_the_wall_clock_there_is_no_master_and_the_full_stream_is_read():
+    n = _Follower("wall", 60.0)
+    assert n._input_key(n.copy) == "tandem/go2/go2/low_state"
+
+
+def test_rate_copy_names_match_the_clock_names():
+    for r in (Fraction(60), Fraction(10), Fraction(200, 3)):
+        assert topics.rate_copy(topics.SIM_TRUTH, r).name.removeprefix("sim/truth/") == topics.clock_for_rate(
+            r
+        ).name.removeprefix("clock/")
+
+
+class _Master(Node):
+    def __init__(self) -> None:
+        super().__init__(RuntimeConfig(clock="lockstep", clock_master=True), name="m", rate_hz=500.0)
+        self.pub = self.publisher(topics.LOW_STATE, rate_copies=True)
+        self.other = self.publisher(topics.BASE_STATE)
+
+
+class _Sess:
+    def __init__(self) -> None:
+        self.sent: list[tuple[str, bytes]] = []
+
+    def put_for(self, key: str):
+        return lambda payload: self.sent.append((key, payload))
+
+
+class _ZPub:
+    def __init__(self) -> None:
+        self.puts: list[bytes] = []
+
+    def put(self, payload: bytes) -> None:
+        self.puts.append(payload)
+
+
+def test_the_master_copies_the_bytes_it_put_at_this_tick_only():
+    m = _Master()
+    sess = _Sess()
+    m._sess = sess  # type: ignore[assignment]
+    z = _ZPub()
+    m.pub.bind(z)
+    m.other.bind(_ZPub())
+    m._out_stamp_ns = 10 * 2_000_000
+    m.pub.put(LowState(header=Header(), tick=10))
+    m.other.put(topics.BASE_STATE.type(header=Header()))
+    m._put_rate_copies(10, 2_000_000, ["clock/hz/60", "clock/hz/10"])
+    assert sess.sent == [
+        ("tandem/go2/go2/low_state/hz/60", z.puts[0]),
+        ("tandem/go2/go2/low_state/hz/10", z.puts[0]),
+    ]
+    m._put_rate_copies(11, 2_000_000, ["clock/hz/60"])  # nothing put at tick 11: nothing copied
+    assert len(sess.sent) == 2
