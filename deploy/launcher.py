@@ -102,7 +102,7 @@ class HealthBoard:
         self.alive: dict[str, bool] = {}
         self.vanished: list[str] = []
         self._truth: shared_msgs.SimTruth | None = None
-        self._truth_sub: Any = None  # a one-sample Zenoh ring: no Python runs per 500 Hz sim/truth
+        self._truth_sub: Any = None  # a one-sample Zenoh ring of the truth's rate copies: no Python per message
         self._lock = threading.Lock()
 
     @property
@@ -152,7 +152,11 @@ class HealthBoard:
                 else:
                     self.alive[svc] = True
 
-        self._truth_sub = session.declare_subscriber(topics.key(robot, topics.SIM_TRUTH), zenoh.handlers.RingChannel(1))
+        # the sim bridge's copies of sim/truth at its followers' rates (60, 50, 10, 1 Hz: about 120 a
+        # second) instead of all 500: the progress line reads a few a second
+        self._truth_sub = session.declare_subscriber(
+            topics.key(robot, topics.SIM_TRUTH) + "/hz/**", zenoh.handlers.RingChannel(1)
+        )
         return [
             self._truth_sub,
             session.declare_subscriber(f"{topics.PREFIX}/{robot}/health/*", on_health),

@@ -14,6 +14,7 @@ from . import go2, loco, perception, planner, sim, system, teleop
 __all__ = [
     "Topic",
     "ALL",
+    "clock_for",
     "clock_for_rate",
     "rate_copy",
     "rate_suffix",
@@ -59,6 +60,15 @@ def clock_for_rate(rate: Fraction) -> Topic:
     if not isinstance(rate, Fraction) or rate <= 0:
         raise ValueError(f"clock_for_rate: expected a positive Fraction (exact_rate), got {rate!r}")
     return Topic(f"clock/{rate_suffix(rate)}", system.Clock, float(rate))
+
+
+def clock_for(rate: Fraction, tick_ns: int) -> Topic:
+    """The clock a follower of ``rate`` listens to when the master ticks every ``tick_ns``: ``clock``
+    itself at the master's own rate (the same ticks, the same deliveries: the master sends no copy
+    of it), else ``clock/hz/<rate>``."""
+    if rate == Fraction(10**9, tick_ns):
+        return CLOCK
+    return clock_for_rate(rate)
 
 
 LOCKSTEP_JOIN = Topic("lockstep/join", system.LockstepJoin, 0)

@@ -1,7 +1,7 @@
 """The clock master's per-rate clocks, ``clock/hz/<rate>`` (no Zenoh).
 
 A follower of rate r listens to ``clock/hz/<r>``, not to the 500 Hz ``clock``: the master
-publishes it at r's release ticks only, so a 10 Hz service wakes 10 times a second (a Python
+publishes it at r's release ticks only (a follower at the master's own rate listens to ``clock``), so a 10 Hz service wakes 10 times a second (a Python
 Zenoh callback costs about 0.1 ms of CPU). That clock's ``delivered`` lists every service
 that delivered since r's previous release, each with the deadline tick of its newest outputs
 (``delivered_ticks``), so that the follower's wait covers everything visible at the tick.
@@ -77,9 +77,12 @@ class ClockGroups:
         self.groups: dict[str, RateGroup] = {}  # topic name -> group
 
     def add(self, sched: Schedule, first_tick: int) -> topics.Topic | None:
-        """Start the clock of ``sched``'s rate at ``first_tick``; its topic if it is new, else None."""
-        t = topics.clock_for_rate(sched.rate_hz)
-        if t.name in self.groups:
+        """Start the clock of ``sched``'s rate at ``first_tick``; its topic if it is new, else None.
+
+        The master's own rate has no group: its followers listen to ``clock`` itself, which has the
+        same ticks and lists the same deliveries (:func:`shared_msgs.topics.clock_for`)."""
+        t = topics.clock_for(sched.rate_hz, sched.period_ns)
+        if t.name in self.groups or t is topics.CLOCK:
             return None
         self.groups[t.name] = RateGroup.starting_at(sched, first_tick)
         return t

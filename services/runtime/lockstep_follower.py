@@ -1,7 +1,8 @@
 """A follower of the stack clock: releases at the master's ``clock/hz/<rate>`` ticks.
 
 The follower announces itself with ``lockstep/join`` (rate, deadline) until the first clock
-arrives; the master then publishes ``clock/hz/<its rate>`` at its release ticks.
+arrives; the master then publishes ``clock/hz/<its rate>`` at its release ticks. A follower at
+the master's own rate (the 500 Hz wbc) listens to ``clock`` itself, every tick.
 
 * **lockstep** (``Clock.lockstep``): before the release at tick k the follower waits for the
   ``lockstep/done`` of every service in ``Clock.delivered`` (up to its ``delivered_ticks``):

@@ -283,7 +283,9 @@ class Node:
     def _input_key(self, inp: InputBase[Any]) -> str:
         """The Zenoh key an input subscribes to: its topic, or the master's copy at this node's rate."""
         if id(inp) in self._at_my_rate and self.rt.clock != "wall" and not self.is_master:
-            return self.key(topics.rate_copy(inp.topic, exact_rate(self.rate_hz)))
+            rate = exact_rate(self.rate_hz)
+            if topics.clock_for(rate, self.rt.tick_ns) is not topics.CLOCK:  # at the master's rate: the stream
+                return self.key(topics.rate_copy(inp.topic, rate))
         return self.key(inp.topic)
 
     def _declare_mode(self, sess: StackSession) -> ClockMaster | ClockFollower | WallPacer:
@@ -324,7 +326,7 @@ class Node:
                 stop=self._stop,
                 log=self.log,
             )
-            clock = topics.clock_for_rate(exact_rate(self.rate_hz))
+            clock = topics.clock_for(exact_rate(self.rate_hz), self.rt.tick_ns)
             sess.subscribe(self.key(clock), decoding(Clock, "clock", self._on_clock(mode), self.counters))
 
         on_done = decoding(LockstepDone, "lockstep/done", self._board.on_done, self.counters)

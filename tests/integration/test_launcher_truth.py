@@ -172,7 +172,8 @@ def test_an_ordinary_end_is_not_a_failure(tmp_path, cleanup):
     assert summary["failures"] == [], err
     assert all(c == 0 for c in summary["exit_codes"].values()), summary["exit_codes"]
     assert {s["verdict"] for s in summary["stops_seen"]} == {"expected"}
-    assert {s["key"] for s in summary["stops_seen"]} == {"clock", "clock/hz/10", "clock/hz/60", "clock/hz/500"}
+    # the 500 Hz follower listens to clock itself: there is no clock/hz/500
+    assert {s["key"] for s in summary["stops_seen"]} == {"clock", "clock/hz/10", "clock/hz/60"}
 
 
 # ---- tandem up itself dies ---------------------------------------------------------------------

@@ -117,7 +117,7 @@ def test_followers_get_clock_only_at_their_releases(router, tmp_path):
     from services.runtime.schedule import exact_rate
     from shared_msgs import topics
 
-    got: dict[str, list] = {"clock": [], "10": [], "60": [], "500": []}
+    got: dict[str, list] = {"clock": [], "10": [], "60": [], "500": []}  # 500: must stay empty
     sess = zenoh.open(zenoh_config(RuntimeConfig(connect=[router.endpoint])))
     subs = []
     for k in got:
@@ -133,7 +133,8 @@ def test_followers_get_clock_only_at_their_releases(router, tmp_path):
         time.sleep(0.5)
     finally:
         sess.close()
-    for rate, n in (("10", 20), ("60", 120), ("500", 1000)):
+    assert got["500"] == []  # the 500 Hz follower listens to clock itself (the same ticks and deliveries)
+    for rate, n in (("10", 20), ("60", 120)):
         s = Schedule.make(float(rate), P)
         ticks = [c.tick for c in got[rate] if not c.stop]
         assert ticks == [s.release_tick(i) for i in range(n)], rate

@@ -24,23 +24,25 @@ def test_a_rate_is_added_once():
     assert list(groups.groups) == ["clock/hz/10", "clock/hz/200_3"]
 
 
+def test_the_masters_own_rate_has_no_group_its_followers_listen_to_clock():
+    """A 500 Hz follower would get, on clock/hz/500, the ticks and deliveries clock already carries."""
+    groups = ClockGroups()
+    assert groups.add(Schedule.make(500, P), 0) is None
+    assert groups.groups == {}
+    assert groups.on_tick(0, ["a"], stop=False) == []
+
+
 def test_clocks_at_release_ticks_with_what_was_delivered_since():
     groups = ClockGroups()
     groups.add(Schedule.make(10, P), 0)
-    groups.add(Schedule.make(500, P), 0)
     ten: list[tuple[int, dict[str, int]]] = []
-    fast = 0
     for k in range(120):
         delivered = ["b"] if k % 9 == 0 and k > 0 else []
         if k == 50:
             delivered.append("c")
         for c in groups.on_tick(k, delivered, stop=False):
-            if c.topic == "clock/hz/10":
-                ten.append((k, dict(zip(c.delivered, c.delivered_ticks.tolist(), strict=True))))
-            else:
-                fast += 1
-                assert c.delivered == delivered  # released every tick: owes exactly this tick's deliveries
-    assert fast == 120
+            assert c.topic == "clock/hz/10"
+            ten.append((k, dict(zip(c.delivered, c.delivered_ticks.tolist(), strict=True))))
     assert [k for k, _ in ten] == [0, 50, 100]
     assert ten[0][1] == {}
     assert ten[1][1] == {"b": 45, "c": 50}  # b delivered at 9..45: the newest deadline only
