@@ -1,8 +1,9 @@
 """The clock master's per-rate clocks, ``clock/hz/<rate>`` (no Zenoh).
 
 A follower of rate r listens to ``clock/hz/<r>``, not to the 500 Hz ``clock``: the master
-publishes it at r's release ticks only (a follower at the master's own rate listens to ``clock``), so a 10 Hz service wakes 10 times a second (a Python
-Zenoh callback costs about 0.1 ms of CPU). That clock's ``delivered`` lists every service
+publishes it at r's release ticks only, so a 10 Hz service wakes 10 times a second (a Python
+Zenoh callback costs about 0.1 ms of CPU). A follower at the master's own rate listens to
+``clock`` itself. That clock's ``delivered`` lists every service
 that delivered since r's previous release, each with the deadline tick of its newest outputs
 (``delivered_ticks``), so that the follower's wait covers everything visible at the tick.
 
