@@ -23,6 +23,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from fractions import Fraction
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -152,10 +153,10 @@ class HealthBoard:
                 else:
                     self.alive[svc] = True
 
-        # the sim bridge's copies of sim/truth at its followers' rates (60, 50, 10, 1 Hz: about 120 a
-        # second) instead of all 500: the progress line reads a few a second
+        # the sim bridge's copy of sim/truth at 10 Hz (the planner's and perception's rate: every truth
+        # since their previous release, in one batch at their release) instead of 500 separate ones
         self._truth_sub = session.declare_subscriber(
-            topics.key(robot, topics.SIM_TRUTH) + "/hz/**", zenoh.handlers.RingChannel(1)
+            topics.key(robot, topics.rate_copy(topics.SIM_TRUTH, Fraction(10))), zenoh.handlers.RingChannel(1)
         )
         return [
             self._truth_sub,

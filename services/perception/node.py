@@ -115,7 +115,7 @@ class PerceptionNode(Node):
         # (shorter, and the late frames lose their motion prior and register on a constant-velocity
         # guess)
         self.lidar = self.queue(topics.LIDAR, maxlen=FRAME_QUEUE)
-        self.base = self.queue(topics.BASE_STATE, maxlen=BASE_HISTORY, pull=True)
+        self.base = self.queue(topics.BASE_STATE, maxlen=BASE_HISTORY, pull=True, at_my_rate=True)
         self.pub_odom = self.publisher(topics.ODOMETRY)
         self.pub_obst = self.publisher(topics.OBSTACLES)
         self._base: deque = deque(maxlen=BASE_HISTORY)  # (stamp_ns, BasePrior)

@@ -58,6 +58,7 @@ M = TypeVar("M", bound=Stamped)
 LOCKSTEP_LEAD_MS = 2000.0  # default lockstep bound on a stamp's lead (see .freshness)
 PENDING_MAX = 1024  # messages held while the receiver does not know the stack time yet
 PULL_RING = 65536  # samples a pulled input's Zenoh ring holds between two releases
+COPY_HISTORY = 2048  # messages a rate-copied publisher keeps for its copies (4 s at 500 Hz)
 OnBad = Callable[[str, str], None]  # (topic, why) of a rejected message
 Put = Callable[[bytes], object]  # puts one encoded message on a Zenoh key
 
@@ -313,6 +314,9 @@ class Publisher(Generic[M]):
         self.last_payload: bytes | None = None
         self.last_stamp_ns: int | None = None  # the stamp of the last message put
         self.rate_copies = rate_copies  # clock master: also put at each follower rate's release ticks
+        # rate_copies: (stamp, payload) of the messages put lately, for the copies (a 1 Hz rate's
+        # release owes the 500 messages of the second before it)
+        self.history: deque[tuple[int, bytes]] = deque(maxlen=COPY_HISTORY)
 
     def bind(self, zpub: Any) -> None:
         """The Zenoh publisher to put on (the runtime declares it when the node runs)."""
@@ -331,4 +335,6 @@ class Publisher(Generic[M]):
         self.seq += 1
         self.last_payload = payload
         self.last_stamp_ns = msg.header.stamp_ns
+        if self.rate_copies:
+            self.history.append((msg.header.stamp_ns, payload))
         return payload

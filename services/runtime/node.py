@@ -79,6 +79,8 @@ class Node:
         self._pubs: list[Publisher[Any]] = []
         self._at_my_rate: set[int] = set()  # ids of the inputs that read the master's copy at this rate
         self._copy_puts: dict[str, Any] = {}  # clock master: the put of each rate copy's key
+        self._copied_to: dict[str, int] = {}  # ... and the stamp up to which it has been sent [ns]
+        self._copy_short: set[str] = set()  # the copies that found their history too short (said once)
         self._stop = threading.Event()
         self._out_stamp_ns = 0
         self.now_ns = 0  # stack time of the current release [ns]
@@ -119,12 +121,16 @@ class Node:
             self._at_my_rate.add(id(inp))
         return inp
 
-    def queue(self, topic: Topic, maxlen: int = 10000, pull: bool = False) -> QueueInput[Any]:
+    def queue(self, topic: Topic, maxlen: int = 10000, pull: bool = False, at_my_rate: bool = False) -> QueueInput[Any]:
         """Subscribe as a queue; ``.drain()`` hands out each visible message once, in order.
 
-        ``pull``: as for :meth:`latest`; what the ring drops when full is counted in ``dropped``."""
+        ``pull``: as for :meth:`latest`; what the ring drops when full is counted in ``dropped``.
+        ``at_my_rate``: as for :meth:`latest`: the master's copy carries every message since this
+        rate's previous release, so the queue holds the same messages, received in one batch."""
         inp: QueueInput[Any] = QueueInput(topic, self._count_bad, maxlen, admission=self._admission(), pull=pull)
         self._inputs.append(inp)
+        if at_my_rate:
+            self._at_my_rate.add(id(inp))
         return inp
 
     def _arrival_kind(self) -> ClockKind:
@@ -149,30 +155,55 @@ class Node:
         """Publish on ``topic``; ``.put(msg)`` stamps the message with its visibility time.
 
         ``rate_copies`` (the clock master's 500 Hz streams): at every tick where the clock of a
-        follower rate r goes out, the message put at that tick is also put on ``<topic>/hz/<r>``,
-        just before that clock (so in lockstep it is visible at r's release, as the full stream's
-        is). A follower declared with ``latest(..., at_my_rate=True)`` reads that copy: at 60 Hz it
-        receives 60 messages a second instead of 500 (each delivery costs the router and the
-        receiver's Zenoh threads about 80 us of CPU, docs/realtime.md)."""
+        follower rate r goes out, every message put since r's previous release (this tick's
+        included) is put again on ``<topic>/hz/<r>``, back to back, just before that clock (so in
+        lockstep they are visible at r's release, as the full stream's are). A follower declared
+        with ``latest(..., at_my_rate=True)`` or ``queue(..., at_my_rate=True)`` reads that copy: it
+        gets the same messages by its release, in one batch at its own rate, and its link to the
+        router stays quiet in between (a link woken at 500 Hz costs the receiver and the router
+        about 0.1 cores whatever it carries, docs/realtime.md). Zenoh does not send a copy no one
+        subscribes to (0.7 us a put)."""
         pub: Publisher[Any] = Publisher(topic, None, self.name, lambda: self._out_stamp_ns, rate_copies=rate_copies)
         self._pubs.append(pub)
         return pub
 
     def _put_rate_copies(self, tick: int, period_ns: int, clock_topics: list[str]) -> None:
-        """Clock master: the copies of tick ``tick``'s messages for the rates whose clocks go out now."""
+        """Clock master: for each rate whose clock goes out at ``tick``, every message of a rate-copied
+        publisher put since that rate's previous clock, in order (at a rate's first clock: this
+        tick's message only)."""
         sess = self._sess
         if sess is None:
             return
         t_ns = tick * period_ns
         for pub in self._pubs:
-            if not pub.rate_copies or pub.last_stamp_ns != t_ns or pub.last_payload is None:
+            if not pub.rate_copies or not pub.history:
                 continue
             for ct in clock_topics:
                 k = f"{pub.topic.name}/{ct.removeprefix('clock/')}"
                 put = self._copy_puts.get(k)
                 if put is None:
                     put = self._copy_puts[k] = sess.put_for(self.key(k))
-                put(pub.last_payload)
+                    self._copied_to[k] = t_ns - 1  # the first copy: this tick's message
+                after = self._copied_to[k]
+                hist = pub.history
+                if hist[0][0] > after + period_ns and k not in self._copy_short:  # a rate slower than the history
+                    self._copy_short.add(k)
+                    self.log.warning(
+                        "rate copy %s: the messages from %.3f s to %.3f s are no longer held (%d kept)",
+                        k,
+                        after / 1e9,
+                        hist[0][0] / 1e9,
+                        len(hist),
+                    )
+                i = len(hist)
+                while i > 0 and hist[i - 1][0] > after:
+                    i -= 1
+                for j in range(i, len(hist)):
+                    stamp, payload = hist[j]
+                    if stamp > t_ns:
+                        break
+                    put(payload)
+                self._copied_to[k] = t_ns
 
     # ---- to override ----------------------------------------------------------------------
 

@@ -64,7 +64,7 @@ class SafetyNode(Node):
         self.odom = self.latest(topics.ODOMETRY, max_age_ms=c.odometry_max_age_ms)
         self.obstacles = self.latest(topics.OBSTACLES, max_age_ms=c.obstacles_max_age_ms)
         self.teleop = self.latest(topics.TELEOP_COMMAND, max_age_ms=200.0)
-        self.base = self.queue(topics.BASE_STATE, maxlen=2000, pull=True)
+        self.base = self.queue(topics.BASE_STATE, maxlen=2000, pull=True, at_my_rate=True)
         self.out = self.publisher(topics.SAFE_CMD_VEL)
         self.bad_input: dict[str, int] = {}
         self.sources: dict[str, int] = {}  # commands used, by header.source

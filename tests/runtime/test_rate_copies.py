@@ -62,20 +62,34 @@ class _ZPub:
         self.puts.append(payload)
 
 
-def test_the_master_copies_the_bytes_it_put_at_this_tick_only():
+def test_the_master_copies_every_message_since_the_rates_previous_release():
+    """A rate's first copy is the tick's message; each later one every message put since the rate's
+    previous copy, in order, the very bytes put on the full stream; nothing new, nothing sent."""
     m = _Master()
     sess = _Sess()
     m._sess = sess  # type: ignore[assignment]
     z = _ZPub()
     m.pub.bind(z)
     m.other.bind(_ZPub())
-    m._out_stamp_ns = 10 * 2_000_000
-    m.pub.put(LowState(header=Header(), tick=10))
-    m.other.put(topics.BASE_STATE.type(header=Header()))
-    m._put_rate_copies(10, 2_000_000, ["clock/hz/60", "clock/hz/10"])
-    assert sess.sent == [
-        ("tandem/go2/go2/low_state/hz/60", z.puts[0]),
-        ("tandem/go2/go2/low_state/hz/10", z.puts[0]),
-    ]
-    m._put_rate_copies(11, 2_000_000, ["clock/hz/60"])  # nothing put at tick 11: nothing copied
-    assert len(sess.sent) == 2
+    P = 2_000_000
+
+    def put_at(k: int) -> None:
+        m._out_stamp_ns = k * P
+        m.pub.put(LowState(header=Header(), tick=k))
+        m.other.put(topics.BASE_STATE.type(header=Header()))
+
+    for k in range(5, 11):
+        put_at(k)
+    m._put_rate_copies(10, P, ["clock/hz/60", "clock/hz/10"])
+    assert sess.sent == [("tandem/go2/go2/low_state/hz/60", z.puts[5]), ("tandem/go2/go2/low_state/hz/10", z.puts[5])]
+    sess.sent.clear()
+    for k in (11, 12):
+        put_at(k)
+    m._put_rate_copies(12, P, ["clock/hz/60"])
+    assert sess.sent == [("tandem/go2/go2/low_state/hz/60", z.puts[6]), ("tandem/go2/go2/low_state/hz/60", z.puts[7])]
+    sess.sent.clear()
+    m._put_rate_copies(13, P, ["clock/hz/60"])  # nothing put since: nothing copied
+    assert sess.sent == []
+    put_at(14)
+    m._put_rate_copies(14, P, ["clock/hz/10"])  # the 10 Hz copy owes 11..14
+    assert [p for _, p in sess.sent] == z.puts[6:10]
