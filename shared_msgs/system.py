@@ -40,6 +40,7 @@ class LockstepJoin:
     service: str = text()
     rate_hz: float = f64(0.0, "Hz", "release rate")
     deadline_ticks: int = i64(0, "ticks", "output visible this many ticks after release; 0 = next release")
+    copies: list[str] = texts("the master's streams it reads as copies at its rate (<topic>/hz/<rate>)")
 
 
 @message("LockstepDone")

@@ -109,6 +109,14 @@ class LockstepBoard:
         with self._cv:
             return {s: self._joins[s] for s in services}
 
+    def copies_by_rate(self) -> dict[float, set[str]]:
+        """Per joined rate, the master's streams its services read as copies at that rate."""
+        with self._cv:
+            out: dict[float, set[str]] = {}
+            for j in self._joins.values():
+                out.setdefault(j.rate_hz, set()).update(j.copies)
+            return out
+
     def rates_since(self, seen: int) -> tuple[int, set[float]] | None:
         """None if no join arrived since ``seen`` joins; else (joins so far, every joined rate)."""
         if self.join_count == seen:

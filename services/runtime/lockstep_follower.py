@@ -65,8 +65,10 @@ class ClockFollower:
         counters: HealthCounters,
         stop: threading.Event,
         log: logging.Logger,
+        copies: list[str] | None = None,
     ) -> None:
-        """``put_done`` and ``put_join`` publish on ``lockstep/done`` and ``lockstep/join``."""
+        """``put_done`` and ``put_join`` publish on ``lockstep/done`` and ``lockstep/join``; ``copies``:
+        the master's streams this node reads as copies at its rate (the join asks for them)."""
         self.name = name
         self.rate_hz = rate_hz
         self.deadline_ms = deadline_ms
@@ -80,6 +82,7 @@ class ClockFollower:
         self._counters = counters
         self._stop = stop
         self._log = log
+        self.copies = list(copies or [])
         self.clocks: queue.Queue[Clock] = queue.Queue()
         self.got_clock = threading.Event()
         self._last_tick_ns: int | None = None  # stack time of the newest accepted clock [ns]
@@ -147,6 +150,7 @@ class ClockFollower:
             service=self.name,
             rate_hz=self.rate_hz,
             deadline_ticks=self.schedule.deadline_ticks,
+            copies=self.copies,
         )
         while not self.got_clock.is_set() and not self._stop.is_set():
             msg.header = Header(source=self.name)

@@ -39,7 +39,7 @@ from .clock_groups import ClockGroups, clock_message
 from .config import RuntimeConfig
 from .health import HealthCounters
 from .io import LatestInput, Put
-from .schedule import Release, Schedule, ScheduleError
+from .schedule import Release, Schedule, ScheduleError, exact_rate
 from .wall_pacer import TickPacer
 
 __all__ = ["ClockMaster", "RunEnd"]
@@ -105,6 +105,7 @@ class ClockMaster:
         self._group_puts: dict[str, Put] = {}
         self._final_puts: dict[str, Put] = {}
         self._rate_copies = rate_copies
+        self._copies_wanted: dict[str, set[str]] = {}  # clock topic -> the streams its followers asked for
 
     # ---- before tick 0 ------------------------------------------------------------------------
 
@@ -188,14 +189,28 @@ class ClockMaster:
                 self._group_puts[t.name] = self._declare(t)
                 self._final_puts[t.name] = self._declare_final(t)
 
+    def _wanted_copies(self) -> dict[str, set[str]]:
+        """Per rate clock topic, the streams the joined followers of that rate read as copies."""
+        out: dict[str, set[str]] = {}
+        for rate, names in self._board.copies_by_rate().items():
+            if not names or rate in self._bad_rates:
+                continue
+            try:
+                out[topics.clock_for_rate(exact_rate(rate)).name] = set(names)
+            except (ValueError, ScheduleError):  # a rate no schedule serves was counted at its join
+                continue
+        return out
+
     def _publish(self, k: int, delivered: list[str], stop: bool) -> None:
         """Tick k on ``clock`` and on the ``clock/hz/<rate>`` of every rate released at k."""
         ticks = np.full(len(delivered), k, dtype=np.int64)
         c = clock_message(k, self.period_ns, self.lockstep, delivered, ticks, stop, self.name)
         (self._final_clock if stop else self._put_clock)(shared_msgs.encode(c))
         due = self._groups.on_tick(k, delivered, stop)
-        if due and not stop and self._rate_copies is not None:  # before the clocks: visible at the release
-            self._rate_copies(k, self.period_ns, [g.topic for g in due])
+        if due and not stop and self._rate_copies is not None and self._copies_wanted:  # before the clocks
+            want = [(g.topic, self._copies_wanted[g.topic]) for g in due if g.topic in self._copies_wanted]
+            if want:
+                self._rate_copies(k, self.period_ns, want)
         for g in due:
             gc = clock_message(k, self.period_ns, self.lockstep, g.delivered, g.delivered_ticks, stop, self.name)
             put = self._final_puts[g.topic] if stop else self._group_puts[g.topic]
@@ -250,6 +265,7 @@ class ClockMaster:
             if new is not None:  # a new rate joined: its clock starts at k
                 joins_seen, rates = new
                 self._add_rates(rates, k)
+                self._copies_wanted = self._wanted_copies()
             if stop:
                 self._publish(k, delivered, stop=True)
                 break

@@ -167,10 +167,10 @@ class Node:
         self._pubs.append(pub)
         return pub
 
-    def _put_rate_copies(self, tick: int, period_ns: int, clock_topics: list[str]) -> None:
-        """Clock master: for each rate whose clock goes out at ``tick``, every message of a rate-copied
-        publisher put since that rate's previous clock, in order (at a rate's first clock: this
-        tick's message only)."""
+    def _put_rate_copies(self, tick: int, period_ns: int, clock_topics: list[tuple[str, set[str]]]) -> None:
+        """Clock master: for each rate whose clock goes out at ``tick`` (its clock topic, and the
+        streams its followers asked for in their joins), every message of those rate-copied
+        publishers put since that rate's previous clock, in order (at the first: this tick's only)."""
         sess = self._sess
         if sess is None:
             return
@@ -178,7 +178,9 @@ class Node:
         for pub in self._pubs:
             if not pub.rate_copies or not pub.history:
                 continue
-            for ct in clock_topics:
+            for ct, wanted in clock_topics:
+                if pub.topic.name not in wanted:  # no follower of that rate asked for it
+                    continue
                 k = f"{pub.topic.name}/{ct.removeprefix('clock/')}"
                 put = self._copy_puts.get(k)
                 if put is None:
@@ -356,6 +358,7 @@ class Node:
                 counters=self.counters,
                 stop=self._stop,
                 log=self.log,
+                copies=[i.topic.name for i in self._inputs if id(i) in self._at_my_rate],
             )
             clock = topics.clock_for(exact_rate(self.rate_hz), self.rt.tick_ns)
             sess.subscribe(self.key(clock), decoding(Clock, "clock", self._on_clock(mode), self.counters))

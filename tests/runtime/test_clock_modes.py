@@ -99,6 +99,8 @@ def test_rate_copies_go_out_at_each_rates_releases_just_before_its_clock():
     release and before r's clock (so in lockstep a follower of r sees them at its release), and never
     at the stop tick (no release there: nothing new to copy)."""
     m = Master({"a": 10, "b": 60})
+    m.board.on_join(LockstepJoin(header=Header(), service="b", rate_hz=60, deadline_ticks=0, copies=["go2/low_state"]))
+    m.board.on_join(LockstepJoin(header=Header(), service="a", rate_hz=10, deadline_ticks=0, copies=["sim/truth"]))
     m.deliver_all("a", "b")
     events: list[tuple[str, int, tuple[str, ...]]] = []
     rel = m.release
@@ -120,7 +122,15 @@ def test_rate_copies_go_out_at_each_rates_releases_just_before_its_clock():
         return put
 
     m.put_on = declare  # type: ignore[method-assign]
-    assert m.run(rate_copies=lambda k, p, names: events.append(("copies", k, tuple(names)))) == RunEnd()
+    wanted: dict[str, set[str]] = {}
+
+    def copies(k: int, p: int, due: list[tuple[str, set[str]]]) -> None:
+        for name, w in due:
+            assert wanted.setdefault(name, w) == w
+        events.append(("copies", k, tuple(name for name, _ in due)))
+
+    assert m.run(rate_copies=copies) == RunEnd()
+    assert wanted == {"clock/hz/10": {"sim/truth"}, "clock/hz/60": {"go2/low_state"}}
     sa, sb = Schedule.make(10, P), Schedule.make(60, P)
     copies = [(k, names) for kind, k, names in events if kind == "copies"]
     want = [

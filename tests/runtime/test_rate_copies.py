@@ -72,6 +72,7 @@ def test_the_master_copies_every_message_since_the_rates_previous_release():
     m.pub.bind(z)
     m.other.bind(_ZPub())
     P = 2_000_000
+    W = {"go2/low_state"}  # what the followers of the rate asked for
 
     def put_at(k: int) -> None:
         m._out_stamp_ns = k * P
@@ -80,16 +81,20 @@ def test_the_master_copies_every_message_since_the_rates_previous_release():
 
     for k in range(5, 11):
         put_at(k)
-    m._put_rate_copies(10, P, ["clock/hz/60", "clock/hz/10"])
+    m._put_rate_copies(10, P, [("clock/hz/60", W), ("clock/hz/10", W)])
     assert sess.sent == [("tandem/go2/go2/low_state/hz/60", z.puts[5]), ("tandem/go2/go2/low_state/hz/10", z.puts[5])]
     sess.sent.clear()
     for k in (11, 12):
         put_at(k)
-    m._put_rate_copies(12, P, ["clock/hz/60"])
+    m._put_rate_copies(12, P, [("clock/hz/60", W)])
     assert sess.sent == [("tandem/go2/go2/low_state/hz/60", z.puts[6]), ("tandem/go2/go2/low_state/hz/60", z.puts[7])]
     sess.sent.clear()
-    m._put_rate_copies(13, P, ["clock/hz/60"])  # nothing put since: nothing copied
+    m._put_rate_copies(13, P, [("clock/hz/60", W)])  # nothing put since: nothing copied
     assert sess.sent == []
     put_at(14)
-    m._put_rate_copies(14, P, ["clock/hz/10"])  # the 10 Hz copy owes 11..14
-    assert [p for _, p in sess.sent] == z.puts[6:10]
+    m._put_rate_copies(14, P, [("clock/hz/10", W), ("clock/hz/60", {"go2/base_state"})])  # 10 Hz owes 11..14
+    assert [p for _, p in sess.sent] == z.puts[6:10]  # base_state is not rate-copied: nothing for 60 Hz
+    sess.sent.clear()
+    put_at(15)
+    m._put_rate_copies(15, P, [("clock/hz/10", set())])  # no follower asked: nothing sent
+    assert sess.sent == []
