@@ -72,13 +72,14 @@ class ClockMaster:
         stop: threading.Event,
         log: logging.Logger,
         declare_final: Callable[[topics.Topic], Put] | None = None,
-        rate_copies: Callable[[int, int, list[str]], None] | None = None,
+        rate_copies: Callable[[int, int, list[tuple[str, set[str]]]], None] | None = None,
     ) -> None:
         """``put_clock`` publishes on ``clock``; ``declare(topic)`` gives the put of a ``clock/hz/<rate>``;
         ``declare_final(topic)`` the put for the stop clock on ``topic`` (one that must not be dropped:
         a BLOCK publisher even in real time), default ``declare``; ``rate_copies(tick, period_ns,
-        clock_topics)`` puts the node's copies for the rates whose clocks go out at ``tick``, just
-        before those clocks (the node's :meth:`~services.runtime.node.Node.publisher`)."""
+        [(clock topic, streams asked for)])`` puts the node's copies for the rates whose clocks go
+        out at ``tick`` and whose followers asked for copies in their joins, just before those
+        clocks (the node's :meth:`~services.runtime.node.Node.publisher`)."""
         self.name = name
         self.rt = rt
         self.period_ns = rt.tick_ns
