@@ -119,8 +119,12 @@ class HealthBoard:
         except zenoh.ZError:  # the session closed at the end of the run: the last one seen
             smp = self._truth_sub = None
         if smp is not None:
-            try:
-                self._truth = shared_msgs.decode(smp.payload.to_bytes(), shared_msgs.SimTruth)
+            from services.runtime.io import unpack_batch
+
+            try:  # a rate copy: every truth since the 10 Hz rate's previous release, the newest last
+                batch = unpack_batch(smp.payload.to_bytes())
+                if batch:
+                    self._truth = shared_msgs.decode(batch[-1], shared_msgs.SimTruth)
             except shared_msgs.DecodeError:
                 pass
         return self._truth

@@ -37,13 +37,15 @@ from collections import deque
 from collections.abc import Callable
 from typing import Any, Generic, Protocol, TypeVar
 
+import msgpack
+
 import shared_msgs
 from shared_msgs import DecodeError, Header
 from shared_msgs.topics import Topic
 
 from .freshness import Admission, ArrivalClock
 
-__all__ = ["LatestInput", "QueueInput", "Publisher", "InputBase", "Stamped", "Put"]
+__all__ = ["LatestInput", "QueueInput", "Publisher", "InputBase", "Stamped", "Put", "pack_batch", "unpack_batch"]
 
 NEVER = -1.0
 
@@ -84,6 +86,7 @@ class InputBase(Generic[M]):
         self.ring = PULL_RING  # the Zenoh ring's size when pulled
         self.overflows = 0  # pulled: releases that found the ring full (older samples lost unread)
         self._channel: Any = None
+        self.batched = False  # pulled from the master's rate copy: each sample is a batch (pack_batch)
 
     def bind_channel(self, sub: Any) -> None:
         """The Zenoh subscriber (a ring channel of ``self.ring`` samples) a pulled input takes its samples from."""
@@ -95,6 +98,18 @@ class InputBase(Generic[M]):
             self.overflows += 1
             self._reject(f"ring overflow: {n} samples waiting, older ones were dropped unread (ring {self.ring})")
 
+    def _payloads(self, smp: Any) -> list[bytes]:
+        """The encoded messages a sample carries: itself, or a batch of them (a rate copy)."""
+        data: bytes = smp.payload.to_bytes()
+        if not self.batched:
+            return [data]
+        try:
+            return unpack_batch(data)
+        except DecodeError as exc:
+            self.bad += 1
+            self._on_bad(self.topic.name, str(exc))
+            return []
+
     def pull_now(self) -> int:
         """Take every sample waiting in the ring, in arrival order (the node's thread); how many."""
         ch = self._channel
@@ -102,7 +117,8 @@ class InputBase(Generic[M]):
             return 0
         n = 0
         while (smp := ch.try_recv()) is not None:
-            self.on_payload(smp.payload.to_bytes())
+            for payload in self._payloads(smp):
+                self.on_payload(payload)
             n += 1
         self._check_ring(n)
         return n
@@ -212,15 +228,16 @@ class LatestInput(InputBase[M]):
             return 0
         if self.admission.lockstep:
             return super().pull_now()
-        waiting = []
+        samples = []
         while (smp := self._channel.try_recv()) is not None:
-            waiting.append(smp)
-        self._check_ring(len(waiting))
+            samples.append(smp)
+        self._check_ring(len(samples))
+        waiting = [p for smp in samples for p in self._payloads(smp)]
         for i in range(len(waiting) - 1, -1, -1):
-            if self.on_payload(waiting[i].payload.to_bytes()):
+            if self.on_payload(waiting[i]):
                 self.superseded += i
                 break
-        return len(waiting)
+        return len(samples)
 
     def _newest(self) -> tuple[M, int | None] | None:
         with self._lock:
@@ -300,6 +317,24 @@ class QueueInput(InputBase[M]):
         return self._age_from(*self._last)
 
 
+def pack_batch(payloads: list[bytes]) -> bytes:
+    """Several encoded messages as one sample: the clock master's rate copies (a msgpack array of
+    the messages' bytes, in order)."""
+    packed: bytes = msgpack.packb(payloads, use_bin_type=True)
+    return packed
+
+
+def unpack_batch(data: bytes) -> list[bytes]:
+    """The messages of a :func:`pack_batch` sample; :class:`DecodeError` if it is not one."""
+    try:
+        items = msgpack.unpackb(data, raw=False, use_list=True)
+    except (ValueError, TypeError, msgpack.UnpackException) as exc:
+        raise DecodeError(f"not a batch of messages: {type(exc).__name__}: {exc}") from None
+    if type(items) is not list or not all(type(x) is bytes for x in items):
+        raise DecodeError("not a batch of messages: expected a list of encoded messages")
+    return items
+
+
 class Publisher(Generic[M]):
     """Encodes, stamps and puts messages of one topic."""
 
@@ -314,6 +349,7 @@ class Publisher(Generic[M]):
         self.last_payload: bytes | None = None
         self.last_stamp_ns: int | None = None  # the stamp of the last message put
         self.rate_copies = rate_copies  # clock master: also put at each follower rate's release ticks
+        self.copy_always_hz: tuple[float, ...] = ()  # ... at these rates even if no follower asks
         # rate_copies: (stamp, payload) of the messages put lately, for the copies (a 1 Hz rate's
         # release owes the 500 messages of the second before it)
         self.history: deque[tuple[int, bytes]] = deque(maxlen=COPY_HISTORY)

@@ -73,6 +73,7 @@ class ClockMaster:
         log: logging.Logger,
         declare_final: Callable[[topics.Topic], Put] | None = None,
         rate_copies: Callable[[int, int, list[tuple[str, set[str]]]], None] | None = None,
+        copies_always: dict[str, set[str]] | None = None,
     ) -> None:
         """``put_clock`` publishes on ``clock``; ``declare(topic)`` gives the put of a ``clock/hz/<rate>``;
         ``declare_final(topic)`` the put for the stop clock on ``topic`` (one that must not be dropped:
@@ -107,6 +108,8 @@ class ClockMaster:
         self._final_puts: dict[str, Put] = {}
         self._rate_copies = rate_copies
         self._copies_wanted: dict[str, set[str]] = {}  # clock topic -> the streams its followers asked for
+        # clock topic -> streams copied at that rate whoever asks (for observers outside the lockstep)
+        self._copies_always = {k: set(v) for k, v in (copies_always or {}).items()}
 
     # ---- before tick 0 ------------------------------------------------------------------------
 
@@ -192,12 +195,12 @@ class ClockMaster:
 
     def _wanted_copies(self) -> dict[str, set[str]]:
         """Per rate clock topic, the streams the joined followers of that rate read as copies."""
-        out: dict[str, set[str]] = {}
+        out: dict[str, set[str]] = {k: set(v) for k, v in self._copies_always.items()}
         for rate, names in self._board.copies_by_rate().items():
             if not names or rate in self._bad_rates:
                 continue
             try:
-                out[topics.clock_for_rate(exact_rate(rate)).name] = set(names)
+                out.setdefault(topics.clock_for_rate(exact_rate(rate)).name, set()).update(names)
             except (ValueError, ScheduleError):  # a rate no schedule serves was counted at its join
                 continue
         return out

@@ -20,6 +20,7 @@ machine's load.
 from __future__ import annotations
 
 import gc
+import itertools
 import logging
 import sys
 import threading
@@ -37,7 +38,7 @@ from .barrier import LockstepBoard
 from .config import RuntimeConfig
 from .freshness import Admission, ArrivalClock, ClockKind
 from .health import HealthCounters, HealthReporter, health_message
-from .io import InputBase, LatestInput, Publisher, QueueInput
+from .io import InputBase, LatestInput, Publisher, QueueInput, pack_batch
 from .lockstep_follower import ClockFollower
 from .lockstep_master import ClockMaster, RunEnd
 from .schedule import Schedule, exact_rate
@@ -118,6 +119,10 @@ class Node:
         inp: LatestInput[Any] = LatestInput(topic, self._count_bad, max_age_ms, admission=self._admission(), pull=pull)
         self._inputs.append(inp)
         if at_my_rate:
+            if not pull:
+                raise NodeError(
+                    f"{self.name}: {topic.name}: at_my_rate reads batches from a ring: declare it pull=True"
+                )
             self._at_my_rate.add(id(inp))
         return inp
 
@@ -130,6 +135,10 @@ class Node:
         inp: QueueInput[Any] = QueueInput(topic, self._count_bad, maxlen, admission=self._admission(), pull=pull)
         self._inputs.append(inp)
         if at_my_rate:
+            if not pull:
+                raise NodeError(
+                    f"{self.name}: {topic.name}: at_my_rate reads batches from a ring: declare it pull=True"
+                )
             self._at_my_rate.add(id(inp))
         return inp
 
@@ -151,21 +160,35 @@ class Node:
         period_ms = 1e3 / self.rate_hz if kind == "paced" else 0.0
         return Admission(self.arrival_clock, self.rt.future_tolerance_ms + period_ms)
 
-    def publisher(self, topic: Topic, rate_copies: bool = False) -> Publisher[Any]:
+    def publisher(
+        self, topic: Topic, rate_copies: bool = False, copy_always_hz: tuple[float, ...] = ()
+    ) -> Publisher[Any]:
         """Publish on ``topic``; ``.put(msg)`` stamps the message with its visibility time.
 
         ``rate_copies`` (the clock master's 500 Hz streams): at every tick where the clock of a
         follower rate r goes out, every message put since r's previous release (this tick's
-        included) is put again on ``<topic>/hz/<r>``, back to back, just before that clock (so in
+        included) is put again on ``<topic>/hz/<r>`` as one batch sample (:func:`.io.pack_batch`:
+        one put, however many messages), just before that clock (so in
         lockstep they are visible at r's release, as the full stream's are). A follower declared
         with ``latest(..., at_my_rate=True)`` or ``queue(..., at_my_rate=True)`` reads that copy: it
         gets the same messages by its release, in one batch at its own rate, and its link to the
         router stays quiet in between (a link woken at 500 Hz costs the receiver and the router
         about 0.1 cores whatever it carries, docs/realtime.md). Zenoh does not send a copy no one
-        subscribes to (0.7 us a put)."""
+        subscribes to (0.7 us a put). The master copies a stream at a rate only when a follower of
+        that rate asked for it in its join, or when the rate is in ``copy_always_hz`` (for an
+        observer outside the lockstep: ``tandem up`` reads the 10 Hz truth for its progress line)."""
         pub: Publisher[Any] = Publisher(topic, None, self.name, lambda: self._out_stamp_ns, rate_copies=rate_copies)
+        pub.copy_always_hz = tuple(copy_always_hz)
         self._pubs.append(pub)
         return pub
+
+    def _copies_always(self) -> dict[str, set[str]]:
+        """Clock master: per rate clock topic, the streams copied there whether a follower asks or not."""
+        out: dict[str, set[str]] = {}
+        for pub in self._pubs:
+            for r in pub.copy_always_hz:
+                out.setdefault(topics.clock_for_rate(exact_rate(r)).name, set()).add(pub.topic.name)
+        return out
 
     def _put_rate_copies(self, tick: int, period_ns: int, clock_topics: list[tuple[str, set[str]]]) -> None:
         """Clock master: for each rate whose clock goes out at ``tick`` (its clock topic, and the
@@ -200,11 +223,9 @@ class Node:
                 i = len(hist)
                 while i > 0 and hist[i - 1][0] > after:
                     i -= 1
-                for j in range(i, len(hist)):
-                    stamp, payload = hist[j]
-                    if stamp > t_ns:
-                        break
-                    put(payload)
+                batch = [payload for stamp, payload in itertools.islice(hist, i, None) if stamp <= t_ns]
+                if batch:
+                    put(pack_batch(batch))  # one sample: one put, however many messages
                 self._copied_to[k] = t_ns
 
     # ---- to override ----------------------------------------------------------------------
@@ -340,6 +361,7 @@ class Node:
                 declare=lambda t: sess.put_for(self.key(t)),
                 declare_final=lambda t: sess.final_put_for(self.key(t)),
                 rate_copies=self._put_rate_copies,
+                copies_always=self._copies_always(),
                 board=self._board,
                 counters=self.counters,
                 stop=self._stop,
@@ -392,6 +414,7 @@ class Node:
         try:
             for inp in self._inputs:
                 key = self._input_key(inp)
+                inp.batched = key != self.key(inp.topic)  # the master's rate copy: batches
                 if inp.pull:
                     inp.bind_channel(sess.subscribe_pull(key, inp.ring))
                 else:

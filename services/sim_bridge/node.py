@@ -70,7 +70,8 @@ class SimBridgeNode(Node):
         # the 500 Hz streams also at each follower rate's release ticks, for the slower readers
         self.pub_low = self.publisher(topics.LOW_STATE, rate_copies=True)
         self.pub_base = self.publisher(topics.BASE_STATE, rate_copies=True)
-        self.pub_truth = self.publisher(topics.SIM_TRUTH, rate_copies=True)
+        # the 10 Hz truth copy also for tandem up's progress line, outside the lockstep
+        self.pub_truth = self.publisher(topics.SIM_TRUTH, rate_copies=True, copy_always_hz=(10.0,))
         self.pub_lidar = self.publisher(topics.LIDAR)
         self._cmd = None
         self._vel = None

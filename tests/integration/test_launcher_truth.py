@@ -507,3 +507,15 @@ def test_a_lockstep_run_does_not_restart(tmp_path, cleanup):
 def _pid_of_module(port: int, module: str) -> int:
     out = subprocess.check_output(["pgrep", "-f", "--", f"-m {module} .*127.0.0.1:{port}"]).split()
     return int(out[0])
+
+
+def test_the_progress_line_shows_the_robots_pose_from_the_truths_10_hz_copy(tmp_path, cleanup):
+    """tandem up reads the sim bridge's 10 Hz copy of sim/truth (not the 500 Hz stream) for its
+    progress line: the line shows the pose, and the truth is the run's."""
+    port = free_port()
+    cleanup.append(port)
+    summary, err = _finish(_up(port, tmp_path, "--kinematic", "--duration", "4"))
+    assert summary["failures"] == [], err
+    lines = [ln for ln in err.splitlines() if ln.startswith("[run]") and "pose (" in ln]
+    assert lines, err[-2000:]
+    assert "to goal" in lines[-1] and "nearest obstacle" in lines[-1]

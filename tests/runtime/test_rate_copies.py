@@ -7,7 +7,8 @@ from fractions import Fraction
 
 import pytest
 
-from services.runtime import Node, RuntimeConfig
+from services.runtime import Node, NodeError, RuntimeConfig
+from services.runtime.io import pack_batch, unpack_batch
 from shared_msgs import Header, LowState, topics
 
 
@@ -82,19 +83,74 @@ def test_the_master_copies_every_message_since_the_rates_previous_release():
     for k in range(5, 11):
         put_at(k)
     m._put_rate_copies(10, P, [("clock/hz/60", W), ("clock/hz/10", W)])
-    assert sess.sent == [("tandem/go2/go2/low_state/hz/60", z.puts[5]), ("tandem/go2/go2/low_state/hz/10", z.puts[5])]
+    one = pack_batch([z.puts[5]])
+    assert sess.sent == [("tandem/go2/go2/low_state/hz/60", one), ("tandem/go2/go2/low_state/hz/10", one)]
     sess.sent.clear()
     for k in (11, 12):
         put_at(k)
     m._put_rate_copies(12, P, [("clock/hz/60", W)])
-    assert sess.sent == [("tandem/go2/go2/low_state/hz/60", z.puts[6]), ("tandem/go2/go2/low_state/hz/60", z.puts[7])]
+    assert sess.sent == [("tandem/go2/go2/low_state/hz/60", pack_batch(z.puts[6:8]))]
     sess.sent.clear()
     m._put_rate_copies(13, P, [("clock/hz/60", W)])  # nothing put since: nothing copied
     assert sess.sent == []
     put_at(14)
     m._put_rate_copies(14, P, [("clock/hz/10", W), ("clock/hz/60", {"go2/base_state"})])  # 10 Hz owes 11..14
-    assert [p for _, p in sess.sent] == z.puts[6:10]  # base_state is not rate-copied: nothing for 60 Hz
+    assert [unpack_batch(p) for _, p in sess.sent] == [z.puts[6:10]]  # base_state is not rate-copied
     sess.sent.clear()
     put_at(15)
     m._put_rate_copies(15, P, [("clock/hz/10", set())])  # no follower asked: nothing sent
     assert sess.sent == []
+
+
+def test_a_rate_copy_needs_a_pulled_input():
+    class Bad(Node):
+        def __init__(self) -> None:
+            super().__init__(RuntimeConfig(clock="lockstep"), name="b", rate_hz=60.0)
+            self.latest(topics.LOW_STATE, at_my_rate=True)
+
+    with pytest.raises(NodeError, match="pull=True"):
+        Bad()
+
+
+@pytest.mark.parametrize("junk", [b"", b"\xc1", b"\x92\x01\x02", b"\x91\xa3abc", b"\x81\xa1a\x01"])
+def test_a_malformed_batch_is_refused_as_a_decode_error(junk):
+    from shared_msgs import DecodeError
+
+    with pytest.raises(DecodeError, match="not a batch of messages"):
+        unpack_batch(junk)
+
+
+def test_a_batched_input_decodes_every_message_of_a_sample_and_counts_a_bad_one():
+    from services.runtime.freshness import Admission, ArrivalClock
+    from services.runtime.io import QueueInput
+    from shared_msgs import encode
+
+    bad: list[str] = []
+    q = QueueInput(
+        topics.BASE_STATE,
+        lambda t, why: bad.append(why),
+        admission=Admission(ArrivalClock("lockstep"), 2000.0),
+        pull=True,
+    )
+    q.batched = True
+    msgs = [encode(topics.BASE_STATE.type(header=Header(stamp_ns=k * 2_000_000, seq=k, source="b"))) for k in range(3)]
+
+    class Smp:
+        def __init__(self, b: bytes) -> None:
+            self.payload = self
+            self._b = b
+
+        def to_bytes(self) -> bytes:
+            return self._b
+
+    class Ch:
+        def __init__(self, items: list[bytes]) -> None:
+            self.items = [Smp(b) for b in items]
+
+        def try_recv(self):
+            return self.items.pop(0) if self.items else None
+
+    q.bind_channel(Ch([pack_batch(msgs), b"junk"]))
+    q.set_cut(None, 10 * 2_000_000)
+    assert [m.header.seq for m in q.drain()] == [0, 1, 2]
+    assert len(bad) == 1 and "not a batch of messages" in bad[0]
