@@ -1008,6 +1008,10 @@ def malformed_flood(ctx: Ctx) -> Row:
         inputs = {n: list(h.input_names) for n, h in obs.health.items()}
     bad0 = obs.bad()
     by_name = {t.name: t for t in topics.ALL}
+    # a rate copy (<topic>/hz/<rate>, batches of the topic's messages) is flooded as its own key
+    by_name.update(
+        {i: by_name[i.split("/hz/")[0]] for v in inputs.values() for i in v if i.split("/hz/")[0] in by_name}
+    )
     flooded = sorted({i for v in inputs.values() for i in v if i in by_name})
     f = Forger(obs)
     real: dict[str, bytes] = {}
@@ -1044,8 +1048,8 @@ def malformed_flood(ctx: Ctx) -> Row:
     bad1 = final_bad(s, obs)
     # every service counts what arrives on its inputs; the recorder takes every key
     expected = {n: FLOOD_N * sum(1 for i in v if i in flooded) for n, v in inputs.items()}
-    if "recorder" in expected:
-        expected["recorder"] = FLOOD_N * len(flooded)
+    if "recorder" in expected:  # it skips the rate copies (the same messages as the streams it records)
+        expected["recorder"] = FLOOD_N * sum(1 for k in flooded if "/hz/" not in k)
     counted = {n: bad1.get(n, 0) - bad0.get(n, 0) for n in expected}
     short = {n: (counted[n], expected[n]) for n in expected if counted[n] < expected[n]}
     early = [k for k, v in (s.get("exit_codes") or {}).items() if v not in (0, None)]

@@ -127,7 +127,7 @@ def health_message(
         compute_ms_max=mx,
         deadline_misses=counters.deadline_misses,
         bad_messages=counters.bad_messages,
-        input_names=[i.topic.name for i in inputs],
+        input_names=[i.key_name for i in inputs],  # the key read: a rate copy's (<topic>/hz/<rate>) if so
         input_ages_ms=np.array([i.age_ms() for i in inputs], dtype="<f8"),
         stack_time_ns=source.now_ns,
         detail_json=json.dumps(detail, default=float),

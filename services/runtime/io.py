@@ -87,6 +87,7 @@ class InputBase(Generic[M]):
         self.overflows = 0  # pulled: releases that found the ring full (older samples lost unread)
         self._channel: Any = None
         self.batched = False  # pulled from the master's rate copy: each sample is a batch (pack_batch)
+        self.key_name = topic.name  # the key it reads, relative to tandem/<robot>/ (a rate copy's, if so)
 
     def bind_channel(self, sub: Any) -> None:
         """The Zenoh subscriber (a ring channel of ``self.ring`` samples) a pulled input takes its samples from."""
@@ -330,8 +331,8 @@ def unpack_batch(data: bytes) -> list[bytes]:
         items = msgpack.unpackb(data, raw=False, use_list=True)
     except (ValueError, TypeError, msgpack.UnpackException) as exc:
         raise DecodeError(f"not a batch of messages: {type(exc).__name__}: {exc}") from None
-    if type(items) is not list or not all(type(x) is bytes for x in items):
-        raise DecodeError("not a batch of messages: expected a list of encoded messages")
+    if type(items) is not list or not items or not all(type(x) is bytes for x in items):
+        raise DecodeError("not a batch of messages: expected a non-empty list of encoded messages")
     return items
 
 

@@ -415,6 +415,7 @@ class Node:
             for inp in self._inputs:
                 key = self._input_key(inp)
                 inp.batched = key != self.key(inp.topic)  # the master's rate copy: batches
+                inp.key_name = key.split("/", 2)[2]
                 if inp.pull:
                     inp.bind_channel(sess.subscribe_pull(key, inp.ring))
                 else:

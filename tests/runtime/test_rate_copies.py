@@ -112,7 +112,7 @@ def test_a_rate_copy_needs_a_pulled_input():
         Bad()
 
 
-@pytest.mark.parametrize("junk", [b"", b"\xc1", b"\x92\x01\x02", b"\x91\xa3abc", b"\x81\xa1a\x01"])
+@pytest.mark.parametrize("junk", [b"", b"\xc1", b"\x90", b"\x92\x01\x02", b"\x91\xa3abc", b"\x81\xa1a\x01"])
 def test_a_malformed_batch_is_refused_as_a_decode_error(junk):
     from shared_msgs import DecodeError
 
