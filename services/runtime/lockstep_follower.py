@@ -23,6 +23,7 @@ import queue
 import threading
 import time
 from collections import OrderedDict
+from collections.abc import Callable
 
 import shared_msgs
 from shared_msgs import Clock, Header, LockstepDone, LockstepJoin
@@ -66,9 +67,11 @@ class ClockFollower:
         stop: threading.Event,
         log: logging.Logger,
         copies: list[str] | None = None,
+        copies_arrived: Callable[[], bool] | None = None,
     ) -> None:
         """``put_done`` and ``put_join`` publish on ``lockstep/done`` and ``lockstep/join``; ``copies``:
-        the master's streams this node reads as copies at its rate (the join asks for them)."""
+        the master's streams this node reads as copies at its rate (the join asks for them);
+        ``copies_arrived()``: whether they have come (until then the join is repeated)."""
         self.name = name
         self.rate_hz = rate_hz
         self.deadline_ms = deadline_ms
@@ -83,6 +86,7 @@ class ClockFollower:
         self._stop = stop
         self._log = log
         self.copies = list(copies or [])
+        self._copies_arrived = copies_arrived or (lambda: True)
         self.clocks: queue.Queue[Clock] = queue.Queue()
         self.got_clock = threading.Event()
         self._last_tick_ns: int | None = None  # stack time of the newest accepted clock [ns]
@@ -144,7 +148,10 @@ class ClockFollower:
         return ""
 
     def join_loop(self) -> None:
-        """Repeat the join until the first clock arrives (the master may start after us)."""
+        """Repeat the join until the first clock arrives (the master may start after us), and, if it
+        asks for copies, until they come: a join put before Zenoh has matched the master's
+        subscription is lost, and a follower whose rate's clock already runs would otherwise never
+        repeat it (its copies would then never be sent)."""
         msg = LockstepJoin(
             header=Header(),
             service=self.name,
@@ -152,10 +159,13 @@ class ClockFollower:
             deadline_ticks=self.schedule.deadline_ticks,
             copies=self.copies,
         )
-        while not self.got_clock.is_set() and not self._stop.is_set():
+        while not self._stop.is_set() and not (self.got_clock.is_set() and self._copies_arrived()):
             msg.header = Header(source=self.name)
             self._put_join(shared_msgs.encode(msg))
-            self.got_clock.wait(JOIN_REPEAT_S)
+            if self.got_clock.is_set():
+                self._stop.wait(JOIN_REPEAT_S)
+            else:
+                self.got_clock.wait(JOIN_REPEAT_S)
 
     def run(self) -> None:
         threading.Thread(target=self.join_loop, name=f"{self.name}-join", daemon=True).start()

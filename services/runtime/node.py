@@ -334,6 +334,10 @@ class Node:
 
     # ---- the run ---------------------------------------------------------------------------
 
+    def _copies_arrived(self) -> bool:
+        """Every rate copy this node reads has brought something (a message, or a bad one)."""
+        return all(i.received or i.bad for i in self._inputs if i.batched)
+
     def _input_key(self, inp: InputBase[Any]) -> str:
         """The Zenoh key an input subscribes to: its topic, or the master's copy at this node's rate."""
         if id(inp) in self._at_my_rate and self.rt.clock != "wall" and not self.is_master:
@@ -381,6 +385,7 @@ class Node:
                 stop=self._stop,
                 log=self.log,
                 copies=[i.topic.name for i in self._inputs if id(i) in self._at_my_rate],
+                copies_arrived=self._copies_arrived,
             )
             clock = topics.clock_for(exact_rate(self.rate_hz), self.rt.tick_ns)
             sess.subscribe(self.key(clock), decoding(Clock, "clock", self._on_clock(mode), self.counters))
