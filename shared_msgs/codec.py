@@ -642,9 +642,8 @@ def _compile(
                 d += [
                     f"    if shape != FX{i} or {ints}:",
                     f"        raise DecodeError(f'{W}.{n}: expected shape {{SH{i}}}, got {{shape!r}}')",
-                    f"    if len(r{i}) != {sp.nbytes}:",
-                    f"        raise DecodeError(f'{W}.{n}: {{len(r{i})}} bytes for shape {{shape}} of {{DT{i}}}')",
                 ]
+                d += _byte_count_check(i, str(sp.nbytes), W, n)
                 if len(sp.fixed_shape) == 1:
                     d.append(f"    v{i} = frombuffer(r{i}, dtype=DT{i})")
                 else:
@@ -657,11 +656,11 @@ def _compile(
                     f"    if type(shape) is not list or len(shape) != {nd} "
                     f"or not all(type(x) is int and x >= 0 for x in shape) or {fixed_dims}:",
                     f"        raise DecodeError(f'{W}.{n}: expected shape {{SH{i}}}, got {{shape!r}}')",
-                    "    nb = " + " * ".join([f"shape[{j}]" for j in range(nd)] + [str(sp.dtype.itemsize)]),
-                    f"    if len(r{i}) != nb:",
-                    f"        raise DecodeError(f'{W}.{n}: {{len(r{i})}} bytes for shape {{shape}} of {{DT{i}}}')",
-                    f"    v{i} = frombuffer(r{i}, dtype=DT{i}).reshape(shape)",
                 ]
+                d += _byte_count_check(
+                    i, " * ".join([f"shape[{j}]" for j in range(nd)] + [str(sp.dtype.itemsize)]), W, n
+                )
+                d.append(f"    v{i} = frombuffer(r{i}, dtype=DT{i}).reshape(shape)")
         elif sp.kind == _INT:
             d += [
                 f"    if type(v{i}) is not int or not I64_MIN <= v{i} <= I64_MAX:",
@@ -692,6 +691,14 @@ def _compile(
     code = compile(src, f"<shared_msgs codec of {wire_name}>", "exec")
     exec(code, env)
     return env["enc"], env["dec"]
+
+
+def _byte_count_check(i: int, n_bytes: str, where: str, name: str) -> list[str]:
+    """Source lines: array field ``i``'s raw bytes ``r<i>`` must be ``n_bytes`` (an expression) long."""
+    return [
+        f"    if len(r{i}) != {n_bytes}:",
+        f"        raise DecodeError(f'{where}.{name}: {{len(r{i})}} bytes for shape {{shape}} of {{DT{i}}}')",
+    ]
 
 
 def _finite_check(specs: tuple[_Spec, ...], idx: list[int], err: str, where: str, env: dict[str, Any]) -> list[str]:

@@ -348,7 +348,6 @@ class Publisher(Generic[M]):
         self._stamp = stamp
         self.seq = 0
         self.last_payload: bytes | None = None
-        self.last_stamp_ns: int | None = None  # the stamp of the last message put
         self.rate_copies = rate_copies  # clock master: also put at each follower rate's release ticks
         self.copy_always_hz: tuple[float, ...] = ()  # ... at these rates even if no follower asks
         # rate_copies: (stamp, payload) of the messages put lately, for the copies (a 1 Hz rate's
@@ -371,7 +370,6 @@ class Publisher(Generic[M]):
         self._zpub.put(payload)
         self.seq += 1
         self.last_payload = payload
-        self.last_stamp_ns = msg.header.stamp_ns
         if self.rate_copies:
             self.history.append((msg.header.stamp_ns, payload))
         return payload

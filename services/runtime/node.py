@@ -119,11 +119,7 @@ class Node:
         inp: LatestInput[Any] = LatestInput(topic, self._count_bad, max_age_ms, admission=self._admission(), pull=pull)
         self._inputs.append(inp)
         if at_my_rate:
-            if not pull:
-                raise NodeError(
-                    f"{self.name}: {topic.name}: at_my_rate reads batches from a ring: declare it pull=True"
-                )
-            self._at_my_rate.add(id(inp))
+            self._read_rate_copy(inp)
         return inp
 
     def queue(self, topic: Topic, maxlen: int = 10000, pull: bool = False, at_my_rate: bool = False) -> QueueInput[Any]:
@@ -135,12 +131,16 @@ class Node:
         inp: QueueInput[Any] = QueueInput(topic, self._count_bad, maxlen, admission=self._admission(), pull=pull)
         self._inputs.append(inp)
         if at_my_rate:
-            if not pull:
-                raise NodeError(
-                    f"{self.name}: {topic.name}: at_my_rate reads batches from a ring: declare it pull=True"
-                )
-            self._at_my_rate.add(id(inp))
+            self._read_rate_copy(inp)
         return inp
+
+    def _read_rate_copy(self, inp: InputBase[Any]) -> None:
+        """Mark ``inp`` as reading the master's copy at this node's rate (batches: pulled only)."""
+        if not inp.pull:
+            raise NodeError(
+                f"{self.name}: {inp.topic.name}: at_my_rate reads batches from a ring: declare it pull=True"
+            )
+        self._at_my_rate.add(id(inp))
 
     def _arrival_kind(self) -> ClockKind:
         """How this node knows the stack time when a message arrives (see :mod:`.freshness`)."""
