@@ -74,10 +74,15 @@ class ClosedLoop:
         scenario: Any = None,
         start_after: float = 0.5,
         base_state: BaseStateSource | None = None,
+        srb_gap_s: tuple[float, float] | None = None,
+        seed: int = 0,
     ):
         """``start_after`` [s]: the stack sends nothing before this; the bridge holds its startup
         "stand" PD (kp 60, kd 5) and the robot sinks into the home crouch (~0.268 m).
-        ``base_state``: replaces each tick's published base state (e.g. by an estimator's)."""
+        ``base_state``: replaces each tick's published base state (e.g. by an estimator's).
+        ``srb_gap_s`` (lo, hi) [s]: a starved SRB NMPC, as in real time on a loaded computer: after each
+        release it is silent for a time drawn uniformly from [lo, hi] (seeded by ``seed``) and releases again
+        at the first 60 Hz slot after it."""
         single_thread_blas()
         self.start_after = float(start_after)
         self.sim_cfg = sim_cfg or SimCfg(lidar=LidarCfg(enabled=False), lowlevel=LowLevelCfg(startup="stand"))
@@ -87,6 +92,8 @@ class ClosedLoop:
         self._fk_data = self.wbc.dyn.model.createData()
         self.base_id = mujoco.mj_name2id(self.core.m, mujoco.mjtObj.mjOBJ_BODY, "base")
         self._base_state = base_state
+        self._srb_gap = srb_gap_s
+        self._rng = np.random.default_rng(seed)
         self.out = self._published(self.core.outputs())  # the state at tick 0, as the bridge publishes it
         self.plan_active: PlanData | None = None
         self.plan_pending: PlanData | None = None
@@ -94,6 +101,7 @@ class ClosedLoop:
         self.last_cmd: JointCommand | None = None
         self.tick = 0
         self._next_srb = 0
+        self._visible_slot = 0
         self._last_srb_t = 0.0
         self.srb_released = False
         self.last_srb_ms = 0.0
@@ -115,9 +123,10 @@ class ClosedLoop:
             self.tick += 1
             self._next_srb = int(math.ceil((t + TICK) * 60.0 - 1e-6))
             return
+        if self.plan_pending is not None and t >= self._visible_slot * (1.0 / 60.0) - 1e-9:
+            self.plan_active = self.plan_pending  # a release's plan is visible from the next 60 Hz slot on
+            self.plan_pending = None
         if t >= self._next_srb * (1.0 / 60.0) - 1e-9:  # SRB release (60 Hz)
-            if self.plan_pending is not None:
-                self.plan_active = self.plan_pending  # the previous release's plan is visible now
             feet = foot_positions(self.wbc.dyn.model, self._fk_data, q, self.wbc.dyn.foot_ids)
             est = BaseEstimate(
                 position=np.array(base.position),
@@ -132,8 +141,12 @@ class ClosedLoop:
             self.plan_pending = plan_from_msg(msg, self.planner.cfg.gait)
             if self.plan_active is None:
                 self.plan_active = self.plan_pending
+            self._visible_slot = self._next_srb + 1
             self._last_srb_t = t
             self._next_srb += 1
+            if self._srb_gap is not None:
+                gap = self._rng.uniform(*self._srb_gap)
+                self._next_srb = max(self._next_srb, int(math.ceil((t + gap) * 60.0 - 1e-6)))
             self.srb_released = True
         cmd = self.wbc.compute(t, q, vv, self.plan_active)
         self.last_cmd = cmd

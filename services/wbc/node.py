@@ -2,12 +2,15 @@
 publishes go2/low_cmd.
 
 Per release (read, compute, write):
-  read     the latest low_state / base_state (max age 10 ms) and loco/plan (max age ``plan_timeout_ms``);
+  read     the latest low_state / base_state (max age 10 ms) and loco/plan;
            a state older than its max age gives no command at all (counted: ``stale_state_ticks``; the
            bridge holds, then damps on its watchdog); a fresh state from before the release's tick (a late
            release in real time) is used and counted (``state_behind_ticks``, the worst in ms);
-  compute  WholeBodyController.compute (one proxsuite QP); a stale plan or a failed QP gives the
-           controller's fallback (decayed torques, damped stand hold), counted in health;
+  compute  WholeBodyController.compute (one proxsuite QP); no plan yet, a plan whose knot 0 is older than
+           ``plan_timeout_ms`` (or past its horizon) or a failed QP gives the controller's fallback (decayed
+           torques, damped stand hold), counted in health. From the first fresh state on a command goes out
+           every release, plan or not: a standing robot is held (``hold_before_plan = false``: nothing is
+           sent before the first plan, the bridge keeps its startup mode);
   write    go2/low_cmd (visible at the next tick).
 """
 
@@ -41,12 +44,15 @@ class WbcNodeConfig:
     w_force: float = 1e-3  # weight of the SRB-force task
     kp_swing_joint: float = 20.0  # joint PD on swing legs [N*m/rad]
     kd_stance: float = 1.0  # [N*m*s/rad]
-    plan_timeout_ms: float = 100.0  # older loco/plan -> fallback stand hold [ms]
+    plan_timeout_ms: float = 300.0  # a loco/plan whose knot 0 is older -> fallback stand hold [ms] (horizon 400 ms)
+    hold_before_plan: bool = True  # before the first plan: hold the stand (False: send nothing)
     start_after_s: float = 0.0  # publish nothing before this stack time [s] (the bridge holds its startup pose)
 
     def validate(self) -> None:
         if not 1.0 <= self.rate_hz <= 1000.0:
             raise WBCError.out_of_range("rate_hz", self.rate_hz, 1.0, 1000.0, "Hz")
+        if not 1.0 <= self.plan_timeout_ms <= 10000.0:
+            raise WBCError.out_of_range("plan_timeout_ms", self.plan_timeout_ms, 1.0, 10000.0, "ms")
 
     def wbc_config(self) -> WBCConfig:
         return replace(
@@ -56,6 +62,7 @@ class WbcNodeConfig:
             w_force=self.w_force,
             kp_swing_joint=self.kp_swing_joint,
             kd_stance=self.kd_stance,
+            plan_timeout=self.plan_timeout_ms * 1e-3,
         )
 
 
@@ -76,7 +83,6 @@ class WbcNode(Node):
         self._plan_key: tuple[int, int] | None = None
         self._plan: PlanData | None = None
         self.solve_ms = 0.0
-        self.stale_plan = 0
         self.stale_state = 0  # releases with a state older than its max age: no command sent
         self.state_behind = 0  # commands computed from a fresh state stamped before the release's tick
         self.state_behind_max_ms = 0.0
@@ -107,19 +113,15 @@ class WbcNode(Node):
             self.state_behind += 1
             self.state_behind_max_ms = max(self.state_behind_max_ms, behind_ns / 1e6)
         m = self.plan_in.get()
-        if m is not None and self.plan_in.fresh():
+        if m is not None:
             key = (m.header.stamp_ns, m.header.seq)
             if key != self._plan_key:
                 self._plan_key = key
                 self._plan = plan_from_msg(m, self._gait_defaults)
-            plan = self._plan
-        else:
-            plan = None
-            if self._plan is None:
-                return  # no plan yet: send nothing, the bridge keeps its startup hold
-            self.stale_plan += 1
+        if self._plan is None and not self.cfg.hold_before_plan:
+            return  # no plan yet: send nothing, the bridge keeps its startup mode
         q, v = pin_state(low, base)
-        cmd = self.wbc.compute(t, q, v, plan)
+        cmd = self.wbc.compute(t, q, v, self._plan)  # too old to follow, or none: the core's stand hold
         self.solve_ms = cmd.solve_ms
         self.out.put(to_low_cmd(cmd))
 
@@ -130,7 +132,9 @@ class WbcNode(Node):
         return {
             "wbc_failures": self.wbc.failures,
             "qp_ms": round(self.solve_ms, 4),
-            "stale_plan_ticks": self.stale_plan,
+            "no_plan_ticks": self.wbc.no_plan_ticks,
+            "stale_plan_ticks": self.wbc.stale_plan_ticks,
+            "plan_age_ms": round(self.wbc.last_plan_age * 1e3, 1) if self._plan is not None else -1.0,
             "stale_state_ticks": self.stale_state,
             "state_behind_ticks": self.state_behind,
             "state_behind_max_ms": round(self.state_behind_max_ms, 3),

@@ -61,6 +61,10 @@ class WBCConfig:
     fail_decay: float = 0.9  # previous torques scaled by this per failed tick
     fail_kp: float = 40.0
     fail_kd: float = 3.0
+    # a plan is followed while its knot 0 is at most this old (and never past its own horizon); older: the
+    # fallback stand hold. The SRB plan is a trajectory over its horizon (16 x 25 ms = 0.4 s by default): a
+    # starved SRB NMPC (real time on a small computer) releasing every 0.1-0.3 s is still tracked.
+    plan_timeout: float = 0.3  # [s]
     touchdown_depth: float = 0.005  # swing target below the ground contact height [m]
 
 
@@ -139,7 +143,9 @@ class WholeBodyController:
         )
         self.stand_q = np.tile([0.0, 0.9, -1.8], 4)
         self.failures = 0  # failed QPs and bad states
-        self.no_plan_ticks = 0  # ticks held without a (fresh) plan
+        self.no_plan_ticks = 0  # ticks held without a plan, or with one too old to follow
+        self.stale_plan_ticks = 0  # ... of which a plan was there but too old (see ``plan_usable``)
+        self.last_plan_age = float("nan")  # age of the plan at the last tick [s] (nan: none)
         self._fail_streak = 0
         self._prev_tau = np.zeros(12)
         self._prev_contact = np.ones(4, dtype=bool)
@@ -173,9 +179,20 @@ class WholeBodyController:
             out[i] = G.swing_sample(self._liftoff[i], self._touchdown[i], gc.swing_height, ps.swing_s[i], gc.swing_time)
         return out
 
+    def plan_usable(self, plan: PlanData, t: float) -> bool:
+        """True if the plan may be followed at stack time t [s]: its knot 0 at most ``plan_timeout`` old and t
+        inside its horizon (past it ``sample_plan`` would hold the last knot)."""
+        age = t - plan.t0
+        return bool(age <= min(self.cfg.plan_timeout, plan.dt * plan.grf.shape[0]) + 1e-9)
+
     def compute(self, t: float, q: FloatArray, v: FloatArray, plan: PlanData | None) -> JointCommand:
-        """One tick at stack time t [s]. q, v in Pinocchio convention (19,), (18,); ``plan`` None: hold the stand."""
+        """One tick at stack time t [s]. q, v in Pinocchio convention (19,), (18,). ``plan`` None, or too old
+        to follow (:meth:`plan_usable`): hold the stand (the fallback, status :data:`NO_PLAN`)."""
         cfg = self.cfg
+        self.last_plan_age = float("nan") if plan is None else t - plan.t0
+        if plan is not None and not self.plan_usable(plan, t):
+            self.stale_plan_ticks += 1
+            plan = None
         if plan is None or not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
             return self._fallback(NO_PLAN if plan is None else BAD_STATE)
         terms = self.dyn.terms(q, v)

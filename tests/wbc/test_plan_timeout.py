@@ -1,0 +1,100 @@
+"""The WBC follows a plan while it is young enough and inside its horizon, holds the stand otherwise; a
+starved SRB NMPC (releases 0.05-0.35 s apart, as in real time on a loaded computer) is still tracked."""
+
+import numpy as np
+import pytest
+
+from bench.loco_loop import TICK, ClosedLoop, LoopConfig
+from services.go2_model import pin_state
+from services.sim_bridge.core.config import LidarCfg, LowLevelCfg, SimCfg
+from services.sim_bridge.core.sim import SimCore
+from services.srb_mpc.core import gait as G
+from services.srb_mpc.core.plan import PlanData, SRBSolution
+from services.wbc.core.command import NO_PLAN, to_low_cmd
+from services.wbc.core.controller import WBCConfig
+from services.wbc.core.factory import make_wbc
+
+
+def _stand_plan(t0: float, n: int = 16, dt: float = 0.025) -> PlanData:
+    z = np.zeros((n + 1, 3))
+    pos = z.copy()
+    pos[:, 2] = 0.28
+    grf = np.tile([0.0, 0.0, 15.0 * 9.81 / 4.0], (n, 4))
+    return PlanData(
+        t0=t0,
+        dt=dt,
+        base_pos=pos,
+        base_rpy=z.copy(),
+        base_vel=z.copy(),
+        base_omega=z.copy(),
+        grf=grf,
+        contact=np.ones((n, 4), dtype=np.uint8),
+        footholds=np.zeros((4, 3)),
+        gait=G.GaitState(),
+        gait_cfg=G.GaitConfig(),
+        cmd_v=0.0,
+        cmd_omega=0.0,
+        height_ref=0.28,
+        solution=SRBSolution(x=np.zeros((0, 12)), u=grf, found=True, status="", iterations=0, solve_ms=0.0),
+    )
+
+
+def test_a_plan_is_usable_within_its_timeout_and_never_past_its_horizon():
+    wbc = make_wbc(WBCConfig(plan_timeout=0.3))
+    plan = _stand_plan(t0=1.0)  # horizon 16 x 25 ms = 0.4 s
+    assert wbc.plan_usable(plan, 1.0) and wbc.plan_usable(plan, 1.3)
+    assert not wbc.plan_usable(plan, 1.302)
+    long = make_wbc(WBCConfig(plan_timeout=5.0))
+    assert long.plan_usable(plan, 1.4) and not long.plan_usable(plan, 1.402)  # the horizon caps the timeout
+
+
+def test_a_plan_too_old_gives_the_stand_hold_and_is_counted():
+    core = SimCore(None, SimCfg(lidar=LidarCfg(enabled=False)))
+    out = core.outputs()
+    q, v = pin_state(out.low_state, out.base_state)
+    wbc = make_wbc(WBCConfig(plan_timeout=0.3))
+    plan = _stand_plan(t0=0.0)
+    fresh = wbc.compute(0.1, q, v, plan)
+    assert fresh.status != NO_PLAN and wbc.stale_plan_ticks == 0
+    old = wbc.compute(0.35, q, v, plan)
+    assert old.status == NO_PLAN and not old.found
+    assert wbc.stale_plan_ticks == 1 and wbc.no_plan_ticks == 1
+    assert abs(wbc.last_plan_age - 0.35) < 1e-12
+    assert np.all(np.isfinite(old.q)) and np.all(np.isfinite(old.tau))
+
+
+@pytest.mark.slow
+def test_the_stand_hold_keeps_a_standing_robot_up_before_any_plan():
+    """The bridge's startup mode is damping (the sim stack's): with nothing sent the robot sinks below the
+    fall height; the WBC's hold (what it sends before the first plan) keeps it standing."""
+    heights = {}
+    for hold in (False, True):
+        core = SimCore(None, SimCfg(lidar=LidarCfg(enabled=False), lowlevel=LowLevelCfg(startup="damping")))
+        wbc = make_wbc()
+        out, cmd = core.outputs(), None
+        for k in range(int(2.0 / TICK)):
+            q, v = pin_state(out.low_state, out.base_state)
+            nxt = wbc.compute(k * TICK, q, v, None) if hold else None
+            out = core.step(cmd)
+            if nxt is not None:
+                cmd = to_low_cmd(nxt)
+                cmd.header.stamp_ns = int(round((k + 1) * TICK * 1e9))
+                cmd.header.seq = k
+        heights[hold] = float(out.truth.position[2])
+        assert out.truth.fell_latched is (not hold)
+    assert heights[True] > 0.24 and heights[False] < 0.15
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [11, 12])
+def test_a_starved_srb_nmpc_is_still_tracked(seed):
+    """SRB releases 0.05-0.35 s apart (about 5 Hz instead of 60): the robot trots at the command. With the
+    previous 0.1 s timeout it held the stand most of the time and barely moved (the comparison run)."""
+    v = {}
+    for timeout in (0.3, 0.1):
+        loop = ClosedLoop(wbc_cfg=WBCConfig(plan_timeout=timeout), srb_gap_s=(0.05, 0.35), seed=seed)
+        res = loop.run(LoopConfig(duration=8.0, v=0.4, omega=0.0, cmd_start=1.0, settle=2.0))
+        assert not res.fell
+        v[timeout] = float(np.mean(res.v_body[res.steady]))
+    assert abs(v[0.3] - 0.4) < 0.08
+    assert v[0.1] < 0.25
