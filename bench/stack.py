@@ -415,6 +415,7 @@ def run_once(
     zenoh_mode: str = "client",
     watch_hop: bool = False,
     cpu_latency: str = "auto",
+    zenoh_threads: str = "one",
 ) -> dict[str, Any]:
     """One ``tandem up --realtime`` of ``stack`` measured as the module docstring says.
 
@@ -447,6 +448,7 @@ def run_once(
         + (["--kinematic"] if kinematic else [])
         + (["--zenoh-mode", zenoh_mode] if zenoh_mode != "client" else [])
         + (["--cpu-latency", cpu_latency] if cpu_latency != "auto" else [])
+        + (["--zenoh-threads", zenoh_threads] if zenoh_threads != "one" else [])
     )
     env = dict(os.environ)
     env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
@@ -629,6 +631,12 @@ def main(argv: list[str] | None = None) -> int:
         help="tandem up's --cpu-latency (default auto: the CPUs' wake-up latency held at 0 us when permitted)",
     )
     p.add_argument(
+        "--zenoh-threads",
+        choices=("one", "zenoh"),
+        default="one",
+        help="tandem up's --zenoh-threads (default one: Zenoh's rx, tx and API on one thread per process)",
+    )
+    p.add_argument(
         "--watch-hop",
         action="store_true",
         help="also time the 500 Hz hop from a monitor session (two more 500 Hz streams: it loads the machine)",
@@ -662,6 +670,7 @@ def main(argv: list[str] | None = None) -> int:
                 a.zenoh_mode,
                 a.watch_hop,
                 a.cpu_latency,
+                a.zenoh_threads,
             )
             bar.advance(note=f"run {i + 1} {kind}: cpu {r[kind].get('cpu_cores_total')} cores")
         runs.append(r)

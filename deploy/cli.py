@@ -139,6 +139,14 @@ def _up_parser(p: argparse.ArgumentParser) -> None:
         "per source (what lockstep relies on); peer = direct links between services",
     )
     p.add_argument(
+        "--zenoh-threads",
+        choices=("one", "zenoh"),
+        default="one",
+        help="Zenoh's threads in each process of the stack: one = rx, tx and the API on one thread "
+        "(fewer wake-ups per message, docs/realtime.md); zenoh = Zenoh's defaults (rx 2, tx 1, app 1); "
+        "a ZENOH_RUNTIME in the environment is kept either way",
+    )
+    p.add_argument(
         "--priorities",
         choices=("auto", "on", "off"),
         default="auto",
@@ -267,6 +275,7 @@ def cmd_up(a: argparse.Namespace) -> int:
         priorities=a.priorities,
         cpu_latency=a.cpu_latency,
         zenoh_mode=a.zenoh_mode,
+        zenoh_threads=a.zenoh_threads,
         bus=BusOptions(a.insecure, a.keys, a.key_name, a.zenoh_config, a.router_zenoh_config),
         goal=tuple(scenario.goal.pose),
         options=ros2_options(a) | ({"foxglove"} if a.foxglove else set()),
@@ -307,6 +316,7 @@ def cmd_up(a: argparse.Namespace) -> int:
         "bad_messages": {n: h.bad_messages for n, h in launcher.board.latest.items()},
         "scheduling": launcher.sched_applied,
         "cpu_wakeup_latency": launcher.cpu_latency_summary(),
+        "zenoh_threads": launcher.zenoh_threads_summary(),
     }
     summary_path = run_dir / "summary.json"
     if summary_path.exists():  # the recorder/evaluator wrote a richer one

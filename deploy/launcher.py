@@ -42,6 +42,8 @@ from .supervise import (
     restart_refusal,
 )
 from .wakeup import WakeupRequest, hold_wakeup_latency
+from .zenoh_threads import ENV as ZENOH_RUNTIME_ENV
+from .zenoh_threads import zenoh_runtime_env
 
 if TYPE_CHECKING:
     import zenoh
@@ -85,6 +87,7 @@ class LaunchOptions:
     zenoh_mode: str = "client"  # services' Zenoh mode: client (all through the router) | peer (direct links)
     priorities: str = "auto"  # auto (wall-clock runs only) | on | off: the stack file's SCHED_FIFO priorities / nice
     cpu_latency: str = "auto"  # auto (with the priorities) | off: CPU wake-up latency held at 0 us (deploy/wakeup.py)
+    zenoh_threads: str = "one"  # one | zenoh: Zenoh's threads in each process (deploy/zenoh_threads.py)
     status_period_s: float = 1.0  # the progress line
     progress: bool = True  # the run's progress (stack time / duration, ETA); off when a HUD owns the terminal
     table_period_s: float = 10.0  # the per-service health table (also at once when a service's state changes)
@@ -287,6 +290,7 @@ class Launcher:
         self.master_exit: int | None = None
         self.sched_applied: dict[str, str] = {}
         self.wakeup: WakeupRequest | None = None  # the PM QoS request held for a wall-clock run
+        self.zenoh_threads_note = ""  # what the processes were given of Zenoh's threads (deploy/zenoh_threads.py)
         self.fifo: FifoPlan | None = None  # who gets SCHED_FIFO in a wall-clock run (deploy/rt_budget.py)
         self.bus = BusPlan(endpoint=self._endpoint())
         self.guard: GuardLink | None = None
@@ -353,6 +357,9 @@ class Launcher:
         env = dict(os.environ)
         env["PYTHONPATH"] = str(REPO_ROOT) + os.pathsep + env.get("PYTHONPATH", "")
         env.setdefault("PYTHONUNBUFFERED", "1")
+        value, self.zenoh_threads_note = zenoh_runtime_env(self.opts.zenoh_threads, os.environ)
+        if value is not None:
+            env[ZENOH_RUNTIME_ENV] = value
         return env
 
     def _argv(self, spec: ServiceSpec, lockstep_names: list[str]) -> list[str]:
@@ -732,6 +739,10 @@ class Launcher:
     def _release_wakeup(self) -> None:
         if self.wakeup is not None:
             self.wakeup.release()
+
+    def zenoh_threads_summary(self) -> str:
+        """What the stack's processes were given of Zenoh's threads ("" before any was started)."""
+        return self.zenoh_threads_note
 
     def cpu_latency_summary(self) -> str:
         """What the run held of the CPUs' wake-up latency ("" when it did not ask)."""

@@ -1,0 +1,36 @@
+"""How many threads Zenoh runs in each process of the stack (the ``ZENOH_RUNTIME`` environment variable).
+
+Zenoh (eclipse-zenoh 1.x) runs its work on tokio runtimes of its own: ``rx`` (two worker threads: reading
+the links), ``tx`` (one: writing them), ``app`` (one or two: the API), ``acc`` and ``net``. A message
+received wakes an rx thread, a message put wakes the tx thread, and with two rx workers tokio also
+wakes the idle one to look for work. At 500 Hz each wake-up is a futex and a context switch
+(docs/realtime.md, "What a 500 Hz link costs").
+
+``one`` (the stack's default) hands rx and tx over to the app runtime and gives it one worker thread, so
+each process reads and writes its links on one thread. Measured on the 2-core development VM
+(``tandem bench stack --duration 20``, legged, alternated, two runs each, steal below 2.5 %): transport
+and runtime alone 1.54-1.72 -> 1.29-1.42 cores; with the work, misses in 20 s 4,294-4,536 -> 2,082-2,367,
+the 500 Hz hop at the bridge p99 9.4-9.9 -> 5.7-7.5 ms. ``zenoh`` leaves Zenoh's defaults. A
+``ZENOH_RUNTIME`` already in the environment is always kept (the user's choice).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+__all__ = ["CHOICES", "ONE_THREAD", "ENV", "zenoh_runtime_env"]
+
+ENV = "ZENOH_RUNTIME"
+ONE_THREAD = "(rx: (handover: app), tx: (handover: app), app: (worker_threads: 1))"
+CHOICES = ("one", "zenoh")
+
+
+def zenoh_runtime_env(choice: str, environ: Mapping[str, str]) -> tuple[str | None, str]:
+    """(the ``ZENOH_RUNTIME`` value to give the stack's processes or None to leave it as it is, what was done)."""
+    if choice not in CHOICES:
+        raise ValueError(f"zenoh threads: {choice!r} is not one of {', '.join(CHOICES)}")
+    if ENV in environ:
+        return None, f"{ENV} from the environment: {environ[ENV]}"
+    if choice == "zenoh":
+        return None, "Zenoh's default runtimes (rx 2 threads, tx 1, app 1, acc 1, net 1)"
+    return ONE_THREAD, "one Zenoh thread per process for rx, tx and the API"
