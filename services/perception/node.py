@@ -2,7 +2,9 @@
 
 Released at 10 Hz (the LiDAR frame rate). Per release (read, compute, write):
 
-* read: every new ``go2/lidar`` frame (a queue; normally one) and the ``go2/base_state``
+* read: the new ``go2/lidar`` frames (a queue; normally one; a late release in real time finds
+  several and registers the newest ``max_frames_per_release``, the older ones skipped and counted in
+  health ``skipped_frames``) and the ``go2/base_state``
   messages since the last release (a queue, kept for 1 s); the base_state nearest to a
   frame's end (stamp + frame_period) is its prior. The first base_state ever seen aligns
   the odometry frame with the scenario start pose.
@@ -28,10 +30,18 @@ from shared_msgs.codec import Header
 from shared_msgs.perception import Obstacles, Odometry
 
 from .core import BasePrior, DetectionCfg, FrameResult, MapCfg, OdometryCfg, PerceptionConfig, PerceptionCore
+from .core.config import ConfigError
 from .core.quality import QualityCfg, Registration, judge, wall_drift
 from .core.walls import room_walls
 
-__all__ = ["PerceptionNodeCfg", "PerceptionNode", "prior_from_base_state", "obstacles_message", "odometry_message"]
+__all__ = [
+    "PerceptionNodeCfg",
+    "PerceptionNode",
+    "newest_frames",
+    "prior_from_base_state",
+    "obstacles_message",
+    "odometry_message",
+]
 
 log = logging.getLogger("perception")
 
@@ -47,6 +57,11 @@ class PerceptionNodeCfg:
     detection: DetectionCfg = field(default_factory=DetectionCfg)
     map: MapCfg = field(default_factory=MapCfg)
     quality: QualityCfg = field(default_factory=QualityCfg)
+    # a late release (real time, a starved process) registers only the newest frames it finds queued: a
+    # backlog registered whole made the next release later still (one release took 4-12 s with 15 frames
+    # queued, the odometry seconds old); 0 = every queued frame (the behaviour before). In lockstep a
+    # release finds one frame.
+    max_frames_per_release: int = 1
 
     def core_config(self) -> PerceptionConfig:
         od = self.odometry
@@ -54,6 +69,14 @@ class PerceptionNodeCfg:
             x, y, yaw = load_scenario(self.scenario).robot.start
             od.start = (float(x), float(y), float(yaw))
         return PerceptionConfig(odometry=od, detection=self.detection, map=self.map)
+
+
+def newest_frames(scans: list, cap: int) -> tuple[list, int]:
+    """(the frames a release registers, how many it skips): the newest ``cap`` of those queued, in
+    arrival order; ``cap`` 0: all of them."""
+    if cap <= 0 or len(scans) <= cap:
+        return scans, 0
+    return scans[-cap:], len(scans) - cap
 
 
 def prior_from_base_state(bs) -> BasePrior:
@@ -109,6 +132,11 @@ class PerceptionNode(Node):
     def __init__(self, cfg: PerceptionNodeCfg, rt: RuntimeConfig, args: object = None):
         super().__init__(rt, name="perception", rate_hz=cfg.rate_hz)
         self.cfg = cfg
+        if cfg.max_frames_per_release < 0:
+            raise ConfigError(
+                f"PerceptionNodeCfg.max_frames_per_release: must be >= 0 (0 = every queued frame), "
+                f"got {cfg.max_frames_per_release!r}"
+            )
         self.core_cfg = cfg.core_config()
         # a starved release finds up to 2 s of frames queued; each needs the base states of its own
         # time, so the base-state ring and history reach back further than the oldest queued frame
@@ -122,6 +150,8 @@ class PerceptionNode(Node):
         self._ref_set = False
         self._last_frame_ns: int | None = None
         self.frames = 0
+        self.skipped_frames = 0  # queued frames a late release did not register (max_frames_per_release)
+        self._skip_releases = 0
         self.degraded = 0
         self.compute_ms = 0.0
         self._last: FrameResult | None = None
@@ -154,6 +184,18 @@ class PerceptionNode(Node):
                 self._ref_set = True
             self._base.append((bs.header.stamp_ns, p))
         scans = self.lidar.drain()
+        scans, skipped = newest_frames(scans, self.cfg.max_frames_per_release)
+        if skipped:
+            self.skipped_frames += skipped
+            self._skip_releases += 1
+            if self._skip_releases <= 5 or self._skip_releases % 100 == 0:
+                self.log.warning(
+                    "release at %.3f s found %d LiDAR frames queued: registering the newest %d (%d skipped so far)",
+                    t_ns * 1e-9,
+                    len(scans) + skipped,
+                    len(scans),
+                    self.skipped_frames,
+                )
         t0 = time.perf_counter()
         for scan in scans:
             end_ns = scan.header.stamp_ns + int(round(scan.frame_period * 1e9))
@@ -210,6 +252,7 @@ class PerceptionNode(Node):
     def health_detail(self) -> dict:
         return {
             "frames": self.frames,
+            "skipped_frames": self.skipped_frames,
             "degraded_frames": self.degraded,
             "odometry": dict(self.reasons),
             "quality_degraded": dict(self.quality),

@@ -51,3 +51,14 @@ def test_registered_frames_carry_their_quality(scene, straight):
     assert o.valid_ns == 123 and o.wall_drift == 0.02 and not o.degraded and o.quality == ""
     d = decode(encode(odometry_message(res, 123, core.odometry.last_registration, 0.4, "wall_drift")), Odometry)
     assert d.degraded and d.quality == "wall_drift"
+
+
+def test_a_late_release_registers_the_newest_frames_and_counts_the_rest():
+    from services.perception.node import newest_frames
+
+    q = ["f1", "f2", "f3", "f4"]
+    assert newest_frames(q, 1) == (["f4"], 3)
+    assert newest_frames(q, 2) == (["f3", "f4"], 2)
+    assert newest_frames(q, 0) == (q, 0)  # every queued frame: the behaviour before
+    assert newest_frames(["f1"], 1) == (["f1"], 0)  # lockstep: one frame a release
+    assert newest_frames([], 1) == ([], 0)
