@@ -53,6 +53,8 @@ if TYPE_CHECKING:
 __all__ = ["Launcher", "LaunchOptions", "HealthBoard", "port_free", "REPO_ROOT"]
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
+# after the clock master's exit, how long its stop clock may still be on its way to the launcher's session
+MASTER_STOP_WAIT_S = 1.0
 
 
 def port_free(host: str, port: int) -> bool:
@@ -334,7 +336,7 @@ class Launcher:
             stderr=log,
             text=True,
             cwd=REPO_ROOT,
-            env=self._env(),
+            env=self._env(router=True),
             preexec_fn=self._pinned(self._sched_fn(self._prio("router", self.stack.router_priority), 0), "router"),
         )
         self._note_sched("router", self.router.pid, self._prio("router", self.stack.router_priority), 0)
@@ -353,13 +355,16 @@ class Launcher:
             f"router did not start on {self.opts.listen}:\n{_tail(self.opts.run_dir / 'logs' / 'router.log')}"
         )
 
-    def _env(self) -> dict:
+    def _env(self, router: bool = False) -> dict:
+        """The children's environment; the services get ``--zenoh-threads``, the router Zenoh's defaults
+        (deploy/zenoh_threads.py says why); a ``ZENOH_RUNTIME`` already set goes to every process."""
         env = dict(os.environ)
         env["PYTHONPATH"] = str(REPO_ROOT) + os.pathsep + env.get("PYTHONPATH", "")
         env.setdefault("PYTHONUNBUFFERED", "1")
-        value, self.zenoh_threads_note = zenoh_runtime_env(self.opts.zenoh_threads, os.environ)
-        if value is not None:
-            env[ZENOH_RUNTIME_ENV] = value
+        if not router:
+            value, self.zenoh_threads_note = zenoh_runtime_env(self.opts.zenoh_threads, os.environ)
+            if value is not None:
+                env[ZENOH_RUNTIME_ENV] = value
         return env
 
     def _argv(self, spec: ServiceSpec, lockstep_names: list[str]) -> list[str]:
@@ -824,8 +829,8 @@ class Launcher:
         """The clock master ended the run: services that exited 0 just before it stopped with it."""
         self.master_exit = 0
         self.log(f"{p.spec.name} ended the run")
-        if self.stops is not None:  # what is still queued: the master's stop clock, if it came late
-            for s in self.stops.poll(master_running=False):
+        if self.stops is not None:  # what is still queued or on its way: the master's stop clock, if it came late
+            for s in self.stops.drain_until_master_stop(MASTER_STOP_WAIT_S):
                 self._fail(f"stop not from its sender: {s.describe()}")
         for name, t in self._pending_exit0.items():
             # it stopped within the grace before the master's end (its stop clock); the stop clock

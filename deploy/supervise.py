@@ -222,6 +222,22 @@ class StopObserver:
             out, self._new_forged = self._new_forged, []
         return out
 
+    def master_stop_seen(self) -> bool:
+        """True once a stop clock from the clock master has been drained."""
+        with self._lock:
+            return any(s.kind == "clock" and s.source == self.master for s in self.seen)
+
+    def drain_until_master_stop(self, timeout_s: float) -> list[SeenStop]:
+        """After the master's exit: drain until its stop clock is in (it may still be on its way through
+        the router when the launcher sees the process gone), at most ``timeout_s``; the stops newly
+        judged not from their sender."""
+        out = self.poll(master_running=False)
+        end = time.monotonic() + timeout_s
+        while not self.master_stop_seen() and time.monotonic() < end:
+            time.sleep(0.02)
+            out += self.poll(master_running=False)
+        return out
+
     def summary(self) -> list[dict[str, Any]]:
         with self._lock:
             return [s.as_dict() for s in self.seen]

@@ -7,7 +7,10 @@ wakes the idle one to look for work. At 500 Hz each wake-up is a futex and a con
 (docs/realtime.md, "What a 500 Hz link costs").
 
 ``one`` (the stack's default) hands rx and tx over to the app runtime and gives it one worker thread, so
-each process reads and writes its links on one thread. Measured on the 2-core development VM
+each service reads and writes its links on one thread. The router keeps Zenoh's defaults: with one
+thread it lost the clock master's stop clock on its way to ``tandem up``'s session in 4 of 8 runs of the
+toy stack (the master closes its session right after it; with the router on Zenoh's defaults, 8 of 8
+arrived). Measured with the router on one thread too on the 2-core development VM
 (``tandem bench stack --duration 20``, legged, alternated, two runs each, steal below 2.5 %): transport
 and runtime alone 1.54-1.72 -> 1.29-1.42 cores; with the work, misses in 20 s 4,294-4,536 -> 2,082-2,367,
 the 500 Hz hop at the bridge p99 9.4-9.9 -> 5.7-7.5 ms. ``zenoh`` leaves Zenoh's defaults. A
@@ -33,4 +36,4 @@ def zenoh_runtime_env(choice: str, environ: Mapping[str, str]) -> tuple[str | No
         return None, f"{ENV} from the environment: {environ[ENV]}"
     if choice == "zenoh":
         return None, "Zenoh's default runtimes (rx 2 threads, tx 1, app 1, acc 1, net 1)"
-    return ONE_THREAD, "one Zenoh thread per process for rx, tx and the API"
+    return ONE_THREAD, "one Zenoh thread per service for rx, tx and the API (the router: Zenoh's defaults)"

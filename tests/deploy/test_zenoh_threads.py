@@ -50,7 +50,7 @@ def _threads(env_value):
 
 
 def test_the_choices():
-    assert zenoh_runtime_env("one", {}) == (ONE_THREAD, "one Zenoh thread per process for rx, tx and the API")
+    assert zenoh_runtime_env("one", {})[0] == ONE_THREAD
     assert zenoh_runtime_env("zenoh", {})[0] is None
     kept = zenoh_runtime_env("one", {ENV: "(app: (worker_threads: 3))"})
     assert kept[0] is None and "(app: (worker_threads: 3))" in kept[1]
