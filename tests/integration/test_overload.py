@@ -108,3 +108,96 @@ def test_a_wbc_that_stops_answering_makes_the_bridge_damp_within_its_watchdog(ro
     assert c["watchdog_at_t_s"] is not None and c["watchdog_at_t_s"] < 2.0
     # the run went on to its end without the wbc (damping lets the robot sink: that is the safe state)
     assert s["final_truth"]["tick"] == 999
+
+
+@pytest.mark.slow
+def test_an_srb_mpc_that_stops_answering_leaves_the_robot_held_by_the_wbc(router, tmp_path):
+    """The SRB NMPC stopped (SIGSTOP): the wbc follows its last plan while it is young enough, then holds
+    the stand; it never stops commanding, so the bridge never damps and the robot stays up."""
+    from shared_msgs import decode
+    from shared_msgs.system import Health
+
+    common = ["--connect", router.endpoint, "--log-level", "WARNING"]
+    logs = {n: open(tmp_path / f"{n}.log", "w") for n in ("sim", "srb", "wbc")}
+    srb = subprocess.Popen(
+        [sys.executable, "-m", "services.srb_mpc", *common, "--start-after-s", "0.3"],
+        cwd=REPO,
+        env=_env(),
+        stdout=logs["srb"],
+        stderr=subprocess.STDOUT,
+    )
+    wbc = subprocess.Popen(
+        [sys.executable, "-m", "services.wbc", *common, "--start-after-s", "0.3"],
+        cwd=REPO,
+        env=_env(),
+        stdout=logs["wbc"],
+        stderr=subprocess.STDOUT,
+    )
+    summary = tmp_path / "sim.json"
+    seen: dict = {"plans": 0, "wbc": None}
+    session = zenoh.open(zenoh_config(RuntimeConfig(connect=[router.endpoint])))
+
+    def on_plan(_smp: zenoh.Sample) -> None:
+        seen["plans"] += 1
+
+    def on_health(smp: zenoh.Sample) -> None:
+        seen["wbc"] = decode(smp.payload.to_bytes(), Health)
+
+    subs = [
+        session.declare_subscriber("tandem/go2/loco/plan", zenoh.handlers.Callback(on_plan, indirect=False)),
+        session.declare_subscriber("tandem/go2/health/wbc", zenoh.handlers.Callback(on_health, indirect=False)),
+    ]
+    sim = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "services.sim_bridge",
+            "--scenario",
+            "lab_gA",
+            "--expect",
+            "srb_mpc,wbc",
+            "--duration",
+            "3.0",
+            "--summary",
+            str(summary),
+            *common,
+        ],
+        cwd=REPO,
+        env=_env(),
+        stdout=logs["sim"],
+        stderr=subprocess.STDOUT,
+    )
+    stopped = False
+    try:
+        t_end = time.monotonic() + 300
+        while seen["plans"] < 20 and sim.poll() is None and time.monotonic() < t_end:
+            time.sleep(0.01)
+        assert seen["plans"] >= 20, "srb_mpc never planned"
+        os.kill(srb.pid, signal.SIGSTOP)  # alive, holding its session, silent
+        stopped = True
+        assert sim.wait(timeout=300) == 0
+        assert wbc.wait(timeout=60) == 0
+    finally:
+        for sub in subs:
+            sub.undeclare()
+        session.close()  # type: ignore[no-untyped-call]
+        if stopped:
+            os.kill(srb.pid, signal.SIGCONT)
+        for p in (sim, srb, wbc):
+            if p.poll() is None:
+                p.kill()
+                p.wait(10)
+        for f in logs.values():
+            f.close()
+    s = json.loads(summary.read_text())
+    c = s["counters"]
+    sim_log = (tmp_path / "sim.log").read_text()
+    assert "srb_mpc died; continuing without it" in sim_log, sim_log[-2000:]
+    assert c["watchdog_trips"] == 0 and c["mode"] == "pd", c  # the wbc never went silent
+    assert not s["final_truth"]["fell_latched"], s["final_truth"]
+    assert s["final_truth"]["position"][2] > 0.2, s["final_truth"]
+    h = seen["wbc"]
+    assert h is not None
+    detail = json.loads(h.detail_json)
+    assert detail["stale_plan_ticks"] > 0 and detail["no_plan_ticks"] >= detail["stale_plan_ticks"], detail
+    assert detail["plan_age_ms"] > 300.0, detail
