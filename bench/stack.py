@@ -634,7 +634,7 @@ def main(argv: list[str] | None = None) -> int:
         "--zenoh-threads",
         choices=("one", "zenoh"),
         default="one",
-        help="tandem up's --zenoh-threads (default one: Zenoh's rx, tx and API on one thread per process)",
+        help="tandem up's --zenoh-threads (default one: Zenoh's rx, tx and API on one thread per service)",
     )
     p.add_argument(
         "--watch-hop",

@@ -142,9 +142,9 @@ def _up_parser(p: argparse.ArgumentParser) -> None:
         "--zenoh-threads",
         choices=("one", "zenoh"),
         default="one",
-        help="Zenoh's threads in each process of the stack: one = rx, tx and the API on one thread "
-        "(fewer wake-ups per message, docs/realtime.md); zenoh = Zenoh's defaults (rx 2, tx 1, app 1); "
-        "a ZENOH_RUNTIME in the environment is kept either way",
+        help="Zenoh's threads in each service of the stack: one = rx, tx and the API on one thread "
+        "(fewer wake-ups per message, docs/realtime.md; the router keeps Zenoh's defaults); zenoh = "
+        "Zenoh's defaults (rx 2, tx 1, app 1); a ZENOH_RUNTIME in the environment is kept either way",
     )
     p.add_argument(
         "--priorities",

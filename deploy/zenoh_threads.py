@@ -1,4 +1,4 @@
-"""How many threads Zenoh runs in each process of the stack (the ``ZENOH_RUNTIME`` environment variable).
+"""How many threads Zenoh runs in each service of the stack (the ``ZENOH_RUNTIME`` environment variable).
 
 Zenoh (eclipse-zenoh 1.x) runs its work on tokio runtimes of its own: ``rx`` (two worker threads: reading
 the links), ``tx`` (one: writing them), ``app`` (one or two: the API), ``acc`` and ``net``. A message
@@ -10,11 +10,12 @@ wakes the idle one to look for work. At 500 Hz each wake-up is a futex and a con
 each service reads and writes its links on one thread. The router keeps Zenoh's defaults: with one
 thread it lost the clock master's stop clock on its way to ``tandem up``'s session in 4 of 8 runs of the
 toy stack (the master closes its session right after it; with the router on Zenoh's defaults, 8 of 8
-arrived). Measured with the router on one thread too on the 2-core development VM
-(``tandem bench stack --duration 20``, legged, alternated, two runs each, steal below 2.5 %): transport
-and runtime alone 1.54-1.72 -> 1.29-1.42 cores; with the work, misses in 20 s 4,294-4,536 -> 2,082-2,367,
-the 500 Hz hop at the bridge p99 9.4-9.9 -> 5.7-7.5 ms. ``zenoh`` leaves Zenoh's defaults. A
-``ZENOH_RUNTIME`` already in the environment is always kept (the user's choice).
+arrived). Measured on the 2-core development VM (``tandem bench stack --duration 20``, legged, two runs
+each, alternated, steal 0.1 %), as shipped: transport and runtime alone 1.44-1.60 -> 1.30-1.35 cores;
+with the work, misses in 20 s 2,887-3,009 -> 1,757-2,844 (both cores stay full). With the router on one
+thread too (and a busier host): 1.54-1.72 -> 1.29-1.42 cores, misses 4,294-4,536 -> 2,082-2,367.
+``zenoh`` leaves Zenoh's defaults. A ``ZENOH_RUNTIME`` already in the environment is always kept (the
+user's choice), for the router too.
 """
 
 from __future__ import annotations
