@@ -316,7 +316,7 @@ def cmd_up(a: argparse.Namespace) -> int:
         "bad_messages": {n: h.bad_messages for n, h in launcher.board.latest.items()},
         "scheduling": launcher.sched_applied,
         "cpu_wakeup_latency": launcher.cpu_latency_summary(),
-        "zenoh_threads": launcher.zenoh_threads_summary(),
+        "zenoh_threads": launcher.zenoh_threads_note,
     }
     summary_path = run_dir / "summary.json"
     if summary_path.exists():  # the recorder/evaluator wrote a richer one

@@ -292,7 +292,9 @@ class Launcher:
         self.master_exit: int | None = None
         self.sched_applied: dict[str, str] = {}
         self.wakeup: WakeupRequest | None = None  # the PM QoS request held for a wall-clock run
-        self.zenoh_threads_note = ""  # what the processes were given of Zenoh's threads (deploy/zenoh_threads.py)
+        # what the services get of Zenoh's threads (deploy/zenoh_threads.py): the ZENOH_RUNTIME value or None, what
+        # was done (the run's summary)
+        self._zenoh_runtime, self.zenoh_threads_note = zenoh_runtime_env(opts.zenoh_threads, os.environ)
         self.fifo: FifoPlan | None = None  # who gets SCHED_FIFO in a wall-clock run (deploy/rt_budget.py)
         self.bus = BusPlan(endpoint=self._endpoint())
         self.guard: GuardLink | None = None
@@ -361,10 +363,8 @@ class Launcher:
         env = dict(os.environ)
         env["PYTHONPATH"] = str(REPO_ROOT) + os.pathsep + env.get("PYTHONPATH", "")
         env.setdefault("PYTHONUNBUFFERED", "1")
-        if not router:
-            value, self.zenoh_threads_note = zenoh_runtime_env(self.opts.zenoh_threads, os.environ)
-            if value is not None:
-                env[ZENOH_RUNTIME_ENV] = value
+        if not router and self._zenoh_runtime is not None:
+            env[ZENOH_RUNTIME_ENV] = self._zenoh_runtime
         return env
 
     def _argv(self, spec: ServiceSpec, lockstep_names: list[str]) -> list[str]:
@@ -744,10 +744,6 @@ class Launcher:
     def _release_wakeup(self) -> None:
         if self.wakeup is not None:
             self.wakeup.release()
-
-    def zenoh_threads_summary(self) -> str:
-        """What the stack's processes were given of Zenoh's threads ("" before any was started)."""
-        return self.zenoh_threads_note
 
     def cpu_latency_summary(self) -> str:
         """What the run held of the CPUs' wake-up latency ("" when it did not ask)."""

@@ -138,7 +138,8 @@ class PerceptionNode(Node):
                 f"got {cfg.max_frames_per_release!r}"
             )
         self.core_cfg = cfg.core_config()
-        # a starved release finds up to 2 s of frames queued; each needs the base states of its own
+        # a starved release finds up to 2 s of frames queued (it registers every one with
+        # max_frames_per_release 0, else the newest); each needs the base states of its own
         # time, so the base-state ring and history reach back further than the oldest queued frame
         # (shorter, and the late frames lose their motion prior and register on a constant-velocity
         # guess)

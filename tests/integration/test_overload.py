@@ -14,39 +14,41 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 
 import pytest
 import zenoh
 
 from services.runtime import RuntimeConfig, zenoh_config
-from tests.conftest import REPO
-from tests.conftest import env as _env
+from tests.conftest import spawn
 
 WATCHDOG_MS = 50.0  # the bridge's default (services/sim_bridge/core/config.py)
 TICK_MS = 2.0
 
 
+def _start_legged(router, tmp_path, duration_s: float) -> tuple[subprocess.Popen, subprocess.Popen, subprocess.Popen]:
+    """srb_mpc and wbc (start after 0.3 s), then the sim bridge as the lockstep master (lab gA,
+    ``duration_s`` of stack time, its summary in ``tmp_path/sim.json``); logs in ``tmp_path``."""
+    common = ["--connect", router.endpoint, "--log-level", "WARNING"]
+    srb = spawn(["-m", "services.srb_mpc", *common, "--start-after-s", "0.3"], tmp_path / "srb.log")
+    wbc = spawn(["-m", "services.wbc", *common, "--start-after-s", "0.3"], tmp_path / "wbc.log")
+    sim_args = ["--scenario", "lab_gA", "--expect", "srb_mpc,wbc", "--duration", str(duration_s)]
+    sim = spawn(
+        ["-m", "services.sim_bridge", *sim_args, "--summary", str(tmp_path / "sim.json"), *common],
+        tmp_path / "sim.log",
+    )
+    return sim, srb, wbc
+
+
+def _kill_all(*procs: subprocess.Popen) -> None:
+    for p in procs:
+        if p.poll() is None:
+            p.kill()
+            p.wait(10)
+
+
 @pytest.mark.slow
 def test_a_wbc_that_stops_answering_makes_the_bridge_damp_within_its_watchdog(router, tmp_path):
-    common = ["--connect", router.endpoint, "--log-level", "WARNING"]
-    logs = {n: open(tmp_path / f"{n}.log", "w") for n in ("sim", "srb", "wbc")}
-    srb = subprocess.Popen(
-        [sys.executable, "-m", "services.srb_mpc", *common, "--start-after-s", "0.3"],
-        cwd=REPO,
-        env=_env(),
-        stdout=logs["srb"],
-        stderr=subprocess.STDOUT,
-    )
-    wbc = subprocess.Popen(
-        [sys.executable, "-m", "services.wbc", *common, "--start-after-s", "0.3"],
-        cwd=REPO,
-        env=_env(),
-        stdout=logs["wbc"],
-        stderr=subprocess.STDOUT,
-    )
-    summary = tmp_path / "sim.json"
     seen = {"low_cmd": 0}
     session = zenoh.open(zenoh_config(RuntimeConfig(connect=[router.endpoint])))
 
@@ -54,26 +56,7 @@ def test_a_wbc_that_stops_answering_makes_the_bridge_damp_within_its_watchdog(ro
         seen["low_cmd"] += 1
 
     sub = session.declare_subscriber("tandem/go2/go2/low_cmd", zenoh.handlers.Callback(on_cmd, indirect=False))
-    sim = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "services.sim_bridge",
-            "--scenario",
-            "lab_gA",
-            "--expect",
-            "srb_mpc,wbc",
-            "--duration",
-            "2.0",
-            "--summary",
-            str(summary),
-            *common,
-        ],
-        cwd=REPO,
-        env=_env(),
-        stdout=logs["sim"],
-        stderr=subprocess.STDOUT,
-    )
+    sim, srb, wbc = _start_legged(router, tmp_path, 2.0)
     stopped = False
     try:
         t_end = time.monotonic() + 300
@@ -90,13 +73,8 @@ def test_a_wbc_that_stops_answering_makes_the_bridge_damp_within_its_watchdog(ro
         session.close()  # type: ignore[no-untyped-call]
         if stopped:
             os.kill(wbc.pid, signal.SIGCONT)
-        for p in (sim, srb, wbc):
-            if p.poll() is None:
-                p.kill()
-                p.wait(10)
-        for f in logs.values():
-            f.close()
-    s = json.loads(summary.read_text())
+        _kill_all(sim, srb, wbc)
+    s = json.loads((tmp_path / "sim.json").read_text())
     c = s["counters"]
     sim_log = (tmp_path / "sim.log").read_text()
     assert "wbc died; continuing without it" in sim_log, sim_log[-2000:]
@@ -117,23 +95,6 @@ def test_an_srb_mpc_that_stops_answering_leaves_the_robot_held_by_the_wbc(router
     from shared_msgs import decode
     from shared_msgs.system import Health
 
-    common = ["--connect", router.endpoint, "--log-level", "WARNING"]
-    logs = {n: open(tmp_path / f"{n}.log", "w") for n in ("sim", "srb", "wbc")}
-    srb = subprocess.Popen(
-        [sys.executable, "-m", "services.srb_mpc", *common, "--start-after-s", "0.3"],
-        cwd=REPO,
-        env=_env(),
-        stdout=logs["srb"],
-        stderr=subprocess.STDOUT,
-    )
-    wbc = subprocess.Popen(
-        [sys.executable, "-m", "services.wbc", *common, "--start-after-s", "0.3"],
-        cwd=REPO,
-        env=_env(),
-        stdout=logs["wbc"],
-        stderr=subprocess.STDOUT,
-    )
-    summary = tmp_path / "sim.json"
     seen: dict = {"plans": 0, "wbc": None}
     session = zenoh.open(zenoh_config(RuntimeConfig(connect=[router.endpoint])))
 
@@ -147,26 +108,7 @@ def test_an_srb_mpc_that_stops_answering_leaves_the_robot_held_by_the_wbc(router
         session.declare_subscriber("tandem/go2/loco/plan", zenoh.handlers.Callback(on_plan, indirect=False)),
         session.declare_subscriber("tandem/go2/health/wbc", zenoh.handlers.Callback(on_health, indirect=False)),
     ]
-    sim = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "services.sim_bridge",
-            "--scenario",
-            "lab_gA",
-            "--expect",
-            "srb_mpc,wbc",
-            "--duration",
-            "3.0",
-            "--summary",
-            str(summary),
-            *common,
-        ],
-        cwd=REPO,
-        env=_env(),
-        stdout=logs["sim"],
-        stderr=subprocess.STDOUT,
-    )
+    sim, srb, wbc = _start_legged(router, tmp_path, 3.0)
     stopped = False
     try:
         t_end = time.monotonic() + 300
@@ -183,13 +125,8 @@ def test_an_srb_mpc_that_stops_answering_leaves_the_robot_held_by_the_wbc(router
         session.close()  # type: ignore[no-untyped-call]
         if stopped:
             os.kill(srb.pid, signal.SIGCONT)
-        for p in (sim, srb, wbc):
-            if p.poll() is None:
-                p.kill()
-                p.wait(10)
-        for f in logs.values():
-            f.close()
-    s = json.loads(summary.read_text())
+        _kill_all(sim, srb, wbc)
+    s = json.loads((tmp_path / "sim.json").read_text())
     c = s["counters"]
     sim_log = (tmp_path / "sim.log").read_text()
     assert "srb_mpc died; continuing without it" in sim_log, sim_log[-2000:]

@@ -8,40 +8,16 @@ from bench.loco_loop import TICK, ClosedLoop, LoopConfig
 from services.go2_model import pin_state
 from services.sim_bridge.core.config import LidarCfg, LowLevelCfg, SimCfg
 from services.sim_bridge.core.sim import SimCore
-from services.srb_mpc.core import gait as G
-from services.srb_mpc.core.plan import PlanData, SRBSolution
 from services.wbc.core.command import NO_PLAN, to_low_cmd
 from services.wbc.core.controller import WBCConfig
 from services.wbc.core.factory import make_wbc
 
-
-def _stand_plan(t0: float, n: int = 16, dt: float = 0.025) -> PlanData:
-    z = np.zeros((n + 1, 3))
-    pos = z.copy()
-    pos[:, 2] = 0.28
-    grf = np.tile([0.0, 0.0, 15.0 * 9.81 / 4.0], (n, 4))
-    return PlanData(
-        t0=t0,
-        dt=dt,
-        base_pos=pos,
-        base_rpy=z.copy(),
-        base_vel=z.copy(),
-        base_omega=z.copy(),
-        grf=grf,
-        contact=np.ones((n, 4), dtype=np.uint8),
-        footholds=np.zeros((4, 3)),
-        gait=G.GaitState(),
-        gait_cfg=G.GaitConfig(),
-        cmd_v=0.0,
-        cmd_omega=0.0,
-        height_ref=0.28,
-        solution=SRBSolution(x=np.zeros((0, 12)), u=grf, found=True, status="", iterations=0, solve_ms=0.0),
-    )
+from .plans import stand_plan
 
 
 def test_a_plan_is_usable_within_its_timeout_and_never_past_its_horizon():
     wbc = make_wbc(WBCConfig(plan_timeout=0.3))
-    plan = _stand_plan(t0=1.0)  # horizon 16 x 25 ms = 0.4 s
+    plan = stand_plan((0.0, 0.0, 0.28), t0=1.0)  # horizon 16 x 25 ms = 0.4 s
     assert wbc.plan_usable(plan, 1.0) and wbc.plan_usable(plan, 1.3)
     assert not wbc.plan_usable(plan, 1.302)
     long = make_wbc(WBCConfig(plan_timeout=5.0))
@@ -53,7 +29,7 @@ def test_a_plan_too_old_gives_the_stand_hold_and_is_counted():
     out = core.outputs()
     q, v = pin_state(out.low_state, out.base_state)
     wbc = make_wbc(WBCConfig(plan_timeout=0.3))
-    plan = _stand_plan(t0=0.0)
+    plan = stand_plan((0.0, 0.0, 0.28), t0=0.0)
     fresh = wbc.compute(0.1, q, v, plan)
     assert fresh.status != NO_PLAN and wbc.stale_plan_ticks == 0
     old = wbc.compute(0.35, q, v, plan)

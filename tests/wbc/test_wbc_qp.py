@@ -5,9 +5,10 @@ import pytest
 
 from services.go2_model import home_q_pin, load_pinocchio_model
 from services.srb_mpc.core import gait as G
-from services.srb_mpc.core.plan import PlanData, SRBSolution
 from services.wbc.core.controller import WBCConfig, WholeBodyController
 from services.wbc.core.qp import OsqpWBCSolver, ProxsuiteWBCSolver
+
+from .plans import stand_plan
 
 
 @pytest.fixture(scope="module")
@@ -24,32 +25,9 @@ def _stand_state(wbc):
     return q
 
 
-def _stand_plan(q, n=16, dt=0.025, mass=15.2064):
-    pos = np.tile(q[0:3], (n + 1, 1))
-    z = np.zeros((n + 1, 3))
-    grf = np.tile([0.0, 0.0, mass * 9.81 / 4], (n, 4))
-    return PlanData(
-        t0=0.0,
-        dt=dt,
-        base_pos=pos,
-        base_rpy=z.copy(),
-        base_vel=z.copy(),
-        base_omega=z.copy(),
-        grf=grf,
-        contact=np.ones((n, 4), np.uint8),
-        footholds=np.zeros((4, 3)),
-        gait=G.initial_gait_state(False),
-        gait_cfg=G.GaitConfig(),
-        cmd_v=0.0,
-        cmd_omega=0.0,
-        height_ref=float(q[2]),
-        solution=SRBSolution(x=np.zeros((n + 1, 12)), u=grf, found=True, status="", iterations=0, solve_ms=0.0),
-    )
-
-
 def test_static_stand_forces_sum_to_mg_and_lie_in_cones(wbc):
     q = _stand_state(wbc)
-    cmd = wbc.compute(0.0, q, np.zeros(18), _stand_plan(q))
+    cmd = wbc.compute(0.0, q, np.zeros(18), stand_plan(q[0:3]))
     assert cmd.found
     f = cmd.forces
     mg = wbc.mass * 9.81
@@ -66,7 +44,7 @@ def test_dynamics_equality_holds(wbc):
     v = np.zeros(18)
     v[0] = 0.2
     v[7] = 0.5
-    wbc.compute(0.0, q, v, _stand_plan(q))
+    wbc.compute(0.0, q, v, stand_plan(q[0:3]))
     p = wbc.last_problem
     x = wbc.solver.solve(p).x
     np.testing.assert_allclose(p.A @ x, p.b, atol=1e-5)
@@ -74,7 +52,7 @@ def test_dynamics_equality_holds(wbc):
 
 def test_osqp_baseline_solves_the_same_problem(wbc):
     q = _stand_state(wbc)
-    wbc.compute(0.0, q, np.zeros(18), _stand_plan(q))
+    wbc.compute(0.0, q, np.zeros(18), stand_plan(q[0:3]))
     p = wbc.last_problem
     ours = ProxsuiteWBCSolver(eps_abs=1e-8).solve(p)
     base = OsqpWBCSolver(eps_abs=1e-8).solve(p)
@@ -87,11 +65,11 @@ def test_osqp_baseline_solves_the_same_problem(wbc):
 
 def test_failed_input_never_sends_nan(wbc):
     q = _stand_state(wbc)
-    wbc.compute(0.0, q, np.zeros(18), _stand_plan(q))
+    wbc.compute(0.0, q, np.zeros(18), stand_plan(q[0:3]))
     bad = q.copy()
     bad[8] = np.nan
     before = wbc.failures
-    cmd = wbc.compute(0.002, bad, np.zeros(18), _stand_plan(q))
+    cmd = wbc.compute(0.002, bad, np.zeros(18), stand_plan(q[0:3]))
     assert not cmd.found and wbc.failures == before + 1
     for a in (cmd.q, cmd.dq, cmd.kp, cmd.kd, cmd.tau):
         assert np.all(np.isfinite(a))
@@ -105,7 +83,7 @@ def test_plan_sampling_matches_the_gait_scheduler():
     from services.wbc.core.controller import sample_plan
 
     q = home_q_pin(0.28)
-    plan = _stand_plan(q)
+    plan = stand_plan(q[0:3])
     plan.gait = G.initial_gait_state(True)
     plan.gait = G.advance_gait(plan.gait_cfg, plan.gait, 0.13, 0.3, 0.0)
     for tau in np.linspace(0.0, 0.39, 40):
