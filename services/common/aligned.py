@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["ALIGNMENT", "aligned", "is_aligned"]
+__all__ = ["ALIGNMENT", "AlignedPool", "aligned", "is_aligned"]
 
 ALIGNMENT = 64  # [bytes]
 
@@ -34,3 +34,27 @@ def aligned(a: npt.ArrayLike, alignment: int = ALIGNMENT, order: str = "F") -> n
 def is_aligned(a: npt.NDArray[np.float64], alignment: int = ALIGNMENT) -> bool:
     """Whether ``a``'s data starts on an ``alignment``-byte boundary."""
     return a.ctypes.data % alignment == 0
+
+
+class AlignedPool:
+    """Aligned buffers kept for reuse, one per (slot, shape): :meth:`take` copies into the buffer
+    instead of allocating one per call (a 500 Hz loop hands proxsuite nine arrays a tick).
+
+    For a library that copies what it is given (proxsuite's dense ``init`` and ``update`` do):
+    the next :meth:`take` of the same slot and shape overwrites the buffer.
+    """
+
+    def __init__(self, alignment: int = ALIGNMENT) -> None:
+        self.alignment = alignment
+        self._bufs: dict[tuple[int, tuple[int, ...]], npt.NDArray[np.float64]] = {}
+
+    def take(self, slot: int, a: npt.ArrayLike) -> npt.NDArray[np.float64]:
+        """``a`` copied into the aligned buffer of ``slot`` for its shape (made on first use)."""
+        src = np.asarray(a, dtype=np.float64)
+        key = (slot, src.shape)
+        out = self._bufs.get(key)
+        if out is None:
+            out = self._bufs[key] = aligned(src, self.alignment)
+        else:
+            out[...] = src
+        return out

@@ -92,3 +92,28 @@ def test_bad_inputs_rejected(params):
         mpc.solve(x0, ref, contact, feet)
     with pytest.raises(SRBMPCError, match="horizon"):
         SRBMPCConfig(horizon=5, dt=0.02)
+
+
+@pytest.mark.parametrize("codegen", [True, False])
+def test_numpy_buffer_calls_equal_the_dm_calls_to_the_bit(params, codegen):
+    """The rollout and Jacobian functions called on numpy buffers give exactly what the DM call gives,
+    dense and sparse results alike, including non-finite values, and reject a wrongly shaped argument."""
+    from services.srb_mpc.core.mpc import NumpyFunction
+
+    mpc = SRBNMPC(SRBMPCConfig(codegen=codegen), params)
+    rng = np.random.default_rng(7)
+    for fn in (mpc._roll_lin, mpc._lin_at, mpc._roll):
+        nf = NumpyFunction(fn)
+        assert any(not fn.sparsity_out(i).is_dense() for i in range(fn.n_out())) or fn.n_out() == 1
+        for scale in (0.1, 1.0, 1e3):  # 1e3: the rollout overflows to inf / NaN
+            args = [rng.normal(size=fn.sparsity_in(i).shape) * scale for i in range(fn.n_in())]
+            ref = fn(*args)
+            ref = [np.asarray(r) for r in (ref if isinstance(ref, (list, tuple)) else [ref])]
+            got = nf(*args)
+            assert len(got) == len(ref)
+            for a, b in zip(ref, got):
+                assert a.shape == b.shape and np.array_equal(a, b, equal_nan=True)
+        with pytest.raises(SRBMPCError, match="shape"):
+            nf(*[np.zeros((3, 3))] * fn.n_in())
+        with pytest.raises(SRBMPCError, match="arguments"):
+            nf(np.zeros(12))

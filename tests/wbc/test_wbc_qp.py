@@ -90,3 +90,36 @@ def test_plan_sampling_matches_the_gait_scheduler():
         ps = sample_plan(plan, tau)
         np.testing.assert_array_equal(ps.contact, G.contact_at(plan.gait_cfg, plan.gait, tau))
         np.testing.assert_allclose(ps.swing_s, G.swing_progress(plan.gait_cfg, plan.gait, tau), atol=1e-12)
+
+
+def test_pooled_aligned_copies_give_the_same_commands_to_the_bit():
+    """The WBC's QP arrays copied into reused aligned buffers (proxsuite copies them in) give the
+    same commands, bit for bit, as fresh aligned copies every tick, over a trot with pattern changes."""
+    from bench.loco_loop import ClosedLoop, LoopConfig
+    from services.common.aligned import AlignedPool, is_aligned
+    from services.wbc.core.factory import make_wbc
+
+    pool = AlignedPool()
+    a = pool.take(0, np.arange(6.0).reshape(2, 3))
+    assert is_aligned(a) and a.flags.f_contiguous and pool.take(0, np.ones((2, 3))) is a and a.sum() == 6.0
+    assert pool.take(0, np.ones(4)) is not a  # another shape, another buffer
+
+    loop = ClosedLoop()
+    calls = []
+    orig = loop.wbc.compute
+
+    def rec(t, q, v, plan):
+        calls.append((t, np.array(q), np.array(v), plan))
+        return orig(t, q, v, plan)
+
+    loop.wbc.compute = rec
+    loop.run(LoopConfig(duration=1.6, v=0.3, omega=0.2, cmd_start=0.5))
+    fresh, pooled = make_wbc(), make_wbc()
+    fresh.solver._pool = None  # the reference: a new aligned copy of every array, every tick
+    patterns = set()
+    for c in calls:
+        x, y = fresh.compute(*c), pooled.compute(*c)
+        patterns.add(x.contact)
+        for f in ("q", "dq", "kp", "kd", "tau"):
+            assert np.array_equal(getattr(x, f), getattr(y, f)), f
+    assert len(patterns) >= 3  # stand and both trot diagonals went through the pooled buffers

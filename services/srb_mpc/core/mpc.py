@@ -133,6 +133,66 @@ def compiled(fn: ca.Function) -> ca.Function:
         return fn
 
 
+class NumpyFunction:
+    """A CasADi function called on numpy buffers (CasADi's ``FunctionBuffer``): no DM in or out.
+
+    Calling a ``ca.Function`` with numpy arrays converts every argument to a DM and every result
+    back through a Python list of its elements (``DM.full``), which cost about a quarter of the
+    SRB NMPC's time at 60 Hz. Here the arguments are copied into preallocated column-major
+    buffers, the function writes its nonzeros into preallocated result buffers, and each result
+    comes back as a new dense C-ordered array (sparse results scattered by their pattern). The
+    numbers are the function's own: bit for bit those of the DM call.
+    """
+
+    def __init__(self, fn: ca.Function) -> None:
+        self.fn = fn
+        self._buf, self._eval = fn.buffer()
+        self._args: list[FloatArray] = []
+        self._in_shapes: list[tuple[int, int]] = []
+        for i in range(fn.n_in()):
+            sp = fn.sparsity_in(i)
+            if not sp.is_dense():
+                raise SRBMPCError(f"{fn.name()}: input {i} is sparse; NumpyFunction takes dense inputs only")
+            a = np.zeros(sp.numel())
+            self._buf.set_arg(i, memoryview(a))
+            self._args.append(a)
+            self._in_shapes.append((sp.size1(), sp.size2()))
+        self._res: list[FloatArray] = []
+        self._out: list[tuple[tuple[int, int], FloatArray | None]] = []
+        for i in range(fn.n_out()):
+            sp = fn.sparsity_out(i)
+            r = np.zeros(sp.nnz())
+            self._buf.set_res(i, memoryview(r))
+            self._res.append(r)
+            shape = (sp.size1(), sp.size2())
+            if sp.is_dense():
+                self._out.append((shape, None))
+            else:
+                rows, cols = sp.get_triplet()  # nonzeros in CasADi's (column-major) order
+                self._out.append((shape, np.asarray(rows) * shape[1] + np.asarray(cols)))
+
+    def __call__(self, *args: npt.ArrayLike) -> list[FloatArray]:
+        if len(args) != len(self._args):
+            raise SRBMPCError(f"{self.fn.name()}: {len(args)} arguments, expected {len(self._args)}")
+        for i, (a, x, shape) in enumerate(zip(self._args, args, self._in_shapes)):
+            x = np.asarray(x, dtype=float)
+            if x.ndim == 1 and shape[1] == 1:
+                x = x[:, None]
+            if x.shape != shape:
+                raise SRBMPCError(f"{self.fn.name()}: argument {i} has shape {x.shape}, expected {shape}")
+            a[:] = np.ravel(x, order="F")
+        self._eval()
+        out: list[FloatArray] = []
+        for r, (shape, flat) in zip(self._res, self._out):
+            if flat is None:
+                out.append(r.reshape(shape[1], shape[0]).T.copy())
+            else:
+                d = np.zeros(shape)
+                d.flat[flat] = r
+                out.append(d)
+        return out
+
+
 def friction_rows(n_knots: int, mu: float) -> np.ndarray:
     """Pyramid rows (4 per foot per knot): +-f_x - mu f_z <= 0, +-f_y - mu f_z <= 0."""
     blk = np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu], [0.0, -1.0, -mu]])
@@ -218,6 +278,10 @@ class SRBNMPC:
         if self.cfg.codegen:
             self._lin_at = compiled(self._lin_at)
             self._roll = compiled(self._roll)
+        # called on numpy buffers (bit for bit the DM call, without its conversions)
+        self._roll_lin_np = NumpyFunction(self._roll_lin)
+        self._lin_at_np = NumpyFunction(self._lin_at)
+        self._roll_np = NumpyFunction(self._roll)
         self._q = np.tile(np.asarray(self.cfg.q_weights, dtype=float), n)
         self._C = friction_rows(n, self.cfg.mu)
         self._u_warm: np.ndarray | None = None
@@ -271,7 +335,7 @@ class SRBNMPC:
                 x_lin = np.vstack([x0[None, :], x_ref[:-1]])
             else:
                 x_lin = np.vstack([x0[None, :], np.asarray(x_lin, dtype=float)[1:n]])
-            fn_k, a_all, b_all = (np.asarray(v) for v in self._lin_at(x_lin.T, u_bar.T, feet.T))
+            fn_k, a_all, b_all = self._lin_at_np(x_lin.T, u_bar.T, feet.T)
             d = np.empty((n, NX))
             prev = x0
             for k in range(n):
@@ -282,10 +346,8 @@ class SRBNMPC:
             xs = d  # X = G U + d: the response to U = 0 of the affine model
             u_off = np.zeros_like(u_bar)
         else:
-            xs, a_all, b_all = self._roll_lin(x0, u_bar.T, feet.T)
-            xs = np.asarray(xs).T  # (N, 12): x_1..x_N
-            a_all = np.asarray(a_all)
-            b_all = np.asarray(b_all)
+            xs, a_all, b_all = self._roll_lin_np(x0, u_bar.T, feet.T)
+            xs = xs.T  # (N, 12): x_1..x_N
             u_off = u_bar
         active = np.flatnonzero(cmask.reshape(-1))
         G = np.zeros((NX * n, NU * n))
@@ -375,7 +437,7 @@ class SRBNMPC:
                 iterations=iters,
                 solve_ms=1e3 * (time.perf_counter() - t0),
             )
-        xs = np.asarray(self._roll(np.asarray(x0, dtype=float), u_bar.T, np.asarray(feet, dtype=float).T)).T
+        xs = self._roll_np(np.asarray(x0, dtype=float), u_bar.T, np.asarray(feet, dtype=float).T)[0].T
         x_traj = np.vstack([np.asarray(x0, dtype=float)[None, :], xs])
         self._u_warm = u_bar.copy()
         self._x_warm = np.vstack([x_traj[2:], x_traj[-1:]])  # states shifted by one knot, (N, 12)

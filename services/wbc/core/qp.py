@@ -24,7 +24,7 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
-from services.common.aligned import aligned
+from services.common.aligned import AlignedPool, aligned
 from services.common.proxqp import proxqp
 from services.common.solution import Solution
 
@@ -164,9 +164,13 @@ def build_wbc_qp(
     return WBCProblem(H=H, g=g, A=A, b=b, C=C, l=l, u=u, lb=lb, ub=ub, contact=contact, n_contacts=nc)
 
 
-def _aligned_data(p: WBCProblem) -> tuple[FloatArray, ...]:
-    """The QP's arrays on 64-byte boundaries: proxsuite's answer then depends on the data alone."""
-    return tuple(aligned(a) for a in (p.H, p.g, p.A, p.b, p.C, p.l, p.u, p.lb, p.ub))
+def _aligned_data(p: WBCProblem, pool: AlignedPool | None = None) -> tuple[FloatArray, ...]:
+    """The QP's arrays on 64-byte boundaries: proxsuite's answer then depends on the data alone
+    (copied into ``pool``'s buffers if given: proxsuite copies them in, so they are reused)."""
+    arrays = (p.H, p.g, p.A, p.b, p.C, p.l, p.u, p.lb, p.ub)
+    if pool is None:
+        return tuple(aligned(a) for a in arrays)
+    return tuple(pool.take(i, a) for i, a in enumerate(arrays))
 
 
 class ProxsuiteWBCSolver:
@@ -176,6 +180,7 @@ class ProxsuiteWBCSolver:
         self.eps_abs = eps_abs
         self.max_iter = max_iter
         self._solvers: dict[tuple[bool, ...], Any] = {}  # proxqp.dense.QP (untyped)
+        self._pool = AlignedPool()  # the aligned copies of the QP's arrays, reused every tick
 
     def _fresh(self, p: WBCProblem) -> Any:
         qp = proxqp.dense.QP(p.n, p.A.shape[0], p.C.shape[0], True)
@@ -183,7 +188,7 @@ class ProxsuiteWBCSolver:
         qp.settings.eps_rel = 0.0
         qp.settings.max_iter = self.max_iter
         qp.settings.verbose = False
-        qp.init(*_aligned_data(p))
+        qp.init(*_aligned_data(p, self._pool))
         self._solvers[p.contact] = qp
         return qp
 
@@ -196,7 +201,7 @@ class ProxsuiteWBCSolver:
             qp = self._fresh(p)
         else:
             qp.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
-            qp.update(*_aligned_data(p))
+            qp.update(*_aligned_data(p, self._pool))
         qp.solve()
         ok, x, iters = self._read(qp)
         if not ok and warm:  # a stale warm start can stall: retry once cold
