@@ -111,7 +111,7 @@ def test_numpy_buffer_calls_equal_the_dm_calls_to_the_bit(params, codegen):
             ref = [np.asarray(r) for r in (ref if isinstance(ref, (list, tuple)) else [ref])]
             got = nf(*args)
             assert len(got) == len(ref)
-            for a, b in zip(ref, got):
+            for a, b in zip(ref, got, strict=True):
                 assert a.shape == b.shape and np.array_equal(a, b, equal_nan=True)
         with pytest.raises(SRBMPCError, match="shape"):
             nf(*[np.zeros((3, 3))] * fn.n_in())

@@ -174,7 +174,7 @@ class NumpyFunction:
     def __call__(self, *args: npt.ArrayLike) -> list[FloatArray]:
         if len(args) != len(self._args):
             raise SRBMPCError(f"{self.fn.name()}: {len(args)} arguments, expected {len(self._args)}")
-        for i, (a, x, shape) in enumerate(zip(self._args, args, self._in_shapes)):
+        for i, (a, x, shape) in enumerate(zip(self._args, args, self._in_shapes, strict=True)):
             x = np.asarray(x, dtype=float)
             if x.ndim == 1 and shape[1] == 1:
                 x = x[:, None]
@@ -183,7 +183,7 @@ class NumpyFunction:
             a[:] = np.ravel(x, order="F")
         self._eval()
         out: list[FloatArray] = []
-        for r, (shape, flat) in zip(self._res, self._out):
+        for r, (shape, flat) in zip(self._res, self._out, strict=True):
             if flat is None:
                 out.append(r.reshape(shape[1], shape[0]).T.copy())
             else:
