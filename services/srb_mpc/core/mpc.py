@@ -146,7 +146,8 @@ class NumpyFunction:
 
     def __init__(self, fn: ca.Function) -> None:
         self.fn = fn
-        self._buf, self._eval = fn.buffer()
+        buf_eval: tuple[Any, Any] = fn.buffer()  # (FunctionBuffer, its eval); CasADi's stubs are wrong here
+        self._buf, self._eval = buf_eval
         self._args: list[FloatArray] = []
         self._in_shapes: list[tuple[int, int]] = []
         for i in range(fn.n_in()):
@@ -154,22 +155,22 @@ class NumpyFunction:
             if not sp.is_dense():
                 raise SRBMPCError(f"{fn.name()}: input {i} is sparse; NumpyFunction takes dense inputs only")
             a = np.zeros(sp.numel())
-            self._buf.set_arg(i, memoryview(a))
+            self._buf.set_arg(i, a.data)  # CasADi checks the buffer's size
             self._args.append(a)
             self._in_shapes.append((sp.size1(), sp.size2()))
         self._res: list[FloatArray] = []
-        self._out: list[tuple[tuple[int, int], FloatArray | None]] = []
+        self._out: list[tuple[tuple[int, int], npt.NDArray[np.int64] | None]] = []
         for i in range(fn.n_out()):
             sp = fn.sparsity_out(i)
             r = np.zeros(sp.nnz())
-            self._buf.set_res(i, memoryview(r))
+            self._buf.set_res(i, r.data)
             self._res.append(r)
             shape = (sp.size1(), sp.size2())
             if sp.is_dense():
                 self._out.append((shape, None))
             else:
                 rows, cols = sp.get_triplet()  # nonzeros in CasADi's (column-major) order
-                self._out.append((shape, np.asarray(rows) * shape[1] + np.asarray(cols)))
+                self._out.append((shape, np.asarray(rows, dtype=np.int64) * shape[1] + np.asarray(cols, dtype=np.int64)))
 
     def __call__(self, *args: npt.ArrayLike) -> list[FloatArray]:
         if len(args) != len(self._args):
@@ -188,7 +189,7 @@ class NumpyFunction:
                 out.append(r.reshape(shape[1], shape[0]).T.copy())
             else:
                 d = np.zeros(shape)
-                d.flat[flat] = r
+                d.reshape(-1)[flat] = r
                 out.append(d)
         return out
 
