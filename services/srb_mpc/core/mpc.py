@@ -169,8 +169,8 @@ class NumpyFunction:
             if sp.is_dense():
                 self._out.append((shape, None))
             else:
-                rows, cols = sp.get_triplet()  # nonzeros in CasADi's (column-major) order
-                self._out.append((shape, np.asarray(rows, dtype=np.int64) * shape[1] + np.asarray(cols, dtype=np.int64)))
+                rows, cols = (np.asarray(ix, dtype=np.int64) for ix in sp.get_triplet())  # CasADi's nonzero order
+                self._out.append((shape, rows * shape[1] + cols))
 
     def __call__(self, *args: npt.ArrayLike) -> list[FloatArray]:
         if len(args) != len(self._args):
