@@ -6,7 +6,7 @@ Per release (read, compute, write):
            a state older than its max age gives no command at all (counted: ``stale_state_ticks``; the
            bridge holds, then damps on its watchdog); a fresh state from before the release's tick (a late
            release in real time) is used and counted (``state_behind_ticks``, the worst in ms);
-  compute  WholeBodyController.compute (one proxsuite QP); no plan yet, a plan whose knot 0 is older than
+  compute  WholeBodyController.compute (one proxsuite QP, ``qp_form``); no plan yet, a plan whose knot 0 is older than
            ``plan_timeout_ms`` (or past its horizon) or a failed QP gives the controller's fallback (decayed
            torques, damped stand hold), counted in health. From the first fresh state on a command goes out
            every release, plan or not: a standing robot is held (``hold_before_plan = false``: nothing is
@@ -17,6 +17,7 @@ Per release (read, compute, write):
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Literal
 
 from services.go2_model import pin_state
 from services.runtime import Node, RuntimeConfig
@@ -47,6 +48,7 @@ class WbcNodeConfig:
     plan_timeout_ms: float = 300.0  # a loco/plan whose knot 0 is older -> fallback stand hold [ms] (horizon 400 ms)
     hold_before_plan: bool = True  # before the first plan: hold the stand (False: send nothing)
     start_after_s: float = 0.0  # publish nothing before this stack time [s] (the bridge holds its startup pose)
+    qp_form: Literal["reduced", "full"] = "reduced"  # the QP: torques eliminated through the dynamics (or as variables)
 
     def validate(self) -> None:
         if not 1.0 <= self.rate_hz <= 1000.0:
@@ -63,6 +65,7 @@ class WbcNodeConfig:
             kp_swing_joint=self.kp_swing_joint,
             kd_stance=self.kd_stance,
             plan_timeout=self.plan_timeout_ms * 1e-3,
+            qp_form=self.qp_form,
         )
 
 

@@ -123,3 +123,44 @@ def test_pooled_aligned_copies_give_the_same_commands_to_the_bit():
         for f in ("q", "dq", "kp", "kd", "tau"):
             assert np.array_equal(getattr(x, f), getattr(y, f)), f
     assert len(patterns) >= 3  # stand and both trot diagonals went through the pooled buffers
+
+
+def test_reduced_and_full_forms_give_the_same_commands():
+    """The torques eliminated (the default) or kept as variables: over a trot with turns the two
+    forms give the same torques and forces to the solver's tolerance, and the reduced solution
+    satisfies all 18 rows of the dynamics with the torques it implies."""
+    from bench.loco_loop import ClosedLoop, LoopConfig
+    from services.wbc.core.factory import make_wbc
+
+    loop = ClosedLoop()
+    calls = []
+    orig = loop.wbc.compute
+
+    def rec(t, q, v, plan):
+        calls.append((t, np.array(q), np.array(v), plan))
+        return orig(t, q, v, plan)
+
+    loop.wbc.compute = rec
+    loop.run(LoopConfig(duration=1.6, v=0.3, omega=0.3, cmd_start=0.5))
+    reduced, full = make_wbc(), make_wbc(WBCConfig(qp_form="full"))
+    solved = 0
+    for c in calls:
+        a, b = reduced.compute(*c), full.compute(*c)
+        assert a.found == b.found and a.contact == b.contact
+        if not a.found:
+            continue
+        solved += 1
+        np.testing.assert_allclose(a.tau, b.tau, atol=1e-3)
+        np.testing.assert_allclose(a.forces, b.forces, atol=1e-3)
+        p, terms = reduced.last_problem, reduced.last_terms
+        assert p.n == 18 + 3 * p.n_contacts and p.tau_map is not None
+        qdd, f, tau = p.split(reduced.solver.solve(p).x)
+        rhs = np.concatenate([np.zeros(6), tau]) + terms.J_feet.T @ f.reshape(-1)
+        np.testing.assert_allclose(terms.M @ qdd + terms.h, rhs, atol=1e-5)
+        assert np.all(np.abs(tau) <= reduced.dyn.tau_limit + 1e-4)
+    assert solved > 0.9 * len(calls)
+
+
+def test_qp_form_is_checked():
+    with pytest.raises(ValueError, match="qp_form: 'sparse' is not one of reduced, full"):
+        WBCConfig(qp_form="sparse")

@@ -24,11 +24,13 @@ from services.srb_mpc.core.plan import PlanData
 
 from .command import BAD_STATE, NO_PLAN, JointCommand
 from .dynamics import Go2Dynamics, RobotTerms
+from .errors import WBCError
 from .qp import ProxsuiteWBCSolver, Task, WBCProblem, build_wbc_qp
 
-__all__ = ["WBCConfig", "PlanSample", "WholeBodyController", "sample_plan"]
+__all__ = ["QP_FORMS", "WBCConfig", "PlanSample", "WholeBodyController", "sample_plan"]
 
 FloatArray = npt.NDArray[np.float64]
+QP_FORMS = ("reduced", "full")
 
 
 @dataclass(frozen=True)
@@ -66,6 +68,13 @@ class WBCConfig:
     # starved SRB NMPC (real time on a small computer) releasing every 0.1-0.3 s is still tracked.
     plan_timeout: float = 0.3  # [s]
     touchdown_depth: float = 0.005  # swing target below the ground contact height [m]
+    # the QP's form (services/wbc/core/qp.py): "reduced", the torques eliminated through the joint rows
+    # of the dynamics (x = (qdd, f)); "full", the torques as variables (x = (qdd, f, tau)), the form before
+    qp_form: str = "reduced"
+
+    def __post_init__(self) -> None:
+        if self.qp_form not in QP_FORMS:
+            raise WBCError.choice("qp_form", self.qp_form, QP_FORMS)
 
 
 @dataclass
@@ -242,6 +251,7 @@ class WholeBodyController:
             w_qdd=cfg.w_qdd,
             w_tau=cfg.w_tau,
             k_slip=cfg.k_slip,
+            eliminate_tau=cfg.qp_form == "reduced",
         )
         self.last_problem = prob
         res = self.solver.solve(prob)

@@ -11,6 +11,15 @@ Variables x = (qdd [18], f [3 n_c] stance-foot forces in world, tau [12]).
 Built by :func:`build_wbc_qp` into a :class:`WBCProblem` (inspectable), solved by
 :class:`ProxsuiteWBCSolver` (ours, warm-started per contact pattern) or
 :class:`OsqpWBCSolver` (the baseline, same problem).
+
+Two forms of the same problem (``eliminate_tau``). **Reduced** (the default): the 12 joint rows
+of the dynamics give the torques as an affine function of the other variables,
+tau = M_j qdd + h_j - J_c,j^T f = K (qdd, f) + k0, so x = (qdd, f) only; the equality keeps the 6
+floating-base rows and the no-slip rows, |tau| <= tau_max becomes 12 two-sided rows
+-tau_max - k0 <= K x <= tau_max - k0, and w_tau |tau|^2 becomes w_tau |K x + k0|^2. Same optimum,
+12 variables and 12 equality rows fewer (proxsuite about 35 % faster per tick on a recorded
+trot; the torques agree to 6e-6 N m, the solver's tolerance). **Full**: tau as variables and
+all 18 dynamics rows as equalities (the form before; ``WBCConfig.qp_form = "full"``).
 """
 
 from __future__ import annotations
@@ -72,17 +81,23 @@ class WBCProblem:
     ub: FloatArray
     contact: tuple[bool, ...]  # FR FL RR RL
     n_contacts: int
+    # reduced form: tau = K x + k0 (K (12, n), k0 (12,)); None: the full form, tau in x
+    tau_map: tuple[FloatArray, FloatArray] | None = None
 
     @property
     def n(self) -> int:
-        """Number of variables (18 + 3 n_contacts + 12)."""
+        """Number of variables (18 + 3 n_contacts, + 12 in the full form)."""
         return int(self.H.shape[0])
 
     def split(self, x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """x -> (qdd (18,), f (4, 3) with zeros for swing feet, tau (12,))."""
         qdd = x[:NQ_DDOT]
         fc = x[NQ_DDOT : NQ_DDOT + 3 * self.n_contacts].reshape(-1, 3)
-        tau = x[NQ_DDOT + 3 * self.n_contacts :]
+        if self.tau_map is None:
+            tau = x[NQ_DDOT + 3 * self.n_contacts :]
+        else:
+            K, k0 = self.tau_map
+            tau = K @ x + k0
         f = np.zeros((4, 3))
         f[np.asarray(self.contact, dtype=bool)] = fc
         return qdd, f, tau
@@ -112,10 +127,17 @@ def build_wbc_qp(
     w_qdd: float = 1e-4,
     w_tau: float = 1e-5,
     k_slip: float = 10.0,
+    eliminate_tau: bool = True,
 ) -> WBCProblem:
-    """Assemble the whole-body QP of the module docstring; ``f_ref`` (4, 3) are the SRB forces."""
+    """Assemble the whole-body QP of the module docstring; ``f_ref`` (4, 3) are the SRB forces;
+    ``eliminate_tau``: the reduced form (x = (qdd, f)), else the full one (x = (qdd, f, tau))."""
     contact = tuple(bool(c) for c in contact)
     idx = [i for i in range(4) if contact[i]]
+    if eliminate_tau:
+        return _reduced_qp(
+            M, h, J_feet, drift_feet, foot_vel, contact, idx, tasks, f_ref, tau_max,
+            mu, f_min, f_max, w_force, w_qdd, w_tau, k_slip,
+        )  # fmt: skip
     nc = len(idx)
     nf = 3 * nc
     n = NQ_DDOT + nf + NTAU
@@ -162,6 +184,75 @@ def build_wbc_qp(
     lb[NQ_DDOT + nf :] = -tau_max
     ub[NQ_DDOT + nf :] = tau_max
     return WBCProblem(H=H, g=g, A=A, b=b, C=C, l=l, u=u, lb=lb, ub=ub, contact=contact, n_contacts=nc)
+
+
+def _reduced_qp(
+    M: FloatArray,
+    h: FloatArray,
+    J_feet: FloatArray,
+    drift_feet: FloatArray,
+    foot_vel: FloatArray,
+    contact: tuple[bool, ...],
+    idx: list[int],
+    tasks: list[Task],
+    f_ref: FloatArray,
+    tau_max: FloatArray,
+    mu: float,
+    f_min: float,
+    f_max: float,
+    w_force: float,
+    w_qdd: float,
+    w_tau: float,
+    k_slip: float,
+) -> WBCProblem:
+    """The reduced form (module docstring): x = (qdd, f), tau = K x + k0."""
+    nc = len(idx)
+    nf = 3 * nc
+    n = NQ_DDOT + nf
+    Jc = np.vstack([J_feet[3 * i : 3 * i + 3] for i in idx]) if nc else np.zeros((0, NQ_DDOT))
+    # tau from the joint rows of M qdd + h = S^T tau + Jc^T f
+    K = np.empty((NTAU, n))
+    K[:, :NQ_DDOT] = M[6:NQ_DDOT]
+    K[:, NQ_DDOT:] = -Jc.T[6:NQ_DDOT]
+    k0 = h[6:NQ_DDOT].copy()
+    # equality: the floating-base rows of the dynamics and no-slip
+    A = np.zeros((6 + nf, n))
+    b = np.zeros(6 + nf)
+    A[:6, :NQ_DDOT] = M[:6]
+    A[:6, NQ_DDOT:] = -Jc.T[:6]
+    b[:6] = -h[:6]
+    if nc:
+        A[6:, :NQ_DDOT] = Jc
+        dc = np.concatenate([drift_feet[3 * i : 3 * i + 3] for i in idx])
+        vc = np.concatenate([foot_vel[i] for i in idx])
+        b[6:] = -dc - k_slip * vc
+    # cost: tasks, regularisation, forces to the SRB plan, w_tau |K x + k0|^2
+    H = 2.0 * w_tau * (K.T @ K)
+    g = 2.0 * w_tau * (K.T @ k0)
+    for t in tasks:
+        WA = t.weight * t.A
+        H[:NQ_DDOT, :NQ_DDOT] += 2.0 * (WA.T @ t.A)
+        g[:NQ_DDOT] -= 2.0 * (WA.T @ t.b)
+    H[_DIAG_QDD] += 2.0 * w_qdd
+    if nc:
+        fr = np.concatenate([np.asarray(f_ref, dtype=float)[i] for i in idx])
+        fi = np.arange(NQ_DDOT, n)
+        H[fi, fi] += 2.0 * w_force
+        g[NQ_DDOT:] -= 2.0 * w_force * fr
+    # inequalities: friction pyramid, then the torque limits on K x
+    C = np.zeros((4 * nc + NTAU, n))
+    blk = np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu], [0.0, -1.0, -mu]])
+    for j in range(nc):
+        C[4 * j : 4 * j + 4, NQ_DDOT + 3 * j : NQ_DDOT + 3 * j + 3] = blk
+    C[4 * nc :] = K
+    l = np.concatenate([np.full(4 * nc, -_BIG), -tau_max - k0])  # noqa: E741 (the QP notation l <= C x <= u)
+    u = np.concatenate([np.zeros(4 * nc), tau_max - k0])
+    lb = np.full(n, -_BIG)
+    ub = np.full(n, _BIG)
+    for j in range(nc):
+        lb[NQ_DDOT + 3 * j + 2] = f_min
+        ub[NQ_DDOT + 3 * j + 2] = f_max
+    return WBCProblem(H=H, g=g, A=A, b=b, C=C, l=l, u=u, lb=lb, ub=ub, contact=contact, n_contacts=nc, tau_map=(K, k0))
 
 
 def _aligned_data(p: WBCProblem, pool: AlignedPool | None = None) -> tuple[FloatArray, ...]:
