@@ -339,9 +339,13 @@ class Launcher:
             text=True,
             cwd=REPO_ROOT,
             env=self._env(router=True),
-            preexec_fn=self._pinned(self._sched_fn(self._prio("router", self.stack.router_priority), 0), "router"),
+            preexec_fn=self._pinned(
+                self._sched_fn(self._prio("router", self.stack.router_priority), self._nice("router", 0)), "router"
+            ),
         )
-        self._note_sched("router", self.router.pid, self._prio("router", self.stack.router_priority), 0)
+        self._note_sched(
+            "router", self.router.pid, self._prio("router", self.stack.router_priority), self._nice("router", 0)
+        )
         if self.guard is not None:
             self.guard.child(self.router.pid, "router", router=True)
         t_end = time.monotonic() + 20
@@ -410,10 +414,13 @@ class Launcher:
             env=self._env(),
             start_new_session=True,
             preexec_fn=self._pinned(
-                self._child_preexec(self._prio(p.spec.name, p.spec.priority), p.spec.nice), p.spec.name
+                self._child_preexec(self._prio(p.spec.name, p.spec.priority), self._nice(p.spec.name, p.spec.nice)),
+                p.spec.name,
             ),
         )
-        self._note_sched(p.spec.name, p.popen.pid, self._prio(p.spec.name, p.spec.priority), p.spec.nice)
+        self._note_sched(
+            p.spec.name, p.popen.pid, self._prio(p.spec.name, p.spec.priority), self._nice(p.spec.name, p.spec.nice)
+        )
         if self.guard is not None:
             self.guard.child(p.popen.pid, p.spec.name)
         p.exit_code = None
@@ -456,6 +463,10 @@ class Launcher:
     def _prio(self, name: str, wanted: int) -> int:
         """The FIFO priority ``name`` gets in this run: the stack file's while the RT budget holds it."""
         return wanted if self.fifo is None else self.fifo.priority(name, wanted)
+
+    def _nice(self, name: str, wanted: int) -> int:
+        """The nice ``name`` gets: the stack file's, or its rank's if the RT budget left it at normal scheduling."""
+        return wanted if self.fifo is None else self.fifo.nice_for(name, wanted)
 
     def _sched_wanted(self, priority: int, nice: int) -> bool:
         return self.priorities_on() and (priority > 0 or nice != 0) and hasattr(os, "sched_setscheduler")

@@ -54,3 +54,15 @@ def test_cores_needed_must_be_a_number_of_cores(tmp_path):
     p.write_text('name = "x"\nrouter = { cores_needed = -1 }\n')
     with pytest.raises(StackError, match=r"router\.cores_needed"):
         load_stack(p)
+
+
+def test_the_demoted_keep_their_order_by_nice():
+    """Left at normal scheduling, the higher priorities get the lower nice (a larger CFS share):
+    on two cores the 60 Hz SRB NMPC before the 10 Hz perception; a nice in the stack file wins."""
+    plan = plan_fifo(_wanted("sim", kinematic=False), 2, 0.95)
+    assert [plan.nice_for(n, 0) for n in plan.demoted] == [-8, -6, -4, -2, 0]
+    assert plan.nice_for("srb_mpc", 0) == -8 and plan.nice_for("srb_mpc", 3) == 3
+    assert plan.nice_for("wbc", 0) == 0 and plan.nice_for("recorder", 5) == 5  # at FIFO / never asked
+    assert "srb_mpc (nice -8)" in plan.message and "perception (nice 0)" in plan.message
+    many = plan_fifo([("a", 90, 1.55)] + [(f"s{i}", 80 - i, 0.1) for i in range(6)], 2, 0.95)
+    assert [many.nice[f"s{i}"] for i in range(6)] == [-8, -6, -4, -2, 0, 0]
