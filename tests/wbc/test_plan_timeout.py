@@ -74,3 +74,16 @@ def test_a_starved_srb_nmpc_is_still_tracked(seed):
         v[timeout] = float(np.mean(res.v_body[res.steady]))
     assert abs(v[0.3] - 0.4) < 0.08
     assert v[0.1] < 0.25
+
+
+@pytest.mark.slow
+def test_a_starved_srb_nmpc_at_speed_with_turns_does_not_fall():
+    """Plans 0.05-0.35 s apart while trotting at 0.5-0.6 m/s and turning at 0.6 and -0.8 rad/s: no fall.
+    (Plans up to 0.5 s apart fell on every seed tried, with a 0.3 or 0.4 s timeout: docs/realtime.md.)"""
+    loop = ClosedLoop(wbc_cfg=WBCConfig(plan_timeout=0.3), srb_gap_s=(0.05, 0.35), seed=3)
+    res = loop.run(
+        LoopConfig(duration=10.0, v=0.5, omega=0.0, cmd_start=1.0, schedule=[(4.0, 0.6, 0.6), (7.0, 0.4, -0.8)])
+    )
+    assert not res.fell
+    assert loop.wbc.stale_plan_ticks > 0  # it was starved: some ticks held the stand for want of a fresh plan
+    assert float(np.mean(res.v_body[res.steady])) > 0.3
