@@ -1,4 +1,4 @@
-"""Hand-made plans for the WBC tests."""
+"""Hand-made plans, and the recorded inputs of a closed-loop trot, for the WBC tests."""
 
 import numpy as np
 
@@ -28,3 +28,21 @@ def stand_plan(base_pos, t0: float = 0.0, n: int = 16, dt: float = 0.025, mass: 
         height_ref=float(pos[0, 2]),
         solution=SRBSolution(x=np.zeros((n + 1, 12)), u=grf, found=True, status="", iterations=0, solve_ms=0.0),
     )
+
+
+def recorded_trot(duration: float, v: float, omega: float, cmd_start: float = 0.5) -> list[tuple]:
+    """The (t, q, v, plan) of every WBC call of an in-process closed loop (stand-up, then a trot at
+    (v, omega) from ``cmd_start``), to replay into other controllers."""
+    from bench.loco_loop import ClosedLoop, LoopConfig
+
+    loop = ClosedLoop()
+    calls = []
+    orig = loop.wbc.compute
+
+    def rec(t, q, qd, plan):
+        calls.append((t, np.array(q), np.array(qd), plan))
+        return orig(t, q, qd, plan)
+
+    loop.wbc.compute = rec
+    loop.run(LoopConfig(duration=duration, v=v, omega=omega, cmd_start=cmd_start))
+    return calls

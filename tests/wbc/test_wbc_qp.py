@@ -8,7 +8,7 @@ from services.srb_mpc.core import gait as G
 from services.wbc.core.controller import WBCConfig, WholeBodyController
 from services.wbc.core.qp import OsqpWBCSolver, ProxsuiteWBCSolver
 
-from .plans import stand_plan
+from .plans import recorded_trot, stand_plan
 
 
 @pytest.fixture(scope="module")
@@ -95,7 +95,6 @@ def test_plan_sampling_matches_the_gait_scheduler():
 def test_pooled_aligned_copies_give_the_same_commands_to_the_bit():
     """The WBC's QP arrays copied into reused aligned buffers (proxsuite copies them in) give the
     same commands, bit for bit, as fresh aligned copies every tick, over a trot with pattern changes."""
-    from bench.loco_loop import ClosedLoop, LoopConfig
     from services.common.aligned import AlignedPool, is_aligned
     from services.wbc.core.factory import make_wbc
 
@@ -104,16 +103,7 @@ def test_pooled_aligned_copies_give_the_same_commands_to_the_bit():
     assert is_aligned(a) and a.flags.f_contiguous and pool.take(0, np.ones((2, 3))) is a and a.sum() == 6.0
     assert pool.take(0, np.ones(4)) is not a  # another shape, another buffer
 
-    loop = ClosedLoop()
-    calls = []
-    orig = loop.wbc.compute
-
-    def rec(t, q, v, plan):
-        calls.append((t, np.array(q), np.array(v), plan))
-        return orig(t, q, v, plan)
-
-    loop.wbc.compute = rec
-    loop.run(LoopConfig(duration=1.6, v=0.3, omega=0.2, cmd_start=0.5))
+    calls = recorded_trot(1.6, 0.3, 0.2)
     fresh, pooled = make_wbc(), make_wbc()
     fresh.solver._pool = None  # the reference: a new aligned copy of every array, every tick
     patterns = set()
@@ -129,19 +119,9 @@ def test_reduced_and_full_forms_give_the_same_commands():
     """The torques eliminated (the default) or kept as variables: over a trot with turns the two
     forms give the same torques and forces to the solver's tolerance, and the reduced solution
     satisfies all 18 rows of the dynamics with the torques it implies."""
-    from bench.loco_loop import ClosedLoop, LoopConfig
     from services.wbc.core.factory import make_wbc
 
-    loop = ClosedLoop()
-    calls = []
-    orig = loop.wbc.compute
-
-    def rec(t, q, v, plan):
-        calls.append((t, np.array(q), np.array(v), plan))
-        return orig(t, q, v, plan)
-
-    loop.wbc.compute = rec
-    loop.run(LoopConfig(duration=1.6, v=0.3, omega=0.3, cmd_start=0.5))
+    calls = recorded_trot(1.6, 0.3, 0.3)
     reduced, full = make_wbc(), make_wbc(WBCConfig(qp_form="full"))
     solved = 0
     for c in calls:

@@ -133,30 +133,37 @@ def build_wbc_qp(
     ``eliminate_tau``: the reduced form (x = (qdd, f)), else the full one (x = (qdd, f, tau))."""
     contact = tuple(bool(c) for c in contact)
     idx = [i for i in range(4) if contact[i]]
-    if eliminate_tau:
-        return _reduced_qp(
-            M, h, J_feet, drift_feet, foot_vel, contact, idx, tasks, f_ref, tau_max,
-            mu, f_min, f_max, w_force, w_qdd, w_tau, k_slip,
-        )  # fmt: skip
     nc = len(idx)
     nf = 3 * nc
-    n = NQ_DDOT + nf + NTAU
     Jc = np.vstack([J_feet[3 * i : 3 * i + 3] for i in idx]) if nc else np.zeros((0, NQ_DDOT))
-    # equality: dynamics and no-slip
-    A = np.zeros((NQ_DDOT + nf, n))
-    b = np.zeros(NQ_DDOT + nf)
-    A[:NQ_DDOT, :NQ_DDOT] = M
-    A[:NQ_DDOT, NQ_DDOT : NQ_DDOT + nf] = -Jc.T
-    A[6:NQ_DDOT, NQ_DDOT + nf :] = _NEG_EYE_TAU
-    b[:NQ_DDOT] = -h
+    no_slip = _no_slip_rhs(drift_feet, foot_vel, idx, k_slip)
+    if eliminate_tau:
+        n = NQ_DDOT + nf
+        # tau = K x + k0, from the joint rows of M qdd + h = S^T tau + Jc^T f
+        K = np.empty((NTAU, n))
+        K[:, :NQ_DDOT] = M[6:NQ_DDOT]
+        K[:, NQ_DDOT:] = -Jc.T[6:NQ_DDOT]
+        k0 = h[6:NQ_DDOT].copy()
+        n_dyn = 6  # the floating-base rows stay equalities
+        H = 2.0 * w_tau * (K.T @ K)  # w_tau |K x + k0|^2
+        g = 2.0 * w_tau * (K.T @ k0)
+    else:
+        n = NQ_DDOT + nf + NTAU
+        n_dyn = NQ_DDOT
+        H = np.zeros((n, n))
+        g = np.zeros(n)
+    # equality: dynamics (all 18 rows, or the floating base's 6) and no-slip
+    A = np.zeros((n_dyn + nf, n))
+    b = np.zeros(n_dyn + nf)
+    A[:n_dyn, :NQ_DDOT] = M[:n_dyn]
+    A[:n_dyn, NQ_DDOT : NQ_DDOT + nf] = -Jc.T[:n_dyn]
+    b[:n_dyn] = -h[:n_dyn]
+    if not eliminate_tau:
+        A[6:NQ_DDOT, NQ_DDOT + nf :] = _NEG_EYE_TAU
     if nc:
-        A[NQ_DDOT:, :NQ_DDOT] = Jc
-        dc = np.concatenate([drift_feet[3 * i : 3 * i + 3] for i in idx])
-        vc = np.concatenate([foot_vel[i] for i in idx])
-        b[NQ_DDOT:] = -dc - k_slip * vc
-    # cost
-    H = np.zeros((n, n))
-    g = np.zeros(n)
+        A[n_dyn:, :NQ_DDOT] = Jc
+        b[n_dyn:] = no_slip
+    # cost: tasks, regularisation, forces towards the SRB plan (and w_tau |tau|^2 on the torques)
     for t in tasks:
         WA = t.weight * t.A
         H[:NQ_DDOT, :NQ_DDOT] += 2.0 * (WA.T @ t.A)
@@ -167,92 +174,41 @@ def build_wbc_qp(
         fi = np.arange(NQ_DDOT, NQ_DDOT + nf)
         H[fi, fi] += 2.0 * w_force
         g[NQ_DDOT : NQ_DDOT + nf] -= 2.0 * w_force * fr
-    ti = np.arange(NQ_DDOT + nf, n)
-    H[ti, ti] += 2.0 * w_tau
-    # inequalities: friction pyramid
-    C = np.zeros((4 * nc, n))
+    if not eliminate_tau:
+        ti = np.arange(NQ_DDOT + nf, n)
+        H[ti, ti] += 2.0 * w_tau
+    # inequalities: friction pyramid (and, reduced, the torque limits on K x); bounds: f_z (and tau)
+    n_in = 4 * nc + (NTAU if eliminate_tau else 0)
+    C = np.zeros((n_in, n))
     blk = np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu], [0.0, -1.0, -mu]])
     for j in range(nc):
         C[4 * j : 4 * j + 4, NQ_DDOT + 3 * j : NQ_DDOT + 3 * j + 3] = blk
-    l = np.full(4 * nc, -_BIG)  # noqa: E741 (the QP notation l <= C x <= u)
-    u = np.zeros(4 * nc)
+    l = np.full(n_in, -_BIG)  # noqa: E741 (the QP notation l <= C x <= u)
+    u = np.zeros(n_in)
     lb = np.full(n, -_BIG)
     ub = np.full(n, _BIG)
     for j in range(nc):
         lb[NQ_DDOT + 3 * j + 2] = f_min
         ub[NQ_DDOT + 3 * j + 2] = f_max
-    lb[NQ_DDOT + nf :] = -tau_max
-    ub[NQ_DDOT + nf :] = tau_max
-    return WBCProblem(H=H, g=g, A=A, b=b, C=C, l=l, u=u, lb=lb, ub=ub, contact=contact, n_contacts=nc)
+    if eliminate_tau:
+        C[4 * nc :] = K
+        l[4 * nc :] = -tau_max - k0
+        u[4 * nc :] = tau_max - k0
+        tau_map: tuple[FloatArray, FloatArray] | None = (K, k0)
+    else:
+        lb[NQ_DDOT + nf :] = -tau_max
+        ub[NQ_DDOT + nf :] = tau_max
+        tau_map = None
+    return WBCProblem(H=H, g=g, A=A, b=b, C=C, l=l, u=u, lb=lb, ub=ub, contact=contact, n_contacts=nc, tau_map=tau_map)
 
 
-def _reduced_qp(
-    M: FloatArray,
-    h: FloatArray,
-    J_feet: FloatArray,
-    drift_feet: FloatArray,
-    foot_vel: FloatArray,
-    contact: tuple[bool, ...],
-    idx: list[int],
-    tasks: list[Task],
-    f_ref: FloatArray,
-    tau_max: FloatArray,
-    mu: float,
-    f_min: float,
-    f_max: float,
-    w_force: float,
-    w_qdd: float,
-    w_tau: float,
-    k_slip: float,
-) -> WBCProblem:
-    """The reduced form (module docstring): x = (qdd, f), tau = K x + k0."""
-    nc = len(idx)
-    nf = 3 * nc
-    n = NQ_DDOT + nf
-    Jc = np.vstack([J_feet[3 * i : 3 * i + 3] for i in idx]) if nc else np.zeros((0, NQ_DDOT))
-    # tau from the joint rows of M qdd + h = S^T tau + Jc^T f
-    K = np.empty((NTAU, n))
-    K[:, :NQ_DDOT] = M[6:NQ_DDOT]
-    K[:, NQ_DDOT:] = -Jc.T[6:NQ_DDOT]
-    k0 = h[6:NQ_DDOT].copy()
-    # equality: the floating-base rows of the dynamics and no-slip
-    A = np.zeros((6 + nf, n))
-    b = np.zeros(6 + nf)
-    A[:6, :NQ_DDOT] = M[:6]
-    A[:6, NQ_DDOT:] = -Jc.T[:6]
-    b[:6] = -h[:6]
-    if nc:
-        A[6:, :NQ_DDOT] = Jc
-        dc = np.concatenate([drift_feet[3 * i : 3 * i + 3] for i in idx])
-        vc = np.concatenate([foot_vel[i] for i in idx])
-        b[6:] = -dc - k_slip * vc
-    # cost: tasks, regularisation, forces to the SRB plan, w_tau |K x + k0|^2
-    H = 2.0 * w_tau * (K.T @ K)
-    g = 2.0 * w_tau * (K.T @ k0)
-    for t in tasks:
-        WA = t.weight * t.A
-        H[:NQ_DDOT, :NQ_DDOT] += 2.0 * (WA.T @ t.A)
-        g[:NQ_DDOT] -= 2.0 * (WA.T @ t.b)
-    H[_DIAG_QDD] += 2.0 * w_qdd
-    if nc:
-        fr = np.concatenate([np.asarray(f_ref, dtype=float)[i] for i in idx])
-        fi = np.arange(NQ_DDOT, n)
-        H[fi, fi] += 2.0 * w_force
-        g[NQ_DDOT:] -= 2.0 * w_force * fr
-    # inequalities: friction pyramid, then the torque limits on K x
-    C = np.zeros((4 * nc + NTAU, n))
-    blk = np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu], [0.0, -1.0, -mu]])
-    for j in range(nc):
-        C[4 * j : 4 * j + 4, NQ_DDOT + 3 * j : NQ_DDOT + 3 * j + 3] = blk
-    C[4 * nc :] = K
-    l = np.concatenate([np.full(4 * nc, -_BIG), -tau_max - k0])  # noqa: E741 (the QP notation l <= C x <= u)
-    u = np.concatenate([np.zeros(4 * nc), tau_max - k0])
-    lb = np.full(n, -_BIG)
-    ub = np.full(n, _BIG)
-    for j in range(nc):
-        lb[NQ_DDOT + 3 * j + 2] = f_min
-        ub[NQ_DDOT + 3 * j + 2] = f_max
-    return WBCProblem(H=H, g=g, A=A, b=b, C=C, l=l, u=u, lb=lb, ub=ub, contact=contact, n_contacts=nc, tau_map=(K, k0))
+def _no_slip_rhs(drift_feet: FloatArray, foot_vel: FloatArray, idx: list[int], k_slip: float) -> FloatArray:
+    """Right-hand side of the stance feet's no-slip rows J_c qdd = -Jdot_c v - k_slip v_c."""
+    if not idx:
+        return np.zeros(0)
+    dc = np.concatenate([drift_feet[3 * i : 3 * i + 3] for i in idx])
+    vc = np.concatenate([foot_vel[i] for i in idx])
+    return np.asarray(-dc - k_slip * vc)
 
 
 def _aligned_data(p: WBCProblem, pool: AlignedPool | None = None) -> tuple[FloatArray, ...]:
