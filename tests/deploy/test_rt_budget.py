@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import pytest
 
 from deploy.rt_budget import RT_HEADROOM, plan_fifo, rt_bandwidth
@@ -66,3 +70,26 @@ def test_the_demoted_keep_their_order_by_nice():
     assert "srb_mpc (nice -8)" in plan.message and "perception (nice 0)" in plan.message
     many = plan_fifo([("a", 90, 1.55)] + [(f"s{i}", 80 - i, 0.1) for i in range(6)], 2, 0.95)
     assert [many.nice[f"s{i}"] for i in range(6)] == [-8, -6, -4, -2, 0, 0]
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setscheduler") or os.geteuid() != 0, reason="negative nice needs root")
+def test_the_launcher_applies_the_demoted_nice_in_the_child():
+    """A real child started through the launcher's preexec runs at its rank's nice, read back from the kernel."""
+    from deploy.launcher import Launcher, LaunchOptions
+    from deploy.stack import Stack
+
+    launcher = Launcher(Stack("t", ()), LaunchOptions(realtime=True))
+    launcher.fifo = plan_fifo([("loop", 70, 1.6), ("srb", 60, 0.3), ("slow", 40, 0.2)], 2, 0.95)
+    assert launcher.fifo.demoted == ["srb", "slow"]
+    got = {}
+    for name in ("srb", "slow"):
+        nice = launcher._nice(name, 0)
+        out = subprocess.run(
+            [sys.executable, "-c", "import os; print(os.getpriority(os.PRIO_PROCESS, 0))"],
+            preexec_fn=launcher._sched_fn(launcher._prio(name, 50), nice),
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        got[name] = int(out.stdout) - os.getpriority(os.PRIO_PROCESS, 0)  # relative to this process
+    assert got == {"srb": -8, "slow": -6}
