@@ -163,5 +163,7 @@ class SrbMpcNode(Node):
             "solve_ms": round(self.solve_ms, 3),
             "gait_mode": self.planner.gait.mode,
             "stale_cmd_releases": self.stale_cmd,
+            "late_scale": round(self.planner.late_scale, 3),  # the command's scale for late releases (1: on time)
+            "slowed_releases": self.planner.slowed_releases,
             "estop_releases": self.estops,
         }

@@ -8,11 +8,14 @@ from bench.loco_loop import TICK, ClosedLoop, LoopConfig
 from services.go2_model import pin_state
 from services.sim_bridge.core.config import LidarCfg, LowLevelCfg, SimCfg
 from services.sim_bridge.core.sim import SimCore
+from services.srb_mpc.core.planner import PlannerConfig
 from services.wbc.core.command import NO_PLAN, to_low_cmd
 from services.wbc.core.controller import WBCConfig
 from services.wbc.core.factory import make_wbc
 
 from .plans import stand_plan
+
+FAST_TURNS = LoopConfig(duration=10.0, v=0.5, omega=0.0, cmd_start=1.0, schedule=[(4.0, 0.6, 0.6), (7.0, 0.4, -0.8)])
 
 
 def test_a_plan_is_usable_within_its_timeout_and_never_past_its_horizon():
@@ -68,7 +71,12 @@ def test_a_starved_srb_nmpc_is_still_tracked(seed):
     previous 0.1 s timeout it held the stand most of the time and barely moved (the comparison run)."""
     v = {}
     for timeout in (0.3, 0.1):
-        loop = ClosedLoop(wbc_cfg=WBCConfig(plan_timeout=timeout), srb_gap_s=(0.05, 0.35), seed=seed)
+        loop = ClosedLoop(
+            planner_cfg=PlannerConfig(slow_when_late=False),  # the wbc's timeout alone
+            wbc_cfg=WBCConfig(plan_timeout=timeout),
+            srb_gap_s=(0.05, 0.35),
+            seed=seed,
+        )
         res = loop.run(LoopConfig(duration=8.0, v=0.4, omega=0.0, cmd_start=1.0, settle=2.0))
         assert not res.fell
         v[timeout] = float(np.mean(res.v_body[res.steady]))
@@ -81,9 +89,20 @@ def test_a_starved_srb_nmpc_at_speed_with_turns_does_not_fall():
     """Plans 0.05-0.35 s apart while trotting at 0.5-0.6 m/s and turning at 0.6 and -0.8 rad/s: no fall.
     (Plans up to 0.5 s apart fell on every seed tried, with a 0.3 or 0.4 s timeout: docs/realtime.md.)"""
     loop = ClosedLoop(wbc_cfg=WBCConfig(plan_timeout=0.3), srb_gap_s=(0.05, 0.35), seed=3)
-    res = loop.run(
-        LoopConfig(duration=10.0, v=0.5, omega=0.0, cmd_start=1.0, schedule=[(4.0, 0.6, 0.6), (7.0, 0.4, -0.8)])
-    )
+    res = loop.run(FAST_TURNS)
     assert not res.fell
     assert loop.wbc.stale_plan_ticks > 0  # it was starved: some ticks held the stand for want of a fresh plan
     assert float(np.mean(res.v_body[res.steady])) > 0.3
+
+
+@pytest.mark.slow
+def test_plans_half_a_second_apart_slow_the_robot_down_instead_of_felling_it():
+    """Plans 0.05-0.5 s apart at the same speeds: the robot fell with the command as given; the SRB planner
+    scales the command down by its recent release gaps (``slow_when_late``) and it does not."""
+    fell = {}
+    for slow in (True, False):
+        loop = ClosedLoop(planner_cfg=PlannerConfig(slow_when_late=slow), srb_gap_s=(0.05, 0.5), seed=2)
+        fell[slow] = loop.run(FAST_TURNS).fell
+        if slow:
+            assert loop.planner.slowed_releases > 0 and loop.planner.late_scale <= 1.0
+    assert fell == {True: False, False: True}

@@ -9,6 +9,7 @@ offset ``com_offset`` (the CoM at the home pose); the plan's ``base_pos`` is the
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -47,6 +48,12 @@ class PlannerConfig:
     bias_limit_omega: float = 0.4  # |integral correction| of omega [rad/s]
     v_max: float = 0.6  # |v| accepted [m/s]
     omega_max: float = 1.2  # |omega| accepted [rad/s]
+    # a starved release loop (real time on a small computer): plans far apart cannot be followed at speed
+    # (a trot at 0.6 m/s, turning, fell with plans 0.35-0.5 s apart), so the command is scaled down by the
+    # largest gap between releases in the last second: 1 up to late_gap_ok, 0 (stand) from late_gap_stop
+    slow_when_late: bool = True  # False: the command as given whatever the gaps (the behaviour before)
+    late_gap_ok: float = 0.3  # [s] (no fall seen at 0.6 m/s turning with plans up to 0.35 s apart)
+    late_gap_stop: float = 0.5  # [s] (plans 0.5 s apart fell on every seed tried)
     mpc: SRBMPCConfig = field(default_factory=SRBMPCConfig)
     gait: G.GaitConfig = field(default_factory=G.GaitConfig)
 
@@ -75,6 +82,14 @@ class SRBPlanner:
         self._bias = np.zeros(2)  # integral correction of (v, omega)
         self._hips = np.array([[hx, hy, 0.0] for hx, hy in self.cfg.hip_offsets])
         self._c = np.asarray(self.cfg.com_offset, dtype=float)
+        if not 0.0 < self.cfg.late_gap_ok < self.cfg.late_gap_stop:
+            raise SRBMPCError(
+                f"late_gap_ok, late_gap_stop: need 0 < ok < stop [s], got {self.cfg.late_gap_ok!r}, "
+                f"{self.cfg.late_gap_stop!r}"
+            )
+        self._gaps: deque[tuple[float, float]] = deque()  # (t, gap before it) of the last second's releases
+        self.late_scale = 1.0  # the factor the last release's command was scaled by
+        self.slowed_releases = 0  # releases whose command was scaled down (or to a stand) for late releases
 
     def srb_state(self, est: BaseEstimate) -> np.ndarray:
         """SRB state (12,) [p_com, rpy, v_com, w_world] from the base estimate."""
@@ -116,6 +131,16 @@ class SRBPlanner:
                 footholds[i] = cur
         return feet.reshape(n, 12), footholds
 
+    def _late_factor(self, t: float, dt: float) -> float:
+        """The command's scale from the largest release gap of the last second (1: on time)."""
+        cfg = self.cfg
+        self._gaps.append((t, dt))
+        while self._gaps and self._gaps[0][0] < t - 1.0:
+            self._gaps.popleft()
+        gap = max(g for _, g in self._gaps)
+        self.late_scale = float(np.clip((cfg.late_gap_stop - gap) / (cfg.late_gap_stop - cfg.late_gap_ok), 0.0, 1.0))
+        return self.late_scale
+
     def request_stand(self) -> None:
         """Come to a stand now (e-stop / stop flag): skip the zero-command delay; swing legs still land."""
         gs = self.gait
@@ -131,6 +156,9 @@ class SRBPlanner:
             raise SRBMPCError(f"command: (v={v!r}, omega={omega!r}) is not finite")
         v = float(np.clip(v, -cfg.v_max, cfg.v_max))
         omega = float(np.clip(omega, -cfg.omega_max, cfg.omega_max))
+        if cfg.slow_when_late and self._late_factor(t, dt) < 1.0:
+            v, omega = v * self.late_scale, omega * self.late_scale
+            self.slowed_releases += 1
         x0 = self.srb_state(est)
         base_z = float(est.position[2])
         if self.height_ref is None:
