@@ -10,11 +10,13 @@ command it accepted (damping lets the robot sink down: the Go2's safe state).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
 import subprocess
 import time
+from collections.abc import Callable, Iterator
 
 import pytest
 import zenoh
@@ -47,6 +49,30 @@ def _kill_all(*procs: subprocess.Popen) -> None:
             p.wait(10)
 
 
+@contextlib.contextmanager
+def _legged_with_one_stopped(
+    router, tmp_path, duration_s: float, victim: str, ready: Callable[[], bool], why: str
+) -> Iterator[tuple[subprocess.Popen, subprocess.Popen, subprocess.Popen]]:
+    """The legged trio (``_start_legged``); once ``ready()``, ``victim`` ("srb" or "wbc") is stopped with
+    SIGSTOP (alive, holding its session, silent); yields (sim, srb, wbc); at the end it is continued and
+    every process that is left is killed."""
+    sim, srb, wbc = _start_legged(router, tmp_path, duration_s)
+    proc = {"srb": srb, "wbc": wbc}[victim]
+    stopped = False
+    try:
+        t_end = time.monotonic() + 300
+        while not ready() and sim.poll() is None and time.monotonic() < t_end:
+            time.sleep(0.01)
+        assert ready(), why
+        os.kill(proc.pid, signal.SIGSTOP)
+        stopped = True
+        yield sim, srb, wbc
+    finally:
+        if stopped:
+            os.kill(proc.pid, signal.SIGCONT)
+        _kill_all(sim, srb, wbc)
+
+
 @pytest.mark.slow
 def test_a_wbc_that_stops_answering_makes_the_bridge_damp_within_its_watchdog(router, tmp_path):
     seen = {"low_cmd": 0}
@@ -56,24 +82,16 @@ def test_a_wbc_that_stops_answering_makes_the_bridge_damp_within_its_watchdog(ro
         seen["low_cmd"] += 1
 
     sub = session.declare_subscriber("tandem/go2/go2/low_cmd", zenoh.handlers.Callback(on_cmd, indirect=False))
-    sim, srb, wbc = _start_legged(router, tmp_path, 2.0)
-    stopped = False
     try:
-        t_end = time.monotonic() + 300
-        while seen["low_cmd"] < 200 and sim.poll() is None and time.monotonic() < t_end:
-            time.sleep(0.01)
-        assert seen["low_cmd"] >= 200, "the wbc never commanded the bridge"
-        os.kill(wbc.pid, signal.SIGSTOP)  # alive, holding its session, silent
-        stopped = True
-        at_stop = seen["low_cmd"]
-        assert sim.wait(timeout=300) == 0
-        assert srb.wait(timeout=60) == 0
+        with _legged_with_one_stopped(
+            router, tmp_path, 2.0, "wbc", lambda: seen["low_cmd"] >= 200, "the wbc never commanded the bridge"
+        ) as (sim, srb, _wbc):
+            at_stop = seen["low_cmd"]
+            assert sim.wait(timeout=300) == 0
+            assert srb.wait(timeout=60) == 0
     finally:
         sub.undeclare()
         session.close()  # type: ignore[no-untyped-call]
-        if stopped:
-            os.kill(wbc.pid, signal.SIGCONT)
-        _kill_all(sim, srb, wbc)
     s = json.loads((tmp_path / "sim.json").read_text())
     c = s["counters"]
     sim_log = (tmp_path / "sim.log").read_text()
@@ -108,24 +126,16 @@ def test_an_srb_mpc_that_stops_answering_leaves_the_robot_held_by_the_wbc(router
         session.declare_subscriber("tandem/go2/loco/plan", zenoh.handlers.Callback(on_plan, indirect=False)),
         session.declare_subscriber("tandem/go2/health/wbc", zenoh.handlers.Callback(on_health, indirect=False)),
     ]
-    sim, srb, wbc = _start_legged(router, tmp_path, 3.0)
-    stopped = False
     try:
-        t_end = time.monotonic() + 300
-        while seen["plans"] < 20 and sim.poll() is None and time.monotonic() < t_end:
-            time.sleep(0.01)
-        assert seen["plans"] >= 20, "srb_mpc never planned"
-        os.kill(srb.pid, signal.SIGSTOP)  # alive, holding its session, silent
-        stopped = True
-        assert sim.wait(timeout=300) == 0
-        assert wbc.wait(timeout=60) == 0
+        with _legged_with_one_stopped(
+            router, tmp_path, 3.0, "srb", lambda: seen["plans"] >= 20, "srb_mpc never planned"
+        ) as (sim, _srb, wbc):
+            assert sim.wait(timeout=300) == 0
+            assert wbc.wait(timeout=60) == 0
     finally:
         for sub in subs:
             sub.undeclare()
         session.close()  # type: ignore[no-untyped-call]
-        if stopped:
-            os.kill(srb.pid, signal.SIGCONT)
-        _kill_all(sim, srb, wbc)
     s = json.loads((tmp_path / "sim.json").read_text())
     c = s["counters"]
     sim_log = (tmp_path / "sim.log").read_text()

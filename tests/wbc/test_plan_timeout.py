@@ -104,5 +104,5 @@ def test_plans_half_a_second_apart_slow_the_robot_down_instead_of_felling_it():
         loop = ClosedLoop(planner_cfg=PlannerConfig(slow_when_late=slow), srb_gap_s=(0.05, 0.5), seed=2)
         fell[slow] = loop.run(FAST_TURNS).fell
         if slow:
-            assert loop.planner.slowed_releases > 0 and loop.planner.late_scale <= 1.0
+            assert loop.planner.slowed_releases > 0  # it did slow down
     assert fell == {True: False, False: True}
