@@ -36,6 +36,7 @@ import zenoh
 import shared_msgs
 
 from .config import RuntimeConfig, zenoh_config
+from .gilstate import keep_thread_state
 from .health import HealthCounters
 from .io import Put
 
@@ -47,8 +48,14 @@ M = TypeVar("M")
 
 
 def direct(fn: Callable[[zenoh.Sample], None]) -> zenoh.handlers.Callback[zenoh.Sample]:
-    """``fn`` as a callback run on Zenoh's receive thread, in arrival order."""
-    cb: zenoh.handlers.Callback[zenoh.Sample] = zenoh.handlers.Callback(fn, indirect=False)
+    """``fn`` as a callback run on Zenoh's receive thread, in arrival order; the thread keeps its
+    Python state between callbacks (:mod:`.gilstate`)."""
+
+    def run(smp: zenoh.Sample) -> None:
+        keep_thread_state()
+        fn(smp)
+
+    cb: zenoh.handlers.Callback[zenoh.Sample] = zenoh.handlers.Callback(run, indirect=False)
     return cb
 
 
