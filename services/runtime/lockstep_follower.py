@@ -40,7 +40,7 @@ POLL_S = 0.2  # re-check stop this often while no clock comes [s]
 MAX_CLOCK_JUMP_NS = 60 * 10**9  # a clock more than this ahead of the previous one is forged [ns of stack time]
 
 
-def catch_up(first: Clock, clocks: queue.Queue[Clock]) -> Clock:
+def catch_up(first: Clock, clocks: queue.SimpleQueue[Clock]) -> Clock:
     """The newest clock: ``first`` or the last one already waiting behind it in ``clocks``."""
     newest = first
     while True:
@@ -87,7 +87,7 @@ class ClockFollower:
         self._log = log
         self.copies = list(copies or [])
         self._copies_arrived = copies_arrived or (lambda: True)
-        self.clocks: queue.Queue[Clock] = queue.Queue()
+        self.clocks: queue.SimpleQueue[Clock] = queue.SimpleQueue()  # C: no Condition built per wait
         self.got_clock = threading.Event()
         self._last_tick_ns: int | None = None  # stack time of the newest accepted clock [ns]
         # real time: when each queued clock arrived (monotonic [ns]), the origin of its release's deadline

@@ -14,7 +14,7 @@ shorter deadline is declared (never later than the next release).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from fractions import Fraction
 
 from shared_msgs.errors import TandemError
@@ -52,6 +52,14 @@ class Schedule:
     rate_hz: Fraction
     period_ns: int
     deadline_ticks: int = 0  # 0: next release
+    _num: int = field(init=False, repr=False, compare=False)
+    _den: int = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        # the integers of release_tick's ratio, taken out of the Fraction once (its numerator and
+        # denominator are Python properties: the 500 Hz loops ask for several release ticks a tick)
+        object.__setattr__(self, "_num", NS_PER_S * self.rate_hz.denominator)
+        object.__setattr__(self, "_den", self.rate_hz.numerator * self.period_ns)
 
     @classmethod
     def make(cls, rate_hz: float | Fraction, period_ns: int, deadline_ms: float | None = None) -> Schedule:
@@ -67,20 +75,18 @@ class Schedule:
 
     def release_tick(self, n: int) -> int:
         """Tick of release n (ceil(n * 1e9 / (r * P)))."""
-        num = n * NS_PER_S * self.rate_hz.denominator
-        den = self.rate_hz.numerator * self.period_ns
-        return -(-num // den)
+        return -(-(n * self._num) // self._den)
 
     def index_at_or_after(self, tick: int) -> int:
         """Smallest n with release_tick(n) >= tick."""
         if tick <= 0:
             return 0
         # release_tick(n) >= tick  <=>  n * 1e9 * den_r >= (tick - 1) * num_r * P + 1 ... solve directly
-        num_r, den_r = self.rate_hz.numerator, self.rate_hz.denominator
-        n = ((tick - 1) * num_r * self.period_ns) // (NS_PER_S * den_r)
-        while self.release_tick(n) < tick:
+        num, den = self._num, self._den
+        n = ((tick - 1) * den) // num
+        while -(-(n * num) // den) < tick:
             n += 1
-        while n > 0 and self.release_tick(n - 1) >= tick:
+        while n > 0 and -(-((n - 1) * num) // den) >= tick:
             n -= 1
         return n
 

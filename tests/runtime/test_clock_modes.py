@@ -290,7 +290,7 @@ def test_follower_rejects_a_clock_whose_lists_disagree():
 def test_catch_up_takes_the_last_queued_clock():
     import queue
 
-    q: queue.Queue[Clock] = queue.Queue()
+    q: queue.SimpleQueue[Clock] = queue.SimpleQueue()
     first = clock(0)
     assert catch_up(first, q) is first
     for k in (50, 100):

@@ -49,3 +49,19 @@ def test_bad_rates_rejected():
         Schedule.make(1000, P)
     with pytest.raises(ScheduleError, match="positive"):
         Schedule.make(0, P)
+
+
+def test_release_ticks_are_the_exact_ceiling():
+    """release_tick(n) = ceil(n * 1e9 / (r * P)) in exact rationals, and index_at_or_after inverts it."""
+    import math
+
+    for rate in (1, 7, 10, 33.3, 50, 60, 125, 499, 500, Fraction(1, 3), Fraction(200, 3)):
+        for period in (1_000_000, 2_000_000, 2_500_000):
+            if Fraction(rate) * period > 1_000_000_000:
+                continue
+            s = Schedule.make(rate, period)
+            r = s.rate_hz
+            for n in (0, 1, 2, 3, 59, 60, 61, 1000, 123_457, 10**9 + 7):
+                assert s.release_tick(n) == math.ceil(Fraction(n * 1_000_000_000) / (r * period))
+                k = s.release_tick(n)
+                assert s.index_at_or_after(k) == n and s.is_release(k)
