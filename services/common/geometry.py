@@ -155,8 +155,10 @@ def quat_to_rpy(q: ArrayLike) -> NDArray[np.float64]:
 
 def rpy_to_matrix(rpy: ArrayLike) -> NDArray[np.float64]:
     """R = Rz(yaw) Ry(pitch) Rx(roll), world <- body."""
-    r, p, y = cast("Sequence[Any]", rpy)
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    # in double precision on Python floats: the same IEEE operations as on numpy scalars, a few
+    # times cheaper (the 500 Hz WBC builds several a tick)
+    r, p, y = (float(a) for a in cast("Sequence[Any]", rpy))
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
     return np.array(
         [
             [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],

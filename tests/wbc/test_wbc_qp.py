@@ -144,3 +144,38 @@ def test_reduced_and_full_forms_give_the_same_commands():
 def test_qp_form_is_checked():
     with pytest.raises(ValueError, match="qp_form: 'sparse' is not one of reduced, full"):
         WBCConfig(qp_form="sparse")
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_a_non_finite_velocity_is_a_bad_state_too(wbc, bad):
+    q = _stand_state(wbc)
+    v = np.zeros(18)
+    v[17] = bad
+    before = wbc.failures
+    cmd = wbc.compute(0.0, q, v, stand_plan(q[0:3]))
+    assert not cmd.found and wbc.failures == before + 1
+
+
+def test_swing_joint_targets_solve_each_leg_and_skip_a_singular_one(wbc):
+    """All swing legs in one batched solve give each leg's own 3x3 solve to the bit; with one singular
+    foot Jacobian the others are still solved and that leg keeps its target."""
+    q = _stand_state(wbc)
+    terms = wbc.dyn.terms(q, np.zeros(18))
+    rng = np.random.default_rng(4)
+    swing = {
+        i: G.SwingSample(pos=terms.foot_pos[i] + rng.normal(0, 0.02, 3), vel=np.zeros(3), acc=np.zeros(3))
+        for i in (0, 2, 3)
+    }
+    qj = q[7:].copy()
+    q_des = qj + 1.0  # marks what was not written
+    wbc._swing_joint_targets(swing, terms, qj, q_des)
+    for i in (0, 2, 3):
+        j = slice(3 * i, 3 * i + 3)
+        one = qj[j] + np.linalg.solve(terms.J_feet[j, 6 + 3 * i : 9 + 3 * i], swing[i].pos - terms.foot_pos[i])
+        assert q_des[j].tobytes() == one.tobytes()
+    assert np.all(q_des[3:6] == qj[3:6] + 1.0)  # leg 1 in stance: untouched
+    terms.J_feet[6:9, 12:15] = 0.0  # leg 2's Jacobian singular
+    q_des2 = qj + 1.0
+    wbc._swing_joint_targets(swing, terms, qj, q_des2)
+    assert np.all(q_des2[6:9] == qj[6:9] + 1.0)
+    assert q_des2[0:3].tobytes() == q_des[0:3].tobytes() and q_des2[9:12].tobytes() == q_des[9:12].tobytes()

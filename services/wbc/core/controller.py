@@ -170,6 +170,7 @@ class WholeBodyController:
         Rz = rpy_to_matrix(np.array([0.0, 0.0, yaw]))
         v_meas = terms.base_vel[0:3]
         cmd_xy = Rz[:2, :2] @ np.array([plan.cmd_v, 0.0])
+        cmd_xyz = np.concatenate([cmd_xy, [0.0]])
         for i in range(4):
             if ps.contact[i]:
                 continue
@@ -179,7 +180,7 @@ class WholeBodyController:
             ttd = ps.time_to_td[i]
             yaw_td = yaw + plan.cmd_omega * ttd
             R_td = rpy_to_matrix(np.array([0.0, 0.0, yaw_td]))
-            hip_td = terms.base_pos + np.concatenate([cmd_xy, [0.0]]) * ttd + R_td @ self.hips[i]
+            hip_td = terms.base_pos + cmd_xyz * ttd + R_td @ self.hips[i]
             if ps.swing_s[i] < 0.85:
                 self._touchdown[i] = G.raibert_foothold(
                     gc, hip_td[:2], v_meas[:2], cmd_xy, plan.cmd_omega, plan.height_ref
@@ -266,13 +267,9 @@ class WholeBodyController:
         q_des = qj + dqj * cfg.dt + 0.5 * qdd[6:] * cfg.dt**2
         kp = np.full(12, cfg.kp_stance)
         kd = np.full(12, cfg.kd_stance)
-        for i, sw in swing.items():
+        self._swing_joint_targets(swing, terms, qj, q_des)
+        for i in swing:
             j = slice(3 * i, 3 * i + 3)
-            Jl = terms.J_feet[3 * i : 3 * i + 3, 6 + 3 * i : 9 + 3 * i]
-            try:
-                q_des[j] = qj[j] + np.linalg.solve(Jl, sw.pos - terms.foot_pos[i])
-            except np.linalg.LinAlgError:
-                pass
             kp[j] = cfg.kp_swing_joint
             kd[j] = cfg.kd_swing_joint
         return JointCommand(
@@ -288,6 +285,30 @@ class WholeBodyController:
             contact=tuple(bool(c) for c in contact),
             forces=f,
         )
+
+    @staticmethod
+    def _swing_joint_targets(
+        swing: dict[int, G.SwingSample], terms: RobotTerms, qj: FloatArray, q_des: FloatArray
+    ) -> None:
+        """A swing leg's joints one Newton step towards its swing target (its 3x3 foot Jacobian),
+        into ``q_des``. All swing legs in one batched solve (the same LAPACK call per leg); if one
+        Jacobian is singular, leg by leg, and that leg keeps its ``q_des``."""
+        if not swing:
+            return
+        legs = list(swing)
+        J = np.stack([terms.J_feet[3 * i : 3 * i + 3, 6 + 3 * i : 9 + 3 * i] for i in legs])
+        e = np.stack([swing[i].pos - terms.foot_pos[i] for i in legs])
+        try:
+            dq = np.linalg.solve(J, e[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            for n, i in enumerate(legs):
+                try:
+                    q_des[3 * i : 3 * i + 3] = qj[3 * i : 3 * i + 3] + np.linalg.solve(J[n], e[n])
+                except np.linalg.LinAlgError:
+                    pass
+            return
+        for n, i in enumerate(legs):
+            q_des[3 * i : 3 * i + 3] = qj[3 * i : 3 * i + 3] + dq[n]
 
     def _fallback(self, status: str, iterations: int = 0, solve_ms: float = 0.0) -> JointCommand:
         """Previous torques decayed, joints damped towards the stand pose; never NaN."""
