@@ -76,13 +76,16 @@ class ClosedLoop:
         base_state: BaseStateSource | None = None,
         srb_gap_s: tuple[float, float] | None = None,
         seed: int = 0,
+        srb_latency_s: tuple[float, float] | None = None,
     ):
         """``start_after`` [s]: the stack sends nothing before this; the bridge holds its startup
         "stand" PD (kp 60, kd 5) and the robot sinks into the home crouch (~0.268 m).
         ``base_state``: replaces each tick's published base state (e.g. by an estimator's).
         ``srb_gap_s`` (lo, hi) [s]: a starved SRB NMPC, as in real time on a loaded computer: after each
         release it is silent for a time drawn uniformly from [lo, hi] (seeded by ``seed``) and releases again
-        at the first 60 Hz slot after it."""
+        at the first 60 Hz slot after it. ``srb_latency_s`` (lo, hi) [s]: a starved release also finishes late:
+        its plan (stamped with its release tick) becomes visible a time drawn from [lo, hi] after the release
+        (default: at the next 60 Hz slot)."""
         single_thread_blas()
         self.start_after = float(start_after)
         self.sim_cfg = sim_cfg or SimCfg(lidar=LidarCfg(enabled=False), lowlevel=LowLevelCfg(startup="stand"))
@@ -93,6 +96,7 @@ class ClosedLoop:
         self.base_id = mujoco.mj_name2id(self.core.m, mujoco.mjtObj.mjOBJ_BODY, "base")
         self._base_state = base_state
         self._srb_gap = srb_gap_s
+        self._srb_latency = srb_latency_s
         self._rng = np.random.default_rng(seed)
         self.out = self._published(self.core.outputs())  # the state at tick 0, as the bridge publishes it
         self.plan_active: PlanData | None = None
@@ -142,11 +146,15 @@ class ClosedLoop:
             if self.plan_active is None:
                 self.plan_active = self.plan_pending
             self._visible_slot = self._next_srb + 1
+            if self._srb_latency is not None:
+                late = self._rng.uniform(*self._srb_latency)
+                self._visible_slot = max(self._visible_slot, int(math.ceil((t + late) * 60.0 - 1e-6)))
             self._last_srb_t = t
             self._next_srb += 1
             if self._srb_gap is not None:
                 gap = self._rng.uniform(*self._srb_gap)
                 self._next_srb = max(self._next_srb, int(math.ceil((t + gap) * 60.0 - 1e-6)))
+            self._next_srb = max(self._next_srb, self._visible_slot)  # the next release starts after this one ends
             self.srb_released = True
         cmd = self.wbc.compute(t, q, vv, self.plan_active)
         self.last_cmd = cmd

@@ -37,6 +37,20 @@ def test_stands_after_zero_command_and_restarts(cfg):
     assert gs.mode == "walk" and not G.contact_at(cfg, gs, 0.01).all()
 
 
+@pytest.mark.parametrize("dt", [1 / 60, 0.134, 0.5])
+def test_a_trot_from_a_stand_starts_at_phase_zero_whatever_the_gap(cfg, dt):
+    """The step that starts the trot does not advance it by the time since the previous step, which was
+    spent standing: a starved planner (a release 0.134 s after the last) starts with every foot where the
+    stand left it, not two thirds into the first swing."""
+    gs = G.initial_gait_state(False)
+    assert gs.mode == "stand"
+    gs = G.advance_gait(cfg, gs, dt, 0.4, -0.3)
+    assert gs.mode == "walk" and gs.phase == 0.0 and not any(gs.locked)
+    assert G.swing_progress(cfg, gs).max() == 0.0  # the first swing legs lift off now
+    nxt = G.advance_gait(cfg, gs, dt, 0.4, -0.3)  # from then on the phase runs with the time
+    assert nxt.phase == pytest.approx((dt / cfg.period) % 1.0)
+
+
 def test_stopping_keeps_stance_legs_down_and_lands_swing_legs(cfg):
     gs = G.initial_gait_state(True)
     gs = G.advance_gait(cfg, gs, 0.05, 0.3, 0.0)  # FL, RR in swing

@@ -162,9 +162,12 @@ def advance_gait(cfg: GaitConfig, gs: GaitState, dt: float, v: float, omega: flo
     idle = gs.idle_time + dt if zero else 0.0
     mode, phase, locked = gs.mode, gs.phase, gs.locked
     if not zero and mode != "walk":
-        # start (or resume) trotting; from a stand restart at phase 0
+        # start (or resume) trotting. From a stand the trot starts at phase 0 now, at this step: the
+        # time since the previous step was spent standing (the plans of it had no gait), so it does not
+        # advance the new phase. (Advanced by it, a starved planner whose previous release was 0.13 s
+        # ago started the trot two thirds into the first swing, with the feet still on the ground.)
         if mode == "stand":
-            phase = 0.0
+            return GaitState(phase=0.0, mode="walk", locked=(False,) * 4, idle_time=0.0)
         mode, locked = "walk", (False,) * 4
     elif zero and mode == "walk" and cfg.stand_delay > 0.0 and idle >= cfg.stand_delay:
         mode = "stopping"
