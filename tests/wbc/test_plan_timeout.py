@@ -106,3 +106,37 @@ def test_plans_half_a_second_apart_slow_the_robot_down_instead_of_felling_it():
         if slow:
             assert loop.planner.slowed_releases > 0  # it did slow down
     assert fell == {True: False, False: True}
+
+
+@pytest.mark.slow
+def test_a_trot_started_on_a_starved_and_late_planner_does_not_fall():
+    """The start of the real-time run that fell, in process: SRB releases 0.1-0.3 s apart that each also
+    finish 0.05-0.25 s late, a walking command that the safety filter stops 80 ms later (a stand
+    requested mid-swing) and gives again 0.6 s after. The trot starts at phase 0 (it started two thirds
+    into the first swing before) and the robot does not fall."""
+    loop = ClosedLoop(srb_gap_s=(0.1, 0.3), srb_latency_s=(0.05, 0.25), seed=5)
+    step = loop.step
+
+    def with_stop(v, omega, push=None):
+        t = loop.tick * TICK
+        if 2.08 <= t < 2.68:  # the safety filter's stop: the planner comes to a stand at once
+            loop.planner.request_stand()
+            v, omega = 0.0, 0.0
+        step(v, omega, push)
+
+    loop.step = with_stop
+    starts = []
+    advance = loop.planner.step
+
+    def record_start(*a, **k):
+        was = loop.planner.gait.mode
+        plan = advance(*a, **k)
+        if was == "stand" and loop.planner.gait.mode == "walk":
+            starts.append(loop.planner.gait.phase)
+        return plan
+
+    loop.planner.step = record_start
+    res = loop.run(LoopConfig(duration=6.0, v=0.4, omega=-0.34, cmd_start=2.0, schedule=[(2.68, 0.4, -0.15)]))
+    assert starts and all(p == 0.0 for p in starts)  # every start from a stand at phase 0
+    assert not res.fell
+    assert loop.planner.slowed_releases > 0  # the late releases did slow it
