@@ -15,6 +15,23 @@ REPO = Path(__file__).resolve().parent.parent
 PY = sys.executable
 
 
+# The start of a child-process script: a real Zenoh router on $PORT and two client sessions through
+# it, ``s`` and ``s2`` (a message from one to the other crosses the router over TCP).
+CHILD_ROUTER_AND_TWO_CLIENTS = """
+import os, time, zenoh
+port = int(os.environ["PORT"])
+r = zenoh.Config()
+r.insert_json5("mode", '"router"')
+r.insert_json5("listen/endpoints", f'["tcp/127.0.0.1:{port}"]')
+r.insert_json5("scouting/multicast/enabled", "false")
+router = zenoh.open(r)
+c = zenoh.Config()
+c.insert_json5("mode", '"client"')
+c.insert_json5("connect/endpoints", f'["tcp/127.0.0.1:{port}"]')
+s, s2 = zenoh.open(c), zenoh.open(c)
+"""
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

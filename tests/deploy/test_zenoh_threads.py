@@ -7,22 +7,12 @@ import sys
 import pytest
 
 from deploy.zenoh_threads import ENV, ONE_THREAD, zenoh_runtime_env
-from tests.conftest import free_port
+from tests.conftest import CHILD_ROUTER_AND_TWO_CLIENTS, free_port
 
-# a real router and a client session in a child process, which prints its threads' names
-_CHILD = """
-import os, time, zenoh
-port = int(os.environ["PORT"])
-r = zenoh.Config()
-r.insert_json5("mode", '"router"')
-r.insert_json5("listen/endpoints", f'["tcp/127.0.0.1:{port}"]')
-r.insert_json5("scouting/multicast/enabled", "false")
-router = zenoh.open(r)
-c = zenoh.Config()
-c.insert_json5("mode", '"client"')
-c.insert_json5("connect/endpoints", f'["tcp/127.0.0.1:{port}"]')
-s = zenoh.open(c)
-s2 = zenoh.open(c)  # the subscriber's own session: every message crosses the router over TCP
+# a real router and two client sessions in a child process, which prints its threads' names
+_CHILD = (
+    CHILD_ROUTER_AND_TWO_CLIENTS
+    + """
 got = []
 sub = s2.declare_subscriber("t/x", lambda smp: got.append(bytes(smp.payload)))
 pub = s.declare_publisher("t/x")
@@ -36,6 +26,7 @@ s.close()
 s2.close()
 router.close()
 """
+)
 
 
 def _threads(env_value):

@@ -4,25 +4,17 @@ import os
 import subprocess
 import sys
 
-from tests.conftest import free_port
+from tests.conftest import CHILD_ROUTER_AND_TWO_CLIENTS, free_port
 
 # a real router, a publisher session and a subscriber session whose direct callback notes whether
 # a threading.local value set by an earlier callback is still there (it lives in the thread state)
-_CHILD = """
-import os, sys, threading, time, zenoh
+_CHILD = (
+    CHILD_ROUTER_AND_TWO_CLIENTS
+    + """
+import sys, threading
 from services.runtime import gilstate
 from services.runtime.session import direct
 gilstate.KEEP_THREAD_STATE = sys.argv[1] == "keep"
-port = int(os.environ["PORT"])
-r = zenoh.Config()
-r.insert_json5("mode", '"router"')
-r.insert_json5("listen/endpoints", f'["tcp/127.0.0.1:{port}"]')
-r.insert_json5("scouting/multicast/enabled", "false")
-router = zenoh.open(r)
-c = zenoh.Config()
-c.insert_json5("mode", '"client"')
-c.insert_json5("connect/endpoints", f'["tcp/127.0.0.1:{port}"]')
-s, s2 = zenoh.open(c), zenoh.open(c)
 local = threading.local()
 seen = []
 def on(smp):
@@ -39,6 +31,7 @@ time.sleep(0.2)
 print(" ".join(f"{t}:{n}:{int(d)}" for t, n, d in seen))
 s.close(); s2.close(); router.close()
 """
+)
 
 
 def _seen(mode):
