@@ -11,7 +11,10 @@ follower of the stack showed one ``mmap`` and one ``munmap`` per tick on Zenoh's
 reference on the thread the first time it runs there and never gives it back: the count no
 longer reaches zero when the callback returns, and the thread keeps its state (and with it its
 ``threading.local`` values) until the process ends. The GIL itself is taken and released as
-before. ``KEEP_THREAD_STATE = False`` turns it off, to compare.
+before. A thread is known by its ``threading.get_ident``: a new thread that reuses the ident of one
+that has ended is not kept (only the cost comes back). Services close their sessions before they
+exit, so no callback runs while the interpreter shuts down. ``KEEP_THREAD_STATE = False`` turns it
+off, to compare.
 """
 
 from __future__ import annotations
