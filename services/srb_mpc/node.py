@@ -50,11 +50,20 @@ class SrbMpcConfig:
     # the command followed: the robot-side safety stage's output (default), or the planner's
     # directly (the paper's path, no robot-side filter)
     cmd_vel_topic: Literal["safety/cmd_vel", "planner/cmd_vel"] = "safety/cmd_vel"
+    # the command scaled by the largest gap between releases in the last second: 1 up to late_gap_ok,
+    # 0 (a stand) from late_gap_stop (docs/realtime.md)
+    slow_when_late: bool = True  # a starved release loop slows the robot down; false: the command as given
+    late_gap_ok: float = 0.3  # largest release gap with the command as given [s]
+    late_gap_stop: float = 0.5  # release gap from which the robot stands [s]
 
     def validate(self) -> None:
         if not 1.0 <= self.rate_hz <= 500.0:
             raise SRBMPCError.out_of_range("rate_hz", self.rate_hz, 1.0, 500.0, "Hz")
         parse_schedule(self.cmd_schedule)
+        if not 0.0 < self.late_gap_ok < self.late_gap_stop:
+            raise SRBMPCError(
+                f"late_gap_ok, late_gap_stop: need 0 < ok < stop [s], got {self.late_gap_ok!r}, {self.late_gap_stop!r}"
+            )
 
     def planner_config(self) -> PlannerConfig:
         gait = G.GaitConfig(
@@ -63,7 +72,14 @@ class SrbMpcConfig:
             stand_delay=0.0 if self.trot_in_place else self.stand_delay,
         )
         mpc = replace(SRBMPCConfig(), horizon=self.horizon, dt=self.knot_dt, mu=self.mu, sqp_iters=self.sqp_iters)
-        return PlannerConfig(height=self.height, mpc=mpc, gait=gait)
+        return PlannerConfig(
+            height=self.height,
+            mpc=mpc,
+            gait=gait,
+            slow_when_late=self.slow_when_late,
+            late_gap_ok=self.late_gap_ok,
+            late_gap_stop=self.late_gap_stop,
+        )
 
 
 def parse_schedule(text: str) -> list[tuple[float, float, float]]:

@@ -32,3 +32,13 @@ def test_bad_node_config_rejected():
         SrbMpcConfig(cmd_schedule="x").validate()
     with pytest.raises(ValueError, match="rate_hz"):
         SrbMpcConfig(rate_hz=0.0).validate()
+
+
+def test_slowing_for_late_releases_is_one_flag_away():
+    """The node's config reaches the planner's: on by default, off with --slow-when-late false."""
+    assert SrbMpcNode(SrbMpcConfig(), RuntimeConfig()).planner.cfg.slow_when_late
+    off = SrbMpcNode(SrbMpcConfig(slow_when_late=False, late_gap_ok=0.2, late_gap_stop=0.4), RuntimeConfig())
+    cfg = off.planner.cfg
+    assert (cfg.slow_when_late, cfg.late_gap_ok, cfg.late_gap_stop) == (False, 0.2, 0.4)
+    with pytest.raises(ValueError, match="late_gap_ok, late_gap_stop"):
+        SrbMpcConfig(late_gap_ok=0.5, late_gap_stop=0.5).validate()
