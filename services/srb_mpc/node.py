@@ -60,10 +60,7 @@ class SrbMpcConfig:
         if not 1.0 <= self.rate_hz <= 500.0:
             raise SRBMPCError.out_of_range("rate_hz", self.rate_hz, 1.0, 500.0, "Hz")
         parse_schedule(self.cmd_schedule)
-        if not 0.0 < self.late_gap_ok < self.late_gap_stop:
-            raise SRBMPCError(
-                f"late_gap_ok, late_gap_stop: need 0 < ok < stop [s], got {self.late_gap_ok!r}, {self.late_gap_stop!r}"
-            )
+        self.planner_config()  # the planner's own checks (the late-release gaps)
 
     def planner_config(self) -> PlannerConfig:
         gait = G.GaitConfig(

@@ -3,6 +3,7 @@
 import pytest
 
 from services.runtime import RuntimeConfig
+from services.srb_mpc.core.planner import PlannerConfig
 from services.srb_mpc.node import SrbMpcConfig, SrbMpcNode, parse_schedule
 
 
@@ -42,3 +43,5 @@ def test_slowing_for_late_releases_is_one_flag_away():
     assert (cfg.slow_when_late, cfg.late_gap_ok, cfg.late_gap_stop) == (False, 0.2, 0.4)
     with pytest.raises(ValueError, match="late_gap_ok, late_gap_stop"):
         SrbMpcConfig(late_gap_ok=0.5, late_gap_stop=0.5).validate()
+    with pytest.raises(ValueError, match="late_gap_ok, late_gap_stop"):  # the core's own config, the one check
+        PlannerConfig(late_gap_ok=0.6)

@@ -157,8 +157,8 @@ def test_a_non_finite_velocity_is_a_bad_state_too(wbc, bad):
 
 
 def test_swing_joint_targets_solve_each_leg_and_skip_a_singular_one(wbc):
-    """All swing legs in one batched solve give each leg's own 3x3 solve to the bit; with one singular
-    foot Jacobian the others are still solved and that leg keeps its target."""
+    """Each swing leg gets its own 3x3 step, a stance leg nothing; with one singular foot Jacobian the
+    others are still solved and that leg keeps its target."""
     q = _stand_state(wbc)
     terms = wbc.dyn.terms(q, np.zeros(18))
     rng = np.random.default_rng(4)

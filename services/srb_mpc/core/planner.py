@@ -57,6 +57,12 @@ class PlannerConfig:
     mpc: SRBMPCConfig = field(default_factory=SRBMPCConfig)
     gait: G.GaitConfig = field(default_factory=G.GaitConfig)
 
+    def __post_init__(self) -> None:
+        if not 0.0 < self.late_gap_ok < self.late_gap_stop:
+            raise SRBMPCError(
+                f"late_gap_ok, late_gap_stop: need 0 < ok < stop [s], got {self.late_gap_ok!r}, {self.late_gap_stop!r}"
+            )
+
 
 @dataclass
 class BaseEstimate:
@@ -82,11 +88,6 @@ class SRBPlanner:
         self._bias = np.zeros(2)  # integral correction of (v, omega)
         self._hips = np.array([[hx, hy, 0.0] for hx, hy in self.cfg.hip_offsets])
         self._c = np.asarray(self.cfg.com_offset, dtype=float)
-        if not 0.0 < self.cfg.late_gap_ok < self.cfg.late_gap_stop:
-            raise SRBMPCError(
-                f"late_gap_ok, late_gap_stop: need 0 < ok < stop [s], got {self.cfg.late_gap_ok!r}, "
-                f"{self.cfg.late_gap_stop!r}"
-            )
         self._gaps: deque[tuple[float, float]] = deque()  # (t, gap before it) of the last second's releases
         self.late_scale = 1.0  # the factor the last release's command was scaled by
         self.slowed_releases = 0  # releases whose command was scaled down (or to a stand) for late releases

@@ -290,25 +290,14 @@ class WholeBodyController:
     def _swing_joint_targets(
         swing: dict[int, G.SwingSample], terms: RobotTerms, qj: FloatArray, q_des: FloatArray
     ) -> None:
-        """A swing leg's joints one Newton step towards its swing target (its 3x3 foot Jacobian),
-        into ``q_des``. All swing legs in one batched solve (the same LAPACK call per leg); if one
-        Jacobian is singular, leg by leg, and that leg keeps its ``q_des``."""
-        if not swing:
-            return
-        legs = list(swing)
-        J = np.stack([terms.J_feet[3 * i : 3 * i + 3, 6 + 3 * i : 9 + 3 * i] for i in legs])
-        e = np.stack([swing[i].pos - terms.foot_pos[i] for i in legs])
-        try:
-            dq = np.linalg.solve(J, e[..., None])[..., 0]
-        except np.linalg.LinAlgError:
-            for n, i in enumerate(legs):
-                try:
-                    q_des[3 * i : 3 * i + 3] = qj[3 * i : 3 * i + 3] + np.linalg.solve(J[n], e[n])
-                except np.linalg.LinAlgError:
-                    pass
-            return
-        for n, i in enumerate(legs):
-            q_des[3 * i : 3 * i + 3] = qj[3 * i : 3 * i + 3] + dq[n]
+        """A swing leg's joints one Newton step towards its swing target (its 3x3 foot Jacobian), into
+        ``q_des``; a leg whose Jacobian is singular keeps its ``q_des``."""
+        for i, sw in swing.items():
+            j = slice(3 * i, 3 * i + 3)
+            try:
+                q_des[j] = qj[j] + np.linalg.solve(terms.J_feet[j, 6 + 3 * i : 9 + 3 * i], sw.pos - terms.foot_pos[i])
+            except np.linalg.LinAlgError:
+                pass
 
     def _fallback(self, status: str, iterations: int = 0, solve_ms: float = 0.0) -> JointCommand:
         """Previous torques decayed, joints damped towards the stand pose; never NaN."""
