@@ -416,6 +416,7 @@ def run_once(
     watch_hop: bool = False,
     cpu_latency: str = "auto",
     zenoh_threads: str = "one",
+    pinning: str = "auto",
 ) -> dict[str, Any]:
     """One ``tandem up --realtime`` of ``stack`` measured as the module docstring says.
 
@@ -449,6 +450,7 @@ def run_once(
         + (["--zenoh-mode", zenoh_mode] if zenoh_mode != "client" else [])
         + (["--cpu-latency", cpu_latency] if cpu_latency != "auto" else [])
         + (["--zenoh-threads", zenoh_threads] if zenoh_threads != "one" else [])
+        + (["--pinning", pinning] if pinning != "auto" else [])
     )
     env = dict(os.environ)
     env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
@@ -500,6 +502,7 @@ def run_once(
                 "exit_code": proc.returncode,
                 "ended_before_the_window": ended_early,
                 "failures": summary.get("failures", []),
+                "cpu_pinning": summary.get("cpu_pinning", {}),
                 "window_s": round(cpu1.wall - cpu0.wall, 3),
                 "stack_time_at_window_start_s": round(warm_stack_s, 3),
                 "services": rows,
@@ -637,6 +640,12 @@ def main(argv: list[str] | None = None) -> int:
         help="tandem up's --zenoh-threads (default one: Zenoh's rx, tx and API on one thread per service)",
     )
     p.add_argument(
+        "--pinning",
+        choices=("auto", "exclusive", "off"),
+        default="auto",
+        help="tandem up's --pinning (default auto: each 500 Hz loop on a core of its own, see tandem up --help)",
+    )
+    p.add_argument(
         "--watch-hop",
         action="store_true",
         help="also time the 500 Hz hop from a monitor session (two more 500 Hz streams: it loads the machine)",
@@ -671,6 +680,7 @@ def main(argv: list[str] | None = None) -> int:
                 a.watch_hop,
                 a.cpu_latency,
                 a.zenoh_threads,
+                a.pinning,
             )
             bar.advance(note=f"run {i + 1} {kind}: cpu {r[kind].get('cpu_cores_total')} cores")
         runs.append(r)

@@ -154,6 +154,15 @@ def _up_parser(p: argparse.ArgumentParser) -> None:
         "by the wall clock (--realtime, the robot), where they keep the 500 Hz loops on time",
     )
     p.add_argument(
+        "--pinning",
+        choices=("auto", "exclusive", "off"),
+        default="auto",
+        help="CPU affinity of the 500 Hz loops (the stack file's cpu = N) when the priorities apply: "
+        "exclusive = each loop alone on its core and the rest on the other cores, only if there are "
+        "enough; auto = that, or on fewer cores (two) each loop on a core of its own and the rest on "
+        "every core (docs/realtime.md); off = no affinity",
+    )
+    p.add_argument(
         "--cpu-latency",
         choices=("auto", "off"),
         default="auto",
@@ -274,6 +283,7 @@ def cmd_up(a: argparse.Namespace) -> int:
         progress=a.operator != "keyboard",  # the keyboard's HUD owns the terminal
         priorities=a.priorities,
         cpu_latency=a.cpu_latency,
+        pinning=a.pinning,
         zenoh_mode=a.zenoh_mode,
         zenoh_threads=a.zenoh_threads,
         bus=BusOptions(a.insecure, a.keys, a.key_name, a.zenoh_config, a.router_zenoh_config),
@@ -316,6 +326,7 @@ def cmd_up(a: argparse.Namespace) -> int:
         "bad_messages": {n: h.bad_messages for n, h in launcher.board.latest.items()},
         "scheduling": launcher.sched_applied,
         "cpu_wakeup_latency": launcher.cpu_latency_summary(),
+        "cpu_pinning": launcher.pinning_record(),
         "zenoh_threads": launcher.zenoh_threads_note,
     }
     summary_path = run_dir / "summary.json"

@@ -90,6 +90,7 @@ class LaunchOptions:
     priorities: str = "auto"  # auto (wall-clock runs only) | on | off: the stack file's SCHED_FIFO priorities / nice
     cpu_latency: str = "auto"  # auto (with the priorities) | off: CPU wake-up latency held at 0 us (deploy/wakeup.py)
     zenoh_threads: str = "one"  # one | zenoh: Zenoh's threads in each service (deploy/zenoh_threads.py)
+    pinning: str = "auto"  # auto | exclusive | off: the stack file's cpu = N (deploy/pinning.py)
     status_period_s: float = 1.0  # the progress line
     progress: bool = True  # the run's progress (stack time / duration, ETA); off when a HUD owns the terminal
     table_period_s: float = 10.0  # the per-service health table (also at once when a service's state changes)
@@ -305,7 +306,8 @@ class Launcher:
         self._first_stop_seen: float | None = None
         self._router_lost = False
         self._run_progress: Any = None  # deploy.run_progress.RunProgress, made at the first status
-        self.pins = PinPlan()  # CPU pinning of this run (wall-clock runs with enough cores)
+        self.pins = PinPlan()  # CPU pinning of this run (wall-clock runs, deploy/pinning.py)
+        self.affinity: dict[str, list[int] | None] = {}  # the cores read back after the start
         self._late_seen: dict[str, int] = {}  # service -> its late count at the last warning
 
     def log(self, msg: str) -> None:
@@ -501,10 +503,15 @@ class Launcher:
             self.sched_applied[name] = f"nice {got_nice}"
 
     def pinning_summary(self) -> str:
-        """The cores each started process got (read back from the kernel)."""
+        """The cores each started process got (read back from the kernel, kept for the run's summary)."""
         got = [("router", self.router.pid)] if self.router is not None else []
         got += [(p.spec.name, p.popen.pid) for p in self.procs if p.popen is not None]
-        return "CPU affinity: " + ", ".join(f"{n} {pinning_applied(pid)}" for n, pid in got)
+        self.affinity = {n: pinning_applied(pid) for n, pid in got}
+        return "CPU affinity: " + ", ".join(f"{n} {cpus}" for n, cpus in self.affinity.items())
+
+    def pinning_record(self) -> dict[str, Any]:
+        """The run's CPU pinning for its summary: the plan as said, and the cores read back ({}: none pinned)."""
+        return {"plan": self.pins.message, "applied": dict(self.affinity)}
 
     def sched_summary(self) -> str:
         if not self.sched_applied:
@@ -540,7 +547,7 @@ class Launcher:
             return 2
         lockstep_names = [s.name for s in runnable if s.lockstep]
         if self.priorities_on():
-            self.pins = plan_pinning(runnable, allowed_cpus())
+            self.pins = plan_pinning(runnable, allowed_cpus(), self.opts.pinning)
             if self.pins.message:
                 self.log(self.pins.message)
                 self.notes.append(self.pins.message)

@@ -1,12 +1,26 @@
 """CPU pinning of the 500 Hz loops from the stack file (``cpu = N`` on a service).
 
-On a machine with enough cores, each service with a ``cpu`` gets that core to itself and every
-other process of the stack (the router, the other services) runs on the cores nobody pinned:
-the 500 Hz loops never wait behind a 10 Hz solve. "Enough" is one core per pinned service
-plus at least one for the rest, and every named core present. Otherwise nothing is pinned
-and :func:`plan_pinning` says why (on two cores the bridge and the wbc would leave no core
-for the router they talk through). Pinning applies to wall-clock runs only (``--realtime``,
-the robot), like the priorities: in lockstep nothing depends on who runs where.
+Two plans, chosen by :func:`plan_pinning` (``mode`` is ``tandem up --pinning``):
+
+* **exclusive**: on a machine with enough cores, each service with a ``cpu`` gets that core to
+  itself and every other process of the stack (the router, the other services) runs on the
+  cores nobody pinned: the 500 Hz loops never wait behind a 10 Hz solve. "Enough" is one core
+  per pinned service plus at least one for the rest. A named core this process may not use is
+  replaced by the next allowed core no loop names, and the plan says so.
+* **shared** (``auto`` when exclusive does not fit, e.g. two cores and two loops): each pinned
+  loop still runs on one core of its own (the loops take the allowed cores in the order of the
+  cores they name: the stack file's 1 and 2 become 0 and 1), but the router and the other services may run on
+  every core, the loops' included. A loop then never migrates and never shares its core with the other loop, so its
+  caches stay its own; the priorities decide who runs when. Measured on the 2-core development VM
+  (docs/realtime.md, "Each 500 Hz loop on a core of its own"): five alternated pairs of
+  ``tandem bench stack --duration 30``, legged: the services' needs 2.06-2.67 cores against
+  2.69-3.79 unpinned (lower in every pair; the sim bridge's CPU a tick 0.86-1.22 ms against
+  1.34-1.73), transport alone 1.10-1.24 against 1.23-1.46; misses lower in three pairs of five,
+  the 500 Hz hop's median 0.5 ms longer.
+
+``exclusive`` pins only when exclusive fits (the earlier behaviour); ``off`` never pins.
+Otherwise nothing is pinned and the plan says why. Pinning applies to wall-clock runs only
+(``--realtime``, the robot), like the priorities: in lockstep nothing depends on who runs where.
 """
 
 from __future__ import annotations
@@ -17,7 +31,9 @@ from dataclasses import dataclass, field
 
 from .stack import ServiceSpec
 
-__all__ = ["PinPlan", "plan_pinning", "allowed_cpus"]
+__all__ = ["MODES", "PinPlan", "plan_pinning", "allowed_cpus"]
+
+MODES = ("auto", "exclusive", "off")
 
 
 def allowed_cpus() -> list[int]:
@@ -47,27 +63,64 @@ class PinPlan:
         return self.by_service.get(name, self.rest)
 
 
-def plan_pinning(specs: Sequence[ServiceSpec], cpus: Sequence[int]) -> PinPlan:
-    """The pinning of ``specs`` (the services this run starts) on the allowed ``cpus``."""
+def plan_pinning(specs: Sequence[ServiceSpec], cpus: Sequence[int], mode: str = "auto") -> PinPlan:
+    """The pinning of ``specs`` (the services this run starts) on the allowed ``cpus``; ``mode``
+    one of :data:`MODES` (the module docstring). Exclusive: a loop whose named core is not allowed
+    here gets the next allowed core no loop names; shared: the loops take the allowed cores in the
+    order of the cores they name. The plan says where each loop went."""
+    if mode not in MODES:
+        raise ValueError(f"CPU pinning: mode {mode!r} is not one of {', '.join(MODES)}")
     want = {s.name: s.cpu for s in specs if s.cpu >= 0}
     if not want:
         return PinPlan()
     listed = ", ".join(f"{n} on core {c}" for n, c in want.items())
+    if mode == "off":
+        return PinPlan(message=f"CPU pinning: off ({listed} in the stack file); every process shares all cores")
     have = sorted(cpus)
-    need = len(set(want.values())) + 1
-    clash = len(set(want.values())) < len(want)
-    missing = sorted(set(want.values()) - set(have))
-    if clash or missing or len(have) < need:
-        if clash:
-            why = "two services name the same core"
-        elif len(have) < need:
-            why = f"{len(have)} cores allowed, {need} needed (one per pinned loop and one for the router and the rest)"
-        else:
-            why = f"core {missing[0]} is not available (allowed: {have})"
+
+    def refused(why: str) -> PinPlan:
         return PinPlan(message=f"CPU pinning: not applied ({listed} wanted): {why}; every process shares all cores")
-    rest = frozenset(c for c in have if c not in want.values())
-    by = {n: frozenset({c}) for n, c in want.items()}
-    return PinPlan(by, rest, f"CPU pinning: {listed}; the router and the other services on cores {sorted(rest)}")
+
+    if len(set(want.values())) < len(want):
+        return refused("two services name the same core")
+    if len(want) > len(have):
+        return refused(f"{_cores(len(have))} allowed for {len(want)} pinned loops")
+    if len(have) >= len(want) + 1:  # exclusive fits
+        by = _place(want, have)
+        rest = frozenset(c for c in have if all(c not in cs for cs in by.values()))
+        where = _where(want, by)
+        return PinPlan(by, rest, f"CPU pinning: {where}; the router and the other services on cores {sorted(rest)}")
+    short = f"{_cores(len(have))} allowed, {len(want) + 1} needed for the router and the rest to have one of their own"
+    if mode == "exclusive":
+        return refused(short)
+    # shared: the loops take the allowed cores in the order of the cores they name (on two cores,
+    # the stack file's 1 and 2 become 0 and 1)
+    rank = {n: i for i, n in enumerate(sorted(want, key=lambda n: want[n]))}
+    by = {n: frozenset({have[rank[n]]}) for n in want}
+    return PinPlan(
+        by,
+        frozenset(have),
+        f"CPU pinning: shared ({short}): {_where(want, by)}; the router and the other services on every core {have}",
+    )
+
+
+def _place(want: dict[str, int], have: list[int]) -> dict[str, frozenset[int]]:
+    """Each loop on its named core if allowed, else on the next allowed core no loop names."""
+    free = [c for c in have if c not in want.values()]
+    return {n: frozenset({c if c in have else free.pop(0)}) for n, c in want.items()}
+
+
+def _where(want: dict[str, int], by: dict[str, frozenset[int]]) -> str:
+    """``sim_bridge on core 0 (core 1 in the stack file), ...``"""
+    parts = []
+    for n, cs in by.items():
+        c = next(iter(cs))
+        parts.append(f"{n} on core {c}" + ("" if c == want[n] else f" (core {want[n]} in the stack file)"))
+    return ", ".join(parts)
+
+
+def _cores(n: int) -> str:
+    return "1 core" if n == 1 else f"{n} cores"
 
 
 def set_affinity(cpus: frozenset[int] | None) -> None:

@@ -1,4 +1,5 @@
-"""CPU pinning from the stack file: applied with enough cores, refused (and said why) otherwise."""
+"""CPU pinning from the stack file: each loop alone on its core with enough cores, each loop on a
+core of its own with the rest on every core on fewer (two), refused (and said why) otherwise."""
 
 from __future__ import annotations
 
@@ -29,16 +30,37 @@ def test_enough_cores_pin_each_loop_alone_and_the_rest_on_the_others():
     assert "sim_bridge on core 1" in plan.message and "[0, 3]" in plan.message
 
 
-def test_two_cores_pin_nothing_and_say_why():
+def test_two_cores_give_each_loop_a_core_of_its_own_and_the_rest_every_core():
     plan = plan_pinning(_specs(), [0, 1])
-    assert not plan.active and plan.cpus_for("wbc") is None
-    assert "not applied" in plan.message and "2 cores allowed, 3 needed" in plan.message
+    assert plan.active
+    # the loops take the allowed cores in the order of the cores they name: 1, 2 -> 0, 1
+    assert plan.cpus_for("sim_bridge") == frozenset({0}) and plan.cpus_for("wbc") == frozenset({1})
+    assert plan.cpus_for("planner") == frozenset({0, 1}) == plan.cpus_for("router")
+    assert plan.message.startswith("CPU pinning: shared (2 cores allowed, 3 needed")
+    assert "sim_bridge on core 0 (core 1 in the stack file), wbc on core 1 (core 2 in" in plan.message
+    swapped = [ServiceSpec("sim_bridge", "m", cpu=5), ServiceSpec("wbc", "m", cpu=3)]
+    assert plan_pinning(swapped, [0, 1]).cpus_for("wbc") == frozenset({0})
 
 
-def test_a_missing_core_or_a_shared_core_is_refused():
-    assert "core 2 is not available" in plan_pinning(_specs(), [0, 1, 3, 4]).message
+def test_exclusive_and_off_keep_the_other_behaviours():
+    excl = plan_pinning(_specs(), [0, 1], "exclusive")
+    assert not excl.active and excl.cpus_for("wbc") is None
+    assert "not applied" in excl.message and "2 cores allowed, 3 needed" in excl.message
+    assert plan_pinning(_specs(), [0, 1, 2, 3], "exclusive").cpus_for("wbc") == frozenset({2})
+    off = plan_pinning(_specs(), [0, 1, 2, 3], "off")
+    assert not off.active and "off" in off.message
+    with pytest.raises(ValueError, match="mode 'fast'"):
+        plan_pinning(_specs(), [0, 1], "fast")
+
+
+def test_a_missing_core_is_replaced_and_a_shared_core_or_too_few_refused():
+    plan = plan_pinning(_specs(), [0, 1, 3, 4])
+    assert plan.cpus_for("wbc") == frozenset({0}) and plan.cpus_for("planner") == frozenset({3, 4})
+    assert "wbc on core 0 (core 2 in the stack file)" in plan.message
     same = [ServiceSpec("a", "m", cpu=1), ServiceSpec("b", "m", cpu=1)]
     assert "same core" in plan_pinning(same, [0, 1, 2, 3]).message
+    one = plan_pinning(_specs(), [0])
+    assert not one.active and "1 core allowed for 2 pinned loops" in one.message
     assert plan_pinning([ServiceSpec("a", "m")], [0, 1]).message == ""
 
 
