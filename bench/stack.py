@@ -641,9 +641,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument(
         "--pinning",
-        choices=("auto", "exclusive", "off"),
+        choices=("auto", "shared", "off"),
         default="auto",
-        help="tandem up's --pinning (default auto: each 500 Hz loop on a core of its own, see tandem up --help)",
+        help="tandem up's --pinning (default auto: the 500 Hz loops pinned only with a core each and one more)",
     )
     p.add_argument(
         "--watch-hop",

@@ -1,26 +1,24 @@
 """CPU pinning of the 500 Hz loops from the stack file (``cpu = N`` on a service).
 
-Two plans, chosen by :func:`plan_pinning` (``mode`` is ``tandem up --pinning``):
+Two plans, chosen by :func:`plan_pinning` (``mode`` is ``tandem up --pinning auto|shared|off``):
 
 * **exclusive**: on a machine with enough cores, each service with a ``cpu`` gets that core to
   itself and every other process of the stack (the router, the other services) runs on the
   cores nobody pinned: the 500 Hz loops never wait behind a 10 Hz solve. "Enough" is one core
   per pinned service plus at least one for the rest. A named core this process may not use is
   replaced by the next allowed core no loop names, and the plan says so.
-* **shared** (``auto`` when exclusive does not fit, e.g. two cores and two loops): each pinned
-  loop still runs on one core of its own (the loops take the allowed cores in the order of the
-  cores they name: the stack file's 1 and 2 become 0 and 1), but the router and the other services may run on
-  every core, the loops' included. A loop then never migrates and never shares its core with the other loop, so its
-  caches stay its own; the priorities decide who runs when. Measured on the 2-core development VM
-  (docs/realtime.md, "Each 500 Hz loop on a core of its own"): five alternated pairs of
-  ``tandem bench stack --duration 30``, legged: the services' needs 2.06-2.67 cores against
-  2.69-3.79 unpinned (lower in every pair; the sim bridge's CPU a tick 0.86-1.22 ms against
-  1.34-1.73), transport alone 1.10-1.24 against 1.23-1.46; misses lower in three pairs of five,
-  the 500 Hz hop's median 0.5 ms longer.
+* **shared** (``--pinning shared``, when exclusive does not fit, e.g. two cores and two loops):
+  each pinned loop still runs on one core of its own (the loops take the allowed cores in the
+  order of the cores they name: the stack file's 1 and 2 become 0 and 1), but the router and the
+  other services may run on every core, the loops' included. A loop then never migrates and never
+  shares its core with the other loop; the priorities decide who runs when. Measured on the 2-core
+  development VM (docs/realtime.md, "Each 500 Hz loop on a core of its own"): the sim bridge's CPU
+  a tick fell by a quarter to a half and the services' needs with it, but the wbc's tick cost more
+  and it missed more releases in the 60 s runs; so it is not the default.
 
-``exclusive`` pins only when exclusive fits (the earlier behaviour); ``off`` never pins.
-Otherwise nothing is pinned and the plan says why. Pinning applies to wall-clock runs only
-(``--realtime``, the robot), like the priorities: in lockstep nothing depends on who runs where.
+``auto`` (the default) pins only when exclusive fits; ``off`` never pins. Otherwise nothing is
+pinned and the plan says why. Pinning applies to wall-clock runs only (``--realtime``, the
+robot), like the priorities: in lockstep nothing depends on who runs where.
 """
 
 from __future__ import annotations
@@ -33,7 +31,7 @@ from .stack import ServiceSpec
 
 __all__ = ["MODES", "PinPlan", "plan_pinning", "allowed_cpus"]
 
-MODES = ("auto", "exclusive", "off")
+MODES = ("auto", "shared", "off")
 
 
 def allowed_cpus() -> list[int]:
@@ -91,7 +89,7 @@ def plan_pinning(specs: Sequence[ServiceSpec], cpus: Sequence[int], mode: str = 
         where = _where(want, by)
         return PinPlan(by, rest, f"CPU pinning: {where}; the router and the other services on cores {sorted(rest)}")
     short = f"{_cores(len(have))} allowed, {len(want) + 1} needed for the router and the rest to have one of their own"
-    if mode == "exclusive":
+    if mode == "auto":
         return refused(short)
     # shared: the loops take the allowed cores in the order of the cores they name (on two cores,
     # the stack file's 1 and 2 become 0 and 1)
