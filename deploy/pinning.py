@@ -14,7 +14,8 @@ Two plans, chosen by :func:`plan_pinning` (``mode`` is ``tandem up --pinning aut
   shares its core with the other loop; the priorities decide who runs when. Measured on the 2-core
   development VM (docs/realtime.md, "Each 500 Hz loop on a core of its own"): the sim bridge's CPU
   a tick fell by a quarter to a half and the services' needs with it, but the wbc's tick cost more
-  and it missed more releases in the 60 s runs; so it is not the default.
+  in the 60 s runs, the misses were no fewer and the 500 Hz hop's median about 1 ms longer (the
+  loop's two halves always on different cores); so it is not the default.
 
 ``auto`` (the default) pins only when exclusive fits; ``off`` never pins. Otherwise nothing is
 pinned and the plan says why. Pinning applies to wall-clock runs only (``--realtime``, the
