@@ -466,6 +466,14 @@ def test_planner_restarts_in_real_time_with_the_robot_held_stopped(tmp_path, cle
     ]
     first, second = (r["restarted_after_s"] for r in summary["restarts"])
     assert first >= 0.5 and second >= 1.0  # the stack's backoff, doubled
+    # the CPU pinning (the stack file's bridge on core 1): the plan as said and the cores read back
+    pin = summary["cpu_pinning"]
+    if pin["applied"]:  # a core for the bridge and one more: it runs alone on its core
+        assert pin["plan"].startswith("CPU pinning: sim_bridge on core")
+        assert len(pin["applied"]["sim_bridge"]) == 1 and pin["applied"]["sim_bridge"][0] not in pin["applied"]["router"]
+        assert pin["applied"]["planner"] == pin["applied"]["router"]  # the rest: the other cores
+    else:  # one core: nothing pinned, and the plan says why
+        assert "not applied" in pin["plan"]
     assert summary["collisions"] == 0 and summary["wall_collisions"] == 0 and summary["fell"] is False
     assert w is not None
     figures = []
