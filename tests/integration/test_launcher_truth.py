@@ -470,7 +470,8 @@ def test_planner_restarts_in_real_time_with_the_robot_held_stopped(tmp_path, cle
     pin = summary["cpu_pinning"]
     if pin["applied"]:  # a core for the bridge and one more: it runs alone on its core
         assert pin["plan"].startswith("CPU pinning: sim_bridge on core")
-        assert len(pin["applied"]["sim_bridge"]) == 1 and pin["applied"]["sim_bridge"][0] not in pin["applied"]["router"]
+        bridge = pin["applied"]["sim_bridge"]
+        assert len(bridge) == 1 and bridge[0] not in pin["applied"]["router"]
         assert pin["applied"]["planner"] == pin["applied"]["router"]  # the rest: the other cores
     else:  # one core: nothing pinned, and the plan says why
         assert "not applied" in pin["plan"]
