@@ -641,9 +641,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument(
         "--pinning",
-        choices=("auto", "shared", "off"),
+        choices=("auto", "exclusive", "off"),
         default="auto",
-        help="tandem up's --pinning (default auto: the 500 Hz loops pinned only with a core each and one more)",
+        help="tandem up's --pinning (default auto: each 500 Hz loop on a core of its own, see tandem up --help)",
     )
     p.add_argument(
         "--watch-hop",

@@ -155,12 +155,12 @@ def _up_parser(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--pinning",
-        choices=("auto", "shared", "off"),
+        choices=("auto", "exclusive", "off"),
         default="auto",
         help="CPU affinity of the 500 Hz loops (the stack file's cpu = N) when the priorities apply: "
-        "auto = each loop alone on its core and the rest on the other cores, only if there are enough "
-        "(one per loop and one more); shared = that, or on fewer cores (two) each loop on a core of its "
-        "own and the rest on every core (docs/realtime.md); off = no affinity",
+        "exclusive = each loop alone on its core and the rest on the other cores, only if there are "
+        "enough (one per loop and one more); auto = that, or on fewer cores (two) each loop on a core "
+        "of its own and the rest on every core (docs/realtime.md); off = no affinity",
     )
     p.add_argument(
         "--cpu-latency",

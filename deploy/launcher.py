@@ -90,7 +90,7 @@ class LaunchOptions:
     priorities: str = "auto"  # auto (wall-clock runs only) | on | off: the stack file's SCHED_FIFO priorities / nice
     cpu_latency: str = "auto"  # auto (with the priorities) | off: CPU wake-up latency held at 0 us (deploy/wakeup.py)
     zenoh_threads: str = "one"  # one | zenoh: Zenoh's threads in each service (deploy/zenoh_threads.py)
-    pinning: str = "auto"  # auto | shared | off: the stack file's cpu = N (deploy/pinning.py)
+    pinning: str = "auto"  # auto | exclusive | off: the stack file's cpu = N (deploy/pinning.py)
     status_period_s: float = 1.0  # the progress line
     progress: bool = True  # the run's progress (stack time / duration, ETA); off when a HUD owns the terminal
     table_period_s: float = 10.0  # the per-service health table (also at once when a service's state changes)

@@ -1,25 +1,26 @@
 """CPU pinning of the 500 Hz loops from the stack file (``cpu = N`` on a service).
 
-Two plans, chosen by :func:`plan_pinning` (``mode`` is ``tandem up --pinning auto|shared|off``):
+Two plans, chosen by :func:`plan_pinning` (``mode`` is ``tandem up --pinning auto|exclusive|off``):
 
 * **exclusive**: on a machine with enough cores, each service with a ``cpu`` gets that core to
   itself and every other process of the stack (the router, the other services) runs on the
   cores nobody pinned: the 500 Hz loops never wait behind a 10 Hz solve. "Enough" is one core
   per pinned service plus at least one for the rest. A named core this process may not use is
   replaced by the next allowed core no loop names, and the plan says so.
-* **shared** (``--pinning shared``, when exclusive does not fit, e.g. two cores and two loops):
-  each pinned loop still runs on one core of its own (the loops take the allowed cores in the
-  order of the cores they name: the stack file's 1 and 2 become 0 and 1), but the router and the
-  other services may run on every core, the loops' included. A loop then never migrates and never
+* **shared** (``auto`` when exclusive does not fit, e.g. two cores and two loops): each pinned
+  loop still runs on one core of its own (the loops take the allowed cores in the order of the
+  cores they name: the stack file's 1 and 2 become 0 and 1), but the router and the other
+  services may run on every core, the loops' included. A loop then never migrates and never
   shares its core with the other loop; the priorities decide who runs when. Measured on the 2-core
   development VM (docs/realtime.md, "Each 500 Hz loop on a core of its own"): the sim bridge's CPU
-  a tick fell by a quarter to a half and the services' needs with it, but the wbc's tick cost more
-  in the 60 s runs, the misses were no fewer and the 500 Hz hop's median about 1 ms longer (the
-  loop's two halves always on different cores); so it is not the default.
+  a tick fell by a quarter to a half and the services' needs with it, and in four alternated pairs
+  of 60 s real-time legged runs the robot got further in every pair (the goal reached in 2 of 4,
+  against 0 of 4 unpinned) with fewer misses a second (48-89 against 76-117); the price is the
+  500 Hz hop, about 1 ms longer at the median (the loop's two halves always on different cores).
 
-``auto`` (the default) pins only when exclusive fits; ``off`` never pins. Otherwise nothing is
-pinned and the plan says why. Pinning applies to wall-clock runs only (``--realtime``, the
-robot), like the priorities: in lockstep nothing depends on who runs where.
+``exclusive`` pins only when exclusive fits (the behaviour before shared plans); ``off`` never
+pins. Otherwise nothing is pinned and the plan says why. Pinning applies to wall-clock runs only
+(``--realtime``, the robot), like the priorities: in lockstep nothing depends on who runs where.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from .stack import ServiceSpec
 
 __all__ = ["MODES", "PinPlan", "plan_pinning", "allowed_cpus"]
 
-MODES = ("auto", "shared", "off")
+MODES = ("auto", "exclusive", "off")
 
 
 def allowed_cpus() -> list[int]:
@@ -90,7 +91,7 @@ def plan_pinning(specs: Sequence[ServiceSpec], cpus: Sequence[int], mode: str = 
         where = _where(want, by)
         return PinPlan(by, rest, f"CPU pinning: {where}; the router and the other services on cores {sorted(rest)}")
     short = f"{_cores(len(have))} allowed, {len(want) + 1} needed for the router and the rest to have one of their own"
-    if mode == "auto":
+    if mode == "exclusive":
         return refused(short)
     # shared: the loops take the allowed cores in the order of the cores they name (on two cores,
     # the stack file's 1 and 2 become 0 and 1)

@@ -30,8 +30,8 @@ def test_enough_cores_pin_each_loop_alone_and_the_rest_on_the_others():
     assert "sim_bridge on core 1" in plan.message and "[0, 3]" in plan.message
 
 
-def test_shared_on_two_cores_gives_each_loop_a_core_of_its_own_and_the_rest_every_core():
-    plan = plan_pinning(_specs(), [0, 1], "shared")
+def test_two_cores_give_each_loop_a_core_of_its_own_and_the_rest_every_core():
+    plan = plan_pinning(_specs(), [0, 1])
     assert plan.active
     # the loops take the allowed cores in the order of the cores they name: 1, 2 -> 0, 1
     assert plan.cpus_for("sim_bridge") == frozenset({0}) and plan.cpus_for("wbc") == frozenset({1})
@@ -39,14 +39,14 @@ def test_shared_on_two_cores_gives_each_loop_a_core_of_its_own_and_the_rest_ever
     assert plan.message.startswith("CPU pinning: shared (2 cores allowed, 3 needed")
     assert "sim_bridge on core 0 (core 1 in the stack file), wbc on core 1 (core 2 in" in plan.message
     swapped = [ServiceSpec("sim_bridge", "m", cpu=5), ServiceSpec("wbc", "m", cpu=3)]
-    assert plan_pinning(swapped, [0, 1], "shared").cpus_for("wbc") == frozenset({0})
-    assert plan_pinning(_specs(), [0, 1, 2, 3], "shared").rest == frozenset({0, 3})  # exclusive fits: taken
+    assert plan_pinning(swapped, [0, 1]).cpus_for("wbc") == frozenset({0})
 
 
-def test_auto_pins_nothing_on_two_cores_and_says_why_and_off_never_pins():
-    auto = plan_pinning(_specs(), [0, 1])
-    assert not auto.active and auto.cpus_for("wbc") is None
-    assert "not applied" in auto.message and "2 cores allowed, 3 needed" in auto.message
+def test_exclusive_pins_nothing_on_two_cores_and_says_why_and_off_never_pins():
+    excl = plan_pinning(_specs(), [0, 1], "exclusive")
+    assert not excl.active and excl.cpus_for("wbc") is None
+    assert "not applied" in excl.message and "2 cores allowed, 3 needed" in excl.message
+    assert plan_pinning(_specs(), [0, 1, 2, 3], "exclusive").cpus_for("wbc") == frozenset({2})
     off = plan_pinning(_specs(), [0, 1, 2, 3], "off")
     assert not off.active and "off" in off.message
     with pytest.raises(ValueError, match="mode 'fast'"):
