@@ -13,10 +13,10 @@ Two plans, chosen by :func:`plan_pinning` (``mode`` is ``tandem up --pinning aut
   services may run on every core, the loops' included. A loop then never migrates and never
   shares its core with the other loop; the priorities decide who runs when. Measured on the 2-core
   development VM (docs/realtime.md, "Each 500 Hz loop on a core of its own"): the sim bridge's CPU
-  a tick fell by a quarter to a half and the services' needs with it, and in four alternated pairs
-  of 60 s real-time legged runs the robot got further in every pair (the goal reached in 2 of 4,
-  against 0 of 4 unpinned) with fewer misses a second (48-89 against 76-117); the price is the
-  500 Hz hop, about 1 ms longer at the median (the loop's two halves always on different cores).
+  a tick fell by a quarter to a half and the services' needs with it, and in six alternated pairs
+  of 60 s real-time legged runs the robot got further in five (the goal reached in 3 of 6, against
+  1 of 6 unpinned) with fewer misses a second in five; the price is the 500 Hz hop, about 1 ms
+  longer at the median (the loop's two halves always on different cores).
 
 ``exclusive`` pins only when exclusive fits (the behaviour before shared plans); ``off`` never
 pins. Otherwise nothing is pinned and the plan says why. Pinning applies to wall-clock runs only
