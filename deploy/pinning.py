@@ -87,7 +87,7 @@ def plan_pinning(specs: Sequence[ServiceSpec], cpus: Sequence[int], mode: str = 
         return refused(f"{_cores(len(have))} allowed for {len(want)} pinned loops")
     if len(have) >= len(want) + 1:  # exclusive fits
         by = _place(want, have)
-        rest = frozenset(c for c in have if all(c not in cs for cs in by.values()))
+        rest = frozenset(have) - frozenset().union(*by.values())
         where = _where(want, by)
         return PinPlan(by, rest, f"CPU pinning: {where}; the router and the other services on cores {sorted(rest)}")
     short = f"{_cores(len(have))} allowed, {len(want) + 1} needed for the router and the rest to have one of their own"
